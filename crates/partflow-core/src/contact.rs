@@ -1,0 +1,133 @@
+//! Impacts and stick–slip friction as impulses resolved within a step (MODEL.md §3–4).
+//!
+//! A contact delivers, over one step Δt, the impulse of a collision of duration δt = γΔt
+//! (2.20: Ψ^con = Ī_n δt/Δt). Written with the closing velocity w = (v_i − v_j)·n_ij
+//! (n_ij from i to j), its value at the start of the step w0, and the closing acceleration
+//! `a` that every other force (gravity, near-field, the other contacts: the E terms of §3)
+//! gives the pair, the book's compression/recovery split (2.5–2.19) gives the compression
+//! impulse m*(w0 + a δt1) and the closing velocity at the end of the step
+//!
+//! ```text
+//!     w_end = −e (w0 + a δt1) + a (Δt − δt1),    δt1 = δt / (1 + e)
+//! ```
+//!
+//! (δt2 = e δt1: the recovery time vanishes as e → 0, as the book notes). The normal impulse
+//! is the one that brings the pair to that `w_end`. When `w_end` would still be closing, the
+//! rebound cannot leave the contact within the step (the bounce sequence completes inside it)
+//! and the contact is *resting*: its target is w_end = 0. This is what lets a bed under
+//! gravity come exactly to rest.
+//!
+//! Friction first tries sticking (a common tangential velocity, 2.32–2.37); if that needs more
+//! than μ_s times the normal impulse it slides with μ_d times the normal impulse (2.39), in the
+//! direction that opposes the sliding, and never more than the sticking impulse, so friction
+//! never reverses the tangential motion (2.46–2.49).
+//!
+//! Simultaneous contacts are coupled through the fixed-point iteration: each contact sees the
+//! others' impulses of the previous iterate in `a` (Jacobi), under-relaxed by 1/k for a particle
+//! with k contacts (mass splitting) so that stacks converge.
+use crate::params::Material;
+use crate::{dot, norm, scale, sub, Vec3};
+
+/// Partner index of a wall contact (`face = 2 axis + side`, side 0 lower, 1 upper).
+pub const WALL: u32 = u32::MAX - 8;
+
+/// Overlap correction: overlaps beyond `SLOP` × the smaller radius are pushed apart at
+/// `BETA` × overlap per step. The energy this adds is booked in the ledger.
+pub const BETA: f64 = 0.2;
+/// See [`BETA`].
+pub const SLOP: f64 = 1e-3;
+
+/// One candidate contact of a step: particle `i` with particle `j`, or with wall face
+/// `j − WALL`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Contact {
+    /// First particle.
+    pub i: u32,
+    /// Second particle, or `WALL + face`.
+    pub j: u32,
+    /// Unit normal from i to j at the start of the step.
+    pub n: Vec3,
+    /// Gap d − R_i − R_j at the start of the step [length] (negative: overlap).
+    pub gap0: f64,
+    /// Correction velocity for an overlap [length/time] (≥ 0).
+    pub bias: f64,
+    /// Closing velocity at the start of the step [length/time].
+    pub w0: f64,
+    /// Relative velocity v_i − v_j at the start of the step [length/time].
+    pub dv0: Vec3,
+    /// Reduced mass m_i m_j / (m_i + m_j) (m_i for a wall) [mass].
+    pub m_eff: f64,
+    /// Normal impulse magnitude λ ≥ 0 [mass·length/time], pushing i away from j.
+    pub lambda: f64,
+    /// Friction impulse on i [mass·length/time] (tangential).
+    pub ft: Vec3,
+    /// Whether the gap closes within this step (once true, stays true for the step).
+    pub active: bool,
+    /// Whether the contact is resting (rather than an impact) at the last update.
+    pub resting: bool,
+    /// Whether friction sticks at the last update.
+    pub sticking: bool,
+}
+
+impl Contact {
+    /// Is the partner a wall?
+    #[inline]
+    pub fn is_wall(&self) -> bool {
+        self.j >= WALL
+    }
+
+    /// Impulse on particle i: −λ n + f_t.
+    #[inline]
+    pub fn impulse(&self) -> Vec3 {
+        [self.ft[0] - self.lambda * self.n[0], self.ft[1] - self.lambda * self.n[1], self.ft[2] - self.lambda * self.n[2]]
+    }
+
+    /// Does the gap close within the step, given the relative velocity `dv_wo` the pair would
+    /// have at the end of it without this contact? `theta` weighs the end velocity in the
+    /// position update (φ, or 1 for the explicit scheme).
+    #[inline]
+    pub fn closes(&self, dv_wo: Vec3, dt: f64, theta: f64) -> bool {
+        let w_wo = dot(dv_wo, self.n);
+        self.gap0 <= 0.0 || self.gap0 <= dt * (theta * w_wo + (1.0 - theta) * self.w0)
+    }
+
+    /// One Jacobi update of an active contact from `dv` = v_i − v_j at the end of the step
+    /// with the previous iterate's impulses; `omega` in (0, 1] is the relaxation.
+    pub fn update(&mut self, dv: Vec3, dt: f64, gamma: f64, mat: &Material, omega: f64) {
+        let p_old = self.impulse();
+        // relative end velocity without this contact's own impulse
+        let dv_wo = sub(dv, scale(p_old, 1.0 / self.m_eff));
+        let n = self.n;
+        let w_wo = dot(dv_wo, n);
+        let a = (w_wo - self.w0) / dt;
+        let e = mat.restitution_at(self.w0.max(0.0));
+        let dt1 = gamma * dt / (1.0 + e);
+        let w_bounce = -e * (self.w0 + a * dt1) + a * (dt - dt1);
+        self.resting = !(self.w0 > 0.0 && w_bounce < 0.0);
+        let w_target = if self.resting { 0.0 } else { w_bounce } - self.bias;
+        let lam_j = (self.m_eff * (w_wo - w_target)).max(0.0);
+        let lam = self.lambda + omega * (lam_j - self.lambda);
+        // friction
+        let mut ft_j = [0.0; 3];
+        self.sticking = false;
+        if mat.friction_static > 0.0 && lam > 0.0 {
+            let u_wo = sub(dv_wo, scale(n, w_wo));
+            let u0 = sub(self.dv0, scale(n, self.w0));
+            let t_stick = if self.resting { dt } else { gamma * dt };
+            // other forces keep acting on the tangential motion after the sticking instant
+            let u_target = scale(sub(u_wo, u0), (dt - t_stick) / dt);
+            let js = scale(sub(u_wo, u_target), self.m_eff);
+            let js_n = norm(js);
+            if js_n <= mat.friction_static * lam {
+                ft_j = scale(js, -1.0);
+                self.sticking = true;
+            } else if js_n > 0.0 {
+                ft_j = scale(js, -mat.friction_dynamic * lam / js_n);
+            }
+        }
+        self.lambda = lam;
+        for k in 0..3 {
+            self.ft[k] += omega * (ft_j[k] - self.ft[k]);
+        }
+    }
+}

@@ -1,0 +1,146 @@
+//! Random, non-overlapping placement of generated particle groups.
+use crate::domain::Domain;
+use crate::error::Error;
+use crate::Vec3;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+use rand_pcg::Pcg64;
+use std::collections::HashMap;
+
+/// A generated group (`[[particles]]` with `count`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Group {
+    /// Number of spheres.
+    pub count: usize,
+    /// Region lower corner [length].
+    pub lower: Vec3,
+    /// Region upper corner [length].
+    pub upper: Vec3,
+    /// Radii are uniform in `[radius_min, radius_max]` [length].
+    pub radius_min: f64,
+    /// See `radius_min`.
+    pub radius_max: f64,
+    /// Mean velocity [length/time].
+    pub velocity: Vec3,
+    /// Standard deviation of each Gaussian velocity component [length/time].
+    pub velocity_spread: f64,
+}
+
+/// The random stream of group `index` under `seed` (PCG64, stable across platforms).
+pub fn group_rng(seed: u64, index: u64) -> Pcg64 {
+    Pcg64::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index.wrapping_add(1).wrapping_mul(0xD1B5_4A32_D192_ED03))
+}
+
+/// Places `group` at random inside its region, each sphere wholly inside it, overlapping
+/// neither `existing` spheres nor each other (through periodic images). Returns positions
+/// `[count, 3]`, radii `[count]` and velocities `[count, 3]`. `key` names the group in errors.
+#[allow(clippy::type_complexity)]
+pub fn place(
+    group: &Group,
+    existing: (&[Vec3], &[f64]),
+    domain: &Domain,
+    rng: &mut Pcg64,
+    key: &str,
+) -> Result<(Vec<Vec3>, Vec<f64>, Vec<Vec3>), Error> {
+    let n = group.count;
+    let mut radii: Vec<f64> = (0..n).map(|_| group.radius_min + (group.radius_max - group.radius_min) * rng.random::<f64>()).collect();
+    // largest first: small spheres fill the gaps the large ones leave
+    radii.sort_by(|a, b| b.partial_cmp(a).unwrap());
+    let cannot = || Error::input(format!("{key}.count"), format!("cannot place {n} spheres of radius {} in the region", fmt_radius(group)));
+    let mut vol_region = 1.0;
+    let mut vol_spheres = 0.0;
+    for a in 0..3 {
+        let w = group.upper[a] - group.lower[a] - 2.0 * group.radius_min;
+        if w < 0.0 {
+            return Err(cannot());
+        }
+        vol_region *= group.upper[a] - group.lower[a];
+    }
+    for r in &radii {
+        vol_spheres += 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
+    }
+    // Random sequential addition jams near 0.38; refuse hopeless requests at once.
+    if vol_spheres > 0.45 * vol_region {
+        return Err(cannot());
+    }
+    let rmax_all = existing.1.iter().cloned().fold(group.radius_max, f64::max);
+    let h = 2.0 * rmax_all;
+    let len = domain.length();
+    let dims: [i64; 3] = std::array::from_fn(|a| ((len[a] / h).floor() as i64).max(1));
+    let cell = |p: Vec3| -> [i64; 3] { std::array::from_fn(|a| (((p[a] - domain.lower[a]) / len[a] * dims[a] as f64).floor() as i64).clamp(0, dims[a] - 1)) };
+    let mut grid: HashMap<[i64; 3], Vec<(Vec3, f64)>> = HashMap::new();
+    for (p, &r) in existing.0.iter().zip(existing.1) {
+        grid.entry(cell(*p)).or_default().push((*p, r));
+    }
+    let fits = |grid: &HashMap<[i64; 3], Vec<(Vec3, f64)>>, p: Vec3, r: f64| -> bool {
+        let c = cell(p);
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let mut q = [c[0] + dx, c[1] + dy, c[2] + dz];
+                    let mut skip = false;
+                    for a in 0..3 {
+                        if q[a] < 0 || q[a] >= dims[a] {
+                            if domain.periodic[a] {
+                                q[a] = q[a].rem_euclid(dims[a]);
+                            } else {
+                                skip = true;
+                            }
+                        }
+                    }
+                    if skip {
+                        continue;
+                    }
+                    if let Some(v) = grid.get(&q) {
+                        for (o, ro) in v {
+                            let d = domain.delta(p, *o);
+                            let s = r + ro;
+                            if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < s * s {
+                                return false;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        true
+    };
+    let mut pos = Vec::with_capacity(n);
+    let mut budget: u64 = 2000 * n as u64 + 1_000_000;
+    for &r in &radii {
+        loop {
+            if budget == 0 {
+                return Err(cannot());
+            }
+            budget -= 1;
+            let p: Vec3 = std::array::from_fn(|a| {
+                let lo = group.lower[a] + r;
+                let hi = group.upper[a] - r;
+                lo + (hi - lo) * rng.random::<f64>()
+            });
+            let p = domain.wrap(p);
+            if fits(&grid, p, r) {
+                grid.entry(cell(p)).or_default().push((p, r));
+                pos.push(p);
+                break;
+            }
+        }
+    }
+    let vel = (0..n)
+        .map(|_| {
+            std::array::from_fn(|a| {
+                let z: f64 = rng.sample(StandardNormal);
+                group.velocity[a] + group.velocity_spread * z
+            })
+        })
+        .collect();
+    Ok((pos, radii, vel))
+}
+
+fn fmt_radius(g: &Group) -> String {
+    if g.radius_min == g.radius_max {
+        format!("{}", g.radius_min)
+    } else {
+        format!("[{}, {}]", g.radius_min, g.radius_max)
+    }
+}

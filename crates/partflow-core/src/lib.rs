@@ -1,0 +1,52 @@
+//! # partflow-core
+//!
+//! A particulate-flow engine after T. I. Zohdi, *An Introduction to Modeling and Simulation
+//! of Particulate Flows* (SIAM, 2007): polydisperse spheres under external fields, near-field
+//! attraction–repulsion, impacts by a coefficient of restitution with a finite contact time,
+//! stick–slip friction, and the φ-scheme solved by fixed-point (Jacobi) iteration with adaptive
+//! steps. The equations are restated in the project's `MODEL.md`; `ARCHITECTURE.md` describes
+//! the data model and the step pipeline.
+//!
+//! The crate is pure Rust. With the default `parallel` feature the per-particle and per-contact
+//! loops run on rayon; every sum is accumulated per particle in a fixed order, so serial and
+//! parallel runs give bit-identical results.
+#![warn(missing_docs)]
+
+pub mod contact;
+pub mod domain;
+pub mod error;
+pub mod forces;
+pub mod generate;
+pub mod neighbor;
+pub mod observables;
+mod par;
+pub mod params;
+pub mod simulation;
+pub mod state;
+
+pub use domain::Domain;
+pub use error::Error;
+pub use forces::NearField;
+pub use params::{Integrator, Material, Params, Scheme};
+pub use simulation::{Simulation, StageTimes, StepReport};
+pub use state::State;
+
+/// A 3-vector `[x, y, z]`.
+pub type Vec3 = [f64; 3];
+
+#[inline]
+pub(crate) fn dot(a: Vec3, b: Vec3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+#[inline]
+pub(crate) fn sub(a: Vec3, b: Vec3) -> Vec3 {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+#[inline]
+pub(crate) fn scale(a: Vec3, s: f64) -> Vec3 {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+#[inline]
+pub(crate) fn norm(a: Vec3) -> f64 {
+    dot(a, a).sqrt()
+}

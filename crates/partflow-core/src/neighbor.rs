@@ -1,0 +1,177 @@
+//! Cell-list neighbour search, O(N): bin the particles into cells at least as wide as the
+//! largest search distance, then scan the 27 surrounding cells (periodic images wrapped).
+use crate::domain::Domain;
+use crate::{par, Vec3};
+
+/// A full neighbour list in compressed rows: the neighbours of `i` are
+/// `list[start[i]..start[i+1]]`, each pair appearing once in each row.
+#[derive(Debug, Clone, Default)]
+pub struct Neighbors {
+    /// Row offsets, length `n + 1`.
+    pub start: Vec<u32>,
+    /// Neighbour indices.
+    pub list: Vec<u32>,
+}
+
+impl Neighbors {
+    /// The neighbours of particle `i`.
+    #[inline]
+    pub fn of(&self, i: usize) -> &[u32] {
+        &self.list[self.start[i] as usize..self.start[i + 1] as usize]
+    }
+}
+
+/// Scratch buffers of the cell list, kept between builds (no allocation per step once warm).
+#[derive(Debug, Clone, Default)]
+pub struct CellList {
+    dims: [usize; 3],
+    width: Vec3,
+    cell_start: Vec<u32>,
+    order: Vec<u32>,
+    cell_of: Vec<u32>,
+}
+
+impl CellList {
+    /// Builds the list of pairs with centre distance below
+    /// `max(base, R_i + R_j) + skin`, where `base` is the near-field cutoff (or 0).
+    /// `base` and `skin` are [length]; cells are at least `max(base, 2 R_max) + skin` wide.
+    pub fn build(&mut self, position: &[Vec3], radius: &[f64], domain: &Domain, base: f64, skin: f64, out: &mut Neighbors) {
+        let n = position.len();
+        let rmax = radius.iter().cloned().fold(0.0, f64::max);
+        let reach = base.max(2.0 * rmax) + skin;
+        let len = domain.length();
+        // Cells no narrower than `reach`; never more than ~2 cells per particle.
+        let mut h = reach;
+        loop {
+            let mut total = 1usize;
+            for a in 0..3 {
+                self.dims[a] = ((len[a] / h).floor() as usize).clamp(1, 1 << 20);
+                total = total.saturating_mul(self.dims[a]);
+            }
+            if total <= 2 * n + 64 {
+                break;
+            }
+            h *= 1.26;
+        }
+        for a in 0..3 {
+            self.width[a] = len[a] / self.dims[a] as f64;
+        }
+        let ncell = self.dims[0] * self.dims[1] * self.dims[2];
+        self.cell_of.resize(n, 0);
+        let (dims, width, lower) = (self.dims, self.width, domain.lower);
+        par::fill(&mut self.cell_of, |i| {
+            let mut c = [0usize; 3];
+            for a in 0..3 {
+                let x = ((position[i][a] - lower[a]) / width[a]).floor();
+                c[a] = (x.max(0.0) as usize).min(dims[a] - 1);
+            }
+            ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as u32
+        });
+        // Counting sort of particles by cell (stable: index order within a cell).
+        self.cell_start.clear();
+        self.cell_start.resize(ncell + 1, 0);
+        for &c in &self.cell_of {
+            self.cell_start[c as usize + 1] += 1;
+        }
+        for c in 0..ncell {
+            self.cell_start[c + 1] += self.cell_start[c];
+        }
+        self.order.resize(n, 0);
+        let mut fillp: Vec<u32> = self.cell_start[..ncell].to_vec();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            self.order[fillp[c as usize] as usize] = i as u32;
+            fillp[c as usize] += 1;
+        }
+        // Per-axis candidate cell offsets, without duplicates in small periodic boxes.
+        let axis_cells = |a: usize, c: usize| -> ([usize; 3], usize) {
+            let d = dims[a];
+            let mut v = [0usize; 3];
+            let mut k = 0;
+            if domain.periodic[a] {
+                if d >= 3 {
+                    v = [(c + d - 1) % d, c, (c + 1) % d];
+                    k = 3;
+                } else {
+                    for x in 0..d {
+                        v[x] = x;
+                    }
+                    k = d;
+                }
+            } else {
+                for x in c.saturating_sub(1)..=(c + 1).min(d - 1) {
+                    v[k] = x;
+                    k += 1;
+                }
+            }
+            (v, k)
+        };
+        // Rows in chunks, each chunk scanned serially; chunks concatenated in order.
+        const CH: usize = 2048;
+        let nch = n.div_ceil(CH);
+        let mut chunks: Vec<(Vec<u32>, Vec<u32>)> = vec![(Vec::new(), Vec::new()); nch];
+        let (cell_start, order, cell_of) = (&self.cell_start, &self.order, &self.cell_of);
+        par::fill(&mut chunks, |ch| {
+            let mut counts = Vec::with_capacity(CH);
+            let mut list = Vec::with_capacity(CH * 16);
+            for i in ch * CH..((ch + 1) * CH).min(n) {
+                let before = list.len();
+                let c = cell_of[i] as usize;
+                let cc = [c % dims[0], (c / dims[0]) % dims[1], c / (dims[0] * dims[1])];
+                let (xs, nx) = axis_cells(0, cc[0]);
+                let (ys, ny) = axis_cells(1, cc[1]);
+                let (zs, nz) = axis_cells(2, cc[2]);
+                let ri = position[i];
+                for &z in &zs[..nz] {
+                    for &y in &ys[..ny] {
+                        for &x in &xs[..nx] {
+                            let cell = (z * dims[1] + y) * dims[0] + x;
+                            for &j in &order[cell_start[cell] as usize..cell_start[cell + 1] as usize] {
+                                if j as usize == i {
+                                    continue;
+                                }
+                                let d = domain.delta(ri, position[j as usize]);
+                                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                                let r = base.max(radius[i] + radius[j as usize]) + skin;
+                                if d2 < r * r {
+                                    list.push(j);
+                                }
+                            }
+                        }
+                    }
+                }
+                counts.push((list.len() - before) as u32);
+            }
+            (counts, list)
+        });
+        out.start.clear();
+        out.start.reserve(n + 1);
+        out.start.push(0);
+        out.list.clear();
+        let mut acc = 0u32;
+        for (counts, list) in &chunks {
+            for &k in counts {
+                acc += k;
+                out.start.push(acc);
+            }
+            out.list.extend_from_slice(list);
+        }
+    }
+}
+
+/// All pairs within `max(base, R_i+R_j) + skin` by brute force, O(N²): the reference the
+/// cell list is tested against.
+pub fn brute_force(position: &[Vec3], radius: &[f64], domain: &Domain, base: f64, skin: f64) -> Vec<Vec<u32>> {
+    let n = position.len();
+    (0..n)
+        .map(|i| {
+            (0..n)
+                .filter(|&j| {
+                    let d = domain.delta(position[i], position[j]);
+                    let r = base.max(radius[i] + radius[j]) + skin;
+                    j != i && d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r * r
+                })
+                .map(|j| j as u32)
+                .collect()
+        })
+        .collect()
+}

@@ -1,0 +1,77 @@
+//! The one place that chooses between rayon and the serial loop. Every parallel loop writes
+//! to its own output slot, so both paths compute the same numbers in the same order.
+
+/// `out[i] = f(i)` for every `i`, in parallel with the `parallel` feature.
+#[inline]
+pub(crate) fn fill<T: Send, F>(out: &mut [T], f: F)
+where
+    F: Fn(usize) -> T + Sync + Send,
+{
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        if out.len() >= 512 {
+            out.par_iter_mut().enumerate().for_each(|(i, o)| *o = f(i));
+            return;
+        }
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = f(i);
+    }
+}
+
+/// `f(i, &mut out[i])` for every `i`.
+#[inline]
+pub(crate) fn update<T: Send, F>(out: &mut [T], f: F)
+where
+    F: Fn(usize, &mut T) + Sync + Send,
+{
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        if out.len() >= 512 {
+            out.par_iter_mut().enumerate().for_each(|(i, o)| f(i, o));
+            return;
+        }
+    }
+    for (i, o) in out.iter_mut().enumerate() {
+        f(i, o);
+    }
+}
+
+/// Sum of `f(i)` over `0..n` in a fixed order (blocks of 4096 summed in index order), so the
+/// result does not depend on the thread count.
+pub(crate) fn sum<F>(n: usize, f: F) -> f64
+where
+    F: Fn(usize) -> f64 + Sync + Send,
+{
+    const B: usize = 4096;
+    let nb = n.div_ceil(B);
+    let mut partial = vec![0.0; nb];
+    fill(&mut partial, |b| {
+        let mut s = 0.0;
+        for i in b * B..((b + 1) * B).min(n) {
+            s += f(i);
+        }
+        s
+    });
+    partial.iter().sum()
+}
+
+/// Maximum of `f(i)` over `0..n` (0 for n = 0); exact, so order does not matter.
+pub(crate) fn max<F>(n: usize, f: F) -> f64
+where
+    F: Fn(usize) -> f64 + Sync + Send,
+{
+    const B: usize = 4096;
+    let nb = n.div_ceil(B);
+    let mut partial = vec![0.0f64; nb];
+    fill(&mut partial, |b| {
+        let mut s = 0.0f64;
+        for i in b * B..((b + 1) * B).min(n) {
+            s = s.max(f(i));
+        }
+        s
+    });
+    partial.iter().cloned().fold(0.0, f64::max)
+}

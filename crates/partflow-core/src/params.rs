@@ -1,0 +1,180 @@
+//! Plain parameter structs. Every field documents its meaning, unit and default; the scenario
+//! file (`[integrator]`, `[contact]`, `[domain.walls]`, `[forces]`) fills them.
+use crate::error::Error;
+use crate::forces::NearField;
+use crate::Vec3;
+
+/// Time-integration scheme.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scheme {
+    /// The φ-scheme of MODEL.md §5 solved by fixed-point (Jacobi) iteration.
+    Trapezoidal,
+    /// Fixed-step explicit scheme, one force evaluation per step (symplectic Euler:
+    /// velocity first, then position with the new velocity), as explicit DEM codes do.
+    Explicit,
+}
+
+/// Impact and friction law of one pair of materials (MODEL.md §3–4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Material {
+    /// e_o, the coefficient of restitution at low speed, in [0, 1]. Required.
+    pub restitution: f64,
+    /// v* [length/time] of the velocity-dependent law (2.50); `f64::INFINITY` means constant e.
+    pub restitution_velocity: f64,
+    /// e⁻, lower bound of the velocity-dependent law (default 0).
+    pub restitution_min: f64,
+    /// μ_s, static friction coefficient (default 0).
+    pub friction_static: f64,
+    /// μ_d ≤ μ_s, dynamic friction coefficient (default 0).
+    pub friction_dynamic: f64,
+}
+
+impl Material {
+    /// A constant-e, frictionless law.
+    pub fn elastic(e: f64) -> Self {
+        Material {
+            restitution: e,
+            restitution_velocity: f64::INFINITY,
+            restitution_min: 0.0,
+            friction_static: 0.0,
+            friction_dynamic: 0.0,
+        }
+    }
+
+    /// e(Δv_n) = max(e_o (1 − Δv_n / v*), e⁻) (2.50); Δv_n ≥ 0 is the approach speed.
+    #[inline]
+    pub fn restitution_at(&self, dvn: f64) -> f64 {
+        if self.restitution_velocity.is_finite() {
+            (self.restitution * (1.0 - dvn / self.restitution_velocity)).max(self.restitution_min)
+        } else {
+            self.restitution
+        }
+    }
+
+    /// Checks ranges; `key` is the scenario table the values came from.
+    pub fn validate(&self, key: &str) -> Result<(), Error> {
+        let e = self.restitution;
+        if !(0.0..=1.0).contains(&e) {
+            return Err(Error::input(format!("{key}.restitution"), format!("{e} is not in [0, 1]")));
+        }
+        if !(self.restitution_velocity > 0.0) {
+            return Err(Error::input(format!("{key}.restitution_velocity"), "must be > 0"));
+        }
+        if !(0.0..=e).contains(&self.restitution_min) {
+            return Err(Error::input(format!("{key}.restitution_min"), format!("{} is not in [0, restitution = {e}]", self.restitution_min)));
+        }
+        if !(self.friction_static >= 0.0 && self.friction_static.is_finite()) {
+            return Err(Error::input(format!("{key}.friction_static"), "must be a finite number ≥ 0"));
+        }
+        if !(self.friction_dynamic >= 0.0 && self.friction_dynamic <= self.friction_static) {
+            return Err(Error::input(
+                format!("{key}.friction_dynamic"),
+                format!("{} must lie in [0, friction_static = {}]", self.friction_dynamic, self.friction_static),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Integrator settings (`[integrator]`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Integrator {
+    /// Scheme (default trapezoidal).
+    pub scheme: Scheme,
+    /// Adapt Δt (MODEL.md §5); ignored by the explicit scheme (default true).
+    pub adaptive: bool,
+    /// First step, or the fixed step [time] (default 1e-4).
+    pub dt: f64,
+    /// Smallest step before the run stops [time] (default 1e-9).
+    pub dt_min: f64,
+    /// Largest step [time] (default 1e-3).
+    pub dt_max: f64,
+    /// φ ∈ [0, 1], the weight of the new state (default 0.5).
+    pub phi: f64,
+    /// TOL of the fixed-point iteration (default 1e-4).
+    pub tol: f64,
+    /// K_d, desired (and, when adaptive, largest) number of iterations (default 10).
+    pub target_iterations: u32,
+    /// p, order of the contraction in Φ_K (default 2).
+    pub order: f64,
+    /// γ = δt / Δt, the contact time as a fraction of the step, in (0, 1] (default 0.01).
+    pub gamma: f64,
+}
+
+impl Default for Integrator {
+    fn default() -> Self {
+        Integrator {
+            scheme: Scheme::Trapezoidal,
+            adaptive: true,
+            dt: 1e-4,
+            dt_min: 1e-9,
+            dt_max: 1e-3,
+            phi: 0.5,
+            tol: 1e-4,
+            target_iterations: 10,
+            order: 2.0,
+            gamma: 0.01,
+        }
+    }
+}
+
+impl Integrator {
+    /// Checks ranges and `dt_min ≤ dt ≤ dt_max` when adaptive.
+    pub fn validate(&self) -> Result<(), Error> {
+        let k = "integrator";
+        for (name, v) in [("dt", self.dt), ("dt_min", self.dt_min), ("dt_max", self.dt_max), ("tol", self.tol), ("order", self.order)] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(Error::input(format!("{k}.{name}"), format!("{v} must be a finite number > 0")));
+            }
+        }
+        if !(0.0..=1.0).contains(&self.phi) {
+            return Err(Error::input(format!("{k}.phi"), format!("{} is not in [0, 1]", self.phi)));
+        }
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(Error::input(format!("{k}.gamma"), format!("{} is not in (0, 1]", self.gamma)));
+        }
+        if self.target_iterations < 1 {
+            return Err(Error::input(format!("{k}.target_iterations"), "must be ≥ 1"));
+        }
+        if self.dt_min > self.dt_max {
+            return Err(Error::input(format!("{k}.dt_min"), format!("{} exceeds dt_max = {}", self.dt_min, self.dt_max)));
+        }
+        if self.adaptive && self.scheme == Scheme::Trapezoidal && !(self.dt_min..=self.dt_max).contains(&self.dt) {
+            return Err(Error::input(format!("{k}.dt"), format!("{} is not in [dt_min, dt_max] = [{}, {}]", self.dt, self.dt_min, self.dt_max)));
+        }
+        Ok(())
+    }
+}
+
+/// Everything but the particles and the box.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Params {
+    /// Integrator settings.
+    pub integrator: Integrator,
+    /// Gravity g [length/time²] (default zero).
+    pub gravity: Vec3,
+    /// Particle–particle impact and friction law.
+    pub contact: Material,
+    /// Particle–wall law (walls are infinite-mass partners at rest).
+    pub walls: Material,
+    /// Near-field attraction–repulsion, if any.
+    pub nearfield: Option<NearField>,
+}
+
+impl Params {
+    /// Checks every part.
+    pub fn validate(&self) -> Result<(), Error> {
+        self.integrator.validate()?;
+        for (i, g) in self.gravity.iter().enumerate() {
+            if !g.is_finite() {
+                return Err(Error::input(format!("forces.gravity[{i}]"), "must be finite"));
+            }
+        }
+        self.contact.validate("contact")?;
+        self.walls.validate("domain.walls")?;
+        if let Some(nf) = &self.nearfield {
+            nf.validate()?;
+        }
+        Ok(())
+    }
+}

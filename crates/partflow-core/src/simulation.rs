@@ -1,0 +1,716 @@
+//! The step pipeline: neighbour search, smooth forces, contact impulses, the φ-scheme solved
+//! by fixed-point iteration, step acceptance and adaptation, the energy ledger.
+//!
+//! One step from t to t + Δt (see ARCHITECTURE.md for the full pseudocode):
+//!
+//! ```text
+//! build the cell list at r(t) with skin s               (pairs that can meet this step)
+//! F(t)   = m g + near-field(r(t))
+//! contacts = pairs and walls with gap < s, warm-started if resting last step
+//! for K = 1, 2, ..., K_d:
+//!     F^(K−1) = m g + near-field(r^(K−1))                (r^0 = r(t))
+//!     v_free  = v(t) + Δt/m [φ F^(K−1) + (1−φ) F(t)]
+//!     each contact: Jacobi update of its impulse from v_free + the others' impulses
+//!     v^K = v_free + Σ impulses / m ;  r^K = r(t) + Δt [φ v^K + (1−φ) v(t)]
+//!     ε_K = Σ|r^K − r^(K−1)| / Σ|r^K − r(t)| ;  stop when ε_K ≤ TOL
+//! accept (or reject and shrink Δt), book the energy, adapt Δt
+//! ```
+use crate::contact::{Contact, BETA, SLOP, WALL};
+use crate::domain::Domain;
+use crate::error::Error;
+use crate::forces::{nearfield_energy, smooth_forces};
+use crate::neighbor::{CellList, Neighbors};
+use crate::observables::{observe, Observables};
+use crate::params::{Params, Scheme};
+use crate::state::State;
+use crate::{dot, norm, par, sub, Vec3};
+use std::time::Instant;
+
+/// What one accepted step did.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepReport {
+    /// The step taken [time].
+    pub dt: f64,
+    /// Fixed-point iterations of the accepted attempt.
+    pub iterations: u32,
+    /// Attempts rejected before it.
+    pub rejected: u32,
+}
+
+/// Wall-clock seconds spent in each stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    /// Cell list and neighbour rows.
+    pub neighbor: f64,
+    /// Gravity and near-field.
+    pub forces: f64,
+    /// Contact detection and impulse updates.
+    pub contacts: f64,
+    /// Velocity/position updates, convergence measure, acceptance, ledger.
+    pub integration: f64,
+}
+
+/// Cumulative energy bookkeeping [energy].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Ledger {
+    /// Kinetic energy removed by normal impacts (restitution), ≥ 0 up to round-off.
+    pub impact: f64,
+    /// Kinetic energy removed by friction, ≥ 0.
+    pub friction: f64,
+    /// Energy added by the overlap correction, ≥ 0.
+    pub correction: f64,
+    /// Change of the gravitational potential energy since t = 0 (−Σ m g·Δr over the path,
+    /// so periodic wrapping does not break it).
+    pub gravity_potential_change: f64,
+}
+
+/// Everything the recorder writes for one time.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Record {
+    /// Simulated time [time].
+    pub time: f64,
+    /// Last step [time].
+    pub dt: f64,
+    /// Iterations of the last step.
+    pub iterations: u32,
+    /// Kinetic, bulk, relative energies, temperature, momentum.
+    pub obs: Observables,
+    /// Gravity + near-field potential energy (gravity relative to z-free origin: −Σ m g·r).
+    pub potential_energy: f64,
+    /// Near-field part of `potential_energy`.
+    pub nearfield_energy: f64,
+    /// Cumulative ledger.
+    pub ledger: Ledger,
+    /// Contacts that carried an impulse in the last step (particle pairs and walls).
+    pub contacts: usize,
+}
+
+impl Record {
+    /// Net energy removed by contacts: impact + friction − correction.
+    pub fn dissipated(&self) -> f64 {
+        self.ledger.impact + self.ledger.friction - self.ledger.correction
+    }
+    /// Kinetic + potential + dissipated.
+    pub fn total(&self) -> f64 {
+        self.obs.kinetic_energy + self.potential_energy + self.dissipated()
+    }
+}
+
+/// A running simulation: state, parameters, clock, ledger and the scratch buffers of the
+/// pipeline (rebuilt every step, never serialised).
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    /// Particle state.
+    pub state: State,
+    /// The box.
+    pub domain: Domain,
+    /// Laws and integrator settings.
+    pub params: Params,
+    /// Simulated time [time].
+    pub time: f64,
+    /// Accepted steps.
+    pub steps: u64,
+    /// Rejected attempts.
+    pub rejected: u64,
+    /// Fixed-point iterations over all accepted steps.
+    pub iterations_total: u64,
+    /// Accepted steps whose iteration stopped at K_d unconverged (fixed step only).
+    pub unconverged: u64,
+    /// Step the next attempt starts from [time].
+    pub dt_next: f64,
+    /// Energy ledger.
+    pub ledger: Ledger,
+    /// Stage timers.
+    pub times: StageTimes,
+    /// The last accepted step.
+    pub last: StepReport,
+    /// Contacts that carried an impulse in the last step.
+    pub active_contacts: usize,
+    gravity_potential0: f64,
+    accel_max: f64,
+    rmin: f64,
+    rmax: f64,
+    // scratch, rebuilt every step
+    cells: CellList,
+    nb: Neighbors,
+    contacts: Vec<Contact>,
+    prev_contacts: Vec<Contact>,
+    prev_dt: f64,
+    pc_start: Vec<u32>,
+    pc_list: Vec<u32>,
+    kcount: Vec<u32>,
+    f0: Vec<Vec3>,
+    fit: Vec<Vec3>,
+    v_free: Vec<Vec3>,
+    imp: Vec<Vec3>,
+    v_new: Vec<Vec3>,
+    r_it: Vec<Vec3>,
+    r_prev: Vec<Vec3>,
+}
+
+enum Attempt {
+    Accepted { iterations: u32, eps: f64, eps0: f64 },
+    Unconverged { eps: f64, eps0: f64 },
+    NonFinite,
+    MovedTooFar { max_disp: f64 },
+}
+
+impl Simulation {
+    /// A simulation of `state` in `domain` under `params`, at t = 0. Checks every input:
+    /// finite positive values, particles inside the box (wholly, on walled axes), no
+    /// overlapping pair, and periodic axes long enough for the minimum image.
+    pub fn new(mut state: State, domain: Domain, params: Params) -> Result<Self, Error> {
+        params.validate()?;
+        state.validate()?;
+        let n = state.len();
+        let rmin = state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
+        let rmax = state.radius.iter().cloned().fold(0.0, f64::max);
+        let len = domain.length();
+        let base = params.nearfield.map_or(0.0, |nf| nf.cutoff);
+        for a in 0..3 {
+            if domain.periodic[a] && n > 0 && len[a] < 2.0 * (base.max(2.0 * rmax) + 0.5 * rmin) {
+                return Err(Error::input(
+                    format!("domain.upper[{a}]"),
+                    format!("periodic box length {} is below twice the interaction range {}", len[a], base.max(2.0 * rmax) + 0.5 * rmin),
+                ));
+            }
+        }
+        for i in 0..n {
+            let (r, rad) = (state.position[i], state.radius[i]);
+            for a in 0..3 {
+                let inside = if domain.periodic[a] {
+                    r[a] >= domain.lower[a] && r[a] < domain.upper[a]
+                } else {
+                    r[a] - rad >= domain.lower[a] && r[a] + rad <= domain.upper[a]
+                };
+                if !inside {
+                    return Err(Error::input(format!("particles.position[{i}]"), "outside the domain"));
+                }
+            }
+            state.position[i] = domain.wrap(r);
+        }
+        let mut sim = Simulation {
+            dt_next: params.integrator.dt,
+            gravity_potential0: 0.0,
+            accel_max: norm(params.gravity),
+            state,
+            domain,
+            params,
+            time: 0.0,
+            steps: 0,
+            rejected: 0,
+            iterations_total: 0,
+            unconverged: 0,
+            ledger: Ledger::default(),
+            times: StageTimes::default(),
+            last: StepReport::default(),
+            active_contacts: 0,
+            rmin,
+            rmax,
+            cells: CellList::default(),
+            nb: Neighbors::default(),
+            contacts: Vec::new(),
+            prev_contacts: Vec::new(),
+            prev_dt: 0.0,
+            pc_start: Vec::new(),
+            pc_list: Vec::new(),
+            kcount: Vec::new(),
+            f0: vec![[0.0; 3]; n],
+            fit: vec![[0.0; 3]; n],
+            v_free: vec![[0.0; 3]; n],
+            imp: vec![[0.0; 3]; n],
+            v_new: vec![[0.0; 3]; n],
+            r_it: vec![[0.0; 3]; n],
+            r_prev: vec![[0.0; 3]; n],
+        };
+        if let Some((i, j)) = sim.first_overlap() {
+            return Err(Error::input(format!("particles.position[{j}]"), format!("overlaps particle {i}")));
+        }
+        let g = sim.params.gravity;
+        sim.gravity_potential0 = -par::sum(n, |i| sim.state.mass[i] * dot(g, sim.state.position[i]));
+        Ok(sim)
+    }
+
+    /// The first overlapping pair `(i, j)`, i < j, if any (overlap beyond 1e-9 of the radius).
+    pub fn first_overlap(&mut self) -> Option<(usize, usize)> {
+        let st = &self.state;
+        self.cells.build(&st.position, &st.radius, &self.domain, 0.0, 0.0, &mut self.nb);
+        let mut best: Option<(usize, usize)> = None;
+        for i in 0..st.len() {
+            for &j in self.nb.of(i) {
+                let j = j as usize;
+                let d = norm(self.domain.delta(st.position[i], st.position[j]));
+                if d < (st.radius[i] + st.radius[j]) * (1.0 - 1e-9) {
+                    let p = (i.min(j), i.max(j));
+                    if best.is_none_or(|b| (p.1, p.0) < (b.1, b.0)) {
+                        best = Some(p);
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    /// Number of particles.
+    pub fn len(&self) -> usize {
+        self.state.len()
+    }
+
+    /// True without particles.
+    pub fn is_empty(&self) -> bool {
+        self.state.is_empty()
+    }
+
+    /// Current observables, potential energies and ledger. Builds a neighbour list for the
+    /// near-field energy when there is a near-field.
+    pub fn record(&mut self) -> Record {
+        let obs = observe(&self.state.velocity, &self.state.mass);
+        let nfe = match self.params.nearfield {
+            Some(nf) => {
+                self.cells.build(&self.state.position, &self.state.radius, &self.domain, nf.cutoff, 0.0, &mut self.nb);
+                nearfield_energy(&self.state.position, &nf, &self.nb, &self.domain)
+            }
+            None => 0.0,
+        };
+        Record {
+            time: self.time,
+            dt: self.last.dt,
+            iterations: self.last.iterations,
+            obs,
+            potential_energy: self.gravity_potential0 + self.ledger.gravity_potential_change + nfe,
+            nearfield_energy: nfe,
+            ledger: self.ledger,
+            contacts: self.active_contacts,
+        }
+    }
+
+    /// Advances until `time == t_end` exactly (the last step is shortened to land on it).
+    pub fn advance_to(&mut self, t_end: f64) -> Result<(), Error> {
+        while self.time < t_end {
+            self.step(Some(t_end))?;
+        }
+        Ok(())
+    }
+
+    /// Takes one accepted step, not passing `t_limit`. Rejected attempts are retried with a
+    /// smaller step (adaptive) or a wider skin (fixed step).
+    pub fn step(&mut self, t_limit: Option<f64>) -> Result<StepReport, Error> {
+        let ip = self.params.integrator;
+        let adaptive = ip.adaptive && ip.scheme == Scheme::Trapezoidal;
+        let mut rejected = 0u32;
+        let mut skin_factor = 1.0;
+        loop {
+            let mut dt = if adaptive { self.dt_next } else { ip.dt };
+            let mut clamped = false;
+            if let Some(t) = t_limit {
+                let remaining = t - self.time;
+                // land exactly on t_limit; also absorb a sliver shorter than 1e-9 Δt
+                if dt >= remaining * (1.0 - 1e-9) {
+                    dt = remaining;
+                    clamped = true;
+                }
+            }
+            // displacement estimate: no particle may move more than half the skin
+            let vmax = par::max(self.len(), |i| norm(self.state.velocity[i]));
+            let amax = self.accel_max;
+            let s_cap = 0.5 * self.rmin;
+            if adaptive {
+                let d = |dt: f64| vmax * dt + amax * dt * dt;
+                if 4.0 * d(dt) > s_cap {
+                    let lim = if amax > 0.0 { (-vmax + (vmax * vmax + amax * s_cap).sqrt()) / (2.0 * amax) } else { s_cap / (4.0 * vmax) };
+                    dt = dt.min(lim);
+                    clamped = true;
+                }
+            }
+            let d_est = vmax * dt + amax * dt * dt;
+            let mut skin = (4.0 * d_est).max(0.05 * self.rmin) * skin_factor;
+            if adaptive {
+                skin = skin.min(s_cap.max(4.0 * d_est));
+            }
+            match self.attempt(dt, skin)? {
+                Attempt::Accepted { iterations, eps, eps0 } => {
+                    let report = StepReport { dt, iterations, rejected };
+                    self.last = report;
+                    self.steps += 1;
+                    self.iterations_total += iterations as u64;
+                    if adaptive {
+                        let phi = self.contraction(iterations, eps, eps0);
+                        if !clamped {
+                            self.dt_next = (phi * dt).min(ip.dt_max);
+                        } else if phi < 1.0 {
+                            self.dt_next = self.dt_next.min(phi * dt);
+                        }
+                    }
+                    return Ok(report);
+                }
+                Attempt::Unconverged { eps, eps0 } => {
+                    rejected += 1;
+                    self.rejected += 1;
+                    let phi = self.contraction(ip.target_iterations, eps, eps0).min(0.9);
+                    self.dt_next = phi * dt;
+                }
+                Attempt::NonFinite => {
+                    rejected += 1;
+                    self.rejected += 1;
+                    if !adaptive {
+                        return Err(Error::Diverged { time: self.time, step: self.steps, reason: "non-finite state".into() });
+                    }
+                    self.dt_next = dt / 10.0;
+                }
+                Attempt::MovedTooFar { max_disp } => {
+                    rejected += 1;
+                    self.rejected += 1;
+                    if adaptive {
+                        self.dt_next = dt * (0.45 * skin / max_disp).min(0.5);
+                        self.accel_max = self.accel_max.max(2.0 * max_disp / (dt * dt));
+                    } else {
+                        skin_factor *= 2.0 * max_disp / skin + 1.0;
+                        if !skin_factor.is_finite() || skin_factor > 1e6 {
+                            return Err(Error::Diverged { time: self.time, step: self.steps, reason: "particles move too far in one step".into() });
+                        }
+                    }
+                }
+            }
+            if adaptive && self.dt_next < ip.dt_min {
+                return Err(Error::Diverged {
+                    time: self.time,
+                    step: self.steps,
+                    reason: format!("step fell below dt_min = {:e}", ip.dt_min),
+                });
+            }
+        }
+    }
+
+    /// Φ_K of MODEL.md §5, clamped to [0.1, 2] (ε_K can be exactly 0, e.g. free flight).
+    fn contraction(&self, k: u32, eps: f64, eps0: f64) -> f64 {
+        let ip = self.params.integrator;
+        if !(eps > 0.0) || !(eps0 > 0.0) {
+            return 2.0;
+        }
+        let p = ip.order;
+        let phi = (ip.tol / eps0).powf(1.0 / (p * ip.target_iterations as f64)) / (eps / eps0).powf(1.0 / (p * k as f64));
+        if phi.is_finite() {
+            phi.clamp(0.1, 2.0)
+        } else {
+            0.1
+        }
+    }
+
+    /// One attempt at a step of `dt` with neighbour skin `skin`; commits the state when
+    /// accepted.
+    fn attempt(&mut self, dt: f64, skin: f64) -> Result<Attempt, Error> {
+        let n = self.len();
+        let ip = self.params.integrator;
+        let explicit = ip.scheme == Scheme::Explicit;
+        let phi = if explicit { 0.0 } else { ip.phi };
+        // the weight of the end velocity in the position update
+        let theta = if explicit { 1.0 } else { phi };
+        let base = self.params.nearfield.map_or(0.0, |nf| nf.cutoff);
+        for a in 0..3 {
+            if self.domain.periodic[a] && n > 0 && self.domain.length()[a] < 2.0 * (base.max(2.0 * self.rmax) + skin) {
+                return Err(Error::Diverged { time: self.time, step: self.steps, reason: "particles move too far in one step for the periodic box".into() });
+            }
+        }
+        let t0 = Instant::now();
+        self.cells.build(&self.state.position, &self.state.radius, &self.domain, base, skin, &mut self.nb);
+        let t1 = Instant::now();
+        let nf = self.params.nearfield;
+        let g = self.params.gravity;
+        smooth_forces(&self.state.position, &self.state.mass, g, nf.as_ref(), &self.nb, &self.domain, &mut self.f0);
+        let t2 = Instant::now();
+        self.build_contacts(dt, skin);
+        let t3 = Instant::now();
+        self.times.neighbor += (t1 - t0).as_secs_f64();
+        self.times.forces += (t2 - t1).as_secs_f64();
+        self.times.contacts += (t3 - t2).as_secs_f64();
+
+        let floor = 1e-6 * n as f64 * self.rmin;
+        let kmax = if explicit { 1 } else { ip.target_iterations };
+        let mut eps = 0.0;
+        let mut eps0 = 0.0;
+        let mut converged = false;
+        let mut iterations = 0;
+        self.sum_impulses();
+        self.r_it.copy_from_slice(&self.state.position);
+        for k in 1..=kmax {
+            iterations = k;
+            let ta = Instant::now();
+            if k > 1 && nf.is_some() {
+                smooth_forces(&self.r_it, &self.state.mass, g, nf.as_ref(), &self.nb, &self.domain, &mut self.fit);
+            } else if k == 1 {
+                self.fit.copy_from_slice(&self.f0);
+            }
+            let tb = Instant::now();
+            {
+                let (v, m, f0, fit) = (&self.state.velocity, &self.state.mass, &self.f0, &self.fit);
+                par::fill(&mut self.v_free, |i| {
+                    let s = dt / m[i];
+                    std::array::from_fn(|c| v[i][c] + s * (phi * fit[i][c] + (1.0 - phi) * f0[i][c]))
+                });
+            }
+            self.update_contacts(dt, theta);
+            self.sum_impulses();
+            let tc = Instant::now();
+            {
+                let (m, v_free, imp) = (&self.state.mass, &self.v_free, &self.imp);
+                par::fill(&mut self.v_new, |i| std::array::from_fn(|c| v_free[i][c] + imp[i][c] / m[i]));
+            }
+            std::mem::swap(&mut self.r_prev, &mut self.r_it);
+            {
+                let (r, v, vn) = (&self.state.position, &self.state.velocity, &self.v_new);
+                par::fill(&mut self.r_it, |i| std::array::from_fn(|c| r[i][c] + dt * (theta * vn[i][c] + (1.0 - theta) * v[i][c])));
+            }
+            let (r, ri, rp) = (&self.state.position, &self.r_it, &self.r_prev);
+            let num = par::sum(n, |i| norm(sub(ri[i], rp[i])));
+            let den = par::sum(n, |i| norm(sub(ri[i], r[i])));
+            let td = Instant::now();
+            self.times.forces += (tb - ta).as_secs_f64();
+            self.times.contacts += (tc - tb).as_secs_f64();
+            self.times.integration += (td - tc).as_secs_f64();
+            if !(num.is_finite() && den.is_finite()) {
+                return Ok(Attempt::NonFinite);
+            }
+            eps = num / den.max(floor);
+            if k == 1 {
+                eps0 = eps;
+            }
+            if explicit || eps <= ip.tol {
+                converged = true;
+                break;
+            }
+        }
+        let te = Instant::now();
+        let vsum = par::sum(n, |i| self.v_new[i][0] + self.v_new[i][1] + self.v_new[i][2]);
+        if !vsum.is_finite() {
+            return Ok(Attempt::NonFinite);
+        }
+        if !converged && ip.adaptive {
+            return Ok(Attempt::Unconverged { eps, eps0 });
+        }
+        let max_disp = {
+            let (r, ri) = (&self.state.position, &self.r_it);
+            par::max(n, |i| norm(sub(ri[i], r[i])))
+        };
+        if max_disp >= 0.5 * skin {
+            return Ok(Attempt::MovedTooFar { max_disp });
+        }
+        if !converged {
+            self.unconverged += 1;
+        }
+        self.commit(dt);
+        self.times.integration += te.elapsed().as_secs_f64();
+        Ok(Attempt::Accepted { iterations, eps, eps0 })
+    }
+
+    /// Books the energy of the accepted step and makes r^K, v^K the new state.
+    fn commit(&mut self, dt: f64) {
+        let n = self.len();
+        let g = self.params.gravity;
+        let v1 = &self.v_new;
+        let rel = |c: &Contact, v: &[Vec3]| -> Vec3 {
+            if c.is_wall() {
+                v[c.i as usize]
+            } else {
+                sub(v[c.i as usize], v[c.j as usize])
+            }
+        };
+        let cs = &self.contacts;
+        let impact = par::sum(cs.len(), |k| {
+            let c = &cs[k];
+            if c.lambda > 0.0 {
+                let w1 = dot(rel(c, v1), c.n);
+                c.lambda * (c.w0 + w1 + c.bias) * 0.5
+            } else {
+                0.0
+            }
+        });
+        let correction = par::sum(cs.len(), |k| 0.5 * cs[k].lambda * cs[k].bias);
+        let friction = par::sum(cs.len(), |k| {
+            let c = &cs[k];
+            if c.ft != [0.0; 3] {
+                let d1 = rel(c, v1);
+                -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, d1))
+            } else {
+                0.0
+            }
+        });
+        let (m, r, ri) = (&self.state.mass, &self.state.position, &self.r_it);
+        let dpg = -par::sum(n, |i| m[i] * dot(g, sub(ri[i], r[i])));
+        self.ledger.impact += impact;
+        self.ledger.friction += friction;
+        self.ledger.correction += correction;
+        self.ledger.gravity_potential_change += dpg;
+        self.active_contacts = cs.iter().filter(|c| c.lambda > 0.0).count();
+        // largest smooth acceleration, for the next step's displacement estimate
+        let (f0, mm) = (&self.f0, &self.state.mass);
+        self.accel_max = par::max(n, |i| norm(f0[i]) / mm[i]);
+        let dom = self.domain;
+        std::mem::swap(&mut self.state.velocity, &mut self.v_new);
+        {
+            let ri = &self.r_it;
+            par::fill(&mut self.state.position, |i| dom.wrap(ri[i]));
+        }
+        self.time += dt;
+        std::mem::swap(&mut self.prev_contacts, &mut self.contacts);
+        self.prev_dt = dt;
+    }
+
+    /// Candidate contacts of this step: walls and particle pairs with a gap below `skin`,
+    /// sorted by (i, j); resting contacts of the last step are warm-started.
+    fn build_contacts(&mut self, dt: f64, skin: f64) {
+        let n = self.len();
+        let st = &self.state;
+        let dom = &self.domain;
+        let nb = &self.nb;
+        let prev = &self.prev_contacts;
+        let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
+        const CH: usize = 1024;
+        let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
+        par::fill(&mut chunks, |ch| {
+            let mut out = Vec::new();
+            let mut js: Vec<u32> = Vec::new();
+            for i in ch * CH..((ch + 1) * CH).min(n) {
+                let (ri, vi, rad, mi) = (st.position[i], st.velocity[i], st.radius[i], st.mass[i]);
+                let start = out.len();
+                js.clear();
+                js.extend(nb.of(i).iter().filter(|&&j| j as usize > i));
+                js.sort_unstable();
+                for &j in &js {
+                    let ju = j as usize;
+                    let d = dom.delta(ri, st.position[ju]);
+                    let dist = norm(d);
+                    let gap = dist - rad - st.radius[ju];
+                    if gap < skin && dist > 0.0 {
+                        let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
+                        let dv0 = sub(vi, st.velocity[ju]);
+                        let mj = st.mass[ju];
+                        out.push(new_contact(i as u32, j, nrm, gap, dv0, mi * mj / (mi + mj), rad.min(st.radius[ju]), dt));
+                    }
+                }
+                for a in 0..3 {
+                    if dom.periodic[a] {
+                        continue;
+                    }
+                    for side in 0..2 {
+                        let (gap, sign) = if side == 0 { (ri[a] - rad - dom.lower[a], -1.0) } else { (dom.upper[a] - ri[a] - rad, 1.0) };
+                        if gap < skin {
+                            let mut nrm = [0.0; 3];
+                            nrm[a] = sign;
+                            out.push(new_contact(i as u32, WALL + (2 * a + side) as u32, nrm, gap, vi, mi, rad, dt));
+                        }
+                    }
+                }
+                // warm start resting contacts from the last step
+                for c in &mut out[start..] {
+                    if let Ok(k) = prev.binary_search_by(|p| (p.i, p.j).cmp(&(c.i, c.j))) {
+                        let p = &prev[k];
+                        if p.resting && p.lambda > 0.0 {
+                            c.lambda = p.lambda * ratio;
+                            c.ft = [p.ft[0] * ratio, p.ft[1] * ratio, p.ft[2] * ratio];
+                            c.active = true;
+                        }
+                    }
+                }
+            }
+            out
+        });
+        self.contacts.clear();
+        for ch in chunks {
+            self.contacts.extend(ch);
+        }
+        // contacts of each particle, as (index << 1 | is_second)
+        self.pc_start.clear();
+        self.pc_start.resize(n + 1, 0);
+        for c in &self.contacts {
+            self.pc_start[c.i as usize + 1] += 1;
+            if !c.is_wall() {
+                self.pc_start[c.j as usize + 1] += 1;
+            }
+        }
+        for i in 0..n {
+            self.pc_start[i + 1] += self.pc_start[i];
+        }
+        self.pc_list.resize(self.pc_start[n] as usize, 0);
+        let mut fillp: Vec<u32> = self.pc_start[..n].to_vec();
+        for (k, c) in self.contacts.iter().enumerate() {
+            let i = c.i as usize;
+            self.pc_list[fillp[i] as usize] = (k as u32) << 1;
+            fillp[i] += 1;
+            if !c.is_wall() {
+                let j = c.j as usize;
+                self.pc_list[fillp[j] as usize] = ((k as u32) << 1) | 1;
+                fillp[j] += 1;
+            }
+        }
+        self.kcount.resize(n, 0);
+    }
+
+    /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
+    fn sum_impulses(&mut self) {
+        let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
+        par::fill(&mut self.imp, |i| {
+            let mut s = [0.0; 3];
+            for &e in &list[st[i] as usize..st[i + 1] as usize] {
+                let p = cs[(e >> 1) as usize].impulse();
+                if e & 1 == 0 {
+                    s = [s[0] + p[0], s[1] + p[1], s[2] + p[2]];
+                } else {
+                    s = [s[0] - p[0], s[1] - p[1], s[2] - p[2]];
+                }
+            }
+            s
+        });
+    }
+
+    /// One Jacobi sweep over the contacts: activation, then the impulse update, each from the
+    /// previous iterate's impulses and this iterate's smooth forces.
+    fn update_contacts(&mut self, dt: f64, theta: f64) {
+        let m = &self.state.mass;
+        let (v_free, imp) = (&self.v_free, &self.imp);
+        let vpre = |i: usize| -> Vec3 { std::array::from_fn(|c| v_free[i][c] + imp[i][c] / m[i]) };
+        let rel = |c: &Contact| -> Vec3 {
+            if c.is_wall() {
+                vpre(c.i as usize)
+            } else {
+                sub(vpre(c.i as usize), vpre(c.j as usize))
+            }
+        };
+        par::update(&mut self.contacts, |_, c| {
+            if !c.active {
+                let p = c.impulse();
+                let dv_wo = sub(rel(c), [p[0] / c.m_eff, p[1] / c.m_eff, p[2] / c.m_eff]);
+                c.active = c.closes(dv_wo, dt, theta);
+            }
+        });
+        {
+            let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
+            par::fill(&mut self.kcount, |i| list[st[i] as usize..st[i + 1] as usize].iter().filter(|&&e| cs[(e >> 1) as usize].active).count() as u32);
+        }
+        let kc = &self.kcount;
+        let gamma = self.params.integrator.gamma;
+        let (cm, wm) = (self.params.contact, self.params.walls);
+        par::update(&mut self.contacts, |_, c| {
+            if c.active {
+                let k = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
+                let mat = if c.is_wall() { &wm } else { &cm };
+                c.update(rel(c), dt, gamma, mat, 1.0 / k.max(1) as f64);
+            }
+        });
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn new_contact(i: u32, j: u32, n: Vec3, gap: f64, dv0: Vec3, m_eff: f64, rsmall: f64, dt: f64) -> Contact {
+    let over = -gap - SLOP * rsmall;
+    Contact {
+        i,
+        j,
+        n,
+        gap0: gap,
+        bias: if over > 0.0 { BETA * over / dt } else { 0.0 },
+        w0: dot(dv0, n),
+        dv0,
+        m_eff,
+        ..Default::default()
+    }
+}

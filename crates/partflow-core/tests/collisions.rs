@@ -1,0 +1,148 @@
+//! Binary impacts, walls and friction against the closed-form laws of MODEL.md §3–4.
+mod common;
+use common::*;
+use partflow_core::*;
+
+/// Head-on collision of unequal spheres: post-impact velocities of the restitution law.
+fn head_on(scheme: Scheme, e: f64) {
+    let (m1, m2, v1, v2) = (1.0, 3.0, 2.0, -0.5);
+    let st = state(&[[0.3, 0.5, 0.5], [0.7, 0.5, 0.5]], &[[v1, 0.0, 0.0], [v2, 0.0, 0.0]], &[0.05, 0.08], &[m1, m2]);
+    let mut sim = Simulation::new(st, open_box(1.0), params(scheme, e)).unwrap();
+    sim.advance_to(0.3).unwrap();
+    let u1 = (m1 * v1 + m2 * v2 - m2 * e * (v1 - v2)) / (m1 + m2);
+    let u2 = (m1 * v1 + m2 * v2 + m1 * e * (v1 - v2)) / (m1 + m2);
+    let v = &sim.state.velocity;
+    assert!(rel_err(v[0][0], u1) < 1e-9, "{scheme:?} e={e}: {} vs {u1}", v[0][0]);
+    assert!(rel_err(v[1][0], u2) < 1e-9, "{scheme:?} e={e}: {} vs {u2}", v[1][0]);
+    // the energy lost is booked as impact dissipation: ½ m* (1 − e²) w0²
+    let mstar = m1 * m2 / (m1 + m2);
+    let lost = 0.5 * mstar * (1.0 - e * e) * (v1 - v2) * (v1 - v2);
+    let r = sim.record();
+    assert!((r.ledger.impact - lost).abs() < 1e-9 * (lost + 1.0), "{} vs {lost}", r.ledger.impact);
+    assert!((r.total() - (0.5 * m1 * v1 * v1 + 0.5 * m2 * v2 * v2)).abs() < 1e-9);
+}
+
+#[test]
+fn head_on_trapezoidal() {
+    for e in [1.0, 0.8, 0.5, 0.0] {
+        head_on(Scheme::Trapezoidal, e);
+    }
+}
+
+#[test]
+fn head_on_explicit() {
+    for e in [1.0, 0.8, 0.5, 0.0] {
+        head_on(Scheme::Explicit, e);
+    }
+}
+
+/// A ball dropped on the floor rebounds with e times its impact speed (gravity within the
+/// contact time included), so the apex height ratio is e².
+#[test]
+fn ball_bounces_on_floor() {
+    let e = 0.8;
+    let g = 9.81;
+    let h0 = 0.5;
+    let mut p = params(Scheme::Trapezoidal, e);
+    p.gravity = [0.0, 0.0, -g];
+    let r = 0.01;
+    let st = state(&[[0.5, 0.5, r + h0]], &[[0.0; 3]], &[r], &[1.0]);
+    let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+    // fall time sqrt(2h/g) = 0.319 s; follow the first rebound to its apex
+    let mut vmax_down: f64 = 0.0;
+    let mut apex = 0.0f64;
+    let mut bounced = false;
+    while sim.time < 1.0 {
+        sim.step(Some(1.0)).unwrap();
+        let vz = sim.state.velocity[0][2];
+        if !bounced {
+            vmax_down = vmax_down.max(-vz);
+            if vz > 0.0 {
+                bounced = true;
+                let v_impact = (2.0 * g * h0).sqrt();
+                assert!(rel_err(vmax_down, v_impact) < 5e-3, "impact {vmax_down} vs {v_impact}");
+                assert!(rel_err(vz, e * v_impact) < 1e-2, "rebound {vz} vs {}", e * v_impact);
+            }
+        } else {
+            apex = apex.max(sim.state.position[0][2] - r);
+        }
+    }
+    assert!(bounced);
+    assert!(rel_err(apex, e * e * h0) < 1e-2, "apex {apex} vs {}", e * e * h0);
+    // energy: kinetic + potential + dissipated stays constant
+    let rec = sim.record();
+    let e0 = 1.0 * g * (r + h0);
+    assert!(rel_err(rec.total(), e0) < 1e-3, "{} vs {e0}", rec.total());
+}
+
+/// e = max(e_o (1 − Δv/v*), e⁻) at several impact speeds against a wall.
+#[test]
+fn velocity_dependent_restitution() {
+    let mat = Material { restitution: 0.9, restitution_velocity: 5.0, restitution_min: 0.3, friction_static: 0.0, friction_dynamic: 0.0 };
+    for v in [0.5, 1.0, 2.0, 3.0, 4.0] {
+        let mut p = params(Scheme::Trapezoidal, 0.9);
+        p.contact = mat;
+        p.walls = mat;
+        let st = state(&[[0.2, 0.5, 0.5]], &[[-v, 0.0, 0.0]], &[0.05], &[2.0]);
+        let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+        sim.advance_to(0.2 / v).unwrap();
+        let expect = (0.9 * (1.0 - v / 5.0)).max(0.3) * v;
+        assert!(rel_err(sim.state.velocity[0][0], expect) < 1e-9, "v={v}: {} vs {expect}", sim.state.velocity[0][0]);
+    }
+}
+
+/// Oblique impact on a wall: sliding loses μ_d (1 + e) v_n of tangential speed (2.46);
+/// sticking (μ_s large enough) stops the tangential motion; friction never reverses it.
+#[test]
+fn oblique_wall_friction() {
+    let e = 0.5;
+    let (vn, vt) = (1.0, 2.0);
+    let run = |mus: f64, mud: f64| {
+        let mut p = params(Scheme::Trapezoidal, e);
+        p.walls = Material { restitution: e, restitution_velocity: f64::INFINITY, restitution_min: 0.0, friction_static: mus, friction_dynamic: mud };
+        let st = state(&[[0.5, 0.5, 0.2]], &[[vt, 0.0, -vn]], &[0.05], &[1.0]);
+        let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+        sim.advance_to(0.2).unwrap();
+        (sim.state.velocity[0], sim.record())
+    };
+    // sliding: (1+e) vn μ_d = 0.3 < vt
+    let (v, rec) = run(0.3, 0.2);
+    assert!(rel_err(v[2], e * vn) < 1e-9);
+    assert!(rel_err(v[0], vt - 0.2 * (1.0 + e) * vn) < 1e-9, "{}", v[0]);
+    let lost = 0.5 * (vt * vt + vn * vn) - 0.5 * (v[0] * v[0] + v[2] * v[2]);
+    assert!((rec.ledger.impact + rec.ledger.friction - lost).abs() < 1e-9, "ledger {:?} vs {lost}", rec.ledger);
+    // sticking: the sticking impulse m vt ≤ μ_s (1+e) m vn
+    let (v, _) = run(2.0, 1.5);
+    assert!(v[0].abs() < 1e-12, "stuck tangential velocity {}", v[0]);
+    assert!(rel_err(v[2], e * vn) < 1e-9);
+    // large μ_d but μ_s just too small to stick: capped, never reverses
+    let (v, _) = run(1.3, 1.3);
+    assert!(v[0] >= 0.0 && v[0] < vt, "{}", v[0]);
+}
+
+/// Two spheres in an oblique collision with friction: momentum is conserved and the
+/// tangential relative velocity is reduced by μ_d (1+e) w0 (1/m* scaled), not reversed.
+#[test]
+fn oblique_pair_friction() {
+    let e = 0.7;
+    let mut p = params(Scheme::Trapezoidal, e);
+    p.contact = Material { restitution: e, restitution_velocity: f64::INFINITY, restitution_min: 0.0, friction_static: 0.2, friction_dynamic: 0.1 };
+    let (m1, m2) = (1.0, 2.0);
+    // pair just touching along x (so n = x at impact), tangential relative motion along y
+    let st = state(&[[0.45, 0.5, 0.5], [0.55 + 1e-12, 0.5, 0.5]], &[[1.0, 1.0, 0.0], [-1.0, -0.5, 0.0]], &[0.05, 0.05], &[m1, m2]);
+    let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+    sim.advance_to(0.1).unwrap();
+    let v = &sim.state.velocity;
+    let mstar = m1 * m2 / (m1 + m2);
+    let w0 = 2.0;
+    let lam = mstar * (1.0 + e) * w0;
+    // slip: sticking needs m* |u0| = m* 1.5 > μ_s λ
+    let ft = 0.1 * lam;
+    let expect1y = 1.0 - ft / m1;
+    let expect2y = -0.5 + ft / m2;
+    assert!(rel_err(v[0][1], expect1y) < 1e-9, "{} vs {expect1y}", v[0][1]);
+    assert!(rel_err(v[1][1], expect2y) < 1e-9);
+    let p1 = [m1 * v[0][0] + m2 * v[1][0], m1 * v[0][1] + m2 * v[1][1]];
+    assert!((p1[0] - (m1 * 1.0 - m2 * 1.0)).abs() < 1e-12);
+    assert!((p1[1] - (m1 * 1.0 - m2 * 0.5)).abs() < 1e-12);
+}
