@@ -67,6 +67,8 @@ pub struct Contact {
     pub resting: bool,
     /// Whether friction sticks at the last update.
     pub sticking: bool,
+    /// |impulse change| of the last update [mass·length/time].
+    pub change: f64,
 }
 
 impl Contact {
@@ -82,29 +84,43 @@ impl Contact {
         [self.ft[0] - self.lambda * self.n[0], self.ft[1] - self.lambda * self.n[1], self.ft[2] - self.lambda * self.n[2]]
     }
 
-    /// Does the gap close within the step, given the relative velocity `dv_wo` the pair would
-    /// have at the end of it without this contact? `theta` weighs the end velocity in the
+    /// Does the gap close within the step under smooth forces alone (`dv_free`: v_i − v_j at
+    /// the end of the step without impulses)? A pair that only another impact drives together
+    /// meets in a later step, as an impact of its own. `theta` weighs the end velocity in the
     /// position update (φ, or 1 for the explicit scheme).
     #[inline]
-    pub fn closes(&self, dv_wo: Vec3, dt: f64, theta: f64) -> bool {
-        let w_wo = dot(dv_wo, self.n);
-        self.gap0 <= 0.0 || self.gap0 <= dt * (theta * w_wo + (1.0 - theta) * self.w0)
+    pub fn closes(&self, dv_free: Vec3, dt: f64, theta: f64) -> bool {
+        let w = dot(dv_free, self.n);
+        self.gap0 <= 0.0 || self.gap0 <= dt * (theta * w + (1.0 - theta) * self.w0)
     }
 
-    /// One Jacobi update of an active contact from `dv` = v_i − v_j at the end of the step
-    /// with the previous iterate's impulses; `omega` in (0, 1] is the relaxation.
-    pub fn update(&mut self, dv: Vec3, dt: f64, gamma: f64, mat: &Material, omega: f64) {
+    /// One Jacobi update of an active contact. `dv` is v_i − v_j at the end of the step with
+    /// the previous iterate's impulses, `dv_free` the same with smooth forces only (gravity,
+    /// near-field: the E terms of the collision), `dv_rest` with smooth forces and the
+    /// impulses of the resting contacts; `omega` in (0, 1] is the relaxation.
+    ///
+    /// Impacts elsewhere are simultaneous impacts, not forces during this collision: they
+    /// enter through the fixed point (the end velocity meets the target with all impulses
+    /// applied), not through E, so an elastic gas keeps its energy exactly. Resting contacts
+    /// (the floor under a stack) do count for the resting test: a rebound that they push back
+    /// within the step cannot leave the contact.
+    #[allow(clippy::too_many_arguments)]
+    pub fn update(&mut self, dv: Vec3, dv_free: Vec3, dv_rest: Vec3, dt: f64, gamma: f64, mat: &Material, omega: f64) {
         let p_old = self.impulse();
+        let own = scale(p_old, 1.0 / self.m_eff);
         // relative end velocity without this contact's own impulse
-        let dv_wo = sub(dv, scale(p_old, 1.0 / self.m_eff));
+        let dv_wo = sub(dv, own);
         let n = self.n;
         let w_wo = dot(dv_wo, n);
-        let a = (w_wo - self.w0) / dt;
+        let w_free = dot(dv_free, n);
+        let w_rest = dot(if self.resting { sub(dv_rest, own) } else { dv_rest }, n);
+        let a = (w_free - self.w0) / dt;
         let e = mat.restitution_at(self.w0.max(0.0));
         let dt1 = gamma * dt / (1.0 + e);
         let w_bounce = -e * (self.w0 + a * dt1) + a * (dt - dt1);
-        self.resting = !(self.w0 > 0.0 && w_bounce < 0.0);
-        let w_target = if self.resting { 0.0 } else { w_bounce } - self.bias;
+        self.resting = !(self.w0 > 0.0 && w_bounce + (w_rest - w_free) < 0.0);
+        // the overlap correction belongs to persistent contacts; an impact separates anyway
+        let w_target = if self.resting { -self.bias } else { w_bounce };
         let lam_j = (self.m_eff * (w_wo - w_target)).max(0.0);
         let lam = self.lambda + omega * (lam_j - self.lambda);
         // friction
@@ -113,9 +129,10 @@ impl Contact {
         if mat.friction_static > 0.0 && lam > 0.0 {
             let u_wo = sub(dv_wo, scale(n, w_wo));
             let u0 = sub(self.dv0, scale(n, self.w0));
+            let u_free = sub(dv_free, scale(n, w_free));
             let t_stick = if self.resting { dt } else { gamma * dt };
-            // other forces keep acting on the tangential motion after the sticking instant
-            let u_target = scale(sub(u_wo, u0), (dt - t_stick) / dt);
+            // smooth forces keep acting on the tangential motion after the sticking instant
+            let u_target = scale(sub(u_free, u0), (dt - t_stick) / dt);
             let js = scale(sub(u_wo, u_target), self.m_eff);
             let js_n = norm(js);
             if js_n <= mat.friction_static * lam {

@@ -114,6 +114,8 @@ pub struct Simulation {
     pub rejected: u64,
     /// Fixed-point iterations over all accepted steps.
     pub iterations_total: u64,
+    /// Contact sweeps over all iterations of accepted and rejected attempts.
+    pub sweeps_total: u64,
     /// Accepted steps whose iteration stopped at K_d unconverged (fixed step only).
     pub unconverged: u64,
     /// Step the next attempt starts from [time].
@@ -143,10 +145,17 @@ pub struct Simulation {
     fit: Vec<Vec3>,
     v_free: Vec<Vec3>,
     imp: Vec<Vec3>,
+    imp_rest: Vec<Vec3>,
     v_new: Vec<Vec3>,
     r_it: Vec<Vec3>,
     r_prev: Vec<Vec3>,
 }
+
+/// Most contact sweeps per fixed-point iteration.
+pub const MAX_SWEEPS: u32 = 100;
+/// The contact sweeps stop when the impulses change by less than `SWEEP_TOL × TOL` of
+/// their size.
+pub const SWEEP_TOL: f64 = 1e-2;
 
 enum Attempt {
     Accepted { iterations: u32, eps: f64, eps0: f64 },
@@ -201,6 +210,7 @@ impl Simulation {
             rejected: 0,
             iterations_total: 0,
             unconverged: 0,
+            sweeps_total: 0,
             ledger: Ledger::default(),
             times: StageTimes::default(),
             last: StepReport::default(),
@@ -219,6 +229,7 @@ impl Simulation {
             fit: vec![[0.0; 3]; n],
             v_free: vec![[0.0; 3]; n],
             imp: vec![[0.0; 3]; n],
+            imp_rest: vec![[0.0; 3]; n],
             v_new: vec![[0.0; 3]; n],
             r_it: vec![[0.0; 3]; n],
             r_prev: vec![[0.0; 3]; n],
@@ -259,6 +270,11 @@ impl Simulation {
     /// True without particles.
     pub fn is_empty(&self) -> bool {
         self.state.is_empty()
+    }
+
+    /// The contacts of the last accepted step (for diagnostics and tests).
+    pub fn last_contacts(&self) -> &[Contact] {
+        &self.prev_contacts
     }
 
     /// Current observables, potential energies and ledger. Builds a neighbour list for the
@@ -448,8 +464,16 @@ impl Simulation {
                     std::array::from_fn(|c| v[i][c] + s * (phi * fit[i][c] + (1.0 - phi) * f0[i][c]))
                 });
             }
-            self.update_contacts(dt, theta);
-            self.sum_impulses();
+            // inner projected-Jacobi sweeps: the contact impulses converge for this iterate's
+            // smooth forces (their convergence rate does not improve with a smaller step)
+            for sweep in 1..=MAX_SWEEPS {
+                let (change, size) = self.update_contacts(dt, theta);
+                self.sum_impulses();
+                self.sweeps_total += 1;
+                if change <= SWEEP_TOL * ip.tol * size || sweep == MAX_SWEEPS {
+                    break;
+                }
+            }
             let tc = Instant::now();
             {
                 let (m, v_free, imp) = (&self.state.mass, &self.v_free, &self.imp);
@@ -608,6 +632,7 @@ impl Simulation {
                             c.lambda = p.lambda * ratio;
                             c.ft = [p.ft[0] * ratio, p.ft[1] * ratio, p.ft[2] * ratio];
                             c.active = true;
+                            c.resting = true;
                         }
                     }
                 }
@@ -648,38 +673,41 @@ impl Simulation {
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
     fn sum_impulses(&mut self) {
         let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
-        par::fill(&mut self.imp, |i| {
+        let sum = |i: usize, only_resting: bool| -> Vec3 {
             let mut s = [0.0; 3];
             for &e in &list[st[i] as usize..st[i + 1] as usize] {
-                let p = cs[(e >> 1) as usize].impulse();
-                if e & 1 == 0 {
-                    s = [s[0] + p[0], s[1] + p[1], s[2] + p[2]];
-                } else {
-                    s = [s[0] - p[0], s[1] - p[1], s[2] - p[2]];
+                let c = &cs[(e >> 1) as usize];
+                if only_resting && !c.resting {
+                    continue;
                 }
+                let p = c.impulse();
+                let sign = if e & 1 == 0 { 1.0 } else { -1.0 };
+                s = [s[0] + sign * p[0], s[1] + sign * p[1], s[2] + sign * p[2]];
             }
             s
-        });
+        };
+        par::fill(&mut self.imp, |i| sum(i, false));
+        par::fill(&mut self.imp_rest, |i| sum(i, true));
     }
 
     /// One Jacobi sweep over the contacts: activation, then the impulse update, each from the
     /// previous iterate's impulses and this iterate's smooth forces.
-    fn update_contacts(&mut self, dt: f64, theta: f64) {
+    fn update_contacts(&mut self, dt: f64, theta: f64) -> (f64, f64) {
         let m = &self.state.mass;
-        let (v_free, imp) = (&self.v_free, &self.imp);
-        let vpre = |i: usize| -> Vec3 { std::array::from_fn(|c| v_free[i][c] + imp[i][c] / m[i]) };
-        let rel = |c: &Contact| -> Vec3 {
+        let (v_free, imp, imp_rest) = (&self.v_free, &self.imp, &self.imp_rest);
+        let pair = |c: &Contact, f: &dyn Fn(usize) -> Vec3| -> Vec3 {
             if c.is_wall() {
-                vpre(c.i as usize)
+                f(c.i as usize)
             } else {
-                sub(vpre(c.i as usize), vpre(c.j as usize))
+                sub(f(c.i as usize), f(c.j as usize))
             }
         };
+        let vfree = |i: usize| v_free[i];
+        let vpre = |i: usize| -> Vec3 { std::array::from_fn(|c| v_free[i][c] + imp[i][c] / m[i]) };
+        let vrest = |i: usize| -> Vec3 { std::array::from_fn(|c| v_free[i][c] + imp_rest[i][c] / m[i]) };
         par::update(&mut self.contacts, |_, c| {
             if !c.active {
-                let p = c.impulse();
-                let dv_wo = sub(rel(c), [p[0] / c.m_eff, p[1] / c.m_eff, p[2] / c.m_eff]);
-                c.active = c.closes(dv_wo, dt, theta);
+                c.active = c.closes(pair(c, &vfree), dt, theta);
             }
         });
         {
@@ -693,9 +721,15 @@ impl Simulation {
             if c.active {
                 let k = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
                 let mat = if c.is_wall() { &wm } else { &cm };
-                c.update(rel(c), dt, gamma, mat, 1.0 / k.max(1) as f64);
+                let old = c.impulse();
+                c.update(pair(c, &vpre), pair(c, &vfree), pair(c, &vrest), dt, gamma, mat, 1.0 / k.max(1) as f64);
+                c.change = norm(sub(c.impulse(), old));
+            } else {
+                c.change = 0.0;
             }
         });
+        let cs = &self.contacts;
+        (par::sum(cs.len(), |k| cs[k].change), par::sum(cs.len(), |k| norm(cs[k].impulse())))
     }
 }
 

@@ -1,0 +1,202 @@
+//! Near-field pair, conservation laws of gases, a resting bed, neighbour search, determinism.
+mod common;
+use common::*;
+use partflow_core::generate::{group_rng, place, Group};
+use partflow_core::neighbor::{brute_force, CellList, Neighbors};
+use partflow_core::*;
+
+fn nf() -> NearField {
+    NearField { alpha1: 1e-3, beta1: 1.0, alpha2: 2.5e-5, beta2: 2.0, cutoff: 0.04 }
+}
+
+/// A pair released at rest inside d_e is pushed apart, outside d_e pulled together; either
+/// way it oscillates about d_e = (α2/α1)^(1/(β2−β1)) = 0.025 with kinetic + pair potential
+/// energy conserved by the trapezoidal rule.
+#[test]
+fn nearfield_pair_oscillates_about_equilibrium() {
+    let law = nf();
+    let de = law.equilibrium().unwrap();
+    assert!((de - 0.025).abs() < 1e-15);
+    for d0 in [0.022, 0.03] {
+        let mut p = params(Scheme::Trapezoidal, 1.0);
+        p.nearfield = Some(law);
+        let st = state(&[[0.5 - d0 / 2.0, 0.5, 0.5], [0.5 + d0 / 2.0, 0.5, 0.5]], &[[0.0; 3]; 2], &[0.005, 0.005], &[1e-3, 1e-3]);
+        let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+        let e0 = sim.record().total();
+        assert!((e0 - law.potential(d0)).abs() < 1e-15);
+        // first move: towards d_e
+        sim.step(None).unwrap();
+        let d1 = sim.state.position[1][0] - sim.state.position[0][0];
+        assert!((d1 - de).abs() < (d0 - de).abs(), "d0={d0}: moved to {d1}");
+        let (mut dmin, mut dmax) = (f64::INFINITY, 0.0f64);
+        while sim.time < 2.0 {
+            sim.step(Some(2.0)).unwrap();
+            let d = sim.state.position[1][0] - sim.state.position[0][0];
+            dmin = dmin.min(d);
+            dmax = dmax.max(d);
+        }
+        assert!(dmin < de && de < dmax, "d0={d0}: [{dmin}, {dmax}]");
+        // turning points at the same potential level: the far one is d0 (or the near one)
+        let far = if d0 > de { dmax } else { dmin };
+        assert!(rel_err(far, d0) < 1e-2, "d0={d0}: turning point {far}");
+        let rec = sim.record();
+        assert!((rec.total() - e0).abs() < 1e-3 * e0.abs(), "energy {} vs {e0}", rec.total());
+        assert!(rec.ledger.impact.abs() < 1e-15, "no contact expected");
+    }
+}
+
+/// The potential is the antiderivative of the force and vanishes at the cutoff.
+#[test]
+fn nearfield_potential_matches_force() {
+    for law in [nf(), NearField { alpha1: 2.0, beta1: 1.5, alpha2: 0.1, beta2: 3.0, cutoff: 1.0 }] {
+        assert!(law.potential(law.cutoff).abs() < 1e-15);
+        for d in [0.02, 0.025, 0.03, 0.035] {
+            let h = 1e-7;
+            let num = (law.potential(d + h) - law.potential(d - h)) / (2.0 * h);
+            assert!((num - law.force(d)).abs() < 1e-6 * law.force(d).abs().max(1e-3), "{num} vs {}", law.force(d));
+        }
+    }
+}
+
+fn gas(n: usize, l: f64, spread: f64, seed: u64) -> State {
+    let dom = periodic_box(l);
+    let g = Group { count: n, lower: [0.0; 3], upper: [l; 3], radius_min: 0.04, radius_max: 0.06, velocity: [0.0; 3], velocity_spread: spread };
+    let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(seed, 0), "particles[0]").unwrap();
+    let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
+    State { position, velocity, radius, mass }
+}
+
+/// An isolated periodic gas conserves momentum to round-off; an elastic one (e = 1, no
+/// friction) also keeps its kinetic energy.
+#[test]
+fn periodic_gas_conserves_momentum_and_elastic_energy() {
+    for (e, mu) in [(1.0, 0.0), (0.6, 0.4)] {
+        for scheme in [Scheme::Trapezoidal, Scheme::Explicit] {
+            let st = gas(400, 1.5, 1.0, 3);
+            let mut p = params(scheme, e);
+            p.contact.friction_static = mu;
+            p.contact.friction_dynamic = mu * 0.5;
+            let mut sim = Simulation::new(st, periodic_box(1.5), p).unwrap();
+            let r0 = sim.record();
+            sim.advance_to(0.3).unwrap();
+            let r1 = sim.record();
+            assert!(r1.ledger.impact > 0.0 || e == 1.0);
+            let scale: f64 = sim.state.mass.iter().sum::<f64>();
+            for k in 0..3 {
+                assert!((r1.obs.momentum[k] - r0.obs.momentum[k]).abs() < 1e-12 * scale, "{scheme:?} e={e}: momentum drift");
+            }
+            let ke0 = r0.obs.kinetic_energy;
+            if e == 1.0 {
+                assert!(rel_err(r1.obs.kinetic_energy, ke0) < 1e-6, "{scheme:?}: elastic gas energy {} vs {ke0}", r1.obs.kinetic_energy);
+            } else {
+                assert!(r1.obs.kinetic_energy < 0.9 * ke0, "{scheme:?}: inelastic gas must cool");
+                assert!(rel_err(r1.total(), r0.total()) < 1e-6, "{scheme:?}: ledger {} vs {}", r1.total(), r0.total());
+            }
+        }
+    }
+}
+
+/// A bed of spheres poured into a box settles under gravity: it comes to rest, overlaps stay
+/// below 1% of the radius and do not creep, and the ledger closes.
+#[test]
+fn dense_bed_comes_to_rest() {
+    let dom = open_box(0.2);
+    let g = Group { count: 600, lower: [0.0; 3], upper: [0.2, 0.2, 0.2], radius_min: 0.008, radius_max: 0.008, velocity: [0.0; 3], velocity_spread: 0.0 };
+    let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(1, 0), "particles[0]").unwrap();
+    let mass = radius.iter().map(|r| 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * r * r * r).collect();
+    let mut p = params(Scheme::Trapezoidal, 0.5);
+    p.gravity = [0.0, 0.0, -9.81];
+    p.contact.friction_static = 0.5;
+    p.contact.friction_dynamic = 0.4;
+    p.walls = p.contact;
+    let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let e0 = sim.record().total();
+    sim.advance_to(1.5).unwrap();
+    let overlap = |sim: &mut Simulation| {
+        let st = &sim.state;
+        let mut worst = 0.0f64;
+        for i in 0..st.len() {
+            for j in i + 1..st.len() {
+                let d = ((0..3).map(|k| (st.position[i][k] - st.position[j][k]).powi(2)).sum::<f64>()).sqrt();
+                worst = worst.max((st.radius[i] + st.radius[j] - d) / st.radius[i]);
+            }
+        }
+        worst
+    };
+    let ov1 = overlap(&mut sim);
+    let r1 = sim.record();
+    assert!(r1.contacts > 1000, "persistent contacts: {}", r1.contacts);
+    sim.advance_to(2.0).unwrap();
+    let ov2 = overlap(&mut sim);
+    let r2 = sim.record();
+    let vmax = sim.state.velocity.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).fold(0.0, f64::max);
+    assert!(ov1 < 0.01 && ov2 < 0.01, "overlaps {ov1} {ov2}");
+    assert!(ov2 <= ov1 * 1.01 + 1e-6, "overlap creeps: {ov1} -> {ov2}");
+    assert!(vmax < 1e-3, "bed not at rest: vmax {vmax}");
+    assert!(r2.obs.kinetic_energy < 1e-9 * e0.abs().max(1.0), "kinetic energy {}", r2.obs.kinetic_energy);
+    assert!((r2.total() - e0).abs() < 1e-2 * (r2.dissipated()), "ledger imbalance {} of dissipated {}", r2.total() - e0, r2.dissipated());
+}
+
+/// The cell list finds exactly the pairs brute force finds, with periodic images,
+/// polydisperse radii and a near-field cutoff beyond contact.
+#[test]
+fn cell_list_matches_brute_force() {
+    for periodic in [[true; 3], [false; 3], [true, false, true]] {
+        let dom = Domain::new([0.0; 3], [1.0, 0.8, 0.6], periodic).unwrap();
+        let g = Group { count: 500, lower: [0.0; 3], upper: [1.0, 0.8, 0.6], radius_min: 0.01, radius_max: 0.03, velocity: [0.0; 3], velocity_spread: 0.0 };
+        let (pos, rad, _) = place(&g, (&[], &[]), &dom, &mut group_rng(7, 0), "p").unwrap();
+        for (base, skin) in [(0.0, 0.005), (0.09, 0.01), (0.2, 0.0)] {
+            let mut cl = CellList::default();
+            let mut nb = Neighbors::default();
+            cl.build(&pos, &rad, &dom, base, skin, &mut nb);
+            let bf = brute_force(&pos, &rad, &dom, base, skin);
+            for i in 0..pos.len() {
+                let mut a = nb.of(i).to_vec();
+                a.sort();
+                assert_eq!(a, bf[i], "particle {i}, base {base}, periodic {periodic:?}");
+            }
+        }
+    }
+}
+
+/// Serial and parallel runs give bit-identical results.
+#[cfg(feature = "parallel")]
+#[test]
+fn serial_and_parallel_agree_bitwise() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let st = gas(3000, 2.5, 1.0, 11);
+            let mut p = params(Scheme::Trapezoidal, 0.7);
+            p.contact.friction_static = 0.3;
+            p.contact.friction_dynamic = 0.2;
+            p.nearfield = Some(NearField { alpha1: 1e-4, beta1: 1.0, alpha2: 1e-6, beta2: 2.0, cutoff: 0.15 });
+            let mut sim = Simulation::new(st, periodic_box(2.5), p).unwrap();
+            sim.advance_to(0.05).unwrap();
+            (sim.state.position.clone(), sim.state.velocity.clone(), sim.steps, sim.record().ledger)
+        })
+    };
+    let a = run(1);
+    let b = run(2);
+    assert_eq!(a.2, b.2);
+    assert!(a.0 == b.0 && a.1 == b.1, "states differ");
+    assert_eq!(a.3, b.3);
+}
+
+/// Generated groups respect the region and never overlap, through periodic images.
+#[test]
+fn generation_places_without_overlap() {
+    let dom = periodic_box(1.0);
+    let g = Group { count: 1950, lower: [0.0; 3], upper: [1.0; 3], radius_min: 0.035, radius_max: 0.035, velocity: [1.0, 0.0, 0.0], velocity_spread: 0.5 };
+    let (pos, rad, vel) = place(&g, (&[], &[]), &dom, &mut group_rng(0, 0), "particles[0]").unwrap();
+    let frac: f64 = rad.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r).sum();
+    assert!(frac > 0.35, "volume fraction {frac}");
+    let bf = brute_force(&pos, &rad, &dom, 0.0, 0.0);
+    assert!(bf.iter().all(|l| l.is_empty()), "overlap found");
+    let mean: f64 = vel.iter().map(|v| v[0]).sum::<f64>() / 1950.0;
+    let var: f64 = vel.iter().map(|v| (v[1]).powi(2)).sum::<f64>() / 1950.0;
+    assert!((mean - 1.0).abs() < 0.05 && (var.sqrt() - 0.5).abs() < 0.05);
+    let too_many = Group { count: 100000, ..g };
+    let err = place(&too_many, (&[], &[]), &dom, &mut group_rng(0, 0), "particles[0]").unwrap_err();
+    assert!(err.to_string().starts_with("particles[0].count: cannot place 100000 spheres"), "{err}");
+}
