@@ -65,8 +65,10 @@ pub struct Contact {
     pub active: bool,
     /// Whether the contact is resting (rather than an impact) at the last update.
     pub resting: bool,
-    /// Whether friction sticks at the last update.
-    pub sticking: bool,
+    /// Whether friction has slid in this step (then it slides for the rest of it).
+    pub slipping: bool,
+    /// Whether `resting` is fixed for the rest of the step (after the first iteration).
+    pub frozen: bool,
     /// |impulse change| of the last update [mass·length/time].
     pub change: f64,
 }
@@ -118,14 +120,15 @@ impl Contact {
         let e = mat.restitution_at(self.w0.max(0.0));
         let dt1 = gamma * dt / (1.0 + e);
         let w_bounce = -e * (self.w0 + a * dt1) + a * (dt - dt1);
-        self.resting = !(self.w0 > 0.0 && w_bounce + (w_rest - w_free) < 0.0);
+        if !self.frozen {
+            self.resting = !(self.w0 > 0.0 && w_bounce + (w_rest - w_free) < 0.0);
+        }
         // the overlap correction belongs to persistent contacts; an impact separates anyway
         let w_target = if self.resting { -self.bias } else { w_bounce };
         let lam_j = (self.m_eff * (w_wo - w_target)).max(0.0);
         let lam = self.lambda + omega * (lam_j - self.lambda);
         // friction
         let mut ft_j = [0.0; 3];
-        self.sticking = false;
         if mat.friction_static > 0.0 && lam > 0.0 {
             let u_wo = sub(dv_wo, scale(n, w_wo));
             let u0 = sub(self.dv0, scale(n, self.w0));
@@ -135,11 +138,13 @@ impl Contact {
             let u_target = scale(sub(u_free, u0), (dt - t_stick) / dt);
             let js = scale(sub(u_wo, u_target), self.m_eff);
             let js_n = norm(js);
-            if js_n <= mat.friction_static * lam {
+            // once sliding in a step, a contact keeps sliding (μ_d) for the rest of it: the
+            // jump from μ_s to μ_d would otherwise make the iteration flip-flop
+            if !self.slipping && js_n <= mat.friction_static * lam {
                 ft_j = scale(js, -1.0);
-                self.sticking = true;
             } else if js_n > 0.0 {
-                ft_j = scale(js, -mat.friction_dynamic * lam / js_n);
+                self.slipping = true;
+                ft_j = scale(js, -(mat.friction_dynamic * lam).min(js_n) / js_n);
             }
         }
         self.lambda = lam;

@@ -68,11 +68,11 @@ pub fn place(
     let len = domain.length();
     let dims: [i64; 3] = std::array::from_fn(|a| ((len[a] / h).floor() as i64).max(1));
     let cell = |p: Vec3| -> [i64; 3] { std::array::from_fn(|a| (((p[a] - domain.lower[a]) / len[a] * dims[a] as f64).floor() as i64).clamp(0, dims[a] - 1)) };
-    let mut grid: HashMap<[i64; 3], Vec<(Vec3, f64)>> = HashMap::new();
+    let mut grid: HashMap<[i64; 3], Vec<(Vec3, f64, usize)>> = HashMap::new();
     for (p, &r) in existing.0.iter().zip(existing.1) {
-        grid.entry(cell(*p)).or_default().push((*p, r));
+        grid.entry(cell(*p)).or_default().push((*p, r, usize::MAX - 1));
     }
-    let fits = |grid: &HashMap<[i64; 3], Vec<(Vec3, f64)>>, p: Vec3, r: f64| -> bool {
+    let fits = |grid: &HashMap<[i64; 3], Vec<(Vec3, f64, usize)>>, p: Vec3, r: f64, me: usize| -> bool {
         let c = cell(p);
         for dz in -1..=1 {
             for dy in -1..=1 {
@@ -92,7 +92,10 @@ pub fn place(
                         continue;
                     }
                     if let Some(v) = grid.get(&q) {
-                        for (o, ro) in v {
+                        for (o, ro, id) in v {
+                            if *id == me {
+                                continue;
+                            }
                             let d = domain.delta(p, *o);
                             let s = r + ro;
                             if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < s * s {
@@ -105,24 +108,75 @@ pub fn place(
         }
         true
     };
-    let mut pos = Vec::with_capacity(n);
-    let mut budget: u64 = 2000 * n as u64 + 1_000_000;
-    for &r in &radii {
-        loop {
-            if budget == 0 {
-                return Err(cannot());
+    let mut pos: Vec<Vec3> = Vec::with_capacity(n);
+    if vol_spheres <= 0.2 * vol_region {
+        // random sequential addition: uniform, independent trial positions
+        let mut budget: u64 = 2000 * n as u64 + 1_000_000;
+        for &r in &radii {
+            loop {
+                if budget == 0 {
+                    return Err(cannot());
+                }
+                budget -= 1;
+                let p: Vec3 = std::array::from_fn(|a| {
+                    let lo = group.lower[a] + r;
+                    let hi = group.upper[a] - r;
+                    lo + (hi - lo) * rng.random::<f64>()
+                });
+                let p = domain.wrap(p);
+                if fits(&grid, p, r, usize::MAX) {
+                    grid.entry(cell(p)).or_default().push((p, r, pos.len()));
+                    pos.push(p);
+                    break;
+                }
             }
-            budget -= 1;
-            let p: Vec3 = std::array::from_fn(|a| {
-                let lo = group.lower[a] + r;
-                let hi = group.upper[a] - r;
-                lo + (hi - lo) * rng.random::<f64>()
-            });
-            let p = domain.wrap(p);
-            if fits(&grid, p, r) {
-                grid.entry(cell(p)).or_default().push((p, r));
-                pos.push(p);
-                break;
+        }
+    } else {
+        // dense: random sites of a simple cubic lattice (spacing 2 R_max), then hard-sphere
+        // Monte Carlo moves melt the lattice into a random, overlap-free arrangement
+        let a0 = 2.0 * group.radius_max * (1.0 + 1e-9);
+        let m: [usize; 3] = std::array::from_fn(|a| ((group.upper[a] - group.lower[a] - 2.0 * group.radius_max) / a0).floor().max(-1.0) as usize + 1);
+        let mut sites = Vec::new();
+        for z in 0..m[2] {
+            for y in 0..m[1] {
+                for x in 0..m[0] {
+                    let p: Vec3 = std::array::from_fn(|a| group.lower[a] + group.radius_max + a0 * [x, y, z][a] as f64);
+                    let p = domain.wrap(p);
+                    if fits(&grid, p, group.radius_max, usize::MAX) {
+                        sites.push(p);
+                    }
+                }
+            }
+        }
+        if sites.len() < n {
+            return Err(cannot());
+        }
+        for k in 0..n {
+            let pick = k + (rng.random::<f64>() * (sites.len() - k) as f64) as usize;
+            let last = sites.len() - 1;
+            sites.swap(k, pick.min(last));
+        }
+        for (k, &r) in radii.iter().enumerate() {
+            grid.entry(cell(sites[k])).or_default().push((sites[k], r, k));
+            pos.push(sites[k]);
+        }
+        let step = group.radius_max;
+        for _sweep in 0..40 {
+            for k in 0..n {
+                let r = radii[k];
+                let old = pos[k];
+                let p: Vec3 = std::array::from_fn(|a| old[a] + step * (2.0 * rng.random::<f64>() - 1.0));
+                if (0..3).any(|a| p[a] - r < group.lower[a] || p[a] + r > group.upper[a]) {
+                    continue;
+                }
+                let p = domain.wrap(p);
+                if fits(&grid, p, r, k) {
+                    let v = grid.get_mut(&cell(old)).unwrap();
+                    let at = v.iter().position(|e| e.2 == k).unwrap();
+                    v.swap_remove(at);
+                    grid.entry(cell(p)).or_default().push((p, r, k));
+                    pos[k] = p;
+                }
             }
         }
     }

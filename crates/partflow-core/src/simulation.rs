@@ -144,6 +144,7 @@ pub struct Simulation {
     f0: Vec<Vec3>,
     fit: Vec<Vec3>,
     v_free: Vec<Vec3>,
+    vf_prev: Vec<Vec3>,
     imp: Vec<Vec3>,
     imp_rest: Vec<Vec3>,
     v_new: Vec<Vec3>,
@@ -152,7 +153,7 @@ pub struct Simulation {
 }
 
 /// Most contact sweeps per fixed-point iteration.
-pub const MAX_SWEEPS: u32 = 100;
+pub const MAX_SWEEPS: u32 = 50;
 /// The contact sweeps stop when the impulses change by less than `SWEEP_TOL × TOL` of
 /// their size.
 pub const SWEEP_TOL: f64 = 1e-2;
@@ -228,6 +229,7 @@ impl Simulation {
             f0: vec![[0.0; 3]; n],
             fit: vec![[0.0; 3]; n],
             v_free: vec![[0.0; 3]; n],
+            vf_prev: vec![[0.0; 3]; n],
             imp: vec![[0.0; 3]; n],
             imp_rest: vec![[0.0; 3]; n],
             v_new: vec![[0.0; 3]; n],
@@ -457,6 +459,7 @@ impl Simulation {
                 self.fit.copy_from_slice(&self.f0);
             }
             let tb = Instant::now();
+            std::mem::swap(&mut self.vf_prev, &mut self.v_free);
             {
                 let (v, m, f0, fit) = (&self.state.velocity, &self.state.mass, &self.f0, &self.fit);
                 par::fill(&mut self.v_free, |i| {
@@ -474,6 +477,10 @@ impl Simulation {
                     break;
                 }
             }
+            if k == 1 {
+                // impact or resting is decided in the first iteration and kept
+                par::update(&mut self.contacts, |_, c| c.frozen = c.active);
+            }
             let tc = Instant::now();
             {
                 let (m, v_free, imp) = (&self.state.mass, &self.v_free, &self.imp);
@@ -485,7 +492,15 @@ impl Simulation {
                 par::fill(&mut self.r_it, |i| std::array::from_fn(|c| r[i][c] + dt * (theta * vn[i][c] + (1.0 - theta) * v[i][c])));
             }
             let (r, ri, rp) = (&self.state.position, &self.r_it, &self.r_prev);
-            let num = par::sum(n, |i| norm(sub(ri[i], rp[i])));
+            // K = 1: the whole first move; later: the change the smooth forces make (the
+            // contact impulses are converged by the sweeps above, which a smaller step does
+            // not speed up, so they do not drive the step size)
+            let num = if k == 1 {
+                par::sum(n, |i| norm(sub(ri[i], rp[i])))
+            } else {
+                let (vf, vp) = (&self.v_free, &self.vf_prev);
+                dt * theta * par::sum(n, |i| norm(sub(vf[i], vp[i])))
+            };
             let den = par::sum(n, |i| norm(sub(ri[i], r[i])));
             let td = Instant::now();
             self.times.forces += (tb - ta).as_secs_f64();
