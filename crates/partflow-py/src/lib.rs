@@ -1,1 +1,212 @@
+//! Thin PyO3 binding of partflow-core: extract arguments, release the GIL around the core
+//! call, map errors. Exposed to Python as `partflow._core`.
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use partflow_core as core;
+use pyo3::create_exception;
+use pyo3::exceptions::{PyException, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
 
+create_exception!(_core, SimulationError, PyException, "The run went non-finite or its step fell below dt_min.");
+
+fn map_err(e: core::Error) -> PyErr {
+    match e {
+        core::Error::Input(..) => PyValueError::new_err(e.to_string()),
+        core::Error::Diverged { .. } => SimulationError::new_err(e.to_string()),
+    }
+}
+
+fn vec3s(a: &PyReadonlyArray2<f64>, key: &str) -> PyResult<Vec<[f64; 3]>> {
+    let v = a.as_array();
+    if v.ncols() != 3 {
+        return Err(PyValueError::new_err(format!("{key}: expected shape [n, 3]")));
+    }
+    Ok(v.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect())
+}
+
+fn to_array2<'py>(py: Python<'py>, v: &[[f64; 3]]) -> Bound<'py, PyArray2<f64>> {
+    let flat: Vec<f64> = v.iter().flat_map(|r| r.iter().cloned()).collect();
+    numpy::ndarray::Array2::from_shape_vec((v.len(), 3), flat).unwrap().into_pyarray(py)
+}
+
+fn material(t: (f64, f64, f64, f64, f64)) -> core::Material {
+    core::Material { restitution: t.0, restitution_velocity: t.1, restitution_min: t.2, friction_static: t.3, friction_dynamic: t.4 }
+}
+
+/// A running simulation (see `partflow.Simulation` for the documented wrapper).
+#[pyclass(name = "Simulation", module = "partflow._core")]
+struct PySimulation {
+    inner: core::Simulation,
+}
+
+#[pymethods]
+impl PySimulation {
+    #[new]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (position, velocity, radius, mass, lower, upper, periodic, gravity, contact, walls, nearfield, scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma))]
+    fn new(
+        position: PyReadonlyArray2<f64>,
+        velocity: PyReadonlyArray2<f64>,
+        radius: PyReadonlyArray1<f64>,
+        mass: PyReadonlyArray1<f64>,
+        lower: [f64; 3],
+        upper: [f64; 3],
+        periodic: [bool; 3],
+        gravity: [f64; 3],
+        contact: (f64, f64, f64, f64, f64),
+        walls: (f64, f64, f64, f64, f64),
+        nearfield: Option<(f64, f64, f64, f64, f64)>,
+        scheme: &str,
+        adaptive: bool,
+        dt: f64,
+        dt_min: f64,
+        dt_max: f64,
+        phi: f64,
+        tol: f64,
+        target_iterations: u32,
+        order: f64,
+        gamma: f64,
+    ) -> PyResult<Self> {
+        let state = core::State {
+            position: vec3s(&position, "position")?,
+            velocity: vec3s(&velocity, "velocity")?,
+            radius: radius.as_array().to_vec(),
+            mass: mass.as_array().to_vec(),
+        };
+        let scheme = match scheme {
+            "trapezoidal" => core::Scheme::Trapezoidal,
+            "explicit" => core::Scheme::Explicit,
+            s => return Err(PyValueError::new_err(format!("integrator.scheme: unknown scheme {s:?}"))),
+        };
+        let params = core::Params {
+            integrator: core::Integrator { scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma },
+            gravity,
+            contact: material(contact),
+            walls: material(walls),
+            nearfield: nearfield.map(|t| core::NearField { alpha1: t.0, beta1: t.1, alpha2: t.2, beta2: t.3, cutoff: t.4 }),
+        };
+        let domain = core::Domain::new(lower, upper, periodic).map_err(map_err)?;
+        let inner = core::Simulation::new(state, domain, params).map_err(map_err)?;
+        Ok(PySimulation { inner })
+    }
+
+    /// Advance to time `t_end` exactly; releases the GIL.
+    fn advance_to(&mut self, py: Python<'_>, t_end: f64) -> PyResult<()> {
+        let sim = &mut self.inner;
+        py.detach(|| sim.advance_to(t_end)).map_err(map_err)
+    }
+
+    /// One accepted step not passing `t_limit`; returns (dt, iterations, rejected).
+    #[pyo3(signature = (t_limit=None))]
+    fn step(&mut self, py: Python<'_>, t_limit: Option<f64>) -> PyResult<(f64, u32, u32)> {
+        let sim = &mut self.inner;
+        let r = py.detach(|| sim.step(t_limit)).map_err(map_err)?;
+        Ok((r.dt, r.iterations, r.rejected))
+    }
+
+    /// Observables and ledger of the current state, as a dict of floats.
+    fn record<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let r = self.inner.record();
+        let d = PyDict::new(py);
+        d.set_item("time", r.time)?;
+        d.set_item("dt", r.dt)?;
+        d.set_item("iterations", r.iterations)?;
+        d.set_item("kinetic_energy", r.obs.kinetic_energy)?;
+        d.set_item("bulk_kinetic_energy", r.obs.bulk_kinetic_energy)?;
+        d.set_item("relative_kinetic_energy", r.obs.relative_kinetic_energy)?;
+        d.set_item("granular_temperature", r.obs.granular_temperature)?;
+        d.set_item("potential_energy", r.potential_energy)?;
+        d.set_item("nearfield_energy", r.nearfield_energy)?;
+        d.set_item("dissipated_energy", r.dissipated())?;
+        d.set_item("dissipated_impact", r.ledger.impact)?;
+        d.set_item("dissipated_friction", r.ledger.friction)?;
+        d.set_item("correction_energy", r.ledger.correction)?;
+        d.set_item("total_energy", r.total())?;
+        d.set_item("momentum_x", r.obs.momentum[0])?;
+        d.set_item("momentum_y", r.obs.momentum[1])?;
+        d.set_item("momentum_z", r.obs.momentum[2])?;
+        d.set_item("contacts", r.contacts)?;
+        Ok(d)
+    }
+
+    /// Counters and stage timers of the run so far, as a dict.
+    fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = &self.inner;
+        let d = PyDict::new(py);
+        d.set_item("steps", s.steps)?;
+        d.set_item("rejected", s.rejected)?;
+        d.set_item("iterations", s.iterations_total)?;
+        d.set_item("sweeps", s.sweeps_total)?;
+        d.set_item("unconverged", s.unconverged)?;
+        d.set_item("time_neighbor", s.times.neighbor)?;
+        d.set_item("time_forces", s.times.forces)?;
+        d.set_item("time_contacts", s.times.contacts)?;
+        d.set_item("time_integration", s.times.integration)?;
+        Ok(d)
+    }
+
+    #[getter]
+    fn time(&self) -> f64 {
+        self.inner.time
+    }
+    #[getter]
+    fn position<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_array2(py, &self.inner.state.position)
+    }
+    #[getter]
+    fn velocity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        to_array2(py, &self.inner.state.velocity)
+    }
+    #[getter]
+    fn radius<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.state.radius.clone().into_pyarray(py)
+    }
+    #[getter]
+    fn mass<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.state.mass.clone().into_pyarray(py)
+    }
+}
+
+/// Place a generated group at random without overlap; returns (position, radius, velocity).
+#[pyfunction]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (key, seed, index, count, region_lower, region_upper, radius_min, radius_max, velocity, velocity_spread, lower, upper, periodic, existing_position, existing_radius))]
+fn place_group<'py>(
+    py: Python<'py>,
+    key: &str,
+    seed: u64,
+    index: u64,
+    count: usize,
+    region_lower: [f64; 3],
+    region_upper: [f64; 3],
+    radius_min: f64,
+    radius_max: f64,
+    velocity: [f64; 3],
+    velocity_spread: f64,
+    lower: [f64; 3],
+    upper: [f64; 3],
+    periodic: [bool; 3],
+    existing_position: PyReadonlyArray2<f64>,
+    existing_radius: PyReadonlyArray1<f64>,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+    let domain = core::Domain::new(lower, upper, periodic).map_err(map_err)?;
+    let group = core::generate::Group { count, lower: region_lower, upper: region_upper, radius_min, radius_max, velocity, velocity_spread };
+    let ep = vec3s(&existing_position, "existing_position")?;
+    let er = existing_radius.as_array().to_vec();
+    let key = key.to_string();
+    let (p, r, v) = py
+        .detach(|| {
+            let mut rng = core::generate::group_rng(seed, index);
+            core::generate::place(&group, (&ep, &er), &domain, &mut rng, &key)
+        })
+        .map_err(map_err)?;
+    Ok((to_array2(py, &p), r.into_pyarray(py), to_array2(py, &v)))
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PySimulation>()?;
+    m.add_function(wrap_pyfunction!(place_group, m)?)?;
+    m.add("SimulationError", m.py().get_type::<SimulationError>())?;
+    Ok(())
+}

@@ -1,0 +1,504 @@
+"""Scenario files: the whole, validated description of a run.
+
+A scenario is a TOML file (or a dict of the same shape). :meth:`Scenario.from_toml` reads and
+validates it; every default is filled in, so :meth:`Scenario.to_toml` writes the complete
+resolved scenario, and running that again gives the same result. Errors are
+:class:`ScenarioError` with a key path, e.g. ``contact.restitution: 1.5 is not in [0, 1]``.
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tomli_w
+
+__all__ = ["Scenario", "ScenarioError", "DEFAULT_SCENARIO"]
+
+
+class ScenarioError(ValueError):
+    """Bad scenario input; ``str(err)`` is ``"<key path>: <what is wrong>"``."""
+
+
+REQUIRED = object()
+OPTIONAL = object()  # absent stays absent
+
+# section -> key -> default
+SCHEMA: dict[str, dict[str, Any]] = {
+    "run": {"t_end": REQUIRED, "record_every": OPTIONAL, "seed": 0},
+    "integrator": {
+        "scheme": "trapezoidal",
+        "adaptive": True,
+        "dt": 1e-4,
+        "dt_min": 1e-9,
+        "dt_max": 1e-3,
+        "phi": 0.5,
+        "tol": 1e-4,
+        "target_iterations": 10,
+        "order": 2,
+        "gamma": 0.01,
+    },
+    "domain": {"lower": [0.0, 0.0, 0.0], "upper": [1.0, 1.0, 1.0], "periodic": [False, False, False], "walls": OPTIONAL},
+    "forces": {"gravity": [0.0, 0.0, 0.0]},
+    "contact": {
+        "restitution": REQUIRED,
+        "restitution_velocity": OPTIONAL,
+        "restitution_min": OPTIONAL,
+        "friction_static": 0.0,
+        "friction_dynamic": 0.0,
+    },
+    "nearfield": {"alpha1": 1e-7, "beta1": 1.0, "alpha2": 2.5e-9, "beta2": 2.0, "cutoff": 0.04},
+}
+WALL_KEYS = ("restitution", "friction_static", "friction_dynamic")
+EXPLICIT_KEYS = {"positions", "velocities", "radius", "density", "mass"}
+GENERATED_KEYS = {"count", "region", "radius", "density", "mass", "velocity", "velocity_spread"}
+
+#: The built-in scenario of ``partflow run`` without a file: 3,000 cohesive, frictional
+#: spheres (radius 4–6 mm, glass-like density) poured into a 0.3 m box under gravity.
+DEFAULT_SCENARIO: dict[str, Any] = {
+    "run": {"t_end": 0.6, "record_every": 0.01, "seed": 0},
+    "integrator": {"scheme": "trapezoidal", "adaptive": True, "dt": 1e-4, "dt_max": 1e-3, "tol": 1e-4},
+    "domain": {"lower": [0.0, 0.0, 0.0], "upper": [0.3, 0.3, 0.6], "periodic": [False, False, False]},
+    "forces": {"gravity": [0.0, 0.0, -9.81]},
+    "contact": {"restitution": 0.6, "friction_static": 0.4, "friction_dynamic": 0.3},
+    "nearfield": {"alpha1": 1e-3, "beta1": 1.0, "alpha2": 1.1e-5, "beta2": 2.0, "cutoff": 0.02},
+    "particles": [
+        {
+            "count": 3000,
+            "region": {"lower": [0.0, 0.0, 0.25], "upper": [0.3, 0.3, 0.6]},
+            "radius": [0.004, 0.006],
+            "density": 2500.0,
+            "velocity": [0.0, 0.0, -0.5],
+            "velocity_spread": 0.05,
+        }
+    ],
+}
+
+
+def _suggest(key: str, known) -> str:
+    close = difflib.get_close_matches(key, list(known), n=1)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def _number(value, key, *, positive=False, nonneg=False, integer=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ScenarioError(f"{key}: expected a number, got {value!r}")
+    if integer and not float(value).is_integer():
+        raise ScenarioError(f"{key}: expected an integer, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ScenarioError(f"{key}: must be finite, got {value!r}")
+    if positive and not v > 0:
+        raise ScenarioError(f"{key}: must be > 0, got {value!r}")
+    if nonneg and not v >= 0:
+        raise ScenarioError(f"{key}: must be ≥ 0, got {value!r}")
+    return int(v) if integer else v
+
+
+def _vec3(value, key):
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise ScenarioError(f"{key}: expected a list of 3 numbers, got {value!r}")
+    return [_number(x, f"{key}[{i}]") for i, x in enumerate(value)]
+
+
+def _bool3(value, key):
+    if not isinstance(value, (list, tuple)) or len(value) != 3 or not all(isinstance(x, bool) for x in value):
+        raise ScenarioError(f"{key}: expected a list of 3 booleans, got {value!r}")
+    return list(value)
+
+
+def _bool(value, key):
+    if not isinstance(value, bool):
+        raise ScenarioError(f"{key}: expected true or false, got {value!r}")
+    return value
+
+
+def _points(value, key):
+    if not isinstance(value, list) or not value:
+        raise ScenarioError(f"{key}: expected a non-empty list of [x, y, z]")
+    return [_vec3(p, f"{key}[{i}]") for i, p in enumerate(value)]
+
+
+class Scenario:
+    """A validated scenario; ``data`` is the resolved dict (every default filled in).
+
+    Build with :meth:`from_toml`, :meth:`from_dict` or :meth:`default`; override keys with
+    :meth:`with_overrides` (``["contact.restitution=0.5"]``).
+    """
+
+    def __init__(self, data: dict[str, Any]):
+        self.data = _resolve(data)
+
+    # construction -------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Scenario":
+        """Validate a dict shaped like the TOML file."""
+        return cls(copy.deepcopy(data))
+
+    @classmethod
+    def from_toml(cls, path: str | Path, overrides: list[str] | None = None) -> "Scenario":
+        """Read, override (``section.key=value`` strings) and validate a TOML file."""
+        raw = _read_toml(path)
+        return cls(_apply_overrides(raw, overrides or []))
+
+    @classmethod
+    def default(cls, overrides: list[str] | None = None) -> "Scenario":
+        """The built-in scenario of ``partflow run`` (:data:`DEFAULT_SCENARIO`)."""
+        return cls(_apply_overrides(copy.deepcopy(DEFAULT_SCENARIO), overrides or []))
+
+    def with_overrides(self, overrides: list[str]) -> "Scenario":
+        """A copy with ``section.key=value`` overrides applied (values parsed as TOML)."""
+        return Scenario(_apply_overrides(copy.deepcopy(self.data), overrides))
+
+    # output -------------------------------------------------------------------------
+    def to_toml(self) -> str:
+        """The resolved scenario as TOML text."""
+        return tomli_w.dumps(self.data)
+
+    def __getitem__(self, section: str):
+        return self.data[section]
+
+    # particles ----------------------------------------------------------------------
+    def build_particles(self):
+        """Positions ``[n, 3]``, velocities ``[n, 3]``, radii ``[n]``, masses ``[n]`` of all
+        groups in file order; generated groups are placed after (and around) every explicit
+        particle. Raises :class:`ScenarioError` on overlaps or impossible packings."""
+        from . import _core
+
+        d = self.data
+        dom = d["domain"]
+        groups = d["particles"]
+        explicit = {}
+        for gi, g in enumerate(groups):
+            if "positions" in g:
+                pos = np.asarray(g["positions"], dtype=float)
+                n = len(pos)
+                vel = np.asarray(g.get("velocities", [[0.0, 0.0, 0.0]] * n), dtype=float)
+                rad = _per_particle(g["radius"], n)
+                mass = _masses(g, rad)
+                explicit[gi] = (pos, vel, rad, mass)
+        _check_explicit(explicit, groups, dom)
+        ex_pos = np.concatenate([e[0] for e in explicit.values()]) if explicit else np.zeros((0, 3))
+        ex_rad = np.concatenate([e[2] for e in explicit.values()]) if explicit else np.zeros(0)
+        parts = []
+        placed_pos, placed_rad = [ex_pos], [ex_rad]
+        for gi, g in enumerate(groups):
+            if gi in explicit:
+                parts.append(explicit[gi])
+                continue
+            rad = g["radius"]
+            rmin, rmax = (rad, rad) if isinstance(rad, float) else (rad[0], rad[1])
+            try:
+                pos, r, vel = _core.place_group(
+                    f"particles[{gi}]", d["run"]["seed"], gi, g["count"],
+                    g["region"]["lower"], g["region"]["upper"], rmin, rmax,
+                    g["velocity"], g["velocity_spread"], dom["lower"], dom["upper"], dom["periodic"],
+                    np.ascontiguousarray(np.concatenate(placed_pos)), np.concatenate(placed_rad),
+                )
+            except ValueError as e:
+                raise ScenarioError(str(e)) from None
+            placed_pos.append(pos)
+            placed_rad.append(r)
+            parts.append((pos, vel, r, _masses(g, r)))
+        pos = np.ascontiguousarray(np.concatenate([p[0] for p in parts]))
+        vel = np.ascontiguousarray(np.concatenate([p[1] for p in parts]))
+        rad = np.concatenate([p[2] for p in parts])
+        mass = np.concatenate([p[3] for p in parts])
+        return pos, vel, rad, mass
+
+
+def _per_particle(value, n):
+    if isinstance(value, list):
+        return np.asarray(value, dtype=float)
+    return np.full(n, float(value))
+
+
+def _masses(g, rad):
+    if "mass" in g:
+        return _per_particle(g["mass"], len(rad))
+    return float(g["density"]) * 4.0 / 3.0 * math.pi * rad**3
+
+
+def _check_explicit(explicit, groups, dom):
+    lower, upper = np.asarray(dom["lower"], float), np.asarray(dom["upper"], float)
+    per = np.asarray(dom["periodic"])
+    all_pos, all_rad, all_id = [], [], []
+    # global ids follow file order, generated groups included
+    offset = 0
+    ids = {}
+    for gi, g in enumerate(groups):
+        ids[gi] = offset
+        offset += len(explicit[gi][0]) if gi in explicit else g["count"]
+    for gi, (pos, _, rad, _) in explicit.items():
+        for k, (p, r) in enumerate(zip(pos, rad)):
+            inside_p = (p >= lower) & (p < upper)
+            inside_w = (p - r >= lower) & (p + r <= upper)
+            if not np.all(np.where(per, inside_p, inside_w)):
+                raise ScenarioError(f"particles[{gi}].positions[{k}]: outside the domain")
+        all_pos.append(pos)
+        all_rad.append(rad)
+        all_id.append(np.arange(len(pos)) + ids[gi])
+    if not all_pos:
+        return
+    pos = np.concatenate(all_pos)
+    rad = np.concatenate(all_rad)
+    gid = np.concatenate(all_id)
+    length = upper - lower
+    # which group and index each explicit particle came from, for the error key
+    where = [(gi, k) for gi, (p, *_r) in explicit.items() for k in range(len(p))]
+    block = 2048
+    for s in range(0, len(pos), block):
+        d = pos[None, :, :] - pos[s : s + block, None, :]
+        d = np.where(per, d - length * np.round(d / length), d)
+        dist = np.sqrt((d**2).sum(-1))
+        touch = dist < (rad[s : s + block, None] + rad[None, :]) * (1 - 1e-9)
+        rows = np.arange(s, min(s + block, len(pos)))
+        touch &= rows[:, None] > np.arange(len(pos))[None, :]  # the later one is reported
+        if touch.any():
+            a, b = np.argwhere(touch)[0]
+            gi, k = where[rows[a]]
+            raise ScenarioError(f"particles[{gi}].positions[{k}]: overlaps particle {gid[b]}")
+
+
+def _read_toml(path) -> dict:
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario: file not found: {p}") from None
+    except OSError as e:
+        raise ScenarioError(f"scenario: cannot read {p}: {e.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        line = getattr(e, "lineno", None)
+        if line is None:
+            import re
+
+            m = re.search(r"line (\d+)", str(e))
+            line = m.group(1) if m else "?"
+        raise ScenarioError(f"scenario: not valid TOML (line {line})") from None
+
+
+def _parse_value(text: str):
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _apply_overrides(data: dict, overrides: list[str]) -> dict:
+    import re
+
+    for o in overrides:
+        if "=" not in o:
+            raise ScenarioError(f"--set {o}: expected section.key=value")
+        path, value = o.split("=", 1)
+        parts = []
+        for token in path.strip().split("."):
+            m = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)", token)
+            if not m:
+                raise ScenarioError(f"--set {path}: not a key path")
+            parts.append(m.group(1))
+            parts += [int(i) for i in re.findall(r"\[(\d+)\]", m.group(2))]
+        node = data
+        for k, nxt in zip(parts[:-1], parts[1:]):
+            if isinstance(k, int):
+                if not isinstance(node, list) or k >= len(node):
+                    raise ScenarioError(f"{path}: no such entry")
+                node = node[k]
+            else:
+                if k not in node:
+                    node[k] = [] if isinstance(nxt, int) else {}
+                node = node[k]
+        last = parts[-1]
+        if isinstance(last, int):
+            raise ScenarioError(f"{path}: cannot set a list entry")
+        if not isinstance(node, dict):
+            raise ScenarioError(f"{path}: not a table")
+        node[last] = _parse_value(value.strip())
+    return data
+
+
+def _resolve(raw: dict) -> dict:
+    if not isinstance(raw, dict):
+        raise ScenarioError("scenario: expected a table")
+    for k in raw:
+        if k not in SCHEMA and k != "particles":
+            raise ScenarioError(f"{k}: unknown section{_suggest(k, list(SCHEMA) + ['particles'])}")
+    out: dict[str, Any] = {}
+    for section, keys in SCHEMA.items():
+        if section == "nearfield" and section not in raw:
+            continue
+        given = raw.get(section, {})
+        if not isinstance(given, dict):
+            raise ScenarioError(f"{section}: expected a table")
+        for k in given:
+            if k not in keys:
+                raise ScenarioError(f"{section}.{k}: unknown key{_suggest(k, keys)}")
+        sec = {}
+        for k, default in keys.items():
+            if k in given:
+                sec[k] = given[k]
+            elif default is REQUIRED:
+                raise ScenarioError(f"{section}.{k}: missing (required)")
+            elif default is not OPTIONAL:
+                sec[k] = copy.deepcopy(default)
+        out[section] = sec
+
+    run = out["run"]
+    run["t_end"] = _number(run["t_end"], "run.t_end", positive=True)
+    run["record_every"] = _number(run.get("record_every", run["t_end"] / 100), "run.record_every", positive=True)
+    run["seed"] = _number(run["seed"], "run.seed", nonneg=True, integer=True)
+
+    it = out["integrator"]
+    if it["scheme"] not in ("trapezoidal", "explicit"):
+        raise ScenarioError(f"integrator.scheme: {it['scheme']!r} is not \"trapezoidal\" or \"explicit\"")
+    it["adaptive"] = _bool(it["adaptive"], "integrator.adaptive")
+    for k in ("dt", "dt_min", "dt_max", "tol", "order"):
+        it[k] = _number(it[k], f"integrator.{k}", positive=True)
+    it["phi"] = _number(it["phi"], "integrator.phi")
+    if not 0 <= it["phi"] <= 1:
+        raise ScenarioError(f"integrator.phi: {it['phi']} is not in [0, 1]")
+    it["gamma"] = _number(it["gamma"], "integrator.gamma", positive=True)
+    if it["gamma"] > 1:
+        raise ScenarioError(f"integrator.gamma: {it['gamma']} is not in (0, 1]")
+    it["target_iterations"] = _number(it["target_iterations"], "integrator.target_iterations", positive=True, integer=True)
+    if it["dt_min"] > it["dt_max"]:
+        raise ScenarioError(f"integrator.dt_min: {it['dt_min']} exceeds dt_max = {it['dt_max']}")
+    if it["adaptive"] and it["scheme"] == "trapezoidal" and not it["dt_min"] <= it["dt"] <= it["dt_max"]:
+        raise ScenarioError(f"integrator.dt: {it['dt']} is not in [dt_min, dt_max] = [{it['dt_min']}, {it['dt_max']}]")
+
+    dom = out["domain"]
+    dom["lower"] = _vec3(dom["lower"], "domain.lower")
+    dom["upper"] = _vec3(dom["upper"], "domain.upper")
+    dom["periodic"] = _bool3(dom["periodic"], "domain.periodic")
+    for a in range(3):
+        if not dom["upper"][a] > dom["lower"][a]:
+            raise ScenarioError(f"domain.upper[{a}]: {dom['upper'][a]} is not above lower[{a}] = {dom['lower'][a]} (inverted domain)")
+
+    out["forces"]["gravity"] = _vec3(out["forces"]["gravity"], "forces.gravity")
+
+    c = out["contact"]
+    _material(c, "contact")
+    if "restitution_velocity" in c:
+        c["restitution_velocity"] = _number(c["restitution_velocity"], "contact.restitution_velocity", positive=True)
+        c.setdefault("restitution_min", 0.0)
+    if "restitution_min" in c:
+        c["restitution_min"] = _number(c["restitution_min"], "contact.restitution_min", nonneg=True)
+        if c["restitution_min"] > c["restitution"]:
+            raise ScenarioError(f"contact.restitution_min: {c['restitution_min']} exceeds restitution = {c['restitution']}")
+
+    walls = dom.get("walls", {})
+    if not isinstance(walls, dict):
+        raise ScenarioError("domain.walls: expected a table")
+    for k in walls:
+        if k not in WALL_KEYS:
+            raise ScenarioError(f"domain.walls.{k}: unknown key{_suggest(k, WALL_KEYS)}")
+    dom["walls"] = {k: walls.get(k, c[k]) for k in WALL_KEYS}
+    _material(dom["walls"], "domain.walls")
+
+    if "nearfield" in out:
+        nf = out["nearfield"]
+        for k in ("alpha1", "beta1", "alpha2", "beta2"):
+            nf[k] = _number(nf[k], f"nearfield.{k}", nonneg=True)
+        nf["cutoff"] = _number(nf["cutoff"], "nearfield.cutoff", positive=True)
+        if nf["alpha1"] > 0 and nf["alpha2"] > 0 and nf["beta1"] != nf["beta2"]:
+            de = (nf["alpha2"] / nf["alpha1"]) ** (1 / (nf["beta2"] - nf["beta1"]))
+            if nf["cutoff"] < de:
+                raise ScenarioError(f"nearfield.cutoff: {nf['cutoff']} is below the equilibrium separation d_e = {de:.6g}; choose d_e ≤ cutoff ≤ d_+")
+
+    groups = raw.get("particles")
+    if groups is None or (isinstance(groups, list) and not groups):
+        raise ScenarioError("particles: at least one [[particles]] group is required")
+    if not isinstance(groups, list):
+        raise ScenarioError("particles: expected an array of tables ([[particles]])")
+    out["particles"] = [_group(g, i, dom) for i, g in enumerate(groups)]
+    return out
+
+
+def _material(m, key):
+    m["restitution"] = _number(m["restitution"], f"{key}.restitution")
+    if not 0 <= m["restitution"] <= 1:
+        raise ScenarioError(f"{key}.restitution: {m['restitution']} is not in [0, 1]")
+    m["friction_static"] = _number(m["friction_static"], f"{key}.friction_static", nonneg=True)
+    m["friction_dynamic"] = _number(m["friction_dynamic"], f"{key}.friction_dynamic", nonneg=True)
+    if m["friction_dynamic"] > m["friction_static"]:
+        raise ScenarioError(f"{key}.friction_dynamic: {m['friction_dynamic']} exceeds friction_static = {m['friction_static']}")
+
+
+def _group(g, i, dom):
+    key = f"particles[{i}]"
+    if not isinstance(g, dict):
+        raise ScenarioError(f"{key}: expected a table")
+    explicit = "positions" in g
+    allowed = EXPLICIT_KEYS if explicit else GENERATED_KEYS
+    if not explicit and "count" not in g:
+        raise ScenarioError(f"{key}: needs positions (explicit) or count (generated)")
+    for k in g:
+        if k not in allowed:
+            raise ScenarioError(f"{key}.{k}: unknown key{_suggest(k, allowed)}")
+    if ("density" in g) == ("mass" in g):
+        raise ScenarioError(f"{key}: give exactly one of density and mass")
+    if "radius" not in g:
+        raise ScenarioError(f"{key}.radius: missing (required)")
+    out = {}
+    if explicit:
+        out["positions"] = _points(g["positions"], f"{key}.positions")
+        n = len(out["positions"])
+        if "velocities" in g:
+            out["velocities"] = _points(g["velocities"], f"{key}.velocities")
+            if len(out["velocities"]) != n:
+                raise ScenarioError(f"{key}.velocities: {len(out['velocities'])} entries for {n} positions")
+        else:
+            out["velocities"] = [[0.0, 0.0, 0.0] for _ in range(n)]
+        r = g["radius"]
+        if isinstance(r, list):
+            if len(r) != n:
+                raise ScenarioError(f"{key}.radius: {len(r)} entries for {n} positions")
+            out["radius"] = [_number(x, f"{key}.radius[{j}]", positive=True) for j, x in enumerate(r)]
+        else:
+            out["radius"] = _number(r, f"{key}.radius", positive=True)
+        for k in ("density", "mass"):
+            if k in g:
+                v = g[k]
+                if isinstance(v, list):
+                    if len(v) != n:
+                        raise ScenarioError(f"{key}.{k}: {len(v)} entries for {n} positions")
+                    out[k] = [_number(x, f"{key}.{k}[{j}]", positive=True) for j, x in enumerate(v)]
+                else:
+                    out[k] = _number(v, f"{key}.{k}", positive=True)
+        return out
+    out["count"] = _number(g["count"], f"{key}.count", positive=True, integer=True)
+    region = g.get("region", {"lower": dom["lower"], "upper": dom["upper"]})
+    if not isinstance(region, dict) or set(region) - {"lower", "upper"}:
+        raise ScenarioError(f"{key}.region: expected {{ lower = [x, y, z], upper = [x, y, z] }}")
+    lo = _vec3(region.get("lower", dom["lower"]), f"{key}.region.lower")
+    hi = _vec3(region.get("upper", dom["upper"]), f"{key}.region.upper")
+    for a in range(3):
+        if not hi[a] > lo[a]:
+            raise ScenarioError(f"{key}.region.upper[{a}]: {hi[a]} is not above lower[{a}] = {lo[a]}")
+        if lo[a] < dom["lower"][a] or hi[a] > dom["upper"][a]:
+            raise ScenarioError(f"{key}.region: outside the domain")
+    out["region"] = {"lower": lo, "upper": hi}
+    r = g["radius"]
+    if isinstance(r, list):
+        if len(r) != 2:
+            raise ScenarioError(f"{key}.radius: expected a number or [min, max]")
+        rr = [_number(x, f"{key}.radius[{j}]", positive=True) for j, x in enumerate(r)]
+        if rr[0] > rr[1]:
+            raise ScenarioError(f"{key}.radius: min {rr[0]} exceeds max {rr[1]}")
+        out["radius"] = rr
+    else:
+        out["radius"] = _number(r, f"{key}.radius", positive=True)
+    for k in ("density", "mass"):
+        if k in g:
+            out[k] = _number(g[k], f"{key}.{k}", positive=True)
+    out["velocity"] = _vec3(g.get("velocity", [0.0, 0.0, 0.0]), f"{key}.velocity")
+    out["velocity_spread"] = _number(g.get("velocity_spread", 0.0), f"{key}.velocity_spread", nonneg=True)
+    return out

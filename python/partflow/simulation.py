@@ -1,0 +1,229 @@
+"""Running a scenario: the :class:`Simulation` object and the files it writes."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time as _time
+from pathlib import Path
+
+import numpy as np
+
+from . import _core
+from .scenario import Scenario
+
+SimulationError = _core.SimulationError
+
+#: Columns of ``series.csv``, in order (a public contract: extend, never rename).
+SERIES_COLUMNS = (
+    "time", "dt", "iterations", "kinetic_energy", "bulk_kinetic_energy", "relative_kinetic_energy",
+    "granular_temperature", "potential_energy", "dissipated_energy", "momentum_x", "momentum_y",
+    "momentum_z", "contacts", "dissipated_impact", "dissipated_friction", "correction_energy",
+    "nearfield_energy", "total_energy",
+)
+FINAL_COLUMNS = ("id", "x", "y", "z", "vx", "vy", "vz", "radius", "mass")
+
+
+class Simulation:
+    """A simulation of one :class:`Scenario`.
+
+    State arrays are copies: ``position`` and ``velocity`` are ``[n, 3]`` (length, length/time),
+    ``radius`` and ``mass`` are ``[n]``. ``time`` is the simulated time.
+
+    Order of work per step (see ARCHITECTURE.md): neighbour search, smooth forces (gravity,
+    near-field), contact impulses, φ-scheme fixed-point iteration, acceptance and Δt adaption.
+    """
+
+    def __init__(self, scenario: Scenario | dict):
+        if isinstance(scenario, dict):
+            scenario = Scenario.from_dict(scenario)
+        self.scenario = scenario
+        d = scenario.data
+        pos, vel, rad, mass = scenario.build_particles()
+        c, w, it, dom = d["contact"], d["domain"]["walls"], d["integrator"], d["domain"]
+        inf = float("inf")
+        vstar = c.get("restitution_velocity", inf)
+        emin = c.get("restitution_min", 0.0)
+        contact = (c["restitution"], vstar, emin, c["friction_static"], c["friction_dynamic"])
+        walls = (w["restitution"], vstar, min(emin, w["restitution"]), w["friction_static"], w["friction_dynamic"])
+        nf = d.get("nearfield")
+        nearfield = None if nf is None else (nf["alpha1"], nf["beta1"], nf["alpha2"], nf["beta2"], nf["cutoff"])
+        try:
+            self._sim = _core.Simulation(
+                pos, vel, rad, mass, dom["lower"], dom["upper"], dom["periodic"], d["forces"]["gravity"],
+                contact, walls, nearfield, it["scheme"], it["adaptive"], it["dt"], it["dt_min"], it["dt_max"],
+                it["phi"], it["tol"], int(it["target_iterations"]), float(it["order"]), it["gamma"],
+            )
+        except ValueError as e:
+            from .scenario import ScenarioError
+
+            raise ScenarioError(str(e)) from None
+        self.n = len(rad)
+        self.initial = self.record()
+        self.wall_time = 0.0
+
+    # state ----------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated time [time]."""
+        return self._sim.time
+
+    @property
+    def position(self) -> np.ndarray:
+        """Positions ``[n, 3]`` [length] (wrapped into the box on periodic axes)."""
+        return self._sim.position
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Velocities ``[n, 3]`` [length/time]."""
+        return self._sim.velocity
+
+    @property
+    def radius(self) -> np.ndarray:
+        """Radii ``[n]`` [length]."""
+        return self._sim.radius
+
+    @property
+    def mass(self) -> np.ndarray:
+        """Masses ``[n]`` [mass]."""
+        return self._sim.mass
+
+    def record(self) -> dict:
+        """Observables of the current state: a dict with every :data:`SERIES_COLUMNS` entry."""
+        return self._sim.record()
+
+    def counters(self) -> dict:
+        """steps, rejected, iterations, sweeps, and seconds per stage so far."""
+        return self._sim.counters()
+
+    # stepping -------------------------------------------------------------------------
+    def step(self, t_limit: float | None = None) -> tuple[float, int, int]:
+        """One accepted step (not passing ``t_limit``); returns ``(dt, iterations, rejected)``."""
+        return self._sim.step(t_limit)
+
+    def advance_to(self, t: float) -> None:
+        """Advance to time ``t`` exactly (the GIL is released meanwhile)."""
+        t0 = _time.perf_counter()
+        try:
+            self._sim.advance_to(t)
+        finally:
+            self.wall_time += _time.perf_counter() - t0
+
+    def run(self, out: str | Path | None = None, on_record=None) -> dict[str, np.ndarray]:
+        """Run to ``run.t_end``, recording every ``run.record_every``.
+
+        With ``out``, writes ``series.csv`` (row by row, flushed: an interrupted run keeps
+        what it recorded), ``scenario.toml`` (the resolved scenario) and, at the end,
+        ``final.csv``. Returns the series as a dict of arrays keyed by column.
+        """
+        run = self.scenario["run"]
+        t_end, every = run["t_end"], run["record_every"]
+        times = [k * every for k in range(1, int(math.floor(t_end / every * (1 + 1e-12))) + 1) if k * every < t_end * (1 - 1e-12)]
+        times.append(t_end)
+        rows = [self.initial]
+        writer = None
+        if out is not None:
+            out = Path(out)
+            out.mkdir(parents=True, exist_ok=True)
+            (out / "scenario.toml").write_text(self.scenario.to_toml())
+            fh = open(out / "series.csv", "w", newline="")
+            writer = csv.writer(fh)
+            writer.writerow(SERIES_COLUMNS)
+            _write_row(writer, fh, self.initial)
+        try:
+            for t in times:
+                if t <= self.time:
+                    continue
+                self.advance_to(t)
+                r = self.record()
+                rows.append(r)
+                if writer is not None:
+                    _write_row(writer, fh, r)
+                if on_record is not None:
+                    on_record(r)
+        finally:
+            if writer is not None:
+                fh.close()
+        if out is not None:
+            self.write_final(out / "final.csv")
+        return {c: np.array([r[c] for r in rows]) for c in SERIES_COLUMNS}
+
+    def write_final(self, path: str | Path) -> None:
+        """Writes the current state as ``final.csv`` (``id, x, y, z, vx, vy, vz, radius, mass``)."""
+        pos, vel, rad, mass = self.position, self.velocity, self.radius, self.mass
+        tmp = Path(str(path) + ".tmp")
+        with open(tmp, "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(FINAL_COLUMNS)
+            for i in range(len(rad)):
+                w.writerow([i, *map(repr, pos[i]), *map(repr, vel[i]), repr(rad[i]), repr(mass[i])])
+        os.replace(tmp, path)
+
+    def summary(self) -> dict:
+        """Run summary: counts, rates, stage timers, the energy ledger, similitude numbers."""
+        c = self.counters()
+        last = self.record()
+        e0 = self.initial["total_energy"]
+        steps = max(c["steps"], 1)
+        s = {
+            "particles": self.n,
+            "time": self.time,
+            "steps": c["steps"],
+            "rejected_steps": c["rejected"],
+            "mean_iterations": c["iterations"] / steps,
+            "mean_contact_sweeps": c["sweeps"] / max(c["iterations"], 1),
+            "wall_time_s": self.wall_time,
+            "particle_steps_per_s": self.n * c["steps"] / self.wall_time if self.wall_time > 0 else float("nan"),
+            "stage_s": {k[5:]: c[k] for k in ("time_neighbor", "time_forces", "time_contacts", "time_integration")},
+            "energy": {
+                "initial": e0,
+                "final": last["kinetic_energy"] + last["potential_energy"],
+                "dissipated": last["dissipated_energy"],
+                "dissipated_impact": last["dissipated_impact"],
+                "dissipated_friction": last["dissipated_friction"],
+                "overlap_correction": last["correction_energy"],
+                "imbalance": last["total_energy"] - e0,
+            },
+        }
+        nf = self.scenario.data.get("nearfield")
+        if nf is not None:
+            m = float(np.mean(self.mass))
+            length = 2.0 * float(np.mean(self.radius))
+            t = self.scenario["run"]["t_end"]
+            s["similitude"] = {
+                "alpha1/(m L^(beta1+1)) T^2": nf["alpha1"] / m * t**2 * length ** (-(nf["beta1"] + 1)),
+                "alpha2/(m L^(beta2+1)) T^2": nf["alpha2"] / m * t**2 * length ** (-(nf["beta2"] + 1)),
+            }
+        return s
+
+
+def _write_row(writer, fh, r):
+    writer.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in SERIES_COLUMNS])
+    fh.flush()
+
+
+def format_summary(s: dict) -> str:
+    """The run summary as the CLI prints it."""
+    e = s["energy"]
+    lines = [
+        f"particles            {s['particles']}",
+        f"simulated time       {s['time']:.6g}",
+        f"steps                {s['steps']} ({s['rejected_steps']} rejected)",
+        f"mean iterations      {s['mean_iterations']:.3g} (contact sweeps per iteration {s['mean_contact_sweeps']:.3g})",
+        f"wall time            {s['wall_time_s']:.3f} s",
+        f"particle-steps/s     {s['particle_steps_per_s']:.4g}",
+        "stages (s)           " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items()),
+        f"energy initial       {e['initial']:.6e}",
+        f"energy final         {e['final']:.6e} (kinetic + potential)",
+        f"energy dissipated    {e['dissipated']:.6e} (impact {e['dissipated_impact']:.3e}, friction {e['dissipated_friction']:.3e}, overlap correction −{e['overlap_correction']:.3e})",
+        f"energy imbalance     {e['imbalance']:.3e}",
+    ]
+    for k, v in s.get("similitude", {}).items():
+        lines.append(f"similitude           {k} = {v:.4g}")
+    return "\n".join(lines)
+
+
+def write_summary(out: Path, s: dict) -> None:
+    (Path(out) / "summary.json").write_text(json.dumps(s, indent=2))
