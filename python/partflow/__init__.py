@@ -4,7 +4,7 @@
 >>> sim = Simulation(Scenario.default(["run.t_end=0.01"]))
 >>> series = sim.run()          # dict of numpy arrays, one entry per series.csv column
 >>> sim.position.shape          # [n, 3], metres in the default scenario
-(3000, 3)
+(2500, 3)
 """
 
 from .scenario import DEFAULT_SCENARIO, Scenario, ScenarioError

@@ -58,19 +58,19 @@ WALL_KEYS = ("restitution", "friction_static", "friction_dynamic")
 EXPLICIT_KEYS = {"positions", "velocities", "radius", "density", "mass"}
 GENERATED_KEYS = {"count", "region", "radius", "density", "mass", "velocity", "velocity_spread"}
 
-#: The built-in scenario of ``partflow run`` without a file: 3,000 cohesive, frictional
-#: spheres (radius 4–6 mm, glass-like density) poured into a 0.3 m box under gravity.
+#: The built-in scenario of ``partflow run`` without a file: 2,500 cohesive, frictional
+#: spheres (radius 4–6 mm, glass-like density) poured into a 0.25 m box under gravity.
 DEFAULT_SCENARIO: dict[str, Any] = {
-    "run": {"t_end": 0.6, "record_every": 0.01, "seed": 0},
+    "run": {"t_end": 0.4, "record_every": 0.01, "seed": 0},
     "integrator": {"scheme": "trapezoidal", "adaptive": True, "dt": 1e-4, "dt_max": 1e-3, "tol": 1e-4},
-    "domain": {"lower": [0.0, 0.0, 0.0], "upper": [0.3, 0.3, 0.6], "periodic": [False, False, False]},
+    "domain": {"lower": [0.0, 0.0, 0.0], "upper": [0.25, 0.25, 0.4], "periodic": [False, False, False]},
     "forces": {"gravity": [0.0, 0.0, -9.81]},
     "contact": {"restitution": 0.6, "friction_static": 0.4, "friction_dynamic": 0.3},
     "nearfield": {"alpha1": 1e-3, "beta1": 1.0, "alpha2": 1.1e-5, "beta2": 2.0, "cutoff": 0.02},
     "particles": [
         {
-            "count": 3000,
-            "region": {"lower": [0.0, 0.0, 0.25], "upper": [0.3, 0.3, 0.6]},
+            "count": 2500,
+            "region": {"lower": [0.0, 0.0, 0.15], "upper": [0.25, 0.25, 0.4]},
             "radius": [0.004, 0.006],
             "density": 2500.0,
             "velocity": [0.0, 0.0, -0.5],

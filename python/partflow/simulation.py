@@ -158,7 +158,7 @@ class Simulation:
             w = csv.writer(fh)
             w.writerow(FINAL_COLUMNS)
             for i in range(len(rad)):
-                w.writerow([i, *map(repr, pos[i]), *map(repr, vel[i]), repr(rad[i]), repr(mass[i])])
+                w.writerow([i, *(repr(float(x)) for x in (*pos[i], *vel[i], rad[i], mass[i]))])
         os.replace(tmp, path)
 
     def summary(self) -> dict:

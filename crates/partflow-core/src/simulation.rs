@@ -153,10 +153,10 @@ pub struct Simulation {
 }
 
 /// Most contact sweeps per fixed-point iteration.
-pub const MAX_SWEEPS: u32 = 50;
+pub const MAX_SWEEPS: u32 = 20;
 /// The contact sweeps stop when the impulses change by less than `SWEEP_TOL × TOL` of
 /// their size.
-pub const SWEEP_TOL: f64 = 1e-2;
+pub const SWEEP_TOL: f64 = 1.0;
 
 enum Attempt {
     Accepted { iterations: u32, eps: f64, eps0: f64 },
