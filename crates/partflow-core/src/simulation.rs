@@ -156,7 +156,7 @@ pub struct Simulation {
 pub const MAX_SWEEPS: u32 = 20;
 /// The contact sweeps stop when the impulses change by less than `SWEEP_TOL × TOL` of
 /// their size.
-pub const SWEEP_TOL: f64 = 1.0;
+pub const SWEEP_TOL: f64 = 1e-2;
 
 enum Attempt {
     Accepted { iterations: u32, eps: f64, eps0: f64 },
