@@ -1,0 +1,47 @@
+"""The Python API over the same scenario: shapes, stepping, observables."""
+
+import numpy as np
+import pytest
+
+from partflow import Scenario, ScenarioError, Simulation
+
+BALL = {
+    "run": {"t_end": 0.5, "record_every": 0.1},
+    "forces": {"gravity": [0.0, 0.0, -9.81]},
+    "contact": {"restitution": 0.9, "restitution_velocity": 10.0, "restitution_min": 0.2},
+    "particles": [{"positions": [[0.5, 0.5, 0.3]], "radius": 0.01, "density": 2500.0}],
+}
+
+
+def test_dict_scenario_fills_defaults_and_walls_follow_contact():
+    sc = Scenario.from_dict(BALL)
+    assert sc["integrator"]["scheme"] == "trapezoidal" and sc["integrator"]["dt_max"] == 1e-3
+    assert sc["domain"]["walls"] == {"restitution": 0.9, "friction_static": 0.0, "friction_dynamic": 0.0}
+    assert sc["run"]["seed"] == 0
+    with pytest.raises(ScenarioError, match=r"^run\.t_end: missing \(required\)$"):
+        Scenario.from_dict({k: v for k, v in BALL.items() if k != "run"} | {"run": {}})
+
+
+def test_ball_on_floor_uses_the_velocity_dependent_law():
+    sim = Simulation(BALL)
+    assert sim.position.shape == (1, 3) and sim.velocity.shape == (1, 3)
+    assert sim.radius.shape == (1,) and sim.mass[0] == pytest.approx(2500 * 4 / 3 * np.pi * 1e-6)
+    h = 0.3 - 0.01
+    v_impact = np.sqrt(2 * 9.81 * h)
+    vz_before = 0.0
+    while sim.time < 0.5:
+        sim.step(0.5)
+        vz = sim.velocity[0, 2]
+        if vz > 0 > vz_before:
+            break
+        vz_before = vz
+    e = max(0.9 * (1 - v_impact / 10.0), 0.2)
+    assert -vz_before == pytest.approx(v_impact, rel=5e-3)
+    assert vz == pytest.approx(e * v_impact, rel=1e-2)
+
+
+def test_run_returns_series_arrays():
+    series = Simulation(BALL).run()
+    assert series["time"] == pytest.approx([0, 0.1, 0.2, 0.3, 0.4, 0.5])
+    total = series["total_energy"]
+    assert np.all(np.abs(total - total[0]) < 1e-6 * abs(total[0]))
