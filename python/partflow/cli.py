@@ -19,11 +19,14 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key, e.g. contact.restitution=0.5")
     r.add_argument("--threads", type=int, help="worker threads (sets RAYON_NUM_THREADS)")
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    i = sub.add_parser("identify", help="find scenario parameters that reproduce a target series (genetic algorithm on Dask)")
+    i.add_argument("problem", help="problem TOML file")
+    i.add_argument("--out", default="partflow-identify", help="output directory (default ./partflow-identify)")
+    i.add_argument("--scheduler", help="address of a running Dask scheduler (default: a local cluster)")
+    i.add_argument("--workers", type=int, help="local cluster worker processes (default: the cores)")
+    i.add_argument("--resume", action="store_true", help="continue the identification in --out")
+    i.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     return p
-
-
-class _Parser(argparse.ArgumentParser):
-    pass
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,6 +37,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(e.code or 0)
     if args.verb == "run":
         return _run(args)
+    if args.verb == "identify":
+        return _identify(args)
     return 2
 
 
@@ -80,6 +85,24 @@ def _run(args) -> int:
     if not args.quiet:
         print(format_summary(s))
     return code
+
+
+def _identify(args) -> int:
+    from .inverse import Problem, ProblemError, identify
+
+    if args.workers is not None and args.workers < 1:
+        return _fail("--workers: must be ≥ 1")
+    try:
+        problem = Problem.from_toml(args.problem)
+        res = identify(problem, args.out, scheduler=args.scheduler, workers=args.workers, resume=args.resume, log=None if args.quiet else print)
+    except ProblemError as e:
+        return _fail(str(e))
+    except KeyboardInterrupt:
+        return _fail(f"interrupted; continue with: partflow identify {args.problem} --out {args.out} --resume", 130)
+    if not args.quiet:
+        print(f"best cost {res.best_cost:.6g} after {res.generations} generations: " + ", ".join(f"{k} = {v:.6g}" for k, v in res.best_values.items()))
+        print(f"outputs in {args.out}: generations.csv population.csv best.toml convergence.png fit.png")
+    return 0
 
 
 if __name__ == "__main__":

@@ -1,0 +1,436 @@
+"""Inverse problems: find scenario parameters that reproduce a measured flow.
+
+Zohdi's genetic algorithm (book ch. 5, MODEL.md §6) over any scenario keys, each cost
+evaluation a whole simulation, spread over a Dask cluster (``dask.distributed``): a
+``LocalCluster`` by default, or a running scheduler.
+
+Cost (5.1), for each compared quantity A with target A*:
+``Π = ∫|A − A*| dt / ∫|A*| dt`` over the target's time span (trapezoidal rule on the target's
+times, the run's series linearly interpolated onto them); several quantities are combined as
+the weighted mean ``Σ w_q Π_q / Σ w_q``.
+
+>>> from partflow.inverse import Problem, identify
+>>> result = identify(Problem.from_toml("problem.toml"), "fit-out", workers=2)   # doctest: +SKIP
+>>> result.best_values, result.best_cost                                          # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .scenario import Scenario, ScenarioError, _apply_overrides, _read_toml
+
+__all__ = ["Problem", "ProblemError", "Result", "cost", "identify", "evaluate"]
+
+
+class ProblemError(ScenarioError):
+    """Bad problem file or unreachable cluster; ``str(err)`` is ``"<key path>: <what>"``."""
+
+
+GA_DEFAULTS = {"population": 20, "parents": 6, "children": 6, "generations": 50, "tolerance": 1e-3, "seed": 0}
+
+
+@dataclass
+class Problem:
+    """A validated identification problem.
+
+    ``scenario``: the resolved base scenario (dict); ``target_time`` ``[m]`` and
+    ``target`` ``{quantity: [m]}`` the measured series; ``weights`` per quantity;
+    ``keys``, ``lower``, ``upper`` ``[d]`` the design variables and their bounds; ``ga`` the
+    settings (S, P, K, G, tolerance, seed). ``digest`` identifies the problem for ``--resume``.
+    """
+
+    scenario: dict
+    target_time: np.ndarray
+    target: dict[str, np.ndarray]
+    weights: dict[str, float]
+    keys: list[str]
+    lower: np.ndarray
+    upper: np.ndarray
+    ga: dict = field(default_factory=lambda: dict(GA_DEFAULTS))
+    digest: str = ""
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "Problem":
+        """Reads and validates a problem file (paths inside are relative to it)."""
+        path = Path(path)
+        try:
+            raw = _read_toml(path)
+        except ScenarioError as e:
+            raise ProblemError(str(e).replace("scenario:", "problem:", 1)) from None
+        return cls.from_dict(raw, base=path.parent, digest_text=path.read_bytes())
+
+    @classmethod
+    def from_dict(cls, raw: dict, base: Path | str = ".", digest_text: bytes | None = None) -> "Problem":
+        base = Path(base)
+        allowed = {"scenario", "target", "parameters", "ga"}
+        for k in raw:
+            if k not in allowed:
+                raise ProblemError(f"{k}: unknown key")
+        if "scenario" not in raw:
+            raise ProblemError("scenario: missing (required)")
+        sc_path = base / raw["scenario"]
+        try:
+            scenario = Scenario.from_toml(sc_path).data
+        except ScenarioError as e:
+            raise ProblemError(f"scenario ({sc_path.name}): {e}") from None
+        tgt = raw.get("target")
+        if not isinstance(tgt, dict) or "series" not in tgt:
+            raise ProblemError("target.series: missing (required)")
+        for k in tgt:
+            if k not in ("series", "quantity", "quantities"):
+                raise ProblemError(f"target.{k}: unknown key")
+        if ("quantity" in tgt) == ("quantities" in tgt):
+            raise ProblemError("target: give exactly one of quantity and quantities")
+        weights = {tgt["quantity"]: 1.0} if "quantity" in tgt else dict(tgt["quantities"])
+        for q, w in weights.items():
+            if isinstance(w, bool) or not isinstance(w, (int, float)) or not (w > 0 and math.isfinite(w)):
+                raise ProblemError(f"target.quantities.{q}: weight must be a number > 0")
+        from .simulation import SERIES_COLUMNS
+
+        for q in weights:
+            if q not in SERIES_COLUMNS or q == "time":
+                raise ProblemError(f"target.quantity: {q!r} is not a series column")
+        t, target = _read_series(base / tgt["series"], list(weights))
+        params = raw.get("parameters")
+        if not isinstance(params, list) or not params:
+            raise ProblemError("parameters: at least one [[parameters]] entry is required")
+        keys, lo, hi = [], [], []
+        for i, p in enumerate(params):
+            for k in p:
+                if k not in ("key", "lower", "upper"):
+                    raise ProblemError(f"parameters[{i}].{k}: unknown key")
+            for k in ("key", "lower", "upper"):
+                if k not in p:
+                    raise ProblemError(f"parameters[{i}].{k}: missing (required)")
+            a, b = p["lower"], p["upper"]
+            if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in (a, b)) or not a < b:
+                raise ProblemError(f"parameters[{i}]: need finite lower < upper, got {a!r}, {b!r}")
+            for x in (a, b):  # the key must be a scenario key taking these values
+                try:
+                    Scenario(_apply_overrides(_copy(scenario), [f"{p['key']}={x!r}"]))
+                except ScenarioError as e:
+                    raise ProblemError(f"parameters[{i}].key: {e}") from None
+            keys.append(p["key"])
+            lo.append(float(a))
+            hi.append(float(b))
+        ga = dict(GA_DEFAULTS)
+        for k, v in raw.get("ga", {}).items():
+            if k not in GA_DEFAULTS:
+                raise ProblemError(f"ga.{k}: unknown key")
+            ga[k] = v
+        for k in ("population", "parents", "children", "generations"):
+            if isinstance(ga[k], bool) or not isinstance(ga[k], int) or ga[k] < 1:
+                raise ProblemError(f"ga.{k}: must be an integer ≥ 1")
+        if ga["parents"] + ga["children"] > ga["population"]:
+            raise ProblemError("ga.population: must be at least parents + children")
+        if ga["children"] > ga["parents"] + (ga["parents"] % 2):
+            raise ProblemError("ga.children: at most parents (children come from ranked parent pairs)")
+        if ga["parents"] < 2:
+            raise ProblemError("ga.parents: must be ≥ 2")
+        ga["tolerance"] = float(ga["tolerance"])
+        digest = hashlib.sha256((digest_text or json.dumps(raw, sort_keys=True, default=str).encode()) + json.dumps([t.tolist(), {k: v.tolist() for k, v in target.items()}]).encode()).hexdigest()
+        return cls(scenario, t, target, weights, keys, np.array(lo), np.array(hi), ga, digest)
+
+
+def _copy(d):
+    return json.loads(json.dumps(d))
+
+
+def _read_series(path: Path, quantities):
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except OSError:
+        raise ProblemError(f"target.series: cannot read {path}") from None
+    if not rows or "time" not in rows[0]:
+        raise ProblemError(f"target.series: {path.name} has no time column")
+    for q in quantities:
+        if q not in rows[0]:
+            raise ProblemError(f"target.series: {path.name} has no column {q!r}")
+    try:
+        t = np.array([float(r["time"]) for r in rows])
+        target = {q: np.array([float(r[q]) for r in rows]) for q in quantities}
+    except ValueError:
+        raise ProblemError(f"target.series: {path.name} holds a value that is not a number") from None
+    if len(t) < 2 or np.any(np.diff(t) <= 0):
+        raise ProblemError(f"target.series: {path.name} needs at least two rows with increasing time")
+    return t, target
+
+
+def cost(series: dict[str, np.ndarray], target_time, target: dict[str, np.ndarray], weights: dict[str, float]) -> float:
+    """Π of (5.1): the weighted mean over quantities of ∫|A − A*| dt / ∫|A*| dt."""
+    total, wsum = 0.0, 0.0
+    for q, w in weights.items():
+        a = np.interp(target_time, series["time"], series[q])
+        num = np.trapezoid(np.abs(a - target[q]), target_time)
+        den = np.trapezoid(np.abs(target[q]), target_time)
+        total += w * (num / den if den > 0 else num)
+        wsum += w
+    c = float(total / wsum)
+    return c if math.isfinite(c) else math.inf
+
+
+def evaluate(scenario: dict, keys: list[str], values: list[float], target_time, target, weights, threads: int | None = None):
+    """Runs one design string; returns ``(cost, error message or None)``. A failing or
+    non-finite run costs ``inf``."""
+    if threads is not None:
+        os.environ.setdefault("RAYON_NUM_THREADS", str(threads))
+    from .simulation import Simulation
+
+    try:
+        overrides = [f"{k}={float(v)!r}" for k, v in zip(keys, values)]
+        sc = Scenario(_apply_overrides(_copy(scenario), overrides))
+        sc.data["run"]["t_end"] = max(sc.data["run"]["t_end"], float(target_time[-1]))
+        series = Simulation(sc).run()
+        return cost(series, target_time, target, weights), None
+    except Exception as e:  # noqa: BLE001 - any failure of a candidate is its cost, logged
+        return math.inf, f"{type(e).__name__}: {e}"
+
+
+def _evaluate_on_worker(scenario, keys, values, target_time, target, weights, threads_by_host):
+    from distributed import get_worker
+
+    try:
+        host = get_worker().address.rsplit(":", 1)[0]
+        threads = threads_by_host.get(host, 1)
+    except ValueError:
+        threads = 1
+    return evaluate(scenario, keys, values, target_time, target, weights, threads)
+
+
+@dataclass
+class Result:
+    """Outcome of :func:`identify`: the best string, its cost, the best cost per generation."""
+
+    best_values: dict[str, float]
+    best_cost: float
+    history: list[float]
+    generations: int
+
+
+class _Evaluator:
+    """Submits evaluations to a Dask client, one task per design string."""
+
+    def __init__(self, problem: Problem, scheduler: str | None, workers: int | None):
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        logging.getLogger("distributed").setLevel(logging.ERROR)
+        self.problem = problem
+        self.cluster = None
+        if scheduler:
+            try:
+                self.client = Client(scheduler, timeout="10s")
+            except (OSError, TimeoutError) as e:
+                raise ProblemError(f"--scheduler {scheduler}: cannot connect (no Dask scheduler answered within 10 s)") from None
+            except ValueError as e:
+                raise ProblemError(f"--scheduler {scheduler}: {e}") from None
+        else:
+            n = workers or os.cpu_count() or 1
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+            self.client = Client(self.cluster)
+        self.threads_by_host = self._threads_by_host()
+
+    def _threads_by_host(self):
+        """Threads per simulation on each host: its cores over its worker threads."""
+        cores = self.client.run(os.cpu_count)
+        per_host: dict[str, int] = {}
+        host_cores: dict[str, int] = {}
+        for addr, n in cores.items():
+            host = addr.rsplit(":", 1)[0]
+            per_host[host] = per_host.get(host, 0) + 1
+            host_cores[host] = n or 1
+        return {h: max(1, host_cores[h] // per_host[h]) for h in per_host}
+
+    def __call__(self, generation: int, strings: list[np.ndarray]):
+        p = self.problem
+        futures = [
+            self.client.submit(
+                _evaluate_on_worker, p.scenario, p.keys, [float(x) for x in s], p.target_time, p.target, p.weights, self.threads_by_host,
+                key=f"partflow-eval-{p.digest[:12]}-{generation}-{i}", retries=3, pure=False,
+            )
+            for i, s in enumerate(strings)
+        ]
+        return self.client.gather(futures)
+
+    def close(self):
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def identify(problem: Problem, out: str | Path, scheduler: str | None = None, workers: int | None = None, resume: bool = False, log=print) -> Result:
+    """Runs the genetic algorithm of MODEL.md §6 and writes its outputs to ``out``.
+
+    Writes ``generations.csv``, ``population.csv``, ``best.toml``, ``convergence.png``,
+    ``fit.png``, ``errors.log`` (failed evaluations) and ``ga_state.json`` (the state after
+    each generation, written atomically: ``resume=True`` continues from it).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    ga = problem.ga
+    S, P, K, G = ga["population"], ga["parents"], ga["children"], ga["generations"]
+    lo, hi, d = problem.lower, problem.upper, len(problem.keys)
+    state_path = out / "ga_state.json"
+    if resume:
+        if not state_path.exists():
+            raise ProblemError(f"--resume: {out} holds no identification to resume")
+        st = json.loads(state_path.read_text())
+        if st["digest"] != problem.digest:
+            raise ProblemError(f"--resume: {out} holds a different problem")
+        rng = np.random.default_rng()
+        rng.bit_generator.state = st["rng"]
+        pop = [np.array(x) for x in st["population"]]
+        costs = list(st["costs"])
+        history = list(st["history"])
+        gen0 = st["generation"] + 1
+        done = st.get("done", False)
+        # drop rows written after the saved generation (an interruption mid-generation)
+        for name in ("generations.csv", "population.csv"):
+            _truncate_after(out / name, st["generation"])
+    else:
+        for name in ("generations.csv", "population.csv", "errors.log"):
+            (out / name).unlink(missing_ok=True)
+        rng = np.random.default_rng(ga["seed"])
+        pop = [lo + (hi - lo) * rng.random(d) for _ in range(S)]
+        costs = [None] * S
+        history = []
+        gen0 = 0
+        done = False
+        with open(out / "generations.csv", "w", newline="") as fh:
+            csv.writer(fh).writerow(["generation", "best_cost", "parent_mean_cost", "population_mean_cost", *problem.keys])
+        with open(out / "population.csv", "w", newline="") as fh:
+            csv.writer(fh).writerow(["generation", *problem.keys, "cost"])
+    evaluator = None
+    try:
+        gen = gen0
+        while not done and gen < G:
+            todo = [i for i, c in enumerate(costs) if c is None]
+            if todo:
+                evaluator = evaluator or _Evaluator(problem, scheduler, workers)
+                results = evaluator(gen, [pop[i] for i in todo])
+                with open(out / "population.csv", "a", newline="") as fh, open(out / "errors.log", "a") as err:
+                    w = csv.writer(fh)
+                    for i, (c, msg) in zip(todo, results):
+                        costs[i] = c = float(c)
+                        w.writerow([gen, *map(repr, map(float, pop[i])), repr(c)])
+                        if msg:
+                            err.write(f"generation {gen}: {dict(zip(problem.keys, map(float, pop[i])))}: {msg}\n")
+            order = sorted(range(S), key=lambda i: (costs[i], i))
+            pop = [pop[i] for i in order]
+            costs = [costs[i] for i in order]
+            history.append(costs[0])
+            finite = [c for c in costs if math.isfinite(c)]
+            with open(out / "generations.csv", "a", newline="") as fh:
+                csv.writer(fh).writerow([gen, *(repr(float(x)) for x in (costs[0], _mean(costs[:P]), _mean(finite), *pop[0]))])
+            if log:
+                log(f"generation {gen}: best cost {costs[0]:.6g}  " + ", ".join(f"{k} = {v:.6g}" for k, v in zip(problem.keys, pop[0])))
+            done = bool(costs[0] <= ga["tolerance"] or gen == G - 1)
+            if not done:
+                # children from ranked pairs (1,2), (3,4), ... of the parents; immigrants after
+                children = []
+                pair = 0
+                while len(children) < K:
+                    a, b = pop[(2 * pair) % P], pop[(2 * pair + 1) % P]
+                    phi1, phi2 = rng.random(d), rng.random(d)
+                    children.append(phi1 * a + (1 - phi1) * b)
+                    if len(children) < K:
+                        children.append(phi2 * b + (1 - phi2) * a)
+                    pair += 1
+                immigrants = [lo + (hi - lo) * rng.random(d) for _ in range(S - P - K)]
+                pop = pop[:P] + children + immigrants
+                costs = costs[:P] + [None] * (S - P)
+            _atomic_json(state_path, {"digest": problem.digest, "generation": gen, "population": [x.tolist() for x in pop], "costs": costs, "history": history, "rng": rng.bit_generator.state, "done": done})
+            gen += 1
+    finally:
+        if evaluator is not None:
+            evaluator.close()
+    # the last evaluated generation is sorted; its best is the best so far (parents are kept)
+    best = dict(zip(problem.keys, map(float, pop[0])))
+    _write_best(problem, best, out)
+    _plots(problem, history, best, out)
+    return Result(best, costs[0], history, len(history))
+
+
+def _truncate_after(path: Path, generation: int):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    keep = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= generation]
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as fh:
+        csv.writer(fh).writerows(keep)
+    os.replace(tmp, path)
+
+
+def _mean(xs):
+    xs = [x for x in xs if math.isfinite(x)]
+    return sum(xs) / len(xs) if xs else math.inf
+
+
+def _atomic_json(path: Path, obj):
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w") as fh:
+        json.dump(obj, fh)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def _write_best(problem: Problem, best: dict, out: Path):
+    sc = Scenario(_apply_overrides(_copy(problem.scenario), [f"{k}={v!r}" for k, v in best.items()]))
+    (out / "best.toml").write_text(sc.to_toml())
+
+
+def _plots(problem: Problem, history, best, out: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    gens = list(range(len(history)))
+    fig, ax = plt.subplots(figsize=(6, 4))
+    pops = {}
+    with open(out / "population.csv") as fh:
+        for r in csv.DictReader(fh):
+            pops.setdefault(int(r["generation"]), []).append(float(r["cost"]))
+    for g, cs in pops.items():
+        cs = [c for c in cs if math.isfinite(c) and c > 0]
+        ax.scatter([g] * len(cs), cs, s=8, color="0.7")
+    ax.semilogy(gens, [max(h, 1e-300) for h in history], "o-", label="best")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("cost Π")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "convergence.png", dpi=120)
+    plt.close(fig)
+    # the best run against the target
+    from .simulation import Simulation
+
+    sc = Scenario.from_toml(out / "best.toml")
+    sc.data["run"]["t_end"] = max(sc.data["run"]["t_end"], float(problem.target_time[-1]))
+    try:
+        series = Simulation(sc).run()
+    except Exception:  # noqa: BLE001 - a best string that fails has cost inf; plot the target alone
+        series = None
+    fig, axes = plt.subplots(len(problem.weights), 1, figsize=(6, 3 * len(problem.weights)), squeeze=False)
+    for ax, q in zip(axes[:, 0], problem.weights):
+        ax.plot(problem.target_time, problem.target[q], "k.", label="target")
+        if series is not None:
+            ax.plot(series["time"], series[q], "-", label="best")
+        ax.set_xlabel("time")
+        ax.set_ylabel(q)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(out / "fit.png", dpi=120)
+    plt.close(fig)
