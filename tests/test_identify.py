@@ -1,0 +1,185 @@
+"""partflow identify: a known parameter recovered through a real multi-process Dask cluster,
+monotone best cost, resume equal to a straight run, and a clear error without a scheduler."""
+
+import csv
+import json
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import write
+
+from partflow.inverse import Problem, identify
+
+BASE = """
+[run]
+t_end = 0.3
+record_every = 0.01
+seed = 4
+[domain]
+upper = [1, 1, 1]
+periodic = [true, true, true]
+[contact]
+restitution = 0.9
+[[particles]]
+count = 150
+radius = 0.04
+density = 1000
+velocity_spread = 1.0
+"""
+
+PROBLEM = """
+scenario = "base.toml"
+[target]
+series = "target/series.csv"
+quantity = "kinetic_energy"
+[[parameters]]
+key = "contact.restitution"
+lower = 0.2
+upper = 1.0
+[ga]
+population = 8
+parents = 2
+children = 2
+generations = {generations}
+tolerance = {tolerance}
+seed = 0
+"""
+
+
+@pytest.fixture(scope="module")
+def problem_dir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ga")
+    write(d, BASE, "base.toml")
+    r = subprocess.run([sys.executable, "-m", "partflow", "run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+def best_costs(out):
+    with open(Path(out) / "generations.csv") as fh:
+        return [float(r["best_cost"]) for r in csv.DictReader(fh)]
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """A scheduler and two single-threaded worker processes, started as a user would."""
+    port = free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    for _ in range(2):
+        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", addr, "--nthreads", "1", "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+    from distributed import Client
+
+    deadline = time.time() + 60
+    while True:
+        try:
+            with Client(addr, timeout="2s") as c:
+                if len(c.scheduler_info()["workers"]) >= 2:
+                    break
+        except OSError:
+            pass
+        if time.time() > deadline:
+            raise RuntimeError("dask cluster did not start")
+        time.sleep(0.5)
+    yield addr
+    for p in procs[::-1]:
+        p.terminate()
+    for p in procs:
+        p.wait(timeout=30)
+
+
+def test_identify_recovers_restitution_on_external_cluster(problem_dir, dask_cluster, tmp_path):
+    write(problem_dir, PROBLEM.format(generations=8, tolerance=1e-4), "problem.toml")
+    out = tmp_path / "fit"
+    r = subprocess.run([sys.executable, "-m", "partflow", "identify", problem_dir / "problem.toml", "--scheduler", dask_cluster, "--out", out, "-q"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    best = (out / "best.toml").read_text()
+    import tomllib
+
+    e = tomllib.loads(best)["contact"]["restitution"]
+    assert abs(e - 0.7) < 0.02, e
+    costs = best_costs(out)
+    assert all(b <= a for a, b in zip(costs, costs[1:])), costs
+    for name in ("population.csv", "convergence.png", "fit.png"):
+        assert (out / name).stat().st_size > 0
+    with open(out / "population.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows[0].keys() == {"generation", "contact.restitution", "cost"}
+    # the best toml runs
+    r = subprocess.run([sys.executable, "-m", "partflow", "run", out / "best.toml", "--out", tmp_path / "rerun", "-q"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_resume_equals_straight_run_and_same_seed_same_result(problem_dir, tmp_path):
+    write(problem_dir, PROBLEM.format(generations=4, tolerance=0.0), "problem4.toml")
+    prob = Problem.from_toml(problem_dir / "problem4.toml")
+    straight = identify(prob, tmp_path / "a", workers=2, log=None)
+
+    class Stop(Exception):
+        pass
+
+    def stop_at_2(line):
+        if line.startswith("generation 2"):
+            raise Stop
+
+    with pytest.raises(Stop):
+        identify(prob, tmp_path / "b", workers=2, log=stop_at_2)
+    assert json.loads((tmp_path / "b" / "ga_state.json").read_text())["generation"] == 1
+    resumed = identify(prob, tmp_path / "b", workers=2, resume=True, log=None)
+    assert resumed.best_values == straight.best_values and resumed.history == straight.history
+    for name in ("generations.csv", "population.csv", "best.toml"):
+        assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text(), name
+
+
+def test_unreachable_scheduler_is_one_line_exit_2(problem_dir, tmp_path):
+    write(problem_dir, PROBLEM.format(generations=2, tolerance=0.0), "problem2.toml")
+    port = free_port()
+    r = subprocess.run([sys.executable, "-m", "partflow", "identify", problem_dir / "problem2.toml", "--scheduler", f"tcp://127.0.0.1:{port}", "--out", tmp_path / "x"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2
+    assert r.stderr == f"error: --scheduler tcp://127.0.0.1:{port}: cannot connect (no Dask scheduler answered within 10 s)\n"
+
+
+def test_bad_problem_files(problem_dir, tmp_path):
+    cases = [
+        (PROBLEM.format(generations=2, tolerance=0).replace('key = "contact.restitution"', 'key = "contact.restitutoin"'), "error: parameters[0].key: contact.restitutoin: unknown key (did you mean restitution?)"),
+        (PROBLEM.format(generations=2, tolerance=0).replace('"kinetic_energy"', '"kinetic"'), "error: target.quantity: 'kinetic' is not a series column"),
+        (PROBLEM.format(generations=2, tolerance=0).replace("upper = 1.0", "upper = 0.1"), "error: parameters[0]: need finite lower < upper"),
+    ]
+    for text, expected in cases:
+        write(problem_dir, text, "bad.toml")
+        r = subprocess.run([sys.executable, "-m", "partflow", "identify", problem_dir / "bad.toml", "--out", tmp_path / "x"], capture_output=True, text=True)
+        assert r.returncode == 2 and r.stderr.startswith(expected), r.stderr
+        assert r.stderr.count("\n") == 1
+
+
+def test_failing_simulation_costs_inf_and_is_logged(problem_dir, tmp_path):
+    # a fixed explicit step up to 0.3 lets particles jump across the box: those runs stop with
+    # an error, cost inf, and the error is logged; the others still rank
+    explicit = BASE.replace("[domain]", '[integrator]\nscheme = "explicit"\nadaptive = false\ndt = 1e-4\n[domain]')
+    write(problem_dir, explicit.replace("record_every = 0.01", "record_every = 0.3"), "base_explicit.toml")
+    text = PROBLEM.format(generations=2, tolerance=0.0).replace('"base.toml"', '"base_explicit.toml"')
+    text += '[[parameters]]\nkey = "integrator.dt"\nlower = 1e-4\nupper = 0.3\n'
+    # parameters must precede [ga] in TOML: move the table
+    head, ga = text.split("[ga]")
+    ga_lines, extra = ga.split("[[parameters]]")
+    text = head + "[[parameters]]" + extra + "[ga]" + ga_lines
+    write(problem_dir, text, "partly_bad.toml")
+    res = identify(Problem.from_toml(problem_dir / "partly_bad.toml"), tmp_path / "o", workers=1, log=None)
+    with open(tmp_path / "o" / "population.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    bad = [r for r in rows if r["cost"] == "inf"]
+    assert bad, "expected some failing runs"
+    assert all(float(r["integrator.dt"]) > 1e-3 for r in bad)
+    assert "SimulationError: run: " in (tmp_path / "o" / "errors.log").read_text()
+    assert res.best_cost < 1
