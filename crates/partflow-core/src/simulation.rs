@@ -129,6 +129,8 @@ pub struct Simulation {
     /// Contacts that carried an impulse in the last step.
     pub active_contacts: usize,
     gravity_potential0: f64,
+    added_kinetic: f64,
+    added_potential: f64,
     accel_max: f64,
     rmin: f64,
     rmax: f64,
@@ -202,6 +204,8 @@ impl Simulation {
         let mut sim = Simulation {
             dt_next: params.integrator.dt,
             gravity_potential0: 0.0,
+            added_kinetic: 0.0,
+            added_potential: 0.0,
             accel_max: norm(params.gravity),
             state,
             domain,
@@ -307,6 +311,156 @@ impl Simulation {
         while self.time < t_end {
             self.step(Some(t_end))?;
         }
+        Ok(())
+    }
+
+    /// Like [`advance_to`](Self::advance_to) but stops after `max_steps` accepted steps;
+    /// returns whether `t_end` was reached. Lets a caller look up (signals, progress) without
+    /// changing the step sequence.
+    pub fn advance_steps(&mut self, t_end: f64, max_steps: u64) -> Result<bool, Error> {
+        let mut k = 0;
+        while self.time < t_end && k < max_steps {
+            self.step(Some(t_end))?;
+            k += 1;
+        }
+        Ok(self.time >= t_end)
+    }
+
+    /// Contacts that carried an impulse in the last step, per particle `[n]`.
+    pub fn contact_counts(&self) -> Vec<u32> {
+        let mut c = vec![0u32; self.len()];
+        for k in &self.prev_contacts {
+            if k.lambda > 0.0 {
+                c[k.i as usize] += 1;
+                if !k.is_wall() {
+                    c[k.j as usize] += 1;
+                }
+            }
+        }
+        c
+    }
+
+    /// Appends particles (a pour). They must not overlap anything (checked by the caller);
+    /// their potential energy joins the ledger's reference so the balance stays closed.
+    pub fn add_particles(&mut self, add: &State) -> Result<(), Error> {
+        add.validate()?;
+        let g = self.params.gravity;
+        for i in 0..add.len() {
+            self.state.position.push(self.domain.wrap(add.position[i]));
+            self.state.velocity.push(add.velocity[i]);
+            self.state.radius.push(add.radius[i]);
+            self.state.mass.push(add.mass[i]);
+            self.gravity_potential0 -= add.mass[i] * dot(g, add.position[i]);
+            self.added_potential -= add.mass[i] * dot(g, add.position[i]);
+            self.added_kinetic += 0.5 * add.mass[i] * dot(add.velocity[i], add.velocity[i]);
+        }
+        let n = self.len();
+        self.rmin = self.state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
+        self.rmax = self.state.radius.iter().cloned().fold(0.0, f64::max);
+        for b in [&mut self.f0, &mut self.fit, &mut self.v_free, &mut self.vf_prev, &mut self.imp, &mut self.imp_rest, &mut self.v_new, &mut self.r_it, &mut self.r_prev] {
+            b.resize(n, [0.0; 3]);
+        }
+        Ok(())
+    }
+
+    /// Kinetic + gravitational energy brought in by added particles [energy]: the ledger's
+    /// reference grows by it.
+    pub fn added_energy(&self) -> f64 {
+        self.added_kinetic + self.added_potential
+    }
+
+    /// Everything needed to continue bit for bit: state, clock, counters, step size, ledger,
+    /// and the resting contacts that warm-start the next step. See [`restore`](Self::restore).
+    pub fn checkpoint(&self) -> Vec<u8> {
+        let mut w = Writer(Vec::new());
+        w.0.extend_from_slice(CHECKPOINT_MAGIC);
+        w.u64(CHECKPOINT_VERSION);
+        let st = &self.state;
+        w.u64(st.len() as u64);
+        for i in 0..st.len() {
+            w.v3(st.position[i]);
+            w.v3(st.velocity[i]);
+            w.f(st.radius[i]);
+            w.f(st.mass[i]);
+        }
+        for x in [self.time, self.dt_next, self.prev_dt, self.accel_max, self.gravity_potential0, self.added_kinetic, self.last.dt, self.added_potential] {
+            w.f(x);
+        }
+        for x in [self.steps, self.rejected, self.iterations_total, self.unconverged, self.sweeps_total, self.last.iterations as u64, self.last.rejected as u64, self.active_contacts as u64] {
+            w.u64(x);
+        }
+        let l = &self.ledger;
+        for x in [l.impact, l.friction, l.correction, l.gravity_potential_change] {
+            w.f(x);
+        }
+        let warm: Vec<&Contact> = self.prev_contacts.iter().filter(|c| c.resting && c.lambda > 0.0).collect();
+        w.u64(warm.len() as u64);
+        for c in warm {
+            w.u64(c.i as u64);
+            w.u64(c.j as u64);
+            w.f(c.lambda);
+            w.v3(c.ft);
+        }
+        let sum = fnv1a(&w.0);
+        w.u64(sum);
+        w.0
+    }
+
+    /// Restores a [`checkpoint`](Self::checkpoint) into a simulation built with the same
+    /// domain and parameters. Errors name what is wrong (foreign file, other version, corrupt).
+    pub fn restore(&mut self, bytes: &[u8]) -> Result<(), Error> {
+        let bad = |w: &str| Error::input("checkpoint", w.to_string());
+        if bytes.len() < CHECKPOINT_MAGIC.len() + 16 || &bytes[..CHECKPOINT_MAGIC.len()] != CHECKPOINT_MAGIC {
+            return Err(bad("not a partflow checkpoint"));
+        }
+        let (body, tail) = bytes.split_at(bytes.len() - 8);
+        if fnv1a(body) != u64::from_le_bytes(tail.try_into().unwrap()) {
+            return Err(bad("corrupted (checksum mismatch)"));
+        }
+        let mut r = Reader { b: body, at: CHECKPOINT_MAGIC.len() };
+        let version = r.u64()?;
+        if version != CHECKPOINT_VERSION {
+            return Err(bad(&format!("written by checkpoint format {version}, this partflow reads {CHECKPOINT_VERSION}")));
+        }
+        let n = r.u64()? as usize;
+        let mut st = State::default();
+        for _ in 0..n {
+            st.position.push(r.v3()?);
+            st.velocity.push(r.v3()?);
+            st.radius.push(r.f()?);
+            st.mass.push(r.f()?);
+        }
+        let fl: Vec<f64> = (0..8).map(|_| r.f()).collect::<Result<_, _>>()?;
+        let it: Vec<u64> = (0..8).map(|_| r.u64()).collect::<Result<_, _>>()?;
+        let lg: Vec<f64> = (0..4).map(|_| r.f()).collect::<Result<_, _>>()?;
+        let m = r.u64()? as usize;
+        let mut prev = Vec::with_capacity(m);
+        for _ in 0..m {
+            let i = r.u64()? as u32;
+            let j = r.u64()? as u32;
+            let lambda = r.f()?;
+            let ft = r.v3()?;
+            prev.push(Contact { i, j, lambda, ft, resting: true, ..Default::default() });
+        }
+        if r.at != body.len() {
+            return Err(bad("corrupted (trailing bytes)"));
+        }
+        // add_particles resizes the scratch buffers; every counter is overwritten below
+        self.state = State::default();
+        self.add_particles(&st)?;
+        self.state = st;
+        [self.time, self.dt_next, self.prev_dt, self.accel_max, self.gravity_potential0, self.added_kinetic, self.last.dt, self.added_potential] =
+            [fl[0], fl[1], fl[2], fl[3], fl[4], fl[5], fl[6], fl[7]];
+        self.steps = it[0];
+        self.rejected = it[1];
+        self.iterations_total = it[2];
+        self.unconverged = it[3];
+        self.sweeps_total = it[4];
+        self.last.iterations = it[5] as u32;
+        self.last.rejected = it[6] as u32;
+        self.active_contacts = it[7] as usize;
+        self.ledger = Ledger { impact: lg[0], friction: lg[1], correction: lg[2], gravity_potential_change: lg[3] };
+        self.prev_contacts = prev;
         Ok(())
     }
 
@@ -746,6 +900,56 @@ impl Simulation {
         let cs = &self.contacts;
         (par::sum(cs.len(), |k| cs[k].change), par::sum(cs.len(), |k| norm(cs[k].impulse())))
     }
+}
+
+const CHECKPOINT_MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
+/// Bumped whenever the checkpoint layout changes.
+pub const CHECKPOINT_VERSION: u64 = 1;
+
+struct Writer(Vec<u8>);
+impl Writer {
+    fn u64(&mut self, x: u64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn f(&mut self, x: f64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn v3(&mut self, v: Vec3) {
+        for x in v {
+            self.f(x);
+        }
+    }
+}
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+impl Reader<'_> {
+    fn take(&mut self) -> Result<[u8; 8], Error> {
+        let s = self.b.get(self.at..self.at + 8).ok_or_else(|| Error::input("checkpoint", "corrupted (truncated)"))?;
+        self.at += 8;
+        Ok(s.try_into().unwrap())
+    }
+    fn u64(&mut self) -> Result<u64, Error> {
+        Ok(u64::from_le_bytes(self.take()?))
+    }
+    fn f(&mut self) -> Result<f64, Error> {
+        Ok(f64::from_le_bytes(self.take()?))
+    }
+    fn v3(&mut self) -> Result<Vec3, Error> {
+        Ok([self.f()?, self.f()?, self.f()?])
+    }
+}
+
+/// FNV-1a 64-bit: a checksum against torn or damaged files (not a cryptographic hash).
+fn fnv1a(b: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &x in b {
+        h ^= x as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -200,3 +200,38 @@ fn generation_places_without_overlap() {
     let err = place(&too_many, (&[], &[]), &dom, &mut group_rng(0, 0), "particles[0]").unwrap_err();
     assert!(err.to_string().starts_with("particles[0].count: cannot place 100000 spheres"), "{err}");
 }
+
+/// A run split by checkpoint/restore into a fresh simulation ends bit-identical to a straight
+/// run (state, clock, counters, ledger), and damaged checkpoints are refused.
+#[test]
+fn checkpoint_restore_continues_bit_for_bit() {
+    let make = || {
+        let dom = open_box(0.2);
+        let g = Group { count: 300, lower: [0.0; 3], upper: [0.2, 0.2, 0.2], radius_min: 0.006, radius_max: 0.008, velocity: [0.0; 3], velocity_spread: 0.2 };
+        let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(5, 0), "p").unwrap();
+        let mass = radius.iter().map(|r| 2500.0 * r * r * r).collect();
+        let mut p = params(Scheme::Trapezoidal, 0.5);
+        p.gravity = [0.0, 0.0, -9.81];
+        p.contact.friction_static = 0.4;
+        p.contact.friction_dynamic = 0.3;
+        p.walls = p.contact;
+        p.nearfield = Some(NearField { alpha1: 1e-6, beta1: 1.0, alpha2: 1.5e-8, beta2: 2.0, cutoff: 0.02 });
+        Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap()
+    };
+    let mut straight = make();
+    straight.advance_to(0.3).unwrap();
+    let mut first = make();
+    // stop between steps, as an interrupted run does (advance_to(t) would shorten a step)
+    assert!(!first.advance_steps(0.3, 150).unwrap());
+    let bytes = first.checkpoint();
+    let mut second = make();
+    second.restore(&bytes).unwrap();
+    second.advance_to(0.3).unwrap();
+    assert!(straight.state == second.state, "states differ");
+    assert_eq!((straight.time, straight.steps, straight.rejected), (second.time, second.steps, second.rejected));
+    assert_eq!(straight.record().ledger, second.record().ledger);
+    let mut broken = bytes.clone();
+    broken[100] ^= 1;
+    assert_eq!(make().restore(&broken).unwrap_err().to_string(), "checkpoint: corrupted (checksum mismatch)");
+    assert_eq!(make().restore(b"hello world, not a checkpoint").unwrap_err().to_string(), "checkpoint: not a partflow checkpoint");
+}
