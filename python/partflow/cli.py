@@ -19,6 +19,16 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key, e.g. contact.restitution=0.5")
     r.add_argument("--threads", type=int, help="worker threads (sets RAYON_NUM_THREADS)")
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    rs = sub.add_parser("resume", help="continue the run in DIR from its checkpoint, appending to its outputs")
+    rs.add_argument("dir", help="run directory")
+    rs.add_argument("--t-end", type=float, help="new end time (to go past the original t_end)")
+    rs.add_argument("--threads", type=int, help="worker threads (sets RAYON_NUM_THREADS)")
+    rs.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    pl = sub.add_parser("plot", help="energy.png, temperature.png, snapshot.png of a run directory")
+    pl.add_argument("dir", help="run directory")
+    pl.add_argument("--movie", action="store_true", help="also movie.gif from trajectory.h5")
+    inf = sub.add_parser("info", help="what ran in DIR, how long, how far it got, the energy ledger")
+    inf.add_argument("dir", help="run directory")
     i = sub.add_parser("identify", help="find scenario parameters that reproduce a target series (genetic algorithm on Dask)")
     i.add_argument("problem", help="problem TOML file")
     i.add_argument("--out", default="partflow-identify", help="output directory (default ./partflow-identify)")
@@ -30,6 +40,14 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except BrokenPipeError:  # output piped into `head` and the like
+        sys.stdout = open(os.devnull, "w")
+        return 0
+
+
+def _main(argv: list[str] | None = None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)
@@ -39,6 +57,12 @@ def main(argv: list[str] | None = None) -> int:
         return _run(args)
     if args.verb == "identify":
         return _identify(args)
+    if args.verb == "resume":
+        return _run(args, resume=True)
+    if args.verb == "plot":
+        return _plot(args)
+    if args.verb == "info":
+        return _info(args)
     return 2
 
 
@@ -47,21 +71,25 @@ def _fail(msg: str, code: int = 2) -> int:
     return code
 
 
-def _run(args) -> int:
+def _run(args, resume: bool = False) -> int:
     if args.threads is not None:
         if args.threads < 1:
             return _fail("--threads: must be ≥ 1")
         os.environ["RAYON_NUM_THREADS"] = str(args.threads)
     # the core (and its thread pool) loads only after RAYON_NUM_THREADS is final
     from .scenario import Scenario, ScenarioError
-    from .simulation import Simulation, SimulationError, format_summary, write_summary
+    from .simulation import Interrupted, Simulation, SimulationError, format_summary, write_summary
 
+    out = args.dir if resume else args.out
     try:
-        sc = Scenario.from_toml(args.scenario, args.overrides) if args.scenario else Scenario.default(args.overrides)
-        sim = Simulation(sc)
+        if resume:
+            sim = Simulation.resume(out, args.t_end)
+            sc = sim.scenario
+        else:
+            sc = Scenario.from_toml(args.scenario, args.overrides) if args.scenario else Scenario.default(args.overrides)
+            sim = Simulation(sc)
     except ScenarioError as e:
         return _fail(str(e))
-    out = args.out
     try:
         os.makedirs(out, exist_ok=True)
         probe = os.path.join(out, ".partflow-write-test")
@@ -71,20 +99,77 @@ def _run(args) -> int:
     except OSError as e:
         return _fail(f"--out {out}: cannot write there ({e.strerror})")
     if not args.quiet:
-        print(f"partflow: {sim.n} particles, t_end = {sc['run']['t_end']:g}, output in {out}")
+        what = f"resuming at t = {sim.time:.6g}" if resume else f"{sim.n} particles"
+        print(f"partflow: {what}, t_end = {sc['run']['t_end']:g}, output in {out}")
     code = 0
     try:
-        sim.run(out)
+        sim.run(out, progress=not args.quiet and sys.stdout.isatty(), append=resume)
     except SimulationError as e:
         code = _fail(str(e) + "; outputs so far kept", 1)
-    except KeyboardInterrupt:
-        sim.write_final(os.path.join(out, "final.csv"))
-        code = _fail(f"interrupted at t = {sim.time:.6g}; series so far and final.csv (state at that time) kept", 130)
+    except Interrupted as e:
+        code = _fail(f"{e}; checkpoint written, continue with: partflow resume {out}", 128 + e.signum)
+    except OSError as e:
+        code = _fail(f"--out {out}: {e.strerror or e} (outputs written so far are kept)", 2)
     s = sim.summary()
-    write_summary(out, s)
+    s["status"] = "finished" if code == 0 else ("interrupted" if code >= 128 else "failed")
+    try:
+        write_summary(out, s)
+    except OSError:
+        pass
     if not args.quiet:
         print(format_summary(s))
     return code
+
+
+def _plot(args) -> int:
+    from .plots import movie, plot_dir
+
+    d = args.dir
+    if not os.path.exists(os.path.join(d, "series.csv")):
+        return _fail(f"plot: {d} holds no partflow run (no series.csv)")
+    try:
+        paths = plot_dir(d)
+        if args.movie:
+            paths.append(movie(d))
+    except (OSError, ValueError, KeyError) as e:
+        return _fail(f"plot: {e}")
+    print("wrote " + " ".join(str(p) for p in paths))
+    return 0
+
+
+def _info(args) -> int:
+    import json
+
+    from .simulation import format_summary
+
+    d = args.dir
+    p = os.path.join(d, "summary.json")
+    if not os.path.exists(p):
+        return _fail(f"info: {d} holds no partflow run (no summary.json)")
+    try:
+        with open(p) as fh:
+            s = json.load(fh)
+    except ValueError:
+        return _fail(f"info: {p} is corrupted")
+    import tomllib
+
+    try:
+        with open(os.path.join(d, "scenario.toml"), "rb") as fh:
+            t_end = tomllib.load(fh)["run"]["t_end"]
+    except (OSError, ValueError, KeyError):
+        t_end = float("nan")
+    print(f"run in {d}: {s.get('status', 'finished')}, reached t = {s['time']:.6g} of t_end = {t_end:g}")
+    print(format_summary(s))
+    ck = os.path.join(d, "checkpoint.bin")
+    if os.path.exists(ck):
+        from .runner import read_checkpoint
+
+        try:
+            h, _ = read_checkpoint(ck)
+            print(f"checkpoint           t = {h['time']:.6g}, step {h['steps']} (partflow {h['partflow']})")
+        except ValueError as e:  # ScenarioError: a damaged file is reported, not raised
+            print(f"checkpoint           unreadable: {e}")
+    return 0
 
 
 def _identify(args) -> int:

@@ -53,7 +53,9 @@ SCHEMA: dict[str, dict[str, Any]] = {
         "friction_dynamic": 0.0,
     },
     "nearfield": {"alpha1": 1e-7, "beta1": 1.0, "alpha2": 2.5e-9, "beta2": 2.0, "cutoff": 0.04},
+    "output": {"every": OPTIONAL, "formats": ["h5md", "vtk", "plots"], "checkpoint_every": OPTIONAL},
 }
+FORMATS = ("h5md", "vtk", "plots")
 WALL_KEYS = ("restitution", "friction_static", "friction_dynamic")
 EXPLICIT_KEYS = {"positions", "velocities", "radius", "density", "mass"}
 GENERATED_KEYS = {"count", "region", "radius", "density", "mass", "velocity", "velocity_spread"}
@@ -355,6 +357,15 @@ def _resolve(raw: dict) -> dict:
     run["t_end"] = _number(run["t_end"], "run.t_end", positive=True)
     run["record_every"] = _number(run.get("record_every", run["t_end"] / 100), "run.record_every", positive=True)
     run["seed"] = _number(run["seed"], "run.seed", nonneg=True, integer=True)
+
+    o = out["output"]
+    o["every"] = _number(o.get("every", run["record_every"]), "output.every", positive=True)
+    o["checkpoint_every"] = _number(o.get("checkpoint_every", run["t_end"] / 10), "output.checkpoint_every", positive=True)
+    if not isinstance(o["formats"], list) or not all(isinstance(f, str) for f in o["formats"]):
+        raise ScenarioError("output.formats: expected a list of names from " + ", ".join(FORMATS))
+    for f in o["formats"]:
+        if f not in FORMATS:
+            raise ScenarioError(f"output.formats: unknown format {f!r}{_suggest(f, FORMATS)}")
 
     it = out["integrator"]
     if it["scheme"] not in ("trapezoidal", "explicit"):

@@ -26,6 +26,15 @@ SERIES_COLUMNS = (
 FINAL_COLUMNS = ("id", "x", "y", "z", "vx", "vy", "vz", "radius", "mass")
 
 
+class Interrupted(Exception):
+    """A run stopped by SIGINT or SIGTERM after writing its checkpoint; ``signum`` says which."""
+
+    def __init__(self, signum: int, time: float):
+        super().__init__(f"interrupted at t = {time:.6g}")
+        self.signum = signum
+        self.time = time
+
+
 class Simulation:
     """A simulation of one :class:`Scenario`.
 
@@ -63,6 +72,37 @@ class Simulation:
         self.n = len(rad)
         self.initial = self.record()
         self.wall_time = 0.0
+
+    @classmethod
+    def resume(cls, run_dir: str | Path, t_end: float | None = None) -> "Simulation":
+        """The simulation of ``run_dir`` (its ``scenario.toml``) restored from its checkpoint,
+        with ``run.t_end`` raised to ``t_end`` if given. Raises :class:`ScenarioError` for a
+        directory that holds no run, a finished run, or a foreign or corrupted checkpoint."""
+        from .runner import read_checkpoint
+        from .scenario import ScenarioError
+
+        run_dir = Path(run_dir)
+        if not (run_dir / "scenario.toml").exists() or not (run_dir / "checkpoint.bin").exists():
+            raise ScenarioError(f"resume: {run_dir} holds no partflow run with a checkpoint")
+        header, core = read_checkpoint(run_dir / "checkpoint.bin")
+        sc = Scenario.from_toml(run_dir / "scenario.toml")
+        if header.get("scenario_digest") != _digest(sc):
+            raise ScenarioError(f"resume: {run_dir}/checkpoint.bin belongs to another scenario than {run_dir}/scenario.toml")
+        if t_end is not None:
+            if not t_end > header["time"]:
+                raise ScenarioError(f"--t-end: {t_end} is not after the checkpoint time {header['time']:.6g}")
+            sc.data["run"]["t_end"] = float(t_end)
+            sc = Scenario(sc.data)
+        elif header["time"] >= sc["run"]["t_end"] * (1 - 1e-12):
+            raise ScenarioError(f"resume: the run in {run_dir} is finished (t_end = {sc['run']['t_end']:g}); give --t-end to go further")
+        sim = cls(sc)
+        try:
+            sim._sim.restore(core)
+        except ValueError as e:
+            raise ScenarioError(f"resume: {run_dir}/checkpoint.bin: {str(e).split(': ', 1)[-1]}") from None
+        sim.n = len(sim.radius)
+        sim.wall_time = header.get("wall_time", 0.0)
+        return sim
 
     # state ----------------------------------------------------------------------------
     @property
@@ -111,44 +151,20 @@ class Simulation:
         finally:
             self.wall_time += _time.perf_counter() - t0
 
-    def run(self, out: str | Path | None = None, on_record=None) -> dict[str, np.ndarray]:
+    def run(self, out: str | Path | None = None, on_record=None, progress: bool = False, append: bool = False) -> dict[str, np.ndarray]:
         """Run to ``run.t_end``, recording every ``run.record_every``.
 
-        With ``out``, writes ``series.csv`` (row by row, flushed: an interrupted run keeps
-        what it recorded), ``scenario.toml`` (the resolved scenario) and, at the end,
-        ``final.csv``. Returns the series as a dict of arrays keyed by column.
+        With ``out``, writes ``scenario.toml`` (the resolved scenario), ``series.csv`` row by
+        row (flushed), the ``[output]`` formats (``trajectory.h5``, ``particles.pvd`` +
+        ``vtk/``, plots at the end), checkpoints every ``output.checkpoint_every`` and on
+        SIGINT/SIGTERM (then :class:`Interrupted` is raised), and at the end ``final.csv`` and
+        a last checkpoint (``partflow resume --t-end`` goes on from it). ``append`` continues
+        the outputs of a resumed run. Returns the series recorded by this call as a dict of
+        arrays keyed by column.
         """
-        run = self.scenario["run"]
-        t_end, every = run["t_end"], run["record_every"]
-        times = [k * every for k in range(1, int(math.floor(t_end / every * (1 + 1e-12))) + 1) if k * every < t_end * (1 - 1e-12)]
-        times.append(t_end)
-        rows = [self.initial]
-        writer = None
-        if out is not None:
-            out = Path(out)
-            out.mkdir(parents=True, exist_ok=True)
-            (out / "scenario.toml").write_text(self.scenario.to_toml())
-            fh = open(out / "series.csv", "w", newline="")
-            writer = csv.writer(fh)
-            writer.writerow(SERIES_COLUMNS)
-            _write_row(writer, fh, self.initial)
-        try:
-            for t in times:
-                if t <= self.time:
-                    continue
-                self.advance_to(t)
-                r = self.record()
-                rows.append(r)
-                if writer is not None:
-                    _write_row(writer, fh, r)
-                if on_record is not None:
-                    on_record(r)
-        finally:
-            if writer is not None:
-                fh.close()
-        if out is not None:
-            self.write_final(out / "final.csv")
-        return {c: np.array([r[c] for r in rows]) for c in SERIES_COLUMNS}
+        from .runner import Runner
+
+        return Runner(self, out, on_record=on_record, progress=progress, append=append).run()
 
     def write_final(self, path: str | Path) -> None:
         """Writes the current state as ``final.csv`` (``id, x, y, z, vx, vy, vz, radius, mass``)."""
@@ -165,7 +181,7 @@ class Simulation:
         """Run summary: counts, rates, stage timers, the energy ledger, similitude numbers."""
         c = self.counters()
         last = self.record()
-        e0 = self.initial["total_energy"]
+        e0 = self.initial["total_energy"] + last.get("added_energy", 0.0)
         steps = max(c["steps"], 1)
         s = {
             "particles": self.n,
@@ -197,6 +213,16 @@ class Simulation:
                 "alpha2/(m L^(beta2+1)) T^2": nf["alpha2"] / m * t**2 * length ** (-(nf["beta2"] + 1)),
             }
         return s
+
+
+def _digest(sc: Scenario) -> str:
+    """Identifies a scenario up to its end time (which `resume --t-end` may change)."""
+    import copy
+    import hashlib
+
+    d = copy.deepcopy(sc.data)
+    d["run"].pop("t_end", None)
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
 def _write_row(writer, fh, r):

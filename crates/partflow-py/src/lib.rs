@@ -96,6 +96,33 @@ impl PySimulation {
         py.detach(|| sim.advance_to(t_end)).map_err(map_err)
     }
 
+    /// Advance towards `t_end`, at most `max_steps` steps; returns whether `t_end` was reached.
+    fn advance_steps(&mut self, py: Python<'_>, t_end: f64, max_steps: u64) -> PyResult<bool> {
+        let sim = &mut self.inner;
+        py.detach(|| sim.advance_steps(t_end, max_steps)).map_err(map_err)
+    }
+
+    /// Everything needed to continue bit for bit, as bytes.
+    fn checkpoint<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
+        pyo3::types::PyBytes::new(py, &self.inner.checkpoint())
+    }
+
+    /// Restores a checkpoint made by a simulation of the same scenario.
+    fn restore(&mut self, data: &[u8]) -> PyResult<()> {
+        self.inner.restore(data).map_err(map_err)
+    }
+
+    /// Contacts that carried an impulse in the last step, per particle `[n]`.
+    fn contact_counts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        self.inner.contact_counts().into_pyarray(py)
+    }
+
+    /// Appends particles (arrays `[k, 3]`, `[k, 3]`, `[k]`, `[k]`).
+    fn add_particles(&mut self, position: PyReadonlyArray2<f64>, velocity: PyReadonlyArray2<f64>, radius: PyReadonlyArray1<f64>, mass: PyReadonlyArray1<f64>) -> PyResult<()> {
+        let st = core::State { position: vec3s(&position, "position")?, velocity: vec3s(&velocity, "velocity")?, radius: radius.as_array().to_vec(), mass: mass.as_array().to_vec() };
+        self.inner.add_particles(&st).map_err(map_err)
+    }
+
     /// One accepted step not passing `t_limit`; returns (dt, iterations, rejected).
     #[pyo3(signature = (t_limit=None))]
     fn step(&mut self, py: Python<'_>, t_limit: Option<f64>) -> PyResult<(f64, u32, u32)> {
@@ -122,6 +149,7 @@ impl PySimulation {
         d.set_item("dissipated_friction", r.ledger.friction)?;
         d.set_item("correction_energy", r.ledger.correction)?;
         d.set_item("total_energy", r.total())?;
+        d.set_item("added_energy", self.inner.added_energy())?;
         d.set_item("momentum_x", r.obs.momentum[0])?;
         d.set_item("momentum_y", r.obs.momentum[1])?;
         d.set_item("momentum_z", r.obs.momentum[2])?;

@@ -1,0 +1,258 @@
+"""The run loop: record times, frames, checkpoints, signals, progress.
+
+Steps are only ever shortened to land on record and frame times, which the scenario fixes;
+checkpoints, signals and progress look in between steps (``advance_steps``), so they never
+change the step sequence: an interrupted and resumed run ends bit for bit where a straight
+run ends.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import struct
+import sys
+import time as _time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+
+CHECKPOINT_MAGIC = b"PFCK"
+
+
+def write_checkpoint(path: Path, header: dict, core: bytes) -> None:
+    """Atomically (temporary file, flush, fsync, rename) writes a checkpoint: a JSON header
+    (partflow version, time, ...) and the core's bytes."""
+    h = json.dumps(header).encode()
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as fh:
+        fh.write(CHECKPOINT_MAGIC + struct.pack("<I", len(h)) + h + core)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def read_checkpoint(path: Path) -> tuple[dict, bytes]:
+    from .scenario import ScenarioError
+
+    data = Path(path).read_bytes()
+    if data[:4] != CHECKPOINT_MAGIC or len(data) < 8:
+        raise ScenarioError(f"resume: {path} is not a partflow checkpoint")
+    (n,) = struct.unpack("<I", data[4:8])
+    try:
+        header = json.loads(data[8 : 8 + n])
+    except ValueError:
+        raise ScenarioError(f"resume: {path} is corrupted") from None
+    if header.get("format") != 1:
+        raise ScenarioError(f"resume: {path} was written by partflow {header.get('partflow', '?')} in a format this partflow ({__version__}) does not read")
+    return header, data[8 + n :]
+
+
+def _times(every: float, t_end: float, start: float = 0.0) -> list[float]:
+    """k·every for k ≥ 1 below t_end, then t_end."""
+    ts = [k * every for k in range(1, int(math.floor(t_end / every * (1 + 1e-12))) + 1)]
+    ts = [t for t in ts if t < t_end * (1 - 1e-12)] + [t_end]
+    return [t for t in ts if t > start * (1 + 1e-15) + 0.0]
+
+
+def _merge(records: list[float], frames: list[float], tol: float):
+    """Sorted step targets from record and frame times (a frame within ``tol`` of a record
+    time is that time), with the record and frame sets."""
+    import bisect
+
+    targets = sorted(records)
+    frame_set = set()
+    for f in frames:
+        k = bisect.bisect_left(targets, f)
+        near = [targets[i] for i in (k - 1, k) if 0 <= i < len(targets) and abs(targets[i] - f) <= tol]
+        if near:
+            frame_set.add(near[0])
+        else:
+            targets.insert(k, f)
+            frame_set.add(f)
+    return targets, set(records), frame_set
+
+
+class _Progress:
+    """One line on a terminal: simulated time, Δt, particle-steps/s, ETA."""
+
+    def __init__(self, sim, t_end):
+        self.sim, self.t_end = sim, t_end
+        self.t0 = _time.perf_counter()
+        self.time0 = sim.time
+        self.steps0 = sim.counters()["steps"]
+        self.last = 0.0
+
+    def update(self, force=False):
+        now = _time.perf_counter()
+        if not force and now - self.last < 0.2:
+            return
+        self.last = now
+        sim = self.sim
+        el = now - self.t0
+        done = (sim.time - self.time0) / max(self.t_end - self.time0, 1e-300)
+        steps = sim.counters()["steps"] - self.steps0
+        rate = sim.n * steps / el if el > 0 else 0.0
+        eta = el * (1 - done) / done if done > 0 else float("nan")
+        width = 24
+        bar = "#" * int(width * done) + "." * (width - int(width * done))
+        dt = sim._sim.record()["dt"] if steps else 0.0
+        sys.stdout.write(f"\r[{bar}] t = {sim.time:.4g}/{self.t_end:g}  dt = {dt:.2e}  {rate:.3g} particle-steps/s  ETA {eta:5.0f} s ")
+        sys.stdout.flush()
+
+    def close(self):
+        self.update(force=True)
+        sys.stdout.write("\n")
+        sys.stdout.flush()
+
+
+class Runner:
+    """Runs a :class:`~partflow.simulation.Simulation` to its end time with its outputs."""
+
+    def __init__(self, sim, out=None, on_record=None, progress=False, append=False):
+        self.sim = sim
+        self.out = None if out is None else Path(out)
+        self.on_record = on_record
+        self.progress = progress
+        self.append = append
+        sc = sim.scenario
+        self.t_end = sc["run"]["t_end"]
+        self.output = sc.data.get("output", {})
+        self.formats = set(self.output.get("formats", ())) if self.out is not None else set()
+        self.stop_signal = None
+
+    # -- outputs ------------------------------------------------------------------------
+    def _open(self):
+        from .simulation import SERIES_COLUMNS, _write_row
+        from .writers import H5MDWriter, VTKWriter
+
+        out, sim = self.out, self.sim
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "scenario.toml").write_text(sim.scenario.to_toml())
+        t = sim.time
+        series = out / "series.csv"
+        if self.append:
+            with open(series, newline="") as fh:
+                rows = list(csv.reader(fh))
+            rows = [rows[0]] + [r for r in rows[1:] if float(r[0]) <= t * (1 + 1e-12)]
+            with open(series, "w", newline="") as fh:
+                csv.writer(fh).writerows(rows)
+            self.fh = open(series, "a", newline="")
+            self.writer = csv.writer(self.fh)
+        else:
+            self.fh = open(series, "w", newline="")
+            self.writer = csv.writer(self.fh)
+            self.writer.writerow(SERIES_COLUMNS)
+            _write_row(self.writer, self.fh, sim.initial)
+        self.h5 = self.vtk = None
+        if "h5md" in self.formats:
+            self.h5 = H5MDWriter(out / "trajectory.h5", sim.scenario["domain"], sim.radius, sim.mass, append=self.append)
+            if self.append:
+                self.h5.truncate_after(t)
+        if "vtk" in self.formats:
+            self.vtk = VTKWriter(out, sim.scenario["domain"], append=self.append)
+            if self.append:
+                self.vtk.truncate_after(t)
+        if not self.append:
+            self._frame()
+            if self.h5 is not None:
+                self.h5.record(0, sim.initial)
+
+    def _frame(self):
+        sim = self.sim
+        step = sim.counters()["steps"]
+        if self.h5 is not None:
+            self.h5.frame(step, sim.time, sim.position, sim.velocity)
+        if self.vtk is not None:
+            self.vtk.frame(sim.time, sim.position, sim.velocity, sim.radius, sim.mass, sim._sim.contact_counts())
+
+    def _close(self):
+        self.fh.close()
+        for w in (self.h5, self.vtk):
+            if w is not None:
+                w.close()
+
+    def checkpoint(self):
+        from .simulation import _digest
+
+        sim = self.sim
+        header = {"format": 1, "partflow": __version__, "time": sim.time, "steps": sim.counters()["steps"], "wall_time": sim.wall_time, "scenario_digest": _digest(sim.scenario)}
+        write_checkpoint(self.out / "checkpoint.bin", header, sim._sim.checkpoint())
+
+    # -- loop ---------------------------------------------------------------------------
+    def run(self):
+        from .simulation import SERIES_COLUMNS, Interrupted, _write_row
+
+        sim = self.sim
+        t_end = self.t_end
+        every = sim.scenario["run"]["record_every"]
+        frame_every = self.output.get("every", every)
+        ck_every = self.output.get("checkpoint_every", math.inf) if self.out is not None else math.inf
+        records = _times(every, t_end, sim.time)
+        frames = _times(frame_every, t_end, sim.time) if self.formats & {"h5md", "vtk"} else []
+        targets, rec_set, frame_set = _merge(records, frames, 1e-12 * t_end)
+        rows = [] if self.append else [sim.initial]
+        next_ck = (math.floor(sim.time / ck_every) + 1) * ck_every if math.isfinite(ck_every) else math.inf
+        if self.out is not None:
+            self._open()
+        old = {}
+        if self.out is not None:
+            def handler(signum, frame):
+                self.stop_signal = signum
+
+            for s in (signal.SIGINT, signal.SIGTERM):
+                try:
+                    old[s] = signal.signal(s, handler)
+                except ValueError:  # not the main thread: no signal handling
+                    pass
+        bar = _Progress(sim, t_end) if self.progress else None
+        chunk = 8
+        try:
+            for target in targets:
+                while sim.time < target:
+                    w0 = _time.perf_counter()
+                    try:
+                        sim._sim.advance_steps(target, chunk)
+                    finally:
+                        dt_wall = _time.perf_counter() - w0
+                        sim.wall_time += dt_wall
+                    chunk = int(min(max(chunk * 0.25 / max(dt_wall, 1e-6), 1), 100000))
+                    if self.stop_signal is not None:
+                        self.checkpoint()
+                        raise Interrupted(self.stop_signal, sim.time)
+                    if sim.time >= next_ck:
+                        self.checkpoint()
+                        next_ck = (math.floor(sim.time / ck_every) + 1) * ck_every
+                    if bar:
+                        bar.update()
+                if target in rec_set:
+                    r = sim.record()
+                    rows.append(r)
+                    if self.out is not None:
+                        _write_row(self.writer, self.fh, r)
+                        if self.h5 is not None:
+                            self.h5.record(sim.counters()["steps"], r)
+                    if self.on_record is not None:
+                        self.on_record(r)
+                if target in frame_set and self.out is not None:
+                    self._frame()
+            if self.out is not None:
+                sim.write_final(self.out / "final.csv")
+                self.checkpoint()
+        finally:
+            if bar:
+                bar.close()
+            for s, h in old.items():
+                signal.signal(s, h)
+            if self.out is not None:
+                self._close()
+        if self.out is not None and "plots" in self.formats:
+            from .plots import plot_dir
+
+            plot_dir(self.out)
+        return {c: np.array([r[c] for r in rows]) for c in SERIES_COLUMNS}

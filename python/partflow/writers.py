@@ -1,0 +1,151 @@
+"""Trajectory writers: H5MD (``trajectory.h5``) and a ParaView series (``particles.pvd``).
+
+Both append frame by frame and can be cut back to a time (``truncate_after``) so that a
+resumed run continues them without duplicates.
+"""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+
+H5MD_OBSERVABLES = (
+    "kinetic_energy", "bulk_kinetic_energy", "relative_kinetic_energy", "granular_temperature",
+    "potential_energy", "dissipated_energy", "dissipated_impact", "dissipated_friction",
+    "correction_energy", "total_energy", "contacts",
+)
+
+
+class H5MDWriter:
+    """``trajectory.h5`` in the H5MD 1.1 layout: ``/h5md`` metadata, ``particles/all/``
+    ``position`` and ``velocity`` (``value [frames, n, 3]``, ``step``, ``time``), ``radius`` and
+    ``mass`` ``[n]``, the ``box``, and ``observables/<name>/{value, step, time}`` every record.
+    Chunked and resizable; opened in SWMR mode so readers can follow a running simulation."""
+
+    def __init__(self, path: Path, domain: dict, radius, mass, append: bool = False):
+        import h5py
+
+        self.path = Path(path)
+        if append and self.path.exists():
+            self.f = h5py.File(self.path, "r+", libver="latest")
+        else:
+            self.f = f = h5py.File(self.path, "w", libver="latest")
+            h = f.create_group("h5md")
+            h.attrs["version"] = np.array([1, 1], dtype=np.int32)
+            h.create_group("author").attrs["name"] = "partflow user"
+            c = h.create_group("creator")
+            c.attrs["name"] = "partflow"
+            c.attrs["version"] = __version__
+            a = f.create_group("particles/all")
+            box = a.create_group("box")
+            box.attrs["dimension"] = np.int32(3)
+            box.attrs["boundary"] = np.array([b"periodic" if p else b"none" for p in domain["periodic"]], dtype="S8")
+            box.create_dataset("edges", data=np.subtract(domain["upper"], domain["lower"]))
+            box.create_dataset("offset", data=np.asarray(domain["lower"], dtype=float))
+            n = len(radius)
+            for name in ("position", "velocity"):
+                g = a.create_group(name)
+                g.create_dataset("value", shape=(0, n, 3), maxshape=(None, n, 3), dtype="f8", chunks=(1, n, 3))
+                g.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
+                g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
+            a.create_dataset("radius", data=np.asarray(radius, dtype=float))
+            a.create_dataset("mass", data=np.asarray(mass, dtype=float))
+            for name in H5MD_OBSERVABLES:
+                g = f.create_group(f"observables/{name}")
+                g.create_dataset("value", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
+                g.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
+                g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
+        self.f.swmr_mode = True
+
+    @staticmethod
+    def _append(g, step, time, value):
+        k = g["value"].shape[0]
+        for name, v in (("value", value), ("step", step), ("time", time)):
+            ds = g[name]
+            ds.resize(k + 1, axis=0)
+            ds[k] = v
+            ds.flush()
+
+    def frame(self, step: int, time: float, position, velocity):
+        a = self.f["particles/all"]
+        self._append(a["position"], step, time, position)
+        self._append(a["velocity"], step, time, velocity)
+        self.f.flush()
+
+    def record(self, step: int, r: dict):
+        for name in H5MD_OBSERVABLES:
+            self._append(self.f[f"observables/{name}"], step, r["time"], float(r[name]))
+        self.f.flush()
+
+    def truncate_after(self, t: float):
+        for grp in [self.f["particles/all/position"], self.f["particles/all/velocity"], *[self.f[f"observables/{n}"] for n in H5MD_OBSERVABLES]]:
+            keep = int(np.searchsorted(grp["time"][:], t * (1 + 1e-12), side="right"))
+            for name in ("value", "step", "time"):
+                grp[name].resize(keep, axis=0)
+        self.f.flush()
+
+    def close(self):
+        self.f.close()
+
+
+class VTKWriter:
+    """A ParaView series: ``particles.pvd`` listing ``vtk/particles_NNNNNN.vtu`` (binary VTK XML
+    written by pyevtk) with point arrays ``velocity``, ``speed``, ``radius``, ``mass`` and
+    ``contacts``; the domain as ``box.vtr`` (open it beside the series to see the walls)."""
+
+    def __init__(self, out: Path, domain: dict, append: bool = False):
+        from pyevtk.hl import gridToVTK
+
+        self.out = Path(out)
+        (self.out / "vtk").mkdir(parents=True, exist_ok=True)
+        self.pvd = self.out / "particles.pvd"
+        self.frames: list[tuple[float, str]] = []
+        if append and self.pvd.exists():
+            root = ET.parse(self.pvd).getroot()
+            self.frames = [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
+        lo, hi = domain["lower"], domain["upper"]
+        gridToVTK(str(self.out / "box"), *(np.array([lo[a], hi[a]], dtype=float) for a in range(3)))
+
+    def frame(self, time: float, position, velocity, radius, mass, contacts):
+        from pyevtk.hl import pointsToVTK
+
+        k = len(self.frames)
+        name = f"vtk/particles_{k:06d}"
+        p = np.ascontiguousarray(position)
+        v = np.ascontiguousarray(velocity)
+        pointsToVTK(
+            str(self.out / name), np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]), np.ascontiguousarray(p[:, 2]),
+            data={
+                "velocity": (np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1]), np.ascontiguousarray(v[:, 2])),
+                "speed": np.ascontiguousarray(np.linalg.norm(v, axis=1)),
+                "radius": np.ascontiguousarray(radius, dtype=float),
+                "mass": np.ascontiguousarray(mass, dtype=float),
+                "contacts": np.ascontiguousarray(contacts, dtype=np.int32),
+            },
+        )
+        self.frames.append((time, name + ".vtu"))
+        self._write_pvd()
+
+    def _write_pvd(self):
+        root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
+        coll = ET.SubElement(root, "Collection")
+        for t, f in self.frames:
+            ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part="0", file=f)
+        tmp = self.pvd.with_suffix(".pvd.tmp")
+        ET.ElementTree(root).write(tmp, xml_declaration=True)
+        os.replace(tmp, self.pvd)
+
+    def truncate_after(self, t: float):
+        keep = [(ft, f) for ft, f in self.frames if ft <= t * (1 + 1e-12)]
+        for ft, f in self.frames[len(keep):]:
+            (self.out / f).unlink(missing_ok=True)
+        self.frames = keep
+        self._write_pvd()
+
+    def close(self):
+        pass
