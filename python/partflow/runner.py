@@ -184,9 +184,23 @@ class Runner:
         header = {"format": 1, "partflow": __version__, "time": sim.time, "steps": sim.counters()["steps"], "wall_time": sim.wall_time, "scenario_digest": _digest(sim.scenario)}
         write_checkpoint(self.out / "checkpoint.bin", header, sim._sim.checkpoint())
 
+    def _look_up(self, next_ck: float, ck_every: float) -> float:
+        """Between steps: a pending signal writes a checkpoint and stops the run; a due
+        checkpoint is written. Returns the next checkpoint time."""
+        from .simulation import Interrupted
+
+        t = self.sim.time
+        if self.stop_signal is not None:
+            self.checkpoint()
+            raise Interrupted(self.stop_signal, t)
+        if t >= next_ck:
+            self.checkpoint()
+            next_ck = (math.floor(t / ck_every) + 1) * ck_every
+        return next_ck
+
     # -- loop ---------------------------------------------------------------------------
     def run(self):
-        from .simulation import SERIES_COLUMNS, Interrupted, _write_row
+        from .simulation import SERIES_COLUMNS, _write_row
 
         sim = self.sim
         t_end = self.t_end
@@ -222,14 +236,12 @@ class Runner:
                         dt_wall = _time.perf_counter() - w0
                         sim.wall_time += dt_wall
                     chunk = int(min(max(chunk * 0.25 / max(dt_wall, 1e-6), 1), 100000))
-                    if self.stop_signal is not None:
-                        self.checkpoint()
-                        raise Interrupted(self.stop_signal, sim.time)
-                    if sim.time >= next_ck:
-                        self.checkpoint()
-                        next_ck = (math.floor(sim.time / ck_every) + 1) * ck_every
+                    if sim.time < target:
+                        next_ck = self._look_up(next_ck, ck_every)
                     if bar:
                         bar.update()
+                # what belongs to this time is written before any checkpoint of it, so a
+                # resumed run (which keeps rows up to the checkpoint time) loses none
                 if target in rec_set:
                     r = sim.record()
                     rows.append(r)
@@ -241,6 +253,8 @@ class Runner:
                         self.on_record(r)
                 if target in frame_set and self.out is not None:
                     self._frame()
+                if target < t_end:
+                    next_ck = self._look_up(next_ck, ck_every)
             if self.out is not None:
                 sim.write_final(self.out / "final.csv")
                 self.checkpoint()

@@ -1,0 +1,214 @@
+"""Outputs a user opens elsewhere (H5MD with h5py, VTK with the VTK reader, plots), and runs
+that are interrupted, resumed, inspected."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import write
+
+POUR = """
+[run]
+t_end = {t_end}
+record_every = 0.01
+seed = 3
+[output]
+every = 0.02
+checkpoint_every = 0.05
+[domain]
+upper = [0.12, 0.12, 0.3]
+[forces]
+gravity = [0, 0, -9.81]
+[contact]
+restitution = 0.5
+friction_static = 0.4
+friction_dynamic = 0.3
+[[particles]]
+count = {count}
+region = {{ lower = [0, 0, 0.1], upper = [0.12, 0.12, 0.3] }}
+radius = [0.005, 0.007]
+density = 2500
+"""
+
+
+def run(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "partflow", *map(str, args)], capture_output=True, text=True, timeout=600, **kw)
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    d = tmp_path_factory.mktemp("straight")
+    s = write(d, POUR.format(t_end=0.3, count=400))
+    r = run("run", s, "--out", d / "out", "-q")
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+def test_h5md_layout(straight):
+    with h5py.File(straight / "out" / "trajectory.h5", "r") as f:
+        assert list(f["h5md"].attrs["version"]) == [1, 1]
+        assert f["h5md/creator"].attrs["name"] == "partflow"
+        pos = f["particles/all/position"]
+        nframes = int(round(0.3 / 0.02)) + 1
+        assert pos["value"].shape == (nframes, 400, 3)
+        assert pos["time"][0] == 0 and pos["time"][-1] == pytest.approx(0.3)
+        assert np.all(np.diff(pos["step"][:]) > 0)
+        assert f["particles/all/velocity/value"].shape == (nframes, 400, 3)
+        assert f["particles/all/radius"].shape == (400,) and f["particles/all/mass"].shape == (400,)
+        assert list(f["particles/all/box/edges"][:]) == pytest.approx([0.12, 0.12, 0.3])
+        assert [b.decode() for b in f["particles/all/box"].attrs["boundary"]] == ["none"] * 3
+        ke = f["observables/kinetic_energy"]
+        assert ke["value"].shape == ke["time"].shape == (31,)
+        final = np.loadtxt(straight / "out" / "final.csv", delimiter=",", skiprows=1)
+        assert np.array_equal(pos["value"][-1], final[:, 1:4])
+
+
+def test_vtk_series_reads_with_vtk(straight):
+    vtk = pytest.importorskip("vtk")
+    out = straight / "out"
+    pvd = (out / "particles.pvd").read_text()
+    files = [line.split('file="')[1].split('"')[0] for line in pvd.replace("><", ">\n<").splitlines() if "file=" in line]
+    assert len(files) == 16
+    r = vtk.vtkXMLUnstructuredGridReader()
+    r.SetFileName(str(out / files[-1]))
+    r.Update()
+    grid = r.GetOutput()
+    assert grid.GetNumberOfPoints() == 400
+    pd = grid.GetPointData()
+    names = {pd.GetArrayName(i) for i in range(pd.GetNumberOfArrays())}
+    assert {"velocity", "speed", "radius", "mass", "contacts"} <= names
+    assert pd.GetArray("velocity").GetNumberOfComponents() == 3
+    contacts = np.array([pd.GetArray("contacts").GetValue(i) for i in range(400)])
+    assert contacts.sum() > 400  # a settled bed: most spheres touch several others
+    b = vtk.vtkXMLRectilinearGridReader()
+    b.SetFileName(str(out / "box.vtr"))
+    b.Update()
+    assert b.GetOutput().GetBounds() == pytest.approx((0, 0.12, 0, 0.12, 0, 0.3))
+
+
+def test_plots_and_movie(straight):
+    out = straight / "out"
+    for name in ("energy.png", "temperature.png", "snapshot.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    r = run("plot", out, "--movie")
+    assert r.returncode == 0, r.stderr
+    assert (out / "movie.gif").read_bytes()[:6] == b"GIF89a"
+
+
+def _wait_rows(series: Path, n: int, proc, limit=120):
+    t0 = time.time()
+    while time.time() - t0 < limit:
+        if series.exists() and series.read_text().count("\n") >= n:
+            return
+        if proc.poll() is not None:
+            raise AssertionError("run ended before the interrupt")
+        time.sleep(0.05)
+    raise AssertionError("run too slow")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_then_resume_equals_straight_run(straight, tmp_path, sig):
+    s = write(tmp_path, POUR.format(t_end=0.3, count=400))
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "partflow", "run", s, "--out", out, "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_rows(out / "series.csv", 8, p)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 128 + sig, err
+    assert "checkpoint written, continue with: partflow resume" in err and "Traceback" not in err
+    info = run("info", out)
+    assert info.returncode == 0 and "interrupted, reached t = " in info.stdout
+    r = run("resume", out, "-q")
+    assert r.returncode == 0, r.stderr
+    a, b = straight / "out", out
+    assert (a / "final.csv").read_bytes() == (b / "final.csv").read_bytes()
+    assert (a / "series.csv").read_bytes() == (b / "series.csv").read_bytes()
+    with h5py.File(a / "trajectory.h5", "r") as fa, h5py.File(b / "trajectory.h5", "r") as fb:
+        for k in ("particles/all/position/value", "particles/all/position/time", "observables/total_energy/value"):
+            assert np.array_equal(fa[k][:], fb[k][:]), k
+    assert (a / "particles.pvd").read_text() == (b / "particles.pvd").read_text()
+
+
+def test_resume_further_and_refusals(straight, tmp_path):
+    import shutil
+
+    d = tmp_path / "run"
+    shutil.copytree(straight / "out", d)
+    r = run("resume", d)
+    assert r.returncode == 2 and r.stderr == f"error: resume: the run in {d} is finished (t_end = 0.3); give --t-end to go further\n"
+    r = run("resume", d, "--t-end", "0.35", "-q")
+    assert r.returncode == 0, r.stderr
+    rows = (d / "series.csv").read_text().splitlines()
+    assert float(rows[-1].split(",")[0]) == pytest.approx(0.35) and len(rows) == 1 + 36
+    r = run("resume", tmp_path)
+    assert r.returncode == 2 and r.stderr == f"error: resume: {tmp_path} holds no partflow run with a checkpoint\n"
+    data = bytearray((d / "checkpoint.bin").read_bytes())
+    data[-30] ^= 0xFF
+    (d / "checkpoint.bin").write_bytes(bytes(data))
+    before = (d / "series.csv").read_bytes()
+    r = run("resume", d, "--t-end", "0.4")
+    assert r.returncode == 2 and r.stderr == f"error: resume: {d}/checkpoint.bin: corrupted (checksum mismatch)\n"
+    assert (d / "series.csv").read_bytes() == before
+    # a checkpoint from another format version
+    raw = (straight / "out" / "checkpoint.bin").read_bytes()
+    n = int.from_bytes(raw[4:8], "little")
+    header = json.loads(raw[8 : 8 + n])
+    header["format"] = 99
+    h = json.dumps(header).encode()
+    (d / "checkpoint.bin").write_bytes(raw[:4] + len(h).to_bytes(4, "little") + h + raw[8 + n :])
+    r = run("resume", d, "--t-end", "0.4")
+    assert r.returncode == 2 and "in a format this partflow" in r.stderr
+
+
+def test_h5md_readable_while_running(tmp_path):
+    s = write(tmp_path, POUR.format(t_end=0.6, count=400))
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "partflow", "run", s, "--out", out, "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        _wait_rows(out / "series.csv", 6, p)
+        with h5py.File(out / "trajectory.h5", "r", libver="latest", swmr=True) as f:
+            k = f["particles/all/position/value"].shape[0]
+            assert k >= 2
+            assert np.all(np.isfinite(f["particles/all/position/value"][k - 1]))
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.communicate(timeout=120)
+
+
+def test_unwritable_output_directory(tmp_path):
+    s = write(tmp_path, POUR.format(t_end=0.01, count=10))
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    r = run("run", s, "--out", blocker / "out")
+    assert r.returncode == 2 and r.stderr.startswith(f"error: --out {blocker / 'out'}: cannot write there") and r.stderr.count("\n") == 1
+
+
+def test_progress_only_on_a_terminal(tmp_path):
+    import pty
+
+    s = write(tmp_path, POUR.format(t_end=0.05, count=50))
+    r = run("run", s, "--out", tmp_path / "a")
+    assert r.returncode == 0 and "\r[" not in r.stdout and "particle-steps/s" in r.stdout
+    master, slave = pty.openpty()
+    p = subprocess.Popen([sys.executable, "-m", "partflow", "run", s, "--out", tmp_path / "b"], stdout=slave, stderr=subprocess.DEVNULL)
+    os.close(slave)
+    chunks = []
+    while True:
+        try:
+            data = os.read(master, 4096)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data)
+    p.wait(timeout=120)
+    os.close(master)
+    text = b"".join(chunks).decode(errors="replace")
+    assert "\r[" in text and "ETA" in text
