@@ -212,3 +212,67 @@ def test_progress_only_on_a_terminal(tmp_path):
     os.close(master)
     text = b"".join(chunks).decode(errors="replace")
     assert "\r[" in text and "ETA" in text
+
+
+POUR_SOURCE = """
+[run]
+t_end = 0.3
+record_every = 0.01
+seed = 2
+[output]
+formats = ["h5md"]
+checkpoint_every = 0.1
+[domain]
+upper = [0.08, 0.08, 0.25]
+[forces]
+gravity = [0, 0, -9.81]
+[contact]
+restitution = 0.5
+friction_static = 0.4
+friction_dynamic = 0.3
+[[particles]]
+count = 100
+region = { lower = [0, 0, 0], upper = [0.08, 0.08, 0.05] }
+radius = 0.004
+density = 2500
+arrangement = "lattice"
+[[sources]]
+rate = 1500
+count = 300
+region = { lower = [0, 0, 0.15], upper = [0.08, 0.08, 0.25] }
+radius = [0.003, 0.004]
+density = 2500
+velocity = [0, 0, -1]
+interval = 0.02
+"""
+
+
+def test_pour_inserts_without_overlap_and_keeps_the_ledger(tmp_path):
+    s = write(tmp_path, POUR_SOURCE)
+    r = run("run", s, "--out", tmp_path / "a", "-q")
+    assert r.returncode == 0, r.stderr
+    final = np.loadtxt(tmp_path / "a" / "final.csv", delimiter=",", skiprows=1)
+    assert len(final) == 400
+    pos, rad = final[:, 1:4], final[:, 7]
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(len(pos))
+    worst = ((rad[:, None] + rad[None]) - d).max() / rad.min()
+    assert worst < 0.01, worst  # overlaps below 1% of the radius
+    import csv
+
+    with open(tmp_path / "a" / "series.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    balance = np.array([float(x["total_energy"]) - float(x["added_energy"]) for x in rows])
+    assert np.abs(balance - balance[0]).max() < 1e-6 * float(rows[-1]["added_energy"])
+    with h5py.File(tmp_path / "a" / "trajectory.h5", "r") as f:
+        v = f["particles/all/position/value"]
+        assert v.shape[1] == 400 and np.isnan(v[0, 100:]).all() and np.isfinite(v[-1]).all()
+    # interrupted mid-pour and resumed: the same end
+    s2 = write(tmp_path, POUR_SOURCE, "b.toml")
+    p = subprocess.Popen([sys.executable, "-m", "partflow", "run", s2, "--out", tmp_path / "b", "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _wait_rows(tmp_path / "b" / "series.csv", 10, p)
+    p.send_signal(signal.SIGINT)
+    p.communicate(timeout=120)
+    assert p.returncode == 130
+    r = run("resume", tmp_path / "b", "-q")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "a" / "final.csv").read_bytes() == (tmp_path / "b" / "final.csv").read_bytes()

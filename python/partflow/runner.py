@@ -125,6 +125,10 @@ class Runner:
         self.output = sc.data.get("output", {})
         self.formats = set(self.output.get("formats", ())) if self.out is not None else set()
         self.stop_signal = None
+        self.sources = sc.data.get("sources", [])
+        header = getattr(sim, "_resume_header", None) or {}
+        self.inserted = list(header.get("inserted", [0] * len(self.sources)))
+        self.n_max = sim.n + sum(src["count"] - k for src, k in zip(self.sources, self.inserted)) if not append else None
 
     # -- outputs ------------------------------------------------------------------------
     def _open(self):
@@ -151,7 +155,7 @@ class Runner:
             _write_row(self.writer, self.fh, sim.initial)
         self.h5 = self.vtk = None
         if "h5md" in self.formats:
-            self.h5 = H5MDWriter(out / "trajectory.h5", sim.scenario["domain"], sim.radius, sim.mass, append=self.append)
+            self.h5 = H5MDWriter(out / "trajectory.h5", sim.scenario["domain"], sim.radius, sim.mass, append=self.append, n_max=self.n_max)
             if self.append:
                 self.h5.truncate_after(t)
         if "vtk" in self.formats:
@@ -167,7 +171,7 @@ class Runner:
         sim = self.sim
         step = sim.counters()["steps"]
         if self.h5 is not None:
-            self.h5.frame(step, sim.time, sim.position, sim.velocity)
+            self.h5.frame(step, sim.time, sim.position, sim.velocity, sim.radius, sim.mass)
         if self.vtk is not None:
             self.vtk.frame(sim.time, sim.position, sim.velocity, sim.radius, sim.mass, sim._sim.contact_counts())
 
@@ -181,8 +185,39 @@ class Runner:
         from .simulation import _digest
 
         sim = self.sim
-        header = {"format": 1, "partflow": __version__, "time": sim.time, "steps": sim.counters()["steps"], "wall_time": sim.wall_time, "scenario_digest": _digest(sim.scenario)}
+        header = {"format": 1, "partflow": __version__, "time": sim.time, "steps": sim.counters()["steps"], "wall_time": sim.wall_time, "scenario_digest": _digest(sim.scenario), "inserted": self.inserted}
         write_checkpoint(self.out / "checkpoint.bin", header, sim._sim.checkpoint())
+
+    def _pour(self, k: int):
+        """Inserts what source k owes by now, as many as fit without overlap (the rest waits
+        for the next batch, as LAMMPS's fix pour does)."""
+        from . import _core
+        from .scenario import _masses
+
+        sim, src = self.sim, self.sources[k]
+        due = min(src["count"], int(math.floor(src["rate"] * (sim.time - src["start"]) * (1 + 1e-12)))) - self.inserted[k]
+        if due <= 0:
+            return
+        d = sim.scenario.data
+        dom = d["domain"]
+        rad = src["radius"]
+        rmin, rmax = (rad, rad) if isinstance(rad, float) else (rad[0], rad[1])
+        batch = sum(self.inserted) + 1000 * k
+        while due > 0:
+            try:
+                pos, r, vel = _core.place_group(
+                    f"sources[{k}]", d["run"]["seed"], 1_000_000 + batch, due, src["region"]["lower"], src["region"]["upper"],
+                    rmin, rmax, src["velocity"], src["velocity_spread"], dom["lower"], dom["upper"], dom["periodic"],
+                    np.ascontiguousarray(sim.position), sim.radius,
+                )
+                break
+            except ValueError:
+                due //= 2
+        if due <= 0:
+            return
+        sim._sim.add_particles(pos, np.ascontiguousarray(vel), r, _masses(src, r))
+        sim.n = len(sim.radius)
+        self.inserted[k] += due
 
     def _look_up(self, next_ck: float, ck_every: float) -> float:
         """Between steps: a pending signal writes a checkpoint and stops the run; a due
@@ -209,7 +244,18 @@ class Runner:
         ck_every = self.output.get("checkpoint_every", math.inf) if self.out is not None else math.inf
         records = _times(every, t_end, sim.time)
         frames = _times(frame_every, t_end, sim.time) if self.formats & {"h5md", "vtk"} else []
+        pours: dict[float, list[int]] = {}
+        for k, src in enumerate(self.sources):
+            for t in _times(src["interval"], min(src["stop"], t_end), sim.time - src["start"]):
+                t = src["start"] + t
+                if sim.time < t <= min(src["stop"], t_end) * (1 + 1e-12):
+                    pours.setdefault(t, []).append(k)
         targets, rec_set, frame_set = _merge(records, frames, 1e-12 * t_end)
+        targets, _, pour_set = _merge(targets, list(pours), 1e-12 * t_end)
+        pour_at = {}
+        for t, ks in pours.items():
+            near = min(targets, key=lambda x: abs(x - t))
+            pour_at.setdefault(near, []).extend(ks)
         rows = [] if self.append else [sim.initial]
         next_ck = (math.floor(sim.time / ck_every) + 1) * ck_every if math.isfinite(ck_every) else math.inf
         if self.out is not None:
@@ -240,6 +286,8 @@ class Runner:
                         next_ck = self._look_up(next_ck, ck_every)
                     if bar:
                         bar.update()
+                for k in pour_at.get(target, ()):
+                    self._pour(k)
                 # what belongs to this time is written before any checkpoint of it, so a
                 # resumed run (which keeps rows up to the checkpoint time) loses none
                 if target in rec_set:

@@ -58,7 +58,8 @@ SCHEMA: dict[str, dict[str, Any]] = {
 FORMATS = ("h5md", "vtk", "plots")
 WALL_KEYS = ("restitution", "friction_static", "friction_dynamic")
 EXPLICIT_KEYS = {"positions", "velocities", "radius", "density", "mass"}
-GENERATED_KEYS = {"count", "region", "radius", "density", "mass", "velocity", "velocity_spread"}
+GENERATED_KEYS = {"count", "region", "radius", "density", "mass", "velocity", "velocity_spread", "arrangement"}
+SOURCE_KEYS = {"rate", "count", "start", "stop", "interval", "region", "radius", "density", "mass", "velocity", "velocity_spread"}
 
 #: The built-in scenario of ``partflow run`` without a file: 2,500 cohesive, frictional
 #: spheres (radius 4–6 mm, glass-like density) poured into a 0.25 m box under gravity.
@@ -201,12 +202,15 @@ class Scenario:
                     g["region"]["lower"], g["region"]["upper"], rmin, rmax,
                     g["velocity"], g["velocity_spread"], dom["lower"], dom["upper"], dom["periodic"],
                     np.ascontiguousarray(np.concatenate(placed_pos)), np.concatenate(placed_rad),
+                    g["arrangement"] == "lattice",
                 )
             except ValueError as e:
                 raise ScenarioError(str(e)) from None
             placed_pos.append(pos)
             placed_rad.append(r)
             parts.append((pos, vel, r, _masses(g, r)))
+        if not parts:
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0)
         pos = np.ascontiguousarray(np.concatenate([p[0] for p in parts]))
         vel = np.ascontiguousarray(np.concatenate([p[1] for p in parts]))
         rad = np.concatenate([p[2] for p in parts])
@@ -331,8 +335,8 @@ def _resolve(raw: dict) -> dict:
     if not isinstance(raw, dict):
         raise ScenarioError("scenario: expected a table")
     for k in raw:
-        if k not in SCHEMA and k != "particles":
-            raise ScenarioError(f"{k}: unknown section{_suggest(k, list(SCHEMA) + ['particles'])}")
+        if k not in SCHEMA and k not in ("particles", "sources"):
+            raise ScenarioError(f"{k}: unknown section{_suggest(k, list(SCHEMA) + ['particles', 'sources'])}")
     out: dict[str, Any] = {}
     for section, keys in SCHEMA.items():
         if section == "nearfield" and section not in raw:
@@ -424,12 +428,43 @@ def _resolve(raw: dict) -> dict:
             if nf["cutoff"] < de:
                 raise ScenarioError(f"nearfield.cutoff: {nf['cutoff']} is below the equilibrium separation d_e = {de:.6g}; choose d_e ≤ cutoff ≤ d_+")
 
-    groups = raw.get("particles")
-    if groups is None or (isinstance(groups, list) and not groups):
-        raise ScenarioError("particles: at least one [[particles]] group is required")
+    sources = raw.get("sources", [])
+    if not isinstance(sources, list):
+        raise ScenarioError("sources: expected an array of tables ([[sources]])")
+    groups = raw.get("particles", [])
     if not isinstance(groups, list):
         raise ScenarioError("particles: expected an array of tables ([[particles]])")
+    if not groups and not sources:
+        raise ScenarioError("particles: at least one [[particles]] group (or a [[sources]] pour) is required")
     out["particles"] = [_group(g, i, dom) for i, g in enumerate(groups)]
+    if sources:
+        out["sources"] = [_source(g, i, dom, run) for i, g in enumerate(sources)]
+    return out
+
+
+def _source(g, i, dom, run):
+    """A pour: ``count`` spheres inserted at ``rate`` [1/time] from ``start`` to ``stop``, in
+    batches every ``interval``, at random in ``region`` and never overlapping (LAMMPS's fix
+    pour, deterministic)."""
+    key = f"sources[{i}]"
+    if not isinstance(g, dict):
+        raise ScenarioError(f"{key}: expected a table")
+    for k in g:
+        if k not in SOURCE_KEYS:
+            raise ScenarioError(f"{key}.{k}: unknown key{_suggest(k, SOURCE_KEYS)}")
+    for k in ("rate", "region", "radius"):
+        if k not in g:
+            raise ScenarioError(f"{key}.{k}: missing (required)")
+    out = _group({k: v for k, v in g.items() if k in GENERATED_KEYS} | {"count": g.get("count", 1)}, i, dom, key)
+    out.pop("arrangement", None)
+    out["rate"] = _number(g["rate"], f"{key}.rate", positive=True)
+    out["start"] = _number(g.get("start", 0.0), f"{key}.start", nonneg=True)
+    out["stop"] = _number(g.get("stop", run["t_end"]), f"{key}.stop", positive=True)
+    if out["stop"] <= out["start"]:
+        raise ScenarioError(f"{key}.stop: {out['stop']} is not after start = {out['start']}")
+    out["interval"] = _number(g.get("interval", run["record_every"]), f"{key}.interval", positive=True)
+    default_count = max(1, int(math.floor(out["rate"] * (out["stop"] - out["start"]) + 1e-9)))
+    out["count"] = _number(g.get("count", default_count), f"{key}.count", positive=True, integer=True)
     return out
 
 
@@ -443,8 +478,8 @@ def _material(m, key):
         raise ScenarioError(f"{key}.friction_dynamic: {m['friction_dynamic']} exceeds friction_static = {m['friction_static']}")
 
 
-def _group(g, i, dom):
-    key = f"particles[{i}]"
+def _group(g, i, dom, key=None):
+    key = key or f"particles[{i}]"
     if not isinstance(g, dict):
         raise ScenarioError(f"{key}: expected a table")
     explicit = "positions" in g
@@ -512,4 +547,7 @@ def _group(g, i, dom):
             out[k] = _number(g[k], f"{key}.{k}", positive=True)
     out["velocity"] = _vec3(g.get("velocity", [0.0, 0.0, 0.0]), f"{key}.velocity")
     out["velocity_spread"] = _number(g.get("velocity_spread", 0.0), f"{key}.velocity_spread", nonneg=True)
+    out["arrangement"] = g.get("arrangement", "random")
+    if out["arrangement"] not in ("random", "lattice"):
+        raise ScenarioError(f"{key}.arrangement: {out['arrangement']!r} is not \"random\" or \"lattice\"")
     return out

@@ -21,7 +21,7 @@ SERIES_COLUMNS = (
     "time", "dt", "iterations", "kinetic_energy", "bulk_kinetic_energy", "relative_kinetic_energy",
     "granular_temperature", "potential_energy", "dissipated_energy", "momentum_x", "momentum_y",
     "momentum_z", "contacts", "dissipated_impact", "dissipated_friction", "correction_energy",
-    "nearfield_energy", "total_energy",
+    "nearfield_energy", "total_energy", "added_energy",
 )
 FINAL_COLUMNS = ("id", "x", "y", "z", "vx", "vy", "vz", "radius", "mass")
 
@@ -102,6 +102,7 @@ class Simulation:
             raise ScenarioError(f"resume: {run_dir}/checkpoint.bin: {str(e).split(': ', 1)[-1]}") from None
         sim.n = len(sim.radius)
         sim.wall_time = header.get("wall_time", 0.0)
+        sim._resume_header = header
         return sim
 
     # state ----------------------------------------------------------------------------

@@ -27,7 +27,7 @@ class H5MDWriter:
     ``mass`` ``[n]``, the ``box``, and ``observables/<name>/{value, step, time}`` every record.
     Chunked and resizable; opened in SWMR mode so readers can follow a running simulation."""
 
-    def __init__(self, path: Path, domain: dict, radius, mass, append: bool = False):
+    def __init__(self, path: Path, domain: dict, radius, mass, append: bool = False, n_max: int | None = None):
         import h5py
 
         self.path = Path(path)
@@ -47,14 +47,17 @@ class H5MDWriter:
             box.attrs["boundary"] = np.array([b"periodic" if p else b"none" for p in domain["periodic"]], dtype="S8")
             box.create_dataset("edges", data=np.subtract(domain["upper"], domain["lower"]))
             box.create_dataset("offset", data=np.asarray(domain["lower"], dtype=float))
-            n = len(radius)
+            # with a pour the particle count grows: rows of particles not yet inserted are NaN
+            n = max(n_max or 0, len(radius))
             for name in ("position", "velocity"):
                 g = a.create_group(name)
                 g.create_dataset("value", shape=(0, n, 3), maxshape=(None, n, 3), dtype="f8", chunks=(1, n, 3))
                 g.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
                 g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
-            a.create_dataset("radius", data=np.asarray(radius, dtype=float))
-            a.create_dataset("mass", data=np.asarray(mass, dtype=float))
+            for name, v in (("radius", radius), ("mass", mass)):
+                full = np.full(n, np.nan)
+                full[: len(v)] = v
+                a.create_dataset(name, data=full)
             for name in H5MD_OBSERVABLES:
                 g = f.create_group(f"observables/{name}")
                 g.create_dataset("value", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
@@ -71,10 +74,18 @@ class H5MDWriter:
             ds[k] = v
             ds.flush()
 
-    def frame(self, step: int, time: float, position, velocity):
+    def frame(self, step: int, time: float, position, velocity, radius, mass):
         a = self.f["particles/all"]
-        self._append(a["position"], step, time, position)
-        self._append(a["velocity"], step, time, velocity)
+        n = a["position/value"].shape[1]
+        k = len(radius)
+        if k > n:
+            raise ValueError(f"trajectory.h5 holds {n} particles, the run has {k}")
+        pad = lambda x: np.concatenate([x, np.full((n - k, 3), np.nan)]) if k < n else x  # noqa: E731
+        self._append(a["position"], step, time, pad(position))
+        self._append(a["velocity"], step, time, pad(velocity))
+        if k and np.isnan(a["radius"][k - 1]):
+            a["radius"][:k] = radius
+            a["mass"][:k] = mass
         self.f.flush()
 
     def record(self, step: int, r: dict):
@@ -114,6 +125,8 @@ class VTKWriter:
     def frame(self, time: float, position, velocity, radius, mass, contacts):
         from pyevtk.hl import pointsToVTK
 
+        if len(radius) == 0:  # a pour not yet started: VTK has no empty point set
+            return
         k = len(self.frames)
         name = f"vtk/particles_{k:06d}"
         p = np.ascontiguousarray(position)

@@ -24,6 +24,9 @@ pub struct Group {
     pub velocity: Vec3,
     /// Standard deviation of each Gaussian velocity component [length/time].
     pub velocity_spread: f64,
+    /// Place on face-centred cubic sites, filled from the bottom (lowest z) up, instead of at
+    /// random.
+    pub lattice: bool,
 }
 
 /// The random stream of group `index` under `seed` (PCG64, stable across platforms).
@@ -59,8 +62,9 @@ pub fn place(
     for r in &radii {
         vol_spheres += 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
     }
-    // Random sequential addition jams near 0.38; refuse hopeless requests at once.
-    if vol_spheres > 0.45 * vol_region {
+    // Random arrangements start from a lattice melted by Monte Carlo; above 0.5 that stays
+    // partly ordered. FCC, the densest lattice, holds 0.74.
+    if vol_spheres > if group.lattice { 0.7405 } else { 0.5 } * vol_region {
         return Err(cannot());
     }
     let rmax_all = existing.1.iter().cloned().fold(group.radius_max, f64::max);
@@ -109,7 +113,7 @@ pub fn place(
         true
     };
     let mut pos: Vec<Vec3> = Vec::with_capacity(n);
-    if vol_spheres <= 0.2 * vol_region {
+    if !group.lattice && vol_spheres <= 0.2 * vol_region {
         // random sequential addition: uniform, independent trial positions
         let mut budget: u64 = 2000 * n as u64 + 1_000_000;
         for &r in &radii {
@@ -132,24 +136,38 @@ pub fn place(
             }
         }
     } else {
-        // dense: random sites of a simple cubic lattice (spacing 2 R_max), then hard-sphere
-        // Monte Carlo moves melt the lattice into a random, overlap-free arrangement
-        let a0 = 2.0 * group.radius_max * (1.0 + 1e-9);
-        let m: [usize; 3] = std::array::from_fn(|a| ((group.upper[a] - group.lower[a] - 2.0 * group.radius_max) / a0).floor().max(-1.0) as usize + 1);
+        // face-centred cubic sites (nearest distance 2 R_max), lowest first
+        let a0 = 2.0 * std::f64::consts::SQRT_2 * group.radius_max * (1.0 + 1e-9);
+        let rm = group.radius_max;
+        let m: [usize; 3] = std::array::from_fn(|a| ((group.upper[a] - group.lower[a] - 2.0 * rm) / a0).floor().max(0.0) as usize + 2);
+        let basis = [[0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]];
         let mut sites = Vec::new();
         for z in 0..m[2] {
-            for y in 0..m[1] {
-                for x in 0..m[0] {
-                    let p: Vec3 = std::array::from_fn(|a| group.lower[a] + group.radius_max + a0 * [x, y, z][a] as f64);
-                    let p = domain.wrap(p);
-                    if fits(&grid, p, group.radius_max, usize::MAX) {
-                        sites.push(p);
+            for bz in [0.0, 0.5] {
+                for y in 0..m[1] {
+                    for x in 0..m[0] {
+                        for b in basis.iter().filter(|b| b[2] == bz) {
+                            let c = [x as f64 + b[0], y as f64 + b[1], z as f64 + b[2]];
+                            let p: Vec3 = std::array::from_fn(|a| group.lower[a] + rm + a0 * c[a]);
+                            if (0..3).any(|a| p[a] + rm > group.upper[a] * (1.0 + 1e-12) + 1e-300) {
+                                continue;
+                            }
+                            let p = domain.wrap(p);
+                            if fits(&grid, p, rm, usize::MAX) {
+                                sites.push(p);
+                            }
+                        }
                     }
                 }
             }
         }
         if sites.len() < n {
             return Err(cannot());
+        }
+        if group.lattice {
+            pos.extend_from_slice(&sites[..n]);
+            let vel = velocities(group, n, rng);
+            return Ok((pos, radii, vel));
         }
         for k in 0..n {
             let pick = k + (rng.random::<f64>() * (sites.len() - k) as f64) as usize;
@@ -160,8 +178,9 @@ pub fn place(
             grid.entry(cell(sites[k])).or_default().push((sites[k], r, k));
             pos.push(sites[k]);
         }
-        let step = group.radius_max;
-        for _sweep in 0..40 {
+        // random sites, then hard-sphere Monte Carlo moves melt the lattice
+        let step = 0.5 * group.radius_max;
+        for _sweep in 0..60 {
             for k in 0..n {
                 let r = radii[k];
                 let old = pos[k];
@@ -180,15 +199,19 @@ pub fn place(
             }
         }
     }
-    let vel = (0..n)
+    let vel = velocities(group, n, rng);
+    Ok((pos, radii, vel))
+}
+
+fn velocities(group: &Group, n: usize, rng: &mut Pcg64) -> Vec<Vec3> {
+    (0..n)
         .map(|_| {
             std::array::from_fn(|a| {
                 let z: f64 = rng.sample(StandardNormal);
                 group.velocity[a] + group.velocity_spread * z
             })
         })
-        .collect();
-    Ok((pos, radii, vel))
+        .collect()
 }
 
 fn fmt_radius(g: &Group) -> String {

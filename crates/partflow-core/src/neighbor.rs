@@ -41,7 +41,8 @@ impl CellList {
         let reach = base.max(2.0 * rmax) + skin;
         let len = domain.length();
         // Cells no narrower than `reach`; never more than ~2 cells per particle.
-        let mut h = reach;
+        // (no particles, or all of zero reach: one cell)
+        let mut h = if reach > 0.0 { reach } else { len[0].max(len[1]).max(len[2]) };
         loop {
             let mut total = 1usize;
             for a in 0..3 {

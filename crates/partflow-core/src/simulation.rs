@@ -482,6 +482,13 @@ impl Simulation {
                     clamped = true;
                 }
             }
+            if self.is_empty() {
+                // nothing to integrate (a pour that has not started)
+                self.time += dt;
+                self.steps += 1;
+                self.last = StepReport { dt, iterations: 0, rejected };
+                return Ok(self.last);
+            }
             // displacement estimate: no particle may move more than half the skin
             let vmax = par::max(self.len(), |i| norm(self.state.velocity[i]));
             let amax = self.accel_max;

@@ -60,7 +60,7 @@ fn nearfield_potential_matches_force() {
 
 fn gas(n: usize, l: f64, spread: f64, seed: u64) -> State {
     let dom = periodic_box(l);
-    let g = Group { count: n, lower: [0.0; 3], upper: [l; 3], radius_min: 0.04, radius_max: 0.06, velocity: [0.0; 3], velocity_spread: spread };
+    let g = Group { count: n, lower: [0.0; 3], upper: [l; 3], radius_min: 0.04, radius_max: 0.06, velocity: [0.0; 3], velocity_spread: spread, lattice: false };
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(seed, 0), "particles[0]").unwrap();
     let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
     State { position, velocity, radius, mass }
@@ -101,7 +101,7 @@ fn periodic_gas_conserves_momentum_and_elastic_energy() {
 #[test]
 fn dense_bed_comes_to_rest() {
     let dom = open_box(0.2);
-    let g = Group { count: 600, lower: [0.0; 3], upper: [0.2, 0.2, 0.2], radius_min: 0.008, radius_max: 0.008, velocity: [0.0; 3], velocity_spread: 0.0 };
+    let g = Group { count: 600, lower: [0.0; 3], upper: [0.2, 0.2, 0.2], radius_min: 0.008, radius_max: 0.008, velocity: [0.0; 3], velocity_spread: 0.0, lattice: false };
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(1, 0), "particles[0]").unwrap();
     let mass = radius.iter().map(|r| 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * r * r * r).collect();
     let mut p = params(Scheme::Trapezoidal, 0.5);
@@ -143,7 +143,7 @@ fn dense_bed_comes_to_rest() {
 fn cell_list_matches_brute_force() {
     for periodic in [[true; 3], [false; 3], [true, false, true]] {
         let dom = Domain::new([0.0; 3], [1.0, 0.8, 0.6], periodic).unwrap();
-        let g = Group { count: 500, lower: [0.0; 3], upper: [1.0, 0.8, 0.6], radius_min: 0.01, radius_max: 0.03, velocity: [0.0; 3], velocity_spread: 0.0 };
+        let g = Group { count: 500, lower: [0.0; 3], upper: [1.0, 0.8, 0.6], radius_min: 0.01, radius_max: 0.03, velocity: [0.0; 3], velocity_spread: 0.0, lattice: false };
         let (pos, rad, _) = place(&g, (&[], &[]), &dom, &mut group_rng(7, 0), "p").unwrap();
         for (base, skin) in [(0.0, 0.005), (0.09, 0.01), (0.2, 0.0)] {
             let mut cl = CellList::default();
@@ -187,7 +187,7 @@ fn serial_and_parallel_agree_bitwise() {
 #[test]
 fn generation_places_without_overlap() {
     let dom = periodic_box(1.0);
-    let g = Group { count: 1950, lower: [0.0; 3], upper: [1.0; 3], radius_min: 0.035, radius_max: 0.035, velocity: [1.0, 0.0, 0.0], velocity_spread: 0.5 };
+    let g = Group { count: 1950, lower: [0.0; 3], upper: [1.0; 3], radius_min: 0.035, radius_max: 0.035, velocity: [1.0, 0.0, 0.0], velocity_spread: 0.5, lattice: false };
     let (pos, rad, vel) = place(&g, (&[], &[]), &dom, &mut group_rng(0, 0), "particles[0]").unwrap();
     let frac: f64 = rad.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r).sum();
     assert!(frac > 0.35, "volume fraction {frac}");
@@ -207,7 +207,7 @@ fn generation_places_without_overlap() {
 fn checkpoint_restore_continues_bit_for_bit() {
     let make = || {
         let dom = open_box(0.2);
-        let g = Group { count: 300, lower: [0.0; 3], upper: [0.2, 0.2, 0.2], radius_min: 0.006, radius_max: 0.008, velocity: [0.0; 3], velocity_spread: 0.2 };
+        let g = Group { count: 300, lower: [0.0; 3], upper: [0.2, 0.2, 0.2], radius_min: 0.006, radius_max: 0.008, velocity: [0.0; 3], velocity_spread: 0.2, lattice: false };
         let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(5, 0), "p").unwrap();
         let mass = radius.iter().map(|r| 2500.0 * r * r * r).collect();
         let mut p = params(Scheme::Trapezoidal, 0.5);
@@ -234,4 +234,27 @@ fn checkpoint_restore_continues_bit_for_bit() {
     broken[100] ^= 1;
     assert_eq!(make().restore(&broken).unwrap_err().to_string(), "checkpoint: corrupted (checksum mismatch)");
     assert_eq!(make().restore(b"hello world, not a checkpoint").unwrap_err().to_string(), "checkpoint: not a partflow checkpoint");
+}
+
+/// Lattice arrangement packs face-centred cubic (0.62 in a walled unit box), from the bottom;
+/// the random arrangement reaches 0.5 without overlap.
+#[test]
+fn dense_lattice_and_random_packing() {
+    let dom = open_box(1.0);
+    let vf = |rad: &[f64]| rad.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r).sum::<f64>();
+    let r = 0.025;
+    let n_lattice = (0.62 / (4.0 / 3.0 * std::f64::consts::PI * r * r * r)) as usize;
+    let g = Group { count: n_lattice, lower: [0.0; 3], upper: [1.0; 3], radius_min: r, radius_max: r, velocity: [0.0; 3], velocity_spread: 0.0, lattice: true };
+    let (pos, rad, _) = place(&g, (&[], &[]), &dom, &mut group_rng(0, 0), "p").unwrap();
+    assert!(vf(&rad) > 0.61);
+    assert!(brute_force(&pos, &rad, &dom, 0.0, 0.0).iter().all(|l| l.is_empty()));
+    assert!(pos.iter().all(|p| (0..3).all(|a| p[a] - r >= -1e-12 && p[a] + r <= 1.0 + 1e-12)));
+    let few = Group { count: 100, ..g.clone() };
+    let (low, _, _) = place(&few, (&[], &[]), &dom, &mut group_rng(0, 0), "p").unwrap();
+    assert!(low.iter().all(|p| p[2] < 0.1), "lattice fills from the bottom");
+    let n_random = (0.5 / (4.0 / 3.0 * std::f64::consts::PI * r * r * r)) as usize;
+    let g = Group { count: n_random, lattice: false, ..g };
+    let (pos, rad, _) = place(&g, (&[], &[]), &dom, &mut group_rng(0, 0), "p").unwrap();
+    assert!(vf(&rad) > 0.49);
+    assert!(brute_force(&pos, &rad, &dom, 0.0, 0.0).iter().all(|l| l.is_empty()));
 }

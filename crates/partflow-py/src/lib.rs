@@ -198,7 +198,7 @@ impl PySimulation {
 /// Place a generated group at random without overlap; returns (position, radius, velocity).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (key, seed, index, count, region_lower, region_upper, radius_min, radius_max, velocity, velocity_spread, lower, upper, periodic, existing_position, existing_radius))]
+#[pyo3(signature = (key, seed, index, count, region_lower, region_upper, radius_min, radius_max, velocity, velocity_spread, lower, upper, periodic, existing_position, existing_radius, lattice=false))]
 fn place_group<'py>(
     py: Python<'py>,
     key: &str,
@@ -216,9 +216,10 @@ fn place_group<'py>(
     periodic: [bool; 3],
     existing_position: PyReadonlyArray2<f64>,
     existing_radius: PyReadonlyArray1<f64>,
+    lattice: bool,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
     let domain = core::Domain::new(lower, upper, periodic).map_err(map_err)?;
-    let group = core::generate::Group { count, lower: region_lower, upper: region_upper, radius_min, radius_max, velocity, velocity_spread };
+    let group = core::generate::Group { count, lower: region_lower, upper: region_upper, radius_min, radius_max, velocity, velocity_spread, lattice };
     let ep = vec3s(&existing_position, "existing_position")?;
     let er = existing_radius.as_array().to_vec();
     let key = key.to_string();
