@@ -43,7 +43,12 @@ impl Domain {
         for k in 0..3 {
             if self.periodic[k] {
                 let l = self.upper[k] - self.lower[k];
-                d[k] -= l * (d[k] / l).round();
+                // positions are wrapped, so |d| < l: one correction suffices
+                if d[k] > 0.5 * l {
+                    d[k] -= l;
+                } else if d[k] < -0.5 * l {
+                    d[k] += l;
+                }
             }
         }
         d

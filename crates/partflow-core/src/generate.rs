@@ -5,7 +5,6 @@ use crate::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
-use std::collections::HashMap;
 
 /// A generated group (`[[particles]]` with `count`).
 #[derive(Debug, Clone, PartialEq)]
@@ -68,15 +67,23 @@ pub fn place(
         return Err(cannot());
     }
     let rmax_all = existing.1.iter().cloned().fold(group.radius_max, f64::max);
-    let h = 2.0 * rmax_all;
     let len = domain.length();
-    let dims: [i64; 3] = std::array::from_fn(|a| ((len[a] / h).floor() as i64).max(1));
+    // cells at least 2 R_max wide, and no more than ~8 per sphere
+    let mut h = 2.0 * rmax_all;
+    let budget_cells = 8 * (n + existing.1.len()) as i64 + 1000;
+    let dims: [i64; 3] = loop {
+        let d: [i64; 3] = std::array::from_fn(|a| ((len[a] / h).floor() as i64).clamp(1, 1 << 20));
+        if d[0].saturating_mul(d[1]).saturating_mul(d[2]) <= budget_cells {
+            break d;
+        }
+        h *= 1.26;
+    };
     let cell = |p: Vec3| -> [i64; 3] { std::array::from_fn(|a| (((p[a] - domain.lower[a]) / len[a] * dims[a] as f64).floor() as i64).clamp(0, dims[a] - 1)) };
-    let mut grid: HashMap<[i64; 3], Vec<(Vec3, f64, usize)>> = HashMap::new();
+    let mut grid = Grid { dims, cells: vec![Vec::new(); (dims[0] * dims[1] * dims[2]) as usize] };
     for (p, &r) in existing.0.iter().zip(existing.1) {
-        grid.entry(cell(*p)).or_default().push((*p, r, usize::MAX - 1));
+        grid.at_mut(cell(*p)).push((*p, r, usize::MAX - 1));
     }
-    let fits = |grid: &HashMap<[i64; 3], Vec<(Vec3, f64, usize)>>, p: Vec3, r: f64, me: usize| -> bool {
+    let fits = |grid: &Grid, p: Vec3, r: f64, me: usize| -> bool {
         let c = cell(p);
         for dz in -1..=1 {
             for dy in -1..=1 {
@@ -95,7 +102,8 @@ pub fn place(
                     if skip {
                         continue;
                     }
-                    if let Some(v) = grid.get(&q) {
+                    {
+                        let v = grid.at(q);
                         for (o, ro, id) in v {
                             if *id == me {
                                 continue;
@@ -129,7 +137,7 @@ pub fn place(
                 });
                 let p = domain.wrap(p);
                 if fits(&grid, p, r, usize::MAX) {
-                    grid.entry(cell(p)).or_default().push((p, r, pos.len()));
+                    grid.at_mut(cell(p)).push((p, r, pos.len()));
                     pos.push(p);
                     break;
                 }
@@ -175,12 +183,12 @@ pub fn place(
             sites.swap(k, pick.min(last));
         }
         for (k, &r) in radii.iter().enumerate() {
-            grid.entry(cell(sites[k])).or_default().push((sites[k], r, k));
+            grid.at_mut(cell(sites[k])).push((sites[k], r, k));
             pos.push(sites[k]);
         }
         // random sites, then hard-sphere Monte Carlo moves melt the lattice
         let step = 0.5 * group.radius_max;
-        for _sweep in 0..60 {
+        for _sweep in 0..30 {
             for k in 0..n {
                 let r = radii[k];
                 let old = pos[k];
@@ -190,10 +198,10 @@ pub fn place(
                 }
                 let p = domain.wrap(p);
                 if fits(&grid, p, r, k) {
-                    let v = grid.get_mut(&cell(old)).unwrap();
+                    let v = grid.at_mut(cell(old));
                     let at = v.iter().position(|e| e.2 == k).unwrap();
                     v.swap_remove(at);
-                    grid.entry(cell(p)).or_default().push((p, r, k));
+                    grid.at_mut(cell(p)).push((p, r, k));
                     pos[k] = p;
                 }
             }
@@ -201,6 +209,25 @@ pub fn place(
     }
     let vel = velocities(group, n, rng);
     Ok((pos, radii, vel))
+}
+
+/// Spheres binned in cells of a dense grid: `(centre, radius, index)`.
+struct Grid {
+    dims: [i64; 3],
+    cells: Vec<Vec<(Vec3, f64, usize)>>,
+}
+
+impl Grid {
+    fn index(&self, c: [i64; 3]) -> usize {
+        ((c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]) as usize
+    }
+    fn at(&self, c: [i64; 3]) -> &Vec<(Vec3, f64, usize)> {
+        &self.cells[self.index(c)]
+    }
+    fn at_mut(&mut self, c: [i64; 3]) -> &mut Vec<(Vec3, f64, usize)> {
+        let k = self.index(c);
+        &mut self.cells[k]
+    }
 }
 
 fn velocities(group: &Group, n: usize, rng: &mut Pcg64) -> Vec<Vec3> {

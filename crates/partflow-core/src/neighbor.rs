@@ -140,6 +140,7 @@ impl CellList {
                         }
                     }
                 }
+                list[before..].sort_unstable();
                 counts.push((list.len() - before) as u32);
             }
             (counts, list)

@@ -10,7 +10,7 @@ where
     #[cfg(feature = "parallel")]
     {
         use rayon::prelude::*;
-        if out.len() >= 512 {
+        if out.len() >= 512 && rayon::current_num_threads() > 1 {
             out.par_iter_mut().enumerate().for_each(|(i, o)| *o = f(i));
             return;
         }
@@ -29,7 +29,7 @@ where
     #[cfg(feature = "parallel")]
     {
         use rayon::prelude::*;
-        if out.len() >= 512 {
+        if out.len() >= 512 && rayon::current_num_threads() > 1 {
             out.par_iter_mut().enumerate().for_each(|(i, o)| f(i, o));
             return;
         }

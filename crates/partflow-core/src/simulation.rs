@@ -116,6 +116,8 @@ pub struct Simulation {
     pub iterations_total: u64,
     /// Contact sweeps over all iterations of accepted and rejected attempts.
     pub sweeps_total: u64,
+    /// Neighbour-list builds.
+    pub rebuilds: u64,
     /// Accepted steps whose iteration stopped at K_d unconverged (fixed step only).
     pub unconverged: u64,
     /// Step the next attempt starts from [time].
@@ -137,12 +139,20 @@ pub struct Simulation {
     // scratch, rebuilt every step
     cells: CellList,
     nb: Neighbors,
+    nb_obs: Neighbors,
+    nb_ref: Vec<Vec3>,
+    nb_skin: f64,
+    nb_valid: bool,
     contacts: Vec<Contact>,
     prev_contacts: Vec<Contact>,
     prev_dt: f64,
     pc_start: Vec<u32>,
     pc_list: Vec<u32>,
     kcount: Vec<u32>,
+    coupled: Vec<u32>,
+    touched: Vec<u32>,
+    sub_contacts: Vec<Contact>,
+    sub_imp: Vec<(Vec3, Vec3)>,
     f0: Vec<Vec3>,
     fit: Vec<Vec3>,
     v_free: Vec<Vec3>,
@@ -216,6 +226,7 @@ impl Simulation {
             iterations_total: 0,
             unconverged: 0,
             sweeps_total: 0,
+            rebuilds: 0,
             ledger: Ledger::default(),
             times: StageTimes::default(),
             last: StepReport::default(),
@@ -224,12 +235,20 @@ impl Simulation {
             rmax,
             cells: CellList::default(),
             nb: Neighbors::default(),
+            nb_obs: Neighbors::default(),
+            nb_ref: Vec::new(),
+            nb_skin: 0.0,
+            nb_valid: false,
             contacts: Vec::new(),
             prev_contacts: Vec::new(),
             prev_dt: 0.0,
             pc_start: Vec::new(),
             pc_list: Vec::new(),
             kcount: Vec::new(),
+            coupled: Vec::new(),
+            touched: Vec::new(),
+            sub_contacts: Vec::new(),
+            sub_imp: Vec::new(),
             f0: vec![[0.0; 3]; n],
             fit: vec![[0.0; 3]; n],
             v_free: vec![[0.0; 3]; n],
@@ -251,10 +270,10 @@ impl Simulation {
     /// The first overlapping pair `(i, j)`, i < j, if any (overlap beyond 1e-9 of the radius).
     pub fn first_overlap(&mut self) -> Option<(usize, usize)> {
         let st = &self.state;
-        self.cells.build(&st.position, &st.radius, &self.domain, 0.0, 0.0, &mut self.nb);
+        self.cells.build(&st.position, &st.radius, &self.domain, 0.0, 0.0, &mut self.nb_obs);
         let mut best: Option<(usize, usize)> = None;
         for i in 0..st.len() {
-            for &j in self.nb.of(i) {
+            for &j in self.nb_obs.of(i) {
                 let j = j as usize;
                 let d = norm(self.domain.delta(st.position[i], st.position[j]));
                 if d < (st.radius[i] + st.radius[j]) * (1.0 - 1e-9) {
@@ -289,8 +308,8 @@ impl Simulation {
         let obs = observe(&self.state.velocity, &self.state.mass);
         let nfe = match self.params.nearfield {
             Some(nf) => {
-                self.cells.build(&self.state.position, &self.state.radius, &self.domain, nf.cutoff, 0.0, &mut self.nb);
-                nearfield_energy(&self.state.position, &nf, &self.nb, &self.domain)
+                self.cells.build(&self.state.position, &self.state.radius, &self.domain, nf.cutoff, 0.0, &mut self.nb_obs);
+                nearfield_energy(&self.state.position, &nf, &self.nb_obs, &self.domain)
             }
             None => 0.0,
         };
@@ -355,6 +374,7 @@ impl Simulation {
             self.added_kinetic += 0.5 * add.mass[i] * dot(add.velocity[i], add.velocity[i]);
         }
         let n = self.len();
+        self.nb_valid = false;
         self.rmin = self.state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         self.rmax = self.state.radius.iter().cloned().fold(0.0, f64::max);
         for b in [&mut self.f0, &mut self.fit, &mut self.v_free, &mut self.vf_prev, &mut self.imp, &mut self.imp_rest, &mut self.v_new, &mut self.r_it, &mut self.r_prev] {
@@ -591,7 +611,7 @@ impl Simulation {
             }
         }
         let t0 = Instant::now();
-        self.cells.build(&self.state.position, &self.state.radius, &self.domain, base, skin, &mut self.nb);
+        self.ensure_neighbors(base, skin);
         let t1 = Instant::now();
         let nf = self.params.nearfield;
         let g = self.params.gravity;
@@ -630,11 +650,19 @@ impl Simulation {
             }
             // inner projected-Jacobi sweeps: the contact impulses converge for this iterate's
             // smooth forces (their convergence rate does not improve with a smaller step)
-            for sweep in 1..=MAX_SWEEPS {
-                let (change, size) = self.update_contacts(dt, theta);
-                self.sum_impulses();
+            // The first sweep visits every candidate; isolated contacts (no particle in two)
+            // are then solved exactly, and later sweeps visit only the coupled ones.
+            self.update_contacts(dt, theta);
+            self.sum_impulses();
+            self.sweeps_total += 1;
+            self.collect_coupled();
+            for _ in 2..=MAX_SWEEPS {
+                if self.coupled.is_empty() {
+                    break;
+                }
+                let (change, size) = self.sweep_coupled(dt);
                 self.sweeps_total += 1;
-                if change <= SWEEP_TOL * ip.tol * size || sweep == MAX_SWEEPS {
+                if change <= SWEEP_TOL * ip.tol * size {
                     break;
                 }
             }
@@ -702,6 +730,36 @@ impl Simulation {
         Ok(Attempt::Accepted { iterations, eps, eps0 })
     }
 
+    /// Keeps the neighbour rows valid for this step: they were built at `nb_ref` with skin
+    /// `nb_skin`, so while 2 × (largest displacement since) + `skin` ≤ `nb_skin` they still hold
+    /// every pair this step can need; otherwise they are rebuilt with a wider skin (a Verlet
+    /// list). Rows are sorted, so results do not depend on when they were built.
+    fn ensure_neighbors(&mut self, base: f64, skin: f64) {
+        let n = self.len();
+        if self.nb_valid {
+            let (r, r0, dom) = (&self.state.position, &self.nb_ref, &self.domain);
+            let dmax = par::max(n, |i| norm(dom.delta(r0[i], r[i])));
+            if 2.0 * dmax + skin <= self.nb_skin {
+                return;
+            }
+        }
+        let len = self.domain.length();
+        let reach = base.max(2.0 * self.rmax);
+        let mut wide = skin + 0.3 * self.rmin;
+        for a in 0..3 {
+            if self.domain.periodic[a] {
+                wide = wide.min(0.5 * len[a] - reach);
+            }
+        }
+        let wide = wide.max(skin);
+        self.cells.build(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.nb);
+        self.nb_ref.clear();
+        self.nb_ref.extend_from_slice(&self.state.position);
+        self.nb_skin = wide;
+        self.nb_valid = true;
+        self.rebuilds += 1;
+    }
+
     /// Books the energy of the accepted step and makes r^K, v^K the new state.
     fn commit(&mut self, dt: f64) {
         let n = self.len();
@@ -715,8 +773,8 @@ impl Simulation {
             }
         };
         let cs = &self.contacts;
-        let impact = par::sum(cs.len(), |k| {
-            let c = &cs[k];
+        let by_first = |f: &(dyn Fn(&Contact) -> f64 + Sync)| sum_by_first(cs, &self.pc_start, &self.pc_list, f);
+        let impact = by_first(&|c: &Contact| {
             if c.lambda > 0.0 {
                 let w1 = dot(rel(c, v1), c.n);
                 c.lambda * (c.w0 + w1 + c.bias) * 0.5
@@ -724,9 +782,8 @@ impl Simulation {
                 0.0
             }
         });
-        let correction = par::sum(cs.len(), |k| 0.5 * cs[k].lambda * cs[k].bias);
-        let friction = par::sum(cs.len(), |k| {
-            let c = &cs[k];
+        let correction = by_first(&|c: &Contact| 0.5 * c.lambda * c.bias);
+        let friction = by_first(&|c: &Contact| {
             if c.ft != [0.0; 3] {
                 let d1 = rel(c, v1);
                 -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, d1))
@@ -774,7 +831,6 @@ impl Simulation {
                 let start = out.len();
                 js.clear();
                 js.extend(nb.of(i).iter().filter(|&&j| j as usize > i));
-                js.sort_unstable();
                 for &j in &js {
                     let ju = j as usize;
                     let d = dom.delta(ri, st.position[ju]);
@@ -849,41 +905,18 @@ impl Simulation {
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
     fn sum_impulses(&mut self) {
         let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
-        let sum = |i: usize, only_resting: bool| -> Vec3 {
-            let mut s = [0.0; 3];
-            for &e in &list[st[i] as usize..st[i + 1] as usize] {
-                let c = &cs[(e >> 1) as usize];
-                if only_resting && !c.resting {
-                    continue;
-                }
-                let p = c.impulse();
-                let sign = if e & 1 == 0 { 1.0 } else { -1.0 };
-                s = [s[0] + sign * p[0], s[1] + sign * p[1], s[2] + sign * p[2]];
-            }
-            s
-        };
-        par::fill(&mut self.imp, |i| sum(i, false));
-        par::fill(&mut self.imp_rest, |i| sum(i, true));
+        par::fill(&mut self.imp, |i| impulse_sum(cs, st, list, i, false));
+        par::fill(&mut self.imp_rest, |i| impulse_sum(cs, st, list, i, true));
     }
 
     /// One Jacobi sweep over the contacts: activation, then the impulse update, each from the
     /// previous iterate's impulses and this iterate's smooth forces.
-    fn update_contacts(&mut self, dt: f64, theta: f64) -> (f64, f64) {
+    fn update_contacts(&mut self, dt: f64, theta: f64) {
         let m = &self.state.mass;
         let (v_free, imp, imp_rest) = (&self.v_free, &self.imp, &self.imp_rest);
-        let pair = |c: &Contact, f: &dyn Fn(usize) -> Vec3| -> Vec3 {
-            if c.is_wall() {
-                f(c.i as usize)
-            } else {
-                sub(f(c.i as usize), f(c.j as usize))
-            }
-        };
-        let vfree = |i: usize| v_free[i];
-        let vpre = |i: usize| -> Vec3 { std::array::from_fn(|c| v_free[i][c] + imp[i][c] / m[i]) };
-        let vrest = |i: usize| -> Vec3 { std::array::from_fn(|c| v_free[i][c] + imp_rest[i][c] / m[i]) };
         par::update(&mut self.contacts, |_, c| {
             if !c.active {
-                c.active = c.closes(pair(c, &vfree), dt, theta);
+                c.active = c.closes(pair_of(c, &|i| v_free[i]), dt, theta);
             }
         });
         {
@@ -891,22 +924,107 @@ impl Simulation {
             par::fill(&mut self.kcount, |i| list[st[i] as usize..st[i + 1] as usize].iter().filter(|&&e| cs[(e >> 1) as usize].active).count() as u32);
         }
         let kc = &self.kcount;
-        let gamma = self.params.integrator.gamma;
-        let (cm, wm) = (self.params.contact, self.params.walls);
+        let law = (self.params.integrator.gamma, self.params.contact, self.params.walls);
         par::update(&mut self.contacts, |_, c| {
             if c.active {
-                let k = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
-                let mat = if c.is_wall() { &wm } else { &cm };
-                let old = c.impulse();
-                c.update(pair(c, &vpre), pair(c, &vfree), pair(c, &vrest), dt, gamma, mat, 1.0 / k.max(1) as f64);
-                c.change = norm(sub(c.impulse(), old));
+                update_one(c, m, v_free, imp, imp_rest, kc, dt, &law);
             } else {
                 c.change = 0.0;
             }
         });
-        let cs = &self.contacts;
-        (par::sum(cs.len(), |k| cs[k].change), par::sum(cs.len(), |k| norm(cs[k].impulse())))
     }
+
+    /// The active contacts with a particle in more than one contact (sorted), and their
+    /// particles (sorted, unique).
+    fn collect_coupled(&mut self) {
+        let kc = &self.kcount;
+        self.coupled.clear();
+        for (k, c) in self.contacts.iter().enumerate() {
+            if c.active && (kc[c.i as usize] > 1 || (!c.is_wall() && kc[c.j as usize] > 1)) {
+                self.coupled.push(k as u32);
+            }
+        }
+        self.touched.clear();
+        for &k in &self.coupled {
+            let c = &self.contacts[k as usize];
+            self.touched.push(c.i);
+            if !c.is_wall() {
+                self.touched.push(c.j);
+            }
+        }
+        self.touched.sort_unstable();
+        self.touched.dedup();
+    }
+
+    /// One Jacobi sweep over the coupled contacts only; returns Σ|ΔP| and Σ|P| over them
+    /// (summed in contact order).
+    fn sweep_coupled(&mut self, dt: f64) -> (f64, f64) {
+        let m = &self.state.mass;
+        let (v_free, imp, imp_rest, kc) = (&self.v_free, &self.imp, &self.imp_rest, &self.kcount);
+        let law = (self.params.integrator.gamma, self.params.contact, self.params.walls);
+        self.sub_contacts.clear();
+        self.sub_contacts.extend(self.coupled.iter().map(|&k| self.contacts[k as usize]));
+        par::update(&mut self.sub_contacts, |_, c| update_one(c, m, v_free, imp, imp_rest, kc, dt, &law));
+        let (mut change, mut size) = (0.0, 0.0);
+        for (&k, c) in self.coupled.iter().zip(&self.sub_contacts) {
+            change += c.change;
+            size += norm(c.impulse());
+            self.contacts[k as usize] = *c;
+        }
+        let (cs, st, list, touched) = (&self.contacts, &self.pc_start, &self.pc_list, &self.touched);
+        self.sub_imp.resize(touched.len(), ([0.0; 3], [0.0; 3]));
+        par::fill(&mut self.sub_imp, |t| {
+            let i = touched[t] as usize;
+            (impulse_sum(cs, st, list, i, false), impulse_sum(cs, st, list, i, true))
+        });
+        for (t, &i) in self.touched.iter().enumerate() {
+            self.imp[i as usize] = self.sub_imp[t].0;
+            self.imp_rest[i as usize] = self.sub_imp[t].1;
+        }
+        (change, size)
+    }
+}
+
+type Law = (f64, crate::params::Material, crate::params::Material);
+
+/// v_i − v_j (v_i for a wall) of a contact, from a per-particle velocity.
+#[inline]
+fn pair_of(c: &Contact, f: &dyn Fn(usize) -> Vec3) -> Vec3 {
+    if c.is_wall() {
+        f(c.i as usize)
+    } else {
+        sub(f(c.i as usize), f(c.j as usize))
+    }
+}
+
+/// Σ of the impulses on particle i (only resting contacts if `only_resting`), in contact order.
+#[inline]
+fn impulse_sum(cs: &[Contact], start: &[u32], list: &[u32], i: usize, only_resting: bool) -> Vec3 {
+    let mut s = [0.0; 3];
+    for &e in &list[start[i] as usize..start[i + 1] as usize] {
+        let c = &cs[(e >> 1) as usize];
+        if only_resting && !c.resting {
+            continue;
+        }
+        let p = c.impulse();
+        let sign = if e & 1 == 0 { 1.0 } else { -1.0 };
+        s = [s[0] + sign * p[0], s[1] + sign * p[1], s[2] + sign * p[2]];
+    }
+    s
+}
+
+/// The Jacobi update of one active contact from the previous sweep's impulses.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn update_one(c: &mut Contact, m: &[f64], v_free: &[Vec3], imp: &[Vec3], imp_rest: &[Vec3], kc: &[u32], dt: f64, law: &Law) {
+    let vpre = |i: usize| -> Vec3 { std::array::from_fn(|k| v_free[i][k] + imp[i][k] / m[i]) };
+    let vrest = |i: usize| -> Vec3 { std::array::from_fn(|k| v_free[i][k] + imp_rest[i][k] / m[i]) };
+    let k = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
+    let mat = if c.is_wall() { &law.2 } else { &law.1 };
+    let old = c.impulse();
+    let (dv, dvf, dvr) = (pair_of(c, &vpre), pair_of(c, &|i| v_free[i]), pair_of(c, &vrest));
+    c.update(dv, dvf, dvr, dt, law.0, mat, 1.0 / k.max(1) as f64);
+    c.change = norm(sub(c.impulse(), old));
 }
 
 const CHECKPOINT_MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
@@ -957,6 +1075,22 @@ fn fnv1a(b: &[u8]) -> u64 {
         h = h.wrapping_mul(0x0100_0000_01b3);
     }
     h
+}
+
+/// Σ f(c) over the contacts, grouped by their first particle and summed over particles in
+/// fixed blocks: the result does not depend on how many candidates the step holds (which
+/// depends on the neighbour list's history), so restarts reproduce bit for bit.
+fn sum_by_first(cs: &[Contact], start: &[u32], list: &[u32], f: &(dyn Fn(&Contact) -> f64 + Sync)) -> f64 {
+    let n = start.len().saturating_sub(1);
+    par::sum(n, |i| {
+        let mut s = 0.0;
+        for &e in &list[start[i] as usize..start[i + 1] as usize] {
+            if e & 1 == 0 {
+                s += f(&cs[(e >> 1) as usize]);
+            }
+        }
+        s
+    })
 }
 
 #[allow(clippy::too_many_arguments)]
