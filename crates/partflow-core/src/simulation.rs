@@ -151,7 +151,7 @@ pub struct Simulation {
     kcount: Vec<u32>,
     coupled: Vec<u32>,
     touched: Vec<u32>,
-    sub_contacts: Vec<Contact>,
+    ones: Vec<u32>,
     sub_imp: Vec<(Vec3, Vec3)>,
     f0: Vec<Vec3>,
     fit: Vec<Vec3>,
@@ -247,7 +247,7 @@ impl Simulation {
             kcount: Vec::new(),
             coupled: Vec::new(),
             touched: Vec::new(),
-            sub_contacts: Vec::new(),
+            ones: Vec::new(),
             sub_imp: Vec::new(),
             f0: vec![[0.0; 3]; n],
             fit: vec![[0.0; 3]; n],
@@ -900,6 +900,8 @@ impl Simulation {
             }
         }
         self.kcount.resize(n, 0);
+        // Gauss-Seidel sweeps need no relaxation: k = 1 for everyone
+        self.ones.resize(n, 1);
     }
 
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
@@ -956,21 +958,34 @@ impl Simulation {
         self.touched.dedup();
     }
 
-    /// One Jacobi sweep over the coupled contacts only; returns Σ|ΔP| and Σ|P| over them
-    /// (summed in contact order).
+    /// One Gauss–Seidel sweep over the coupled contacts only, in contact order (so the result
+    /// does not depend on the thread count): each contact sees the impulses updated before it.
+    /// Returns Σ|ΔP| and Σ|P| over them.
     fn sweep_coupled(&mut self, dt: f64) -> (f64, f64) {
         let m = &self.state.mass;
-        let (v_free, imp, imp_rest, kc) = (&self.v_free, &self.imp, &self.imp_rest, &self.kcount);
         let law = (self.params.integrator.gamma, self.params.contact, self.params.walls);
-        self.sub_contacts.clear();
-        self.sub_contacts.extend(self.coupled.iter().map(|&k| self.contacts[k as usize]));
-        par::update(&mut self.sub_contacts, |_, c| update_one(c, m, v_free, imp, imp_rest, kc, dt, &law));
+        let ones = &self.ones;
         let (mut change, mut size) = (0.0, 0.0);
-        for (&k, c) in self.coupled.iter().zip(&self.sub_contacts) {
+        for &k in &self.coupled {
+            let c = &mut self.contacts[k as usize];
+            let (p_old, rest_old) = (c.impulse(), c.resting);
+            update_one(c, m, &self.v_free, &self.imp, &self.imp_rest, ones, dt, &law);
+            let (p_new, rest_new) = (c.impulse(), c.resting);
             change += c.change;
-            size += norm(c.impulse());
-            self.contacts[k as usize] = *c;
+            size += norm(p_new);
+            let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
+            let dp = sub(p_new, p_old);
+            let dr = sub(if rest_new { p_new } else { [0.0; 3] }, if rest_old { p_old } else { [0.0; 3] });
+            for a in 0..3 {
+                self.imp[i][a] += dp[a];
+                self.imp_rest[i][a] += dr[a];
+                if !wall {
+                    self.imp[j][a] -= dp[a];
+                    self.imp_rest[j][a] -= dr[a];
+                }
+            }
         }
+        // re-sum the touched particles exactly, in contact order
         let (cs, st, list, touched) = (&self.contacts, &self.pc_start, &self.pc_list, &self.touched);
         self.sub_imp.resize(touched.len(), ([0.0; 3], [0.0; 3]));
         par::fill(&mut self.sub_imp, |t| {
