@@ -1,0 +1,186 @@
+"""partflow against LAMMPS (GRANULAR) on the same granular gas, plus a scaling sweep.
+
+    python benchmarks/run.py [--sizes 30 60] [--repeats 3] [--sweep 10000 100000 1000000]
+
+Builds nothing by hand: partflow is the installed package (`pip install .`), LAMMPS the
+Debian `lmp` binary if present. Whole processes are timed (start-up and particle generation
+included) with /usr/bin/time, which also gives the peak memory. Writes benchmarks/RESULTS.md
+and benchmarks/cost_per_particle_step.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+LAMMPS_INPUT = """units lj
+atom_style sphere
+boundary p p p
+newton off
+comm_modify vel yes
+region box block 0 ${L} 0 ${L} 0 ${L}
+create_box 1 box
+lattice sc 0.573
+create_atoms 1 box
+set type 1 diameter 1.0 density 1.909859
+velocity all create 1.0 4928459 loop geom
+pair_style gran/hooke/history 2000.0 NULL 50.0 NULL 0.5 0
+pair_coeff * *
+neighbor 0.2 bin
+neigh_modify every 1 delay 0
+timestep 0.0001
+fix 1 all nve/sphere
+run ${steps}
+"""
+
+SCENARIO = """[run]
+t_end = {t_end}
+record_every = {t_end}
+seed = 1
+[integrator]
+scheme = "explicit"
+adaptive = false
+dt = 1e-4
+[domain]
+upper = [{L}, {L}, {L}]
+periodic = [true, true, true]
+[contact]
+restitution = 0.5
+friction_static = 0.5
+friction_dynamic = 0.5
+[output]
+formats = []
+checkpoint_every = {t_end}
+[[particles]]
+count = {n}
+radius = 0.5
+density = 1.909859
+velocity_spread = 1.0
+"""
+
+
+def timed(cmd, env=None, cwd=None):
+    """Runs a whole process under /usr/bin/time; returns (wall s, peak RSS kB, stdout)."""
+    with tempfile.NamedTemporaryFile("r", suffix=".time") as tf:
+        p = subprocess.run(["/usr/bin/time", "-f", "%e %M", "-o", tf.name, *cmd], capture_output=True, text=True, env=env, cwd=cwd)
+        if p.returncode != 0:
+            raise RuntimeError(f"{cmd[0]} failed: {p.stderr[-400:]}")
+        wall, rss = tf.read().split()[-2:]
+    return float(wall), int(rss), p.stdout
+
+
+def run_partflow(n, L, steps, threads, work):
+    d = Path(work) / f"pf-{n}-{threads}"
+    d.mkdir(parents=True, exist_ok=True)
+    sc = d / "scene.toml"
+    sc.write_text(SCENARIO.format(t_end=round(steps * 1e-4, 10), L=L, n=n))
+    env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
+    wall, rss, _ = timed([sys.executable, "-m", "partflow", "run", str(sc), "--out", str(d / "out"), "-q"], env=env)
+    s = json.loads((d / "out" / "summary.json").read_text())
+    return {"wall": wall, "rss_kb": rss, "sim_wall": s["wall_time_s"], "steps": s["steps"], "stages": s["stage_s"]}
+
+
+def run_lammps(L, steps, work):
+    d = Path(work) / f"lmp-{L}"
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "in.bench").write_text(LAMMPS_INPUT)
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    wall, rss, _ = timed(["lmp", "-in", "in.bench", "-var", "L", str(L), "-var", "steps", str(steps), "-log", "log.lammps", "-screen", "none"], env=env, cwd=d)
+    log = (d / "log.lammps").read_text()
+    m = re.search(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms", log)
+    return {"wall": wall, "rss_kb": rss, "loop": float(m.group(1)), "atoms": int(m.group(3))}
+
+
+def median_runs(f, repeats):
+    runs = [f() for _ in range(repeats)]
+    key = sorted(runs, key=lambda r: r["wall"])[len(runs) // 2]
+    return key, runs
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", type=int, nargs="*", default=[30, 60], help="box edges L (15,625 and 125,000 particles)")
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--sweep", type=int, nargs="*", default=[10_000, 100_000, 1_000_000], help="particle counts of the scaling sweep")
+    ap.add_argument("--sweep-steps", type=int, default=100)
+    args = ap.parse_args()
+    have_lammps = shutil.which("lmp") is not None
+    work = tempfile.mkdtemp(prefix="partflow-bench-")
+    rows = []
+    for L in args.sizes:
+        n = round(L * 0.573 ** (1 / 3)) ** 3
+        entry = {"L": L, "n": n}
+        if have_lammps:
+            entry["lammps"], _ = median_runs(lambda: run_lammps(L, args.steps, work), args.repeats)
+        for t in (1, 2):
+            entry[f"partflow_{t}"], _ = median_runs(lambda t=t: run_partflow(n, L, args.steps, t, work), args.repeats)
+        rows.append(entry)
+        print(json.dumps(entry), flush=True)
+    sweep = []
+    for n in args.sweep:
+        L = (n / 0.3 * 4 / 3 * 3.141592653589793 * 0.125) ** (1 / 3)  # volume fraction 0.3
+        r = run_partflow(n, round(L, 6), args.sweep_steps, 1, work)
+        r["n"] = n
+        r["ns_per_particle_step"] = 1e9 * r["sim_wall"] / (n * r["steps"])
+        r["bytes_per_particle"] = 1024 * r["rss_kb"] / n
+        sweep.append(r)
+        print(json.dumps(r), flush=True)
+    write_results(rows, sweep, args, have_lammps)
+    shutil.rmtree(work, ignore_errors=True)
+
+
+def write_results(rows, sweep, args, have_lammps):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    import partflow
+
+    lmp_version = subprocess.run(["lmp", "-h"], capture_output=True, text=True).stdout.split("\n")[1].strip() if have_lammps else "not installed"
+    out = ["# Benchmarks", "", "Produced by `python benchmarks/run.py` "
+           f"(`--repeats {args.repeats} --steps {args.steps}`); whole processes, start-up and particle generation included, "
+           "median of the repeats. Machine: " + f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+           f"Python {platform.python_version()}, partflow {partflow.__version__}, LAMMPS: {lmp_version}.", "",
+           "## Side by side: granular gas, volume fraction 0.3, fixed Δt = 1e-4", "",
+           "| particles | LAMMPS 1 thread [s] | partflow 1 thread [s] | partflow 2 threads [s] | ratio LAMMPS/partflow (1 t) | 2 t vs 1 t | peak RSS LAMMPS / partflow [MB] |",
+           "|---|---|---|---|---|---|---|"]
+    for e in rows:
+        p1, p2 = e["partflow_1"], e["partflow_2"]
+        lm = e.get("lammps")
+        ratio = f"{lm['wall'] / p1['wall']:.3f}" if lm else "–"
+        out.append(f"| {e['n']:,} | {lm['wall']:.2f} | {p1['wall']:.2f} | {p2['wall']:.2f} | {ratio} | {p1['wall'] / p2['wall']:.2f}× | "
+                   f"{(lm['rss_kb'] / 1024 if lm else float('nan')):.0f} / {p1['rss_kb'] / 1024:.0f} |" if lm else
+                   f"| {e['n']:,} | – | {p1['wall']:.2f} | {p2['wall']:.2f} | – | {p1['wall'] / p2['wall']:.2f}× | – / {p1['rss_kb'] / 1024:.0f} |")
+    out += ["", "Particle-steps per second (whole process): " + "; ".join(
+        f"{e['n']:,}: LAMMPS {e['n'] * args.steps / e['lammps']['wall']:.3g}, partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t), {e['n'] * args.steps / e['partflow_2']['wall']:.3g} (2 t)"
+        if "lammps" in e else f"{e['n']:,}: partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t)" for e in rows) + ".", "",
+        "partflow stage seconds (1 thread): " + "; ".join(f"{e['n']:,}: " + ", ".join(f"{k} {v:.2f}" for k, v in e["partflow_1"]["stages"].items()) for e in rows) + ".", "",
+        f"## Scaling sweep (partflow, 1 thread, {args.sweep_steps} steps, same gas)", "",
+        "| particles | ns per particle-step (simulation loop) | peak RSS [bytes/particle] |", "|---|---|---|"]
+    for r in sweep:
+        out.append(f"| {r['n']:,} | {r['ns_per_particle_step']:.1f} | {r['bytes_per_particle']:.0f} |")
+    (HERE / "RESULTS.md").write_text("\n".join(out) + "\n\n![cost per particle-step](cost_per_particle_step.png)\n")
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.semilogx([r["n"] for r in sweep], [r["ns_per_particle_step"] for r in sweep], "o-")
+    ax.set_xlabel("particles")
+    ax.set_ylabel("ns per particle-step")
+    ax.set_ylim(bottom=0)
+    fig.tight_layout()
+    fig.savefig(HERE / "cost_per_particle_step.png", dpi=120)
+
+
+if __name__ == "__main__":
+    main()
