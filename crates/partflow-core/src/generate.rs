@@ -188,7 +188,8 @@ pub fn place(
         }
         // random sites, then hard-sphere Monte Carlo moves melt the lattice
         let step = 0.5 * group.radius_max;
-        for _sweep in 0..30 {
+        let sweeps = if vol_spheres < 0.35 * vol_region { 15 } else { 30 };
+        for _sweep in 0..sweeps {
             for k in 0..n {
                 let r = radii[k];
                 let old = pos[k];

@@ -145,6 +145,7 @@ pub struct Simulation {
     nb_valid: bool,
     contacts: Vec<Contact>,
     prev_contacts: Vec<Contact>,
+    prev_start: Vec<u32>,
     prev_dt: f64,
     pc_start: Vec<u32>,
     pc_list: Vec<u32>,
@@ -152,6 +153,8 @@ pub struct Simulation {
     coupled: Vec<u32>,
     touched: Vec<u32>,
     ones: Vec<u32>,
+    dirty: Vec<bool>,
+    next_dirty: Vec<bool>,
     sub_imp: Vec<(Vec3, Vec3)>,
     f0: Vec<Vec3>,
     fit: Vec<Vec3>,
@@ -166,8 +169,8 @@ pub struct Simulation {
 
 /// Most contact sweeps per fixed-point iteration.
 pub const MAX_SWEEPS: u32 = 20;
-/// The contact sweeps stop when the impulses change by less than `SWEEP_TOL × TOL` of
-/// their size.
+/// The contact sweeps stop when no impulse changes by more than `SWEEP_TOL × TOL` of
+/// itself.
 pub const SWEEP_TOL: f64 = 1e-2;
 
 enum Attempt {
@@ -241,6 +244,7 @@ impl Simulation {
             nb_valid: false,
             contacts: Vec::new(),
             prev_contacts: Vec::new(),
+            prev_start: Vec::new(),
             prev_dt: 0.0,
             pc_start: Vec::new(),
             pc_list: Vec::new(),
@@ -248,6 +252,8 @@ impl Simulation {
             coupled: Vec::new(),
             touched: Vec::new(),
             ones: Vec::new(),
+            dirty: Vec::new(),
+            next_dirty: Vec::new(),
             sub_imp: Vec::new(),
             f0: vec![[0.0; 3]; n],
             fit: vec![[0.0; 3]; n],
@@ -481,6 +487,7 @@ impl Simulation {
         self.active_contacts = it[7] as usize;
         self.ledger = Ledger { impact: lg[0], friction: lg[1], correction: lg[2], gravity_potential_change: lg[3] };
         self.prev_contacts = prev;
+        self.index_prev();
         Ok(())
     }
 
@@ -655,20 +662,25 @@ impl Simulation {
             self.update_contacts(dt, theta);
             self.sum_impulses();
             self.sweeps_total += 1;
-            self.collect_coupled();
-            for _ in 2..=MAX_SWEEPS {
-                if self.coupled.is_empty() {
-                    break;
-                }
-                let (change, size) = self.sweep_coupled(dt);
-                self.sweeps_total += 1;
-                if change <= SWEEP_TOL * ip.tol * size {
-                    break;
-                }
-            }
             if k == 1 {
-                // impact or resting is decided in the first iteration and kept
+                // impact or resting is decided by the first sweep of the step and kept
                 par::update(&mut self.contacts, |_, c| c.frozen = c.active);
+            }
+            self.collect_coupled();
+            if !self.coupled.is_empty() {
+                for &i in &self.touched {
+                    self.dirty[i as usize] = true;
+                }
+                for _ in 2..=MAX_SWEEPS {
+                    self.sweeps_total += 1;
+                    if !self.sweep_coupled(dt, SWEEP_TOL * ip.tol) {
+                        break;
+                    }
+                }
+                for &i in &self.touched {
+                    self.dirty[i as usize] = false;
+                }
+                self.resum_touched();
             }
             let tc = Instant::now();
             {
@@ -684,13 +696,15 @@ impl Simulation {
             // K = 1: the whole first move; later: the change the smooth forces make (the
             // contact impulses are converged by the sweeps above, which a smaller step does
             // not speed up, so they do not drive the step size)
-            let num = if k == 1 {
+            let num = if explicit {
+                0.0
+            } else if k == 1 {
                 par::sum(n, |i| norm(sub(ri[i], rp[i])))
             } else {
                 let (vf, vp) = (&self.v_free, &self.vf_prev);
                 dt * theta * par::sum(n, |i| norm(sub(vf[i], vp[i])))
             };
-            let den = par::sum(n, |i| norm(sub(ri[i], r[i])));
+            let den = if explicit { 1.0 } else { par::sum(n, |i| norm(sub(ri[i], r[i]))) };
             let td = Instant::now();
             self.times.forces += (tb - ta).as_secs_f64();
             self.times.contacts += (tc - tb).as_secs_f64();
@@ -728,6 +742,19 @@ impl Simulation {
         self.commit(dt);
         self.times.integration += te.elapsed().as_secs_f64();
         Ok(Attempt::Accepted { iterations, eps, eps0 })
+    }
+
+    /// `prev_start[i]..prev_start[i + 1]`: the last step's contacts whose first particle is i.
+    fn index_prev(&mut self) {
+        let n = self.len();
+        self.prev_start.clear();
+        self.prev_start.resize(n + 1, 0);
+        for c in &self.prev_contacts {
+            self.prev_start[c.i as usize + 1] += 1;
+        }
+        for i in 0..n {
+            self.prev_start[i + 1] += self.prev_start[i];
+        }
     }
 
     /// Keeps the neighbour rows valid for this step: they were built at `nb_ref` with skin
@@ -808,7 +835,10 @@ impl Simulation {
             par::fill(&mut self.state.position, |i| dom.wrap(ri[i]));
         }
         self.time += dt;
-        std::mem::swap(&mut self.prev_contacts, &mut self.contacts);
+        // keep the contacts that carried an impulse (sorted by (i, j)), indexed by first particle
+        self.prev_contacts.clear();
+        self.prev_contacts.extend(self.contacts.iter().filter(|c| c.lambda > 0.0).copied());
+        self.index_prev();
         self.prev_dt = dt;
     }
 
@@ -820,6 +850,7 @@ impl Simulation {
         let dom = &self.domain;
         let nb = &self.nb;
         let prev = &self.prev_contacts;
+        let prev_start = &self.prev_start;
         let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
         const CH: usize = 1024;
         let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
@@ -857,9 +888,10 @@ impl Simulation {
                     }
                 }
                 // warm start resting contacts from the last step
+                let mine = if i + 1 < prev_start.len() { &prev[prev_start[i] as usize..prev_start[i + 1] as usize] } else { &[][..] };
                 for c in &mut out[start..] {
-                    if let Ok(k) = prev.binary_search_by(|p| (p.i, p.j).cmp(&(c.i, c.j))) {
-                        let p = &prev[k];
+                    if let Ok(k) = mine.binary_search_by(|p| p.j.cmp(&c.j)) {
+                        let p = &mine[k];
                         if p.resting && p.lambda > 0.0 {
                             c.lambda = p.lambda * ratio;
                             c.ft = [p.ft[0] * ratio, p.ft[1] * ratio, p.ft[2] * ratio];
@@ -902,13 +934,19 @@ impl Simulation {
         self.kcount.resize(n, 0);
         // Gauss-Seidel sweeps need no relaxation: k = 1 for everyone
         self.ones.resize(n, 1);
+        self.dirty.resize(n, false);
+        self.next_dirty.resize(n, false);
     }
 
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
     fn sum_impulses(&mut self) {
         let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
-        par::fill(&mut self.imp, |i| impulse_sum(cs, st, list, i, false));
-        par::fill(&mut self.imp_rest, |i| impulse_sum(cs, st, list, i, true));
+        let n = self.imp.len();
+        self.sub_imp.resize(n, ([0.0; 3], [0.0; 3]));
+        par::fill(&mut self.sub_imp, |i| impulse_sums(cs, st, list, i));
+        for i in 0..n {
+            (self.imp[i], self.imp_rest[i]) = self.sub_imp[i];
+        }
     }
 
     /// One Jacobi sweep over the contacts: activation, then the impulse update, each from the
@@ -958,22 +996,32 @@ impl Simulation {
         self.touched.dedup();
     }
 
-    /// One Gauss–Seidel sweep over the coupled contacts only, in contact order (so the result
-    /// does not depend on the thread count): each contact sees the impulses updated before it.
-    /// Returns Σ|ΔP| and Σ|P| over them.
-    fn sweep_coupled(&mut self, dt: f64) -> (f64, f64) {
+    /// One Gauss–Seidel sweep over the coupled contacts that touch a particle whose impulse
+    /// changed in the last sweep, in contact order (so the result does not depend on the
+    /// thread count): each contact sees the impulses updated before it. A contact whose
+    /// impulse changes by more than `thr` of itself marks its particles for the next sweep;
+    /// returns whether any did.
+    fn sweep_coupled(&mut self, dt: f64, thr: f64) -> bool {
         let m = &self.state.mass;
         let law = (self.params.integrator.gamma, self.params.contact, self.params.walls);
         let ones = &self.ones;
-        let (mut change, mut size) = (0.0, 0.0);
+        let mut again = false;
         for &k in &self.coupled {
             let c = &mut self.contacts[k as usize];
+            let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
+            if !(self.dirty[i] || (!wall && self.dirty[j])) {
+                continue;
+            }
             let (p_old, rest_old) = (c.impulse(), c.resting);
             update_one(c, m, &self.v_free, &self.imp, &self.imp_rest, ones, dt, &law);
             let (p_new, rest_new) = (c.impulse(), c.resting);
-            change += c.change;
-            size += norm(p_new);
-            let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
+            if c.change > thr * norm(p_new) {
+                self.next_dirty[i] = true;
+                if !wall {
+                    self.next_dirty[j] = true;
+                }
+                again = true;
+            }
             let dp = sub(p_new, p_old);
             let dr = sub(if rest_new { p_new } else { [0.0; 3] }, if rest_old { p_old } else { [0.0; 3] });
             for a in 0..3 {
@@ -985,18 +1033,23 @@ impl Simulation {
                 }
             }
         }
-        // re-sum the touched particles exactly, in contact order
+        for &i in &self.touched {
+            let i = i as usize;
+            self.dirty[i] = self.next_dirty[i];
+            self.next_dirty[i] = false;
+        }
+        again
+    }
+
+    /// Re-sums the impulses of the touched particles exactly, in contact order.
+    fn resum_touched(&mut self) {
         let (cs, st, list, touched) = (&self.contacts, &self.pc_start, &self.pc_list, &self.touched);
         self.sub_imp.resize(touched.len(), ([0.0; 3], [0.0; 3]));
-        par::fill(&mut self.sub_imp, |t| {
-            let i = touched[t] as usize;
-            (impulse_sum(cs, st, list, i, false), impulse_sum(cs, st, list, i, true))
-        });
+        par::fill(&mut self.sub_imp, |t| impulse_sums(cs, st, list, touched[t] as usize));
         for (t, &i) in self.touched.iter().enumerate() {
             self.imp[i as usize] = self.sub_imp[t].0;
             self.imp_rest[i as usize] = self.sub_imp[t].1;
         }
-        (change, size)
     }
 }
 
@@ -1012,20 +1065,20 @@ fn pair_of(c: &Contact, f: &dyn Fn(usize) -> Vec3) -> Vec3 {
     }
 }
 
-/// Σ of the impulses on particle i (only resting contacts if `only_resting`), in contact order.
+/// Σ of the impulses on particle i, and Σ of those of its resting contacts, in contact order.
 #[inline]
-fn impulse_sum(cs: &[Contact], start: &[u32], list: &[u32], i: usize, only_resting: bool) -> Vec3 {
-    let mut s = [0.0; 3];
+fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3, Vec3) {
+    let (mut s, mut r) = ([0.0; 3], [0.0; 3]);
     for &e in &list[start[i] as usize..start[i + 1] as usize] {
         let c = &cs[(e >> 1) as usize];
-        if only_resting && !c.resting {
-            continue;
-        }
         let p = c.impulse();
         let sign = if e & 1 == 0 { 1.0 } else { -1.0 };
         s = [s[0] + sign * p[0], s[1] + sign * p[1], s[2] + sign * p[2]];
+        if c.resting {
+            r = [r[0] + sign * p[0], r[1] + sign * p[1], r[2] + sign * p[2]];
+        }
     }
-    s
+    (s, r)
 }
 
 /// The Jacobi update of one active contact from the previous sweep's impulses.
