@@ -61,9 +61,9 @@ pub fn place(
     for r in &radii {
         vol_spheres += 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
     }
-    // Random arrangements start from a lattice melted by Monte Carlo; above 0.5 that stays
-    // partly ordered. FCC, the densest lattice, holds 0.74.
-    if vol_spheres > if group.lattice { 0.7405 } else { 0.5 } * vol_region {
+    // Random arrangements start from a lattice melted by Monte Carlo; above ~0.5 (the
+    // hard-sphere freezing point) the melt keeps some order. FCC, the densest lattice, holds 0.74.
+    if vol_spheres > if group.lattice { 0.7405 } else { 0.58 } * vol_region {
         return Err(cannot());
     }
     let rmax_all = existing.1.iter().cloned().fold(group.radius_max, f64::max);
@@ -188,7 +188,7 @@ pub fn place(
         }
         // random sites, then hard-sphere Monte Carlo moves melt the lattice
         let step = 0.5 * group.radius_max;
-        let sweeps = if vol_spheres < 0.35 * vol_region { 15 } else { 30 };
+        let sweeps = if vol_spheres < 0.35 * vol_region { 15 } else { 40 };
         for _sweep in 0..sweeps {
             for k in 0..n {
                 let r = radii[k];

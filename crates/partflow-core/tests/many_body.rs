@@ -237,7 +237,7 @@ fn checkpoint_restore_continues_bit_for_bit() {
 }
 
 /// Lattice arrangement packs face-centred cubic (0.62 in a walled unit box), from the bottom;
-/// the random arrangement reaches 0.5 without overlap.
+/// the random arrangement reaches 0.55 (random close packing ≈ 0.55–0.64) without overlap.
 #[test]
 fn dense_lattice_and_random_packing() {
     let dom = open_box(1.0);
@@ -252,9 +252,9 @@ fn dense_lattice_and_random_packing() {
     let few = Group { count: 100, ..g.clone() };
     let (low, _, _) = place(&few, (&[], &[]), &dom, &mut group_rng(0, 0), "p").unwrap();
     assert!(low.iter().all(|p| p[2] < 0.1), "lattice fills from the bottom");
-    let n_random = (0.5 / (4.0 / 3.0 * std::f64::consts::PI * r * r * r)) as usize;
+    let n_random = (0.55 / (4.0 / 3.0 * std::f64::consts::PI * r * r * r)) as usize;
     let g = Group { count: n_random, lattice: false, ..g };
     let (pos, rad, _) = place(&g, (&[], &[]), &dom, &mut group_rng(0, 0), "p").unwrap();
-    assert!(vf(&rad) > 0.49);
+    assert!(vf(&rad) > 0.549);
     assert!(brute_force(&pos, &rad, &dom, 0.0, 0.0).iter().all(|l| l.is_empty()));
 }
