@@ -1,6 +1,11 @@
 //! The one place that chooses between rayon and the serial loop. Every parallel loop writes
 //! to its own output slot, so both paths compute the same numbers in the same order.
 
+/// Smallest piece of a loop one rayon task takes: splitting finer costs more in scheduling
+/// than the per-element work (a few ns) gains.
+#[cfg(feature = "parallel")]
+const MIN_LEN: usize = 4096;
+
 /// `out[i] = f(i)` for every `i`, in parallel with the `parallel` feature.
 #[inline]
 pub(crate) fn fill<T: Send, F>(out: &mut [T], f: F)
@@ -10,8 +15,8 @@ where
     #[cfg(feature = "parallel")]
     {
         use rayon::prelude::*;
-        if out.len() >= 512 && rayon::current_num_threads() > 1 {
-            out.par_iter_mut().enumerate().for_each(|(i, o)| *o = f(i));
+        if out.len() >= 2 * MIN_LEN && rayon::current_num_threads() > 1 {
+            out.par_iter_mut().with_min_len(MIN_LEN).enumerate().for_each(|(i, o)| *o = f(i));
             return;
         }
     }
@@ -29,8 +34,8 @@ where
     #[cfg(feature = "parallel")]
     {
         use rayon::prelude::*;
-        if out.len() >= 512 && rayon::current_num_threads() > 1 {
-            out.par_iter_mut().enumerate().for_each(|(i, o)| f(i, o));
+        if out.len() >= 2 * MIN_LEN && rayon::current_num_threads() > 1 {
+            out.par_iter_mut().with_min_len(MIN_LEN).enumerate().for_each(|(i, o)| f(i, o));
             return;
         }
     }

@@ -166,13 +166,13 @@ fn serial_and_parallel_agree_bitwise() {
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
-            let st = gas(3000, 2.5, 1.0, 11);
+            let st = gas(20000, 4.0, 1.0, 11); // large enough that the loops do split across threads
             let mut p = params(Scheme::Trapezoidal, 0.7);
             p.contact.friction_static = 0.3;
             p.contact.friction_dynamic = 0.2;
             p.nearfield = Some(NearField { alpha1: 1e-4, beta1: 1.0, alpha2: 1e-6, beta2: 2.0, cutoff: 0.15 });
-            let mut sim = Simulation::new(st, periodic_box(2.5), p).unwrap();
-            sim.advance_to(0.05).unwrap();
+            let mut sim = Simulation::new(st, periodic_box(4.0), p).unwrap();
+            sim.advance_to(0.02).unwrap();
             (sim.state.position.clone(), sim.state.velocity.clone(), sim.steps, sim.record().ledger)
         })
     };
