@@ -91,6 +91,25 @@ def run_partflow(n, L, steps, threads, work):
     return {"wall": wall, "rss_kb": rss, "sim_wall": s["wall_time_s"], "steps": s["steps"], "stages": s["stage_s"]}
 
 
+def run_partflow_adaptive(n, L, t_end, work, fixed: bool):
+    """The same gas under the adaptive φ-scheme (or the fixed explicit step, as reference),
+    recording the kinetic energy every t_end/20; returns timings and the cooling curve."""
+    d = Path(work) / f"pf-adapt-{n}-{fixed}"
+    d.mkdir(parents=True, exist_ok=True)
+    text = SCENARIO.format(t_end=t_end, L=L, n=n).replace(f"record_every = {t_end}", f"record_every = {t_end / 20}")
+    if not fixed:
+        text = text.replace('scheme = "explicit"\nadaptive = false\ndt = 1e-4', 'scheme = "trapezoidal"\nadaptive = true\ndt = 1e-4\ndt_max = 0.02')
+    (d / "scene.toml").write_text(text)
+    env = dict(os.environ, RAYON_NUM_THREADS="1")
+    wall, rss, _ = timed([sys.executable, "-m", "partflow", "run", str(d / "scene.toml"), "--out", str(d / "out"), "-q"], env=env)
+    s = json.loads((d / "out" / "summary.json").read_text())
+    import csv
+
+    with open(d / "out" / "series.csv") as fh:
+        ke = [float(r["kinetic_energy"]) for r in csv.DictReader(fh)]
+    return {"wall": wall, "sim_wall": s["wall_time_s"], "steps": s["steps"], "ke": ke}
+
+
 def run_lammps(L, steps, work):
     d = Path(work) / f"lmp-{L}"
     d.mkdir(parents=True, exist_ok=True)
@@ -115,6 +134,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sweep", type=int, nargs="*", default=[10_000, 100_000, 1_000_000], help="particle counts of the scaling sweep")
     ap.add_argument("--sweep-steps", type=int, default=100)
+    ap.add_argument("--adaptive-t-end", type=float, default=1.0, help="physical time of the adaptive-scheme comparison (15,625 particles)")
     args = ap.parse_args()
     have_lammps = shutil.which("lmp") is not None
     work = tempfile.mkdtemp(prefix="partflow-bench-")
@@ -137,11 +157,19 @@ def main():
         r["bytes_per_particle"] = 1024 * r["rss_kb"] / n
         sweep.append(r)
         print(json.dumps(r), flush=True)
-    write_results(rows, sweep, args, have_lammps)
+    adaptive = None
+    if args.adaptive_t_end > 0:
+        L, n = 30, 15625
+        steps = round(args.adaptive_t_end / 1e-4)
+        adaptive = {"t_end": args.adaptive_t_end, "lammps": run_lammps(L, steps, work) if have_lammps else None,
+                    "adaptive": run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=False),
+                    "fixed": run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=True)}
+        print(json.dumps({k: v for k, v in adaptive.items() if k != "fixed"}), flush=True)
+    write_results(rows, sweep, args, have_lammps, adaptive)
     shutil.rmtree(work, ignore_errors=True)
 
 
-def write_results(rows, sweep, args, have_lammps):
+def write_results(rows, sweep, args, have_lammps, adaptive=None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -172,6 +200,19 @@ def write_results(rows, sweep, args, have_lammps):
         "| particles | ns per particle-step (simulation loop) | peak RSS [bytes/particle] |", "|---|---|---|"]
     for r in sweep:
         out.append(f"| {r['n']:,} | {r['ns_per_particle_step']:.1f} | {r['bytes_per_particle']:.0f} |")
+    if adaptive:
+        a, f, lm = adaptive["adaptive"], adaptive["fixed"], adaptive["lammps"]
+        dev = max(abs(x - y) / y for x, y in zip(a["ke"], f["ke"]))
+        T = adaptive["t_end"]
+        out += ["", f"## Adaptive φ-scheme: the same gas (15,625 particles) to t = {T:g}", "",
+                "| run | steps | whole process [s] | physical time per wall second |", "|---|---|---|---|"]
+        if lm:
+            out.append(f"| LAMMPS, Δt = 1e-4 | {round(T / 1e-4)} | {lm['wall']:.2f} | {T / lm['wall']:.3g} |")
+        out.append(f"| partflow explicit, Δt = 1e-4 | {f['steps']} | {f['wall']:.2f} | {T / f['wall']:.3g} |")
+        out.append(f"| partflow trapezoidal, adaptive (dt_max = 0.02) | {a['steps']} | {a['wall']:.2f} | {T / a['wall']:.3g} |")
+        out += ["", f"Kinetic energy (cooling curve, 21 points) of the adaptive run against the fixed-step run: largest relative deviation {100 * dev:.2f} %; "
+                f"the gas cools to {f['ke'][-1] / f['ke'][0]:.3f} of its initial kinetic energy."
+                + (f" Physical time per wall second, adaptive partflow / LAMMPS: {lm['wall'] / a['wall']:.2f}×." if lm else "")]
     (HERE / "RESULTS.md").write_text("\n".join(out) + "\n\n![cost per particle-step](cost_per_particle_step.png)\n")
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.semilogx([r["n"] for r in sweep], [r["ns_per_particle_step"] for r in sweep], "o-")
