@@ -54,10 +54,10 @@ def read_checkpoint(path: Path) -> tuple[dict, bytes]:
 
 
 def _times(every: float, t_end: float, start: float = 0.0) -> list[float]:
-    """k·every for k ≥ 1 below t_end, then t_end."""
+    """k·every for k ≥ 1 below t_end, then t_end; only those after ``start``."""
     ts = [k * every for k in range(1, int(math.floor(t_end / every * (1 + 1e-12))) + 1)]
     ts = [t for t in ts if t < t_end * (1 - 1e-12)] + [t_end]
-    return [t for t in ts if t > start * (1 + 1e-15) + 0.0]
+    return [t for t in ts if t > start]
 
 
 def _merge(records: list[float], frames: list[float], tol: float):
@@ -246,10 +246,11 @@ class Runner:
         frames = _times(frame_every, t_end, sim.time) if self.formats & {"h5md", "vtk"} else []
         pours: dict[float, list[int]] = {}
         for k, src in enumerate(self.sources):
-            for t in _times(src["interval"], min(src["stop"], t_end), sim.time - src["start"]):
-                t = src["start"] + t
-                if sim.time < t <= min(src["stop"], t_end) * (1 + 1e-12):
-                    pours.setdefault(t, []).append(k)
+            # batches every interval after start, up to stop (times relative to start)
+            span = min(src["stop"], t_end) - src["start"]
+            if span > 0:
+                for t in _times(src["interval"], span, sim.time - src["start"]):
+                    pours.setdefault(src["start"] + t, []).append(k)
         targets, rec_set, frame_set = _merge(records, frames, 1e-12 * t_end)
         targets, _, pour_set = _merge(targets, list(pours), 1e-12 * t_end)
         pour_at = {}

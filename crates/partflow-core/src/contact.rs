@@ -3,8 +3,8 @@
 //! A contact delivers, over one step Δt, the impulse of a collision of duration δt = γΔt
 //! (2.20: Ψ^con = Ī_n δt/Δt). Written with the closing velocity w = (v_i − v_j)·n_ij
 //! (n_ij from i to j), its value at the start of the step w0, and the closing acceleration
-//! `a` that every other force (gravity, near-field, the other contacts: the E terms of §3)
-//! gives the pair, the book's compression/recovery split (2.5–2.19) gives the compression
+//! `a` that the smooth forces (gravity, near-field: the E terms of §3) give the pair, the
+//! book's compression/recovery split (2.5–2.19) gives the compression
 //! impulse m*(w0 + a δt1) and the closing velocity at the end of the step
 //!
 //! ```text
@@ -22,9 +22,10 @@
 //! direction that opposes the sliding, and never more than the sticking impulse, so friction
 //! never reverses the tangential motion (2.46–2.49).
 //!
-//! Simultaneous contacts are coupled through the fixed-point iteration: each contact sees the
-//! others' impulses of the previous iterate in `a` (Jacobi), under-relaxed by 1/k for a particle
-//! with k contacts (mass splitting) so that stacks converge.
+//! Simultaneous contacts are coupled through the fixed point, not through `a`: each contact's
+//! target must hold with all impulses applied. `simulation.rs` solves it by one Jacobi sweep
+//! (under-relaxed by 1/k for a particle with k contacts), then Gauss–Seidel sweeps over the
+//! coupled contacts.
 use crate::params::Material;
 use crate::{dot, norm, scale, sub, Vec3};
 

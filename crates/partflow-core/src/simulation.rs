@@ -353,13 +353,12 @@ impl Simulation {
 
     /// Contacts that carried an impulse in the last step, per particle `[n]`.
     pub fn contact_counts(&self) -> Vec<u32> {
+        // prev_contacts holds only contacts that carried an impulse
         let mut c = vec![0u32; self.len()];
         for k in &self.prev_contacts {
-            if k.lambda > 0.0 {
-                c[k.i as usize] += 1;
-                if !k.is_wall() {
-                    c[k.j as usize] += 1;
-                }
+            c[k.i as usize] += 1;
+            if !k.is_wall() {
+                c[k.j as usize] += 1;
             }
         }
         c
@@ -792,18 +791,11 @@ impl Simulation {
         let n = self.len();
         let g = self.params.gravity;
         let v1 = &self.v_new;
-        let rel = |c: &Contact, v: &[Vec3]| -> Vec3 {
-            if c.is_wall() {
-                v[c.i as usize]
-            } else {
-                sub(v[c.i as usize], v[c.j as usize])
-            }
-        };
         let cs = &self.contacts;
         let by_first = |f: &(dyn Fn(&Contact) -> f64 + Sync)| sum_by_first(cs, &self.pc_start, &self.pc_list, f);
         let impact = by_first(&|c: &Contact| {
             if c.lambda > 0.0 {
-                let w1 = dot(rel(c, v1), c.n);
+                let w1 = dot(pair_of(c, &|i| v1[i]), c.n);
                 c.lambda * (c.w0 + w1 + c.bias) * 0.5
             } else {
                 0.0
@@ -812,7 +804,7 @@ impl Simulation {
         let correction = by_first(&|c: &Contact| 0.5 * c.lambda * c.bias);
         let friction = by_first(&|c: &Contact| {
             if c.ft != [0.0; 3] {
-                let d1 = rel(c, v1);
+                let d1 = pair_of(c, &|i| v1[i]);
                 -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, d1))
             } else {
                 0.0
@@ -824,7 +816,6 @@ impl Simulation {
         self.ledger.friction += friction;
         self.ledger.correction += correction;
         self.ledger.gravity_potential_change += dpg;
-        self.active_contacts = cs.iter().filter(|c| c.lambda > 0.0).count();
         // largest smooth acceleration, for the next step's displacement estimate
         let (f0, mm) = (&self.f0, &self.state.mass);
         self.accel_max = par::max(n, |i| norm(f0[i]) / mm[i]);
@@ -838,6 +829,7 @@ impl Simulation {
         // keep the contacts that carried an impulse (sorted by (i, j)), indexed by first particle
         self.prev_contacts.clear();
         self.prev_contacts.extend(self.contacts.iter().filter(|c| c.lambda > 0.0).copied());
+        self.active_contacts = self.prev_contacts.len();
         self.index_prev();
         self.prev_dt = dt;
     }
