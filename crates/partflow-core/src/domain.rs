@@ -37,7 +37,7 @@ impl Domain {
     }
 
     /// `b − a` by the minimum image on periodic axes.
-    #[inline]
+    #[inline(always)]
     pub fn delta(&self, a: Vec3, b: Vec3) -> Vec3 {
         let mut d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
         for k in 0..3 {
@@ -54,18 +54,29 @@ impl Domain {
         d
     }
 
-    /// Maps a position into `[lower, upper)` on periodic axes.
-    #[inline]
+    /// Maps a position into `[lower, upper)` on periodic axes. One box length out (what a
+    /// step can do) costs a comparison and an addition; farther, a division.
+    #[inline(always)]
     pub fn wrap(&self, mut r: Vec3) -> Vec3 {
         for k in 0..3 {
             if self.periodic[k] {
                 let l = self.upper[k] - self.lower[k];
                 let mut x = r[k] - self.lower[k];
-                x -= l * (x / l).floor();
-                if x >= l {
+                if x < 0.0 {
+                    x += l;
+                } else if x >= l {
                     x -= l;
                 }
-                r[k] = self.lower[k] + x;
+                if !(0.0..l).contains(&x) && x.is_finite() {
+                    x -= l * (x / l).floor();
+                    if x >= l {
+                        x -= l;
+                    }
+                    x = x.max(0.0);
+                }
+                // lower + x can round up to upper
+                let y = self.lower[k] + x;
+                r[k] = if y < self.upper[k] { y } else { self.lower[k] };
             }
         }
         r

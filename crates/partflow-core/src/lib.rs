@@ -22,6 +22,7 @@ pub mod observables;
 mod par;
 pub mod params;
 pub mod simulation;
+mod solver;
 pub mod state;
 
 pub use domain::Domain;
@@ -34,19 +35,19 @@ pub use state::State;
 /// A 3-vector `[x, y, z]`.
 pub type Vec3 = [f64; 3];
 
-#[inline]
+#[inline(always)]
 pub(crate) fn dot(a: Vec3, b: Vec3) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
-#[inline]
+#[inline(always)]
 pub(crate) fn sub(a: Vec3, b: Vec3) -> Vec3 {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
-#[inline]
+#[inline(always)]
 pub(crate) fn scale(a: Vec3, s: f64) -> Vec3 {
     [a[0] * s, a[1] * s, a[2] * s]
 }
-#[inline]
+#[inline(always)]
 pub(crate) fn norm(a: Vec3) -> f64 {
     dot(a, a).sqrt()
 }

@@ -3,8 +3,8 @@
 use crate::domain::Domain;
 use crate::{par, Vec3};
 
-/// A full neighbour list in compressed rows: the neighbours of `i` are
-/// `list[start[i]..start[i+1]]`, each pair appearing once in each row.
+/// A neighbour list in compressed rows: the neighbours of `i` are `list[start[i]..start[i+1]]`,
+/// sorted; each pair appears in both rows (full) or only in the row of its lower index (half).
 #[derive(Debug, Clone, Default)]
 pub struct Neighbors {
     /// Row offsets, length `n + 1`.
@@ -36,6 +36,17 @@ impl CellList {
     /// `max(base, R_i + R_j) + skin`, where `base` is the near-field cutoff (or 0).
     /// `base` and `skin` are [length]; cells are at least `max(base, 2 R_max) + skin` wide.
     pub fn build(&mut self, position: &[Vec3], radius: &[f64], domain: &Domain, base: f64, skin: f64, out: &mut Neighbors) {
+        self.build_rows(position, radius, domain, base, skin, false, out);
+    }
+
+    /// Like [`build`](Self::build), but each pair only in the row of its lower index (`j > i`):
+    /// half the memory, for passes that visit each pair once.
+    pub fn build_half(&mut self, position: &[Vec3], radius: &[f64], domain: &Domain, base: f64, skin: f64, out: &mut Neighbors) {
+        self.build_rows(position, radius, domain, base, skin, true, out);
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn build_rows(&mut self, position: &[Vec3], radius: &[f64], domain: &Domain, base: f64, skin: f64, half: bool, out: &mut Neighbors) {
         let n = position.len();
         let rmax = radius.iter().cloned().fold(0.0, f64::max);
         let reach = base.max(2.0 * rmax) + skin;
@@ -127,7 +138,7 @@ impl CellList {
                         for &x in &xs[..nx] {
                             let cell = (z * dims[1] + y) * dims[0] + x;
                             for &j in &order[cell_start[cell] as usize..cell_start[cell + 1] as usize] {
-                                if j as usize == i {
+                                if j as usize == i || (half && (j as usize) < i) {
                                     continue;
                                 }
                                 let d = domain.delta(ri, position[j as usize]);

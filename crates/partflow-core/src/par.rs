@@ -80,3 +80,56 @@ where
     });
     partial.iter().cloned().fold(0.0, f64::max)
 }
+
+/// Whether a loop over `work` elements is worth splitting across threads.
+#[inline]
+pub(crate) fn worth(work: usize) -> bool {
+    #[cfg(feature = "parallel")]
+    {
+        work >= 2 * MIN_LEN && rayon::current_num_threads() > 1
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        let _ = work;
+        false
+    }
+}
+
+/// `f(k, &mut out[k])` for every block `k`, one task per block, in parallel when the blocks
+/// hold `work` elements in all and that is [`worth`] it.
+pub(crate) fn update_blocks<T: Send, F>(out: &mut [T], work: usize, f: F)
+where
+    F: Fn(usize, &mut T) + Sync + Send,
+{
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        if worth(work) {
+            out.par_iter_mut().enumerate().for_each(|(k, o)| f(k, o));
+            return;
+        }
+    }
+    let _ = work;
+    for (k, o) in out.iter_mut().enumerate() {
+        f(k, o);
+    }
+}
+
+/// `res[k] = f(k, a_k, b_k)` over matching blocks `a_k`, `b_k` of `block` elements of `a` and
+/// `b` (same length), in parallel when worth it; `res` comes back in block order.
+pub(crate) fn zip_blocks<A: Send, B: Send, R: Send, F>(a: &mut [A], b: &mut [B], block: usize, res: &mut Vec<R>, f: F)
+where
+    F: Fn(usize, &mut [A], &mut [B]) -> R + Sync + Send,
+{
+    assert_eq!(a.len(), b.len());
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        if worth(a.len()) {
+            a.par_chunks_mut(block).zip(b.par_chunks_mut(block)).enumerate().map(|(k, (x, y))| f(k, x, y)).collect_into_vec(res);
+            return;
+        }
+    }
+    res.clear();
+    res.extend(a.chunks_mut(block).zip(b.chunks_mut(block)).enumerate().map(|(k, (x, y))| f(k, x, y)));
+}

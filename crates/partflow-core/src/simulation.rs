@@ -16,6 +16,7 @@
 //! accept (or reject and shrink Δt), book the energy, adapt Δt
 //! ```
 use crate::contact::{Contact, BETA, SLOP, WALL};
+use crate::solver::{pair_of, Solver};
 use crate::domain::Domain;
 use crate::error::Error;
 use crate::forces::{nearfield_energy, smooth_forces};
@@ -25,6 +26,8 @@ use crate::params::{Params, Scheme};
 use crate::state::State;
 use crate::{dot, norm, par, sub, Vec3};
 use std::time::Instant;
+
+mod explicit;
 
 /// What one accepted step did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -143,28 +146,27 @@ pub struct Simulation {
     nb_ref: Vec<Vec3>,
     nb_skin: f64,
     nb_valid: bool,
-    contacts: Vec<Contact>,
+    sv: Solver,
     prev_contacts: Vec<Contact>,
-    prev_start: Vec<u32>,
     prev_dt: f64,
-    pc_start: Vec<u32>,
-    pc_list: Vec<u32>,
-    kcount: Vec<u32>,
-    coupled: Vec<u32>,
-    touched: Vec<u32>,
-    ones: Vec<u32>,
-    dirty: Vec<bool>,
-    next_dirty: Vec<bool>,
-    sub_imp: Vec<(Vec3, Vec3)>,
+    // general pipeline only (allocated on its first use)
     f0: Vec<Vec3>,
     fit: Vec<Vec3>,
-    v_free: Vec<Vec3>,
     vf_prev: Vec<Vec3>,
-    imp: Vec<Vec3>,
-    imp_rest: Vec<Vec3>,
     v_new: Vec<Vec3>,
     r_it: Vec<Vec3>,
     r_prev: Vec<Vec3>,
+    // explicit fast path
+    fast: explicit::Scratch,
+    /// Run explicit steps through the general pipeline (the reference the fast path is
+    /// tested against).
+    dense_explicit: bool,
+    /// max |v| of the state, when the last commit computed it (cleared when the state changes).
+    vmax_cache: Option<f64>,
+    /// max displacement since `nb_ref`, when the last commit computed it.
+    dmax_cache: Option<f64>,
+    /// max |m g| / m over the particles (the smooth acceleration without a near-field).
+    gravity_accel: f64,
 }
 
 /// Most contact sweeps per fixed-point iteration.
@@ -242,29 +244,22 @@ impl Simulation {
             nb_ref: Vec::new(),
             nb_skin: 0.0,
             nb_valid: false,
-            contacts: Vec::new(),
+            sv: Solver::default(),
             prev_contacts: Vec::new(),
-            prev_start: Vec::new(),
             prev_dt: 0.0,
-            pc_start: Vec::new(),
-            pc_list: Vec::new(),
-            kcount: Vec::new(),
-            coupled: Vec::new(),
-            touched: Vec::new(),
-            ones: Vec::new(),
-            dirty: Vec::new(),
-            next_dirty: Vec::new(),
-            sub_imp: Vec::new(),
-            f0: vec![[0.0; 3]; n],
-            fit: vec![[0.0; 3]; n],
-            v_free: vec![[0.0; 3]; n],
-            vf_prev: vec![[0.0; 3]; n],
-            imp: vec![[0.0; 3]; n],
-            imp_rest: vec![[0.0; 3]; n],
-            v_new: vec![[0.0; 3]; n],
-            r_it: vec![[0.0; 3]; n],
-            r_prev: vec![[0.0; 3]; n],
+            f0: Vec::new(),
+            fit: Vec::new(),
+            vf_prev: Vec::new(),
+            v_new: Vec::new(),
+            r_it: Vec::new(),
+            r_prev: Vec::new(),
+            fast: explicit::Scratch::default(),
+            dense_explicit: false,
+            vmax_cache: None,
+            dmax_cache: None,
+            gravity_accel: 0.0,
         };
+        sim.state_changed();
         if let Some((i, j)) = sim.first_overlap() {
             return Err(Error::input(format!("particles.position[{j}]"), format!("overlaps particle {i}")));
         }
@@ -382,9 +377,8 @@ impl Simulation {
         self.nb_valid = false;
         self.rmin = self.state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         self.rmax = self.state.radius.iter().cloned().fold(0.0, f64::max);
-        for b in [&mut self.f0, &mut self.fit, &mut self.v_free, &mut self.vf_prev, &mut self.imp, &mut self.imp_rest, &mut self.v_new, &mut self.r_it, &mut self.r_prev] {
-            b.resize(n, [0.0; 3]);
-        }
+        let _ = n;
+        self.state_changed();
         Ok(())
     }
 
@@ -486,7 +480,7 @@ impl Simulation {
         self.active_contacts = it[7] as usize;
         self.ledger = Ledger { impact: lg[0], friction: lg[1], correction: lg[2], gravity_potential_change: lg[3] };
         self.prev_contacts = prev;
-        self.index_prev();
+        self.state_changed();
         Ok(())
     }
 
@@ -516,7 +510,10 @@ impl Simulation {
                 return Ok(self.last);
             }
             // displacement estimate: no particle may move more than half the skin
-            let vmax = par::max(self.len(), |i| norm(self.state.velocity[i]));
+            let vmax = match self.vmax_cache {
+                Some(v) => v,
+                None => par::max(self.len(), |i| norm(self.state.velocity[i])),
+            };
             let amax = self.accel_max;
             let s_cap = 0.5 * self.rmin;
             if adaptive {
@@ -532,7 +529,8 @@ impl Simulation {
             if adaptive {
                 skin = skin.min(s_cap.max(4.0 * d_est));
             }
-            match self.attempt(dt, skin)? {
+            let fast = ip.scheme == Scheme::Explicit && !self.dense_explicit;
+            match if fast { self.attempt_explicit(dt, skin)? } else { self.attempt(dt, skin)? } {
                 Attempt::Accepted { iterations, eps, eps0 } => {
                     let report = StepReport { dt, iterations, rejected };
                     self.last = report;
@@ -616,6 +614,9 @@ impl Simulation {
                 return Err(Error::Diverged { time: self.time, step: self.steps, reason: "particles move too far in one step for the periodic box".into() });
             }
         }
+        for b in [&mut self.f0, &mut self.fit, &mut self.vf_prev, &mut self.v_new, &mut self.r_it, &mut self.r_prev] {
+            b.resize(n, [0.0; 3]);
+        }
         let t0 = Instant::now();
         self.ensure_neighbors(base, skin);
         let t1 = Instant::now();
@@ -635,7 +636,7 @@ impl Simulation {
         let mut eps0 = 0.0;
         let mut converged = false;
         let mut iterations = 0;
-        self.sum_impulses();
+        self.sv.sum_impulses();
         self.r_it.copy_from_slice(&self.state.position);
         for k in 1..=kmax {
             iterations = k;
@@ -646,10 +647,10 @@ impl Simulation {
                 self.fit.copy_from_slice(&self.f0);
             }
             let tb = Instant::now();
-            std::mem::swap(&mut self.vf_prev, &mut self.v_free);
+            std::mem::swap(&mut self.vf_prev, &mut self.sv.v_free);
             {
                 let (v, m, f0, fit) = (&self.state.velocity, &self.state.mass, &self.f0, &self.fit);
-                par::fill(&mut self.v_free, |i| {
+                par::fill(&mut self.sv.v_free, |i| {
                     let s = dt / m[i];
                     std::array::from_fn(|c| v[i][c] + s * (phi * fit[i][c] + (1.0 - phi) * f0[i][c]))
                 });
@@ -658,32 +659,11 @@ impl Simulation {
             // smooth forces (their convergence rate does not improve with a smaller step)
             // The first sweep visits every candidate; isolated contacts (no particle in two)
             // are then solved exactly, and later sweeps visit only the coupled ones.
-            self.update_contacts(dt, theta);
-            self.sum_impulses();
-            self.sweeps_total += 1;
-            if k == 1 {
-                // impact or resting is decided by the first sweep of the step and kept
-                par::update(&mut self.contacts, |_, c| c.frozen = c.active);
-            }
-            self.collect_coupled();
-            if !self.coupled.is_empty() {
-                for &i in &self.touched {
-                    self.dirty[i as usize] = true;
-                }
-                for _ in 2..=MAX_SWEEPS {
-                    self.sweeps_total += 1;
-                    if !self.sweep_coupled(dt, SWEEP_TOL * ip.tol) {
-                        break;
-                    }
-                }
-                for &i in &self.touched {
-                    self.dirty[i as usize] = false;
-                }
-                self.resum_touched();
-            }
+            let law = (ip.gamma, self.params.contact, self.params.walls);
+            self.sweeps_total += self.sv.solve(&self.state.mass, dt, theta, &law, SWEEP_TOL * ip.tol, MAX_SWEEPS, k == 1) as u64;
             let tc = Instant::now();
             {
-                let (m, v_free, imp) = (&self.state.mass, &self.v_free, &self.imp);
+                let (m, v_free, imp) = (&self.state.mass, &self.sv.v_free, &self.sv.imp);
                 par::fill(&mut self.v_new, |i| std::array::from_fn(|c| v_free[i][c] + imp[i][c] / m[i]));
             }
             std::mem::swap(&mut self.r_prev, &mut self.r_it);
@@ -700,7 +680,7 @@ impl Simulation {
             } else if k == 1 {
                 par::sum(n, |i| norm(sub(ri[i], rp[i])))
             } else {
-                let (vf, vp) = (&self.v_free, &self.vf_prev);
+                let (vf, vp) = (&self.sv.v_free, &self.vf_prev);
                 dt * theta * par::sum(n, |i| norm(sub(vf[i], vp[i])))
             };
             let den = if explicit { 1.0 } else { par::sum(n, |i| norm(sub(ri[i], r[i]))) };
@@ -743,19 +723,6 @@ impl Simulation {
         Ok(Attempt::Accepted { iterations, eps, eps0 })
     }
 
-    /// `prev_start[i]..prev_start[i + 1]`: the last step's contacts whose first particle is i.
-    fn index_prev(&mut self) {
-        let n = self.len();
-        self.prev_start.clear();
-        self.prev_start.resize(n + 1, 0);
-        for c in &self.prev_contacts {
-            self.prev_start[c.i as usize + 1] += 1;
-        }
-        for i in 0..n {
-            self.prev_start[i + 1] += self.prev_start[i];
-        }
-    }
-
     /// Keeps the neighbour rows valid for this step: they were built at `nb_ref` with skin
     /// `nb_skin`, so while 2 × (largest displacement since) + `skin` ≤ `nb_skin` they still hold
     /// every pair this step can need; otherwise they are rebuilt with a wider skin (a Verlet
@@ -764,7 +731,10 @@ impl Simulation {
         let n = self.len();
         if self.nb_valid {
             let (r, r0, dom) = (&self.state.position, &self.nb_ref, &self.domain);
-            let dmax = par::max(n, |i| norm(dom.delta(r0[i], r[i])));
+            let dmax = match self.dmax_cache {
+                Some(d) => d,
+                None => par::max(n, |i| norm(dom.delta(r0[i], r[i]))),
+            };
             if 2.0 * dmax + skin <= self.nb_skin {
                 return;
             }
@@ -778,12 +748,18 @@ impl Simulation {
             }
         }
         let wide = wide.max(skin);
-        self.cells.build(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.nb);
+        if self.params.nearfield.is_some() {
+            self.cells.build(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.nb);
+        } else {
+            // only the contact scan reads the rows, and it visits each pair once
+            self.cells.build_half(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.nb);
+        }
         self.nb_ref.clear();
         self.nb_ref.extend_from_slice(&self.state.position);
         self.nb_skin = wide;
         self.nb_valid = true;
         self.rebuilds += 1;
+        self.dmax_cache = None;
     }
 
     /// Books the energy of the accepted step and makes r^K, v^K the new state.
@@ -791,8 +767,8 @@ impl Simulation {
         let n = self.len();
         let g = self.params.gravity;
         let v1 = &self.v_new;
-        let cs = &self.contacts;
-        let by_first = |f: &(dyn Fn(&Contact) -> f64 + Sync)| sum_by_first(cs, &self.pc_start, &self.pc_list, f);
+        let cs = &self.sv.contacts;
+        let by_first = |f: &(dyn Fn(&Contact) -> f64 + Sync)| sum_by_first(cs, &self.sv.pc_start, &self.sv.pc_list, f);
         let impact = by_first(&|c: &Contact| {
             if c.lambda > 0.0 {
                 let w1 = dot(pair_of(c, &|i| v1[i]), c.n);
@@ -828,9 +804,10 @@ impl Simulation {
         self.time += dt;
         // keep the contacts that carried an impulse (sorted by (i, j)), indexed by first particle
         self.prev_contacts.clear();
-        self.prev_contacts.extend(self.contacts.iter().filter(|c| c.lambda > 0.0).copied());
+        self.prev_contacts.extend(self.sv.contacts.iter().filter(|c| c.lambda > 0.0).copied());
         self.active_contacts = self.prev_contacts.len();
-        self.index_prev();
+        self.vmax_cache = None;
+        self.dmax_cache = None;
         self.prev_dt = dt;
     }
 
@@ -842,13 +819,13 @@ impl Simulation {
         let dom = &self.domain;
         let nb = &self.nb;
         let prev = &self.prev_contacts;
-        let prev_start = &self.prev_start;
         let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
         const CH: usize = 1024;
         let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
         par::fill(&mut chunks, |ch| {
             let mut out = Vec::new();
             let mut js: Vec<u32> = Vec::new();
+            let mut cursor = prev.partition_point(|p| (p.i as usize) < ch * CH);
             for i in ch * CH..((ch + 1) * CH).min(n) {
                 let (ri, vi, rad, mi) = (st.position[i], st.velocity[i], st.radius[i], st.mass[i]);
                 let start = out.len();
@@ -880,7 +857,11 @@ impl Simulation {
                     }
                 }
                 // warm start resting contacts from the last step
-                let mine = if i + 1 < prev_start.len() { &prev[prev_start[i] as usize..prev_start[i + 1] as usize] } else { &[][..] };
+                let from = cursor;
+                while cursor < prev.len() && prev[cursor].i as usize == i {
+                    cursor += 1;
+                }
+                let mine = &prev[from..cursor];
                 for c in &mut out[start..] {
                     if let Ok(k) = mine.binary_search_by(|p| p.j.cmp(&c.j)) {
                         let p = &mine[k];
@@ -895,196 +876,28 @@ impl Simulation {
             }
             out
         });
-        self.contacts.clear();
+        self.sv.contacts.clear();
         for ch in chunks {
-            self.contacts.extend(ch);
+            self.sv.contacts.extend(ch);
         }
-        // contacts of each particle, as (index << 1 | is_second)
-        self.pc_start.clear();
-        self.pc_start.resize(n + 1, 0);
-        for c in &self.contacts {
-            self.pc_start[c.i as usize + 1] += 1;
-            if !c.is_wall() {
-                self.pc_start[c.j as usize + 1] += 1;
-            }
-        }
-        for i in 0..n {
-            self.pc_start[i + 1] += self.pc_start[i];
-        }
-        self.pc_list.resize(self.pc_start[n] as usize, 0);
-        let mut fillp: Vec<u32> = self.pc_start[..n].to_vec();
-        for (k, c) in self.contacts.iter().enumerate() {
-            let i = c.i as usize;
-            self.pc_list[fillp[i] as usize] = (k as u32) << 1;
-            fillp[i] += 1;
-            if !c.is_wall() {
-                let j = c.j as usize;
-                self.pc_list[fillp[j] as usize] = ((k as u32) << 1) | 1;
-                fillp[j] += 1;
-            }
-        }
-        self.kcount.resize(n, 0);
-        // Gauss-Seidel sweeps need no relaxation: k = 1 for everyone
-        self.ones.resize(n, 1);
-        self.dirty.resize(n, false);
-        self.next_dirty.resize(n, false);
+        self.sv.index(n);
     }
 
-    /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
-    fn sum_impulses(&mut self) {
-        let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
-        let n = self.imp.len();
-        self.sub_imp.resize(n, ([0.0; 3], [0.0; 3]));
-        par::fill(&mut self.sub_imp, |i| impulse_sums(cs, st, list, i));
-        for i in 0..n {
-            (self.imp[i], self.imp_rest[i]) = self.sub_imp[i];
-        }
+    /// Call after changing `state` by hand between steps: drops what the last step cached
+    /// about it.
+    pub fn state_changed(&mut self) {
+        self.vmax_cache = None;
+        self.dmax_cache = None;
+        self.nb_valid = false;
+        let (g, m) = (self.params.gravity, &self.state.mass);
+        self.gravity_accel = par::max(self.state.len(), |i| norm([m[i] * g[0], m[i] * g[1], m[i] * g[2]]) / m[i]);
     }
 
-    /// One Jacobi sweep over the contacts: activation, then the impulse update, each from the
-    /// previous iterate's impulses and this iterate's smooth forces.
-    fn update_contacts(&mut self, dt: f64, theta: f64) {
-        let m = &self.state.mass;
-        let (v_free, imp, imp_rest) = (&self.v_free, &self.imp, &self.imp_rest);
-        par::update(&mut self.contacts, |_, c| {
-            if !c.active {
-                c.active = c.closes(pair_of(c, &|i| v_free[i]), dt, theta);
-            }
-        });
-        {
-            let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
-            par::fill(&mut self.kcount, |i| list[st[i] as usize..st[i + 1] as usize].iter().filter(|&&e| cs[(e >> 1) as usize].active).count() as u32);
-        }
-        let kc = &self.kcount;
-        let law = (self.params.integrator.gamma, self.params.contact, self.params.walls);
-        par::update(&mut self.contacts, |_, c| {
-            if c.active {
-                update_one(c, m, v_free, imp, imp_rest, kc, dt, &law);
-            } else {
-                c.change = 0.0;
-            }
-        });
+    /// Runs explicit steps through the general pipeline instead of the fast path (both give
+    /// the same numbers bit for bit; this is what the tests compare).
+    pub fn set_dense_explicit(&mut self, on: bool) {
+        self.dense_explicit = on;
     }
-
-    /// The active contacts with a particle in more than one contact (sorted), and their
-    /// particles (sorted, unique).
-    fn collect_coupled(&mut self) {
-        let kc = &self.kcount;
-        self.coupled.clear();
-        for (k, c) in self.contacts.iter().enumerate() {
-            if c.active && (kc[c.i as usize] > 1 || (!c.is_wall() && kc[c.j as usize] > 1)) {
-                self.coupled.push(k as u32);
-            }
-        }
-        self.touched.clear();
-        for &k in &self.coupled {
-            let c = &self.contacts[k as usize];
-            self.touched.push(c.i);
-            if !c.is_wall() {
-                self.touched.push(c.j);
-            }
-        }
-        self.touched.sort_unstable();
-        self.touched.dedup();
-    }
-
-    /// One Gauss–Seidel sweep over the coupled contacts that touch a particle whose impulse
-    /// changed in the last sweep, in contact order (so the result does not depend on the
-    /// thread count): each contact sees the impulses updated before it. A contact whose
-    /// impulse changes by more than `thr` of itself marks its particles for the next sweep;
-    /// returns whether any did.
-    fn sweep_coupled(&mut self, dt: f64, thr: f64) -> bool {
-        let m = &self.state.mass;
-        let law = (self.params.integrator.gamma, self.params.contact, self.params.walls);
-        let ones = &self.ones;
-        let mut again = false;
-        for &k in &self.coupled {
-            let c = &mut self.contacts[k as usize];
-            let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
-            if !(self.dirty[i] || (!wall && self.dirty[j])) {
-                continue;
-            }
-            let (p_old, rest_old) = (c.impulse(), c.resting);
-            update_one(c, m, &self.v_free, &self.imp, &self.imp_rest, ones, dt, &law);
-            let (p_new, rest_new) = (c.impulse(), c.resting);
-            if c.change > thr * norm(p_new) {
-                self.next_dirty[i] = true;
-                if !wall {
-                    self.next_dirty[j] = true;
-                }
-                again = true;
-            }
-            let dp = sub(p_new, p_old);
-            let dr = sub(if rest_new { p_new } else { [0.0; 3] }, if rest_old { p_old } else { [0.0; 3] });
-            for a in 0..3 {
-                self.imp[i][a] += dp[a];
-                self.imp_rest[i][a] += dr[a];
-                if !wall {
-                    self.imp[j][a] -= dp[a];
-                    self.imp_rest[j][a] -= dr[a];
-                }
-            }
-        }
-        for &i in &self.touched {
-            let i = i as usize;
-            self.dirty[i] = self.next_dirty[i];
-            self.next_dirty[i] = false;
-        }
-        again
-    }
-
-    /// Re-sums the impulses of the touched particles exactly, in contact order.
-    fn resum_touched(&mut self) {
-        let (cs, st, list, touched) = (&self.contacts, &self.pc_start, &self.pc_list, &self.touched);
-        self.sub_imp.resize(touched.len(), ([0.0; 3], [0.0; 3]));
-        par::fill(&mut self.sub_imp, |t| impulse_sums(cs, st, list, touched[t] as usize));
-        for (t, &i) in self.touched.iter().enumerate() {
-            self.imp[i as usize] = self.sub_imp[t].0;
-            self.imp_rest[i as usize] = self.sub_imp[t].1;
-        }
-    }
-}
-
-type Law = (f64, crate::params::Material, crate::params::Material);
-
-/// v_i − v_j (v_i for a wall) of a contact, from a per-particle velocity.
-#[inline]
-fn pair_of(c: &Contact, f: &dyn Fn(usize) -> Vec3) -> Vec3 {
-    if c.is_wall() {
-        f(c.i as usize)
-    } else {
-        sub(f(c.i as usize), f(c.j as usize))
-    }
-}
-
-/// Σ of the impulses on particle i, and Σ of those of its resting contacts, in contact order.
-#[inline]
-fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3, Vec3) {
-    let (mut s, mut r) = ([0.0; 3], [0.0; 3]);
-    for &e in &list[start[i] as usize..start[i + 1] as usize] {
-        let c = &cs[(e >> 1) as usize];
-        let p = c.impulse();
-        let sign = if e & 1 == 0 { 1.0 } else { -1.0 };
-        s = [s[0] + sign * p[0], s[1] + sign * p[1], s[2] + sign * p[2]];
-        if c.resting {
-            r = [r[0] + sign * p[0], r[1] + sign * p[1], r[2] + sign * p[2]];
-        }
-    }
-    (s, r)
-}
-
-/// The Jacobi update of one active contact from the previous sweep's impulses.
-#[allow(clippy::too_many_arguments)]
-#[inline]
-fn update_one(c: &mut Contact, m: &[f64], v_free: &[Vec3], imp: &[Vec3], imp_rest: &[Vec3], kc: &[u32], dt: f64, law: &Law) {
-    let vpre = |i: usize| -> Vec3 { std::array::from_fn(|k| v_free[i][k] + imp[i][k] / m[i]) };
-    let vrest = |i: usize| -> Vec3 { std::array::from_fn(|k| v_free[i][k] + imp_rest[i][k] / m[i]) };
-    let k = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
-    let mat = if c.is_wall() { &law.2 } else { &law.1 };
-    let old = c.impulse();
-    let (dv, dvf, dvr) = (pair_of(c, &vpre), pair_of(c, &|i| v_free[i]), pair_of(c, &vrest));
-    c.update(dv, dvf, dvr, dt, law.0, mat, 1.0 / k.max(1) as f64);
-    c.change = norm(sub(c.impulse(), old));
 }
 
 const CHECKPOINT_MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";

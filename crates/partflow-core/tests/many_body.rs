@@ -150,10 +150,14 @@ fn cell_list_matches_brute_force() {
             let mut nb = Neighbors::default();
             cl.build(&pos, &rad, &dom, base, skin, &mut nb);
             let bf = brute_force(&pos, &rad, &dom, base, skin);
+            let mut half = Neighbors::default();
+            cl.build_half(&pos, &rad, &dom, base, skin, &mut half);
             for i in 0..pos.len() {
                 let mut a = nb.of(i).to_vec();
                 a.sort();
                 assert_eq!(a, bf[i], "particle {i}, base {base}, periodic {periodic:?}");
+                let upper: Vec<u32> = bf[i].iter().copied().filter(|&j| j as usize > i).collect();
+                assert_eq!(half.of(i), &upper[..], "half row {i}");
             }
         }
     }

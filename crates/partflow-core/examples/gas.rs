@@ -1,0 +1,34 @@
+//! The benchmark gas of `benchmarks/run.py` without Python: `cargo run --release --example gas -- N STEPS`.
+//! Prints the wall time per stage and the cost per particle-step.
+use partflow_core::generate::{group_rng, place, Group};
+use partflow_core::*;
+use std::time::Instant;
+
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let n: usize = a.get(1).map_or(15625, |s| s.parse().unwrap());
+    let steps: u64 = a.get(2).map_or(2000, |s| s.parse().unwrap());
+    let l = (n as f64 / 0.3 * 4.0 / 3.0 * std::f64::consts::PI * 0.125).cbrt();
+    let dom = Domain::new([0.0; 3], [l; 3], [true; 3]).unwrap();
+    let g = Group { count: n, lower: [0.0; 3], upper: [l; 3], radius_min: 0.5, radius_max: 0.5, velocity: [0.0; 3], velocity_spread: 1.0, lattice: false };
+    let t = Instant::now();
+    let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(1, 0), "p").unwrap();
+    let mass = vec![1.0; n];
+    let (position, radius, velocity) = if std::env::var("SORT").is_ok() {
+        let key = |p: [f64; 3]| ((p[2].floor() as i64 * 1000 + p[1].floor() as i64) * 1000 + p[0].floor() as i64);
+        let mut idx: Vec<usize> = (0..n).collect();
+        idx.sort_by_key(|&i| key(position[i]));
+        (idx.iter().map(|&i| position[i]).collect(), idx.iter().map(|&i| radius[i]).collect(), idx.iter().map(|&i| velocity[i]).collect())
+    } else { (position, radius, velocity) };
+    let tg = t.elapsed().as_secs_f64();
+    let mut p = Params { integrator: Integrator { scheme: Scheme::Explicit, adaptive: false, dt: 1e-4, ..Integrator::default() }, gravity: [0.0; 3], contact: Material::elastic(0.5), walls: Material::elastic(0.5), nearfield: None };
+    p.contact.friction_static = 0.5;
+    p.contact.friction_dynamic = 0.5;
+    let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let t = Instant::now();
+    for _ in 0..steps {
+        sim.step(None).unwrap();
+    }
+    let w = t.elapsed().as_secs_f64();
+    println!("n {n} steps {steps} generate {tg:.3} s loop {w:.3} s: {:.1} ns/particle-step; rebuilds {}; {:?}", 1e9 * w / (n as f64 * steps as f64), sim.rebuilds, sim.times);
+}

@@ -1,0 +1,260 @@
+//! The contact sub-problem of one step: the candidate contacts, the per-particle contact rows,
+//! the impulse sums, and the sweeps that converge the impulses (one projected-Jacobi sweep
+//! over every contact, then Gauss–Seidel sweeps over the coupled ones).
+//!
+//! Particle indices here are those of the arrays handed in (`mass`, `v_free`): the general
+//! pipeline passes the whole state, the explicit fast path a compact copy of only the
+//! particles that are in a contact this step. The results do not depend on the numbering:
+//! every sum runs over a particle's contacts in contact order.
+use crate::contact::Contact;
+use crate::params::Material;
+use crate::{norm, par, sub, Vec3};
+
+/// (γ, particle–particle law, wall law).
+pub(crate) type Law = (f64, Material, Material);
+
+/// Contacts and the scratch of their solution; kept between steps (no allocation once warm).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Solver {
+    /// Candidate contacts, sorted by (i, j).
+    pub contacts: Vec<Contact>,
+    /// `pc_list[pc_start[i]..pc_start[i + 1]]`: the contacts of particle i, as
+    /// `index << 1 | is_second`, in contact order.
+    pub pc_start: Vec<u32>,
+    pub pc_list: Vec<u32>,
+    /// Active contacts per particle.
+    pub kcount: Vec<u32>,
+    /// Active contacts with a particle in more than one contact.
+    pub coupled: Vec<u32>,
+    /// Particles of the coupled contacts (sorted, unique).
+    pub touched: Vec<u32>,
+    ones: Vec<u32>,
+    dirty: Vec<bool>,
+    next_dirty: Vec<bool>,
+    sub_imp: Vec<(Vec3, Vec3)>,
+    /// End-of-step velocity without impulses, per particle [length/time].
+    pub v_free: Vec<Vec3>,
+    /// Σ of the contact impulses on each particle [mass·length/time].
+    pub imp: Vec<Vec3>,
+    /// Σ of the resting contacts' impulses on each particle.
+    pub imp_rest: Vec<Vec3>,
+}
+
+impl Solver {
+    /// Builds the per-particle contact rows for `n` particles and sizes the scratch.
+    pub fn index(&mut self, n: usize) {
+        self.pc_start.clear();
+        self.pc_start.resize(n + 1, 0);
+        for c in &self.contacts {
+            self.pc_start[c.i as usize + 1] += 1;
+            if !c.is_wall() {
+                self.pc_start[c.j as usize + 1] += 1;
+            }
+        }
+        for i in 0..n {
+            self.pc_start[i + 1] += self.pc_start[i];
+        }
+        self.pc_list.resize(self.pc_start[n] as usize, 0);
+        let mut fillp: Vec<u32> = self.pc_start[..n].to_vec();
+        for (k, c) in self.contacts.iter().enumerate() {
+            let i = c.i as usize;
+            self.pc_list[fillp[i] as usize] = (k as u32) << 1;
+            fillp[i] += 1;
+            if !c.is_wall() {
+                let j = c.j as usize;
+                self.pc_list[fillp[j] as usize] = ((k as u32) << 1) | 1;
+                fillp[j] += 1;
+            }
+        }
+        self.kcount.resize(n, 0);
+        // Gauss-Seidel sweeps need no relaxation: k = 1 for everyone
+        self.ones.resize(n, 1);
+        self.dirty.resize(n, false);
+        self.next_dirty.resize(n, false);
+        for b in [&mut self.v_free, &mut self.imp, &mut self.imp_rest] {
+            b.resize(n, [0.0; 3]);
+        }
+    }
+
+    /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
+    pub fn sum_impulses(&mut self) {
+        let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
+        let n = self.pc_start.len().saturating_sub(1);
+        self.sub_imp.resize(n, ([0.0; 3], [0.0; 3]));
+        par::fill(&mut self.sub_imp, |i| impulse_sums(cs, st, list, i));
+        for i in 0..n {
+            (self.imp[i], self.imp_rest[i]) = self.sub_imp[i];
+        }
+    }
+
+    /// One fixed-point iteration's contact solve for the current `v_free`: activation, one
+    /// Jacobi sweep (relaxed by 1/k), then Gauss–Seidel sweeps over the coupled contacts until
+    /// no impulse changes by more than `thr` of itself (at most `max_sweeps` sweeps in all).
+    /// `first` marks the step's first iteration, whose first sweep decides impact or resting
+    /// for the rest of the step. Leaves `imp`/`imp_rest` summed; returns the sweeps done.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve(&mut self, m: &[f64], dt: f64, theta: f64, law: &Law, thr: f64, max_sweeps: u32, first: bool) -> u32 {
+        self.update_contacts(m, dt, theta, law);
+        self.sum_impulses();
+        let mut sweeps = 1;
+        if first {
+            par::update(&mut self.contacts, |_, c| c.frozen = c.active);
+        }
+        self.collect_coupled();
+        if !self.coupled.is_empty() {
+            for &i in &self.touched {
+                self.dirty[i as usize] = true;
+            }
+            for _ in 2..=max_sweeps {
+                sweeps += 1;
+                if !self.sweep_coupled(m, dt, thr, law) {
+                    break;
+                }
+            }
+            for &i in &self.touched {
+                self.dirty[i as usize] = false;
+            }
+            self.resum_touched();
+        }
+        sweeps
+    }
+
+    /// One Jacobi sweep over the contacts: activation, then the impulse update, each from the
+    /// previous iterate's impulses and this iterate's smooth forces.
+    fn update_contacts(&mut self, m: &[f64], dt: f64, theta: f64, law: &Law) {
+        let (v_free, imp, imp_rest) = (&self.v_free, &self.imp, &self.imp_rest);
+        par::update(&mut self.contacts, |_, c| {
+            if !c.active {
+                c.active = c.closes(pair_of(c, &|i| v_free[i]), dt, theta);
+            }
+        });
+        {
+            let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
+            par::fill(&mut self.kcount, |i| list[st[i] as usize..st[i + 1] as usize].iter().filter(|&&e| cs[(e >> 1) as usize].active).count() as u32);
+        }
+        let kc = &self.kcount;
+        par::update(&mut self.contacts, |_, c| {
+            if c.active {
+                update_one(c, m, v_free, imp, imp_rest, kc, dt, law);
+            } else {
+                c.change = 0.0;
+            }
+        });
+    }
+
+    /// The active contacts with a particle in more than one contact (sorted), and their
+    /// particles (sorted, unique).
+    fn collect_coupled(&mut self) {
+        let kc = &self.kcount;
+        self.coupled.clear();
+        for (k, c) in self.contacts.iter().enumerate() {
+            if c.active && (kc[c.i as usize] > 1 || (!c.is_wall() && kc[c.j as usize] > 1)) {
+                self.coupled.push(k as u32);
+            }
+        }
+        self.touched.clear();
+        for &k in &self.coupled {
+            let c = &self.contacts[k as usize];
+            self.touched.push(c.i);
+            if !c.is_wall() {
+                self.touched.push(c.j);
+            }
+        }
+        self.touched.sort_unstable();
+        self.touched.dedup();
+    }
+
+    /// One Gauss–Seidel sweep over the coupled contacts that touch a particle whose impulse
+    /// changed in the last sweep, in contact order (so the result does not depend on the
+    /// thread count): each contact sees the impulses updated before it. A contact whose
+    /// impulse changes by more than `thr` of itself marks its particles for the next sweep;
+    /// returns whether any did.
+    fn sweep_coupled(&mut self, m: &[f64], dt: f64, thr: f64, law: &Law) -> bool {
+        let ones = &self.ones;
+        let mut again = false;
+        for &k in &self.coupled {
+            let c = &mut self.contacts[k as usize];
+            let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
+            if !(self.dirty[i] || (!wall && self.dirty[j])) {
+                continue;
+            }
+            let (p_old, rest_old) = (c.impulse(), c.resting);
+            update_one(c, m, &self.v_free, &self.imp, &self.imp_rest, ones, dt, law);
+            let (p_new, rest_new) = (c.impulse(), c.resting);
+            if c.change > thr * norm(p_new) {
+                self.next_dirty[i] = true;
+                if !wall {
+                    self.next_dirty[j] = true;
+                }
+                again = true;
+            }
+            let dp = sub(p_new, p_old);
+            let dr = sub(if rest_new { p_new } else { [0.0; 3] }, if rest_old { p_old } else { [0.0; 3] });
+            for a in 0..3 {
+                self.imp[i][a] += dp[a];
+                self.imp_rest[i][a] += dr[a];
+                if !wall {
+                    self.imp[j][a] -= dp[a];
+                    self.imp_rest[j][a] -= dr[a];
+                }
+            }
+        }
+        for &i in &self.touched {
+            let i = i as usize;
+            self.dirty[i] = self.next_dirty[i];
+            self.next_dirty[i] = false;
+        }
+        again
+    }
+
+    /// Re-sums the impulses of the touched particles exactly, in contact order.
+    fn resum_touched(&mut self) {
+        let (cs, st, list, touched) = (&self.contacts, &self.pc_start, &self.pc_list, &self.touched);
+        self.sub_imp.resize(touched.len(), ([0.0; 3], [0.0; 3]));
+        par::fill(&mut self.sub_imp, |t| impulse_sums(cs, st, list, touched[t] as usize));
+        for (t, &i) in self.touched.iter().enumerate() {
+            self.imp[i as usize] = self.sub_imp[t].0;
+            self.imp_rest[i as usize] = self.sub_imp[t].1;
+        }
+    }
+}
+
+/// v_i − v_j (v_i for a wall) of a contact, from a per-particle velocity.
+#[inline]
+pub(crate) fn pair_of(c: &Contact, f: &dyn Fn(usize) -> Vec3) -> Vec3 {
+    if c.is_wall() {
+        f(c.i as usize)
+    } else {
+        sub(f(c.i as usize), f(c.j as usize))
+    }
+}
+
+/// Σ of the impulses on particle i, and Σ of those of its resting contacts, in contact order.
+#[inline]
+fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3, Vec3) {
+    let (mut s, mut r) = ([0.0; 3], [0.0; 3]);
+    for &e in &list[start[i] as usize..start[i + 1] as usize] {
+        let c = &cs[(e >> 1) as usize];
+        let p = c.impulse();
+        let sign = if e & 1 == 0 { 1.0 } else { -1.0 };
+        s = [s[0] + sign * p[0], s[1] + sign * p[1], s[2] + sign * p[2]];
+        if c.resting {
+            r = [r[0] + sign * p[0], r[1] + sign * p[1], r[2] + sign * p[2]];
+        }
+    }
+    (s, r)
+}
+
+/// The Jacobi update of one active contact from the previous sweep's impulses.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn update_one(c: &mut Contact, m: &[f64], v_free: &[Vec3], imp: &[Vec3], imp_rest: &[Vec3], kc: &[u32], dt: f64, law: &Law) {
+    let vpre = |i: usize| -> Vec3 { std::array::from_fn(|k| v_free[i][k] + imp[i][k] / m[i]) };
+    let vrest = |i: usize| -> Vec3 { std::array::from_fn(|k| v_free[i][k] + imp_rest[i][k] / m[i]) };
+    let k = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
+    let mat = if c.is_wall() { &law.2 } else { &law.1 };
+    let old = c.impulse();
+    let (dv, dvf, dvr) = (pair_of(c, &vpre), pair_of(c, &|i| v_free[i]), pair_of(c, &vrest));
+    c.update(dv, dvf, dvr, dt, law.0, mat, 1.0 / k.max(1) as f64);
+    c.change = norm(sub(c.impulse(), old));
+}

@@ -1,0 +1,98 @@
+//! The explicit scheme's fast path against the general pipeline: the same numbers, bit for bit.
+mod common;
+use common::*;
+use partflow_core::generate::{group_rng, place, Group};
+use partflow_core::*;
+
+fn bits(v: &[[f64; 3]]) -> Vec<[u64; 3]> {
+    v.iter().map(|x| x.map(f64::to_bits)).collect()
+}
+
+/// Runs `sim` to `t` twice, on the fast path and on the general pipeline, and checks that
+/// every position, velocity, ledger entry, counter and contact agrees bit for bit.
+fn same_both_ways(sim: &Simulation, t: f64) -> Simulation {
+    let mut fast = sim.clone();
+    let mut dense = sim.clone();
+    dense.set_dense_explicit(true);
+    fast.advance_to(t).unwrap();
+    dense.advance_to(t).unwrap();
+    assert_eq!(fast.steps, dense.steps);
+    assert_eq!(fast.sweeps_total, dense.sweeps_total, "sweeps");
+    assert!(bits(&fast.state.position) == bits(&dense.state.position), "positions differ");
+    assert!(bits(&fast.state.velocity) == bits(&dense.state.velocity), "velocities differ");
+    let (a, b) = (fast.record(), dense.record());
+    assert_eq!(a.ledger.impact.to_bits(), b.ledger.impact.to_bits(), "impact {} vs {}", a.ledger.impact, b.ledger.impact);
+    assert_eq!(a.ledger.friction.to_bits(), b.ledger.friction.to_bits());
+    assert_eq!(a.ledger.correction.to_bits(), b.ledger.correction.to_bits());
+    assert_eq!(a.ledger.gravity_potential_change.to_bits(), b.ledger.gravity_potential_change.to_bits());
+    assert_eq!(fast.contact_counts(), dense.contact_counts());
+    let key = |s: &Simulation| s.last_contacts().iter().map(|c| (c.i, c.j, c.lambda.to_bits(), c.resting)).collect::<Vec<_>>();
+    assert_eq!(key(&fast), key(&dense));
+    fast
+}
+
+fn group(count: usize, upper: [f64; 3], r: (f64, f64), spread: f64) -> Group {
+    Group { count, lower: [0.0; 3], upper, radius_min: r.0, radius_max: r.1, velocity: [0.0; 3], velocity_spread: spread, lattice: false }
+}
+
+fn explicit(e: f64, dt: f64) -> Params {
+    let mut p = params(Scheme::Explicit, e);
+    p.integrator.dt = dt;
+    p.contact.friction_static = 0.5;
+    p.contact.friction_dynamic = 0.3;
+    p.walls = p.contact;
+    p
+}
+
+/// A polydisperse bed settling under gravity in a walled box: impacts, resting contacts with
+/// warm starts, coupled Gauss–Seidel sweeps, walls, friction, the overlap correction.
+#[test]
+fn settling_bed_matches_general_pipeline() {
+    let dom = open_box(0.1);
+    let (position, radius, velocity) = place(&group(400, [0.1; 3], (0.004, 0.006), 0.05), (&[], &[]), &dom, &mut group_rng(5, 0), "p").unwrap();
+    let mass = radius.iter().map(|r| 2500.0 * 4.19 * r * r * r).collect();
+    let mut p = explicit(0.4, 2e-5);
+    p.gravity = [0.0, 0.0, -9.81];
+    let sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let done = same_both_ways(&sim, 0.15);
+    assert!(done.last_contacts().iter().filter(|c| c.resting).count() > 100, "the bed must have resting contacts");
+}
+
+/// A periodic gas with a near-field (so the smooth forces come from the neighbour pass) and
+/// velocity-dependent restitution.
+#[test]
+fn nearfield_gas_matches_general_pipeline() {
+    let dom = Domain::new([0.0; 3], [1.0, 1.0, 0.8], [true, true, false]).unwrap();
+    let (position, radius, velocity) = place(&group(1500, [1.0, 1.0, 0.8], (0.02, 0.03), 1.0), (&[], &[]), &dom, &mut group_rng(9, 0), "p").unwrap();
+    let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
+    let mut p = explicit(0.8, 1e-4);
+    p.contact.restitution_velocity = 2.0;
+    p.gravity = [0.0, -1.0, -3.0];
+    p.nearfield = Some(NearField { alpha1: 1e-5, beta1: 1.0, alpha2: 1e-7, beta2: 2.0, cutoff: 0.07 });
+    let sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let mut done = same_both_ways(&sim, 0.05);
+    assert!(done.record().ledger.impact > 0.0);
+}
+
+/// The fast path with 1 and 2 threads: bit-identical (its chunks and blocks are fixed by the
+/// particle count, not by the thread count).
+#[cfg(feature = "parallel")]
+#[test]
+fn fast_path_serial_and_parallel_agree_bitwise() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let dom = periodic_box(4.0);
+            let (position, radius, velocity) = place(&group(20000, [4.0; 3], (0.04, 0.06), 1.0), (&[], &[]), &dom, &mut group_rng(11, 0), "p").unwrap();
+            let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
+            let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, explicit(0.7, 2e-4)).unwrap();
+            sim.advance_to(0.04).unwrap();
+            (bits(&sim.state.position), bits(&sim.state.velocity), sim.steps, sim.record().ledger)
+        })
+    };
+    let (a, b) = (run(1), run(2));
+    assert_eq!(a.2, b.2);
+    assert!(a.0 == b.0 && a.1 == b.1, "states differ");
+    assert_eq!(a.3, b.3);
+    assert!(a.3.impact > 0.0);
+}
