@@ -14,7 +14,7 @@ fn main() {
     let t = Instant::now();
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(1, 0), "p").unwrap();
     let mass = vec![1.0; n];
-    let (position, radius, velocity) = if std::env::var("SORT").is_ok() {
+    let (position, radius, velocity) = if std::env::var("RESORT").is_ok() {
         let key = |p: [f64; 3]| ((p[2].floor() as i64 * 1000 + p[1].floor() as i64) * 1000 + p[0].floor() as i64);
         let mut idx: Vec<usize> = (0..n).collect();
         idx.sort_by_key(|&i| key(position[i]));

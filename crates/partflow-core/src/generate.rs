@@ -208,6 +208,15 @@ pub fn place(
             }
         }
     }
+    // neighbours in space become neighbours in memory: order by cell (z, then y, then x)
+    let mut order: Vec<usize> = (0..n).collect();
+    let key = |p: Vec3| -> i64 {
+        let c = cell(p);
+        (c[2] * dims[1] + c[1]) * dims[0] + c[0]
+    };
+    order.sort_by_key(|&k| key(pos[k]));
+    let pos: Vec<Vec3> = order.iter().map(|&k| pos[k]).collect();
+    let radii: Vec<f64> = order.iter().map(|&k| radii[k]).collect();
     let vel = velocities(group, n, rng);
     Ok((pos, radii, vel))
 }

@@ -143,7 +143,8 @@ pub struct Simulation {
     cells: CellList,
     nb: Neighbors,
     nb_obs: Neighbors,
-    nb_ref: Vec<Vec3>,
+    /// Bound on how far any particle has moved since the rows were built [length].
+    drift: f64,
     nb_skin: f64,
     nb_valid: bool,
     sv: Solver,
@@ -163,8 +164,6 @@ pub struct Simulation {
     dense_explicit: bool,
     /// max |v| of the state, when the last commit computed it (cleared when the state changes).
     vmax_cache: Option<f64>,
-    /// max displacement since `nb_ref`, when the last commit computed it.
-    dmax_cache: Option<f64>,
     /// max |m g| / m over the particles (the smooth acceleration without a near-field).
     gravity_accel: f64,
 }
@@ -241,7 +240,7 @@ impl Simulation {
             cells: CellList::default(),
             nb: Neighbors::default(),
             nb_obs: Neighbors::default(),
-            nb_ref: Vec::new(),
+            drift: 0.0,
             nb_skin: 0.0,
             nb_valid: false,
             sv: Solver::default(),
@@ -256,7 +255,6 @@ impl Simulation {
             fast: explicit::Scratch::default(),
             dense_explicit: false,
             vmax_cache: None,
-            dmax_cache: None,
             gravity_accel: 0.0,
         };
         sim.state_changed();
@@ -530,7 +528,7 @@ impl Simulation {
                 skin = skin.min(s_cap.max(4.0 * d_est));
             }
             let fast = ip.scheme == Scheme::Explicit && !self.dense_explicit;
-            match if fast { self.attempt_explicit(dt, skin)? } else { self.attempt(dt, skin)? } {
+            match if fast { self.attempt_explicit(dt, skin, vmax)? } else { self.attempt(dt, skin)? } {
                 Attempt::Accepted { iterations, eps, eps0 } => {
                     let report = StepReport { dt, iterations, rejected };
                     self.last = report;
@@ -719,25 +717,18 @@ impl Simulation {
             self.unconverged += 1;
         }
         self.commit(dt);
+        self.drift += self.drift_step(max_disp);
         self.times.integration += te.elapsed().as_secs_f64();
         Ok(Attempt::Accepted { iterations, eps, eps0 })
     }
 
-    /// Keeps the neighbour rows valid for this step: they were built at `nb_ref` with skin
+    /// Keeps the neighbour rows valid for this step: they were built with skin
     /// `nb_skin`, so while 2 × (largest displacement since) + `skin` ≤ `nb_skin` they still hold
     /// every pair this step can need; otherwise they are rebuilt with a wider skin (a Verlet
     /// list). Rows are sorted, so results do not depend on when they were built.
     fn ensure_neighbors(&mut self, base: f64, skin: f64) {
-        let n = self.len();
-        if self.nb_valid {
-            let (r, r0, dom) = (&self.state.position, &self.nb_ref, &self.domain);
-            let dmax = match self.dmax_cache {
-                Some(d) => d,
-                None => par::max(n, |i| norm(dom.delta(r0[i], r[i]))),
-            };
-            if 2.0 * dmax + skin <= self.nb_skin {
-                return;
-            }
+        if self.nb_valid && 2.0 * self.drift + skin <= self.nb_skin {
+            return;
         }
         let len = self.domain.length();
         let reach = base.max(2.0 * self.rmax);
@@ -754,12 +745,10 @@ impl Simulation {
             // only the contact scan reads the rows, and it visits each pair once
             self.cells.build_half(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.nb);
         }
-        self.nb_ref.clear();
-        self.nb_ref.extend_from_slice(&self.state.position);
         self.nb_skin = wide;
         self.nb_valid = true;
+        self.drift = 0.0;
         self.rebuilds += 1;
-        self.dmax_cache = None;
     }
 
     /// Books the energy of the accepted step and makes r^K, v^K the new state.
@@ -807,7 +796,6 @@ impl Simulation {
         self.prev_contacts.extend(self.sv.contacts.iter().filter(|c| c.lambda > 0.0).copied());
         self.active_contacts = self.prev_contacts.len();
         self.vmax_cache = None;
-        self.dmax_cache = None;
         self.prev_dt = dt;
     }
 
@@ -887,10 +875,17 @@ impl Simulation {
     /// about it.
     pub fn state_changed(&mut self) {
         self.vmax_cache = None;
-        self.dmax_cache = None;
+        self.fast.cand_skin = 0.0;
         self.nb_valid = false;
         let (g, m) = (self.params.gravity, &self.state.mass);
         self.gravity_accel = par::max(self.state.len(), |i| norm([m[i] * g[0], m[i] * g[1], m[i] * g[2]]) / m[i]);
+    }
+
+    /// A bound on the displacement of a step whose largest displacement was computed as `d`
+    /// (round-off of the positions included).
+    fn drift_step(&self, d: f64) -> f64 {
+        let ext = (0..3).map(|a| self.domain.lower[a].abs().max(self.domain.upper[a].abs())).fold(0.0, f64::max);
+        d * (1.0 + 1e-9) + 1e-14 * ext
     }
 
     /// Runs explicit steps through the general pipeline instead of the fast path (both give

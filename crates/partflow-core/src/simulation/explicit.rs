@@ -1,49 +1,60 @@
 //! The explicit scheme's fast path: the same step as the general pipeline with one
-//! fixed-point iteration (the tests check bit for bit), done in two passes over the particles.
+//! fixed-point iteration (the tests check bit for bit), touching each particle once per step.
 //!
 //! ```text
-//! scan the Verlet rows: the pairs (and walls) whose gap closes within the step under the
-//!     smooth forces, plus last step's resting contacts          (parallel, by chunks)
+//! candidates: the pairs (and walls) with a gap below s_c > skin, from the Verlet rows; kept
+//!     while 2 × (displacement bound since) + skin ≤ s_c, so they hold every pair whose gap
+//!     is below the skin now                                     (refreshed every ~20 steps)
+//! scan the candidates: those whose gap is below the skin and closes within the step under
+//!     the smooth forces, plus last step's resting contacts
 //! solve the contacts on a compact copy of only their particles   (usually a few per mille)
-//! one fused pass: v' = v + Δt F/m + Σ impulses/m, r' = wrap(r + Δt v'), and the block sums
-//!     and maxima the step needs (max displacement, gravity work, max |v'|, Verlet drift)
+//! the moves of the contact particles; reject if one moves too far (the others cannot: their
+//!     move is bounded by Δt v_max + Δt² a_max < skin / 2)
+//! one pass over the state, in place: v' = v + Δt F/m (+ Σ impulses/m), r' = wrap(r + Δt v'),
+//!     with the block sums the step needs (finiteness, gravity work, max |v'|)
 //! ```
 //!
-//! Nothing is allocated per step once the buffers are warm, and there are no per-particle
-//! arrays of the contact solver: a particle-step of a dilute gas touches its own 72 bytes of
-//! state and its neighbour row.
+//! Nothing is allocated per step once the buffers are warm. A particle-step of a dilute gas
+//! reads and writes its own 64 bytes of state and 4 bytes of contact index.
 use super::*;
 
 const NONE: u32 = u32::MAX;
-/// Particles per scan chunk (one task each).
-const SCAN: usize = 1024;
-/// Block of the fused pass; the same 4096 as [`par::sum`], so its sums are the same numbers.
+/// Candidate entries per scan chunk (one task each).
+const SCAN: usize = 4096;
+/// Particles per refresh chunk.
+const REFRESH: usize = 2048;
+/// Block of the state pass; the same 4096 as [`par::sum`], so its sums are the same numbers.
 const BLOCK: usize = 4096;
 
 /// Buffers of the fast path, kept between steps.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Scratch {
+    /// Candidate pairs `(i, j)`, j > i or `WALL + face`, sorted.
+    cand: Vec<(u32, u32)>,
+    cand_chunks: Vec<Vec<(u32, u32)>>,
+    /// Gap below which the candidates were taken [length]; 0 when there are none.
+    pub(super) cand_skin: f64,
+    /// Bound on the displacement since the candidates were taken [length].
+    cand_drift: f64,
     /// Global → compact index (`NONE` without a contact this step).
     local: Vec<u32>,
     /// Compact → global index.
     glob: Vec<u32>,
     /// Masses of the compact particles.
     mass: Vec<f64>,
+    /// End-of-step velocity and (unwrapped) position of the compact particles.
+    v_end: Vec<Vec3>,
+    r_end: Vec<Vec3>,
     chunks: Vec<Vec<Contact>>,
     blocks: Vec<BlockOut>,
-    r_new: Vec<Vec3>,
-    v_new: Vec<Vec3>,
 }
 
-/// What one block of the fused pass found.
+/// What one block of the state pass found.
 #[derive(Debug, Clone, Copy, Default)]
 struct BlockOut {
     vsum: f64,
     gravity_work: f64,
-    max_disp: f64,
-    vmax: f64,
-    drift: f64,
-    amax: f64,
+    vmax2: f64,
 }
 
 /// v + Δt/m (0·F + 1·F): the general pipeline's v_free for φ = 0, written the same way so the
@@ -63,9 +74,16 @@ fn force(f0: Option<&[Vec3]>, m: &[f64], g: Vec3, i: usize) -> Vec3 {
     }
 }
 
+/// r + Δt (1·v' + 0·v): the general pipeline's position update for θ = 1.
+#[inline(always)]
+fn moved(r: Vec3, v_end: Vec3, v: Vec3, dt: f64) -> Vec3 {
+    std::array::from_fn(|c| r[c] + dt * (1.0 * v_end[c] + 0.0 * v[c]))
+}
+
 impl Simulation {
-    /// One explicit step of `dt` with candidate skin `skin`; commits when accepted.
-    pub(super) fn attempt_explicit(&mut self, dt: f64, skin: f64) -> Result<Attempt, Error> {
+    /// One explicit step of `dt` with candidate skin `skin`; `vmax` is max |v| of the state.
+    /// Commits when accepted.
+    pub(super) fn attempt_explicit(&mut self, dt: f64, skin: f64, vmax: f64) -> Result<Attempt, Error> {
         let n = self.len();
         let ip = self.params.integrator;
         let base = self.params.nearfield.map_or(0.0, |nf| nf.cutoff);
@@ -75,35 +93,51 @@ impl Simulation {
             }
         }
         let t0 = Instant::now();
-        self.ensure_neighbors(base, skin);
-        let t1 = Instant::now();
         let nf = self.params.nearfield;
-        let g = self.params.gravity;
         if nf.is_some() {
+            // the near-field pass reads the rows every step
+            self.ensure_neighbors(base, skin);
+        }
+        self.ensure_candidates(base, skin);
+        let t1 = Instant::now();
+        let g = self.params.gravity;
+        let amax = if nf.is_some() {
             self.f0.resize(n, [0.0; 3]);
             smooth_forces(&self.state.position, &self.state.mass, g, nf.as_ref(), &self.nb, &self.domain, &mut self.f0);
-        }
+            let (f0, m) = (&self.f0, &self.state.mass);
+            par::max(n, |i| norm(f0[i]) / m[i])
+        } else {
+            self.gravity_accel
+        };
         let t2 = Instant::now();
-        self.scan_contacts(dt, skin);
+        self.scan_contacts(dt, skin, dt * (vmax + dt * amax));
         self.localize(dt);
         self.sv.sum_impulses();
         let law = (ip.gamma, self.params.contact, self.params.walls);
         self.sweeps_total += self.sv.solve(&self.fast.mass, dt, 1.0, &law, SWEEP_TOL * ip.tol, MAX_SWEEPS, true) as u64;
+        let (finite, max_contact) = self.contact_moves(dt);
         let t3 = Instant::now();
-        self.fused_update(dt);
-        let b = &self.fast.blocks;
-        let vsum: f64 = b.iter().map(|o| o.vsum).sum();
-        let max_disp = b.iter().map(|o| o.max_disp).fold(0.0, f64::max);
         self.times.neighbor += (t1 - t0).as_secs_f64();
         self.times.forces += (t2 - t1).as_secs_f64();
         self.times.contacts += (t3 - t2).as_secs_f64();
-        let outcome = if !vsum.is_finite() {
+        // how far a particle without a contact can move: |Δt v'| ≤ Δt (v_max + Δt a_max)
+        let others = self.drift_step(dt * vmax + dt * dt * amax);
+        let outcome = if !finite {
             Attempt::NonFinite
-        } else if max_disp >= 0.5 * skin {
-            Attempt::MovedTooFar { max_disp }
+        } else if !(others < 0.5 * skin) {
+            // cannot vouch for the particles without contacts: move them all into new buffers
+            self.buffered_update(dt, skin, amax)
+        } else if max_contact >= 0.5 * skin {
+            // the largest move of the step is a contact particle's (the others stay below)
+            Attempt::MovedTooFar { max_disp: max_contact }
         } else {
-            self.commit_explicit(dt);
-            Attempt::Accepted { iterations: 1, eps: 0.0, eps0: 0.0 }
+            self.state_pass(dt);
+            if self.fast.blocks.iter().map(|o| o.vsum).sum::<f64>().is_finite() {
+                self.commit_explicit(dt, amax, self.drift_step(max_contact).max(others));
+                Attempt::Accepted { iterations: 1, eps: 0.0, eps0: 0.0 }
+            } else {
+                Attempt::NonFinite
+            }
         };
         for &p in &self.fast.glob {
             self.fast.local[p as usize] = NONE;
@@ -112,68 +146,41 @@ impl Simulation {
         Ok(outcome)
     }
 
-    /// The contacts of the step, sorted by (i, j), global indices: the candidates of the
-    /// general pipeline (gap below `skin`) that close within the step under the smooth
-    /// forces, and the warm-started resting ones. Those the general pipeline would also hold
-    /// but never activate carry no impulse and change no sum, so leaving them out changes
-    /// nothing.
-    fn scan_contacts(&mut self, dt: f64, skin: f64) {
+    /// Keeps the candidate list valid: every pair and wall with a gap below `skin` now is in
+    /// it. Taken with a gap s_c > skin, it stays valid while 2 × drift + skin ≤ s_c.
+    fn ensure_candidates(&mut self, base: f64, skin: f64) {
+        let fs = &self.fast;
+        if fs.cand_skin > 0.0 && 2.0 * fs.cand_drift + skin <= fs.cand_skin {
+            return;
+        }
         let n = self.len();
-        let (st, dom, nb, prev) = (&self.state, &self.domain, &self.nb, &self.prev_contacts);
-        let (m, g) = (&st.mass, self.params.gravity);
-        let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
-        let half = f0.is_none();
-        let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
-        self.fast.chunks.resize(n.div_ceil(SCAN), Vec::new());
-        self.fast.chunks.truncate(n.div_ceil(SCAN));
-        par::update_blocks(&mut self.fast.chunks, n, |ch, out| {
+        let len = self.domain.length();
+        let reach = base.max(2.0 * self.rmax);
+        let mut s_c = skin + skin.max(0.05 * self.rmin);
+        for a in 0..3 {
+            if self.domain.periodic[a] {
+                s_c = s_c.min(0.5 * len[a] - reach);
+            }
+        }
+        let s_c = s_c.max(skin);
+        self.ensure_neighbors(base, s_c);
+        let (st, dom, nb) = (&self.state, &self.domain, &self.nb);
+        let half = self.params.nearfield.is_none();
+        let slack = 1.0 + 1e-9;
+        let fs = &mut self.fast;
+        fs.cand_chunks.resize(n.div_ceil(REFRESH), Vec::new());
+        fs.cand_chunks.truncate(n.div_ceil(REFRESH));
+        par::update_blocks(&mut fs.cand_chunks, n, |ch, out| {
             out.clear();
-            let mut cursor = prev.partition_point(|p| (p.i as usize) < ch * SCAN);
-            for i in ch * SCAN..((ch + 1) * SCAN).min(n) {
+            for i in ch * REFRESH..((ch + 1) * REFRESH).min(n) {
                 let (ri, rad) = (st.position[i], st.radius[i]);
-                // the free velocity only where a pair is near (most particles have none)
-                let vfi = || v_free(st.velocity[i], m[i], force(f0, m, g, i), dt);
-                let from = cursor;
-                while cursor < prev.len() && prev[cursor].i as usize == i {
-                    cursor += 1;
-                }
-                let mine = &prev[from..cursor];
-                let keep = |mut c: Contact, dv_free: Vec3, out: &mut Vec<Contact>| {
-                    let warm = match mine.binary_search_by(|p| p.j.cmp(&c.j)) {
-                        Ok(k) if mine[k].resting && mine[k].lambda > 0.0 => Some(&mine[k]),
-                        _ => None,
-                    };
-                    if let Some(p) = warm {
-                        c.lambda = p.lambda * ratio;
-                        c.ft = [p.ft[0] * ratio, p.ft[1] * ratio, p.ft[2] * ratio];
-                        c.resting = true;
-                        c.active = true;
-                    } else {
-                        c.active = c.closes(dv_free, dt, 1.0);
-                    }
-                    if c.active {
-                        out.push(c);
-                    }
-                };
-                // rows hold j > i only without a near-field (half list); skip the rest otherwise
                 let row = nb.of(i);
                 let after = if half { 0 } else { row.partition_point(|&j| j as usize <= i) };
                 for &j in &row[after..] {
-                    let ju = j as usize;
-                    let d = dom.delta(ri, st.position[ju]);
-                    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    let reach = (rad + st.radius[ju] + skin) * (1.0 + 1e-9);
-                    if d2 >= reach * reach {
-                        continue;
-                    }
-                    let dist = norm(d);
-                    let gap = dist - rad - st.radius[ju];
-                    if gap < skin && dist > 0.0 {
-                        let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
-                        let (mi, mj) = (m[i], m[ju]);
-                        let c = new_contact(i as u32, j, nrm, gap, sub(st.velocity[i], st.velocity[ju]), mi * mj / (mi + mj), rad.min(st.radius[ju]), dt);
-                        let vfj = v_free(st.velocity[ju], mj, force(f0, m, g, ju), dt);
-                        keep(c, sub(vfi(), vfj), out);
+                    let d = dom.delta(ri, st.position[j as usize]);
+                    let reach = (rad + st.radius[j as usize] + s_c) * slack;
+                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
+                        out.push((i as u32, j));
                     }
                 }
                 for a in 0..3 {
@@ -181,18 +188,108 @@ impl Simulation {
                         continue;
                     }
                     for side in 0..2 {
-                        let (gap, sign) = if side == 0 { (ri[a] - rad - dom.lower[a], -1.0) } else { (dom.upper[a] - ri[a] - rad, 1.0) };
-                        if gap < skin {
-                            let mut nrm = [0.0; 3];
-                            nrm[a] = sign;
-                            keep(new_contact(i as u32, WALL + (2 * a + side) as u32, nrm, gap, st.velocity[i], m[i], rad, dt), vfi(), out);
+                        let gap = if side == 0 { ri[a] - rad - dom.lower[a] } else { dom.upper[a] - ri[a] - rad };
+                        if gap < s_c * slack + 1e-12 * (dom.upper[a] - dom.lower[a]) {
+                            out.push((i as u32, WALL + (2 * a + side) as u32));
                         }
                     }
                 }
             }
         });
+        fs.cand.clear();
+        for ch in &fs.cand_chunks {
+            fs.cand.extend_from_slice(ch);
+        }
+        fs.cand_skin = s_c;
+        fs.cand_drift = 0.0;
+    }
+
+    /// The contacts of the step, sorted by (i, j), global indices: the candidates of the
+    /// general pipeline (gap below `skin`) that close within the step under the smooth
+    /// forces, and the warm-started resting ones. Those the general pipeline would also hold
+    /// but never activate carry no impulse and change no sum, so leaving them out changes
+    /// nothing.
+    ///
+    /// `reach` bounds Δt |v_free| of every particle: a pair farther apart than 2 × reach
+    /// cannot close within the step, which rules out nearly every candidate with one
+    /// comparison.
+    fn scan_contacts(&mut self, dt: f64, skin: f64, reach: f64) {
+        let (st, dom, prev) = (&self.state, &self.domain, &self.prev_contacts);
+        let (m, g) = (&st.mass, self.params.gravity);
+        let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
+        let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
+        let close = 2.0 * reach * (1.0 + 1e-6);
+        let fs = &mut self.fast;
+        let cand = &fs.cand;
+        let nc = cand.len();
+        fs.chunks.resize(nc.div_ceil(SCAN), Vec::new());
+        fs.chunks.truncate(nc.div_ceil(SCAN));
+        par::update_blocks(&mut fs.chunks, nc, |ch, out| {
+            out.clear();
+            let mine = &cand[ch * SCAN..((ch + 1) * SCAN).min(nc)];
+            let mut cursor = prev.partition_point(|p| (p.i, p.j) < mine[0]);
+            for &(i, j) in mine {
+                let iu = i as usize;
+                while cursor < prev.len() && (prev[cursor].i, prev[cursor].j) < (i, j) {
+                    cursor += 1;
+                }
+                let p = &prev[cursor.min(prev.len().saturating_sub(1))..];
+                let warm = !p.is_empty() && (p[0].i, p[0].j) == (i, j) && p[0].resting && p[0].lambda > 0.0;
+                let (ri, rad) = (st.position[iu], st.radius[iu]);
+                if !warm && j < WALL {
+                    let ju = j as usize;
+                    let d = dom.delta(ri, st.position[ju]);
+                    let far = (rad + st.radius[ju] + close) * (1.0 + 1e-9);
+                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > far * far {
+                        continue;
+                    }
+                }
+                let vfi = v_free(st.velocity[iu], m[iu], force(f0, m, g, iu), dt);
+                let (mut c, dv_free) = if j >= WALL {
+                    let face = (j - WALL) as usize;
+                    let (a, side) = (face / 2, face % 2);
+                    let (gap, sign) = if side == 0 { (ri[a] - rad - dom.lower[a], -1.0) } else { (dom.upper[a] - ri[a] - rad, 1.0) };
+                    if gap >= skin {
+                        continue;
+                    }
+                    let mut nrm = [0.0; 3];
+                    nrm[a] = sign;
+                    (new_contact(i, j, nrm, gap, st.velocity[iu], m[iu], rad, dt), vfi)
+                } else {
+                    let ju = j as usize;
+                    let d = dom.delta(ri, st.position[ju]);
+                    let dv_free = sub(vfi, v_free(st.velocity[ju], m[ju], force(f0, m, g, ju), dt));
+                    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    let touch = (rad + st.radius[ju]) * (1.0 + 1e-9);
+                    // apart and not closing: cannot close within the step (and is not resting)
+                    if !warm && d2 > touch * touch && dot(dv_free, d) <= 0.0 {
+                        continue;
+                    }
+                    let dist = norm(d);
+                    let gap = dist - rad - st.radius[ju];
+                    if !(gap < skin && dist > 0.0) {
+                        continue;
+                    }
+                    let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
+                    let (mi, mj) = (m[iu], m[ju]);
+                    (new_contact(i, j, nrm, gap, sub(st.velocity[iu], st.velocity[ju]), mi * mj / (mi + mj), rad.min(st.radius[ju]), dt), dv_free)
+                };
+                if warm {
+                    let p = &p[0];
+                    c.lambda = p.lambda * ratio;
+                    c.ft = [p.ft[0] * ratio, p.ft[1] * ratio, p.ft[2] * ratio];
+                    c.resting = true;
+                    c.active = true;
+                } else {
+                    c.active = c.closes(dv_free, dt, 1.0);
+                }
+                if c.active {
+                    out.push(c);
+                }
+            }
+        });
         self.sv.contacts.clear();
-        for ch in &self.fast.chunks {
+        for ch in &fs.chunks {
             self.sv.contacts.extend_from_slice(ch);
         }
     }
@@ -231,61 +328,93 @@ impl Simulation {
         }
     }
 
-    /// v' and r' of every particle into the new-state buffers, with the block sums.
-    fn fused_update(&mut self, dt: f64) {
-        let n = self.len();
+    /// End velocity and position of the contact particles; returns whether all are finite and
+    /// the largest move among them.
+    fn contact_moves(&mut self, dt: f64) -> (bool, f64) {
         let fs = &mut self.fast;
-        fs.r_new.resize(n, [0.0; 3]);
-        fs.v_new.resize(n, [0.0; 3]);
-        let (st, dom, g, r0) = (&self.state, &self.domain, self.params.gravity, &self.nb_ref);
-        let (m, local, imp) = (&st.mass, &fs.local, &self.sv.imp);
+        let (st, vf, imp) = (&self.state, &self.sv.v_free, &self.sv.imp);
+        fs.v_end.clear();
+        fs.r_end.clear();
+        let (mut finite, mut max2) = (true, 0.0f64);
+        for (l, &p) in fs.glob.iter().enumerate() {
+            let (p, ml) = (p as usize, fs.mass[l]);
+            let vn: Vec3 = std::array::from_fn(|c| vf[l][c] + imp[l][c] / ml);
+            let ri = moved(st.position[p], vn, st.velocity[p], dt);
+            finite &= vn.iter().all(|x| x.is_finite());
+            let dr = sub(ri, st.position[p]);
+            max2 = max2.max(dot(dr, dr));
+            fs.v_end.push(vn);
+            fs.r_end.push(ri);
+        }
+        (finite, max2.sqrt())
+    }
+
+    /// The step's pass over the state, in place (the step is known to be accepted unless a
+    /// value comes out non-finite, which ends an explicit run anyway).
+    fn state_pass(&mut self, dt: f64) {
+        let fs = &mut self.fast;
+        let (dom, g) = (&self.domain, self.params.gravity);
+        let st = &mut self.state;
+        let (pos, vel, m) = (&mut st.position, &mut st.velocity, &st.mass);
+        let (local, v_end, r_end) = (&fs.local, &fs.v_end, &fs.r_end);
         let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
-        par::zip_blocks(&mut fs.r_new, &mut fs.v_new, BLOCK, &mut fs.blocks, |k, rs, vs| {
+        // without forces v_free = v + Δt/m (0·0 + 1·0) = v + 0 exactly (for g = +0 bits)
+        let free = f0.is_none() && g.iter().all(|x| x.to_bits() == 0);
+        let gravity = g != [0.0; 3];
+        par::zip_blocks(pos, vel, BLOCK, &mut fs.blocks, |k, rs, vs| {
             let mut o = BlockOut::default();
-            for (t, (rn, vn_out)) in rs.iter_mut().zip(vs.iter_mut()).enumerate() {
+            for (t, (rp, vp)) in rs.iter_mut().zip(vs.iter_mut()).enumerate() {
                 let i = k * BLOCK + t;
-                let (r, v, mi) = (st.position[i], st.velocity[i], m[i]);
-                let f = force(f0, m, g, i);
-                let vf = v_free(v, mi, f, dt);
+                let (r, v) = (*rp, *vp);
                 let l = local[i];
-                // + 0.0 without a contact: the general pipeline adds 0/m (and −0 + 0 = +0)
-                let vn: Vec3 = if l != NONE {
-                    let p = imp[l as usize];
-                    std::array::from_fn(|c| vf[c] + p[c] / mi)
+                let (vn, ri) = if l != NONE {
+                    (v_end[l as usize], r_end[l as usize])
                 } else {
-                    std::array::from_fn(|c| vf[c] + 0.0)
+                    // + 0.0 without a contact: the general pipeline adds 0/m (and −0 + 0 = +0)
+                    let vf = if free { [v[0] + 0.0, v[1] + 0.0, v[2] + 0.0] } else { v_free(v, m[i], force(f0, m, g, i), dt) };
+                    let vn = [vf[0] + 0.0, vf[1] + 0.0, vf[2] + 0.0];
+                    (vn, moved(r, vn, v, dt))
                 };
-                let ri: Vec3 = std::array::from_fn(|c| r[c] + dt * (1.0 * vn[c] + 0.0 * v[c]));
                 o.vsum += vn[0] + vn[1] + vn[2];
-                let dr = sub(ri, r);
-                // squared maxima, one square root per block: √ is monotone, so the same numbers
-                o.max_disp = o.max_disp.max(dot(dr, dr));
-                o.gravity_work += mi * dot(g, dr);
-                if f0.is_some() {
-                    o.amax = o.amax.max(norm(f) / mi);
+                if gravity {
+                    o.gravity_work += m[i] * dot(g, sub(ri, r));
                 }
-                let w = dom.wrap(ri);
-                o.vmax = o.vmax.max(dot(vn, vn));
-                let dd = dom.delta(r0[i], w);
-                o.drift = o.drift.max(dot(dd, dd));
-                *rn = w;
-                *vn_out = vn;
+                o.vmax2 = o.vmax2.max(dot(vn, vn));
+                *rp = dom.wrap(ri);
+                *vp = vn;
             }
-            o.max_disp = o.max_disp.sqrt();
-            o.vmax = o.vmax.sqrt();
-            o.drift = o.drift.sqrt();
             o
         });
     }
 
+    /// The step when the particles without contacts might move too far: every particle into
+    /// new buffers, the exact largest move, then accept (swap) or reject.
+    fn buffered_update(&mut self, dt: f64, skin: f64, amax: f64) -> Attempt {
+        let saved = (self.state.position.clone(), self.state.velocity.clone());
+        self.state_pass(dt);
+        let max_disp = {
+            let (r0, v0, vn) = (&saved.0, &saved.1, &self.state.velocity);
+            par::max(r0.len(), |i| norm(sub(moved(r0[i], vn[i], v0[i], dt), r0[i])))
+        };
+        let vsum: f64 = self.fast.blocks.iter().map(|o| o.vsum).sum();
+        if !vsum.is_finite() {
+            (self.state.position, self.state.velocity) = saved;
+            return Attempt::NonFinite;
+        }
+        if max_disp >= 0.5 * skin {
+            (self.state.position, self.state.velocity) = saved;
+            return Attempt::MovedTooFar { max_disp };
+        }
+        self.commit_explicit(dt, amax, self.drift_step(max_disp));
+        Attempt::Accepted { iterations: 1, eps: 0.0, eps0: 0.0 }
+    }
+
     /// Books the energy of the accepted step (the general pipeline's sums, over the compact
-    /// contacts) and makes the new buffers the state.
-    fn commit_explicit(&mut self, dt: f64) {
+    /// contacts) after the state pass has made the new state.
+    fn commit_explicit(&mut self, dt: f64, amax: f64, moved_at_most: f64) {
         let n = self.len();
         let fs = &self.fast;
-        let (cs, glob, ml) = (&self.sv.contacts, &fs.glob, &fs.mass);
-        let (vf, imp) = (&self.sv.v_free, &self.sv.imp);
-        let v1 = |l: usize| -> Vec3 { std::array::from_fn(|c| vf[l][c] + imp[l][c] / ml[l]) };
+        let (cs, glob, v1) = (&self.sv.contacts, &fs.glob, &fs.v_end);
         // Σ over particles in blocks of 4096 of Σ over their first contacts: par::sum's
         // grouping, without the particles that have none (they add exact zeros)
         let nb = n.div_ceil(BLOCK);
@@ -297,9 +426,10 @@ impl Simulation {
             let (mut s_imp, mut s_cor, mut s_fr) = (0.0, 0.0, 0.0);
             while k < cs.len() && cs[k].i == li {
                 let c = &cs[k];
-                s_imp += if c.lambda > 0.0 { c.lambda * (c.w0 + dot(pair_of(c, &v1), c.n) + c.bias) * 0.5 } else { 0.0 };
+                let d1 = pair_of(c, &|l| v1[l]);
+                s_imp += if c.lambda > 0.0 { c.lambda * (c.w0 + dot(d1, c.n) + c.bias) * 0.5 } else { 0.0 };
                 s_cor += 0.5 * c.lambda * c.bias;
-                s_fr += if c.ft != [0.0; 3] { -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, pair_of(c, &v1))) } else { 0.0 };
+                s_fr += if c.ft != [0.0; 3] { -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, d1)) } else { 0.0 };
                 k += 1;
             }
             part[0][gi / BLOCK] += s_imp;
@@ -308,18 +438,18 @@ impl Simulation {
         }
         let [impact, correction, friction] = part.map(|p| p.iter().sum::<f64>());
         let b = &fs.blocks;
-        let dpg = -b.iter().map(|o| o.gravity_work).sum::<f64>();
         self.ledger.impact += impact;
         self.ledger.friction += friction;
         self.ledger.correction += correction;
-        self.ledger.gravity_potential_change += dpg;
-        self.accel_max = if self.params.nearfield.is_some() { b.iter().map(|o| o.amax).fold(0.0, f64::max) } else { self.gravity_accel };
-        self.vmax_cache = Some(b.iter().map(|o| o.vmax).fold(0.0, f64::max));
-        self.dmax_cache = Some(b.iter().map(|o| o.drift).fold(0.0, f64::max));
-        let fs = &mut self.fast;
-        std::mem::swap(&mut self.state.position, &mut fs.r_new);
-        std::mem::swap(&mut self.state.velocity, &mut fs.v_new);
+        if self.params.gravity != [0.0; 3] {
+            self.ledger.gravity_potential_change += -b.iter().map(|o| o.gravity_work).sum::<f64>();
+        }
+        self.accel_max = amax;
+        self.vmax_cache = Some(b.iter().map(|o| o.vmax2).fold(0.0, f64::max).sqrt());
+        self.drift += moved_at_most;
+        self.fast.cand_drift += moved_at_most;
         self.time += dt;
+        let fs = &self.fast;
         self.prev_contacts.clear();
         self.prev_contacts.extend(self.sv.contacts.iter().filter(|c| c.lambda > 0.0).map(|c| {
             let mut c = *c;
