@@ -78,10 +78,13 @@ pub fn place(
         }
         h *= 1.26;
     };
-    let cell = |p: Vec3| -> [i64; 3] { std::array::from_fn(|a| (((p[a] - domain.lower[a]) / len[a] * dims[a] as f64).floor() as i64).clamp(0, dims[a] - 1)) };
-    let mut grid = Grid { dims, cells: vec![Vec::new(); (dims[0] * dims[1] * dims[2]) as usize] };
-    for (p, &r) in existing.0.iter().zip(existing.1) {
-        grid.at_mut(cell(*p)).push((*p, r, usize::MAX - 1));
+    // (`as i64` truncates: floor for x ≥ 0, and negatives clamp to 0 either way)
+    let cell = |p: Vec3| -> [i64; 3] { std::array::from_fn(|a| (((p[a] - domain.lower[a]) / len[a] * dims[a] as f64) as i64).clamp(0, dims[a] - 1)) };
+    // spheres 0..ne are the existing ones, ne + k the group's k-th
+    let ne = existing.0.len();
+    let mut grid = Grid::new(dims, ne + n);
+    for (k, (p, &r)) in existing.0.iter().zip(existing.1).enumerate() {
+        grid.insert(k, cell(*p), *p, r);
     }
     let fits = |grid: &Grid, p: Vec3, r: f64, me: usize| -> bool {
         let c = cell(p);
@@ -102,18 +105,17 @@ pub fn place(
                     if skip {
                         continue;
                     }
-                    {
-                        let v = grid.at(q);
-                        for (o, ro, id) in v {
-                            if *id == me {
-                                continue;
-                            }
-                            let d = domain.delta(p, *o);
-                            let s = r + ro;
+                    let mut k = grid.head[grid.index(q)];
+                    while k != NONE {
+                        let o = k as usize;
+                        if o != me {
+                            let d = domain.delta(p, grid.pos[o]);
+                            let s = r + grid.rad[o];
                             if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < s * s {
                                 return false;
                             }
                         }
+                        k = grid.next[o];
                     }
                 }
             }
@@ -137,7 +139,7 @@ pub fn place(
                 });
                 let p = domain.wrap(p);
                 if fits(&grid, p, r, usize::MAX) {
-                    grid.at_mut(cell(p)).push((p, r, pos.len()));
+                    grid.insert(ne + pos.len(), cell(p), p, r);
                     pos.push(p);
                     break;
                 }
@@ -182,8 +184,19 @@ pub fn place(
             let last = sites.len() - 1;
             sites.swap(k, pick.min(last));
         }
+        // the chosen sites in cell order (the sweeps then walk memory in order), the radii
+        // shuffled over them
+        let chosen = &mut sites[..n];
+        chosen.sort_by_key(|&p| {
+            let c = cell(p);
+            (c[2] * dims[1] + c[1]) * dims[0] + c[0]
+        });
+        for k in (1..n).rev() {
+            let j = ((rng.random::<f64>() * (k + 1) as f64) as usize).min(k);
+            radii.swap(k, j);
+        }
         for (k, &r) in radii.iter().enumerate() {
-            grid.at_mut(cell(sites[k])).push((sites[k], r, k));
+            grid.insert(ne + k, cell(sites[k]), sites[k], r);
             pos.push(sites[k]);
         }
         // random sites, then hard-sphere Monte Carlo moves melt the lattice
@@ -198,11 +211,9 @@ pub fn place(
                     continue;
                 }
                 let p = domain.wrap(p);
-                if fits(&grid, p, r, k) {
-                    let v = grid.at_mut(cell(old));
-                    let at = v.iter().position(|e| e.2 == k).unwrap();
-                    v.swap_remove(at);
-                    grid.at_mut(cell(p)).push((p, r, k));
+                if fits(&grid, p, r, ne + k) {
+                    grid.remove(ne + k, cell(old));
+                    grid.insert(ne + k, cell(p), p, r);
                     pos[k] = p;
                 }
             }
@@ -221,22 +232,44 @@ pub fn place(
     Ok((pos, radii, vel))
 }
 
-/// Spheres binned in cells of a dense grid: `(centre, radius, index)`.
+const NONE: u32 = u32::MAX;
+
+/// Spheres binned in the cells of a dense grid as linked lists: `head[cell]` is the first
+/// sphere of a cell, `next[sphere]` the following one (8 bytes per cell and sphere, no
+/// allocation per cell).
 struct Grid {
     dims: [i64; 3],
-    cells: Vec<Vec<(Vec3, f64, usize)>>,
+    head: Vec<u32>,
+    next: Vec<u32>,
+    pos: Vec<Vec3>,
+    rad: Vec<f64>,
 }
 
 impl Grid {
+    fn new(dims: [i64; 3], spheres: usize) -> Self {
+        Grid { dims, head: vec![NONE; (dims[0] * dims[1] * dims[2]) as usize], next: vec![NONE; spheres], pos: vec![[0.0; 3]; spheres], rad: vec![0.0; spheres] }
+    }
     fn index(&self, c: [i64; 3]) -> usize {
         ((c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]) as usize
     }
-    fn at(&self, c: [i64; 3]) -> &Vec<(Vec3, f64, usize)> {
-        &self.cells[self.index(c)]
+    fn insert(&mut self, k: usize, c: [i64; 3], p: Vec3, r: f64) {
+        let at = self.index(c);
+        self.next[k] = self.head[at];
+        self.head[at] = k as u32;
+        self.pos[k] = p;
+        self.rad[k] = r;
     }
-    fn at_mut(&mut self, c: [i64; 3]) -> &mut Vec<(Vec3, f64, usize)> {
-        let k = self.index(c);
-        &mut self.cells[k]
+    fn remove(&mut self, k: usize, c: [i64; 3]) {
+        let at = self.index(c);
+        if self.head[at] == k as u32 {
+            self.head[at] = self.next[k];
+            return;
+        }
+        let mut q = self.head[at] as usize;
+        while self.next[q] != k as u32 {
+            q = self.next[q] as usize;
+        }
+        self.next[q] = self.next[k];
     }
 }
 

@@ -74,7 +74,8 @@ impl CellList {
         par::fill(&mut self.cell_of, |i| {
             let mut c = [0usize; 3];
             for a in 0..3 {
-                let x = ((position[i][a] - lower[a]) / width[a]).floor();
+                // (as usize truncates: floor for x ≥ 0, and negatives clamp to 0)
+                let x = (position[i][a] - lower[a]) / width[a];
                 c[a] = (x.max(0.0) as usize).min(dims[a] - 1);
             }
             ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as u32
