@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -171,11 +170,10 @@ class Simulation:
         """Writes the current state as ``final.csv`` (``id, x, y, z, vx, vy, vz, radius, mass``)."""
         pos, vel, rad, mass = self.position, self.velocity, self.radius, self.mass
         tmp = Path(str(path) + ".tmp")
-        with open(tmp, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(FINAL_COLUMNS)
-            for i in range(len(rad)):
-                w.writerow([i, *(repr(float(x)) for x in (*pos[i], *vel[i], rad[i], mass[i]))])
+        body = _core.format_table([pos[:, 0], pos[:, 1], pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2], rad, mass])
+        with open(tmp, "wb") as fh:
+            fh.write((",".join(FINAL_COLUMNS) + "\n").encode())
+            fh.write(body)
         os.replace(tmp, path)
 
     def summary(self) -> dict:

@@ -26,9 +26,14 @@ fn main() {
     p.contact.friction_dynamic = 0.5;
     let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
     let t = Instant::now();
-    for _ in 0..steps {
+    let mut half = 0.0;
+    for k in 0..steps {
+        if k == steps / 2 {
+            half = t.elapsed().as_secs_f64();
+        }
         sim.step(None).unwrap();
     }
     let w = t.elapsed().as_secs_f64();
+    println!("first half {half:.3} s, second half {:.3} s", t.elapsed().as_secs_f64() - half);
     println!("n {n} steps {steps} generate {tg:.3} s loop {w:.3} s: {:.1} ns/particle-step; rebuilds {}; {:?}", 1e9 * w / (n as f64 * steps as f64), sim.rebuilds, sim.times);
 }

@@ -24,6 +24,7 @@ pub mod params;
 pub mod simulation;
 mod solver;
 pub mod state;
+pub mod table;
 
 pub use domain::Domain;
 pub use error::Error;
