@@ -24,6 +24,21 @@ fn main() {
     let mut p = Params { integrator: Integrator { scheme: Scheme::Explicit, adaptive: false, dt: 1e-4, ..Integrator::default() }, gravity: [0.0; 3], contact: Material::elastic(0.5), walls: Material::elastic(0.5), nearfield: None };
     p.contact.friction_static = 0.5;
     p.contact.friction_dynamic = 0.5;
+    if std::env::var("GAPS").is_ok() {
+        let mut cl = partflow_core::neighbor::CellList::default();
+        let mut nb = partflow_core::neighbor::Neighbors::default();
+        cl.build_half(&position, &radius, &dom, 0.0, 0.05, &mut nb);
+        let mut h = [0usize; 6];
+        for i in 0..n {
+            for &j in nb.of(i) {
+                let d = dom.delta(position[i], position[j as usize]);
+                let gap = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() - 1.0;
+                let k = [1e-9, 1e-6, 1e-4, 1e-3, 1e-2, 0.05].iter().position(|&x| gap < x).unwrap_or(5);
+                h[k] += 1;
+            }
+        }
+        println!("pairs per particle with gap below 1e-9, 1e-6, 1e-4, 1e-3, 1e-2, 0.05: {:?}", h.map(|x| x as f64 / n as f64));
+    }
     let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
     let t = Instant::now();
     let mut half = 0.0;
@@ -34,6 +49,9 @@ fn main() {
         sim.step(None).unwrap();
     }
     let w = t.elapsed().as_secs_f64();
+    for (k, v) in sim.heap_bytes() {
+        println!("{k:>18}: {:8.1} B/particle", v as f64 / n as f64);
+    }
     println!("first half {half:.3} s, second half {:.3} s", t.elapsed().as_secs_f64() - half);
     println!("n {n} steps {steps} generate {tg:.3} s loop {w:.3} s: {:.1} ns/particle-step; rebuilds {}; {:?}", 1e9 * w / (n as f64 * steps as f64), sim.rebuilds, sim.times);
 }

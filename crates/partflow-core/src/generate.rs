@@ -146,30 +146,42 @@ pub fn place(
             }
         }
     } else {
-        // face-centred cubic sites (nearest distance 2 R_max), lowest first
+        // face-centred cubic sites (nearest distance 2 R_max · scale), lowest first
         let a0 = 2.0 * std::f64::consts::SQRT_2 * group.radius_max * (1.0 + 1e-9);
         let rm = group.radius_max;
-        let m: [usize; 3] = std::array::from_fn(|a| ((group.upper[a] - group.lower[a] - 2.0 * rm) / a0).floor().max(0.0) as usize + 2);
         let basis = [[0.0, 0.0, 0.0], [0.5, 0.5, 0.0], [0.5, 0.0, 0.5], [0.0, 0.5, 0.5]];
-        let mut sites = Vec::new();
-        for z in 0..m[2] {
-            for bz in [0.0, 0.5] {
-                for y in 0..m[1] {
-                    for x in 0..m[0] {
-                        for b in basis.iter().filter(|b| b[2] == bz) {
-                            let c = [x as f64 + b[0], y as f64 + b[1], z as f64 + b[2]];
-                            let p: Vec3 = std::array::from_fn(|a| group.lower[a] + rm + a0 * c[a]);
-                            if (0..3).any(|a| p[a] + rm > group.upper[a] * (1.0 + 1e-12) + 1e-300) {
-                                continue;
-                            }
-                            let p = domain.wrap(p);
-                            if fits(&grid, p, rm, usize::MAX) {
-                                sites.push(p);
+        let lattice_sites = |a0: f64| -> Vec<Vec3> {
+            let m: [usize; 3] = std::array::from_fn(|a| ((group.upper[a] - group.lower[a] - 2.0 * rm) / a0).floor().max(0.0) as usize + 2);
+            let mut sites = Vec::new();
+            for z in 0..m[2] {
+                for bz in [0.0, 0.5] {
+                    for y in 0..m[1] {
+                        for x in 0..m[0] {
+                            for b in basis.iter().filter(|b| b[2] == bz) {
+                                let c = [x as f64 + b[0], y as f64 + b[1], z as f64 + b[2]];
+                                let p: Vec3 = std::array::from_fn(|a| group.lower[a] + rm + a0 * c[a]);
+                                if (0..3).any(|a| p[a] + rm > group.upper[a] * (1.0 + 1e-12) + 1e-300) {
+                                    continue;
+                                }
+                                let p = domain.wrap(p);
+                                if fits(&grid, p, rm, usize::MAX) {
+                                    sites.push(p);
+                                }
                             }
                         }
                     }
                 }
             }
+            sites
+        };
+        // A random arrangement starts from the lattice expanded to ~5 % more sites than
+        // spheres: no two spheres start in contact, so the melt below is not jammed (from the
+        // touching lattice, measured: 0.5 touching pairs per sphere left after 15 sweeps).
+        let mut scale: f64 = if group.lattice { 1.0 } else { (vol_region / (vol_spheres / 0.7405 * 1.05)).cbrt().max(1.0) };
+        let mut sites = lattice_sites(a0 * scale);
+        while sites.len() < n && scale > 1.0 {
+            scale = (scale * 0.98).max(1.0);
+            sites = lattice_sites(a0 * scale);
         }
         if sites.len() < n {
             return Err(cannot());

@@ -32,6 +32,11 @@ pub struct CellList {
 }
 
 impl CellList {
+    /// Bytes of its buffers (capacities).
+    pub fn heap_bytes(&self) -> usize {
+        4 * (self.cell_start.capacity() + self.order.capacity() + self.cell_of.capacity())
+    }
+
     /// Builds the list of pairs with centre distance below
     /// `max(base, R_i + R_j) + skin`, where `base` is the near-field cutoff (or 0).
     /// `base` and `skin` are [length]; cells are at least `max(base, 2 R_max) + skin` wide.

@@ -888,6 +888,26 @@ impl Simulation {
         d * (1.0 + 1e-9) + 1e-14 * ext
     }
 
+    /// Bytes held on the heap by the state and every buffer of the pipeline (capacities), by
+    /// part: what the memory of a run is made of.
+    pub fn heap_bytes(&self) -> Vec<(&'static str, usize)> {
+        fn b<T>(v: &Vec<T>) -> usize {
+            v.capacity() * std::mem::size_of::<T>()
+        }
+        let st = &self.state;
+        let sv = &self.sv;
+        let fs = &self.fast;
+        vec![
+            ("state", b(&st.position) + b(&st.velocity) + b(&st.radius) + b(&st.mass)),
+            ("cell list", self.cells.heap_bytes()),
+            ("neighbour rows", b(&self.nb.start) + b(&self.nb.list) + b(&self.nb_obs.start) + b(&self.nb_obs.list)),
+            ("contacts", b(&sv.contacts) + b(&self.prev_contacts) + fs.chunks.iter().map(b).sum::<usize>() + b(&fs.chunks)),
+            ("contact solver", b(&sv.pc_start) + b(&sv.pc_list) + b(&sv.kcount) + b(&sv.coupled) + b(&sv.touched) + b(&sv.v_free) + b(&sv.imp) + b(&sv.imp_rest) + sv.scratch_bytes()),
+            ("general pipeline", b(&self.f0) + b(&self.fit) + b(&self.vf_prev) + b(&self.v_new) + b(&self.r_it) + b(&self.r_prev)),
+            ("explicit path", fs.heap_bytes()),
+        ]
+    }
+
     /// Runs explicit steps through the general pipeline instead of the fast path (both give
     /// the same numbers bit for bit; this is what the tests compare).
     pub fn set_dense_explicit(&mut self, on: bool) {

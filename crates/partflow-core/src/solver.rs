@@ -76,6 +76,11 @@ impl Solver {
         }
     }
 
+    /// Bytes of the private scratch (capacities).
+    pub fn scratch_bytes(&self) -> usize {
+        4 * self.ones.capacity() + self.dirty.capacity() + self.next_dirty.capacity() + 48 * self.sub_imp.capacity()
+    }
+
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
     pub fn sum_impulses(&mut self) {
         let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);

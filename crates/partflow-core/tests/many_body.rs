@@ -262,3 +262,26 @@ fn dense_lattice_and_random_packing() {
     assert!(vf(&rad) > 0.549);
     assert!(brute_force(&pos, &rad, &dom, 0.0, 0.0).iter().all(|l| l.is_empty()));
 }
+
+/// The random arrangement above the sequential-addition range (0.3 here) is a melt, not a
+/// lattice with holes: no two spheres start within 1e-6 R of contact (an equilibrium hard-sphere
+/// fluid has ~4e-5 such pairs per sphere; the melted touching lattice left 0.86), and they
+/// are spread evenly (each octant holds its share within 4 Poisson standard deviations).
+#[test]
+fn random_arrangement_has_no_touching_pairs() {
+    let l = 12.0;
+    let dom = periodic_box(l);
+    let n = (0.3 * l * l * l / (4.0 / 3.0 * std::f64::consts::PI * 0.125)) as usize;
+    let g = Group { count: n, lower: [0.0; 3], upper: [l; 3], radius_min: 0.5, radius_max: 0.5, velocity: [0.0; 3], velocity_spread: 1.0, lattice: false };
+    let (pos, rad, _) = place(&g, (&[], &[]), &dom, &mut group_rng(4, 0), "p").unwrap();
+    assert_eq!(pos.len(), n);
+    let near = brute_force(&pos, &rad, &dom, 0.0, 1e-6).iter().map(|l| l.len()).sum::<usize>();
+    assert!(near <= 2, "{near} sphere-neighbour entries within 1e-6 of contact among {n} spheres");
+    assert!(brute_force(&pos, &rad, &dom, 0.0, 0.0).iter().all(|l| l.is_empty()), "overlap");
+    let mut oct = [0usize; 8];
+    for p in &pos {
+        oct[(p[0] >= l / 2.0) as usize + 2 * (p[1] >= l / 2.0) as usize + 4 * (p[2] >= l / 2.0) as usize] += 1;
+    }
+    let share = n as f64 / 8.0;
+    assert!(oct.iter().all(|&k| (k as f64 - share).abs() < 4.0 * share.sqrt()), "octants {oct:?}");
+}

@@ -45,8 +45,18 @@ pub(crate) struct Scratch {
     /// End-of-step velocity and (unwrapped) position of the compact particles.
     v_end: Vec<Vec3>,
     r_end: Vec<Vec3>,
-    chunks: Vec<Vec<Contact>>,
+    pub(super) chunks: Vec<Vec<Contact>>,
     blocks: Vec<BlockOut>,
+}
+
+impl Scratch {
+    /// Bytes of its buffers (capacities).
+    pub(super) fn heap_bytes(&self) -> usize {
+        fn b<T>(v: &Vec<T>) -> usize {
+            v.capacity() * std::mem::size_of::<T>()
+        }
+        b(&self.cand) + self.cand_chunks.iter().map(b).sum::<usize>() + b(&self.local) + b(&self.glob) + b(&self.mass) + b(&self.v_end) + b(&self.r_end) + b(&self.blocks)
+    }
 }
 
 /// What one block of the state pass found.
