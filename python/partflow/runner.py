@@ -25,15 +25,21 @@ from . import __version__
 CHECKPOINT_MAGIC = b"PFCK"
 
 
-def write_checkpoint(path: Path, header: dict, core: bytes) -> None:
+def write_checkpoint(path: Path, header: dict, core) -> None:
     """Atomically (temporary file, flush, fsync, rename) writes a checkpoint: a JSON header
-    (partflow version, time, ...) and the core's bytes."""
+    (partflow version, time, ...) and the core's bytes (``core``: the bytes, or the core
+    simulation, which then streams them to the file without a copy in memory)."""
     h = json.dumps(header).encode()
+    prefix = CHECKPOINT_MAGIC + struct.pack("<I", len(h)) + h
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        fh.write(CHECKPOINT_MAGIC + struct.pack("<I", len(h)) + h + core)
-        fh.flush()
-        os.fsync(fh.fileno())
+    if isinstance(core, (bytes, bytearray)):
+        with open(tmp, "wb") as fh:
+            fh.write(prefix)
+            fh.write(core)
+            fh.flush()
+            os.fsync(fh.fileno())
+    else:
+        core.write_checkpoint_file(tmp, prefix)
     os.replace(tmp, path)
 
 
@@ -186,7 +192,7 @@ class Runner:
 
         sim = self.sim
         header = {"format": 1, "partflow": __version__, "time": sim.time, "steps": sim.counters()["steps"], "wall_time": sim.wall_time, "scenario_digest": _digest(sim.scenario), "inserted": self.inserted}
-        write_checkpoint(self.out / "checkpoint.bin", header, sim._sim.checkpoint())
+        write_checkpoint(self.out / "checkpoint.bin", header, sim._sim)
 
     def _pour(self, k: int):
         """Inserts what source k owes by now, as many as fit without overlap (the rest waits

@@ -168,12 +168,8 @@ class Simulation:
 
     def write_final(self, path: str | Path) -> None:
         """Writes the current state as ``final.csv`` (``id, x, y, z, vx, vy, vz, radius, mass``)."""
-        pos, vel, rad, mass = self.position, self.velocity, self.radius, self.mass
         tmp = Path(str(path) + ".tmp")
-        body = _core.format_table([pos[:, 0], pos[:, 1], pos[:, 2], vel[:, 0], vel[:, 1], vel[:, 2], rad, mass])
-        with open(tmp, "wb") as fh:
-            fh.write((",".join(FINAL_COLUMNS) + "\n").encode())
-            fh.write(body)
+        self._sim.write_state_csv(tmp, ",".join(FINAL_COLUMNS))
         os.replace(tmp, path)
 
     def summary(self) -> dict:

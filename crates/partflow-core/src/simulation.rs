@@ -389,8 +389,22 @@ impl Simulation {
     /// Everything needed to continue bit for bit: state, clock, counters, step size, ledger,
     /// and the resting contacts that warm-start the next step. See [`restore`](Self::restore).
     pub fn checkpoint(&self) -> Vec<u8> {
-        let mut w = Writer(Vec::new());
-        w.0.extend_from_slice(CHECKPOINT_MAGIC);
+        let mut out = Vec::with_capacity(self.checkpoint_len());
+        self.write_checkpoint(&mut |b| out.extend_from_slice(b));
+        out
+    }
+
+    /// Length of [`checkpoint`](Self::checkpoint)'s bytes.
+    pub fn checkpoint_len(&self) -> usize {
+        let warm = self.prev_contacts.iter().filter(|c| c.resting && c.lambda > 0.0).count();
+        CHECKPOINT_MAGIC.len() + 16 + 64 * self.len() + 8 * (8 + 8 + 4 + 1) + 48 * warm + 8
+    }
+
+    /// Streams [`checkpoint`](Self::checkpoint)'s bytes into `sink`, in pieces (no copy of the
+    /// whole).
+    pub fn write_checkpoint(&self, sink: &mut dyn FnMut(&[u8])) {
+        let mut w = Writer { hash: FNV_OFFSET, sink };
+        w.bytes(CHECKPOINT_MAGIC);
         w.u64(CHECKPOINT_VERSION);
         let st = &self.state;
         w.u64(st.len() as u64);
@@ -410,17 +424,16 @@ impl Simulation {
         for x in [l.impact, l.friction, l.correction, l.gravity_potential_change] {
             w.f(x);
         }
-        let warm: Vec<&Contact> = self.prev_contacts.iter().filter(|c| c.resting && c.lambda > 0.0).collect();
-        w.u64(warm.len() as u64);
-        for c in warm {
+        let warm = || self.prev_contacts.iter().filter(|c| c.resting && c.lambda > 0.0);
+        w.u64(warm().count() as u64);
+        for c in warm() {
             w.u64(c.i as u64);
             w.u64(c.j as u64);
             w.f(c.lambda);
             w.v3(c.ft);
         }
-        let sum = fnv1a(&w.0);
-        w.u64(sum);
-        w.0
+        let sum = w.hash;
+        (w.sink)(&sum.to_le_bytes());
     }
 
     /// Restores a [`checkpoint`](Self::checkpoint) into a simulation built with the same
@@ -919,18 +932,28 @@ const CHECKPOINT_MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
 /// Bumped whenever the checkpoint layout changes.
 pub const CHECKPOINT_VERSION: u64 = 1;
 
-struct Writer(Vec<u8>);
-impl Writer {
+/// Checkpoint bytes into a sink, hashed (FNV-1a) on the way.
+struct Writer<'a> {
+    hash: u64,
+    sink: &'a mut dyn FnMut(&[u8]),
+}
+impl Writer<'_> {
+    fn bytes(&mut self, b: &[u8]) {
+        self.hash = fnv1a_from(self.hash, b);
+        (self.sink)(b);
+    }
     fn u64(&mut self, x: u64) {
-        self.0.extend_from_slice(&x.to_le_bytes());
+        self.bytes(&x.to_le_bytes());
     }
     fn f(&mut self, x: f64) {
-        self.0.extend_from_slice(&x.to_le_bytes());
+        self.bytes(&x.to_le_bytes());
     }
     fn v3(&mut self, v: Vec3) {
-        for x in v {
-            self.f(x);
+        let mut b = [0u8; 24];
+        for k in 0..3 {
+            b[8 * k..8 * k + 8].copy_from_slice(&v[k].to_le_bytes());
         }
+        self.bytes(&b);
     }
 }
 
@@ -955,9 +978,15 @@ impl Reader<'_> {
     }
 }
 
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
 /// FNV-1a 64-bit: a checksum against torn or damaged files (not a cryptographic hash).
 fn fnv1a(b: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    fnv1a_from(FNV_OFFSET, b)
+}
+
+/// FNV-1a continued from `h` over `b`.
+fn fnv1a_from(mut h: u64, b: &[u8]) -> u64 {
     for &x in b {
         h ^= x as u64;
         h = h.wrapping_mul(0x0100_0000_01b3);

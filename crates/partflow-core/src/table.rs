@@ -18,6 +18,26 @@ pub fn csv_rows(cols: &[&[f64]]) -> String {
     s
 }
 
+/// The same rows as [`csv_rows`], streamed into `w`: `row(i, values)` fills the `ncols`
+/// values of row `i` (n rows).
+pub fn write_rows<W: std::io::Write>(w: &mut W, n: usize, ncols: usize, row: impl Fn(usize, &mut [f64])) -> std::io::Result<()> {
+    let mut vals = vec![0.0; ncols];
+    let mut s = String::new();
+    for i in 0..n {
+        row(i, &mut vals);
+        let _ = write!(s, "{i}");
+        for v in &vals {
+            let _ = write!(s, ",{v:?}");
+        }
+        s.push('\n');
+        if s.len() > 1 << 16 {
+            w.write_all(s.as_bytes())?;
+            s.clear();
+        }
+    }
+    w.write_all(s.as_bytes())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -34,5 +54,8 @@ mod tests {
             assert_eq!(f[2].parse::<f64>().unwrap().to_bits(), b[i].to_bits(), "{}", f[2]);
         }
         assert_eq!(s.lines().next().unwrap(), "0,0.1,1.0");
+        let mut streamed = Vec::new();
+        write_rows(&mut streamed, a.len(), 2, |i, v| v.copy_from_slice(&[a[i], b[i]])).unwrap();
+        assert_eq!(streamed, s.as_bytes());
     }
 }

@@ -103,8 +103,54 @@ impl PySimulation {
     }
 
     /// Everything needed to continue bit for bit, as bytes.
-    fn checkpoint<'py>(&self, py: Python<'py>) -> Bound<'py, pyo3::types::PyBytes> {
-        pyo3::types::PyBytes::new(py, &self.inner.checkpoint())
+    fn checkpoint<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyBytes>> {
+        // written straight into the Python bytes object (no second copy of the state)
+        pyo3::types::PyBytes::new_with(py, self.inner.checkpoint_len(), |buf| {
+            let mut at = 0;
+            self.inner.write_checkpoint(&mut |b| {
+                buf[at..at + b.len()].copy_from_slice(b);
+                at += b.len();
+            });
+            Ok(())
+        })
+    }
+
+    /// Writes `prefix` then the checkpoint bytes to `path`, streamed, and syncs the file to
+    /// disk (the caller renames it into place).
+    fn write_checkpoint_file(&self, py: Python<'_>, path: std::path::PathBuf, prefix: &[u8]) -> PyResult<()> {
+        use std::io::Write;
+        let sim = &self.inner;
+        py.detach(|| -> std::io::Result<()> {
+            let f = std::fs::File::create(&path)?;
+            let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
+            w.write_all(prefix)?;
+            let mut err = Ok(());
+            sim.write_checkpoint(&mut |b| {
+                if err.is_ok() {
+                    err = w.write_all(b);
+                }
+            });
+            err?;
+            w.into_inner().map_err(|e| e.into_error())?.sync_all()
+        })
+        .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
+    }
+
+    /// Writes `header` and one CSV row `i,x,y,z,vx,vy,vz,radius,mass` per particle to `path`
+    /// (floats in their shortest round-trip form), streamed.
+    fn write_state_csv(&self, py: Python<'_>, path: std::path::PathBuf, header: &str) -> PyResult<()> {
+        use std::io::Write;
+        let st = &self.inner.state;
+        py.detach(|| -> std::io::Result<()> {
+            let mut w = std::io::BufWriter::new(std::fs::File::create(&path)?);
+            writeln!(w, "{header}")?;
+            core::table::write_rows(&mut w, st.len(), 8, |i, v| {
+                let (p, u) = (st.position[i], st.velocity[i]);
+                v.copy_from_slice(&[p[0], p[1], p[2], u[0], u[1], u[2], st.radius[i], st.mass[i]]);
+            })?;
+            w.flush()
+        })
+        .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
     }
 
     /// Restores a checkpoint made by a simulation of the same scenario.
