@@ -37,6 +37,18 @@ fn main() {
                 h[k] += 1;
             }
         }
+        let (mut far, mut tot, mut sum) = (0usize, 0usize, 0f64);
+        for i in 0..n {
+            for &j in nb.of(i) {
+                let d = (j as usize).abs_diff(i);
+                tot += 1;
+                sum += d as f64;
+                if d > 20000 {
+                    far += 1;
+                }
+            }
+        }
+        println!("mean |j - i| {:.0}, fraction beyond 20000: {:.4}", sum / tot as f64, far as f64 / tot as f64);
         println!("pairs per particle with gap below 1e-9, 1e-6, 1e-4, 1e-3, 1e-2, 0.05: {:?}", h.map(|x| x as f64 / n as f64));
     }
     let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();

@@ -54,31 +54,39 @@ impl Domain {
         d
     }
 
-    /// Maps a position into `[lower, upper)` on periodic axes. One box length out (what a
-    /// step can do) costs a comparison and an addition; farther, a division.
+    /// Maps a position into `[lower, upper)` on periodic axes; a coordinate already inside is
+    /// returned as it is. One box length out (what a step can do) costs a comparison and an
+    /// addition; farther, a division. Non-finite coordinates are returned unchanged.
     #[inline(always)]
     pub fn wrap(&self, mut r: Vec3) -> Vec3 {
         for k in 0..3 {
-            if self.periodic[k] {
-                let l = self.upper[k] - self.lower[k];
-                let mut x = r[k] - self.lower[k];
-                if x < 0.0 {
-                    x += l;
-                } else if x >= l {
-                    x -= l;
-                }
-                if !(0.0..l).contains(&x) && x.is_finite() {
-                    x -= l * (x / l).floor();
-                    if x >= l {
-                        x -= l;
-                    }
-                    x = x.max(0.0);
-                }
-                // lower + x can round up to upper
-                let y = self.lower[k] + x;
-                r[k] = if y < self.upper[k] { y } else { self.lower[k] };
+            let (lo, hi, x) = (self.lower[k], self.upper[k], r[k]);
+            if !self.periodic[k] || (x >= lo && x < hi) {
+                continue;
             }
+            let l = hi - lo;
+            let y = if x < lo { x + l } else { x - l };
+            r[k] = if y >= lo && y < hi { y } else { wrap_far(x, lo, hi) };
         }
         r
+    }
+}
+
+/// [`Domain::wrap`] of one coordinate more than one box length out (or rounding onto `hi`).
+#[cold]
+fn wrap_far(x: f64, lo: f64, hi: f64) -> f64 {
+    if !x.is_finite() {
+        return x;
+    }
+    let l = hi - lo;
+    let mut z = (x - lo) - l * ((x - lo) / l).floor();
+    if !(0.0..l).contains(&z) {
+        z = 0.0;
+    }
+    let y = lo + z;
+    if y < hi {
+        y
+    } else {
+        lo
     }
 }

@@ -536,7 +536,12 @@ impl Simulation {
                 }
             }
             let d_est = vmax * dt + amax * dt * dt;
-            let mut skin = (4.0 * d_est).max(0.05 * self.rmin) * skin_factor;
+            // The skin only has to exceed twice the largest move (every pair that can meet
+            // this step is then a candidate); the floor keeps it from vanishing at rest. The
+            // explicit path's candidate list costs per pair within its skin, so it keeps a
+            // lower floor.
+            let floor = if ip.scheme == Scheme::Explicit { 0.01 } else { 0.05 };
+            let mut skin = (4.0 * d_est).max(floor * self.rmin) * skin_factor;
             if adaptive {
                 skin = skin.min(s_cap.max(4.0 * d_est));
             }

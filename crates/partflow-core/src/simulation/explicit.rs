@@ -26,6 +26,21 @@ const REFRESH: usize = 2048;
 /// Block of the state pass; the same 4096 as [`par::sum`], so its sums are the same numbers.
 const BLOCK: usize = 4096;
 
+/// Candidates ahead whose partner's position is prefetched.
+const PREFETCH: usize = 24;
+
+/// Hints the cache to fetch `x` (no effect on results; a no-op off x86-64).
+#[inline(always)]
+fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetching is a hint: it never faults and does not access memory observably
+    unsafe {
+        std::arch::x86_64::_mm_prefetch(x as *const T as *const i8, std::arch::x86_64::_MM_HINT_T0);
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
+
 /// Buffers of the fast path, kept between steps.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Scratch {
@@ -62,7 +77,6 @@ impl Scratch {
 /// What one block of the state pass found.
 #[derive(Debug, Clone, Copy, Default)]
 struct BlockOut {
-    vsum: f64,
     gravity_work: f64,
     vmax2: f64,
 }
@@ -115,7 +129,13 @@ impl Simulation {
             self.f0.resize(n, [0.0; 3]);
             smooth_forces(&self.state.position, &self.state.mass, g, nf.as_ref(), &self.nb, &self.domain, &mut self.f0);
             let (f0, m) = (&self.f0, &self.state.mass);
-            par::max(n, |i| norm(f0[i]) / m[i])
+            // a non-finite force must not slip through max (which ignores NaN): it sends the
+            // step to the buffered pass, which checks everything
+            if par::sum(n, |i| f0[i][0] + f0[i][1] + f0[i][2]).is_finite() {
+                par::max(n, |i| norm(f0[i]) / m[i])
+            } else {
+                f64::NAN
+            }
         } else {
             self.gravity_accel
         };
@@ -141,13 +161,11 @@ impl Simulation {
             // the largest move of the step is a contact particle's (the others stay below)
             Attempt::MovedTooFar { max_disp: max_contact }
         } else {
+            // finite: the contact particles were checked, and the others move by finite
+            // velocities and forces from a finite state
             self.state_pass(dt);
-            if self.fast.blocks.iter().map(|o| o.vsum).sum::<f64>().is_finite() {
-                self.commit_explicit(dt, amax, self.drift_step(max_contact).max(others));
-                Attempt::Accepted { iterations: 1, eps: 0.0, eps0: 0.0 }
-            } else {
-                Attempt::NonFinite
-            }
+            self.commit_explicit(dt, amax, self.drift_step(max_contact).max(others));
+            Attempt::Accepted { iterations: 1, eps: 0.0, eps0: 0.0 }
         };
         for &p in &self.fast.glob {
             self.fast.local[p as usize] = NONE;
@@ -238,7 +256,14 @@ impl Simulation {
             out.clear();
             let mine = &cand[ch * SCAN..((ch + 1) * SCAN).min(nc)];
             let mut cursor = prev.partition_point(|p| (p.i, p.j) < mine[0]);
-            for &(i, j) in mine {
+            for (k, &(i, j)) in mine.iter().enumerate() {
+                // partners lie ahead of the sequential stream (j > i): ask for them early
+                if let Some(&(_, jf)) = mine.get(k + PREFETCH) {
+                    if jf < WALL {
+                        prefetch(&st.position[jf as usize]);
+                        prefetch(&st.radius[jf as usize]);
+                    }
+                }
                 let iu = i as usize;
                 while cursor < prev.len() && (prev[cursor].i, prev[cursor].j) < (i, j) {
                     cursor += 1;
@@ -373,26 +398,36 @@ impl Simulation {
         let gravity = g != [0.0; 3];
         par::zip_blocks(pos, vel, BLOCK, &mut fs.blocks, |k, rs, vs| {
             let mut o = BlockOut::default();
+            let mut vmax2 = 0.0f64;
             for (t, (rp, vp)) in rs.iter_mut().zip(vs.iter_mut()).enumerate() {
                 let i = k * BLOCK + t;
                 let (r, v) = (*rp, *vp);
                 let l = local[i];
                 let (vn, ri) = if l != NONE {
                     (v_end[l as usize], r_end[l as usize])
+                } else if free {
+                    // v' = (v + 0) + 0/m = v + 0; r' = r + Δt (1·v' + 0·v) = r + Δt v' since
+                    // v' is never −0
+                    let vn = [v[0] + 0.0, v[1] + 0.0, v[2] + 0.0];
+                    (vn, [r[0] + dt * vn[0], r[1] + dt * vn[1], r[2] + dt * vn[2]])
                 } else {
                     // + 0.0 without a contact: the general pipeline adds 0/m (and −0 + 0 = +0)
-                    let vf = if free { [v[0] + 0.0, v[1] + 0.0, v[2] + 0.0] } else { v_free(v, m[i], force(f0, m, g, i), dt) };
+                    let vf = v_free(v, m[i], force(f0, m, g, i), dt);
                     let vn = [vf[0] + 0.0, vf[1] + 0.0, vf[2] + 0.0];
                     (vn, moved(r, vn, v, dt))
                 };
-                o.vsum += vn[0] + vn[1] + vn[2];
                 if gravity {
                     o.gravity_work += m[i] * dot(g, sub(ri, r));
                 }
-                o.vmax2 = o.vmax2.max(dot(vn, vn));
+                // (NaN cannot reach here: contact particles were checked, the others stay finite)
+                let q = dot(vn, vn);
+                if q > vmax2 {
+                    vmax2 = q;
+                }
                 *rp = dom.wrap(ri);
                 *vp = vn;
             }
+            o.vmax2 = vmax2;
             o
         });
     }
@@ -406,8 +441,8 @@ impl Simulation {
             let (r0, v0, vn) = (&saved.0, &saved.1, &self.state.velocity);
             par::max(r0.len(), |i| norm(sub(moved(r0[i], vn[i], v0[i], dt), r0[i])))
         };
-        let vsum: f64 = self.fast.blocks.iter().map(|o| o.vsum).sum();
-        if !vsum.is_finite() {
+        let v = &self.state.velocity;
+        if !par::sum(v.len(), |i| v[i][0] + v[i][1] + v[i][2]).is_finite() {
             (self.state.position, self.state.velocity) = saved;
             return Attempt::NonFinite;
         }
