@@ -128,7 +128,8 @@ impl CellList {
         let nch = n.div_ceil(CH);
         let mut chunks: Vec<(Vec<u32>, Vec<u32>)> = vec![(Vec::new(), Vec::new()); nch];
         let (cell_start, order, cell_of) = (&self.cell_start, &self.order, &self.cell_of);
-        par::fill(&mut chunks, |ch| {
+        // ~27 cells scanned per particle: heavy elements
+        par::fill_blocks(&mut chunks, 16 * n, |ch| {
             let mut counts = Vec::with_capacity(CH);
             let mut list = Vec::with_capacity(CH * 16);
             for i in ch * CH..((ch + 1) * CH).min(n) {

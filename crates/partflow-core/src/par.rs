@@ -81,7 +81,9 @@ where
     partial.iter().cloned().fold(0.0, f64::max)
 }
 
-/// Whether a loop over `work` elements is worth splitting across threads.
+/// Whether a loop over `work` elements of a few nanoseconds each is worth splitting across
+/// threads (waking a sleeping worker costs tens of microseconds; callers weigh heavier or
+/// lighter elements into `work`).
 #[inline]
 pub(crate) fn worth(work: usize) -> bool {
     #[cfg(feature = "parallel")]
@@ -116,8 +118,8 @@ where
 }
 
 /// `res[k] = f(k, a_k, b_k)` over matching blocks `a_k`, `b_k` of `block` elements of `a` and
-/// `b` (same length), in parallel when worth it; `res` comes back in block order.
-pub(crate) fn zip_blocks<A: Send, B: Send, R: Send, F>(a: &mut [A], b: &mut [B], block: usize, res: &mut Vec<R>, f: F)
+/// `b` (same length), in parallel when `work` is worth it; `res` comes back in block order.
+pub(crate) fn zip_blocks<A: Send, B: Send, R: Send, F>(a: &mut [A], b: &mut [B], block: usize, work: usize, res: &mut Vec<R>, f: F)
 where
     F: Fn(usize, &mut [A], &mut [B]) -> R + Sync + Send,
 {
@@ -125,11 +127,21 @@ where
     #[cfg(feature = "parallel")]
     {
         use rayon::prelude::*;
-        if worth(a.len()) {
+        if worth(work) {
             a.par_chunks_mut(block).zip(b.par_chunks_mut(block)).enumerate().map(|(k, (x, y))| f(k, x, y)).collect_into_vec(res);
             return;
         }
     }
+    let _ = work;
     res.clear();
     res.extend(a.chunks_mut(block).zip(b.chunks_mut(block)).enumerate().map(|(k, (x, y))| f(k, x, y)));
+}
+
+/// `out[k] = f(k)` for every block `k`, one task per block, in parallel when the blocks hold
+/// `work` elements in all and that is [`worth`] it.
+pub(crate) fn fill_blocks<T: Send, F>(out: &mut [T], work: usize, f: F)
+where
+    F: Fn(usize) -> T + Sync + Send,
+{
+    update_blocks(out, work, |k, o| *o = f(k));
 }

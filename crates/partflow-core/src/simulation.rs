@@ -828,7 +828,7 @@ impl Simulation {
         let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
         const CH: usize = 1024;
         let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
-        par::fill(&mut chunks, |ch| {
+        par::fill_blocks(&mut chunks, 4 * n, |ch| {
             let mut out = Vec::new();
             let mut js: Vec<u32> = Vec::new();
             let mut cursor = prev.partition_point(|p| (p.i as usize) < ch * CH);

@@ -82,11 +82,12 @@ fn fast_path_serial_and_parallel_agree_bitwise() {
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
-            let dom = periodic_box(4.0);
-            let (position, radius, velocity) = place(&group(20000, [4.0; 3], (0.04, 0.06), 1.0), (&[], &[]), &dom, &mut group_rng(11, 0), "p").unwrap();
+            // large enough that the scan and the state pass split across threads
+            let dom = periodic_box(5.0);
+            let (position, radius, velocity) = place(&group(60000, [5.0; 3], (0.04, 0.06), 1.0), (&[], &[]), &dom, &mut group_rng(11, 0), "p").unwrap();
             let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
             let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, explicit(0.7, 2e-4)).unwrap();
-            sim.advance_to(0.04).unwrap();
+            sim.advance_to(0.03).unwrap();
             (bits(&sim.state.position), bits(&sim.state.velocity), sim.steps, sim.record().ledger)
         })
     };
