@@ -100,7 +100,7 @@ impl CellList {
             self.order[fillp[c as usize] as usize] = i as u32;
             fillp[c as usize] += 1;
         }
-        // Per-axis candidate cell offsets, without duplicates in small periodic boxes.
+        // Per-axis candidate cells, without duplicates in small periodic boxes.
         let axis_cells = |a: usize, c: usize| -> ([usize; 3], usize) {
             let d = dims[a];
             let mut v = [0usize; 3];
@@ -123,6 +123,25 @@ impl CellList {
             }
             (v, k)
         };
+        // Along x the neighbour cells of a row are adjacent in the cell order, so their
+        // particles are one contiguous run of `order` (two where the row wraps): inclusive
+        // cell ranges [first, last] within the row.
+        let x_runs = |c: usize| -> ([(usize, usize); 2], usize) {
+            let d = dims[0];
+            if domain.periodic[0] && d >= 3 {
+                if c == 0 {
+                    ([(0, 1), (d - 1, d - 1)], 2)
+                } else if c == d - 1 {
+                    ([(c - 1, c), (0, 0)], 2)
+                } else {
+                    ([(c - 1, c + 1), (0, 0)], 1)
+                }
+            } else if domain.periodic[0] {
+                ([(0, d - 1), (0, 0)], 1)
+            } else {
+                ([(c.saturating_sub(1), (c + 1).min(d - 1)), (0, 0)], 1)
+            }
+        };
         // Rows in chunks, each chunk scanned serially; chunks concatenated in order.
         const CH: usize = 2048;
         let nch = n.div_ceil(CH);
@@ -136,21 +155,21 @@ impl CellList {
                 let before = list.len();
                 let c = cell_of[i] as usize;
                 let cc = [c % dims[0], (c / dims[0]) % dims[1], c / (dims[0] * dims[1])];
-                let (xs, nx) = axis_cells(0, cc[0]);
+                let (xr, nx) = x_runs(cc[0]);
                 let (ys, ny) = axis_cells(1, cc[1]);
                 let (zs, nz) = axis_cells(2, cc[2]);
-                let ri = position[i];
+                let (ri, rad_i) = (position[i], radius[i]);
                 for &z in &zs[..nz] {
                     for &y in &ys[..ny] {
-                        for &x in &xs[..nx] {
-                            let cell = (z * dims[1] + y) * dims[0] + x;
-                            for &j in &order[cell_start[cell] as usize..cell_start[cell + 1] as usize] {
+                        let row = (z * dims[1] + y) * dims[0];
+                        for &(x0, x1) in &xr[..nx] {
+                            for &j in &order[cell_start[row + x0] as usize..cell_start[row + x1 + 1] as usize] {
                                 if j as usize == i || (half && (j as usize) < i) {
                                     continue;
                                 }
                                 let d = domain.delta(ri, position[j as usize]);
                                 let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                                let r = base.max(radius[i] + radius[j as usize]) + skin;
+                                let r = base.max(rad_i + radius[j as usize]) + skin;
                                 if d2 < r * r {
                                     list.push(j);
                                 }
