@@ -91,14 +91,14 @@ def run_partflow(n, L, steps, threads, work):
     return {"wall": wall, "rss_kb": rss, "sim_wall": s["wall_time_s"], "steps": s["steps"], "stages": s["stage_s"]}
 
 
-def run_partflow_adaptive(n, L, t_end, work, fixed: bool):
+def run_partflow_adaptive(n, L, t_end, work, fixed: bool, dt_max: float = 0.008):
     """The same gas under the adaptive φ-scheme (or the fixed explicit step, as reference),
     recording the kinetic energy every t_end/20; returns timings and the cooling curve."""
     d = Path(work) / f"pf-adapt-{n}-{fixed}"
     d.mkdir(parents=True, exist_ok=True)
     text = SCENARIO.format(t_end=t_end, L=L, n=n).replace(f"record_every = {t_end}", f"record_every = {t_end / 20}")
     if not fixed:
-        text = text.replace('scheme = "explicit"\nadaptive = false\ndt = 1e-4', 'scheme = "trapezoidal"\nadaptive = true\ndt = 1e-4\ndt_max = 0.02')
+        text = text.replace('scheme = "explicit"\nadaptive = false\ndt = 1e-4', f'scheme = "trapezoidal"\nadaptive = true\ndt = 1e-4\ndt_max = {dt_max}')
     (d / "scene.toml").write_text(text)
     env = dict(os.environ, RAYON_NUM_THREADS="1")
     wall, rss, _ = timed([sys.executable, "-m", "partflow", "run", str(d / "scene.toml"), "--out", str(d / "out"), "-q"], env=env)
@@ -133,8 +133,9 @@ def main():
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sweep", type=int, nargs="*", default=[10_000, 100_000, 1_000_000], help="particle counts of the scaling sweep")
-    ap.add_argument("--sweep-steps", type=int, default=100)
+    ap.add_argument("--sweep-steps", type=int, default=200)
     ap.add_argument("--adaptive-t-end", type=float, default=1.0, help="physical time of the adaptive-scheme comparison (15,625 particles)")
+    ap.add_argument("--dt-max", type=float, default=0.008, help="largest step of the adaptive run (0.01 reaches 2.0 %% from the fixed-step cooling curve, 0.007 1.4 %%)")
     args = ap.parse_args()
     have_lammps = shutil.which("lmp") is not None
     work = tempfile.mkdtemp(prefix="partflow-bench-")
@@ -162,7 +163,7 @@ def main():
         L, n = 30, 15625
         steps = round(args.adaptive_t_end / 1e-4)
         adaptive = {"t_end": args.adaptive_t_end, "lammps": run_lammps(L, steps, work) if have_lammps else None,
-                    "adaptive": run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=False),
+                    "adaptive": run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=False, dt_max=args.dt_max),
                     "fixed": run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=True)}
         print(json.dumps({k: v for k, v in adaptive.items() if k != "fixed"}), flush=True)
     write_results(rows, sweep, args, have_lammps, adaptive)
@@ -183,23 +184,25 @@ def write_results(rows, sweep, args, have_lammps, adaptive=None):
            "median of the repeats. Machine: " + f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
            f"Python {platform.python_version()}, partflow {partflow.__version__}, LAMMPS: {lmp_version}.", "",
            "## Side by side: granular gas, volume fraction 0.3, fixed Δt = 1e-4", "",
-           "| particles | LAMMPS 1 thread [s] | partflow 1 thread [s] | partflow 2 threads [s] | ratio LAMMPS/partflow (1 t) | 2 t vs 1 t | peak RSS LAMMPS / partflow [MB] |",
-           "|---|---|---|---|---|---|---|"]
+           "| particles | LAMMPS 1 thread [s] | partflow 1 thread [s] | partflow 2 threads [s] | ratio LAMMPS/partflow (1 t) | 2 t vs 1 t, whole process | 2 t vs 1 t, simulation loop | peak RSS LAMMPS / partflow [MB] |",
+           "|---|---|---|---|---|---|---|---|"]
     for e in rows:
         p1, p2 = e["partflow_1"], e["partflow_2"]
         lm = e.get("lammps")
         ratio = f"{lm['wall'] / p1['wall']:.3f}" if lm else "–"
-        out.append(f"| {e['n']:,} | {lm['wall']:.2f} | {p1['wall']:.2f} | {p2['wall']:.2f} | {ratio} | {p1['wall'] / p2['wall']:.2f}× | "
+        loop = f"{p1['sim_wall'] / p2['sim_wall']:.2f}×"
+        out.append(f"| {e['n']:,} | {lm['wall']:.2f} | {p1['wall']:.2f} | {p2['wall']:.2f} | {ratio} | {p1['wall'] / p2['wall']:.2f}× | {loop} | "
                    f"{(lm['rss_kb'] / 1024 if lm else float('nan')):.0f} / {p1['rss_kb'] / 1024:.0f} |" if lm else
-                   f"| {e['n']:,} | – | {p1['wall']:.2f} | {p2['wall']:.2f} | – | {p1['wall'] / p2['wall']:.2f}× | – / {p1['rss_kb'] / 1024:.0f} |")
+                   f"| {e['n']:,} | – | {p1['wall']:.2f} | {p2['wall']:.2f} | – | {p1['wall'] / p2['wall']:.2f}× | {loop} | – / {p1['rss_kb'] / 1024:.0f} |")
     out += ["", "Particle-steps per second (whole process): " + "; ".join(
         f"{e['n']:,}: LAMMPS {e['n'] * args.steps / e['lammps']['wall']:.3g}, partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t), {e['n'] * args.steps / e['partflow_2']['wall']:.3g} (2 t)"
         if "lammps" in e else f"{e['n']:,}: partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t)" for e in rows) + ".", "",
+        "Simulation loop alone (partflow's `wall_time_s`, 1 thread): " + "; ".join(f"{e['n']:,}: {e['partflow_1']['sim_wall']:.2f} s, {1e9 * e['partflow_1']['sim_wall'] / (e['n'] * args.steps):.1f} ns per particle-step" for e in rows) + ".", "",
         "partflow stage seconds (1 thread): " + "; ".join(f"{e['n']:,}: " + ", ".join(f"{k} {v:.2f}" for k, v in e["partflow_1"]["stages"].items()) for e in rows) + ".", "",
         f"## Scaling sweep (partflow, 1 thread, {args.sweep_steps} steps, same gas)", "",
-        "| particles | ns per particle-step (simulation loop) | peak RSS [bytes/particle] |", "|---|---|---|"]
+        "| particles | ns per particle-step (simulation loop) | relative to the smallest | peak RSS of the whole process [bytes/particle] |", "|---|---|---|---|"]
     for r in sweep:
-        out.append(f"| {r['n']:,} | {r['ns_per_particle_step']:.1f} | {r['bytes_per_particle']:.0f} |")
+        out.append(f"| {r['n']:,} | {r['ns_per_particle_step']:.1f} | {r['ns_per_particle_step'] / sweep[0]['ns_per_particle_step']:.2f} | {r['bytes_per_particle']:.0f} |")
     if adaptive:
         a, f, lm = adaptive["adaptive"], adaptive["fixed"], adaptive["lammps"]
         dev = max(abs(x - y) / y for x, y in zip(a["ke"], f["ke"]))
@@ -209,7 +212,7 @@ def write_results(rows, sweep, args, have_lammps, adaptive=None):
         if lm:
             out.append(f"| LAMMPS, Δt = 1e-4 | {round(T / 1e-4)} | {lm['wall']:.2f} | {T / lm['wall']:.3g} |")
         out.append(f"| partflow explicit, Δt = 1e-4 | {f['steps']} | {f['wall']:.2f} | {T / f['wall']:.3g} |")
-        out.append(f"| partflow trapezoidal, adaptive (dt_max = 0.02) | {a['steps']} | {a['wall']:.2f} | {T / a['wall']:.3g} |")
+        out.append(f"| partflow trapezoidal, adaptive (dt_max = {args.dt_max:g}) | {a['steps']} | {a['wall']:.2f} | {T / a['wall']:.3g} |")
         out += ["", f"Kinetic energy (cooling curve, 21 points) of the adaptive run against the fixed-step run: largest relative deviation {100 * dev:.2f} %; "
                 f"the gas cools to {f['ke'][-1] / f['ke'][0]:.3f} of its initial kinetic energy."
                 + (f" Physical time per wall second, adaptive partflow / LAMMPS: {lm['wall'] / a['wall']:.2f}×." if lm else "")]

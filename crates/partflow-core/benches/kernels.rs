@@ -54,22 +54,26 @@ fn nearfield_pass(c: &mut Criterion) {
 
 fn contact_pass(c: &mut Criterion) {
     let mut grp = c.benchmark_group("contact_pass");
-    // a bed settled under gravity in a walled box
-    let dom = Domain::new([0.0; 3], [0.1, 0.1, 0.2], [false; 3]).unwrap();
-    let g = Group { count: 2000, lower: [0.0; 3], upper: [0.1, 0.1, 0.2], radius_min: 0.003, radius_max: 0.004, velocity: [0.0; 3], velocity_spread: 0.0, lattice: false };
-    let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(2, 0), "p").unwrap();
-    let mass = radius.iter().map(|r| 2500.0 * 4.19 * r * r * r).collect();
-    let mut p = params(Scheme::Explicit, 2e-5);
-    p.gravity = [0.0, 0.0, -9.81];
-    let mut bed = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
-    bed.advance_to(0.3).unwrap();
     grp.throughput(Throughput::Elements(2000));
-    grp.bench_function("settled_bed_2000", |b| b.iter(|| bed.step(None).unwrap()));
-    let (st, dom) = gas(15_625);
-    let mut sim = Simulation::new(st, dom, params(Scheme::Explicit, 1e-4)).unwrap();
-    sim.advance_steps(f64::INFINITY, 50).unwrap();
+    grp.bench_function("settled_bed_2000", |b| {
+        // a bed settled under gravity in a walled box (built only when this bench runs)
+        let dom = Domain::new([0.0; 3], [0.1, 0.1, 0.2], [false; 3]).unwrap();
+        let g = Group { count: 2000, lower: [0.0; 3], upper: [0.1, 0.1, 0.2], radius_min: 0.003, radius_max: 0.004, velocity: [0.0; 3], velocity_spread: 0.0, lattice: false };
+        let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(2, 0), "p").unwrap();
+        let mass = radius.iter().map(|r| 2500.0 * 4.19 * r * r * r).collect();
+        let mut p = params(Scheme::Explicit, 2e-5);
+        p.gravity = [0.0, 0.0, -9.81];
+        let mut bed = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+        bed.advance_to(0.3).unwrap();
+        b.iter(|| bed.step(None).unwrap())
+    });
     grp.throughput(Throughput::Elements(15_625));
-    grp.bench_function("gas_15625", |b| b.iter(|| sim.step(None).unwrap()));
+    grp.bench_function("gas_15625", |b| {
+        let (st, dom) = gas(15_625);
+        let mut sim = Simulation::new(st, dom, params(Scheme::Explicit, 1e-4)).unwrap();
+        sim.advance_steps(f64::INFINITY, 50).unwrap();
+        b.iter(|| sim.step(None).unwrap())
+    });
     grp.finish();
 }
 

@@ -29,12 +29,14 @@ pub struct CellList {
     cell_start: Vec<u32>,
     order: Vec<u32>,
     cell_of: Vec<u32>,
+    /// Positions and radii in cell order (the scan then reads memory in sequence).
+    sorted: Vec<(Vec3, f64)>,
 }
 
 impl CellList {
     /// Bytes of its buffers (capacities).
     pub fn heap_bytes(&self) -> usize {
-        4 * (self.cell_start.capacity() + self.order.capacity() + self.cell_of.capacity())
+        4 * (self.cell_start.capacity() + self.order.capacity() + self.cell_of.capacity()) + 32 * self.sorted.capacity()
     }
 
     /// Builds the list of pairs with centre distance below
@@ -100,6 +102,8 @@ impl CellList {
             self.order[fillp[c as usize] as usize] = i as u32;
             fillp[c as usize] += 1;
         }
+        self.sorted.clear();
+        self.sorted.extend(self.order.iter().map(|&j| (position[j as usize], radius[j as usize])));
         // Per-axis candidate cells, without duplicates in small periodic boxes.
         let axis_cells = |a: usize, c: usize| -> ([usize; 3], usize) {
             let d = dims[a];
@@ -146,7 +150,7 @@ impl CellList {
         const CH: usize = 2048;
         let nch = n.div_ceil(CH);
         let mut chunks: Vec<(Vec<u32>, Vec<u32>)> = vec![(Vec::new(), Vec::new()); nch];
-        let (cell_start, order, cell_of) = (&self.cell_start, &self.order, &self.cell_of);
+        let (cell_start, order, cell_of, sorted) = (&self.cell_start, &self.order, &self.cell_of, &self.sorted);
         // ~27 cells scanned per particle: heavy elements
         par::fill_blocks(&mut chunks, 16 * n, |ch| {
             let mut counts = Vec::with_capacity(CH);
@@ -163,13 +167,14 @@ impl CellList {
                     for &y in &ys[..ny] {
                         let row = (z * dims[1] + y) * dims[0];
                         for &(x0, x1) in &xr[..nx] {
-                            for &j in &order[cell_start[row + x0] as usize..cell_start[row + x1 + 1] as usize] {
+                            let run = cell_start[row + x0] as usize..cell_start[row + x1 + 1] as usize;
+                            for (&j, &(pj, rad_j)) in order[run.clone()].iter().zip(&sorted[run]) {
                                 if j as usize == i || (half && (j as usize) < i) {
                                     continue;
                                 }
-                                let d = domain.delta(ri, position[j as usize]);
+                                let d = domain.delta(ri, pj);
                                 let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                                let r = base.max(rad_i + radius[j as usize]) + skin;
+                                let r = base.max(rad_i + rad_j) + skin;
                                 if d2 < r * r {
                                     list.push(j);
                                 }

@@ -159,9 +159,9 @@ pub struct Simulation {
     r_prev: Vec<Vec3>,
     // explicit fast path
     fast: explicit::Scratch,
-    /// Run explicit steps through the general pipeline (the reference the fast path is
-    /// tested against).
-    dense_explicit: bool,
+    /// Run every step through the general pipeline (the reference the fast path is tested
+    /// against).
+    general_pipeline: bool,
     /// max |v| of the state, when the last commit computed it (cleared when the state changes).
     vmax_cache: Option<f64>,
     /// max |m g| / m over the particles (the smooth acceleration without a near-field).
@@ -253,7 +253,7 @@ impl Simulation {
             r_it: Vec::new(),
             r_prev: Vec::new(),
             fast: explicit::Scratch::default(),
-            dense_explicit: false,
+            general_pipeline: false,
             vmax_cache: None,
             gravity_accel: 0.0,
         };
@@ -545,8 +545,10 @@ impl Simulation {
             if adaptive {
                 skin = skin.min(s_cap.max(4.0 * d_est));
             }
-            let fast = ip.scheme == Scheme::Explicit && !self.dense_explicit;
-            match if fast { self.attempt_explicit(dt, skin, vmax)? } else { self.attempt(dt, skin)? } {
+            // the fast path: explicit, or trapezoidal with a smooth force that does not change
+            // within the step (no near-field)
+            let fast = (ip.scheme == Scheme::Explicit || self.params.nearfield.is_none()) && !self.general_pipeline;
+            match if fast { self.attempt_fast(dt, skin, vmax)? } else { self.attempt(dt, skin)? } {
                 Attempt::Accepted { iterations, eps, eps0 } => {
                     let report = StepReport { dt, iterations, rejected };
                     self.last = report;
@@ -750,7 +752,9 @@ impl Simulation {
         }
         let len = self.domain.length();
         let reach = base.max(2.0 * self.rmax);
-        let mut wide = skin + 0.3 * self.rmin;
+        // margin: at least 0.3 R_min, and the skin itself for large steps (rebuilds every few
+        // steps instead of every one)
+        let mut wide = skin + (0.3 * self.rmin).max(skin);
         for a in 0..3 {
             if self.domain.periodic[a] {
                 wide = wide.min(0.5 * len[a] - reach);
@@ -926,10 +930,11 @@ impl Simulation {
         ]
     }
 
-    /// Runs explicit steps through the general pipeline instead of the fast path (both give
-    /// the same numbers bit for bit; this is what the tests compare).
-    pub fn set_dense_explicit(&mut self, on: bool) {
-        self.dense_explicit = on;
+    /// Runs every step through the general pipeline instead of the fast path (explicit, or
+    /// trapezoidal without a near-field); both give the same numbers bit for bit, which is
+    /// what the tests compare.
+    pub fn set_general_pipeline(&mut self, on: bool) {
+        self.general_pipeline = on;
     }
 }
 

@@ -1,4 +1,5 @@
-//! The explicit scheme's fast path against the general pipeline: the same numbers, bit for bit.
+//! The fast path (explicit scheme; trapezoidal without a near-field) against the general
+//! pipeline: the same numbers, bit for bit.
 mod common;
 use common::*;
 use partflow_core::generate::{group_rng, place, Group};
@@ -13,7 +14,7 @@ fn bits(v: &[[f64; 3]]) -> Vec<[u64; 3]> {
 fn same_both_ways(sim: &Simulation, t: f64) -> Simulation {
     let mut fast = sim.clone();
     let mut dense = sim.clone();
-    dense.set_dense_explicit(true);
+    dense.set_general_pipeline(true);
     fast.advance_to(t).unwrap();
     dense.advance_to(t).unwrap();
     assert_eq!(fast.steps, dense.steps);
@@ -56,6 +57,32 @@ fn settling_bed_matches_general_pipeline() {
     let sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
     let done = same_both_ways(&sim, 0.15);
     assert!(done.last_contacts().iter().filter(|c| c.resting).count() > 100, "the bed must have resting contacts");
+}
+
+/// The adaptive trapezoidal scheme without a near-field (the fast path's fixed point settles
+/// at K = 2): a bed settling in a walled box, and a periodic gas.
+#[test]
+fn adaptive_trapezoidal_matches_general_pipeline() {
+    let dom = open_box(0.1);
+    let (position, radius, velocity) = place(&group(400, [0.1; 3], (0.004, 0.006), 0.05), (&[], &[]), &dom, &mut group_rng(6, 0), "p").unwrap();
+    let mass = radius.iter().map(|r| 2500.0 * 4.19 * r * r * r).collect();
+    let mut p = params(Scheme::Trapezoidal, 0.4);
+    p.contact.friction_static = 0.5;
+    p.contact.friction_dynamic = 0.3;
+    p.walls = p.contact;
+    p.gravity = [0.0, 0.0, -9.81];
+    let sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let done = same_both_ways(&sim, 0.25);
+    assert!(done.last_contacts().iter().filter(|c| c.resting).count() > 100, "the bed must have resting contacts");
+    assert!(done.rejected > 0 || done.steps > 100);
+    let dom = periodic_box(1.0);
+    let (position, radius, velocity) = place(&group(1500, [1.0; 3], (0.02, 0.03), 1.0), (&[], &[]), &dom, &mut group_rng(8, 0), "p").unwrap();
+    let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
+    let mut p = params(Scheme::Trapezoidal, 0.7);
+    p.integrator.dt_max = 5e-3;
+    let sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let mut done = same_both_ways(&sim, 0.2);
+    assert!(done.record().ledger.impact > 0.0);
 }
 
 /// A periodic gas with a near-field (so the smooth forces come from the neighbour pass) and

@@ -1,5 +1,6 @@
-//! The explicit scheme's fast path: the same step as the general pipeline with one
-//! fixed-point iteration (the tests check bit for bit), touching each particle once per step.
+//! The fast path of the explicit scheme, and of the trapezoidal one without a near-field: the
+//! same step as the general pipeline (the tests check bit for bit), touching each particle
+//! once per step (twice for the trapezoidal scheme's first-iteration measure).
 //!
 //! ```text
 //! candidates: the pairs (and walls) with a gap below s_c > skin, from the Verlet rows; kept
@@ -81,12 +82,12 @@ struct BlockOut {
     vmax2: f64,
 }
 
-/// v + Δt/m (0·F + 1·F): the general pipeline's v_free for φ = 0, written the same way so the
-/// rounding is the same.
+/// v + Δt/m (φ F + (1 − φ) F): the general pipeline's v_free when the smooth force does not
+/// change within the step, written the same way so the rounding is the same.
 #[inline(always)]
-fn v_free(v: Vec3, m: f64, f: Vec3, dt: f64) -> Vec3 {
+fn v_free(v: Vec3, m: f64, f: Vec3, dt: f64, phi: f64) -> Vec3 {
     let s = dt / m;
-    std::array::from_fn(|c| v[c] + s * (0.0 * f[c] + 1.0 * f[c]))
+    std::array::from_fn(|c| v[c] + s * (phi * f[c] + (1.0 - phi) * f[c]))
 }
 
 /// The smooth force on i: m g, or the near-field pass's result.
@@ -98,18 +99,26 @@ fn force(f0: Option<&[Vec3]>, m: &[f64], g: Vec3, i: usize) -> Vec3 {
     }
 }
 
-/// r + Δt (1·v' + 0·v): the general pipeline's position update for θ = 1.
+/// r + Δt (θ v' + (1 − θ) v): the general pipeline's position update.
 #[inline(always)]
-fn moved(r: Vec3, v_end: Vec3, v: Vec3, dt: f64) -> Vec3 {
-    std::array::from_fn(|c| r[c] + dt * (1.0 * v_end[c] + 0.0 * v[c]))
+fn moved(r: Vec3, v_end: Vec3, v: Vec3, dt: f64, theta: f64) -> Vec3 {
+    std::array::from_fn(|c| r[c] + dt * (theta * v_end[c] + (1.0 - theta) * v[c]))
 }
 
 impl Simulation {
-    /// One explicit step of `dt` with candidate skin `skin`; `vmax` is max |v| of the state.
-    /// Commits when accepted.
-    pub(super) fn attempt_explicit(&mut self, dt: f64, skin: f64, vmax: f64) -> Result<Attempt, Error> {
+    /// One step of `dt` with candidate skin `skin`, explicit or trapezoidal without a
+    /// near-field; `vmax` is max |v| of the state. Commits when accepted.
+    ///
+    /// Without a near-field the smooth force (gravity) is the same at every iterate, so the
+    /// φ-scheme's fixed point settles at K = 2 (ε_2 = 0: the free velocities do not change)
+    /// unless K = 1 already meets the tolerance; the contacts get the general pipeline's
+    /// sweeps for each iteration.
+    pub(super) fn attempt_fast(&mut self, dt: f64, skin: f64, vmax: f64) -> Result<Attempt, Error> {
         let n = self.len();
         let ip = self.params.integrator;
+        let explicit = ip.scheme == Scheme::Explicit;
+        let phi = if explicit { 0.0 } else { ip.phi };
+        let theta = if explicit { 1.0 } else { phi };
         let base = self.params.nearfield.map_or(0.0, |nf| nf.cutoff);
         for a in 0..3 {
             if self.domain.periodic[a] && n > 0 && self.domain.length()[a] < 2.0 * (base.max(2.0 * self.rmax) + skin) {
@@ -140,12 +149,28 @@ impl Simulation {
             self.gravity_accel
         };
         let t2 = Instant::now();
-        self.scan_contacts(dt, skin, dt * (vmax + dt * amax));
-        self.localize(dt);
+        self.scan_contacts(dt, skin, dt * (vmax + dt * amax), phi, theta);
+        self.localize(dt, phi);
         self.sv.sum_impulses();
         let law = (ip.gamma, self.params.contact, self.params.walls);
-        self.sweeps_total += self.sv.solve(&self.fast.mass, dt, 1.0, &law, SWEEP_TOL * ip.tol, MAX_SWEEPS, true) as u64;
-        let (finite, max_contact) = self.contact_moves(dt);
+        self.sweeps_total += self.sv.solve(&self.fast.mass, dt, theta, &law, SWEEP_TOL * ip.tol, MAX_SWEEPS, true) as u64;
+        let (mut finite, mut max_contact) = self.contact_moves(dt, theta);
+        let (mut iterations, mut eps, mut eps0) = (1, 0.0, 0.0);
+        if !explicit && finite {
+            // ε_1 = Σ|r¹ − r⁰| / max(Σ|r¹ − r|, floor) with r⁰ = r: the numerator is the
+            // denominator's sum
+            let den = self.first_move_sum(dt, phi, theta);
+            eps0 = den / den.max(1e-6 * n as f64 * self.rmin);
+            eps = eps0;
+            if !den.is_finite() {
+                finite = false;
+            } else if eps0 > ip.tol && ip.target_iterations >= 2 {
+                self.sweeps_total += self.sv.solve(&self.fast.mass, dt, theta, &law, SWEEP_TOL * ip.tol, MAX_SWEEPS, false) as u64;
+                (finite, max_contact) = self.contact_moves(dt, theta);
+                (iterations, eps) = (2, 0.0);
+            }
+        }
+        let converged = explicit || eps <= ip.tol;
         let t3 = Instant::now();
         self.times.neighbor += (t1 - t0).as_secs_f64();
         self.times.forces += (t2 - t1).as_secs_f64();
@@ -154,18 +179,29 @@ impl Simulation {
         let others = self.drift_step(dt * vmax + dt * dt * amax);
         let outcome = if !finite {
             Attempt::NonFinite
+        } else if !converged {
+            // (one iteration allowed and not enough: the general pipeline's verdict)
+            if ip.adaptive {
+                Attempt::Unconverged { eps, eps0 }
+            } else {
+                let a = self.buffered_update(dt, skin, amax, phi, theta, (iterations, eps, eps0));
+                if matches!(a, Attempt::Accepted { .. }) {
+                    self.unconverged += 1;
+                }
+                a
+            }
         } else if !(others < 0.5 * skin) {
             // cannot vouch for the particles without contacts: move them all into new buffers
-            self.buffered_update(dt, skin, amax)
+            self.buffered_update(dt, skin, amax, phi, theta, (iterations, eps, eps0))
         } else if max_contact >= 0.5 * skin {
             // the largest move of the step is a contact particle's (the others stay below)
             Attempt::MovedTooFar { max_disp: max_contact }
         } else {
             // finite: the contact particles were checked, and the others move by finite
             // velocities and forces from a finite state
-            self.state_pass(dt);
+            self.state_pass(dt, phi, theta);
             self.commit_explicit(dt, amax, self.drift_step(max_contact).max(others));
-            Attempt::Accepted { iterations: 1, eps: 0.0, eps0: 0.0 }
+            Attempt::Accepted { iterations, eps, eps0 }
         };
         for &p in &self.fast.glob {
             self.fast.local[p as usize] = NONE;
@@ -241,7 +277,7 @@ impl Simulation {
     /// `reach` bounds Δt |v_free| of every particle: a pair farther apart than 2 × reach
     /// cannot close within the step, which rules out nearly every candidate with one
     /// comparison.
-    fn scan_contacts(&mut self, dt: f64, skin: f64, reach: f64) {
+    fn scan_contacts(&mut self, dt: f64, skin: f64, reach: f64, phi: f64, theta: f64) {
         let (st, dom, prev) = (&self.state, &self.domain, &self.prev_contacts);
         let (m, g) = (&st.mass, self.params.gravity);
         let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
@@ -280,7 +316,7 @@ impl Simulation {
                         continue;
                     }
                 }
-                let vfi = v_free(st.velocity[iu], m[iu], force(f0, m, g, iu), dt);
+                let vfi = v_free(st.velocity[iu], m[iu], force(f0, m, g, iu), dt, phi);
                 let (mut c, dv_free) = if j >= WALL {
                     let face = (j - WALL) as usize;
                     let (a, side) = (face / 2, face % 2);
@@ -294,7 +330,7 @@ impl Simulation {
                 } else {
                     let ju = j as usize;
                     let d = dom.delta(ri, st.position[ju]);
-                    let dv_free = sub(vfi, v_free(st.velocity[ju], m[ju], force(f0, m, g, ju), dt));
+                    let dv_free = sub(vfi, v_free(st.velocity[ju], m[ju], force(f0, m, g, ju), dt, phi));
                     let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                     let touch = (rad + st.radius[ju]) * (1.0 + 1e-9);
                     // apart and not closing: cannot close within the step (and is not resting)
@@ -317,7 +353,7 @@ impl Simulation {
                     c.resting = true;
                     c.active = true;
                 } else {
-                    c.active = c.closes(dv_free, dt, 1.0);
+                    c.active = c.closes(dv_free, dt, theta);
                 }
                 if c.active {
                     out.push(c);
@@ -332,7 +368,7 @@ impl Simulation {
 
     /// Renumbers the contacts' particles compactly (in order of first appearance) and sets up
     /// the solver on just those: masses, free velocities, contact rows.
-    fn localize(&mut self, dt: f64) {
+    fn localize(&mut self, dt: f64, phi: f64) {
         let n = self.len();
         let fs = &mut self.fast;
         if fs.local.len() != n {
@@ -360,13 +396,13 @@ impl Simulation {
         self.sv.index(fs.glob.len());
         for (l, &p) in fs.glob.iter().enumerate() {
             let p = p as usize;
-            self.sv.v_free[l] = v_free(st.velocity[p], st.mass[p], force(f0, &st.mass, g, p), dt);
+            self.sv.v_free[l] = v_free(st.velocity[p], st.mass[p], force(f0, &st.mass, g, p), dt, phi);
         }
     }
 
     /// End velocity and position of the contact particles; returns whether all are finite and
     /// the largest move among them.
-    fn contact_moves(&mut self, dt: f64) -> (bool, f64) {
+    fn contact_moves(&mut self, dt: f64, theta: f64) -> (bool, f64) {
         let fs = &mut self.fast;
         let (st, vf, imp) = (&self.state, &self.sv.v_free, &self.sv.imp);
         fs.v_end.clear();
@@ -375,7 +411,7 @@ impl Simulation {
         for (l, &p) in fs.glob.iter().enumerate() {
             let (p, ml) = (p as usize, fs.mass[l]);
             let vn: Vec3 = std::array::from_fn(|c| vf[l][c] + imp[l][c] / ml);
-            let ri = moved(st.position[p], vn, st.velocity[p], dt);
+            let ri = moved(st.position[p], vn, st.velocity[p], dt, theta);
             finite &= vn.iter().all(|x| x.is_finite());
             let dr = sub(ri, st.position[p]);
             max2 = max2.max(dot(dr, dr));
@@ -385,9 +421,28 @@ impl Simulation {
         (finite, max2.sqrt())
     }
 
+    /// Σ |r¹ − r| over all particles after the first iteration, in the general pipeline's
+    /// blocks and order (particles without contacts move by their free velocity).
+    fn first_move_sum(&self, dt: f64, phi: f64, theta: f64) -> f64 {
+        let (st, fs, g) = (&self.state, &self.fast, self.params.gravity);
+        let (m, local, r_end) = (&st.mass, &fs.local, &fs.r_end);
+        let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
+        par::sum(st.len(), |i| {
+            let r = st.position[i];
+            let ri = match local[i] {
+                NONE => {
+                    let vf = v_free(st.velocity[i], m[i], force(f0, m, g, i), dt, phi);
+                    moved(r, [vf[0] + 0.0, vf[1] + 0.0, vf[2] + 0.0], st.velocity[i], dt, theta)
+                }
+                l => r_end[l as usize],
+            };
+            norm(sub(ri, r))
+        })
+    }
+
     /// The step's pass over the state, in place (the step is known to be accepted unless a
     /// value comes out non-finite, which ends an explicit run anyway).
-    fn state_pass(&mut self, dt: f64) {
+    fn state_pass(&mut self, dt: f64, phi: f64, theta: f64) {
         let n = self.len();
         let fs = &mut self.fast;
         let (dom, g) = (&self.domain, self.params.gravity);
@@ -408,16 +463,16 @@ impl Simulation {
                 let l = local[i];
                 let (vn, ri) = if l != NONE {
                     (v_end[l as usize], r_end[l as usize])
-                } else if free {
+                } else if free && theta == 1.0 {
                     // v' = (v + 0) + 0/m = v + 0; r' = r + Δt (1·v' + 0·v) = r + Δt v' since
                     // v' is never −0
                     let vn = [v[0] + 0.0, v[1] + 0.0, v[2] + 0.0];
                     (vn, [r[0] + dt * vn[0], r[1] + dt * vn[1], r[2] + dt * vn[2]])
                 } else {
                     // + 0.0 without a contact: the general pipeline adds 0/m (and −0 + 0 = +0)
-                    let vf = v_free(v, m[i], force(f0, m, g, i), dt);
+                    let vf = if free { [v[0] + 0.0, v[1] + 0.0, v[2] + 0.0] } else { v_free(v, m[i], force(f0, m, g, i), dt, phi) };
                     let vn = [vf[0] + 0.0, vf[1] + 0.0, vf[2] + 0.0];
-                    (vn, moved(r, vn, v, dt))
+                    (vn, moved(r, vn, v, dt, theta))
                 };
                 if gravity {
                     o.gravity_work += m[i] * dot(g, sub(ri, r));
@@ -437,12 +492,12 @@ impl Simulation {
 
     /// The step when the particles without contacts might move too far: every particle into
     /// new buffers, the exact largest move, then accept (swap) or reject.
-    fn buffered_update(&mut self, dt: f64, skin: f64, amax: f64) -> Attempt {
+    fn buffered_update(&mut self, dt: f64, skin: f64, amax: f64, phi: f64, theta: f64, it: (u32, f64, f64)) -> Attempt {
         let saved = (self.state.position.clone(), self.state.velocity.clone());
-        self.state_pass(dt);
+        self.state_pass(dt, phi, theta);
         let max_disp = {
             let (r0, v0, vn) = (&saved.0, &saved.1, &self.state.velocity);
-            par::max(r0.len(), |i| norm(sub(moved(r0[i], vn[i], v0[i], dt), r0[i])))
+            par::max(r0.len(), |i| norm(sub(moved(r0[i], vn[i], v0[i], dt, theta), r0[i])))
         };
         let v = &self.state.velocity;
         if !par::sum(v.len(), |i| v[i][0] + v[i][1] + v[i][2]).is_finite() {
@@ -454,7 +509,7 @@ impl Simulation {
             return Attempt::MovedTooFar { max_disp };
         }
         self.commit_explicit(dt, amax, self.drift_step(max_disp));
-        Attempt::Accepted { iterations: 1, eps: 0.0, eps0: 0.0 }
+        Attempt::Accepted { iterations: it.0, eps: it.1, eps0: it.2 }
     }
 
     /// Books the energy of the accepted step (the general pipeline's sums, over the compact
