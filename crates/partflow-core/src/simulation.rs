@@ -754,7 +754,7 @@ impl Simulation {
         let reach = base.max(2.0 * self.rmax);
         // margin: at least 0.3 R_min, and the skin itself for large steps (rebuilds every few
         // steps instead of every one)
-        let mut wide = skin + (0.3 * self.rmin).max(skin);
+        let mut wide = skin + (0.3 * self.rmin).max(2.0 * skin);
         for a in 0..3 {
             if self.domain.periodic[a] {
                 wide = wide.min(0.5 * len[a] - reach);
