@@ -7,8 +7,17 @@
 (2500, 3)
 """
 
-from .scenario import DEFAULT_SCENARIO, Scenario, ScenarioError
-from .simulation import SERIES_COLUMNS, Simulation, SimulationError
+import os as _os
+import sys as _sys
+
+# partflow's own threads (rayon, RAYON_NUM_THREADS) do the work; numpy's OpenBLAS pool would
+# otherwise keep threads spinning against them (measured: the 2-thread loop at 125,000
+# particles 19 % slower). Only when numpy is not loaded yet, and only as a default.
+if "numpy" not in _sys.modules:
+    _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from .scenario import DEFAULT_SCENARIO, Scenario, ScenarioError  # noqa: E402
+from .simulation import SERIES_COLUMNS, Simulation, SimulationError  # noqa: E402
 
 __all__ = ["Scenario", "ScenarioError", "Simulation", "SimulationError", "SERIES_COLUMNS", "DEFAULT_SCENARIO"]
 __version__ = "0.1.0"
