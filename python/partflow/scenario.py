@@ -211,6 +211,9 @@ class Scenario:
             parts.append((pos, vel, r, _masses(g, r)))
         if not parts:
             return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+        if len(parts) == 1:  # no copy of a million-particle group
+            pos, vel, rad, mass = parts[0]
+            return np.ascontiguousarray(pos), np.ascontiguousarray(vel), np.asarray(rad, dtype=float), np.asarray(mass, dtype=float)
         pos = np.ascontiguousarray(np.concatenate([p[0] for p in parts]))
         vel = np.ascontiguousarray(np.concatenate([p[1] for p in parts]))
         rad = np.concatenate([p[2] for p in parts])

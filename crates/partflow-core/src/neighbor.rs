@@ -187,6 +187,8 @@ impl CellList {
             }
             (counts, list)
         });
+        // the cell-ordered copy is only for the scan above: give its 32 bytes per particle back
+        self.sorted = Vec::new();
         out.start.clear();
         out.start.reserve(n + 1);
         out.start.push(0);
