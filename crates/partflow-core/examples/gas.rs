@@ -22,6 +22,11 @@ fn main() {
     } else { (position, radius, velocity) };
     let tg = t.elapsed().as_secs_f64();
     let mut p = Params { integrator: Integrator { scheme: Scheme::Explicit, adaptive: false, dt: 1e-4, ..Integrator::default() }, gravity: [0.0; 3], contact: Material::elastic(0.5), walls: Material::elastic(0.5), nearfield: None };
+    // ADAPTIVE=dt_max: the adaptive trapezoidal scheme instead, STEPS then counts to t = 1
+    let adaptive: Option<f64> = std::env::var("ADAPTIVE").ok().map(|s| s.parse().unwrap());
+    if let Some(dt_max) = adaptive {
+        p.integrator = Integrator { dt_max, ..Integrator::default() };
+    }
     p.contact.friction_static = 0.5;
     p.contact.friction_dynamic = 0.5;
     if std::env::var("GAPS").is_ok() {
@@ -54,16 +59,20 @@ fn main() {
     let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
     let t = Instant::now();
     let mut half = 0.0;
+    let t_end = if adaptive.is_some() { 1.0 } else { f64::INFINITY };
     for k in 0..steps {
         if k == steps / 2 {
             half = t.elapsed().as_secs_f64();
         }
-        sim.step(None).unwrap();
+        if sim.time >= t_end {
+            break;
+        }
+        sim.step(Some(t_end)).unwrap();
     }
     let w = t.elapsed().as_secs_f64();
     for (k, v) in sim.heap_bytes() {
         println!("{k:>18}: {:8.1} B/particle", v as f64 / n as f64);
     }
     println!("first half {half:.3} s, second half {:.3} s", t.elapsed().as_secs_f64() - half);
-    println!("n {n} steps {steps} generate {tg:.3} s loop {w:.3} s: {:.1} ns/particle-step; rebuilds {}; {:?}", 1e9 * w / (n as f64 * steps as f64), sim.rebuilds, sim.times);
+    println!("n {n} steps {} generate {tg:.3} s loop {w:.3} s: {:.1} ns/particle-step; rebuilds {}; {:?}", sim.steps, 1e9 * w / (n as f64 * sim.steps as f64), sim.rebuilds, sim.times);
 }

@@ -58,9 +58,12 @@ impl CellList {
         let rmax = radius.iter().cloned().fold(0.0, f64::max);
         let reach = base.max(2.0 * rmax) + skin;
         let len = domain.length();
-        // Cells no narrower than `reach`; never more than ~2 cells per particle.
-        // (no particles, or all of zero reach: one cell)
-        let mut h = if reach > 0.0 { reach } else { len[0].max(len[1]).max(len[2]) };
+        // Cells no narrower than reach / 2, scanned ±2 (a stencil of 5³ half-width cells
+        // covers 42 % less volume than 3³ full-width ones), or no narrower than `reach`,
+        // scanned ±1, where the particle budget makes them that wide anyway; never more than
+        // ~2 cells per particle. (No particles, or all of zero reach: one cell.)
+        let mut k = 2;
+        let mut h = if reach > 0.0 { reach / 2.0 } else { len[0].max(len[1]).max(len[2]) };
         loop {
             let mut total = 1usize;
             for a in 0..3 {
@@ -68,12 +71,22 @@ impl CellList {
                 total = total.saturating_mul(self.dims[a]);
             }
             if total <= 2 * n + 64 {
-                break;
+                for a in 0..3 {
+                    self.width[a] = len[a] / self.dims[a] as f64;
+                }
+                if k == 1 || (0..3).all(|a| self.width[a] >= reach) {
+                    k = 1;
+                    break;
+                }
+                // the budget made the cells wide: (5 w)³ beats (3 reach)³ only below w = 0.6 reach
+                if (0..3).all(|a| self.width[a] <= 0.6 * reach || self.dims[a] == 1) {
+                    break;
+                }
+                k = 1;
+                h = reach;
+                continue;
             }
             h *= 1.26;
-        }
-        for a in 0..3 {
-            self.width[a] = len[a] / self.dims[a] as f64;
         }
         let ncell = self.dims[0] * self.dims[1] * self.dims[2];
         self.cell_of.resize(n, 0);
@@ -104,46 +117,47 @@ impl CellList {
         }
         self.sorted.clear();
         self.sorted.extend(self.order.iter().map(|&j| (position[j as usize], radius[j as usize])));
-        // Per-axis candidate cells, without duplicates in small periodic boxes.
-        let axis_cells = |a: usize, c: usize| -> ([usize; 3], usize) {
+        // Per-axis candidate cells c − k ..= c + k, without duplicates in small periodic boxes.
+        let axis_cells = |a: usize, c: usize| -> ([usize; 5], usize) {
             let d = dims[a];
-            let mut v = [0usize; 3];
-            let mut k = 0;
-            if domain.periodic[a] {
-                if d >= 3 {
-                    v = [(c + d - 1) % d, c, (c + 1) % d];
-                    k = 3;
-                } else {
-                    for x in 0..d {
-                        v[x] = x;
-                    }
-                    k = d;
+            let mut v = [0usize; 5];
+            let mut m = 0;
+            if domain.periodic[a] && d <= 2 * k {
+                // (d ≤ 2k ≤ 4)
+                for x in 0..d {
+                    v[x] = x;
                 }
+                m = d;
+            } else if domain.periodic[a] {
+                for o in 0..=2 * k {
+                    v[o] = (c + d + o - k) % d;
+                }
+                m = 2 * k + 1;
             } else {
-                for x in c.saturating_sub(1)..=(c + 1).min(d - 1) {
-                    v[k] = x;
-                    k += 1;
+                for x in c.saturating_sub(k)..=(c + k).min(d - 1) {
+                    v[m] = x;
+                    m += 1;
                 }
             }
-            (v, k)
+            (v, m)
         };
         // Along x the neighbour cells of a row are adjacent in the cell order, so their
         // particles are one contiguous run of `order` (two where the row wraps): inclusive
         // cell ranges [first, last] within the row.
         let x_runs = |c: usize| -> ([(usize, usize); 2], usize) {
             let d = dims[0];
-            if domain.periodic[0] && d >= 3 {
-                if c == 0 {
-                    ([(0, 1), (d - 1, d - 1)], 2)
-                } else if c == d - 1 {
-                    ([(c - 1, c), (0, 0)], 2)
+            if domain.periodic[0] && d > 2 * k {
+                if c < k {
+                    ([(0, c + k), (d + c - k, d - 1)], 2)
+                } else if c + k >= d {
+                    ([(c - k, d - 1), (0, c + k - d)], 2)
                 } else {
-                    ([(c - 1, c + 1), (0, 0)], 1)
+                    ([(c - k, c + k), (0, 0)], 1)
                 }
             } else if domain.periodic[0] {
                 ([(0, d - 1), (0, 0)], 1)
             } else {
-                ([(c.saturating_sub(1), (c + 1).min(d - 1)), (0, 0)], 1)
+                ([(c.saturating_sub(k), (c + k).min(d - 1)), (0, 0)], 1)
             }
         };
         // Rows in chunks, each chunk scanned serially; chunks concatenated in order.

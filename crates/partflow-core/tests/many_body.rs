@@ -145,7 +145,9 @@ fn cell_list_matches_brute_force() {
         let dom = Domain::new([0.0; 3], [1.0, 0.8, 0.6], periodic).unwrap();
         let g = Group { count: 500, lower: [0.0; 3], upper: [1.0, 0.8, 0.6], radius_min: 0.01, radius_max: 0.03, velocity: [0.0; 3], velocity_spread: 0.0, lattice: false };
         let (pos, rad, _) = place(&g, (&[], &[]), &dom, &mut group_rng(7, 0), "p").unwrap();
-        for (base, skin) in [(0.0, 0.005), (0.09, 0.01), (0.2, 0.0)] {
+        // (reaches from a sliver of the box to half of its shortest side: both cell stencils,
+        // and periodic axes of fewer cells than the stencil)
+        for (base, skin) in [(0.0, 0.005), (0.09, 0.01), (0.2, 0.0), (0.25, 0.04)] {
             let mut cl = CellList::default();
             let mut nb = Neighbors::default();
             cl.build(&pos, &rad, &dom, base, skin, &mut nb);
