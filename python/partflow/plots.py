@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 
 import numpy as np
@@ -17,13 +18,35 @@ def _pyplot():
     return plt
 
 
+def warm_up() -> None:
+    """Imports pyplot and the 3D axes and draws one tiny figure (font loading), so a later
+    plot starts at once; safe to run in a background thread while the core simulates."""
+    try:
+        plt = _pyplot()
+        from mpl_toolkits.mplot3d import Axes3D  # noqa: F401
+
+        fig, ax = plt.subplots(figsize=(1, 1))
+        ax.plot([0, 1], [0, 1], label="x")
+        ax.legend()
+        fig.canvas.draw()
+        plt.close(fig)
+    except Exception:  # the real plots will report it
+        pass
+
+
+#: Most particles drawn in ``snapshot.png`` (a random subset beyond that, named in the title).
+SNAPSHOT_MAX = 3000
+
+
 def read_csv(path: Path) -> dict[str, np.ndarray]:
     """A CSV with a header row as a dict of float arrays."""
     with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    if not rows:
+        header = next(csv.reader(fh), None)
+        body = fh.read()
+    if not header or not body.strip():
         raise ValueError(f"{path.name} has no rows")
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
+    return {k: data[:, i].copy() for i, k in enumerate(header)}
 
 
 def energy_plot(series: dict, path: Path):
@@ -84,9 +107,17 @@ def snapshot_plot(final: dict, path: Path, domain=None):
     plt = _pyplot()
     pos = np.stack([final["x"], final["y"], final["z"]], axis=1)
     speed = np.sqrt(final["vx"] ** 2 + final["vy"] ** 2 + final["vz"] ** 2)
+    radius = final["radius"]
+    n = len(radius)
     fig = plt.figure(figsize=(6, 6))
     ax = fig.add_subplot(projection="3d")
-    sc = _scatter3d(ax, pos, speed, final["radius"], max(speed.max(), 1e-12), domain)
+    if n > SNAPSHOT_MAX:
+        keep = np.sort(np.random.default_rng(0).choice(n, SNAPSHOT_MAX, replace=False))
+        ax.set_title(f"{SNAPSHOT_MAX:,} of {n:,} particles (random subset)", fontsize=9)
+        pos, radius, shown = pos[keep], radius[keep], speed[keep]
+    else:
+        shown = speed
+    sc = _scatter3d(ax, pos, shown, radius, max(speed.max(), 1e-12), domain)
     fig.colorbar(sc, ax=ax, shrink=0.6, label="speed")
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import signal
+import threading
 import struct
 import sys
 import time as _time
@@ -278,6 +279,14 @@ class Runner:
                 except ValueError:  # not the main thread: no signal handling
                     pass
         bar = _Progress(sim, t_end) if self.progress else None
+        # matplotlib takes ~0.5 s to import and set up its fonts: do it while the core
+        # simulates (the core releases the GIL), not after
+        warm = None
+        if self.out is not None and "plots" in self.formats:
+            from .plots import warm_up
+
+            warm = threading.Thread(target=warm_up, name="partflow-plot-warm-up", daemon=True)
+            warm.start()
         chunk = 8
         try:
             for target in targets:
@@ -323,5 +332,7 @@ class Runner:
         if self.out is not None and "plots" in self.formats:
             from .plots import plot_dir
 
+            if warm is not None:
+                warm.join()
             plot_dir(self.out)
         return {c: np.array([r[c] for r in rows]) for c in SERIES_COLUMNS}
