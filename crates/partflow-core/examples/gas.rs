@@ -1,5 +1,7 @@
 //! The benchmark gas of `benchmarks/run.py` without Python: `cargo run --release --example gas -- N STEPS`.
-//! Prints the wall time per stage and the cost per particle-step.
+//! Prints the wall time per stage, the cost per particle-step and the heap by part.
+//! `ADAPTIVE=dt_max`: the adaptive trapezoidal scheme to t = 1 instead; `GAPS=1`: the
+//! distribution of initial gaps.
 use partflow_core::generate::{group_rng, place, Group};
 use partflow_core::*;
 use std::time::Instant;
@@ -14,12 +16,6 @@ fn main() {
     let t = Instant::now();
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(1, 0), "p").unwrap();
     let mass = vec![1.0; n];
-    let (position, radius, velocity) = if std::env::var("RESORT").is_ok() {
-        let key = |p: [f64; 3]| ((p[2].floor() as i64 * 1000 + p[1].floor() as i64) * 1000 + p[0].floor() as i64);
-        let mut idx: Vec<usize> = (0..n).collect();
-        idx.sort_by_key(|&i| key(position[i]));
-        (idx.iter().map(|&i| position[i]).collect(), idx.iter().map(|&i| radius[i]).collect(), idx.iter().map(|&i| velocity[i]).collect())
-    } else { (position, radius, velocity) };
     let tg = t.elapsed().as_secs_f64();
     let mut p = Params { integrator: Integrator { scheme: Scheme::Explicit, adaptive: false, dt: 1e-4, ..Integrator::default() }, gravity: [0.0; 3], contact: Material::elastic(0.5), walls: Material::elastic(0.5), nearfield: None };
     // ADAPTIVE=dt_max: the adaptive trapezoidal scheme instead, STEPS then counts to t = 1

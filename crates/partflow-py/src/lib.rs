@@ -278,23 +278,10 @@ fn place_group<'py>(
     Ok((to_array2(py, &p), r.into_pyarray(py), to_array2(py, &v)))
 }
 
-/// CSV rows `i,c0,c1,...` of equal-length float columns, each float in its shortest
-/// round-trip form (bytes, `\n`-terminated lines).
-#[pyfunction]
-fn format_table<'py>(py: Python<'py>, columns: Vec<PyReadonlyArray1<f64>>) -> PyResult<Bound<'py, pyo3::types::PyBytes>> {
-    let cols: Vec<Vec<f64>> = columns.iter().map(|c| c.as_array().to_vec()).collect();
-    if cols.iter().any(|c| c.len() != cols[0].len()) {
-        return Err(PyValueError::new_err("format_table: columns of unequal length"));
-    }
-    let text = py.detach(|| core::table::csv_rows(&cols.iter().map(|c| &c[..]).collect::<Vec<_>>()));
-    Ok(pyo3::types::PyBytes::new(py, text.as_bytes()))
-}
-
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySimulation>()?;
     m.add_function(wrap_pyfunction!(place_group, m)?)?;
-    m.add_function(wrap_pyfunction!(format_table, m)?)?;
     m.add("SimulationError", m.py().get_type::<SimulationError>())?;
     Ok(())
 }
