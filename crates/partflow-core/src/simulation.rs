@@ -15,6 +15,9 @@
 //!     ε_K = Σ|r^K − r^(K−1)| / Σ|r^K − r(t)| ;  stop when ε_K ≤ TOL
 //! accept (or reject and shrink Δt), book the energy, adapt Δt
 //! ```
+//!
+//! The explicit scheme, and the trapezoidal one without a near-field, take the fast path of
+//! `simulation/explicit.rs`, which gives the same numbers bit for bit.
 use crate::contact::{Contact, BETA, SLOP, WALL};
 use crate::solver::{pair_of, Solver};
 use crate::domain::Domain;
@@ -103,7 +106,9 @@ impl Record {
 /// pipeline (rebuilt every step, never serialised).
 #[derive(Debug, Clone)]
 pub struct Simulation {
-    /// Particle state.
+    /// Particle state. Changed by hand between steps? Call
+    /// [`state_changed`](Self::state_changed) (the step caches its maximum speed and the
+    /// displacement bound of the neighbour rows).
     pub state: State,
     /// The box.
     pub domain: Domain,
