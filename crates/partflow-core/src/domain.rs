@@ -54,6 +54,19 @@ impl Domain {
         d
     }
 
+    /// Gap between a sphere (centre `r`, radius `rad`) and wall `face` (= 2 axis + side, side
+    /// 0 the lower wall), and the sign of the wall's normal seen from the sphere (−1 lower,
+    /// +1 upper) [length].
+    #[inline(always)]
+    pub fn wall_gap(&self, r: Vec3, rad: f64, face: usize) -> (f64, f64) {
+        let a = face / 2;
+        if face % 2 == 0 {
+            (r[a] - rad - self.lower[a], -1.0)
+        } else {
+            (self.upper[a] - r[a] - rad, 1.0)
+        }
+    }
+
     /// Maps a position into `[lower, upper)` on periodic axes; a coordinate already inside is
     /// returned as it is. One box length out (what a step can do) costs a comparison and an
     /// addition; farther, a division. Non-finite coordinates are returned unchanged.

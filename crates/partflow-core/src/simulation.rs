@@ -376,11 +376,9 @@ impl Simulation {
             self.added_potential -= add.mass[i] * dot(g, add.position[i]);
             self.added_kinetic += 0.5 * add.mass[i] * dot(add.velocity[i], add.velocity[i]);
         }
-        let n = self.len();
         self.nb_valid = false;
         self.rmin = self.state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         self.rmax = self.state.radius.iter().cloned().fold(0.0, f64::max);
-        let _ = n;
         self.state_changed();
         Ok(())
     }
@@ -550,6 +548,7 @@ impl Simulation {
             if adaptive {
                 skin = skin.min(s_cap.max(4.0 * d_est));
             }
+            self.check_periodic_reach(skin)?;
             // the fast path: explicit, or trapezoidal with a smooth force that does not change
             // within the step (no near-field)
             let fast = (ip.scheme == Scheme::Explicit || self.params.nearfield.is_none()) && !self.general_pipeline;
@@ -622,21 +621,33 @@ impl Simulation {
         }
     }
 
+    /// Whether the scheme is explicit, the weight φ of the new smooth force in v_free, and the
+    /// weight θ of the end velocity in the position update (explicit: 0 and 1).
+    fn weights(&self) -> (bool, f64, f64) {
+        let explicit = self.params.integrator.scheme == Scheme::Explicit;
+        let phi = if explicit { 0.0 } else { self.params.integrator.phi };
+        (explicit, phi, if explicit { 1.0 } else { phi })
+    }
+
+    /// Periodic axes must be longer than twice the interaction reach plus the skin (for the
+    /// minimum image); an error otherwise.
+    fn check_periodic_reach(&self, skin: f64) -> Result<(), Error> {
+        let base = self.params.nearfield.map_or(0.0, |nf| nf.cutoff);
+        for a in 0..3 {
+            if self.domain.periodic[a] && !self.is_empty() && self.domain.length()[a] < 2.0 * (base.max(2.0 * self.rmax) + skin) {
+                return Err(Error::Diverged { time: self.time, step: self.steps, reason: "particles move too far in one step for the periodic box".into() });
+            }
+        }
+        Ok(())
+    }
+
     /// One attempt at a step of `dt` with neighbour skin `skin`; commits the state when
     /// accepted.
     fn attempt(&mut self, dt: f64, skin: f64) -> Result<Attempt, Error> {
         let n = self.len();
         let ip = self.params.integrator;
-        let explicit = ip.scheme == Scheme::Explicit;
-        let phi = if explicit { 0.0 } else { ip.phi };
-        // the weight of the end velocity in the position update
-        let theta = if explicit { 1.0 } else { phi };
+        let (explicit, phi, theta) = self.weights();
         let base = self.params.nearfield.map_or(0.0, |nf| nf.cutoff);
-        for a in 0..3 {
-            if self.domain.periodic[a] && n > 0 && self.domain.length()[a] < 2.0 * (base.max(2.0 * self.rmax) + skin) {
-                return Err(Error::Diverged { time: self.time, step: self.steps, reason: "particles move too far in one step for the periodic box".into() });
-            }
-        }
         for b in [&mut self.f0, &mut self.fit, &mut self.vf_prev, &mut self.v_new, &mut self.r_it, &mut self.r_prev] {
             b.resize(n, [0.0; 3]);
         }
@@ -757,7 +768,7 @@ impl Simulation {
         }
         let len = self.domain.length();
         let reach = base.max(2.0 * self.rmax);
-        // margin: at least 0.3 R_min, and the skin itself for large steps (rebuilds every few
+        // margin: at least 0.3 R_min, and twice the skin for large steps (rebuilds every few
         // steps instead of every one)
         let mut wide = skin + (0.3 * self.rmin).max(2.0 * skin);
         for a in 0..3 {
@@ -818,7 +829,7 @@ impl Simulation {
             par::fill(&mut self.state.position, |i| dom.wrap(ri[i]));
         }
         self.time += dt;
-        // keep the contacts that carried an impulse (sorted by (i, j)), indexed by first particle
+        // keep the contacts that carried an impulse (sorted by (i, j): the warm starts look them up)
         self.prev_contacts.clear();
         self.prev_contacts.extend(self.sv.contacts.iter().filter(|c| c.lambda > 0.0).copied());
         self.active_contacts = self.prev_contacts.len();
@@ -863,7 +874,7 @@ impl Simulation {
                         continue;
                     }
                     for side in 0..2 {
-                        let (gap, sign) = if side == 0 { (ri[a] - rad - dom.lower[a], -1.0) } else { (dom.upper[a] - ri[a] - rad, 1.0) };
+                        let (gap, sign) = dom.wall_gap(ri, rad, 2 * a + side);
                         if gap < skin {
                             let mut nrm = [0.0; 3];
                             nrm[a] = sign;

@@ -116,15 +116,8 @@ impl Simulation {
     pub(super) fn attempt_fast(&mut self, dt: f64, skin: f64, vmax: f64) -> Result<Attempt, Error> {
         let n = self.len();
         let ip = self.params.integrator;
-        let explicit = ip.scheme == Scheme::Explicit;
-        let phi = if explicit { 0.0 } else { ip.phi };
-        let theta = if explicit { 1.0 } else { phi };
+        let (explicit, phi, theta) = self.weights();
         let base = self.params.nearfield.map_or(0.0, |nf| nf.cutoff);
-        for a in 0..3 {
-            if self.domain.periodic[a] && n > 0 && self.domain.length()[a] < 2.0 * (base.max(2.0 * self.rmax) + skin) {
-                return Err(Error::Diverged { time: self.time, step: self.steps, reason: "particles move too far in one step for the periodic box".into() });
-            }
-        }
         let t0 = Instant::now();
         let nf = self.params.nearfield;
         if nf.is_some() {
@@ -252,7 +245,7 @@ impl Simulation {
                         continue;
                     }
                     for side in 0..2 {
-                        let gap = if side == 0 { ri[a] - rad - dom.lower[a] } else { dom.upper[a] - ri[a] - rad };
+                        let (gap, _) = dom.wall_gap(ri, rad, 2 * a + side);
                         if gap < s_c * slack + 1e-12 * (dom.upper[a] - dom.lower[a]) {
                             out.push((i as u32, WALL + (2 * a + side) as u32));
                         }
@@ -319,13 +312,12 @@ impl Simulation {
                 let vfi = v_free(st.velocity[iu], m[iu], force(f0, m, g, iu), dt, phi);
                 let (mut c, dv_free) = if j >= WALL {
                     let face = (j - WALL) as usize;
-                    let (a, side) = (face / 2, face % 2);
-                    let (gap, sign) = if side == 0 { (ri[a] - rad - dom.lower[a], -1.0) } else { (dom.upper[a] - ri[a] - rad, 1.0) };
+                    let (gap, sign) = dom.wall_gap(ri, rad, face);
                     if gap >= skin {
                         continue;
                     }
                     let mut nrm = [0.0; 3];
-                    nrm[a] = sign;
+                    nrm[face / 2] = sign;
                     (new_contact(i, j, nrm, gap, st.velocity[iu], m[iu], rad, dt), vfi)
                 } else {
                     let ju = j as usize;
