@@ -629,6 +629,18 @@ impl Simulation {
         (explicit, phi, if explicit { 1.0 } else { phi })
     }
 
+    /// The widest skin the minimum image allows: half the shortest periodic axis less the
+    /// interaction reach (infinite without periodic axes) [length].
+    fn periodic_room(&self, base: f64) -> f64 {
+        let (len, reach) = (self.domain.length(), base.max(2.0 * self.rmax));
+        (0..3).filter(|&a| self.domain.periodic[a]).map(|a| 0.5 * len[a] - reach).fold(f64::INFINITY, f64::min)
+    }
+
+    /// The floor of ε_K's denominator, 1e-6 N R_min (a bed at rest does not divide by zero).
+    fn eps_floor(&self) -> f64 {
+        1e-6 * self.len() as f64 * self.rmin
+    }
+
     /// Periodic axes must be longer than twice the interaction reach plus the skin (for the
     /// minimum image); an error otherwise.
     fn check_periodic_reach(&self, skin: f64) -> Result<(), Error> {
@@ -664,7 +676,7 @@ impl Simulation {
         self.times.forces += (t2 - t1).as_secs_f64();
         self.times.contacts += (t3 - t2).as_secs_f64();
 
-        let floor = 1e-6 * n as f64 * self.rmin;
+        let floor = self.eps_floor();
         let kmax = if explicit { 1 } else { ip.target_iterations };
         let mut eps = 0.0;
         let mut eps0 = 0.0;
@@ -766,17 +778,9 @@ impl Simulation {
         if self.nb_valid && 2.0 * self.drift + skin <= self.nb_skin {
             return;
         }
-        let len = self.domain.length();
-        let reach = base.max(2.0 * self.rmax);
         // margin: at least 0.3 R_min, and twice the skin for large steps (rebuilds every few
         // steps instead of every one)
-        let mut wide = skin + (0.3 * self.rmin).max(2.0 * skin);
-        for a in 0..3 {
-            if self.domain.periodic[a] {
-                wide = wide.min(0.5 * len[a] - reach);
-            }
-        }
-        let wide = wide.max(skin);
+        let wide = (skin + (0.3 * self.rmin).max(2.0 * skin)).min(self.periodic_room(base)).max(skin);
         if self.params.nearfield.is_some() {
             self.cells.build(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.nb);
         } else {

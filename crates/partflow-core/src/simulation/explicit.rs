@@ -153,7 +153,7 @@ impl Simulation {
             // ε_1 = Σ|r¹ − r⁰| / max(Σ|r¹ − r|, floor) with r⁰ = r: the numerator is the
             // denominator's sum
             let den = self.first_move_sum(dt, phi, theta);
-            eps0 = den / den.max(1e-6 * n as f64 * self.rmin);
+            eps0 = den / den.max(self.eps_floor());
             eps = eps0;
             if !den.is_finite() {
                 finite = false;
@@ -211,15 +211,7 @@ impl Simulation {
             return;
         }
         let n = self.len();
-        let len = self.domain.length();
-        let reach = base.max(2.0 * self.rmax);
-        let mut s_c = skin + skin.max(0.05 * self.rmin);
-        for a in 0..3 {
-            if self.domain.periodic[a] {
-                s_c = s_c.min(0.5 * len[a] - reach);
-            }
-        }
-        let s_c = s_c.max(skin);
+        let s_c = (skin + skin.max(0.05 * self.rmin)).min(self.periodic_room(base)).max(skin);
         self.ensure_neighbors(base, s_c);
         let (st, dom, nb) = (&self.state, &self.domain, &self.nb);
         let half = self.params.nearfield.is_none();
