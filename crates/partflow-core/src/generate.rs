@@ -1,5 +1,6 @@
 //! Random, non-overlapping placement of generated particle groups.
 use crate::domain::Domain;
+use crate::par;
 use crate::error::Error;
 use crate::Vec3;
 use rand::{Rng, SeedableRng};
@@ -196,48 +197,33 @@ pub fn place(
             let last = sites.len() - 1;
             sites.swap(k, pick.min(last));
         }
-        // the chosen sites in cell order (the sweeps then walk memory in order), the radii
-        // shuffled over them
-        let chosen = &mut sites[..n];
-        chosen.sort_by_key(|&p| {
-            let c = cell(p);
-            (c[2] * dims[1] + c[1]) * dims[0] + c[0]
-        });
+        // the radii shuffled over the chosen sites
         for k in (1..n).rev() {
             let j = ((rng.random::<f64>() * (k + 1) as f64) as usize).min(k);
             radii.swap(k, j);
         }
-        for (k, &r) in radii.iter().enumerate() {
-            grid.insert(ne + k, cell(sites[k]), sites[k], r);
-            pos.push(sites[k]);
-        }
+        pos.extend_from_slice(&sites[..n]);
+        drop(sites);
+        drop(grid);
         // random sites, then hard-sphere Monte Carlo moves melt the lattice
-        let step = 0.5 * group.radius_max;
-        let sweeps = if vol_spheres < 0.35 * vol_region { 15 } else { 40 };
-        for _sweep in 0..sweeps {
-            for k in 0..n {
-                let r = radii[k];
-                let old = pos[k];
-                let p: Vec3 = std::array::from_fn(|a| old[a] + step * (2.0 * rng.random::<f64>() - 1.0));
-                if (0..3).any(|a| p[a] - r < group.lower[a] || p[a] + r > group.upper[a]) {
-                    continue;
-                }
-                let p = domain.wrap(p);
-                if fits(&grid, p, r, ne + k) {
-                    grid.remove(ne + k, cell(old));
-                    grid.insert(ne + k, cell(p), p, r);
-                    pos[k] = p;
-                }
-            }
-        }
+        // (measured at volume fraction 0.3: rms displacement from the sites 0.36 diameters after 15
+        // sweeps of 0.5 R, 0.40 after 18 of 0.6 R, 0.46 after 30 of 0.7 R)
+        let dilute = vol_spheres < 0.35 * vol_region;
+        let (sweeps, step) = if dilute { (18, 0.6) } else { (40, 0.5) };
+        let melt = Melt { group, domain, existing, h, step: step * group.radius_max };
+        melt.run(&mut pos, &radii, sweeps, rng);
     }
     // neighbours in space become neighbours in memory: order by cell (z, then y, then x)
-    let mut order: Vec<usize> = (0..n).collect();
-    let key = |p: Vec3| -> i64 {
-        let c = cell(p);
-        (c[2] * dims[1] + c[1]) * dims[0] + c[0]
-    };
-    order.sort_by_key(|&k| key(pos[k]));
+    let mut order: Vec<(i64, usize)> = pos
+        .iter()
+        .enumerate()
+        .map(|(k, &p)| {
+            let c = cell(p);
+            ((c[2] * dims[1] + c[1]) * dims[0] + c[0], k)
+        })
+        .collect();
+    order.sort_unstable();
+    let order: Vec<usize> = order.into_iter().map(|(_, k)| k).collect();
     let pos: Vec<Vec3> = order.iter().map(|&k| pos[k]).collect();
     let radii: Vec<f64> = order.iter().map(|&k| radii[k]).collect();
     let vel = velocities(group, n, rng);
@@ -245,6 +231,218 @@ pub fn place(
 }
 
 const NONE: u32 = u32::MAX;
+
+/// Cells of the melt per task.
+const MELT_CELLS: usize = 256;
+
+/// Hard-sphere Monte Carlo that melts the starting lattice, with the same result for any
+/// thread count. Each sweep bins all spheres into cells at least `h` (≥ 2 R_max) wide on a
+/// grid shifted by a random offset, then moves the spheres one colour of cells at a time (a
+/// 2×2×2 checkerboard; 3 along a periodic axis of odd cell count): a trial move that leaves its
+/// cell is rejected, so spheres of cells of one colour are at least a cell apart and cannot
+/// meet, and the cells of one colour move in parallel. The trial displacement of sphere `k`
+/// in sweep `s` is drawn from its own counter-based stream (`move_stream`). Rejecting moves
+/// out of the cell is a symmetric rule, so each sweep keeps the uniform distribution over
+/// non-overlapping arrangements; the shifted grid lets spheres cross cell boundaries
+/// from sweep to sweep.
+struct Melt<'a> {
+    group: &'a Group,
+    domain: &'a Domain,
+    existing: (&'a [Vec3], &'a [f64]),
+    /// Smallest cell width [length].
+    h: f64,
+    /// Largest trial displacement per axis [length].
+    step: f64,
+}
+
+/// SplitMix64's output function: a bijection of u64 that mixes every bit into every bit.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Three uniform numbers in [−1, 1) for sphere `k` in the sweep of key `sweep_key`.
+fn move_stream(sweep_key: u64, k: usize) -> Vec3 {
+    let s = mix(sweep_key ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03));
+    std::array::from_fn(|c| {
+        let u = mix(s.wrapping_add(c as u64 + 1));
+        2.0 * ((u >> 11) as f64 * (1.0 / (1u64 << 53) as f64)) - 1.0
+    })
+}
+
+impl Melt<'_> {
+    /// `sweeps` sweeps over the group's spheres `pos` (radii `radii`), in place.
+    fn run(&self, pos: &mut [Vec3], radii: &[f64], sweeps: usize, rng: &mut Pcg64) {
+        let (domain, group) = (self.domain, self.group);
+        let ne = self.existing.0.len();
+        let total = ne + pos.len();
+        let len = domain.length();
+        let lo = domain.lower;
+        // m cells of width len/m ≥ h per axis (or one narrower); a walled axis takes one
+        // more, as the shifted grid overhangs it
+        let m: [usize; 3] = std::array::from_fn(|a| ((len[a] / self.h).floor() as usize).clamp(1, 1 << 20));
+        let w: Vec3 = std::array::from_fn(|a| len[a] / m[a] as f64);
+        let dims: [usize; 3] = std::array::from_fn(|a| if domain.periodic[a] { m[a] } else { m[a] + 1 });
+        let ncell = dims[0] * dims[1] * dims[2];
+        let odd_ring = |a: usize| domain.periodic[a] && dims[a] > 1 && dims[a] % 2 == 1;
+        let ncol: [usize; 3] = std::array::from_fn(|a| if dims[a] == 1 { 1 } else if odd_ring(a) { 3 } else { 2 });
+        let colour_of = |c: [usize; 3]| -> usize {
+            let k: [usize; 3] = std::array::from_fn(|a| if odd_ring(a) && c[a] == dims[a] - 1 { 2 } else { c[a] % 2 });
+            (k[2] * ncol[1] + k[1]) * ncol[0] + k[0]
+        };
+        let mut by_colour: Vec<Vec<u32>> = vec![Vec::new(); ncol[0] * ncol[1] * ncol[2]];
+        for c in 0..ncell {
+            by_colour[colour_of([c % dims[0], (c / dims[0]) % dims[1], c / (dims[0] * dims[1])])].push(c as u32);
+        }
+        // the distinct cells c − 1, c, c + 1 along axis a
+        let axis = |a: usize, c: usize| -> ([usize; 3], usize) {
+            let d = dims[a];
+            if domain.periodic[a] {
+                if d <= 3 {
+                    ([0, 1, 2], d)
+                } else {
+                    ([(c + d - 1) % d, c, (c + 1) % d], 3)
+                }
+            } else {
+                let first = c.saturating_sub(1);
+                let last = (c + 1).min(d - 1);
+                ([first, first + 1, first + 2], last - first + 1)
+            }
+        };
+        // along x those cells are adjacent in the cell order: inclusive ranges [x0, x1] (two
+        // where the row wraps)
+        let x_runs = |c: usize| -> ([(usize, usize); 2], usize) {
+            let d = dims[0];
+            if domain.periodic[0] && d > 3 {
+                if c == 0 {
+                    ([(0, 1), (d - 1, d - 1)], 2)
+                } else if c == d - 1 {
+                    ([(d - 2, d - 1), (0, 0)], 2)
+                } else {
+                    ([(c - 1, c + 1), (0, 0)], 1)
+                }
+            } else if domain.periodic[0] {
+                ([(0, d - 1), (0, 0)], 1)
+            } else {
+                ([(c.saturating_sub(1), (c + 1).min(d - 1)), (0, 0)], 1)
+            }
+        };
+        let mut all: Vec<Vec3> = Vec::with_capacity(total);
+        all.extend_from_slice(self.existing.0);
+        all.extend_from_slice(pos);
+        let rad = |k: usize| if k < ne { self.existing.1[k] } else { radii[k - ne] };
+        let mut cell_id = vec![0u32; total];
+        let mut start = vec![0u32; ncell + 1];
+        let mut slot_of = vec![0u32; total];
+        let mut spos: Vec<Vec3> = vec![[0.0; 3]; total];
+        let mut srad = vec![0.0; total];
+        let mut sidx = vec![0u32; total];
+        let stream = rng.random::<u64>();
+        for sweep in 0..sweeps {
+            let off: Vec3 = std::array::from_fn(|a| rng.random::<f64>() * w[a]);
+            let cell3 = |p: Vec3| -> [usize; 3] {
+                std::array::from_fn(|a| {
+                    let mut t = p[a] - lo[a] + off[a];
+                    if domain.periodic[a] && t >= len[a] {
+                        t -= len[a];
+                    }
+                    // (as usize truncates: floor for t ≥ 0, and negatives clamp to 0)
+                    ((t / w[a]).max(0.0) as usize).min(dims[a] - 1)
+                })
+            };
+            let flat = |c: [usize; 3]| (c[2] * dims[1] + c[1]) * dims[0] + c[0];
+            // counting sort by cell (stable: sphere order within a cell)
+            start.iter_mut().for_each(|x| *x = 0);
+            for (k, p) in all.iter().enumerate() {
+                let c = flat(cell3(*p));
+                cell_id[k] = c as u32;
+                start[c + 1] += 1;
+            }
+            for c in 0..ncell {
+                start[c + 1] += start[c];
+            }
+            let mut fill = start.clone();
+            for k in 0..total {
+                let c = cell_id[k] as usize;
+                let s = fill[c] as usize;
+                fill[c] += 1;
+                (spos[s], srad[s], sidx[s]) = (all[k], rad(k), k as u32);
+                slot_of[k] = s as u32;
+            }
+            let sweep_key = mix(stream ^ mix(sweep as u64));
+            for cells in &by_colour {
+                let (spos_r, srad_r, sidx_r, start_r) = (&spos, &srad, &sidx, &start);
+                let mut moves: Vec<Vec<(u32, Vec3)>> = vec![Vec::new(); cells.len().div_ceil(MELT_CELLS)];
+                // ~30 neighbour cells looked at per cell
+                par::update_blocks(&mut moves, 8 * cells.len(), |t, out| {
+                    let mut local: Vec<Vec3> = Vec::new();
+                    for &c in &cells[t * MELT_CELLS..((t + 1) * MELT_CELLS).min(cells.len())] {
+                        let c = c as usize;
+                        let (s0, s1) = (start_r[c] as usize, start_r[c + 1] as usize);
+                        if s0 == s1 {
+                            continue;
+                        }
+                        let cc = [c % dims[0], (c / dims[0]) % dims[1], c / (dims[0] * dims[1])];
+                        let (xr, nx) = x_runs(cc[0]);
+                        let (ys, ny) = axis(1, cc[1]);
+                        let (zs, nz) = axis(2, cc[2]);
+                        local.clear();
+                        local.extend_from_slice(&spos_r[s0..s1]);
+                        for s in s0..s1 {
+                            let k = sidx_r[s] as usize;
+                            if k < ne {
+                                continue;
+                            }
+                            let r = srad_r[s];
+                            let old = local[s - s0];
+                            let u = move_stream(sweep_key, k - ne);
+                            let p: Vec3 = std::array::from_fn(|a| old[a] + self.step * u[a]);
+                            if (0..3).any(|a| p[a] - r < group.lower[a] || p[a] + r > group.upper[a]) {
+                                continue;
+                            }
+                            let p = domain.wrap(p);
+                            if cell3(p) != cc {
+                                continue;
+                            }
+                            let fits = 'scan: {
+                                for &z in &zs[..nz] {
+                                    for &y in &ys[..ny] {
+                                        let row = (z * dims[1] + y) * dims[0];
+                                        for &(x0, x1) in &xr[..nx] {
+                                            for o in start_r[row + x0] as usize..start_r[row + x1 + 1] as usize {
+                                                // (the own cell's spheres as moved so far)
+                                                let po = if o >= s0 && o < s1 { local[o - s0] } else { spos_r[o] };
+                                                let d = domain.delta(p, po);
+                                                let sum = r + srad_r[o];
+                                                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < sum * sum && o != s {
+                                                    break 'scan false;
+                                                }
+                                            }
+                                        }
+                                    }
+                                }
+                                true
+                            };
+                            if fits {
+                                local[s - s0] = p;
+                                out.push((s as u32, p));
+                            }
+                        }
+                    }
+                });
+                for (s, p) in moves.iter().flatten() {
+                    spos[*s as usize] = *p;
+                }
+            }
+            for k in ne..total {
+                all[k] = spos[slot_of[k] as usize];
+            }
+        }
+        pos.copy_from_slice(&all[ne..]);
+    }
+}
 
 /// Spheres binned in the cells of a dense grid as linked lists: `head[cell]` is the first
 /// sphere of a cell, `next[sphere]` the following one (8 bytes per cell and sphere, no
@@ -270,18 +468,6 @@ impl Grid {
         self.head[at] = k as u32;
         self.pos[k] = p;
         self.rad[k] = r;
-    }
-    fn remove(&mut self, k: usize, c: [i64; 3]) {
-        let at = self.index(c);
-        if self.head[at] == k as u32 {
-            self.head[at] = self.next[k];
-            return;
-        }
-        let mut q = self.head[at] as usize;
-        while self.next[q] != k as u32 {
-            q = self.next[q] as usize;
-        }
-        self.next[q] = self.next[k];
     }
 }
 

@@ -287,3 +287,30 @@ fn random_arrangement_has_no_touching_pairs() {
     let share = n as f64 / 8.0;
     assert!(oct.iter().all(|&k| (k as f64 - share).abs() < 4.0 * share.sqrt()), "octants {oct:?}");
 }
+
+/// The Monte Carlo melt gives the same arrangement on any number of threads (its cells move
+/// one checkerboard colour at a time, each sphere's trial moves from its own stream): here in
+/// a box periodic along x and y with an odd number of cells (three colours along them), walled
+/// along z, around existing spheres, big enough that the colour phases split across threads.
+#[cfg(feature = "parallel")]
+#[test]
+fn generation_is_the_same_on_any_thread_count() {
+    let dom = Domain::new([0.0; 3], [35.0, 35.0, 30.0], [true, true, false]).unwrap();
+    let existing: Vec<Vec3> = (0..40).map(|k| [0.6 * k as f64 + 0.5, 3.0, 10.0]).collect();
+    let er = vec![0.25; existing.len()];
+    let g = Group { count: 28000, lower: [0.0; 3], upper: [35.0, 35.0, 30.0], radius_min: 0.4, radius_max: 0.5, velocity: [0.0; 3], velocity_spread: 1.0, lattice: false };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| place(&g, (&existing, &er), &dom, &mut group_rng(3, 1), "p").unwrap())
+    };
+    let a = run(1);
+    assert!(a == run(2), "1 and 2 threads placed differently");
+    let (mut pos, mut rad) = (existing.clone(), er.clone());
+    pos.extend_from_slice(&a.0);
+    rad.extend_from_slice(&a.1);
+    // (the cell list is checked against brute force above)
+    let mut nb = Neighbors::default();
+    CellList::default().build(&pos, &rad, &dom, 0.0, 0.0, &mut nb);
+    assert!(nb.list.is_empty(), "overlap");
+    assert!(a.0.iter().zip(&a.1).all(|(p, r)| p[2] - r >= 0.0 && p[2] + r <= 30.0), "outside the walls");
+}
