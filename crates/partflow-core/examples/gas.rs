@@ -54,17 +54,12 @@ fn main() {
     }
     let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
     let t = Instant::now();
-    let mut half = 0.0;
+    let half;
     let t_end = if adaptive.is_some() { 1.0 } else { f64::INFINITY };
-    for k in 0..steps {
-        if k == steps / 2 {
-            half = t.elapsed().as_secs_f64();
-        }
-        if sim.time >= t_end {
-            break;
-        }
-        sim.step(Some(t_end)).unwrap();
-    }
+    // (advance_steps runs the steps on a worker thread of the pool, as the binding does)
+    sim.advance_steps(t_end, steps / 2).unwrap();
+    half = t.elapsed().as_secs_f64();
+    sim.advance_steps(t_end, steps - steps / 2).unwrap();
     let w = t.elapsed().as_secs_f64();
     for (k, v) in sim.heap_bytes() {
         println!("{k:>18}: {:8.1} B/particle", v as f64 / n as f64);

@@ -97,6 +97,7 @@ pub(crate) fn worth(work: usize) -> bool {
     }
 }
 
+
 /// `f(k, &mut out[k])` for every block `k`, one task per block, in parallel when the blocks
 /// hold `work` elements in all and that is [`worth`] it.
 pub(crate) fn update_blocks<T: Send, F>(out: &mut [T], work: usize, f: F)
@@ -115,26 +116,6 @@ where
     for (k, o) in out.iter_mut().enumerate() {
         f(k, o);
     }
-}
-
-/// `res[k] = f(k, a_k, b_k)` over matching blocks `a_k`, `b_k` of `block` elements of `a` and
-/// `b` (same length), in parallel when `work` is worth it; `res` comes back in block order.
-pub(crate) fn zip_blocks<A: Send, B: Send, R: Send, F>(a: &mut [A], b: &mut [B], block: usize, work: usize, res: &mut Vec<R>, f: F)
-where
-    F: Fn(usize, &mut [A], &mut [B]) -> R + Sync + Send,
-{
-    assert_eq!(a.len(), b.len());
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        if worth(work) {
-            a.par_chunks_mut(block).zip(b.par_chunks_mut(block)).enumerate().map(|(k, (x, y))| f(k, x, y)).collect_into_vec(res);
-            return;
-        }
-    }
-    let _ = work;
-    res.clear();
-    res.extend(a.chunks_mut(block).zip(b.chunks_mut(block)).enumerate().map(|(k, (x, y))| f(k, x, y)));
 }
 
 /// `out[k] = f(k)` for every block `k`, one task per block, in parallel when the blocks hold

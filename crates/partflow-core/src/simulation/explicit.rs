@@ -47,7 +47,14 @@ fn prefetch<T>(x: &T) {
 pub(crate) struct Scratch {
     /// Candidate pairs `(i, j)`, j > i or `WALL + face`, sorted.
     cand: Vec<(u32, u32)>,
-    cand_chunks: Vec<Vec<(u32, u32)>>,
+    /// How far (particles) the state pass's candidate filter trails the particles it has
+    /// moved: 9 in 10 candidates have their partner j > i at most this far ahead (for
+    /// particles ordered by cell, a plane of cells); kept small so that both are still in
+    /// the caches.
+    trail: usize,
+    /// R_i + R_j of each candidate (0 for a wall), aligned with `cand`.
+    cand_rsum: Vec<f64>,
+    cand_chunks: Vec<(Vec<(u32, u32)>, Vec<f64>)>,
     /// Gap below which the candidates were taken [length]; 0 when there are none.
     pub(super) cand_skin: f64,
     /// Bound on the displacement since the candidates were taken [length].
@@ -63,6 +70,18 @@ pub(crate) struct Scratch {
     r_end: Vec<Vec3>,
     pub(super) chunks: Vec<Vec<Contact>>,
     blocks: Vec<BlockOut>,
+    /// The candidates that the next step's scan cannot rule out with its reach filter when
+    /// its `close` is at most `near_close` (walls included), sorted; found by the state pass
+    /// while the new positions are in the caches. Valid for the step whose count is
+    /// `near_steps` and while the candidates are not refreshed.
+    near: Vec<(u32, u32)>,
+    near_close: f64,
+    near_steps: Option<u64>,
+    /// Per segment of the state pass: candidates kept, and those whose partner the segment
+    /// had not moved yet (tested after the pass).
+    seg_lists: Vec<(Vec<(u32, u32)>, Vec<(u32, u32)>)>,
+    /// What the scan goes through: `near` merged with last step's contacts.
+    scan_list: Vec<(u32, u32)>,
 }
 
 impl Scratch {
@@ -71,7 +90,10 @@ impl Scratch {
         fn b<T>(v: &Vec<T>) -> usize {
             v.capacity() * std::mem::size_of::<T>()
         }
-        b(&self.cand) + self.cand_chunks.iter().map(b).sum::<usize>() + b(&self.local) + b(&self.glob) + b(&self.mass) + b(&self.v_end) + b(&self.r_end) + b(&self.blocks)
+        b(&self.cand) + b(&self.cand_rsum) + self.cand_chunks.iter().map(|(a, r)| b(a) + b(r)).sum::<usize>() + b(&self.local) + b(&self.glob) + b(&self.mass) + b(&self.v_end) + b(&self.r_end) + b(&self.blocks)
+            + b(&self.near)
+            + self.seg_lists.iter().map(|(a, d)| b(a) + b(d)).sum::<usize>()
+            + b(&self.scan_list)
     }
 }
 
@@ -103,6 +125,61 @@ fn force(f0: Option<&[Vec3]>, m: &[f64], g: Vec3, i: usize) -> Vec3 {
 #[inline(always)]
 fn moved(r: Vec3, v_end: Vec3, v: Vec3, dt: f64, theta: f64) -> Vec3 {
     std::array::from_fn(|c| r[c] + dt * (theta * v_end[c] + (1.0 - theta) * v[c]))
+}
+
+/// The candidates `c..` of particles below `upto`: walls and pairs within reach kept, pairs
+/// whose partner is at or beyond `moved` (not moved yet) deferred; returns the next `c`.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn filter_run(cand: &[(u32, u32)], rsum: &[f64], mut c: usize, upto: usize, rs: &[Vec3], start: usize, moved: usize, dom: &Domain, close: f64, kept: &mut Vec<(u32, u32)>, deferred: &mut Vec<(u32, u32)>) -> usize {
+    while c < cand.len() && (cand[c].0 as usize) < upto {
+        let (i, j) = cand[c];
+        let (iu, ju) = (i as usize, j as usize);
+        if j >= WALL {
+            kept.push((i, j));
+        } else if ju < moved {
+            let d = dom.delta(rs[iu - start], rs[ju - start]);
+            let far = (rsum[c] + close) * (1.0 + 1e-9);
+            // (NaN is kept: the scan decides)
+            if !(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > far * far) {
+                kept.push((i, j));
+            }
+        } else {
+            deferred.push((c as u32, 0));
+        }
+        c += 1;
+    }
+    c
+}
+
+/// `out` = the sorted union of the pairs `a` and the pairs of the contacts `b` (both sorted).
+fn merge_pairs(a: &[(u32, u32)], b: &[Contact], out: &mut Vec<(u32, u32)>) {
+    out.clear();
+    out.reserve(a.len() + b.len());
+    let (mut x, mut y) = (0, 0);
+    while x < a.len() || y < b.len() {
+        let pb = b.get(y).map(|c| (c.i, c.j));
+        match (a.get(x), pb) {
+            (Some(&p), Some(q)) if p == q => {
+                out.push(p);
+                x += 1;
+                y += 1;
+            }
+            (Some(&p), Some(q)) if p > q => {
+                out.push(q);
+                y += 1;
+            }
+            (Some(&p), _) => {
+                out.push(p);
+                x += 1;
+            }
+            (None, Some(q)) => {
+                out.push(q);
+                y += 1;
+            }
+            (None, None) => unreachable!(),
+        }
+    }
 }
 
 impl Simulation {
@@ -192,7 +269,19 @@ impl Simulation {
         } else {
             // finite: the contact particles were checked, and the others move by finite
             // velocities and forces from a finite state
-            self.state_pass(dt, phi, theta);
+            // the next step's reach filter, bounded: its Δt, and its v_max from the contact
+            // particles' end speeds and the others' free flight (checked when it is used)
+            let close_next = if nf.is_none() {
+                let dt_b = if ip.adaptive { ip.dt_max.max(dt) } else { ip.dt.max(dt) };
+                let v_b = self.fast.v_end.iter().map(|&v| norm(v)).fold(vmax + dt * amax, f64::max) * (1.0 + 1e-6);
+                Some(2.0 * dt_b * (v_b + dt_b * amax) * (1.0 + 1e-6))
+            } else {
+                None
+            };
+            self.state_pass(dt, phi, theta, close_next);
+            if close_next.is_some() {
+                self.fast.near_steps = Some(self.steps + 1);
+            }
             self.commit_explicit(dt, amax, self.drift_step(max_contact).max(others));
             Attempt::Accepted { iterations, eps, eps0 }
         };
@@ -217,19 +306,22 @@ impl Simulation {
         let half = self.params.nearfield.is_none();
         let slack = 1.0 + 1e-9;
         let fs = &mut self.fast;
-        fs.cand_chunks.resize(n.div_ceil(REFRESH), Vec::new());
+        fs.cand_chunks.resize(n.div_ceil(REFRESH), (Vec::new(), Vec::new()));
         fs.cand_chunks.truncate(n.div_ceil(REFRESH));
-        par::update_blocks(&mut fs.cand_chunks, 4 * n, |ch, out| {
+        par::update_blocks(&mut fs.cand_chunks, 4 * n, |ch, (out, rsum)| {
             out.clear();
+            rsum.clear();
             for i in ch * REFRESH..((ch + 1) * REFRESH).min(n) {
                 let (ri, rad) = (st.position[i], st.radius[i]);
                 let row = nb.of(i);
                 let after = if half { 0 } else { row.partition_point(|&j| j as usize <= i) };
                 for &j in &row[after..] {
                     let d = dom.delta(ri, st.position[j as usize]);
-                    let reach = (rad + st.radius[j as usize] + s_c) * slack;
+                    let sum = rad + st.radius[j as usize];
+                    let reach = (sum + s_c) * slack;
                     if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < reach * reach {
                         out.push((i as u32, j));
+                        rsum.push(sum);
                     }
                 }
                 for a in 0..3 {
@@ -240,17 +332,30 @@ impl Simulation {
                         let (gap, _) = dom.wall_gap(ri, rad, 2 * a + side);
                         if gap < s_c * slack + 1e-12 * (dom.upper[a] - dom.lower[a]) {
                             out.push((i as u32, WALL + (2 * a + side) as u32));
+                            rsum.push(0.0);
                         }
                     }
                 }
             }
         });
         fs.cand.clear();
-        for ch in &fs.cand_chunks {
+        fs.cand_rsum.clear();
+        for (ch, rsum) in &fs.cand_chunks {
             fs.cand.extend_from_slice(ch);
+            fs.cand_rsum.extend_from_slice(rsum);
         }
         fs.cand_skin = s_c;
         fs.cand_drift = 0.0;
+        fs.near_steps = None;
+        let step = (fs.cand.len() / 4096).max(1);
+        let mut span: Vec<u32> = fs.cand.iter().step_by(step).filter(|p| p.1 < WALL).map(|p| p.1 - p.0).collect();
+        fs.trail = if span.is_empty() {
+            0
+        } else {
+            let k = span.len() * 9 / 10;
+            let p90 = *span.select_nth_unstable(k).1 as usize;
+            p90 + p90 / 8 + 64
+        };
     }
 
     /// The contacts of the step, sorted by (i, j), global indices: the candidates of the
@@ -269,7 +374,14 @@ impl Simulation {
         let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
         let close = 2.0 * reach * (1.0 + 1e-6);
         let fs = &mut self.fast;
-        let cand = &fs.cand;
+        // The state pass left the candidates that a filter with `near_close` ≥ close keeps:
+        // every other one is farther than the filter below (and not last step's contact),
+        // so going through `near` and last step's contacts finds the same contacts.
+        let use_near = fs.near_steps == Some(self.steps) && close <= fs.near_close;
+        if use_near {
+            merge_pairs(&fs.near, prev, &mut fs.scan_list);
+        }
+        let cand: &[(u32, u32)] = if use_near { &fs.scan_list } else { &fs.cand };
         let nc = cand.len();
         fs.chunks.resize(nc.div_ceil(SCAN), Vec::new());
         fs.chunks.truncate(nc.div_ceil(SCAN));
@@ -426,19 +538,25 @@ impl Simulation {
 
     /// The step's pass over the state, in place (the step is known to be accepted unless a
     /// value comes out non-finite, which ends an explicit run anyway).
-    fn state_pass(&mut self, dt: f64, phi: f64, theta: f64) {
+    ///
+    /// With `close_next`, it also filters the candidates for the next step's scan (`near`):
+    /// those not farther apart than R_i + R_j + `close_next` at the new positions, and the
+    /// walls. Each segment of the pass (one per thread) tests a candidate once both of its
+    /// particles have moved, trailing its progress by `trail` particles, so the positions
+    /// are read while still in the caches; pairs whose partner lies beyond the segment are
+    /// tested after the pass. The list is the same for any number of segments.
+    fn state_pass(&mut self, dt: f64, phi: f64, theta: f64, close_next: Option<f64>) {
         let n = self.len();
         let fs = &mut self.fast;
         let (dom, g) = (&self.domain, self.params.gravity);
         let st = &mut self.state;
         let (pos, vel, m) = (&mut st.position, &mut st.velocity, &st.mass);
-        let (local, v_end, r_end) = (&fs.local, &fs.v_end, &fs.r_end);
+        let (local, v_end, r_end, cand, rsum, trail) = (&fs.local, &fs.v_end, &fs.r_end, &fs.cand, &fs.cand_rsum, fs.trail);
         let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
         // without forces v_free = v + Δt/m (0·0 + 1·0) = v + 0 exactly (for g = +0 bits)
         let free = f0.is_none() && g.iter().all(|x| x.to_bits() == 0);
         let gravity = g != [0.0; 3];
-        // (measured: two threads win above ~40,000 particles, lose below)
-        par::zip_blocks(pos, vel, BLOCK, n / 4, &mut fs.blocks, |k, rs, vs| {
+        let update = |k: usize, rs: &mut [Vec3], vs: &mut [Vec3]| -> BlockOut {
             let mut o = BlockOut::default();
             let mut vmax2 = 0.0f64;
             for (t, (rp, vp)) in rs.iter_mut().zip(vs.iter_mut()).enumerate() {
@@ -471,14 +589,86 @@ impl Simulation {
             }
             o.vmax2 = vmax2;
             o
-        });
+        };
+        // kept unless farther apart than the filter (NaN is kept: the scan decides); `sum`
+        // is R_i + R_j, the same number as the scan's
+        let keep = |ri: Vec3, rj: Vec3, sum: f64, close: f64| -> bool {
+            let d = dom.delta(ri, rj);
+            let far = (sum + close) * (1.0 + 1e-9);
+            !(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > far * far)
+        };
+        let nb = n.div_ceil(BLOCK);
+        // Segments of whole blocks, one task each (measured: two threads win above ~40,000
+        // particles, lose below), several per thread so that a late thread does not hold up
+        // the pass, and long against the index span of a pair (~ a plane of the cells the
+        // particles were ordered by) so that few pairs cross into the next one.
+        let per = if par::worth(n / 4) { (8 * fs.trail).div_ceil(BLOCK).max(4) } else { nb.max(1) };
+        let nseg = nb.div_ceil(per);
+        fs.blocks.resize(nb, BlockOut::default());
+        fs.seg_lists.resize(nseg, (Vec::new(), Vec::new()));
+        fs.seg_lists.truncate(nseg);
+        {
+            let (mut pr, mut vr, mut br) = (&mut pos[..], &mut vel[..], &mut fs.blocks[..]);
+            let mut segs = Vec::with_capacity(nseg);
+            for (s, lists) in fs.seg_lists.iter_mut().enumerate() {
+                let blocks = per.min(nb - (s * per).min(nb));
+                let len = (blocks * BLOCK).min(pr.len());
+                let (p, p_rest) = std::mem::take(&mut pr).split_at_mut(len);
+                let (v, v_rest) = std::mem::take(&mut vr).split_at_mut(len);
+                let (b, b_rest) = std::mem::take(&mut br).split_at_mut(blocks);
+                (pr, vr, br) = (p_rest, v_rest, b_rest);
+                segs.push((s * per * BLOCK, p, v, b, lists));
+            }
+            let work = if nseg > 1 { usize::MAX } else { 0 };
+            par::update_blocks(&mut segs, work, |_, (start, rs, vs, bo, (kept, deferred))| {
+                let (start, len) = (*start, rs.len());
+                kept.clear();
+                deferred.clear();
+                let (mut c, c_end) = match close_next {
+                    Some(_) => (cand.partition_point(|p| (p.0 as usize) < start), cand.partition_point(|p| (p.0 as usize) < start + len)),
+                    None => (0, 0),
+                };
+                let close = close_next.unwrap_or(0.0);
+                for (bk, o) in bo.iter_mut().enumerate() {
+                    let (lo, hi) = (bk * BLOCK, ((bk + 1) * BLOCK).min(len));
+                    *o = update(start / BLOCK + bk, &mut rs[lo..hi], &mut vs[lo..hi]);
+                    // the candidates of particles `trail` behind the moved ones (all at the end)
+                    let upto = if hi == len { start + len } else { (start + hi).saturating_sub(trail) };
+                    c = filter_run(&cand[..c_end], rsum, c, upto, rs, start, start + hi, dom, close, kept, deferred);
+                }
+            });
+        }
+        if let Some(close) = close_next {
+            // the pairs that reach beyond their segment, now that every particle has moved
+            let pos = &*pos;
+            let work = if nseg > 1 { usize::MAX } else { 0 };
+            par::update_blocks(&mut fs.seg_lists, work, |_, (kept, deferred)| {
+                for &(c, _) in deferred.iter() {
+                    let (i, j) = cand[c as usize];
+                    if keep(pos[i as usize], pos[j as usize], rsum[c as usize], close) {
+                        kept.push((i, j));
+                    }
+                }
+            });
+            fs.near.clear();
+            let mut late = false;
+            for (kept, deferred) in &fs.seg_lists {
+                fs.near.extend_from_slice(kept);
+                late |= !deferred.is_empty();
+            }
+            if late {
+                fs.near.sort_unstable();
+            }
+            fs.near_close = close;
+        }
     }
 
     /// The step when the particles without contacts might move too far: every particle into
     /// new buffers, the exact largest move, then accept (swap) or reject.
     fn buffered_update(&mut self, dt: f64, skin: f64, amax: f64, phi: f64, theta: f64, it: (u32, f64, f64)) -> Attempt {
         let saved = (self.state.position.clone(), self.state.velocity.clone());
-        self.state_pass(dt, phi, theta);
+        self.fast.near_steps = None;
+        self.state_pass(dt, phi, theta, None);
         let max_disp = {
             let (r0, v0, vn) = (&saved.0, &saved.1, &self.state.velocity);
             par::max(r0.len(), |i| norm(sub(moved(r0[i], vn[i], v0[i], dt, theta), r0[i])))
