@@ -45,3 +45,27 @@ def test_run_returns_series_arrays():
     assert series["time"] == pytest.approx([0, 0.1, 0.2, 0.3, 0.4, 0.5])
     total = series["total_energy"]
     assert np.all(np.abs(total - total[0]) < 1e-6 * abs(total[0]))
+
+
+GENERATED = {
+    "run": {"t_end": 0.01, "record_every": 0.01, "seed": 7},
+    "domain": {"upper": [1.0, 1.0, 1.0], "periodic": [True, True, False]},
+    "forces": {"gravity": [0.0, 0.0, -9.81]},
+    "contact": {"restitution": 0.5},
+    "particles": [
+        {"count": 300, "radius": [0.02, 0.03], "density": 1500.0, "velocity_spread": 0.1, "region": {"lower": [0.0, 0.0, 0.5], "upper": [1.0, 1.0, 1.0]}},
+        {"count": 200, "radius": 0.025, "mass": 0.001, "arrangement": "lattice"},
+    ],
+}
+
+
+def test_generated_groups_are_placed_by_the_core_as_build_particles_places_them():
+    # Simulation places generated-only scenarios in the core without arrays through Python;
+    # Scenario.build_particles is the same placement through numpy: the same numbers
+    sc = Scenario.from_dict(GENERATED)
+    sim = Simulation(sc)
+    pos, vel, rad, mass = sc.build_particles()
+    assert sim.n == 500
+    assert np.array_equal(sim.position, pos) and np.array_equal(sim.velocity, vel)
+    assert np.array_equal(sim.radius, rad) and np.array_equal(sim.mass, mass)
+    assert mass[0] == pytest.approx(1500.0 * 4 / 3 * np.pi * rad[0] ** 3, rel=1e-15) and np.all(mass[300:] == 0.001)

@@ -1,6 +1,8 @@
 """The CLI contract: outputs, overrides, reproducibility, and one-line errors for bad input."""
 
 import csv
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -96,6 +98,17 @@ def test_generated_gas_is_seeded_and_elastic(tmp_path, cli):
         assert s[k][-1] == pytest.approx(s[k][0], abs=1e-12)
     assert s["granular_temperature"][0] > 0
     assert s["relative_kinetic_energy"] + s["bulk_kinetic_energy"] == pytest.approx(s["kinetic_energy"], rel=1e-12)
+
+
+def test_run_without_array_outputs_does_not_load_numpy(tmp_path):
+    # start-up is part of every run's wall time: a generated scenario with outputs only at
+    # the end goes from TOML to final.csv without numpy (~65 ms to import)
+    sc = write(tmp_path, GAS.format(seed=1) + "[output]\nformats = []\n")
+    code = "import sys; from partflow.cli import main; r = main(sys.argv[1:]); print('numpy' in sys.modules); sys.exit(r)"
+    r = subprocess.run([sys.executable, "-c", code, "run", str(sc), "--out", str(tmp_path / "o"), "-q"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "False"
+    assert (tmp_path / "o" / "final.csv").read_text().count("\n") == 301
 
 
 BASE = """

@@ -103,7 +103,10 @@ def _run(args, resume: bool = False) -> int:
         print(f"partflow: {what}, t_end = {sc['run']['t_end']:g}, output in {out}")
     code = 0
     try:
-        sim.run(out, progress=not args.quiet and sys.stdout.isatty(), append=resume)
+        # (the runner itself: no series arrays, so a run without array outputs never loads numpy)
+        from .runner import Runner
+
+        Runner(sim, out, progress=not args.quiet and sys.stdout.isatty(), append=resume).run()
     except SimulationError as e:
         code = _fail(str(e) + "; outputs so far kept", 1)
     except Interrupted as e:

@@ -19,8 +19,6 @@ import sys
 import time as _time
 from pathlib import Path
 
-import numpy as np
-
 from . import __version__
 
 CHECKPOINT_MAGIC = b"PFCK"
@@ -140,7 +138,6 @@ class Runner:
     # -- outputs ------------------------------------------------------------------------
     def _open(self):
         from .simulation import SERIES_COLUMNS, _write_row
-        from .writers import H5MDWriter, VTKWriter
 
         out, sim = self.out, self.sim
         out.mkdir(parents=True, exist_ok=True)
@@ -162,10 +159,14 @@ class Runner:
             _write_row(self.writer, self.fh, sim.initial)
         self.h5 = self.vtk = None
         if "h5md" in self.formats:
+            from .writers import H5MDWriter
+
             self.h5 = H5MDWriter(out / "trajectory.h5", sim.scenario["domain"], sim.radius, sim.mass, append=self.append, n_max=self.n_max)
             if self.append:
                 self.h5.truncate_after(t)
         if "vtk" in self.formats:
+            from .writers import VTKWriter
+
             self.vtk = VTKWriter(out, sim.scenario["domain"], append=self.append)
             if self.append:
                 self.vtk.truncate_after(t)
@@ -198,6 +199,8 @@ class Runner:
     def _pour(self, k: int):
         """Inserts what source k owes by now, as many as fit without overlap (the rest waits
         for the next batch, as LAMMPS's fix pour does)."""
+        import numpy as np
+
         from . import _core
         from .scenario import _masses
 
@@ -241,8 +244,9 @@ class Runner:
         return next_ck
 
     # -- loop ---------------------------------------------------------------------------
-    def run(self):
-        from .simulation import SERIES_COLUMNS, _write_row
+    def run(self) -> list[dict]:
+        """Runs to the end time; returns the records (dicts of the series columns) made."""
+        from .simulation import _write_row
 
         sim = self.sim
         t_end = self.t_end
@@ -335,4 +339,4 @@ class Runner:
             if warm is not None:
                 warm.join()
             plot_dir(self.out)
-        return {c: np.array([r[c] for r in rows]) for c in SERIES_COLUMNS}
+        return rows

@@ -15,7 +15,6 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import tomli_w
 
 __all__ = ["Scenario", "ScenarioError", "DEFAULT_SCENARIO"]
@@ -171,6 +170,8 @@ class Scenario:
         """Positions ``[n, 3]``, velocities ``[n, 3]``, radii ``[n]``, masses ``[n]`` of all
         groups in file order; generated groups are placed after (and around) every explicit
         particle. Raises :class:`ScenarioError` on overlaps or impossible packings."""
+        import numpy as np
+
         from . import _core
 
         d = self.data
@@ -222,18 +223,28 @@ class Scenario:
 
 
 def _per_particle(value, n):
+    import numpy as np
+
     if isinstance(value, list):
         return np.asarray(value, dtype=float)
     return np.full(n, float(value))
 
 
 def _masses(g, rad):
+    """Masses of the spheres of radii ``rad`` of group (or source) ``g``: its ``mass``, or
+    its ``density`` times the volume (the core's formula, as for generated groups)."""
+    import numpy as np
+
+    from . import _core
+
     if "mass" in g:
         return _per_particle(g["mass"], len(rad))
-    return float(g["density"]) * 4.0 / 3.0 * math.pi * rad**3
+    return _core.sphere_masses(float(g["density"]), np.ascontiguousarray(rad, dtype=float))
 
 
 def _check_explicit(explicit, groups, dom):
+    import numpy as np
+
     lower, upper = np.asarray(dom["lower"], float), np.asarray(dom["upper"], float)
     per = np.asarray(dom["periodic"])
     all_pos, all_rad, all_id = [], [], []

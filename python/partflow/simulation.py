@@ -8,8 +8,6 @@ import os
 import time as _time
 from pathlib import Path
 
-import numpy as np
-
 from . import _core
 from .scenario import Scenario
 
@@ -49,7 +47,6 @@ class Simulation:
             scenario = Scenario.from_dict(scenario)
         self.scenario = scenario
         d = scenario.data
-        pos, vel, rad, mass = scenario.build_particles()
         c, w, it, dom = d["contact"], d["domain"]["walls"], d["integrator"], d["domain"]
         inf = float("inf")
         vstar = c.get("restitution_velocity", inf)
@@ -58,17 +55,30 @@ class Simulation:
         walls = (w["restitution"], vstar, min(emin, w["restitution"]), w["friction_static"], w["friction_dynamic"])
         nf = d.get("nearfield")
         nearfield = None if nf is None else (nf["alpha1"], nf["beta1"], nf["alpha2"], nf["beta2"], nf["cutoff"])
+        params = (
+            dom["lower"], dom["upper"], dom["periodic"], d["forces"]["gravity"],
+            contact, walls, nearfield, it["scheme"], it["adaptive"], it["dt"], it["dt_min"], it["dt_max"],
+            it["phi"], it["tol"], int(it["target_iterations"]), float(it["order"]), it["gamma"],
+        )
+        groups = d["particles"]
         try:
-            self._sim = _core.Simulation(
-                pos, vel, rad, mass, dom["lower"], dom["upper"], dom["periodic"], d["forces"]["gravity"],
-                contact, walls, nearfield, it["scheme"], it["adaptive"], it["dt"], it["dt_min"], it["dt_max"],
-                it["phi"], it["tol"], int(it["target_iterations"]), float(it["order"]), it["gamma"],
-            )
+            if groups and all("positions" not in g and not isinstance(g.get("mass"), list) for g in groups):
+                # generated groups only: placed by the core, no arrays through Python (the
+                # same numbers as build_particles)
+                specs = [
+                    (f"particles[{gi}]", gi, g["count"], g["region"]["lower"], g["region"]["upper"], *_radius_range(g["radius"]),
+                     g["velocity"], g["velocity_spread"], g["arrangement"] == "lattice", g.get("mass"), float(g.get("density", 0.0)))
+                    for gi, g in enumerate(groups)
+                ]
+                self._sim = _core.Simulation.generated(specs, d["run"]["seed"], *params)
+            else:
+                pos, vel, rad, mass = scenario.build_particles()
+                self._sim = _core.Simulation(pos, vel, rad, mass, *params)
         except ValueError as e:
             from .scenario import ScenarioError
 
             raise ScenarioError(str(e)) from None
-        self.n = len(rad)
+        self.n = self._sim.n
         self.initial = self.record()
         self.wall_time = 0.0
 
@@ -164,7 +174,10 @@ class Simulation:
         """
         from .runner import Runner
 
-        return Runner(self, out, on_record=on_record, progress=progress, append=append).run()
+        import numpy as np
+
+        rows = Runner(self, out, on_record=on_record, progress=progress, append=append).run()
+        return {c: np.array([r[c] for r in rows]) for c in SERIES_COLUMNS}
 
     def write_final(self, path: str | Path) -> None:
         """Writes the current state as ``final.csv`` (``id, x, y, z, vx, vy, vz, radius, mass``)."""
@@ -200,14 +213,18 @@ class Simulation:
         }
         nf = self.scenario.data.get("nearfield")
         if nf is not None:
-            m = float(np.mean(self.mass))
-            length = 2.0 * float(np.mean(self.radius))
+            m = float(self.mass.mean())
+            length = 2.0 * float(self.radius.mean())
             t = self.scenario["run"]["t_end"]
             s["similitude"] = {
                 "alpha1/(m L^(beta1+1)) T^2": nf["alpha1"] / m * t**2 * length ** (-(nf["beta1"] + 1)),
                 "alpha2/(m L^(beta2+1)) T^2": nf["alpha2"] / m * t**2 * length ** (-(nf["beta2"] + 1)),
             }
         return s
+
+
+def _radius_range(rad) -> tuple[float, float]:
+    return (rad, rad) if isinstance(rad, float) else (rad[0], rad[1])
 
 
 def _digest(sc: Scenario) -> str:

@@ -29,6 +29,11 @@ pub struct Group {
     pub lattice: bool,
 }
 
+/// Mass of a sphere of density `density` and radius `r`: ρ 4/3 π r³ [mass].
+pub fn sphere_mass(density: f64, r: f64) -> f64 {
+    density * 4.0 / 3.0 * std::f64::consts::PI * (r * r * r)
+}
+
 /// The random stream of group `index` under `seed` (PCG64, stable across platforms).
 pub fn group_rng(seed: u64, index: u64) -> Pcg64 {
     Pcg64::seed_from_u64(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index.wrapping_add(1).wrapping_mul(0xD1B5_4A32_D192_ED03))

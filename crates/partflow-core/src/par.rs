@@ -81,6 +81,19 @@ where
     partial.iter().cloned().fold(0.0, f64::max)
 }
 
+/// Runs `f` on a worker thread of the pool (the caller waits). The step loop runs there, so
+/// its serial parts do not compete with the pool's two spinning workers for two cores, and
+/// its parallel loops start from a worker, which takes its share of the work.
+pub(crate) fn on_worker<R: Send, F: FnOnce() -> R + Send>(f: F) -> R {
+    #[cfg(feature = "parallel")]
+    {
+        if rayon::current_thread_index().is_none() && rayon::current_num_threads() > 1 {
+            return rayon::scope(|_| f());
+        }
+    }
+    f()
+}
+
 /// Whether a loop over `work` elements of a few nanoseconds each is worth splitting across
 /// threads (waking a sleeping worker costs tens of microseconds; callers weigh heavier or
 /// lighter elements into `work`).

@@ -331,22 +331,26 @@ impl Simulation {
 
     /// Advances until `time == t_end` exactly (the last step is shortened to land on it).
     pub fn advance_to(&mut self, t_end: f64) -> Result<(), Error> {
-        while self.time < t_end {
-            self.step(Some(t_end))?;
-        }
-        Ok(())
+        par::on_worker(|| {
+            while self.time < t_end {
+                self.step(Some(t_end))?;
+            }
+            Ok(())
+        })
     }
 
     /// Like [`advance_to`](Self::advance_to) but stops after `max_steps` accepted steps;
     /// returns whether `t_end` was reached. Lets a caller look up (signals, progress) without
     /// changing the step sequence.
     pub fn advance_steps(&mut self, t_end: f64, max_steps: u64) -> Result<bool, Error> {
-        let mut k = 0;
-        while self.time < t_end && k < max_steps {
-            self.step(Some(t_end))?;
-            k += 1;
-        }
-        Ok(self.time >= t_end)
+        par::on_worker(|| {
+            let mut k = 0;
+            while self.time < t_end && k < max_steps {
+                self.step(Some(t_end))?;
+                k += 1;
+            }
+            Ok(self.time >= t_end)
+        })
     }
 
     /// Contacts that carried an impulse in the last step, per particle `[n]`.

@@ -33,6 +33,32 @@ fn material(t: (f64, f64, f64, f64, f64)) -> core::Material {
     core::Material { restitution: t.0, restitution_velocity: t.1, restitution_min: t.2, friction_static: t.3, friction_dynamic: t.4 }
 }
 
+/// A generated group as `Simulation.generated` takes it.
+type GroupSpec = (String, u64, usize, [f64; 3], [f64; 3], f64, f64, [f64; 3], f64, bool, Option<f64>, f64);
+
+#[allow(clippy::type_complexity)]
+fn params(
+    gravity: [f64; 3],
+    contact: (f64, f64, f64, f64, f64),
+    walls: (f64, f64, f64, f64, f64),
+    nearfield: Option<(f64, f64, f64, f64, f64)>,
+    scheme: &str,
+    (adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma): (bool, f64, f64, f64, f64, f64, u32, f64, f64),
+) -> PyResult<core::Params> {
+    let scheme = match scheme {
+        "trapezoidal" => core::Scheme::Trapezoidal,
+        "explicit" => core::Scheme::Explicit,
+        s => return Err(PyValueError::new_err(format!("integrator.scheme: unknown scheme {s:?}"))),
+    };
+    Ok(core::Params {
+        integrator: core::Integrator { scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma },
+        gravity,
+        contact: material(contact),
+        walls: material(walls),
+        nearfield: nearfield.map(|t| core::NearField { alpha1: t.0, beta1: t.1, alpha2: t.2, beta2: t.3, cutoff: t.4 }),
+    })
+}
+
 /// A running simulation (see `partflow.Simulation` for the documented wrapper).
 #[pyclass(name = "Simulation", module = "partflow._core")]
 struct PySimulation {
@@ -73,21 +99,70 @@ impl PySimulation {
             radius: radius.as_array().to_vec(),
             mass: mass.as_array().to_vec(),
         };
-        let scheme = match scheme {
-            "trapezoidal" => core::Scheme::Trapezoidal,
-            "explicit" => core::Scheme::Explicit,
-            s => return Err(PyValueError::new_err(format!("integrator.scheme: unknown scheme {s:?}"))),
-        };
-        let params = core::Params {
-            integrator: core::Integrator { scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma },
-            gravity,
-            contact: material(contact),
-            walls: material(walls),
-            nearfield: nearfield.map(|t| core::NearField { alpha1: t.0, beta1: t.1, alpha2: t.2, beta2: t.3, cutoff: t.4 }),
-        };
+        let params = params(gravity, contact, walls, nearfield, scheme, (adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma))?;
         let domain = core::Domain::new(lower, upper, periodic).map_err(map_err)?;
         let inner = core::Simulation::new(state, domain, params).map_err(map_err)?;
         Ok(PySimulation { inner })
+    }
+
+    /// A simulation of generated groups only, placed by the core in order, each around the
+    /// ones before (as `place_group` would place them; no arrays pass through Python).
+    /// `groups`: (key, index, count, region lower, region upper, radius min, radius max,
+    /// velocity, velocity spread, lattice, mass or None, density).
+    #[staticmethod]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (groups, seed, lower, upper, periodic, gravity, contact, walls, nearfield, scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma))]
+    fn generated(
+        py: Python<'_>,
+        groups: Vec<GroupSpec>,
+        seed: u64,
+        lower: [f64; 3],
+        upper: [f64; 3],
+        periodic: [bool; 3],
+        gravity: [f64; 3],
+        contact: (f64, f64, f64, f64, f64),
+        walls: (f64, f64, f64, f64, f64),
+        nearfield: Option<(f64, f64, f64, f64, f64)>,
+        scheme: &str,
+        adaptive: bool,
+        dt: f64,
+        dt_min: f64,
+        dt_max: f64,
+        phi: f64,
+        tol: f64,
+        target_iterations: u32,
+        order: f64,
+        gamma: f64,
+    ) -> PyResult<Self> {
+        let params = params(gravity, contact, walls, nearfield, scheme, (adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma))?;
+        let domain = core::Domain::new(lower, upper, periodic).map_err(map_err)?;
+        let inner = py
+            .detach(|| {
+                let mut st = core::State::default();
+                for (key, index, count, region_lower, region_upper, radius_min, radius_max, velocity, velocity_spread, lattice, mass, density) in groups {
+                    let group = core::generate::Group { count, lower: region_lower, upper: region_upper, radius_min, radius_max, velocity, velocity_spread, lattice };
+                    let mut rng = core::generate::group_rng(seed, index);
+                    let (p, r, v) = core::generate::place(&group, (&st.position, &st.radius), &domain, &mut rng, &key)?;
+                    st.mass.extend(r.iter().map(|&r| mass.unwrap_or_else(|| core::generate::sphere_mass(density, r))));
+                    if st.position.is_empty() {
+                        // (one group: no copy)
+                        (st.position, st.velocity, st.radius) = (p, v, r);
+                    } else {
+                        st.position.extend_from_slice(&p);
+                        st.velocity.extend_from_slice(&v);
+                        st.radius.extend_from_slice(&r);
+                    }
+                }
+                core::Simulation::new(st, domain, params)
+            })
+            .map_err(map_err)?;
+        Ok(PySimulation { inner })
+    }
+
+    /// Number of particles.
+    #[getter]
+    fn n(&self) -> usize {
+        self.inner.len()
     }
 
     /// Advance to time `t_end` exactly; releases the GIL.
@@ -278,10 +353,17 @@ fn place_group<'py>(
     Ok((to_array2(py, &p), r.into_pyarray(py), to_array2(py, &v)))
 }
 
+/// Masses of spheres of density `density` and radii `radius` (the core's formula).
+#[pyfunction]
+fn sphere_masses<'py>(py: Python<'py>, density: f64, radius: PyReadonlyArray1<f64>) -> Bound<'py, PyArray1<f64>> {
+    radius.as_array().iter().map(|&r| core::generate::sphere_mass(density, r)).collect::<Vec<f64>>().into_pyarray(py)
+}
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySimulation>()?;
     m.add_function(wrap_pyfunction!(place_group, m)?)?;
+    m.add_function(wrap_pyfunction!(sphere_masses, m)?)?;
     m.add("SimulationError", m.py().get_type::<SimulationError>())?;
     Ok(())
 }
