@@ -52,7 +52,9 @@ fn main() {
         println!("mean |j - i| {:.0}, fraction beyond 20000: {:.4}", sum / tot as f64, far as f64 / tot as f64);
         println!("pairs per particle with gap below 1e-9, 1e-6, 1e-4, 1e-3, 1e-2, 0.05: {:?}", h.map(|x| x as f64 / n as f64));
     }
+    let t = Instant::now();
     let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let tn = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let half;
     let t_end = if adaptive.is_some() { 1.0 } else { f64::INFINITY };
@@ -65,5 +67,5 @@ fn main() {
         println!("{k:>18}: {:8.1} B/particle", v as f64 / n as f64);
     }
     println!("first half {half:.3} s, second half {:.3} s", t.elapsed().as_secs_f64() - half);
-    println!("n {n} steps {} generate {tg:.3} s loop {w:.3} s: {:.1} ns/particle-step; rebuilds {}; {:?}", sim.steps, 1e9 * w / (n as f64 * sim.steps as f64), sim.rebuilds, sim.times);
+    println!("n {n} steps {} generate {tg:.3} s new {tn:.3} s loop {w:.3} s: {:.1} ns/particle-step; rebuilds {}; {:?}", sim.steps, 1e9 * w / (n as f64 * sim.steps as f64), sim.rebuilds, sim.times);
 }

@@ -202,7 +202,13 @@ pub fn place(
             let last = sites.len() - 1;
             sites.swap(k, pick.min(last));
         }
-        // the radii shuffled over the chosen sites
+        // the chosen sites in cell order (the melt's binning then walks memory in order: in
+        // random order it missed the caches at every sphere, measured 3.5 s of 4.2 at 10^6),
+        // the radii shuffled over them
+        sites[..n].sort_by_cached_key(|&p| {
+            let c = cell(p);
+            (c[2] * dims[1] + c[1]) * dims[0] + c[0]
+        });
         for k in (1..n).rev() {
             let j = ((rng.random::<f64>() * (k + 1) as f64) as usize).min(k);
             radii.swap(k, j);
