@@ -300,7 +300,9 @@ impl Simulation {
             return;
         }
         let n = self.len();
-        let s_c = (skin + skin.max(0.05 * self.rmin)).min(self.periodic_room(base)).max(skin);
+        // s_c − s ≥ 2 s: refreshed every ~4 steps of large moves (measured on the adaptive
+        // gas: 16 → 10 rebuilds, ~9 % less time than with s_c − s ≥ s; 3 s gained nothing)
+        let s_c = (skin + (2.0 * skin).max(0.05 * self.rmin)).min(self.periodic_room(base)).max(skin);
         self.ensure_neighbors(base, s_c);
         let (st, dom, nb) = (&self.state, &self.domain, &self.nb);
         let half = self.params.nearfield.is_none();
