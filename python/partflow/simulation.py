@@ -56,9 +56,9 @@ class Simulation:
         nf = d.get("nearfield")
         nearfield = None if nf is None else (nf["alpha1"], nf["beta1"], nf["alpha2"], nf["beta2"], nf["cutoff"])
         params = (
-            dom["lower"], dom["upper"], dom["periodic"], d["forces"]["gravity"],
-            contact, walls, nearfield, it["scheme"], it["adaptive"], it["dt"], it["dt_min"], it["dt_max"],
-            it["phi"], it["tol"], int(it["target_iterations"]), float(it["order"]), it["gamma"],
+            (dom["lower"], dom["upper"], dom["periodic"]),
+            (d["forces"]["gravity"], contact, walls, nearfield),
+            (it["scheme"], it["adaptive"], it["dt"], it["dt_min"], it["dt_max"], it["phi"], it["tol"], int(it["target_iterations"]), float(it["order"]), it["gamma"]),
         )
         groups = d["particles"]
         try:

@@ -29,34 +29,36 @@ fn to_array2<'py>(py: Python<'py>, v: &[[f64; 3]]) -> Bound<'py, PyArray2<f64>> 
     numpy::ndarray::Array2::from_shape_vec((v.len(), 3), flat).unwrap().into_pyarray(py)
 }
 
-fn material(t: (f64, f64, f64, f64, f64)) -> core::Material {
+fn material(t: Mat) -> core::Material {
     core::Material { restitution: t.0, restitution_velocity: t.1, restitution_min: t.2, friction_static: t.3, friction_dynamic: t.4 }
 }
 
 /// A generated group as `Simulation.generated` takes it.
 type GroupSpec = (String, u64, usize, [f64; 3], [f64; 3], f64, f64, [f64; 3], f64, bool, Option<f64>, f64);
 
-#[allow(clippy::type_complexity)]
-fn params(
-    gravity: [f64; 3],
-    contact: (f64, f64, f64, f64, f64),
-    walls: (f64, f64, f64, f64, f64),
-    nearfield: Option<(f64, f64, f64, f64, f64)>,
-    scheme: &str,
-    (adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma): (bool, f64, f64, f64, f64, f64, u32, f64, f64),
-) -> PyResult<core::Params> {
-    let scheme = match scheme {
+type Mat = (f64, f64, f64, f64, f64);
+/// (lower, upper, periodic).
+type DomainArgs = ([f64; 3], [f64; 3], [bool; 3]);
+/// (gravity, contact, walls, nearfield).
+type PhysicsArgs = ([f64; 3], Mat, Mat, Option<Mat>);
+/// (scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma).
+type IntegratorArgs = (String, bool, f64, f64, f64, f64, f64, u32, f64, f64);
+
+fn setup((lower, upper, periodic): DomainArgs, (gravity, contact, walls, nearfield): PhysicsArgs, integrator: IntegratorArgs) -> PyResult<(core::Domain, core::Params)> {
+    let (scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma) = integrator;
+    let scheme = match scheme.as_str() {
         "trapezoidal" => core::Scheme::Trapezoidal,
         "explicit" => core::Scheme::Explicit,
         s => return Err(PyValueError::new_err(format!("integrator.scheme: unknown scheme {s:?}"))),
     };
-    Ok(core::Params {
+    let params = core::Params {
         integrator: core::Integrator { scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma },
         gravity,
         contact: material(contact),
         walls: material(walls),
         nearfield: nearfield.map(|t| core::NearField { alpha1: t.0, beta1: t.1, alpha2: t.2, beta2: t.3, cutoff: t.4 }),
-    })
+    };
+    Ok((core::Domain::new(lower, upper, periodic).map_err(map_err)?, params))
 }
 
 /// A running simulation (see `partflow.Simulation` for the documented wrapper).
@@ -67,40 +69,18 @@ struct PySimulation {
 
 #[pymethods]
 impl PySimulation {
+    /// `domain`: (lower, upper, periodic); `physics`: (gravity, contact, walls, nearfield or
+    /// None), materials as (e, v*, e_min, μ_s, μ_d), the near-field as (α1, β1, α2, β2,
+    /// cutoff); `integrator`: (scheme, adaptive, dt, dt_min, dt_max, φ, tol, K_d, p, γ).
     #[new]
-    #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (position, velocity, radius, mass, lower, upper, periodic, gravity, contact, walls, nearfield, scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma))]
-    fn new(
-        position: PyReadonlyArray2<f64>,
-        velocity: PyReadonlyArray2<f64>,
-        radius: PyReadonlyArray1<f64>,
-        mass: PyReadonlyArray1<f64>,
-        lower: [f64; 3],
-        upper: [f64; 3],
-        periodic: [bool; 3],
-        gravity: [f64; 3],
-        contact: (f64, f64, f64, f64, f64),
-        walls: (f64, f64, f64, f64, f64),
-        nearfield: Option<(f64, f64, f64, f64, f64)>,
-        scheme: &str,
-        adaptive: bool,
-        dt: f64,
-        dt_min: f64,
-        dt_max: f64,
-        phi: f64,
-        tol: f64,
-        target_iterations: u32,
-        order: f64,
-        gamma: f64,
-    ) -> PyResult<Self> {
+    fn new(position: PyReadonlyArray2<f64>, velocity: PyReadonlyArray2<f64>, radius: PyReadonlyArray1<f64>, mass: PyReadonlyArray1<f64>, domain: DomainArgs, physics: PhysicsArgs, integrator: IntegratorArgs) -> PyResult<Self> {
         let state = core::State {
             position: vec3s(&position, "position")?,
             velocity: vec3s(&velocity, "velocity")?,
             radius: radius.as_array().to_vec(),
             mass: mass.as_array().to_vec(),
         };
-        let params = params(gravity, contact, walls, nearfield, scheme, (adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma))?;
-        let domain = core::Domain::new(lower, upper, periodic).map_err(map_err)?;
+        let (domain, params) = setup(domain, physics, integrator)?;
         let inner = core::Simulation::new(state, domain, params).map_err(map_err)?;
         Ok(PySimulation { inner })
     }
@@ -108,34 +88,11 @@ impl PySimulation {
     /// A simulation of generated groups only, placed by the core in order, each around the
     /// ones before (as `place_group` would place them; no arrays pass through Python).
     /// `groups`: (key, index, count, region lower, region upper, radius min, radius max,
-    /// velocity, velocity spread, lattice, mass or None, density).
+    /// velocity, velocity spread, lattice, mass or None, density); the rest as for the
+    /// constructor.
     #[staticmethod]
-    #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (groups, seed, lower, upper, periodic, gravity, contact, walls, nearfield, scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma))]
-    fn generated(
-        py: Python<'_>,
-        groups: Vec<GroupSpec>,
-        seed: u64,
-        lower: [f64; 3],
-        upper: [f64; 3],
-        periodic: [bool; 3],
-        gravity: [f64; 3],
-        contact: (f64, f64, f64, f64, f64),
-        walls: (f64, f64, f64, f64, f64),
-        nearfield: Option<(f64, f64, f64, f64, f64)>,
-        scheme: &str,
-        adaptive: bool,
-        dt: f64,
-        dt_min: f64,
-        dt_max: f64,
-        phi: f64,
-        tol: f64,
-        target_iterations: u32,
-        order: f64,
-        gamma: f64,
-    ) -> PyResult<Self> {
-        let params = params(gravity, contact, walls, nearfield, scheme, (adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma))?;
-        let domain = core::Domain::new(lower, upper, periodic).map_err(map_err)?;
+    fn generated(py: Python<'_>, groups: Vec<GroupSpec>, seed: u64, domain: DomainArgs, physics: PhysicsArgs, integrator: IntegratorArgs) -> PyResult<Self> {
+        let (domain, params) = setup(domain, physics, integrator)?;
         let inner = py
             .detach(|| {
                 let mut st = core::State::default();

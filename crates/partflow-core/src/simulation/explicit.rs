@@ -42,6 +42,9 @@ fn prefetch<T>(x: &T) {
     let _ = x;
 }
 
+/// Pairs `(i, j)` of particle indices (j ≥ `WALL`: a wall face).
+type Pairs = Vec<(u32, u32)>;
+
 /// Buffers of the fast path, kept between steps.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Scratch {
@@ -54,7 +57,8 @@ pub(crate) struct Scratch {
     trail: usize,
     /// R_i + R_j of each candidate (0 for a wall), aligned with `cand`.
     cand_rsum: Vec<f64>,
-    cand_chunks: Vec<(Vec<(u32, u32)>, Vec<f64>)>,
+    /// Per refresh chunk: its candidates and their R_i + R_j.
+    cand_chunks: Vec<(Pairs, Vec<f64>)>,
     /// Gap below which the candidates were taken [length]; 0 when there are none.
     pub(super) cand_skin: f64,
     /// Bound on the displacement since the candidates were taken [length].
@@ -79,7 +83,7 @@ pub(crate) struct Scratch {
     near_steps: Option<u64>,
     /// Per segment of the state pass: candidates kept, and those whose partner the segment
     /// had not moved yet (tested after the pass).
-    seg_lists: Vec<(Vec<(u32, u32)>, Vec<(u32, u32)>)>,
+    seg_lists: Vec<(Pairs, Pairs)>,
     /// What the scan goes through: `near` merged with last step's contacts.
     scan_list: Vec<(u32, u32)>,
 }
