@@ -111,6 +111,18 @@ pub(crate) fn worth(work: usize) -> bool {
 }
 
 
+/// Threads of the pool (1 without the `parallel` feature).
+pub(crate) fn threads() -> usize {
+    #[cfg(feature = "parallel")]
+    {
+        rayon::current_num_threads()
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        1
+    }
+}
+
 /// `f(k, &mut out[k])` for every block `k`, one task per block, in parallel when the blocks
 /// hold `work` elements in all and that is [`worth`] it.
 pub(crate) fn update_blocks<T: Send, F>(out: &mut [T], work: usize, f: F)

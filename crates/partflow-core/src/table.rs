@@ -18,24 +18,38 @@ pub fn csv_rows(cols: &[&[f64]]) -> String {
     s
 }
 
+/// Rows formatted per task (~100 bytes each).
+const CHUNK: usize = 8192;
+
 /// The same rows as [`csv_rows`], streamed into `w`: `row(i, values)` fills the `ncols`
-/// values of row `i` (n rows).
-pub fn write_rows<W: std::io::Write>(w: &mut W, n: usize, ncols: usize, row: impl Fn(usize, &mut [f64])) -> std::io::Result<()> {
-    let mut vals = vec![0.0; ncols];
-    let mut s = String::new();
-    for i in 0..n {
-        row(i, &mut vals);
-        let _ = write!(s, "{i}");
-        for v in &vals {
-            let _ = write!(s, ",{v:?}");
+/// values of row `i` (n rows). Batches of rows are formatted in parallel (a float takes
+/// ~60 ns to format) and written in order; at most one batch is held in memory.
+pub fn write_rows<W: std::io::Write>(w: &mut W, n: usize, ncols: usize, row: impl Fn(usize, &mut [f64]) + Sync) -> std::io::Result<()> {
+    let format = |k: usize| -> String {
+        let mut vals = vec![0.0; ncols];
+        let mut s = String::with_capacity(CHUNK * (8 + 20 * ncols));
+        for i in k * CHUNK..((k + 1) * CHUNK).min(n) {
+            row(i, &mut vals);
+            let _ = write!(s, "{i}");
+            for v in &vals {
+                let _ = write!(s, ",{v:?}");
+            }
+            s.push('\n');
         }
-        s.push('\n');
-        if s.len() > 1 << 16 {
+        s
+    };
+    let chunks = n.div_ceil(CHUNK);
+    let per_batch = 2 * crate::par::threads();
+    let mut batch: Vec<String> = Vec::new();
+    for first in (0..chunks).step_by(per_batch) {
+        let count = per_batch.min(chunks - first);
+        batch.resize(count, String::new());
+        crate::par::fill_blocks(&mut batch, 64 * ncols * (count * CHUNK).min(n - first * CHUNK), |k| format(first + k));
+        for s in &batch {
             w.write_all(s.as_bytes())?;
-            s.clear();
         }
     }
-    w.write_all(s.as_bytes())
+    Ok(())
 }
 
 #[cfg(test)]
@@ -57,5 +71,11 @@ mod tests {
         let mut streamed = Vec::new();
         write_rows(&mut streamed, a.len(), 2, |i, v| v.copy_from_slice(&[a[i], b[i]])).unwrap();
         assert_eq!(streamed, s.as_bytes());
+        // several batches of chunks, in order
+        let m = 5 * CHUNK + 17;
+        let x: Vec<f64> = (0..m).map(|i| i as f64 / 7.0).collect();
+        let mut streamed = Vec::new();
+        write_rows(&mut streamed, m, 1, |i, v| v[0] = x[i]).unwrap();
+        assert_eq!(streamed, csv_rows(&[&x]).as_bytes());
     }
 }
