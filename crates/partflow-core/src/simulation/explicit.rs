@@ -389,12 +389,15 @@ impl Simulation {
         }
         let cand: &[(u32, u32)] = if use_near { &fs.scan_list } else { &fs.cand };
         let nc = cand.len();
-        fs.chunks.resize(nc.div_ceil(SCAN), Vec::new());
-        fs.chunks.truncate(nc.div_ceil(SCAN));
-        // (measured: below ~16,000 entries a second thread costs more than it saves)
-        par::update_blocks(&mut fs.chunks, nc / 2, |ch, out| {
+        // (measured: below ~16,000 entries a second thread costs more than it saves; the
+        // state pass's entries nearly all pass the reach filter and cost ~8 times more, in
+        // smaller chunks)
+        let (chunk, work) = if use_near { (nc.div_ceil(4).max(256), 8 * nc) } else { (SCAN, nc / 2) };
+        fs.chunks.resize(nc.div_ceil(chunk), Vec::new());
+        fs.chunks.truncate(nc.div_ceil(chunk));
+        par::update_blocks(&mut fs.chunks, work, |ch, out| {
             out.clear();
-            let mine = &cand[ch * SCAN..((ch + 1) * SCAN).min(nc)];
+            let mine = &cand[ch * chunk..((ch + 1) * chunk).min(nc)];
             let mut cursor = prev.partition_point(|p| (p.i, p.j) < mine[0]);
             for (k, &(i, j)) in mine.iter().enumerate() {
                 // partners lie ahead of the sequential stream (j > i): ask for them early
