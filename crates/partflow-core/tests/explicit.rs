@@ -85,6 +85,20 @@ fn adaptive_trapezoidal_matches_general_pipeline() {
     assert!(done.record().ledger.impact > 0.0);
 }
 
+/// The benchmark's case: an explicit gas without any force in a periodic box, where the state
+/// pass also drops the pairs that are apart and not closing (the scan's own test), with
+/// friction and a record time that shortens a step (the filter must not depend on Δt).
+#[test]
+fn force_free_gas_matches_general_pipeline() {
+    let dom = periodic_box(1.0);
+    let (position, radius, velocity) = place(&group(1500, [1.0; 3], (0.02, 0.03), 1.0), (&[], &[]), &dom, &mut group_rng(12, 0), "p").unwrap();
+    let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
+    let sim = Simulation::new(State { position, velocity, radius, mass }, dom, explicit(0.5, 1e-4)).unwrap();
+    let mid = same_both_ways(&sim, 0.01234);
+    let mut done = same_both_ways(&mid, 0.04);
+    assert!(done.record().ledger.impact > 0.0 && done.steps > 390);
+}
+
 /// A periodic gas with a near-field (so the smooth forces come from the neighbour pass) and
 /// velocity-dependent restitution.
 #[test]

@@ -131,21 +131,44 @@ fn moved(r: Vec3, v_end: Vec3, v: Vec3, dt: f64, theta: f64) -> Vec3 {
     std::array::from_fn(|c| r[c] + dt * (theta * v_end[c] + (1.0 - theta) * v[c]))
 }
 
-/// The candidates `c..` of particles below `upto`: walls and pairs within reach kept, pairs
-/// whose partner is at or beyond `moved` (not moved yet) deferred; returns the next `c`.
+/// Whether the next step's scan can keep candidate pair `(ri, vi)`, `(rj, vj)` (new state)
+/// with R_i + R_j = `rsum`: not if farther apart than its reach filter, bounded by `close`,
+/// allows. With `free` (no force at all: the scan's v_free is v + 0 whatever the step), not
+/// either if apart and not closing, the scan's own test and numbers; last step's resting
+/// contacts are merged back in by the scan. NaN is kept: the scan decides.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn keep(dom: &Domain, ri: Vec3, rj: Vec3, vi: Vec3, vj: Vec3, rsum: f64, close: f64, free: bool) -> bool {
+    let d = dom.delta(ri, rj);
+    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let far = (rsum + close) * (1.0 + 1e-9);
+    if d2 > far * far {
+        return false;
+    }
+    if free {
+        let dv = sub([vi[0] + 0.0, vi[1] + 0.0, vi[2] + 0.0], [vj[0] + 0.0, vj[1] + 0.0, vj[2] + 0.0]);
+        let touch = rsum * (1.0 + 1e-9);
+        if d2 > touch * touch && dot(dv, d) <= 0.0 {
+            return false;
+        }
+    }
+    true
+}
+
+/// The candidates `c..` of particles below `upto`: walls and pairs that pass [`keep`] kept,
+/// pairs whose partner is at or beyond `moved` (not moved yet) deferred by index; returns
+/// the next `c`. `rs`, `vs` start at particle `start`.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-fn filter_run(cand: &[(u32, u32)], rsum: &[f64], mut c: usize, upto: usize, rs: &[Vec3], start: usize, moved: usize, dom: &Domain, close: f64, kept: &mut Vec<(u32, u32)>, deferred: &mut Vec<(u32, u32)>) -> usize {
+fn filter_run(cand: &[(u32, u32)], rsum: &[f64], mut c: usize, upto: usize, (rs, vs): (&[Vec3], &[Vec3]), start: usize, moved: usize, dom: &Domain, (close, free): (f64, bool), kept: &mut Vec<(u32, u32)>, deferred: &mut Vec<(u32, u32)>) -> usize {
     while c < cand.len() && (cand[c].0 as usize) < upto {
         let (i, j) = cand[c];
-        let (iu, ju) = (i as usize, j as usize);
+        let (iu, ju) = (i as usize - start, j as usize);
         if j >= WALL {
             kept.push((i, j));
         } else if ju < moved {
-            let d = dom.delta(rs[iu - start], rs[ju - start]);
-            let far = (rsum[c] + close) * (1.0 + 1e-9);
-            // (NaN is kept: the scan decides)
-            if !(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > far * far) {
+            let ju = ju - start;
+            if keep(dom, rs[iu], rs[ju], vs[iu], vs[ju], rsum[c], close, free) {
                 kept.push((i, j));
             }
         } else {
@@ -599,13 +622,6 @@ impl Simulation {
             o.vmax2 = vmax2;
             o
         };
-        // kept unless farther apart than the filter (NaN is kept: the scan decides); `sum`
-        // is R_i + R_j, the same number as the scan's
-        let keep = |ri: Vec3, rj: Vec3, sum: f64, close: f64| -> bool {
-            let d = dom.delta(ri, rj);
-            let far = (sum + close) * (1.0 + 1e-9);
-            !(d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > far * far)
-        };
         let nb = n.div_ceil(BLOCK);
         // Segments of whole blocks, one task each (measured: two threads win above ~40,000
         // particles, lose below), several per thread so that a late thread does not hold up
@@ -643,18 +659,19 @@ impl Simulation {
                     *o = update(start / BLOCK + bk, &mut rs[lo..hi], &mut vs[lo..hi]);
                     // the candidates of particles `trail` behind the moved ones (all at the end)
                     let upto = if hi == len { start + len } else { (start + hi).saturating_sub(trail) };
-                    c = filter_run(&cand[..c_end], rsum, c, upto, rs, start, start + hi, dom, close, kept, deferred);
+                    c = filter_run(&cand[..c_end], rsum, c, upto, (rs, vs), start, start + hi, dom, (close, free), kept, deferred);
                 }
             });
         }
         if let Some(close) = close_next {
             // the pairs that reach beyond their segment, now that every particle has moved
-            let pos = &*pos;
+            let (pos, vel) = (&*pos, &*vel);
             let work = if nseg > 1 { usize::MAX } else { 0 };
             par::update_blocks(&mut fs.seg_lists, work, |_, (kept, deferred)| {
                 for &(c, _) in deferred.iter() {
                     let (i, j) = cand[c as usize];
-                    if keep(pos[i as usize], pos[j as usize], rsum[c as usize], close) {
+                    let (iu, ju) = (i as usize, j as usize);
+                    if keep(dom, pos[iu], pos[ju], vel[iu], vel[ju], rsum[c as usize], close, free) {
                         kept.push((i, j));
                     }
                 }
