@@ -7,16 +7,19 @@
 //!     while 2 × (displacement bound since) + skin ≤ s_c, so they hold every pair whose gap
 //!     is below the skin now                                     (refreshed every ~20 steps)
 //! scan the candidates: those whose gap is below the skin and closes within the step under
-//!     the smooth forces, plus last step's resting contacts
+//!     the smooth forces, plus last step's resting contacts (without a near-field, only the
+//!     candidates the last state pass kept, below)
 //! solve the contacts on a compact copy of only their particles   (usually a few per mille)
 //! the moves of the contact particles; reject if one moves too far (the others cannot: their
 //!     move is bounded by Δt v_max + Δt² a_max < skin / 2)
 //! one pass over the state, in place: v' = v + Δt F/m (+ Σ impulses/m), r' = wrap(r + Δt v'),
-//!     with the block sums the step needs (finiteness, gravity work, max |v'|)
+//!     with the block sums the step needs (finiteness, gravity work, max |v'|); trailing it,
+//!     the candidates the next step's reach filter can keep          (a few per cent of them)
 //! ```
 //!
 //! Nothing is allocated per step once the buffers are warm. A particle-step of a dilute gas
-//! reads and writes its own 64 bytes of state and 4 bytes of contact index.
+//! reads and writes its own 64 bytes of state and 4 bytes of contact index, and its ~0.3
+//! candidates' 16 bytes each.
 use super::*;
 
 const NONE: u32 = u32::MAX;
