@@ -626,11 +626,12 @@ impl Simulation {
             o
         };
         let nb = n.div_ceil(BLOCK);
-        // Segments of whole blocks, one task each (measured: two threads win above ~40,000
-        // particles, lose below), several per thread so that a late thread does not hold up
-        // the pass, and long against the index span of a pair (~ a plane of the cells the
+        // Segments of whole blocks, one task each, in parallel above 8,192 particles
+        // (measured with the step loop on a pool worker: 15,625 particles, 2 threads, 8.05 →
+        // 5.45 ns per particle-step; before that, from the Python thread, a second thread lost
+        // below ~40,000), long against the index span of a pair (~ a plane of the cells the
         // particles were ordered by) so that few pairs cross into the next one.
-        let per = if par::worth(n / 4) { (8 * fs.trail).div_ceil(BLOCK).max(4) } else { nb.max(1) };
+        let per = if par::worth(n) { (8 * fs.trail).div_ceil(BLOCK).max(1) } else { nb.max(1) };
         let nseg = nb.div_ceil(per);
         fs.blocks.resize(nb, BlockOut::default());
         fs.seg_lists.resize(nseg, (Vec::new(), Vec::new()));
