@@ -170,8 +170,9 @@ def main():
     if args.adaptive_t_end > 0:
         L, n = 30, 15625
         steps = round(args.adaptive_t_end / 1e-4)
-        adaptive = {"t_end": args.adaptive_t_end, "lammps": run_lammps(L, steps, work) if have_lammps else None,
-                    "adaptive": run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=False, dt_max=args.dt_max),
+        # (medians of --repeats: a single 0.5 s run scatters by ±20 % here)
+        adaptive = {"t_end": args.adaptive_t_end, "lammps": median_runs(lambda: run_lammps(L, steps, work), args.repeats)[0] if have_lammps else None,
+                    "adaptive": median_runs(lambda: run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=False, dt_max=args.dt_max), args.repeats)[0],
                     "fixed": run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=True)}
         print(json.dumps({k: v for k, v in adaptive.items() if k != "fixed"}), flush=True)
     write_results(rows, sweep, args, have_lammps, adaptive)
@@ -215,7 +216,7 @@ def write_results(rows, sweep, args, have_lammps, adaptive=None):
         a, f, lm = adaptive["adaptive"], adaptive["fixed"], adaptive["lammps"]
         dev = max(abs(x - y) / y for x, y in zip(a["ke"], f["ke"]))
         T = adaptive["t_end"]
-        out += ["", f"## Adaptive φ-scheme: the same gas (15,625 particles) to t = {T:g}", "",
+        out += ["", f"## Adaptive φ-scheme: the same gas (15,625 particles) to t = {T:g} (LAMMPS and adaptive partflow: median of {args.repeats} runs)", "",
                 "| run | steps | whole process [s] | physical time per wall second |", "|---|---|---|---|"]
         if lm:
             out.append(f"| LAMMPS, Δt = 1e-4 | {round(T / 1e-4)} | {lm['wall']:.2f} | {T / lm['wall']:.3g} |")
