@@ -202,7 +202,7 @@ class Runner:
         import numpy as np
 
         from . import _core
-        from .scenario import _masses
+        from .scenario import _masses, _radius_range
 
         sim, src = self.sim, self.sources[k]
         due = min(src["count"], int(math.floor(src["rate"] * (sim.time - src["start"]) * (1 + 1e-12)))) - self.inserted[k]
@@ -210,8 +210,7 @@ class Runner:
             return
         d = sim.scenario.data
         dom = d["domain"]
-        rad = src["radius"]
-        rmin, rmax = (rad, rad) if isinstance(rad, float) else (rad[0], rad[1])
+        rmin, rmax = _radius_range(src["radius"])
         batch = sum(self.inserted) + 1000 * k
         while due > 0:
             try:

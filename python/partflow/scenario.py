@@ -195,8 +195,7 @@ class Scenario:
             if gi in explicit:
                 parts.append(explicit[gi])
                 continue
-            rad = g["radius"]
-            rmin, rmax = (rad, rad) if isinstance(rad, float) else (rad[0], rad[1])
+            rmin, rmax = _radius_range(g["radius"])
             try:
                 pos, r, vel = _core.place_group(
                     f"particles[{gi}]", d["run"]["seed"], gi, g["count"],
@@ -220,6 +219,11 @@ class Scenario:
         rad = np.concatenate([p[2] for p in parts])
         mass = np.concatenate([p[3] for p in parts])
         return pos, vel, rad, mass
+
+
+def _radius_range(rad) -> tuple[float, float]:
+    """(smallest, largest) radius of a group or source: ``radius`` is one value or a range."""
+    return (rad, rad) if isinstance(rad, float) else (rad[0], rad[1])
 
 
 def _per_particle(value, n):

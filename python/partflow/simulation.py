@@ -9,7 +9,7 @@ import time as _time
 from pathlib import Path
 
 from . import _core
-from .scenario import Scenario
+from .scenario import Scenario, _radius_range
 
 SimulationError = _core.SimulationError
 
@@ -221,10 +221,6 @@ class Simulation:
                 "alpha2/(m L^(beta2+1)) T^2": nf["alpha2"] / m * t**2 * length ** (-(nf["beta2"] + 1)),
             }
         return s
-
-
-def _radius_range(rad) -> tuple[float, float]:
-    return (rad, rad) if isinstance(rad, float) else (rad[0], rad[1])
 
 
 def _digest(sc: Scenario) -> str:

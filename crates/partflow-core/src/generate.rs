@@ -1,6 +1,6 @@
 //! Random, non-overlapping placement of generated particle groups.
 use crate::domain::Domain;
-use crate::par;
+use crate::{neighbor, par};
 use crate::error::Error;
 use crate::Vec3;
 use rand::{Rng, SeedableRng};
@@ -307,39 +307,9 @@ impl Melt<'_> {
         for c in 0..ncell {
             by_colour[colour_of([c % dims[0], (c / dims[0]) % dims[1], c / (dims[0] * dims[1])])].push(c as u32);
         }
-        // the distinct cells c − 1, c, c + 1 along axis a
-        let axis = |a: usize, c: usize| -> ([usize; 3], usize) {
-            let d = dims[a];
-            if domain.periodic[a] {
-                if d <= 3 {
-                    ([0, 1, 2], d)
-                } else {
-                    ([(c + d - 1) % d, c, (c + 1) % d], 3)
-                }
-            } else {
-                let first = c.saturating_sub(1);
-                let last = (c + 1).min(d - 1);
-                ([first, first + 1, first + 2], last - first + 1)
-            }
-        };
-        // along x those cells are adjacent in the cell order: inclusive ranges [x0, x1] (two
-        // where the row wraps)
-        let x_runs = |c: usize| -> ([(usize, usize); 2], usize) {
-            let d = dims[0];
-            if domain.periodic[0] && d > 3 {
-                if c == 0 {
-                    ([(0, 1), (d - 1, d - 1)], 2)
-                } else if c == d - 1 {
-                    ([(d - 2, d - 1), (0, 0)], 2)
-                } else {
-                    ([(c - 1, c + 1), (0, 0)], 1)
-                }
-            } else if domain.periodic[0] {
-                ([(0, d - 1), (0, 0)], 1)
-            } else {
-                ([(c.saturating_sub(1), (c + 1).min(d - 1)), (0, 0)], 1)
-            }
-        };
+        // the distinct cells c − 1, c, c + 1 along an axis (along x as runs of the cell order)
+        let axis = |a: usize, c: usize| neighbor::axis_cells(dims[a], domain.periodic[a], c, 1);
+        let x_runs = |c: usize| neighbor::x_runs(dims[0], domain.periodic[0], c, 1);
         let mut all: Vec<Vec3> = Vec::with_capacity(total);
         all.extend_from_slice(self.existing.0);
         all.extend_from_slice(pos);

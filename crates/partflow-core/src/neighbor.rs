@@ -117,49 +117,8 @@ impl CellList {
         }
         self.sorted.clear();
         self.sorted.extend(self.order.iter().map(|&j| (position[j as usize], radius[j as usize])));
-        // Per-axis candidate cells c − k ..= c + k, without duplicates in small periodic boxes.
-        let axis_cells = |a: usize, c: usize| -> ([usize; 5], usize) {
-            let d = dims[a];
-            let mut v = [0usize; 5];
-            let mut m = 0;
-            if domain.periodic[a] && d <= 2 * k {
-                // (d ≤ 2k ≤ 4)
-                for x in 0..d {
-                    v[x] = x;
-                }
-                m = d;
-            } else if domain.periodic[a] {
-                for o in 0..=2 * k {
-                    v[o] = (c + d + o - k) % d;
-                }
-                m = 2 * k + 1;
-            } else {
-                for x in c.saturating_sub(k)..=(c + k).min(d - 1) {
-                    v[m] = x;
-                    m += 1;
-                }
-            }
-            (v, m)
-        };
-        // Along x the neighbour cells of a row are adjacent in the cell order, so their
-        // particles are one contiguous run of `order` (two where the row wraps): inclusive
-        // cell ranges [first, last] within the row.
-        let x_runs = |c: usize| -> ([(usize, usize); 2], usize) {
-            let d = dims[0];
-            if domain.periodic[0] && d > 2 * k {
-                if c < k {
-                    ([(0, c + k), (d + c - k, d - 1)], 2)
-                } else if c + k >= d {
-                    ([(c - k, d - 1), (0, c + k - d)], 2)
-                } else {
-                    ([(c - k, c + k), (0, 0)], 1)
-                }
-            } else if domain.periodic[0] {
-                ([(0, d - 1), (0, 0)], 1)
-            } else {
-                ([(c.saturating_sub(k), (c + k).min(d - 1)), (0, 0)], 1)
-            }
-        };
+        let axis_cells = |a: usize, c: usize| axis_cells(dims[a], domain.periodic[a], c, k);
+        let x_runs = |c: usize| x_runs(dims[0], domain.periodic[0], c, k);
         // Rows in chunks, each chunk scanned serially; chunks concatenated in order.
         const CH: usize = 2048;
         let nch = n.div_ceil(CH);
@@ -215,6 +174,49 @@ impl CellList {
             }
             out.list.extend_from_slice(list);
         }
+    }
+}
+
+/// The cells c − k ..= c + k (k ≤ 2) along an axis of `d` cells, wrapped where `periodic`,
+/// without duplicates in small periodic boxes: (cells, count).
+pub(crate) fn axis_cells(d: usize, periodic: bool, c: usize, k: usize) -> ([usize; 5], usize) {
+    let mut v = [0usize; 5];
+    let mut m = 0;
+    if periodic && d <= 2 * k {
+        // (d ≤ 2k ≤ 4)
+        for x in 0..d {
+            v[x] = x;
+        }
+        m = d;
+    } else if periodic {
+        for o in 0..=2 * k {
+            v[o] = (c + d + o - k) % d;
+        }
+        m = 2 * k + 1;
+    } else {
+        for x in c.saturating_sub(k)..=(c + k).min(d - 1) {
+            v[m] = x;
+            m += 1;
+        }
+    }
+    (v, m)
+}
+
+/// The same cells along x, where they are adjacent in the cell order (x fastest), as
+/// inclusive ranges [first, last] (two where the row wraps): (ranges, count).
+pub(crate) fn x_runs(d: usize, periodic: bool, c: usize, k: usize) -> ([(usize, usize); 2], usize) {
+    if periodic && d > 2 * k {
+        if c < k {
+            ([(0, c + k), (d + c - k, d - 1)], 2)
+        } else if c + k >= d {
+            ([(c - k, d - 1), (0, c + k - d)], 2)
+        } else {
+            ([(c - k, c + k), (0, 0)], 1)
+        }
+    } else if periodic {
+        ([(0, d - 1), (0, 0)], 1)
+    } else {
+        ([(c.saturating_sub(k), (c + k).min(d - 1)), (0, 0)], 1)
     }
 }
 

@@ -110,7 +110,6 @@ pub(crate) fn worth(work: usize) -> bool {
     }
 }
 
-
 /// Threads of the pool (1 without the `parallel` feature).
 pub(crate) fn threads() -> usize {
     #[cfg(feature = "parallel")]

@@ -86,7 +86,7 @@ pub(crate) struct Scratch {
     near_steps: Option<u64>,
     /// Per segment of the state pass: candidates kept, and those whose partner the segment
     /// had not moved yet (tested after the pass).
-    seg_lists: Vec<(Pairs, Pairs)>,
+    seg_lists: Vec<(Pairs, Vec<u32>)>,
     /// What the scan goes through: `near` merged with last step's contacts.
     scan_list: Vec<(u32, u32)>,
 }
@@ -134,28 +134,36 @@ fn moved(r: Vec3, v_end: Vec3, v: Vec3, dt: f64, theta: f64) -> Vec3 {
     std::array::from_fn(|c| r[c] + dt * (theta * v_end[c] + (1.0 - theta) * v[c]))
 }
 
+/// Whether a pair at squared distance `d2` with R_i + R_j = `rsum` is farther apart than the
+/// reach `close` allows (the scan's filter and its slack).
+#[inline(always)]
+fn beyond_reach(d2: f64, rsum: f64, close: f64) -> bool {
+    let far = (rsum + close) * (1.0 + 1e-9);
+    d2 > far * far
+}
+
+/// Whether a pair at separation `d` (squared `d2`), R_i + R_j = `rsum`, with relative free
+/// velocity `dv` is apart and not closing: it cannot close within the step.
+#[inline(always)]
+fn apart_not_closing(d: Vec3, d2: f64, rsum: f64, dv: Vec3) -> bool {
+    let touch = rsum * (1.0 + 1e-9);
+    d2 > touch * touch && dot(dv, d) <= 0.0
+}
+
 /// Whether the next step's scan can keep candidate pair `(ri, vi)`, `(rj, vj)` (new state)
-/// with R_i + R_j = `rsum`: not if farther apart than its reach filter, bounded by `close`,
-/// allows. With `free` (no force at all: the scan's v_free is v + 0 whatever the step), not
-/// either if apart and not closing, the scan's own test and numbers; last step's resting
-/// contacts are merged back in by the scan. NaN is kept: the scan decides.
+/// with R_i + R_j = `rsum`: not if beyond the reach `close` (≥ the scan's). With `free` (no
+/// force at all: the scan's v_free is v + 0 whatever the step), not either if apart and not
+/// closing; last step's resting contacts are merged back in by the scan. The scan's own
+/// tests and numbers; NaN is kept: the scan decides.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn keep(dom: &Domain, ri: Vec3, rj: Vec3, vi: Vec3, vj: Vec3, rsum: f64, close: f64, free: bool) -> bool {
     let d = dom.delta(ri, rj);
     let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-    let far = (rsum + close) * (1.0 + 1e-9);
-    if d2 > far * far {
+    if beyond_reach(d2, rsum, close) {
         return false;
     }
-    if free {
-        let dv = sub([vi[0] + 0.0, vi[1] + 0.0, vi[2] + 0.0], [vj[0] + 0.0, vj[1] + 0.0, vj[2] + 0.0]);
-        let touch = rsum * (1.0 + 1e-9);
-        if d2 > touch * touch && dot(dv, d) <= 0.0 {
-            return false;
-        }
-    }
-    true
+    !(free && apart_not_closing(d, d2, rsum, sub([vi[0] + 0.0, vi[1] + 0.0, vi[2] + 0.0], [vj[0] + 0.0, vj[1] + 0.0, vj[2] + 0.0])))
 }
 
 /// The candidates `c..` of particles below `upto`: walls and pairs that pass [`keep`] kept,
@@ -163,7 +171,7 @@ fn keep(dom: &Domain, ri: Vec3, rj: Vec3, vi: Vec3, vj: Vec3, rsum: f64, close: 
 /// the next `c`. `rs`, `vs` start at particle `start`.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-fn filter_run(cand: &[(u32, u32)], rsum: &[f64], mut c: usize, upto: usize, (rs, vs): (&[Vec3], &[Vec3]), start: usize, moved: usize, dom: &Domain, (close, free): (f64, bool), kept: &mut Vec<(u32, u32)>, deferred: &mut Vec<(u32, u32)>) -> usize {
+fn filter_run(cand: &[(u32, u32)], rsum: &[f64], mut c: usize, upto: usize, (rs, vs): (&[Vec3], &[Vec3]), start: usize, moved: usize, dom: &Domain, (close, free): (f64, bool), kept: &mut Vec<(u32, u32)>, deferred: &mut Vec<u32>) -> usize {
     while c < cand.len() && (cand[c].0 as usize) < upto {
         let (i, j) = cand[c];
         let (iu, ju) = (i as usize - start, j as usize);
@@ -175,7 +183,7 @@ fn filter_run(cand: &[(u32, u32)], rsum: &[f64], mut c: usize, upto: usize, (rs,
                 kept.push((i, j));
             }
         } else {
-            deferred.push((c as u32, 0));
+            deferred.push(c as u32);
         }
         c += 1;
     }
@@ -443,8 +451,7 @@ impl Simulation {
                 if !warm && j < WALL {
                     let ju = j as usize;
                     let d = dom.delta(ri, st.position[ju]);
-                    let far = (rad + st.radius[ju] + close) * (1.0 + 1e-9);
-                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] > far * far {
+                    if beyond_reach(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], rad + st.radius[ju], close) {
                         continue;
                     }
                 }
@@ -463,9 +470,8 @@ impl Simulation {
                     let d = dom.delta(ri, st.position[ju]);
                     let dv_free = sub(vfi, v_free(st.velocity[ju], m[ju], force(f0, m, g, ju), dt, phi));
                     let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    let touch = (rad + st.radius[ju]) * (1.0 + 1e-9);
-                    // apart and not closing: cannot close within the step (and is not resting)
-                    if !warm && d2 > touch * touch && dot(dv_free, d) <= 0.0 {
+                    // apart and not closing (and not resting): cannot close within the step
+                    if !warm && apart_not_closing(d, d2, rad + st.radius[ju], dv_free) {
                         continue;
                     }
                     let dist = norm(d);
@@ -672,7 +678,7 @@ impl Simulation {
             let (pos, vel) = (&*pos, &*vel);
             let work = if nseg > 1 { usize::MAX } else { 0 };
             par::update_blocks(&mut fs.seg_lists, work, |_, (kept, deferred)| {
-                for &(c, _) in deferred.iter() {
+                for &c in deferred.iter() {
                     let (i, j) = cand[c as usize];
                     let (iu, ju) = (i as usize, j as usize);
                     if keep(dom, pos[iu], pos[ju], vel[iu], vel[ju], rsum[c as usize], close, free) {
