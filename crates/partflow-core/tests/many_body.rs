@@ -288,10 +288,10 @@ fn random_arrangement_has_no_touching_pairs() {
     assert!(oct.iter().all(|&k| (k as f64 - share).abs() < 4.0 * share.sqrt()), "octants {oct:?}");
 }
 
-/// The Monte Carlo melt gives the same arrangement on any number of threads (its cells move
-/// one checkerboard colour at a time, each sphere's trial moves from its own stream): here in
-/// a box periodic along x and y with an odd number of cells (three colours along them), walled
-/// along z, around existing spheres, big enough that the colour phases split across threads.
+/// The Monte Carlo melt gives the same arrangement on any number of threads (its slabs of
+/// cells move one colour at a time, each sphere's trial moves from its own stream): here in
+/// a box periodic along x and y with an odd number of cells, walled along z, around existing
+/// spheres, big enough that the colour phases split across threads.
 #[cfg(feature = "parallel")]
 #[test]
 fn generation_is_the_same_on_any_thread_count() {
@@ -313,4 +313,15 @@ fn generation_is_the_same_on_any_thread_count() {
     CellList::default().build(&pos, &rad, &dom, 0.0, 0.0, &mut nb);
     assert!(nb.list.is_empty(), "overlap");
     assert!(a.0.iter().zip(&a.1).all(|(p, r)| p[2] - r >= 0.0 && p[2] + r <= 30.0), "outside the walls");
+    // periodic along z with an odd number of slabs (21 planes of cells): three slab colours
+    let dom = Domain::new([0.0; 3], [20.0, 20.0, 21.0], [true; 3]).unwrap();
+    let g = Group { count: 6000, upper: [20.0, 20.0, 21.0], ..g };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| place(&g, (&[], &[]), &dom, &mut group_rng(5, 0), "p").unwrap())
+    };
+    let a = run(1);
+    assert!(a == run(2), "1 and 2 threads placed differently (periodic z)");
+    CellList::default().build(&a.0, &a.1, &dom, 0.0, 0.0, &mut nb);
+    assert!(nb.list.is_empty(), "overlap (periodic z)");
 }
