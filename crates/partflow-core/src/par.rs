@@ -1,5 +1,6 @@
-//! The one place that chooses between rayon and the serial loop. Every parallel loop writes
-//! to its own output slot, so both paths compute the same numbers in the same order.
+//! The one place that chooses between rayon, the step loop's team (below) and the serial
+//! loop. Every parallel loop writes to its own output slot, so all paths compute the same
+//! numbers in the same order.
 
 /// Smallest piece of a loop one rayon task takes: splitting finer costs more in scheduling
 /// than the per-element work (a few ns) gains.
@@ -12,17 +13,7 @@ pub(crate) fn fill<T: Send, F>(out: &mut [T], f: F)
 where
     F: Fn(usize) -> T + Sync + Send,
 {
-    #[cfg(feature = "parallel")]
-    {
-        use rayon::prelude::*;
-        if out.len() >= 2 * MIN_LEN && rayon::current_num_threads() > 1 {
-            out.par_iter_mut().with_min_len(MIN_LEN).enumerate().for_each(|(i, o)| *o = f(i));
-            return;
-        }
-    }
-    for (i, o) in out.iter_mut().enumerate() {
-        *o = f(i);
-    }
+    update(out, |i, o| *o = f(i));
 }
 
 /// `f(i, &mut out[i])` for every `i`.
@@ -34,8 +25,21 @@ where
     #[cfg(feature = "parallel")]
     {
         use rayon::prelude::*;
-        if out.len() >= 2 * MIN_LEN && rayon::current_num_threads() > 1 {
-            out.par_iter_mut().with_min_len(MIN_LEN).enumerate().for_each(|(i, o)| f(i, o));
+        let threads = rayon::current_num_threads();
+        if out.len() >= 2 * MIN_LEN && threads > 1 {
+            // pieces of at least MIN_LEN, ~8 per thread
+            let piece = MIN_LEN.max(out.len().div_ceil(8 * threads));
+            let len = out.len();
+            let base = Shared(out.as_mut_ptr());
+            let ran = team::run(len.div_ceil(piece), &|t| {
+                for i in t * piece..((t + 1) * piece).min(len) {
+                    // SAFETY: the pieces are disjoint and each task runs once
+                    f(i, unsafe { &mut *base.at(i) });
+                }
+            });
+            if !ran {
+                out.par_iter_mut().with_min_len(MIN_LEN).enumerate().for_each(|(i, o)| f(i, o));
+            }
             return;
         }
     }
@@ -81,14 +85,15 @@ where
     partial.iter().cloned().fold(0.0, f64::max)
 }
 
-/// Runs `f` on a worker thread of the pool (the caller waits). The step loop runs there, so
-/// its serial parts do not compete with the pool's two spinning workers for two cores, and
-/// its parallel loops start from a worker, which takes its share of the work.
+/// Runs `f` on a worker thread of the pool (the caller waits), with the pool's other workers
+/// as its team (see [`team`]) until it returns. The step loop runs there: its serial parts
+/// do not compete with spinning workers for the cores, and its parallel loops start at once
+/// on every core.
 pub(crate) fn on_worker<R: Send, F: FnOnce() -> R + Send>(f: F) -> R {
     #[cfg(feature = "parallel")]
     {
-        if rayon::current_thread_index().is_none() && rayon::current_num_threads() > 1 {
-            return rayon::scope(|_| f());
+        if rayon::current_num_threads() > 1 && team::free() {
+            return rayon::scope(|s| team::lead(s, f));
         }
     }
     f()
@@ -131,8 +136,12 @@ where
     #[cfg(feature = "parallel")]
     {
         use rayon::prelude::*;
-        if worth(work) {
-            out.par_iter_mut().enumerate().for_each(|(k, o)| f(k, o));
+        if worth(work) && out.len() > 1 {
+            let base = Shared(out.as_mut_ptr());
+            // SAFETY: each task k runs once and alone touches out[k]
+            if !team::run(out.len(), &|k| f(k, unsafe { &mut *base.at(k) })) {
+                out.par_iter_mut().enumerate().for_each(|(k, o)| f(k, o));
+            }
             return;
         }
     }
@@ -149,4 +158,196 @@ where
     F: Fn(usize) -> T + Sync + Send,
 {
     update_blocks(out, work, |k, o| *o = f(k));
+}
+
+/// A pointer to the elements of a slice that tasks on several threads index disjointly.
+#[cfg(feature = "parallel")]
+struct Shared<T>(*mut T);
+
+// SAFETY: only used to hand disjoint elements to tasks (see the callers)
+#[cfg(feature = "parallel")]
+unsafe impl<T: Send> Send for Shared<T> {}
+#[cfg(feature = "parallel")]
+unsafe impl<T: Send> Sync for Shared<T> {}
+
+#[cfg(feature = "parallel")]
+impl<T> Shared<T> {
+    /// The address of element `i` (a method, so that closures capture the whole wrapper).
+    #[inline(always)]
+    fn at(&self, i: usize) -> *mut T {
+        // SAFETY: callers pass indices inside the slice
+        unsafe { self.0.add(i) }
+    }
+}
+
+/// A team that waits actively, as an OpenMP team does: while [`on_worker`] runs the step
+/// loop, the pool's other workers spin on a task counter instead of sleeping between the
+/// loops. rayon's idle workers fall asleep after a few microseconds, and the loops of a step
+/// are tens of microseconds apart: each loop then began by waking a worker (a futex call,
+/// and on a virtual machine an interrupt to a halted virtual CPU, tens of microseconds) and
+/// often ended waiting, asleep, for the last piece. Tasks are claimed from one counter
+/// (dynamic, in any order); each writes only its own outputs, so results do not depend on
+/// who ran what.
+#[cfg(feature = "parallel")]
+mod team {
+    use std::cell::Cell;
+    use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+    use std::sync::Mutex;
+
+    /// Bits of the task count and of the next task index in [`Team::next`] (the epoch above).
+    const BITS: u32 = 18;
+    const MASK: u64 = (1 << BITS) - 1;
+
+    /// The loop being run: its body, and the epoch it was published under.
+    struct Job {
+        epoch: u64,
+        body: *const (dyn Fn(usize) + Sync),
+    }
+    // SAFETY: the body is Sync and outlives every call made through it (see `run`)
+    unsafe impl Send for Job {}
+
+    pub(super) struct Team {
+        /// epoch (upper bits) | task count | next task index.
+        next: AtomicU64,
+        job: Mutex<Job>,
+        finished: AtomicUsize,
+        panicked: AtomicBool,
+        quit: AtomicBool,
+    }
+
+    thread_local! {
+        /// The team this thread leads, while it is not inside one of its tasks.
+        static LEADS: Cell<*const Team> = const { Cell::new(std::ptr::null()) };
+        /// Whether this thread leads or helps a team now.
+        static BUSY: Cell<bool> = const { Cell::new(false) };
+    }
+
+    /// Whether this thread is free to lead a team (it neither leads nor helps one).
+    pub(super) fn free() -> bool {
+        !BUSY.with(|b| b.get())
+    }
+
+    fn empty(_: usize) {}
+
+    /// Runs `f` with the pool's other workers helping in [`run`] until it returns.
+    pub(super) fn lead<'s, R, F: FnOnce() -> R>(s: &rayon::Scope<'s>, f: F) -> R {
+        let team = Team {
+            next: AtomicU64::new(0),
+            job: Mutex::new(Job { epoch: 0, body: &empty as &(dyn Fn(usize) + Sync) }),
+            finished: AtomicUsize::new(0),
+            panicked: AtomicBool::new(false),
+            quit: AtomicBool::new(false),
+        };
+        let me = rayon::current_thread_index();
+        // SAFETY: the helpers only use `team` until `quit`, which is set below before
+        // `team` goes; the scope waits for them to return before `lead` does
+        let shared: &'s Team = unsafe { &*(&team as *const Team) };
+        for _ in 1..rayon::current_num_threads() {
+            s.spawn(move |_| {
+                // (the leader, or a helper, may pick this up itself in a rayon wait inside a
+                // task: it must not spin here, below the task)
+                if rayon::current_thread_index() != me && free() {
+                    BUSY.with(|b| b.set(true));
+                    help(shared);
+                    BUSY.with(|b| b.set(false));
+                }
+            });
+        }
+        struct Quit<'a>(&'a Team);
+        impl Drop for Quit<'_> {
+            fn drop(&mut self) {
+                self.0.quit.store(true, Ordering::Release);
+                LEADS.with(|l| l.set(std::ptr::null()));
+                BUSY.with(|b| b.set(false));
+            }
+        }
+        let _quit = Quit(&team);
+        LEADS.with(|l| l.set(&team));
+        BUSY.with(|b| b.set(true));
+        f()
+    }
+
+    /// Runs tasks `0..n` of `body` on the team this thread leads, if it leads one (returns
+    /// false otherwise: the caller runs them another way).
+    pub(super) fn run(n: usize, body: &(dyn Fn(usize) + Sync)) -> bool {
+        let team = LEADS.with(|l| l.get());
+        if team.is_null() || n as u64 > MASK {
+            return false;
+        }
+        // SAFETY: set by `lead`, whose frame outlives this call
+        let team = unsafe { &*team };
+        // nested loops inside a task run serially
+        LEADS.with(|l| l.set(std::ptr::null()));
+        team.finished.store(0, Ordering::Relaxed);
+        let epoch = (team.next.load(Ordering::Relaxed) >> (2 * BITS)) + 1;
+        {
+            let mut job = team.job.lock().unwrap_or_else(|e| e.into_inner());
+            // SAFETY (lifetime erased): `run` does not return before every task has finished,
+            // and a helper calls `body` only after claiming a task of this epoch
+            *job = Job { epoch, body: unsafe { std::mem::transmute::<&(dyn Fn(usize) + Sync), &'static (dyn Fn(usize) + Sync)>(body) } };
+        }
+        team.next.store((epoch << (2 * BITS)) | ((n as u64) << BITS), Ordering::Release);
+        claim(team, epoch, body);
+        while team.finished.load(Ordering::Acquire) < n {
+            std::hint::spin_loop();
+        }
+        LEADS.with(|l| l.set(team));
+        if team.panicked.swap(false, Ordering::Relaxed) {
+            panic!("a parallel task panicked");
+        }
+        true
+    }
+
+    /// Claims and runs tasks of `epoch` until none is left.
+    fn claim(team: &Team, epoch: u64, body: &(dyn Fn(usize) + Sync)) {
+        let mut cur = team.next.load(Ordering::Acquire);
+        loop {
+            let (e, n, i) = (cur >> (2 * BITS), (cur >> BITS) & MASK, cur & MASK);
+            if e != epoch || i >= n {
+                return;
+            }
+            match team.next.compare_exchange_weak(cur, cur + 1, Ordering::AcqRel, Ordering::Acquire) {
+                Ok(_) => {
+                    if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| body(i as usize))).is_err() {
+                        team.panicked.store(true, Ordering::Relaxed);
+                    }
+                    team.finished.fetch_add(1, Ordering::AcqRel);
+                    cur = team.next.load(Ordering::Acquire);
+                }
+                Err(x) => cur = x,
+            }
+        }
+    }
+
+    /// A helper's loop: wait (spinning) for a new epoch, run its tasks, until `quit`.
+    fn help(team: &Team) {
+        let mut seen = 0u64;
+        let mut idle = 0u32;
+        while !team.quit.load(Ordering::Acquire) {
+            let epoch = team.next.load(Ordering::Acquire) >> (2 * BITS);
+            if epoch == seen {
+                idle = idle.wrapping_add(1);
+                if idle.is_multiple_of(4096) {
+                    // (an oversubscribed machine gets the core back now and then)
+                    std::thread::yield_now();
+                } else {
+                    std::hint::spin_loop();
+                }
+                continue;
+            }
+            let body = {
+                let job = team.job.lock().unwrap_or_else(|e| e.into_inner());
+                if job.epoch != epoch {
+                    // a newer loop was published meanwhile: look again
+                    continue;
+                }
+                job.body
+            };
+            seen = epoch;
+            idle = 0;
+            // SAFETY: `claim` calls it only for a task of `epoch`, which is not finished, so
+            // `run` of that epoch still holds the body
+            claim(team, epoch, unsafe { &*body });
+        }
+    }
 }
