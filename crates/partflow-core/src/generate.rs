@@ -360,6 +360,27 @@ impl Melt<'_> {
             for colour in 0..ncolour {
                 let (spos_r, srad_r, sidx_r, start_r) = (&spos, &srad, &sidx, &start);
                 let mut mine: Vec<(usize, &mut Vec<Vec3>)> = slab_pos.iter_mut().enumerate().filter(|(k, _)| slab_colour(*k) == colour).collect();
+                // whether sphere `s` of radius `r` fits at `p` among the spheres of the cells
+                // (zs, ys, xr) around its own; the own slab's spheres (slots s0..s1) as moved
+                // so far, in `local`
+                let fits = |p: Vec3, r: f64, s: usize, (s0, s1, local): (usize, usize, &[Vec3]), (zs, ys, xr): (&[usize], &[usize], &[(usize, usize)])| {
+                    for &z in zs {
+                        for &y in ys {
+                            let row = (z * dims[1] + y) * dims[0];
+                            for &(x0, x1) in xr {
+                                for o in start_r[row + x0] as usize..start_r[row + x1 + 1] as usize {
+                                    let po = if o >= s0 && o < s1 { local[o - s0] } else { spos_r[o] };
+                                    let d = domain.delta(p, po);
+                                    let sum = r + srad_r[o];
+                                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < sum * sum && o != s {
+                                        return false;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    true
+                };
                 // ~30 spheres looked at per sphere moved
                 par::update_blocks(&mut mine, 8 * total / ncolour, |_, (k, local)| {
                     let (z0, z1) = slab_planes(*k);
@@ -371,52 +392,25 @@ impl Melt<'_> {
                         for y in 0..dims[1] {
                             let (ys, ny) = axis(1, y);
                             for x in 0..dims[0] {
-                        let c = (z * dims[1] + y) * dims[0] + x;
-                        let (c0, c1) = (start_r[c] as usize, start_r[c + 1] as usize);
-                        if c0 == c1 {
-                            continue;
-                        }
-                        let cc = [x, y, z];
-                        let (xr, nx) = x_runs(x);
-                        for s in c0..c1 {
-                            let k = sidx_r[s] as usize;
-                            if k < ne {
-                                continue;
-                            }
-                            let r = srad_r[s];
-                            let old = local[s - s0];
-                            let u = move_stream(sweep_key, k - ne);
-                            let p: Vec3 = std::array::from_fn(|a| old[a] + self.step * u[a]);
-                            if (0..3).any(|a| p[a] - r < group.lower[a] || p[a] + r > group.upper[a]) {
-                                continue;
-                            }
-                            let p = domain.wrap(p);
-                            if cell3(p) != cc {
-                                continue;
-                            }
-                            let fits = 'scan: {
-                                for &z in &zs[..nz] {
-                                    for &y in &ys[..ny] {
-                                        let row = (z * dims[1] + y) * dims[0];
-                                        for &(x0, x1) in &xr[..nx] {
-                                            for o in start_r[row + x0] as usize..start_r[row + x1 + 1] as usize {
-                                                // (the own slab's spheres as moved so far)
-                                                let po = if o >= s0 && o < s1 { local[o - s0] } else { spos_r[o] };
-                                                let d = domain.delta(p, po);
-                                                let sum = r + srad_r[o];
-                                                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < sum * sum && o != s {
-                                                    break 'scan false;
-                                                }
-                                            }
-                                        }
+                                let c = (z * dims[1] + y) * dims[0] + x;
+                                let (xr, nx) = x_runs(x);
+                                for s in start_r[c] as usize..start_r[c + 1] as usize {
+                                    let k = sidx_r[s] as usize;
+                                    if k < ne {
+                                        continue;
+                                    }
+                                    let r = srad_r[s];
+                                    let old = local[s - s0];
+                                    let u = move_stream(sweep_key, k - ne);
+                                    let p: Vec3 = std::array::from_fn(|a| old[a] + self.step * u[a]);
+                                    if (0..3).any(|a| p[a] - r < group.lower[a] || p[a] + r > group.upper[a]) {
+                                        continue;
+                                    }
+                                    let p = domain.wrap(p);
+                                    if cell3(p) == [x, y, z] && fits(p, r, s, (s0, s1, local), (&zs[..nz], &ys[..ny], &xr[..nx])) {
+                                        local[s - s0] = p;
                                     }
                                 }
-                                true
-                            };
-                            if fits {
-                                local[s - s0] = p;
-                            }
-                        }
                             }
                         }
                     }
