@@ -50,6 +50,20 @@ pub fn place(
     rng: &mut Pcg64,
     key: &str,
 ) -> Result<(Vec<Vec3>, Vec<f64>, Vec<Vec3>), Error> {
+    // on a pool worker with the others as its team, as the step loop: the melt's 36 or more
+    // parallel phases then start at once instead of each waking a sleeping worker (measured
+    // 125,000 spheres, 2 threads: the second worker began 2.5 ms into a 5 ms phase)
+    par::on_worker(|| place_here(group, existing, domain, rng, key))
+}
+
+#[allow(clippy::type_complexity)]
+fn place_here(
+    group: &Group,
+    existing: (&[Vec3], &[f64]),
+    domain: &Domain,
+    rng: &mut Pcg64,
+    key: &str,
+) -> Result<(Vec<Vec3>, Vec<f64>, Vec<Vec3>), Error> {
     let n = group.count;
     let mut radii: Vec<f64> = (0..n).map(|_| group.radius_min + (group.radius_max - group.radius_min) * rng.random::<f64>()).collect();
     // largest first: small spheres fill the gaps the large ones leave

@@ -33,6 +33,15 @@ pub use params::{Integrator, Material, Params, Scheme};
 pub use simulation::{Simulation, StageTimes, StepReport};
 pub use state::State;
 
+/// Runs `f` on a worker thread of the pool with the pool's other workers waiting actively
+/// as its team, as the step loop runs (the caller waits): the parallel loops inside `f`
+/// then start at once instead of each waking a sleeping worker, which on a virtual machine
+/// took up to milliseconds. For a caller that makes several core calls in a row (the
+/// Python binding's generation and set-up); inside a team it just calls `f`.
+pub fn on_team<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    par::on_worker(f)
+}
+
 /// A 3-vector `[x, y, z]`.
 pub type Vec3 = [f64; 3];
 

@@ -94,7 +94,7 @@ impl PySimulation {
     fn generated(py: Python<'_>, groups: Vec<GroupSpec>, seed: u64, domain: DomainArgs, physics: PhysicsArgs, integrator: IntegratorArgs) -> PyResult<Self> {
         let (domain, params) = setup(domain, physics, integrator)?;
         let inner = py
-            .detach(|| {
+            .detach(|| core::on_team(|| {
                 let mut st = core::State::default();
                 for (key, index, count, region_lower, region_upper, radius_min, radius_max, velocity, velocity_spread, lattice, mass, density) in groups {
                     let group = core::generate::Group { count, lower: region_lower, upper: region_upper, radius_min, radius_max, velocity, velocity_spread, lattice };
@@ -111,7 +111,7 @@ impl PySimulation {
                     }
                 }
                 core::Simulation::new(st, domain, params)
-            })
+            }))
             .map_err(map_err)?;
         Ok(PySimulation { inner })
     }
