@@ -354,10 +354,9 @@ impl Melt<'_> {
             let flat = |c: [usize; 3]| (c[2] * dims[1] + c[1]) * dims[0] + c[0];
             // counting sort by cell (stable: sphere order within a cell)
             start.iter_mut().for_each(|x| *x = 0);
-            for (k, p) in all.iter().enumerate() {
-                let c = flat(cell3(*p));
-                cell_id[k] = c as u32;
-                start[c + 1] += 1;
+            par::fill(&mut cell_id, |k| flat(cell3(all[k])) as u32);
+            for &c in &cell_id {
+                start[c as usize + 1] += 1;
             }
             for c in 0..ncell {
                 start[c + 1] += start[c];
@@ -434,9 +433,7 @@ impl Melt<'_> {
                     spos[s0..s0 + local.len()].copy_from_slice(local);
                 }
             }
-            for k in ne..total {
-                all[k] = spos[slot_of[k] as usize];
-            }
+            par::update(&mut all[ne..], |k, a| *a = spos[slot_of[ne + k] as usize]);
         }
         pos.copy_from_slice(&all[ne..]);
     }
