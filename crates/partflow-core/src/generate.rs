@@ -184,7 +184,8 @@ fn place_here(
                                     continue;
                                 }
                                 let p = domain.wrap(p);
-                                if fits(&grid, p, rm, usize::MAX) {
+                                // (the grid holds the existing spheres only: none, none to overlap)
+                                if existing.0.is_empty() || fits(&grid, p, rm, usize::MAX) {
                                     sites.push(p);
                                 }
                             }
