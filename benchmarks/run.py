@@ -4,8 +4,10 @@
 
 Builds nothing by hand: partflow is the installed package (`pip install .`), LAMMPS the
 Debian `lmp` binary if present. Whole processes are timed (start-up and particle generation
-included) with /usr/bin/time, which also gives the peak memory. Writes benchmarks/RESULTS.md
-and benchmarks/cost_per_particle_step.png.
+included) by a monotonic clock around the child, run under /usr/bin/time for its peak
+memory. The side-by-side runs in rounds (LAMMPS, partflow on 1 and 2 threads, partflow's
+serial floor), so that the runs compared see the machine at the same speed. Writes
+benchmarks/RESULTS.md and benchmarks/cost_per_particle_step.png.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
@@ -76,11 +79,14 @@ velocity_spread = 1.0
 def timed(cmd, env=None, cwd=None):
     """Runs a whole process under /usr/bin/time; returns (wall s, peak RSS kB, stdout)."""
     with tempfile.NamedTemporaryFile("r", suffix=".time") as tf:
+        t0 = time.perf_counter()
         p = subprocess.run(["/usr/bin/time", "-f", "%e %M", "-o", tf.name, *cmd], capture_output=True, text=True, env=env, cwd=cwd)
+        wall = time.perf_counter() - t0
         if p.returncode != 0:
             raise RuntimeError(f"{cmd[0]} failed: {p.stderr[-400:]}")
-        wall, rss = tf.read().split()[-2:]
-    return float(wall), int(rss), p.stdout
+        rss = tf.read().split()[-1]
+    # (wall from a monotonic clock around the child: /usr/bin/time's %e has 10 ms steps)
+    return wall, int(rss), p.stdout
 
 
 def run_partflow(n, L, steps, threads, work):
@@ -124,6 +130,19 @@ def run_lammps(L, steps, work):
     return {"wall": wall, "rss_kb": rss, "loop": float(m.group(1)), "atoms": int(m.group(3))}
 
 
+def run_floor(L, work):
+    """The serial floor of a whole `partflow run`: the interpreter's start, the imports, the
+    scenario's validation, set-up, one step and the writes, on the same box with one
+    particle."""
+    d = Path(work) / f"pf-floor-{L}"
+    d.mkdir(parents=True, exist_ok=True)
+    sc = d / "scene.toml"
+    sc.write_text(SCENARIO.format(t_end=1e-4, L=L, n=1))
+    env = dict(os.environ, RAYON_NUM_THREADS="1")
+    wall, rss, _ = timed([sys.executable, "-m", "partflow", "run", str(sc), "--out", str(d / "out"), "-q"], env=env)
+    return {"wall": wall, "rss_kb": rss}
+
+
 def median_runs(f, repeats):
     runs = [f() for _ in range(repeats)]
     key = sorted(runs, key=lambda r: r["wall"])[len(runs) // 2]
@@ -146,10 +165,21 @@ def main():
     for L in args.sizes:
         n = round(L * 0.573 ** (1 / 3)) ** 3
         entry = {"L": L, "n": n}
-        if have_lammps:
-            entry["lammps"], _ = median_runs(lambda: run_lammps(L, args.steps, work), args.repeats)
-        for t in (1, 2):
-            entry[f"partflow_{t}"], _ = median_runs(lambda t=t: run_partflow(n, L, args.steps, t, work), args.repeats)
+        # in rounds (LAMMPS, 1 thread, 2 threads, serial floor): the machine's speed drifts
+        # by tens of per cent within minutes, and the runs of one round see the same speed;
+        # the 2-thread gain is also taken round by round (median of the rounds' ratios)
+        runs = {k: [] for k in ("lammps", "partflow_1", "partflow_2", "floor")}
+        for _ in range(args.repeats):
+            if have_lammps:
+                runs["lammps"].append(run_lammps(L, args.steps, work))
+            for t in (1, 2):
+                runs[f"partflow_{t}"].append(run_partflow(n, L, args.steps, t, work))
+            runs["floor"].append(run_floor(L, work))
+        for k, v in runs.items():
+            if v:
+                entry[k] = sorted(v, key=lambda r: r["wall"])[len(v) // 2]
+        entry["paired_2t"] = statistics.median(a["wall"] / b["wall"] for a, b in zip(runs["partflow_1"], runs["partflow_2"]))
+        entry["paired_2t_loop"] = statistics.median(a["sim_wall"] / b["sim_wall"] for a, b in zip(runs["partflow_1"], runs["partflow_2"]))
         rows.append(entry)
         print(json.dumps(entry), flush=True)
     sweep = []
@@ -198,11 +228,17 @@ def write_results(rows, sweep, args, have_lammps, adaptive=None):
     for e in rows:
         p1, p2 = e["partflow_1"], e["partflow_2"]
         lm = e.get("lammps")
+        lm_wall = f"{lm['wall']:.2f}" if lm else "–"
         ratio = f"{lm['wall'] / p1['wall']:.3f}" if lm else "–"
-        loop = f"{p1['sim_wall'] / p2['sim_wall']:.2f}×"
-        out.append(f"| {e['n']:,} | {lm['wall']:.2f} | {p1['wall']:.2f} | {p2['wall']:.2f} | {ratio} | {p1['wall'] / p2['wall']:.2f}× | {loop} | "
-                   f"{(lm['rss_kb'] / 1024 if lm else float('nan')):.0f} / {p1['rss_kb'] / 1024:.0f} |" if lm else
-                   f"| {e['n']:,} | – | {p1['wall']:.2f} | {p2['wall']:.2f} | – | {p1['wall'] / p2['wall']:.2f}× | {loop} | – / {p1['rss_kb'] / 1024:.0f} |")
+        rss = f"{lm['rss_kb'] / 1024:.0f}" if lm else "–"
+        out.append(f"| {e['n']:,} | {lm_wall} | {p1['wall']:.2f} | {p2['wall']:.2f} | {ratio} | {e['paired_2t']:.2f}× | {e['paired_2t_loop']:.2f}× | {rss} / {p1['rss_kb'] / 1024:.0f} |")
+    out += ["", "Walls are medians over the rounds; the 2-thread gains are medians of the rounds' ratios (each round runs "
+            "LAMMPS, partflow on 1 thread, on 2 threads and the serial floor in turn)."]
+    out += ["", "Serial floor (the same `partflow run` with one particle and one step: interpreter start, imports, validation, "
+            "set-up, writes) and the most two threads could give the whole process if everything else halved "
+            "(floor + (1-thread wall − floor) / 2): " + "; ".join(
+                f"{e['n']:,}: floor {e['floor']['wall']:.2f} s, ceiling {e['partflow_1']['wall'] / (e['floor']['wall'] + (e['partflow_1']['wall'] - e['floor']['wall']) / 2):.2f}×"
+                for e in rows if "floor" in e) + "."]
     out += ["", "Particle-steps per second (whole process): " + "; ".join(
         f"{e['n']:,}: LAMMPS {e['n'] * args.steps / e['lammps']['wall']:.3g}, partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t), {e['n'] * args.steps / e['partflow_2']['wall']:.3g} (2 t)"
         if "lammps" in e else f"{e['n']:,}: partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t)" for e in rows) + ".", "",
