@@ -117,8 +117,11 @@ impl CellList {
         }
         self.sorted.clear();
         self.sorted.extend(self.order.iter().map(|&j| (position[j as usize], radius[j as usize])));
-        let axis_cells = |a: usize, c: usize| axis_cells(dims[a], domain.periodic[a], c, k);
-        let x_runs = |c: usize| x_runs(dims[0], domain.periodic[0], c, k);
+        // the stencil's cells along each axis, per cell coordinate (looked up: the modulo
+        // arithmetic that finds them cost as much as the distance tests)
+        let ys: Vec<([usize; 5], usize)> = (0..dims[1]).map(|c| axis_cells(dims[1], domain.periodic[1], c, k)).collect();
+        let zs: Vec<([usize; 5], usize)> = (0..dims[2]).map(|c| axis_cells(dims[2], domain.periodic[2], c, k)).collect();
+        let xr: Vec<([(usize, usize); 2], usize)> = (0..dims[0]).map(|c| x_runs(dims[0], domain.periodic[0], c, k)).collect();
         // Rows in chunks, each chunk scanned serially; chunks concatenated in order.
         const CH: usize = 2048;
         let nch = n.div_ceil(CH);
@@ -126,32 +129,38 @@ impl CellList {
         let (cell_start, order, cell_of, sorted) = (&self.cell_start, &self.order, &self.cell_of, &self.sorted);
         // ~27 cells scanned per particle: heavy elements
         par::fill_blocks(&mut chunks, 16 * n, |ch| {
+            // (a copy in registers: read through the reference, the box was loaded anew for
+            // every candidate)
+            let domain = *domain;
             let mut counts = Vec::with_capacity(CH);
             let mut list = Vec::with_capacity(CH * 16);
             for i in ch * CH..((ch + 1) * CH).min(n) {
                 let before = list.len();
                 let c = cell_of[i] as usize;
-                let cc = [c % dims[0], (c / dims[0]) % dims[1], c / (dims[0] * dims[1])];
-                let (xr, nx) = x_runs(cc[0]);
-                let (ys, ny) = axis_cells(1, cc[1]);
-                let (zs, nz) = axis_cells(2, cc[2]);
+                let (x, yz) = (c % dims[0], c / dims[0]);
+                let (xr, nx) = &xr[x];
+                let (ys, ny) = &ys[yz % dims[1]];
+                let (zs, nz) = &zs[yz / dims[1]];
                 let (ri, rad_i) = (position[i], radius[i]);
-                for &z in &zs[..nz] {
-                    for &y in &ys[..ny] {
+                for &z in &zs[..*nz] {
+                    for &y in &ys[..*ny] {
                         let row = (z * dims[1] + y) * dims[0];
-                        for &(x0, x1) in &xr[..nx] {
+                        for &(x0, x1) in &xr[..*nx] {
                             let run = cell_start[row + x0] as usize..cell_start[row + x1 + 1] as usize;
+                            // branch-free (every candidate stored, the count advanced only for
+                            // a neighbour): whether one is, or lies below i, is a coin toss
+                            // the branch predictor loses
+                            let mut w = list.len();
+                            list.resize(w + run.len(), 0);
                             for (&j, &(pj, rad_j)) in order[run.clone()].iter().zip(&sorted[run]) {
-                                if j as usize == i || (half && (j as usize) < i) {
-                                    continue;
-                                }
                                 let d = domain.delta(ri, pj);
                                 let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                                 let r = base.max(rad_i + rad_j) + skin;
-                                if d2 < r * r {
-                                    list.push(j);
-                                }
+                                let ju = j as usize;
+                                list[w] = j;
+                                w += ((d2 < r * r) & (ju != i) & (!half | (ju > i))) as usize;
                             }
+                            list.truncate(w);
                         }
                     }
                 }
@@ -160,6 +169,7 @@ impl CellList {
             }
             (counts, list)
         });
+
         // the cell-ordered copy is only for the scan above: give its 32 bytes per particle back
         self.sorted = Vec::new();
         out.start.clear();
