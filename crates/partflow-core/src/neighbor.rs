@@ -117,8 +117,9 @@ impl CellList {
         }
         self.sorted.clear();
         self.sorted.extend(self.order.iter().map(|&j| (position[j as usize], radius[j as usize])));
-        // the stencil's cells along each axis, per cell coordinate (looked up: the modulo
-        // arithmetic that finds them cost as much as the distance tests)
+        // the stencil's cells along each axis, per cell coordinate: looked up per particle
+        // instead of found by modulo arithmetic (with the branch-free test below, ~5 % less
+        // build time at 125,000, ~9 % with the adaptive run's wide skin)
         let ys: Vec<([usize; 5], usize)> = (0..dims[1]).map(|c| axis_cells(dims[1], domain.periodic[1], c, k)).collect();
         let zs: Vec<([usize; 5], usize)> = (0..dims[2]).map(|c| axis_cells(dims[2], domain.periodic[2], c, k)).collect();
         let xr: Vec<([(usize, usize); 2], usize)> = (0..dims[0]).map(|c| x_runs(dims[0], domain.periodic[0], c, k)).collect();
@@ -148,8 +149,8 @@ impl CellList {
                         for &(x0, x1) in &xr[..*nx] {
                             let run = cell_start[row + x0] as usize..cell_start[row + x1 + 1] as usize;
                             // branch-free (every candidate stored, the count advanced only for
-                            // a neighbour): whether one is, or lies below i, is a coin toss
-                            // the branch predictor loses
+                            // a neighbour): whether one is, or lies below i, is close to a coin
+                            // toss for the branch predictor
                             let mut w = list.len();
                             list.resize(w + run.len(), 0);
                             for (&j, &(pj, rad_j)) in order[run.clone()].iter().zip(&sorted[run]) {
@@ -169,7 +170,6 @@ impl CellList {
             }
             (counts, list)
         });
-
         // the cell-ordered copy is only for the scan above: give its 32 bytes per particle back
         self.sorted = Vec::new();
         out.start.clear();

@@ -26,7 +26,7 @@ const CHUNK: usize = 8192;
 /// ~60 ns to format) and written in order; at most one batch is held in memory.
 pub fn write_rows<W: std::io::Write + Send>(w: &mut W, n: usize, ncols: usize, row: impl Fn(usize, &mut [f64]) + Sync + Send) -> std::io::Result<()> {
     // with the pool's workers as a team: each batch starts at once on every core instead of
-    // waking sleeping workers (~13 batches at 125,000 rows on 2 threads)
+    // waking sleeping workers (4 batches of 4 chunks at 125,000 rows on 2 threads)
     crate::par::on_worker(|| write_batches(w, n, ncols, &row))
 }
 
