@@ -423,10 +423,11 @@ impl Simulation {
         }
         let cand: &[(u32, u32)] = if use_near { &fs.scan_list } else { &fs.cand };
         let nc = cand.len();
-        // (measured: below ~16,000 entries a second thread costs more than it saves; the
-        // state pass's entries nearly all pass the reach filter and cost ~8 times more, in
-        // smaller chunks)
-        let (chunk, work) = if use_near { (nc.div_ceil(4).max(256), 8 * nc) } else { (SCAN, nc / 2) };
+        // (measured: below ~16,000 entries of the full list a second thread costs more than
+        // it saves. The state pass's entries nearly all pass the reach filter and each costs
+        // ~100 ns, scattered reads of both particles: 590 of them at 125,000 particles took
+        // 60 µs per step on one thread; with the team, in 4 chunks, 2 threads 61–70 → 36–42 µs)
+        let (chunk, work) = if use_near { (nc.div_ceil(4).max(128), 32 * nc) } else { (SCAN, nc / 2) };
         fs.chunks.resize(nc.div_ceil(chunk), Vec::new());
         fs.chunks.truncate(nc.div_ceil(chunk));
         par::update_blocks(&mut fs.chunks, work, |ch, out| {
