@@ -172,9 +172,9 @@ class Simulation:
         the outputs of a resumed run. Returns the series recorded by this call as a dict of
         arrays keyed by column.
         """
-        from .runner import Runner
-
         import numpy as np
+
+        from .runner import Runner
 
         rows = Runner(self, out, on_record=on_record, progress=progress, append=append).run()
         return {c: np.array([r[c] for r in rows]) for c in SERIES_COLUMNS}

@@ -9,13 +9,18 @@ pub fn csv_rows(cols: &[&[f64]]) -> String {
     assert!(cols.iter().all(|c| c.len() == n), "columns of unequal length");
     let mut s = String::with_capacity(n * (4 + 20 * cols.len()));
     for i in 0..n {
-        let _ = write!(s, "{i}");
-        for c in cols {
-            let _ = write!(s, ",{:?}", c[i]);
-        }
-        s.push('\n');
+        push_row(&mut s, i, cols.iter().map(|c| c[i]));
     }
     s
+}
+
+/// Appends the line `i,v0,v1,...` (floats in their shortest round-trip form).
+fn push_row(s: &mut String, i: usize, values: impl Iterator<Item = f64>) {
+    let _ = write!(s, "{i}");
+    for v in values {
+        let _ = write!(s, ",{v:?}");
+    }
+    s.push('\n');
 }
 
 /// Rows formatted per task (~100 bytes each).
@@ -36,11 +41,7 @@ fn write_batches<W: std::io::Write>(w: &mut W, n: usize, ncols: usize, row: &(im
         let mut s = String::with_capacity(CHUNK * (8 + 20 * ncols));
         for i in k * CHUNK..((k + 1) * CHUNK).min(n) {
             row(i, &mut vals);
-            let _ = write!(s, "{i}");
-            for v in &vals {
-                let _ = write!(s, ",{v:?}");
-            }
-            s.push('\n');
+            push_row(&mut s, i, vals.iter().copied());
         }
         s
     };

@@ -17,7 +17,8 @@
 //!     the candidates the next step's reach filter can keep          (a few per cent of them)
 //! ```
 //!
-//! Nothing is allocated per step once the buffers are warm. A particle-step of a dilute gas
+//! Nothing is allocated per step once the buffers are warm but the state pass's list of its
+//! segments' slices (a few entries; it borrows the state). A particle-step of a dilute gas
 //! reads and writes its own 64 bytes of state and 4 bytes of contact index, and its ~0.3
 //! candidates' 16 bytes each.
 use super::*;
@@ -583,10 +584,10 @@ impl Simulation {
     ///
     /// With `close_next`, it also filters the candidates for the next step's scan (`near`):
     /// those not farther apart than R_i + R_j + `close_next` at the new positions, and the
-    /// walls. Each segment of the pass (one per thread) tests a candidate once both of its
-    /// particles have moved, trailing its progress by `trail` particles, so the positions
-    /// are read while still in the caches; pairs whose partner lies beyond the segment are
-    /// tested after the pass. The list is the same for any number of segments.
+    /// walls. Each segment of the pass (~8 × `trail` particles, one task) tests a candidate
+    /// once both of its particles have moved, trailing its progress by `trail` particles, so
+    /// the positions are read while still in the caches; pairs whose partner lies beyond the
+    /// segment are tested after the pass. The list is the same for any number of segments.
     fn state_pass(&mut self, dt: f64, phi: f64, theta: f64, close_next: Option<f64>) {
         let n = self.len();
         let fs = &mut self.fast;
@@ -640,6 +641,8 @@ impl Simulation {
         // particles were ordered by) so that few pairs cross into the next one.
         let per = if par::worth(n) { (8 * fs.trail).div_ceil(BLOCK).max(1) } else { nb.max(1) };
         let nseg = nb.div_ceil(per);
+        // (one task per segment: in parallel whenever there are several)
+        let seg_work = if nseg > 1 { usize::MAX } else { 0 };
         fs.blocks.resize(nb, BlockOut::default());
         fs.seg_lists.resize(nseg, (Vec::new(), Vec::new()));
         fs.seg_lists.truncate(nseg);
@@ -655,8 +658,7 @@ impl Simulation {
                 (pr, vr, br) = (p_rest, v_rest, b_rest);
                 segs.push((s * per * BLOCK, p, v, b, lists));
             }
-            let work = if nseg > 1 { usize::MAX } else { 0 };
-            par::update_blocks(&mut segs, work, |_, (start, rs, vs, bo, (kept, deferred))| {
+            par::update_blocks(&mut segs, seg_work, |_, (start, rs, vs, bo, (kept, deferred))| {
                 let (start, len) = (*start, rs.len());
                 kept.clear();
                 deferred.clear();
@@ -677,8 +679,7 @@ impl Simulation {
         if let Some(close) = close_next {
             // the pairs that reach beyond their segment, now that every particle has moved
             let (pos, vel) = (&*pos, &*vel);
-            let work = if nseg > 1 { usize::MAX } else { 0 };
-            par::update_blocks(&mut fs.seg_lists, work, |_, (kept, deferred)| {
+            par::update_blocks(&mut fs.seg_lists, seg_work, |_, (kept, deferred)| {
                 for &c in deferred.iter() {
                     let (i, j) = cand[c as usize];
                     let (iu, ju) = (i as usize, j as usize);
