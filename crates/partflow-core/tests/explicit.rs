@@ -115,7 +115,7 @@ fn nearfield_gas_matches_general_pipeline() {
     assert!(done.record().ledger.impact > 0.0);
 }
 
-/// The fast path with 1 and 2 threads: bit-identical (its chunks and blocks are fixed by the
+/// The fast path with 1, 2 and 3 threads: bit-identical (its sums' blocks are fixed by the
 /// particle count, not by the thread count).
 #[cfg(feature = "parallel")]
 #[test]
@@ -132,9 +132,12 @@ fn fast_path_serial_and_parallel_agree_bitwise() {
             (bits(&sim.state.position), bits(&sim.state.velocity), sim.steps, sim.record().ledger)
         })
     };
-    let (a, b) = (run(1), run(2));
-    assert_eq!(a.2, b.2);
-    assert!(a.0 == b.0 && a.1 == b.1, "states differ");
-    assert_eq!(a.3, b.3);
+    // (3 threads: the state pass's segments follow the thread count; the results must not)
+    let (a, b, c) = (run(1), run(2), run(3));
+    for x in [&b, &c] {
+        assert_eq!(a.2, x.2);
+        assert!(a.0 == x.0 && a.1 == x.1, "states differ");
+        assert_eq!(a.3, x.3);
+    }
     assert!(a.3.impact > 0.0);
 }

@@ -88,6 +88,8 @@ pub(crate) struct Scratch {
     /// Per segment of the state pass: candidates kept, and those whose partner the segment
     /// had not moved yet (tested after the pass).
     seg_lists: Vec<(Pairs, Vec<u32>)>,
+    /// Blocks of each segment of the state pass.
+    seg_blocks: Vec<usize>,
     /// What the scan goes through: `near` merged with last step's contacts.
     scan_list: Vec<(u32, u32)>,
 }
@@ -102,6 +104,7 @@ impl Scratch {
             + b(&self.near)
             + self.seg_lists.iter().map(|(a, d)| b(a) + b(d)).sum::<usize>()
             + b(&self.scan_list)
+            + b(&self.seg_blocks)
     }
 }
 
@@ -437,10 +440,21 @@ impl Simulation {
             let mut cursor = prev.partition_point(|p| (p.i, p.j) < mine[0]);
             for (k, &(i, j)) in mine.iter().enumerate() {
                 // partners lie ahead of the sequential stream (j > i): ask for them early
-                if let Some(&(_, jf)) = mine.get(k + PREFETCH) {
+                if let Some(&(i_f, jf)) = mine.get(k + PREFETCH) {
                     if jf < WALL {
                         prefetch(&st.position[jf as usize]);
                         prefetch(&st.radius[jf as usize]);
+                        if use_near {
+                            prefetch(&st.velocity[jf as usize]);
+                            prefetch(&m[jf as usize]);
+                        }
+                    }
+                    if use_near {
+                        let iu = i_f as usize;
+                        prefetch(&st.position[iu]);
+                        prefetch(&st.radius[iu]);
+                        prefetch(&st.velocity[iu]);
+                        prefetch(&m[iu]);
                     }
                 }
                 let iu = i as usize;
@@ -639,8 +653,24 @@ impl Simulation {
         // 5.45 ns per particle-step; before that, from the Python thread, a second thread lost
         // below ~40,000), long against the index span of a pair (~ a plane of the cells the
         // particles were ordered by) so that few pairs cross into the next one.
-        let per = if par::worth(n) { (8 * fs.trail).div_ceil(BLOCK).max(1) } else { nb.max(1) };
-        let nseg = nb.div_ceil(per);
+        // Guided: each segment takes 1/(2 × threads) of the blocks left, at most ~8 × trail
+        // particles and at least one block, so the pass ends on segments of one block (one
+        // thread ran up to half a segment of 5 blocks alone at the end: perf on the 125,000
+        // gas, 2 threads, showed the other spinning ~60 µs per step).
+        let most = (8 * fs.trail).div_ceil(BLOCK).max(1);
+        let share = 2 * par::threads();
+        fs.seg_blocks.clear();
+        if par::worth(n) {
+            let mut left = nb;
+            while left > 0 {
+                let b = left.div_ceil(share).min(most);
+                fs.seg_blocks.push(b);
+                left -= b;
+            }
+        } else {
+            fs.seg_blocks.push(nb.max(1));
+        }
+        let nseg = fs.seg_blocks.len();
         // (one task per segment: in parallel whenever there are several)
         let seg_work = if nseg > 1 { usize::MAX } else { 0 };
         fs.blocks.resize(nb, BlockOut::default());
@@ -649,14 +679,16 @@ impl Simulation {
         {
             let (mut pr, mut vr, mut br) = (&mut pos[..], &mut vel[..], &mut fs.blocks[..]);
             let mut segs = Vec::with_capacity(nseg);
-            for (s, lists) in fs.seg_lists.iter_mut().enumerate() {
-                let blocks = per.min(nb - (s * per).min(nb));
+            let mut first = 0;
+            for (lists, &blocks) in fs.seg_lists.iter_mut().zip(&fs.seg_blocks) {
+                let blocks = blocks.min(br.len());
                 let len = (blocks * BLOCK).min(pr.len());
                 let (p, p_rest) = std::mem::take(&mut pr).split_at_mut(len);
                 let (v, v_rest) = std::mem::take(&mut vr).split_at_mut(len);
                 let (b, b_rest) = std::mem::take(&mut br).split_at_mut(blocks);
                 (pr, vr, br) = (p_rest, v_rest, b_rest);
-                segs.push((s * per * BLOCK, p, v, b, lists));
+                segs.push((first * BLOCK, p, v, b, lists));
+                first += blocks;
             }
             par::update_blocks(&mut segs, seg_work, |_, (start, rs, vs, bo, (kept, deferred))| {
                 let (start, len) = (*start, rs.len());
