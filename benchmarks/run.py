@@ -47,8 +47,8 @@ fix 1 all nve/sphere
 run ${steps}
 """
 
-#: Least number of runs of each size below the largest in the sweep.
-SWEEP_REPEATS = 7
+#: Runs per round of each size below the largest in the sweep (their median is the round's).
+SWEEP_SMALL = 3
 
 SCENARIO = """[run]
 t_end = {t_end}
@@ -155,7 +155,7 @@ def main():
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sweep", type=int, nargs="*", default=[10_000, 100_000, 1_000_000], help="particle counts of the scaling sweep")
-    ap.add_argument("--sweep-steps", type=int, default=1000, help="steps at every size (the same physical time; smaller sizes take the median of max(--repeats, 7) runs)")
+    ap.add_argument("--sweep-steps", type=int, default=1000, help="steps at every size (the same physical time), in --repeats rounds; sizes below the largest take the median of 3 runs per round")
     ap.add_argument("--adaptive-t-end", type=float, default=1.0, help="physical time of the adaptive-scheme comparison (15,625 particles)")
     ap.add_argument("--dt-max", type=float, default=0.008, help="largest step of the adaptive run (0.01 reaches 2.0 %% from the fixed-step cooling curve, 0.007 1.4 %%)")
     args = ap.parse_args()
@@ -182,20 +182,31 @@ def main():
         entry["paired_2t_loop"] = statistics.median(a["sim_wall"] / b["sim_wall"] for a, b in zip(runs["partflow_1"], runs["partflow_2"]))
         rows.append(entry)
         print(json.dumps(entry), flush=True)
+    # The sweep in rounds too (every size once per round, the short small-size runs three
+    # times and their median), its ratios to the smallest size taken round by round: the
+    # machine's speed drifts between minutes, and the largest run alone takes ~20 s
+    per_round = {n: [] for n in args.sweep}
+    for _ in range(args.repeats):
+        for n in args.sweep:
+            L = (n / 0.3 * 4 / 3 * 3.141592653589793 * 0.125) ** (1 / 3)  # volume fraction 0.3
+            # the same steps (the same physical time: the gas cools) at every size; a 0.1 s run
+            # at 10^4 scatters by ±20 % alone
+            reps = 1 if n == max(args.sweep) else SWEEP_SMALL
+            runs = sorted((run_partflow(n, round(L, 6), args.sweep_steps, 1, work) for _ in range(reps)), key=lambda r: r["sim_wall"])
+            r = runs[len(runs) // 2]
+            r["n"] = n
+            r["ns_per_particle_step"] = 1e9 * r["sim_wall"] / (n * r["steps"])
+            r["bytes_per_particle"] = 1024 * r["rss_kb"] / n
+            per_round[n].append(r)
+            print(json.dumps(r), flush=True)
     sweep = []
+    small = per_round[args.sweep[0]]
     for n in args.sweep:
-        L = (n / 0.3 * 4 / 3 * 3.141592653589793 * 0.125) ** (1 / 3)  # volume fraction 0.3
-        # the same steps (the same physical time: the gas cools) at every size; the short
-        # small-size runs (0.1 s at 10^4: ±20 % alone) are repeated, at least 7 times, and
-        # their median taken
-        reps = 1 if n == max(args.sweep) else max(args.repeats, SWEEP_REPEATS)
-        runs = sorted((run_partflow(n, round(L, 6), args.sweep_steps, 1, work) for _ in range(reps)), key=lambda r: r["sim_wall"])
-        r = runs[len(runs) // 2]
-        r["n"] = n
-        r["ns_per_particle_step"] = 1e9 * r["sim_wall"] / (n * r["steps"])
-        r["bytes_per_particle"] = 1024 * r["rss_kb"] / n
+        rs = per_round[n]
+        r = dict(sorted(rs, key=lambda r: r["sim_wall"])[len(rs) // 2])
+        r["relative"] = statistics.median(a["ns_per_particle_step"] / b["ns_per_particle_step"] for a, b in zip(rs, small))
+        r["rounds"] = [x["ns_per_particle_step"] for x in rs]
         sweep.append(r)
-        print(json.dumps(r), flush=True)
     adaptive = None
     if args.adaptive_t_end > 0:
         L, n = 30, 15625
@@ -244,10 +255,10 @@ def write_results(rows, sweep, args, have_lammps, adaptive=None):
         if "lammps" in e else f"{e['n']:,}: partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t)" for e in rows) + ".", "",
         "Simulation loop alone (partflow's `wall_time_s`, 1 thread): " + "; ".join(f"{e['n']:,}: {e['partflow_1']['sim_wall']:.2f} s, {1e9 * e['partflow_1']['sim_wall'] / (e['n'] * args.steps):.1f} ns per particle-step" for e in rows) + ".", "",
         "partflow stage seconds (1 thread): " + "; ".join(f"{e['n']:,}: " + ", ".join(f"{k} {v:.2f}" for k, v in e["partflow_1"]["stages"].items()) for e in rows) + ".", "",
-        f"## Scaling sweep (partflow, 1 thread, same gas, {args.sweep_steps} steps; median of {max(args.repeats, SWEEP_REPEATS)} runs below the largest size)", "",
-        "| particles | ns per particle-step (simulation loop) | relative to the smallest | peak RSS of the whole process [bytes/particle] |", "|---|---|---|---|"]
+        f"## Scaling sweep (partflow, 1 thread, same gas, {args.sweep_steps} steps; {args.repeats} rounds, each size once per round, the sizes below the largest as the median of {SWEEP_SMALL} runs)", "",
+        "| particles | ns per particle-step (simulation loop), median | the rounds | relative to the smallest (median of the rounds' ratios) | peak RSS of the whole process [bytes/particle] |", "|---|---|---|---|---|"]
     for r in sweep:
-        out.append(f"| {r['n']:,} | {r['ns_per_particle_step']:.1f} | {r['ns_per_particle_step'] / sweep[0]['ns_per_particle_step']:.2f} | {r['bytes_per_particle']:.0f} |")
+        out.append(f"| {r['n']:,} | {r['ns_per_particle_step']:.1f} | {', '.join(f'{x:.1f}' for x in r['rounds'])} | {r['relative']:.2f} | {r['bytes_per_particle']:.0f} |")
     if adaptive:
         a, f, lm = adaptive["adaptive"], adaptive["fixed"], adaptive["lammps"]
         dev = max(abs(x - y) / y for x, y in zip(a["ke"], f["ke"]))

@@ -614,6 +614,9 @@ impl Simulation {
         let free = f0.is_none() && g.iter().all(|x| x.to_bits() == 0);
         let gravity = g != [0.0; 3];
         let update = |k: usize, rs: &mut [Vec3], vs: &mut [Vec3]| -> BlockOut {
+            // (a copy in registers: through the reference the box was loaded anew for every
+            // particle, as the writes through `rs` might alias it)
+            let dom = *dom;
             let mut o = BlockOut::default();
             let mut vmax2 = 0.0f64;
             for (t, (rp, vp)) in rs.iter_mut().zip(vs.iter_mut()).enumerate() {
