@@ -9,7 +9,6 @@ resolved scenario, and running that again gives the same result. Errors are
 from __future__ import annotations
 
 import copy
-import difflib
 import math
 import tomllib
 from pathlib import Path
@@ -83,6 +82,8 @@ DEFAULT_SCENARIO: dict[str, Any] = {
 
 
 def _suggest(key: str, known) -> str:
+    import difflib  # (only for an error: ~2 ms of every start otherwise)
+
     close = difflib.get_close_matches(key, list(known), n=1)
     return f" (did you mean {close[0]}?)" if close else ""
 

@@ -226,11 +226,17 @@ class Simulation:
 def _digest(sc: Scenario) -> str:
     """Identifies a scenario up to its end time (which `resume --t-end` may change)."""
     import copy
-    import hashlib
+
+    try:
+        # CPython's own SHA-256 (the same digest): hashlib loads OpenSSL first, 4-8 ms of
+        # every run's start on this machine
+        from _sha256 import sha256
+    except ImportError:
+        from hashlib import sha256
 
     d = copy.deepcopy(sc.data)
     d["run"].pop("t_end", None)
-    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
+    return sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
 def _write_row(writer, fh, r):
