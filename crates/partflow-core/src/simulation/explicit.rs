@@ -15,7 +15,6 @@
 //! one pass over the state, in place: v' = v + Δt F/m (+ Σ impulses/m), r' = wrap(r + Δt v'),
 //!     with the block sums the step needs (finiteness, gravity work, max |v'|); trailing it,
 //!     the candidates the next step's reach filter can keep          (a few per cent of them)
-//!     with copies of both particles, so that the next scan reads one list in sequence
 //! ```
 //!
 //! Nothing is allocated per step once the buffers are warm but the state pass's list of its
@@ -50,42 +49,6 @@ fn prefetch<T>(x: &T) {
 /// Pairs `(i, j)` of particle indices (j ≥ `WALL`: a wall face).
 type Pairs = Vec<(u32, u32)>;
 
-/// What the contact scan reads of a particle: position [length], velocity [length/time],
-/// radius [length], mass [mass].
-#[derive(Debug, Clone, Copy, Default)]
-struct Snap {
-    r: Vec3,
-    v: Vec3,
-    rad: f64,
-    m: f64,
-}
-
-/// An entry of the next step's scan list with copies of its particles (`b` unused for a
-/// wall), taken by the state pass while they are in the caches: the scan then reads one
-/// sequential list instead of eight scattered cache lines per entry (at 10^6 particles they
-/// miss every cache and the TLB).
-#[derive(Debug, Clone, Copy)]
-struct Near {
-    i: u32,
-    j: u32,
-    a: Snap,
-    b: Snap,
-}
-
-impl Near {
-    #[inline(always)]
-    fn of(i: u32, j: u32, a: Snap, b: Snap) -> Near {
-        Near { i, j, a, b }
-    }
-
-    /// The entry read from the state.
-    #[inline(always)]
-    fn from_state(st: &State, i: u32, j: u32) -> Near {
-        let snap = |p: usize| Snap { r: st.position[p], v: st.velocity[p], rad: st.radius[p], m: st.mass[p] };
-        Near { i, j, a: snap(i as usize), b: if j < WALL { snap(j as usize) } else { Snap::default() } }
-    }
-}
-
 /// Buffers of the fast path, kept between steps.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Scratch {
@@ -119,16 +82,16 @@ pub(crate) struct Scratch {
     /// its `close` is at most `near_close` (walls included), sorted; found by the state pass
     /// while the new positions are in the caches. Valid for the step whose count is
     /// `near_steps` and while the candidates are not refreshed.
-    near: Vec<Near>,
+    near: Vec<(u32, u32)>,
     near_close: f64,
     near_steps: Option<u64>,
     /// Per segment of the state pass: candidates kept, and those whose partner the segment
     /// had not moved yet (tested after the pass).
-    seg_lists: Vec<(Vec<Near>, Vec<u32>, Vec<Near>)>,
+    seg_lists: Vec<(Pairs, Vec<u32>)>,
     /// Blocks of each segment of the state pass.
     seg_blocks: Vec<usize>,
     /// What the scan goes through: `near` merged with last step's contacts.
-    scan_list: Vec<Near>,
+    scan_list: Vec<(u32, u32)>,
 }
 
 impl Scratch {
@@ -139,7 +102,7 @@ impl Scratch {
         }
         b(&self.cand) + b(&self.cand_rsum) + self.cand_chunks.iter().map(|(a, r)| b(a) + b(r)).sum::<usize>() + b(&self.local) + b(&self.glob) + b(&self.mass) + b(&self.v_end) + b(&self.r_end) + b(&self.blocks)
             + b(&self.near)
-            + self.seg_lists.iter().map(|(a, d, l)| b(a) + b(d) + b(l)).sum::<usize>()
+            + self.seg_lists.iter().map(|(a, d)| b(a) + b(d)).sum::<usize>()
             + b(&self.scan_list)
             + b(&self.seg_blocks)
     }
@@ -212,18 +175,16 @@ fn keep(dom: &Domain, ri: Vec3, rj: Vec3, vi: Vec3, vj: Vec3, rsum: f64, close: 
 /// the next `c`. `rs`, `vs` start at particle `start`.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-fn filter_run(cand: &[(u32, u32)], rsum: &[f64], mut c: usize, upto: usize, (rs, vs, rad, m): (&[Vec3], &[Vec3], &[f64], &[f64]), start: usize, moved: usize, dom: &Domain, (close, free): (f64, bool), kept: &mut Vec<Near>, deferred: &mut Vec<u32>) -> usize {
-    // (rs, vs: the segment from particle `start`; rad, m: all particles)
-    let snap = |p: usize| Snap { r: rs[p - start], v: vs[p - start], rad: rad[p], m: m[p] };
+fn filter_run(cand: &[(u32, u32)], rsum: &[f64], mut c: usize, upto: usize, (rs, vs): (&[Vec3], &[Vec3]), start: usize, moved: usize, dom: &Domain, (close, free): (f64, bool), kept: &mut Vec<(u32, u32)>, deferred: &mut Vec<u32>) -> usize {
     while c < cand.len() && (cand[c].0 as usize) < upto {
         let (i, j) = cand[c];
         let (iu, ju) = (i as usize - start, j as usize);
         if j >= WALL {
-            kept.push(Near::of(i, j, snap(i as usize), Snap::default()));
+            kept.push((i, j));
         } else if ju < moved {
             let ju = ju - start;
             if keep(dom, rs[iu], rs[ju], vs[iu], vs[ju], rsum[c], close, free) {
-                kept.push(Near::of(i, j, snap(i as usize), snap(j as usize)));
+                kept.push((i, j));
             }
         } else {
             deferred.push(c as u32);
@@ -233,30 +194,29 @@ fn filter_run(cand: &[(u32, u32)], rsum: &[f64], mut c: usize, upto: usize, (rs,
     c
 }
 
-/// `out` = the sorted union of the entries `a` and the pairs of the contacts `b` (both
-/// sorted); those only in `b` are read from the state `st`.
-fn merge_pairs(a: &[Near], b: &[Contact], st: &State, out: &mut Vec<Near>) {
+/// `out` = the sorted union of the pairs `a` and the pairs of the contacts `b` (both sorted).
+fn merge_pairs(a: &[(u32, u32)], b: &[Contact], out: &mut Vec<(u32, u32)>) {
     out.clear();
     out.reserve(a.len() + b.len());
     let (mut x, mut y) = (0, 0);
     while x < a.len() || y < b.len() {
         let pb = b.get(y).map(|c| (c.i, c.j));
         match (a.get(x), pb) {
-            (Some(p), Some(q)) if (p.i, p.j) == q => {
-                out.push(*p);
+            (Some(&p), Some(q)) if p == q => {
+                out.push(p);
                 x += 1;
                 y += 1;
             }
-            (Some(p), Some(q)) if (p.i, p.j) > q => {
-                out.push(Near::from_state(st, q.0, q.1));
+            (Some(&p), Some(q)) if p > q => {
+                out.push(q);
                 y += 1;
             }
-            (Some(p), _) => {
-                out.push(*p);
+            (Some(&p), _) => {
+                out.push(p);
                 x += 1;
             }
             (None, Some(q)) => {
-                out.push(Near::from_state(st, q.0, q.1));
+                out.push(q);
                 y += 1;
             }
             (None, None) => unreachable!(),
@@ -453,7 +413,7 @@ impl Simulation {
     /// comparison.
     fn scan_contacts(&mut self, dt: f64, skin: f64, reach: f64, phi: f64, theta: f64) {
         let (st, dom, prev) = (&self.state, &self.domain, &self.prev_contacts);
-        let g = self.params.gravity;
+        let (m, g) = (&st.mass, self.params.gravity);
         let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
         let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
         let close = 2.0 * reach * (1.0 + 1e-6);
@@ -463,62 +423,55 @@ impl Simulation {
         // so going through `near` and last step's contacts finds the same contacts.
         let use_near = fs.near_steps == Some(self.steps) && close <= fs.near_close;
         if use_near {
-            merge_pairs(&fs.near, prev, st, &mut fs.scan_list);
+            merge_pairs(&fs.near, prev, &mut fs.scan_list);
         }
-        let (list, cand) = (&fs.scan_list, &fs.cand);
-        let nc = if use_near { list.len() } else { cand.len() };
+        let cand: &[(u32, u32)] = if use_near { &fs.scan_list } else { &fs.cand };
+        let nc = cand.len();
         // (measured: below ~16,000 entries of the full list a second thread costs more than
-        // it saves. The state pass's entries nearly all pass the reach filter: 590 of them at
-        // 125,000 particles took 60 µs per step on one thread, reading both particles
-        // scattered; with the team, in 4 chunks, 2 threads 61–70 → 36–42 µs)
+        // it saves. The state pass's entries nearly all pass the reach filter and each costs
+        // ~100 ns, scattered reads of both particles: 590 of them at 125,000 particles took
+        // 60 µs per step on one thread; with the team, in 4 chunks, 2 threads 61–70 → 36–42 µs)
         let (chunk, work) = if use_near { (nc.div_ceil(4).max(128), 32 * nc) } else { (SCAN, nc / 2) };
         fs.chunks.resize(nc.div_ceil(chunk), Vec::new());
         fs.chunks.truncate(nc.div_ceil(chunk));
         par::update_blocks(&mut fs.chunks, work, |ch, out| {
             out.clear();
-            let (lo, hi) = (ch * chunk, ((ch + 1) * chunk).min(nc));
-            let pair = |k: usize| if use_near { (list[k].i, list[k].j) } else { cand[k] };
-            let mut cursor = prev.partition_point(|p| (p.i, p.j) < pair(lo));
-            for k in lo..hi {
-                let (i, j) = pair(k);
+            let mine = &cand[ch * chunk..((ch + 1) * chunk).min(nc)];
+            let mut cursor = prev.partition_point(|p| (p.i, p.j) < mine[0]);
+            for (k, &(i, j)) in mine.iter().enumerate() {
+                // partners lie ahead of the sequential stream (j > i): ask for them early
+                if let Some(&(i_f, jf)) = mine.get(k + PREFETCH) {
+                    if jf < WALL {
+                        prefetch(&st.position[jf as usize]);
+                        prefetch(&st.radius[jf as usize]);
+                        if use_near {
+                            prefetch(&st.velocity[jf as usize]);
+                            prefetch(&m[jf as usize]);
+                        }
+                    }
+                    if use_near {
+                        let iu = i_f as usize;
+                        prefetch(&st.position[iu]);
+                        prefetch(&st.radius[iu]);
+                        prefetch(&st.velocity[iu]);
+                        prefetch(&m[iu]);
+                    }
+                }
+                let iu = i as usize;
                 while cursor < prev.len() && (prev[cursor].i, prev[cursor].j) < (i, j) {
                     cursor += 1;
                 }
                 let p = &prev[cursor.min(prev.len().saturating_sub(1))..];
                 let warm = !p.is_empty() && (p[0].i, p[0].j) == (i, j) && p[0].resting && p[0].lambda > 0.0;
-                let reach_out = |ri: Vec3, rj: Vec3, rsum: f64| {
-                    let d = dom.delta(ri, rj);
-                    beyond_reach(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], rsum, close)
-                };
-                let e = if use_near {
-                    list[k]
-                } else {
-                    // partners lie ahead of the sequential stream (j > i): ask for them early
-                    if let Some(&(_, jf)) = cand[..hi].get(k + PREFETCH) {
-                        if jf < WALL {
-                            prefetch(&st.position[jf as usize]);
-                            prefetch(&st.radius[jf as usize]);
-                        }
-                    }
-                    // (nearly all of the full list is out of reach: test before reading the
-                    // velocities and masses)
-                    let (iu, ju) = (i as usize, j as usize);
-                    if !warm && j < WALL && reach_out(st.position[iu], st.position[ju], st.radius[iu] + st.radius[ju]) {
+                let (ri, rad) = (st.position[iu], st.radius[iu]);
+                if !warm && j < WALL {
+                    let ju = j as usize;
+                    let d = dom.delta(ri, st.position[ju]);
+                    if beyond_reach(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], rad + st.radius[ju], close) {
                         continue;
                     }
-                    Near::from_state(st, i, j)
-                };
-                let (a, b) = (&e.a, &e.b);
-                let (ri, rad) = (a.r, a.rad);
-                if use_near && !warm && j < WALL && reach_out(ri, b.r, rad + b.rad) {
-                    continue;
                 }
-                // the smooth force: the near-field pass's, or m g (force(), from the copies)
-                let f = |p: u32, s: &Snap| match f0 {
-                    Some(f) => f[p as usize],
-                    None => [s.m * g[0], s.m * g[1], s.m * g[2]],
-                };
-                let vfi = v_free(a.v, a.m, f(i, a), dt, phi);
+                let vfi = v_free(st.velocity[iu], m[iu], force(f0, m, g, iu), dt, phi);
                 let (mut c, dv_free) = if j >= WALL {
                     let face = (j - WALL) as usize;
                     let (gap, sign) = dom.wall_gap(ri, rad, face);
@@ -527,23 +480,24 @@ impl Simulation {
                     }
                     let mut nrm = [0.0; 3];
                     nrm[face / 2] = sign;
-                    (new_contact(i, j, nrm, gap, a.v, a.m, rad, dt), vfi)
+                    (new_contact(i, j, nrm, gap, st.velocity[iu], m[iu], rad, dt), vfi)
                 } else {
-                    let d = dom.delta(ri, b.r);
-                    let dv_free = sub(vfi, v_free(b.v, b.m, f(j, b), dt, phi));
+                    let ju = j as usize;
+                    let d = dom.delta(ri, st.position[ju]);
+                    let dv_free = sub(vfi, v_free(st.velocity[ju], m[ju], force(f0, m, g, ju), dt, phi));
                     let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                     // apart and not closing (and not resting): cannot close within the step
-                    if !warm && apart_not_closing(d, d2, rad + b.rad, dv_free) {
+                    if !warm && apart_not_closing(d, d2, rad + st.radius[ju], dv_free) {
                         continue;
                     }
                     let dist = norm(d);
-                    let gap = dist - rad - b.rad;
+                    let gap = dist - rad - st.radius[ju];
                     if !(gap < skin && dist > 0.0) {
                         continue;
                     }
                     let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
-                    let (mi, mj) = (a.m, b.m);
-                    (new_contact(i, j, nrm, gap, sub(a.v, b.v), mi * mj / (mi + mj), rad.min(b.rad), dt), dv_free)
+                    let (mi, mj) = (m[iu], m[ju]);
+                    (new_contact(i, j, nrm, gap, sub(st.velocity[iu], st.velocity[ju]), mi * mj / (mi + mj), rad.min(st.radius[ju]), dt), dv_free)
                 };
                 if warm {
                     let p = &p[0];
@@ -653,7 +607,7 @@ impl Simulation {
         let fs = &mut self.fast;
         let (dom, g) = (&self.domain, self.params.gravity);
         let st = &mut self.state;
-        let (pos, vel, m, rad) = (&mut st.position, &mut st.velocity, &st.mass, &st.radius);
+        let (pos, vel, m) = (&mut st.position, &mut st.velocity, &st.mass);
         let (local, v_end, r_end, cand, rsum, trail) = (&fs.local, &fs.v_end, &fs.r_end, &fs.cand, &fs.cand_rsum, fs.trail);
         let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
         // without forces v_free = v + Δt/m (0·0 + 1·0) = v + 0 exactly (for g = +0 bits)
@@ -723,7 +677,7 @@ impl Simulation {
         // (one task per segment: in parallel whenever there are several)
         let seg_work = if nseg > 1 { usize::MAX } else { 0 };
         fs.blocks.resize(nb, BlockOut::default());
-        fs.seg_lists.resize(nseg, (Vec::new(), Vec::new(), Vec::new()));
+        fs.seg_lists.resize(nseg, (Vec::new(), Vec::new()));
         fs.seg_lists.truncate(nseg);
         {
             let (mut pr, mut vr, mut br) = (&mut pos[..], &mut vel[..], &mut fs.blocks[..]);
@@ -739,7 +693,7 @@ impl Simulation {
                 segs.push((first * BLOCK, p, v, b, lists));
                 first += blocks;
             }
-            par::update_blocks(&mut segs, seg_work, |_, (start, rs, vs, bo, (kept, deferred, _))| {
+            par::update_blocks(&mut segs, seg_work, |_, (start, rs, vs, bo, (kept, deferred))| {
                 let (start, len) = (*start, rs.len());
                 kept.clear();
                 deferred.clear();
@@ -753,39 +707,30 @@ impl Simulation {
                     *o = update(start / BLOCK + bk, &mut rs[lo..hi], &mut vs[lo..hi]);
                     // the candidates of particles `trail` behind the moved ones (all at the end)
                     let upto = if hi == len { start + len } else { (start + hi).saturating_sub(trail) };
-                    c = filter_run(&cand[..c_end], rsum, c, upto, (rs, vs, rad, m), start, start + hi, dom, (close, free), kept, deferred);
+                    c = filter_run(&cand[..c_end], rsum, c, upto, (rs, vs), start, start + hi, dom, (close, free), kept, deferred);
                 }
             });
         }
         if let Some(close) = close_next {
             // the pairs that reach beyond their segment, now that every particle has moved
             let (pos, vel) = (&*pos, &*vel);
-            par::update_blocks(&mut fs.seg_lists, seg_work, |_, (_, deferred, late)| {
-                late.clear();
+            par::update_blocks(&mut fs.seg_lists, seg_work, |_, (kept, deferred)| {
                 for &c in deferred.iter() {
                     let (i, j) = cand[c as usize];
                     let (iu, ju) = (i as usize, j as usize);
                     if keep(dom, pos[iu], pos[ju], vel[iu], vel[ju], rsum[c as usize], close, free) {
-                        let snap = |p: usize| Snap { r: pos[p], v: vel[p], rad: rad[p], m: m[p] };
-                        late.push(Near::of(i, j, snap(iu), snap(ju)));
+                        kept.push((i, j));
                     }
                 }
             });
-            // each segment's two sorted runs merged (its pairs lie in its own range of i, in
-            // order): no sort of the whole list (its 136-byte entries)
             fs.near.clear();
-            for (kept, _, late) in &fs.seg_lists {
-                let (mut x, mut y) = (0, 0);
-                while x < kept.len() || y < late.len() {
-                    let take_kept = y == late.len() || (x < kept.len() && (kept[x].i, kept[x].j) < (late[y].i, late[y].j));
-                    if take_kept {
-                        fs.near.push(kept[x]);
-                        x += 1;
-                    } else {
-                        fs.near.push(late[y]);
-                        y += 1;
-                    }
-                }
+            let mut late = false;
+            for (kept, deferred) in &fs.seg_lists {
+                fs.near.extend_from_slice(kept);
+                late |= !deferred.is_empty();
+            }
+            if late {
+                fs.near.sort_unstable();
             }
             fs.near_close = close;
         }
