@@ -169,10 +169,12 @@ def main():
         # by tens of per cent within minutes, and the runs of one round see the same speed;
         # the 2-thread gain is also taken round by round (median of the rounds' ratios)
         runs = {k: [] for k in ("lammps", "partflow_1", "partflow_2", "floor")}
-        for _ in range(args.repeats):
+        for k in range(args.repeats):
             if have_lammps:
                 runs["lammps"].append(run_lammps(L, args.steps, work))
-            for t in (1, 2):
+            # (1 thread first in even rounds, 2 threads first in odd ones: what the order does
+            # to the machine cancels in the median)
+            for t in (1, 2) if k % 2 == 0 else (2, 1):
                 runs[f"partflow_{t}"].append(run_partflow(n, L, args.steps, t, work))
             runs["floor"].append(run_floor(L, work))
         for k, v in runs.items():
@@ -180,6 +182,7 @@ def main():
                 entry[k] = sorted(v, key=lambda r: r["wall"])[len(v) // 2]
         entry["paired_2t"] = statistics.median(a["wall"] / b["wall"] for a, b in zip(runs["partflow_1"], runs["partflow_2"]))
         entry["paired_2t_loop"] = statistics.median(a["sim_wall"] / b["sim_wall"] for a, b in zip(runs["partflow_1"], runs["partflow_2"]))
+        entry["rounds_2t"] = [(a["wall"] / b["wall"], a["sim_wall"] / b["sim_wall"]) for a, b in zip(runs["partflow_1"], runs["partflow_2"])]
         rows.append(entry)
         print(json.dumps(entry), flush=True)
     # The sweep in rounds too (every size once per round, the short small-size runs three
@@ -244,7 +247,9 @@ def write_results(rows, sweep, args, have_lammps, adaptive=None):
         rss = f"{lm['rss_kb'] / 1024:.0f}" if lm else "–"
         out.append(f"| {e['n']:,} | {lm_wall} | {p1['wall']:.2f} | {p2['wall']:.2f} | {ratio} | {e['paired_2t']:.2f}× | {e['paired_2t_loop']:.2f}× | {rss} / {p1['rss_kb'] / 1024:.0f} |")
     out += ["", "Walls are medians over the rounds; the 2-thread gains are medians of the rounds' ratios (each round runs "
-            "LAMMPS, partflow on 1 thread, on 2 threads and the serial floor in turn)."]
+            "LAMMPS, partflow on 1 and on 2 threads, the order of those two alternating from round to round, and the serial floor). "
+            "The rounds' 2-thread gains, whole process (loop): " + "; ".join(
+                f"{e['n']:,}: " + ", ".join(f"{w:.2f} ({lp:.2f})" for w, lp in e["rounds_2t"]) for e in rows) + "."]
     out += ["", "Serial floor (the same `partflow run` with one particle and one step: interpreter start, imports, validation, "
             "set-up, writes) and the most two threads could give the whole process if everything else halved "
             "(floor + (1-thread wall − floor) / 2): " + "; ".join(
