@@ -123,6 +123,14 @@ impl CellList {
         let ys: Vec<([usize; 5], usize)> = (0..dims[1]).map(|c| axis_cells(dims[1], domain.periodic[1], c, k)).collect();
         let zs: Vec<([usize; 5], usize)> = (0..dims[2]).map(|c| axis_cells(dims[2], domain.periodic[2], c, k)).collect();
         let xr: Vec<([(usize, usize); 2], usize)> = (0..dims[0]).map(|c| x_runs(dims[0], domain.periodic[0], c, k)).collect();
+        // Half rows from half a stencil: each pair once, from the cell that comes first in
+        // the stencil's order; needs every periodic axis to hold the whole stencil (no cell
+        // reached twice)
+        if half && (0..3).all(|a| !domain.periodic[a] || dims[a] > 2 * k) {
+            self.half_rows(domain, base, skin, k, out);
+            self.sorted = Vec::new();
+            return;
+        }
         // Rows in chunks, each chunk scanned serially; chunks concatenated in order.
         const CH: usize = 2048;
         let nch = n.div_ceil(CH);
@@ -184,6 +192,115 @@ impl CellList {
             }
             out.list.extend_from_slice(list);
         }
+    }
+}
+
+impl CellList {
+    /// Half rows (each pair in the row of its lower index, sorted) from the cells binned by
+    /// [`build_rows`](Self::build_rows): every particle against the later ones of its own
+    /// cell and all of the cells after its own in the (2k+1)³ stencil's order (13 of 26 for
+    /// k = 1, 62 of 124 for k = 2), so half the candidates of the full stencil; the pairs
+    /// found are regrouped by lower index.
+    fn half_rows(&self, domain: &Domain, base: f64, skin: f64, k: usize, out: &mut Neighbors) {
+        let n = self.order.len();
+        let (dims, cell_start, order, cell_of, sorted) = (self.dims, &self.cell_start, &self.order, &self.cell_of, &self.sorted);
+        let ki = k as i64;
+        // the later half of the stencil's offsets, in (z, y, x) order
+        let mut fwd: Vec<[i64; 3]> = Vec::with_capacity(62);
+        for dz in -ki..=ki {
+            for dy in -ki..=ki {
+                for dx in -ki..=ki {
+                    if (dz, dy, dx) > (0, 0, 0) {
+                        fwd.push([dx, dy, dz]);
+                    }
+                }
+            }
+        }
+        let wrap = |c: i64, a: usize| -> Option<usize> {
+            let d = dims[a] as i64;
+            if (0..d).contains(&c) {
+                Some(c as usize)
+            } else if domain.periodic[a] {
+                Some(c.rem_euclid(d) as usize)
+            } else {
+                None
+            }
+        };
+        // slots (particles in cell order) in chunks, each emitting its pairs (lower, upper)
+        const CH: usize = 2048;
+        let nch = n.div_ceil(CH);
+        let mut chunks: Vec<Vec<(u32, u32)>> = vec![Vec::new(); nch];
+        // ~13 cells scanned per particle (62 half-width ones for k = 2)
+        par::update_blocks(&mut chunks, 8 * n, |ch, pairs| {
+            let domain = *domain;
+            pairs.clear();
+            let mut cells: Vec<usize> = Vec::with_capacity(fwd.len());
+            let mut last_cell = usize::MAX;
+            for s in ch * CH..((ch + 1) * CH).min(n) {
+                let (i, (ri, rad_i)) = (order[s] as usize, sorted[s]);
+                let c = cell_of[i] as usize;
+                if c != last_cell {
+                    // the forward cells of c (once per cell, not per particle)
+                    last_cell = c;
+                    cells.clear();
+                    let cc = [(c % dims[0]) as i64, ((c / dims[0]) % dims[1]) as i64, (c / (dims[0] * dims[1])) as i64];
+                    for o in &fwd {
+                        if let (Some(x), Some(y), Some(z)) = (wrap(cc[0] + o[0], 0), wrap(cc[1] + o[1], 1), wrap(cc[2] + o[2], 2)) {
+                            cells.push((z * dims[1] + y) * dims[0] + x);
+                        }
+                    }
+                }
+                let mut test = |t: usize| {
+                    let (pj, rad_j) = sorted[t];
+                    let d = domain.delta(ri, pj);
+                    let r = base.max(rad_i + rad_j) + skin;
+                    if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r * r {
+                        let j = order[t];
+                        pairs.push(((i as u32).min(j), (i as u32).max(j)));
+                    }
+                };
+                for t in s + 1..cell_start[c + 1] as usize {
+                    test(t);
+                }
+                for &c2 in &cells {
+                    for t in cell_start[c2] as usize..cell_start[c2 + 1] as usize {
+                        test(t);
+                    }
+                }
+            }
+        });
+        // regrouped by lower index: counted, placed, each row sorted
+        out.start.clear();
+        out.start.resize(n + 1, 0);
+        for &(a, _) in chunks.iter().flatten() {
+            out.start[a as usize + 1] += 1;
+        }
+        for i in 0..n {
+            out.start[i + 1] += out.start[i];
+        }
+        out.list.clear();
+        out.list.resize(out.start[n] as usize, 0);
+        let mut next: Vec<u32> = out.start[..n].to_vec();
+        for &(a, b) in chunks.iter().flatten() {
+            out.list[next[a as usize] as usize] = b;
+            next[a as usize] += 1;
+        }
+        // rows sorted in blocks of rows, in parallel
+        let mut blocks: Vec<&mut [u32]> = Vec::with_capacity(nch);
+        let mut rest = &mut out.list[..];
+        for ch in 0..nch {
+            let len = (out.start[((ch + 1) * CH).min(n)] - out.start[ch * CH]) as usize;
+            let (b, r) = std::mem::take(&mut rest).split_at_mut(len);
+            blocks.push(b);
+            rest = r;
+        }
+        let start = &out.start;
+        par::update_blocks(&mut blocks, 4 * n, |ch, b| {
+            let first = start[ch * CH];
+            for i in ch * CH..((ch + 1) * CH).min(n) {
+                b[(start[i] - first) as usize..(start[i + 1] - first) as usize].sort_unstable();
+            }
+        });
     }
 }
 
