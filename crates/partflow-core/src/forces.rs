@@ -20,11 +20,27 @@ pub struct NearField {
     pub cutoff: f64,
 }
 
+/// d^(−β): by multiplication for whole β up to 16 (the book's laws have β = 1, 2), `powf`
+/// otherwise. `powf` took ~12 % of the default scenario's samples (two calls per pair and
+/// iteration); the products and the reciprocal round within a few ulps of it.
+#[inline(always)]
+fn inv_pow(d: f64, beta: f64) -> f64 {
+    if beta == 1.0 {
+        1.0 / d
+    } else if beta == 2.0 {
+        1.0 / (d * d)
+    } else if beta == beta.trunc() && beta.abs() <= 16.0 {
+        d.powi(-(beta as i32))
+    } else {
+        d.powf(-beta)
+    }
+}
+
 impl NearField {
     /// Force magnitude f(d) [force]; positive pulls the pair together.
     #[inline]
     pub fn force(&self, d: f64) -> f64 {
-        self.alpha1 * d.powf(-self.beta1) - self.alpha2 * d.powf(-self.beta2)
+        self.alpha1 * inv_pow(d, self.beta1) - self.alpha2 * inv_pow(d, self.beta2)
     }
 
     #[inline]
@@ -32,7 +48,7 @@ impl NearField {
         if (beta - 1.0).abs() < 1e-12 {
             alpha * d.ln()
         } else {
-            alpha * d.powf(1.0 - beta) / (1.0 - beta)
+            alpha * inv_pow(d, beta - 1.0) / (1.0 - beta)
         }
     }
 
@@ -126,4 +142,29 @@ pub fn nearfield_energy(position: &[Vec3], nf: &NearField, nb: &Neighbors, domai
         }
         e
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The multiplied powers agree with `powf` to a few ulps (whole β), and are `powf`
+    /// itself otherwise; the potential stays the force's antiderivative.
+    #[test]
+    fn inv_pow_matches_powf() {
+        for beta in [1.0, 2.0, 3.0, 6.0, 12.0, 16.0, -2.0, 0.0, 0.5, 1.5, 2.7, 17.0] {
+            for d in [1e-3, 0.0137, 0.5, 1.0, 3.3, 250.0] {
+                let (a, b) = (inv_pow(d, beta), d.powf(-beta));
+                assert!((a - b).abs() <= 1e-14 * b.abs(), "beta {beta}, d {d}: {a} vs {b}");
+            }
+        }
+        let nf = NearField { alpha1: 2e-4, beta1: 1.0, alpha2: 3e-6, beta2: 2.0, cutoff: 0.1 };
+        for d in [0.02, 0.05, 0.08] {
+            // dV/dd (= f, the potential's convention) by a central difference (h = 1e-6:
+            // truncation ~1e-9, rounding ~1e-9 relative)
+            let h = 1e-6;
+            let fd = (nf.potential(d + h) - nf.potential(d - h)) / (2.0 * h);
+            assert!((fd - nf.force(d)).abs() <= 1e-6 * nf.force(d).abs().max(1e-3), "d {d}: {fd} vs {}", nf.force(d));
+        }
+    }
 }
