@@ -104,7 +104,10 @@ pub fn smooth_forces(
     domain: &Domain,
     force: &mut [Vec3],
 ) {
-    par::fill(force, |i| {
+    // (each particle reads its row: a few ns per neighbour, split from ~8192 / (1 + row)
+    // particles; the default scenario's 2,500 spheres ran serially before)
+    let weight = if nearfield.is_some() { 1 + nb.list.len() / force.len().max(1) } else { 1 };
+    par::fill_heavy(force, weight, |i| {
         let m = mass[i];
         let mut f = [m * gravity[0], m * gravity[1], m * gravity[2]];
         if let Some(nf) = nearfield {

@@ -22,13 +22,33 @@ pub(crate) fn update<T: Send, F>(out: &mut [T], f: F)
 where
     F: Fn(usize, &mut T) + Sync + Send,
 {
+    update_heavy(out, 1, f);
+}
+
+/// `out[i] = f(i)` for every `i`, for elements about `weight` times the work of [`fill`]'s
+/// (a few ns): split across threads from 2 × 4096 / `weight` elements on.
+#[inline]
+pub(crate) fn fill_heavy<T: Send, F>(out: &mut [T], weight: usize, f: F)
+where
+    F: Fn(usize) -> T + Sync + Send,
+{
+    update_heavy(out, weight, |i, o| *o = f(i));
+}
+
+/// [`update`] for elements about `weight` times heavier.
+#[inline]
+pub(crate) fn update_heavy<T: Send, F>(out: &mut [T], weight: usize, f: F)
+where
+    F: Fn(usize, &mut T) + Sync + Send,
+{
     #[cfg(feature = "parallel")]
     {
         use rayon::prelude::*;
         let threads = rayon::current_num_threads();
-        if out.len() >= 2 * MIN_LEN && threads > 1 {
-            // pieces of at least MIN_LEN, ~8 per thread
-            let piece = MIN_LEN.max(out.len().div_ceil(8 * threads));
+        let min_len = (MIN_LEN / weight.max(1)).max(1);
+        if out.len() >= 2 * min_len && threads > 1 {
+            // pieces of at least min_len, ~8 per thread
+            let piece = min_len.max(out.len().div_ceil(8 * threads));
             let len = out.len();
             let base = Shared(out.as_mut_ptr());
             let ran = team::run(len.div_ceil(piece), &|t| {
@@ -38,11 +58,12 @@ where
                 }
             });
             if !ran {
-                out.par_iter_mut().with_min_len(MIN_LEN).enumerate().for_each(|(i, o)| f(i, o));
+                out.par_iter_mut().with_min_len(min_len).enumerate().for_each(|(i, o)| f(i, o));
             }
             return;
         }
     }
+    let _ = weight;
     for (i, o) in out.iter_mut().enumerate() {
         f(i, o);
     }
