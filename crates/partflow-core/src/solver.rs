@@ -28,6 +28,14 @@ pub(crate) struct Solver {
     pub coupled: Vec<u32>,
     /// Particles of the coupled contacts (sorted, unique).
     pub touched: Vec<u32>,
+    /// The coupled contacts by colour (`by_colour[colour_start[c]..colour_start[c + 1]]`,
+    /// ascending): no two contacts of a colour share a particle, so a colour's updates are
+    /// independent and may run in any order, on any number of threads.
+    by_colour: Vec<u32>,
+    colour_start: Vec<u32>,
+    /// Colours taken at each particle (bit c), while colouring.
+    taken: Vec<u64>,
+    colour: Vec<u8>,
     ones: Vec<u32>,
     dirty: Vec<bool>,
     next_dirty: Vec<bool>,
@@ -140,7 +148,7 @@ impl Solver {
         let kc = &self.kcount;
         par::update(&mut self.contacts, |_, c| {
             if c.active {
-                update_one(c, m, v_free, imp, imp_rest, kc, dt, law);
+                update_one(c, m, v_free, |i| imp[i], |i| imp_rest[i], kc, dt, law);
             } else {
                 c.change = 0.0;
             }
@@ -167,49 +175,118 @@ impl Solver {
         }
         self.touched.sort_unstable();
         self.touched.dedup();
+        // Greedy colouring in contact order: each contact takes the lowest colour free at
+        // both its particles (at most 63; the rest share colour 63, swept one by one).
+        self.taken.resize(self.kcount.len(), 0);
+        self.colour.clear();
+        let mut counts = [0u32; 64];
+        for &k in &self.coupled {
+            let c = &self.contacts[k as usize];
+            let (i, j) = (c.i as usize, c.j as usize);
+            let used = self.taken[i] | if c.is_wall() { 0 } else { self.taken[j] };
+            let col = (used.trailing_ones() as usize).min(63);
+            if col < 63 {
+                self.taken[i] |= 1 << col;
+                if !c.is_wall() {
+                    self.taken[j] |= 1 << col;
+                }
+            }
+            self.colour.push(col as u8);
+            counts[col] += 1;
+        }
+        for &i in &self.touched {
+            self.taken[i as usize] = 0;
+        }
+        let ncol = counts.iter().rposition(|&x| x > 0).map_or(0, |c| c + 1);
+        self.colour_start.clear();
+        self.colour_start.push(0);
+        for c in 0..ncol {
+            let last = *self.colour_start.last().unwrap();
+            self.colour_start.push(last + counts[c]);
+        }
+        self.by_colour.resize(self.coupled.len(), 0);
+        let mut next: Vec<u32> = self.colour_start[..ncol].to_vec();
+        for (t, &k) in self.coupled.iter().enumerate() {
+            let col = self.colour[t] as usize;
+            self.by_colour[next[col] as usize] = k;
+            next[col] += 1;
+        }
     }
 
     /// One Gauss–Seidel sweep over the coupled contacts that touch a particle whose impulse
-    /// changed in the last sweep, in contact order (so the result does not depend on the
-    /// thread count): each contact sees the impulses updated before it. A contact whose
-    /// impulse changes by more than `thr` of itself marks its particles for the next sweep;
-    /// returns whether any did.
+    /// changed in the last sweep, colour by colour (each contact sees the impulses of the
+    /// colours before its own; within a colour no two share a particle, so the result does
+    /// not depend on the order or the thread count; colour 63, the overflow, one by one). A
+    /// contact whose impulse changes by more than `thr` of itself marks its particles for the
+    /// next sweep; returns whether any did.
     fn sweep_coupled(&mut self, m: &[f64], dt: f64, thr: f64, law: &Law) -> bool {
-        let ones = &self.ones;
-        let mut again = false;
-        for &k in &self.coupled {
-            let c = &mut self.contacts[k as usize];
+        let again = std::sync::atomic::AtomicBool::new(false);
+        let ncol = self.colour_start.len().saturating_sub(1);
+        let (contacts, imp, imp_rest, next_dirty) = (Raw(self.contacts.as_mut_ptr()), Raw(self.imp.as_mut_ptr()), Raw(self.imp_rest.as_mut_ptr()), Raw(self.next_dirty.as_mut_ptr()));
+        let (v_free, ones, dirty) = (&self.v_free, &self.ones, &self.dirty);
+        let (nc, np) = (self.contacts.len(), self.imp.len());
+        // SAFETY (every access below): indices are in range (k < nc, particles < np); within
+        // one colour each contact and each particle is touched by one update only, and the
+        // colours run one after the other
+        let update = |k: usize| {
+            debug_assert!(k < nc);
+            let c = unsafe { &mut *contacts.at(k) };
             let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
-            if !(self.dirty[i] || (!wall && self.dirty[j])) {
-                continue;
+            debug_assert!(i < np && (wall || j < np));
+            if !(dirty[i] || (!wall && dirty[j])) {
+                return;
             }
             let (p_old, rest_old) = (c.impulse(), c.resting);
-            update_one(c, m, &self.v_free, &self.imp, &self.imp_rest, ones, dt, law);
+            // (read element by element: other tasks write other particles' sums meanwhile)
+            update_one(c, m, v_free, |p| unsafe { *imp.at(p) }, |p| unsafe { *imp_rest.at(p) }, ones, dt, law);
             let (p_new, rest_new) = (c.impulse(), c.resting);
             if c.change > thr * norm(p_new) {
-                self.next_dirty[i] = true;
-                if !wall {
-                    self.next_dirty[j] = true;
+                unsafe {
+                    *next_dirty.at(i) = true;
+                    if !wall {
+                        *next_dirty.at(j) = true;
+                    }
                 }
-                again = true;
+                again.store(true, std::sync::atomic::Ordering::Relaxed);
             }
             let dp = sub(p_new, p_old);
             let dr = sub(if rest_new { p_new } else { [0.0; 3] }, if rest_old { p_old } else { [0.0; 3] });
-            for a in 0..3 {
-                self.imp[i][a] += dp[a];
-                self.imp_rest[i][a] += dr[a];
+            unsafe {
+                let (pi, ri) = (&mut *imp.at(i), &mut *imp_rest.at(i));
+                for a in 0..3 {
+                    pi[a] += dp[a];
+                    ri[a] += dr[a];
+                }
                 if !wall {
-                    self.imp[j][a] -= dp[a];
-                    self.imp_rest[j][a] -= dr[a];
+                    let (pj, rj) = (&mut *imp.at(j), &mut *imp_rest.at(j));
+                    for a in 0..3 {
+                        pj[a] -= dp[a];
+                        rj[a] -= dr[a];
+                    }
                 }
             }
+        };
+        for col in 0..ncol {
+            let list = &self.by_colour[self.colour_start[col] as usize..self.colour_start[col + 1] as usize];
+            if col == 63 {
+                list.iter().for_each(|&k| update(k as usize));
+                continue;
+            }
+            // a contact update is ~50 ns: pieces of 64, split when a colour has a few hundred
+            const PIECE: usize = 64;
+            let mut pieces = vec![(); list.len().div_ceil(PIECE)];
+            par::update_blocks(&mut pieces, 32 * list.len(), |t, _| {
+                for &k in &list[t * PIECE..((t + 1) * PIECE).min(list.len())] {
+                    update(k as usize);
+                }
+            });
         }
         for &i in &self.touched {
             let i = i as usize;
             self.dirty[i] = self.next_dirty[i];
             self.next_dirty[i] = false;
         }
-        again
+        again.into_inner()
     }
 
     /// Re-sums the impulses of the touched particles exactly, in contact order.
@@ -221,6 +298,21 @@ impl Solver {
             self.imp[i as usize] = self.sub_imp[t].0;
             self.imp_rest[i as usize] = self.sub_imp[t].1;
         }
+    }
+}
+
+/// A pointer that the colour sweep's tasks share (they write disjoint elements).
+#[derive(Clone, Copy)]
+struct Raw<T>(*mut T);
+// SAFETY: only used by `sweep_coupled`, whose tasks touch disjoint elements
+unsafe impl<T: Send> Send for Raw<T> {}
+unsafe impl<T: Send> Sync for Raw<T> {}
+
+impl<T> Raw<T> {
+    /// The address of element `i` (a method, so that closures capture the whole wrapper).
+    #[inline(always)]
+    fn at(&self, i: usize) -> *mut T {
+        self.0.wrapping_add(i)
     }
 }
 
@@ -253,9 +345,16 @@ fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3,
 /// The Jacobi update of one active contact from the previous sweep's impulses.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn update_one(c: &mut Contact, m: &[f64], v_free: &[Vec3], imp: &[Vec3], imp_rest: &[Vec3], kc: &[u32], dt: f64, law: &Law) {
-    let vpre = |i: usize| -> Vec3 { std::array::from_fn(|k| v_free[i][k] + imp[i][k] / m[i]) };
-    let vrest = |i: usize| -> Vec3 { std::array::from_fn(|k| v_free[i][k] + imp_rest[i][k] / m[i]) };
+fn update_one(c: &mut Contact, m: &[f64], v_free: &[Vec3], imp: impl Fn(usize) -> Vec3, imp_rest: impl Fn(usize) -> Vec3, kc: &[u32], dt: f64, law: &Law) {
+    // (imp, imp_rest: the impulse sums of the contact's own particles)
+    let vpre = |i: usize| -> Vec3 {
+        let p = imp(i);
+        std::array::from_fn(|k| v_free[i][k] + p[k] / m[i])
+    };
+    let vrest = |i: usize| -> Vec3 {
+        let p = imp_rest(i);
+        std::array::from_fn(|k| v_free[i][k] + p[k] / m[i])
+    };
     let k = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
     let mat = if c.is_wall() { &law.2 } else { &law.1 };
     let old = c.impulse();

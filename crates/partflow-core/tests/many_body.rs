@@ -325,3 +325,47 @@ fn generation_is_the_same_on_any_thread_count() {
     CellList::default().build(&a.0, &a.1, &dom, 0.0, 0.0, &mut nb);
     assert!(nb.list.is_empty(), "overlap (periodic z)");
 }
+
+/// A touching cubic stack settling under gravity with friction: ~8,000 coupled contacts, so
+/// the Gauss–Seidel colours are swept in parallel pieces; 1, 2 and 3 threads give the same
+/// bits.
+#[cfg(feature = "parallel")]
+#[test]
+fn dense_stack_serial_and_parallel_agree_bitwise() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let (m, r) = (18, 0.01);
+            let mut pos = Vec::new();
+            for z in 0..m {
+                for y in 0..m {
+                    for x in 0..m {
+                        // touching neighbours, a slight shear so the stack does not stay a lattice
+                        pos.push([r + 2.0 * r * x as f64 + 1e-4 * r * z as f64, r + 2.0 * r * y as f64, r + 2.0 * r * z as f64]);
+                    }
+                }
+            }
+            let n = pos.len();
+            let st = state(&pos, &vec![[0.0; 3]; n], &vec![r; n], &vec![1e-3; n]);
+            let mut p = params(Scheme::Trapezoidal, 0.3);
+            p.gravity = [0.0, 0.0, -9.81];
+            p.contact.friction_static = 0.4;
+            p.contact.friction_dynamic = 0.3;
+            let dom = Domain::new([0.0; 3], [2.0 * r * m as f64 + 1e-3, 2.0 * r * m as f64 + 1e-3, 1.0], [false; 3]).unwrap();
+            let mut sim = Simulation::new(st, dom, p).unwrap();
+            for _ in 0..12 {
+                sim.step(None).unwrap();
+            }
+            let bits = |v: &[[f64; 3]]| v.iter().map(|x| x.map(f64::to_bits)).collect::<Vec<_>>();
+            (bits(&sim.state.position), bits(&sim.state.velocity), sim.steps, sim.record())
+        })
+    };
+    let a = run(1);
+    assert!(a.3.contacts > 5000, "contacts {}", a.3.contacts);
+    for t in [2, 3] {
+        let b = run(t);
+        assert_eq!(a.2, b.2);
+        assert!(a.0 == b.0 && a.1 == b.1, "states differ on {t} threads");
+        assert_eq!(a.3.ledger, b.3.ledger);
+    }
+}
