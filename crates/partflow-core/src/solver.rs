@@ -200,9 +200,9 @@ impl Solver {
         let ncol = counts.iter().rposition(|&x| x > 0).map_or(0, |c| c + 1);
         self.colour_start.clear();
         self.colour_start.push(0);
-        for c in 0..ncol {
+        for &k in &counts[..ncol] {
             let last = *self.colour_start.last().unwrap();
-            self.colour_start.push(last + counts[c]);
+            self.colour_start.push(last + k);
         }
         self.by_colour.resize(self.coupled.len(), 0);
         let mut next: Vec<u32> = self.colour_start[..ncol].to_vec();
