@@ -152,7 +152,8 @@ mod tests {
     use super::*;
 
     /// The multiplied powers agree with `powf` to a few ulps (whole β), and are `powf`
-    /// itself otherwise; the potential stays the force's antiderivative.
+    /// itself otherwise. (That the potential stays the force's antiderivative, through these
+    /// powers, is `nearfield_potential_matches_force` in tests/many_body.rs.)
     #[test]
     fn inv_pow_matches_powf() {
         for beta in [1.0, 2.0, 3.0, 6.0, 12.0, 16.0, -2.0, 0.0, 0.5, 1.5, 2.7, 17.0] {
@@ -160,14 +161,6 @@ mod tests {
                 let (a, b) = (inv_pow(d, beta), d.powf(-beta));
                 assert!((a - b).abs() <= 1e-14 * b.abs(), "beta {beta}, d {d}: {a} vs {b}");
             }
-        }
-        let nf = NearField { alpha1: 2e-4, beta1: 1.0, alpha2: 3e-6, beta2: 2.0, cutoff: 0.1 };
-        for d in [0.02, 0.05, 0.08] {
-            // dV/dd (= f, the potential's convention) by a central difference (h = 1e-6:
-            // truncation ~1e-9, rounding ~1e-9 relative)
-            let h = 1e-6;
-            let fd = (nf.potential(d + h) - nf.potential(d - h)) / (2.0 * h);
-            assert!((fd - nf.force(d)).abs() <= 1e-6 * nf.force(d).abs().max(1e-3), "d {d}: {fd} vs {}", nf.force(d));
         }
     }
 }

@@ -101,28 +101,10 @@ impl CellList {
             ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as u32
         });
         // Counting sort of particles by cell (stable: index order within a cell).
-        self.cell_start.clear();
-        self.cell_start.resize(ncell + 1, 0);
-        for &c in &self.cell_of {
-            self.cell_start[c as usize + 1] += 1;
-        }
-        for c in 0..ncell {
-            self.cell_start[c + 1] += self.cell_start[c];
-        }
-        self.order.resize(n, 0);
-        let mut fillp: Vec<u32> = self.cell_start[..ncell].to_vec();
-        for (i, &c) in self.cell_of.iter().enumerate() {
-            self.order[fillp[c as usize] as usize] = i as u32;
-            fillp[c as usize] += 1;
-        }
+        let cell_of = &self.cell_of;
+        group_by_key(ncell, || cell_of.iter().enumerate().map(|(i, &c)| (c as usize, i as u32)), &mut self.cell_start, &mut self.order);
         self.sorted.clear();
         self.sorted.extend(self.order.iter().map(|&j| (position[j as usize], radius[j as usize])));
-        // the stencil's cells along each axis, per cell coordinate: looked up per particle
-        // instead of found by modulo arithmetic (with the branch-free test below, ~5 % less
-        // build time at 125,000, ~9 % with the adaptive run's wide skin)
-        let ys: Vec<([usize; 5], usize)> = (0..dims[1]).map(|c| axis_cells(dims[1], domain.periodic[1], c, k)).collect();
-        let zs: Vec<([usize; 5], usize)> = (0..dims[2]).map(|c| axis_cells(dims[2], domain.periodic[2], c, k)).collect();
-        let xr: Vec<([(usize, usize); 2], usize)> = (0..dims[0]).map(|c| x_runs(dims[0], domain.periodic[0], c, k)).collect();
         // Half rows from half a stencil: each pair once, from the cell that comes first in
         // the stencil's order; needs every periodic axis to hold the whole stencil (no cell
         // reached twice)
@@ -131,6 +113,12 @@ impl CellList {
             self.sorted = Vec::new();
             return;
         }
+        // the stencil's cells along each axis, per cell coordinate: looked up per particle
+        // instead of found by modulo arithmetic (with the branch-free test below, ~5 % less
+        // build time at 125,000, ~9 % with the adaptive run's wide skin)
+        let ys: Vec<([usize; 5], usize)> = (0..dims[1]).map(|c| axis_cells(dims[1], domain.periodic[1], c, k)).collect();
+        let zs: Vec<([usize; 5], usize)> = (0..dims[2]).map(|c| axis_cells(dims[2], domain.periodic[2], c, k)).collect();
+        let xr: Vec<([(usize, usize); 2], usize)> = (0..dims[0]).map(|c| x_runs(dims[0], domain.periodic[0], c, k)).collect();
         // Rows in chunks, each chunk scanned serially; chunks concatenated in order.
         const CH: usize = 2048;
         let nch = n.div_ceil(CH);
@@ -269,22 +257,8 @@ impl CellList {
                 }
             }
         });
-        // regrouped by lower index: counted, placed, each row sorted
-        out.start.clear();
-        out.start.resize(n + 1, 0);
-        for &(a, _) in chunks.iter().flatten() {
-            out.start[a as usize + 1] += 1;
-        }
-        for i in 0..n {
-            out.start[i + 1] += out.start[i];
-        }
-        out.list.clear();
-        out.list.resize(out.start[n] as usize, 0);
-        let mut next: Vec<u32> = out.start[..n].to_vec();
-        for &(a, b) in chunks.iter().flatten() {
-            out.list[next[a as usize] as usize] = b;
-            next[a as usize] += 1;
-        }
+        // regrouped by lower index, then each row sorted
+        group_by_key(n, || chunks.iter().flatten().map(|&(a, b)| (a as usize, b)), &mut out.start, &mut out.list);
         // rows sorted in blocks of rows, in parallel
         let mut blocks: Vec<&mut [u32]> = Vec::with_capacity(nch);
         let mut rest = &mut out.list[..];
@@ -301,6 +275,27 @@ impl CellList {
                 b[(start[i] - first) as usize..(start[i + 1] - first) as usize].sort_unstable();
             }
         });
+    }
+}
+
+/// Compressed rows of `(key, value)` pairs grouped by key, stable (in the order `items`
+/// yields them): afterwards the values of key `k` are `list[start[k]..start[k + 1]]`, for
+/// keys `0..keys`. `items` is gone through twice (count, then place).
+pub(crate) fn group_by_key<I: Iterator<Item = (usize, u32)>>(keys: usize, items: impl Fn() -> I, start: &mut Vec<u32>, list: &mut Vec<u32>) {
+    start.clear();
+    start.resize(keys + 1, 0);
+    for (k, _) in items() {
+        start[k + 1] += 1;
+    }
+    for k in 0..keys {
+        start[k + 1] += start[k];
+    }
+    list.clear();
+    list.resize(start[keys] as usize, 0);
+    let mut next: Vec<u32> = start[..keys].to_vec();
+    for (k, v) in items() {
+        list[next[k] as usize] = v;
+        next[k] += 1;
     }
 }
 

@@ -181,21 +181,18 @@ where
     update_blocks(out, work, |k, o| *o = f(k));
 }
 
-/// A pointer to the elements of a slice that tasks on several threads index disjointly.
-#[cfg(feature = "parallel")]
-struct Shared<T>(*mut T);
+/// A pointer to the elements of a slice that tasks on several threads index disjointly
+/// (here, and in the solver's colour sweeps).
+pub(crate) struct Shared<T>(pub(crate) *mut T);
 
 // SAFETY: only used to hand disjoint elements to tasks (see the callers)
-#[cfg(feature = "parallel")]
 unsafe impl<T: Send> Send for Shared<T> {}
-#[cfg(feature = "parallel")]
 unsafe impl<T: Send> Sync for Shared<T> {}
 
-#[cfg(feature = "parallel")]
 impl<T> Shared<T> {
     /// The address of element `i` (a method, so that closures capture the whole wrapper).
     #[inline(always)]
-    fn at(&self, i: usize) -> *mut T {
+    pub(crate) fn at(&self, i: usize) -> *mut T {
         // SAFETY: callers pass indices inside the slice
         unsafe { self.0.add(i) }
     }

@@ -8,7 +8,8 @@
 //! every sum runs over a particle's contacts in contact order.
 use crate::contact::Contact;
 use crate::params::Material;
-use crate::{norm, par, sub, Vec3};
+use crate::par::{self, Shared};
+use crate::{norm, sub, Vec3};
 
 /// (γ, particle–particle law, wall law).
 pub(crate) type Law = (f64, Material, Material);
@@ -51,29 +52,9 @@ pub(crate) struct Solver {
 impl Solver {
     /// Builds the per-particle contact rows for `n` particles and sizes the scratch.
     pub fn index(&mut self, n: usize) {
-        self.pc_start.clear();
-        self.pc_start.resize(n + 1, 0);
-        for c in &self.contacts {
-            self.pc_start[c.i as usize + 1] += 1;
-            if !c.is_wall() {
-                self.pc_start[c.j as usize + 1] += 1;
-            }
-        }
-        for i in 0..n {
-            self.pc_start[i + 1] += self.pc_start[i];
-        }
-        self.pc_list.resize(self.pc_start[n] as usize, 0);
-        let mut fillp: Vec<u32> = self.pc_start[..n].to_vec();
-        for (k, c) in self.contacts.iter().enumerate() {
-            let i = c.i as usize;
-            self.pc_list[fillp[i] as usize] = (k as u32) << 1;
-            fillp[i] += 1;
-            if !c.is_wall() {
-                let j = c.j as usize;
-                self.pc_list[fillp[j] as usize] = ((k as u32) << 1) | 1;
-                fillp[j] += 1;
-            }
-        }
+        let cs = &self.contacts;
+        let entries = || cs.iter().enumerate().flat_map(|(k, c)| std::iter::once((c.i as usize, (k as u32) << 1)).chain((!c.is_wall()).then_some((c.j as usize, ((k as u32) << 1) | 1))));
+        crate::neighbor::group_by_key(n, entries, &mut self.pc_start, &mut self.pc_list);
         self.kcount.resize(n, 0);
         // Gauss-Seidel sweeps need no relaxation: k = 1 for everyone
         self.ones.resize(n, 1);
@@ -222,7 +203,7 @@ impl Solver {
     fn sweep_coupled(&mut self, m: &[f64], dt: f64, thr: f64, law: &Law) -> bool {
         let again = std::sync::atomic::AtomicBool::new(false);
         let ncol = self.colour_start.len().saturating_sub(1);
-        let (contacts, imp, imp_rest, next_dirty) = (Raw(self.contacts.as_mut_ptr()), Raw(self.imp.as_mut_ptr()), Raw(self.imp_rest.as_mut_ptr()), Raw(self.next_dirty.as_mut_ptr()));
+        let (contacts, imp, imp_rest, next_dirty) = (Shared(self.contacts.as_mut_ptr()), Shared(self.imp.as_mut_ptr()), Shared(self.imp_rest.as_mut_ptr()), Shared(self.next_dirty.as_mut_ptr()));
         let (v_free, ones, dirty) = (&self.v_free, &self.ones, &self.dirty);
         let (nc, np) = (self.contacts.len(), self.imp.len());
         // SAFETY (every access below): indices are in range (k < nc, particles < np); within
@@ -298,21 +279,6 @@ impl Solver {
             self.imp[i as usize] = self.sub_imp[t].0;
             self.imp_rest[i as usize] = self.sub_imp[t].1;
         }
-    }
-}
-
-/// A pointer that the colour sweep's tasks share (they write disjoint elements).
-#[derive(Clone, Copy)]
-struct Raw<T>(*mut T);
-// SAFETY: only used by `sweep_coupled`, whose tasks touch disjoint elements
-unsafe impl<T: Send> Send for Raw<T> {}
-unsafe impl<T: Send> Sync for Raw<T> {}
-
-impl<T> Raw<T> {
-    /// The address of element `i` (a method, so that closures capture the whole wrapper).
-    #[inline(always)]
-    fn at(&self, i: usize) -> *mut T {
-        self.0.wrapping_add(i)
     }
 }
 
