@@ -7,7 +7,7 @@
 //!   contacts: the step is the contact solve), and one step of the gas (candidate scan,
 //!   the few impacts, the state pass).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use partflow_core::forces::smooth_forces;
+use partflow_core::forces::{At, Forces, PairNearField};
 use partflow_core::generate::{group_rng, place, Group};
 use partflow_core::neighbor::{CellList, Neighbors};
 use partflow_core::*;
@@ -46,8 +46,11 @@ fn nearfield_pass(c: &mut Criterion) {
         let (mut cl, mut nb) = (CellList::default(), Neighbors::default());
         cl.build(&st.position, &st.radius, &dom, nf.cutoff, 0.1, &mut nb);
         let mut f = vec![[0.0; 3]; n];
+        let forces = Forces::new([0.0, 0.0, -1.0], PairNearField { nm: 1, table: vec![Some(nf)] });
+        let material = vec![0u16; n];
+        let at = At { position: &st.position, velocity: &st.velocity, mass: &st.mass, material: &material, nb: &nb, domain: &dom };
         grp.throughput(Throughput::Elements(n as u64));
-        grp.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| b.iter(|| smooth_forces(&st.position, &st.mass, [0.0, 0.0, -1.0], Some(&nf), &nb, &dom, &mut f)));
+        grp.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| b.iter(|| forces.evaluate(&at, &mut f)));
     }
     grp.finish();
 }

@@ -26,7 +26,8 @@
 //! target must hold with all impulses applied. `simulation.rs` solves it by one Jacobi sweep
 //! (under-relaxed by 1/k for a particle with k contacts), then Gauss–Seidel sweeps over the
 //! coupled contacts.
-use crate::params::Material;
+use crate::domain::Domain;
+use crate::law::ContactLaw;
 use crate::{dot, norm, scale, sub, Vec3};
 
 /// Partner index of a wall contact (`face = 2 axis + side`, side 0 lower, 1 upper).
@@ -46,6 +47,8 @@ pub struct Contact {
     pub i: u32,
     /// Second particle, or `WALL + face`.
     pub j: u32,
+    /// Index of the pair's law in the run's [`crate::law::LawTable`].
+    pub law: u32,
     /// Unit normal from i to j at the start of the step.
     pub n: Vec3,
     /// Gap d − R_i − R_j at the start of the step [length] (negative: overlap).
@@ -108,7 +111,7 @@ impl Contact {
     /// (the floor under a stack) do count for the resting test: a rebound that they push back
     /// within the step cannot leave the contact.
     #[allow(clippy::too_many_arguments)]
-    pub fn update(&mut self, dv: Vec3, dv_free: Vec3, dv_rest: Vec3, dt: f64, gamma: f64, mat: &Material, omega: f64) {
+    pub fn update(&mut self, dv: Vec3, dv_free: Vec3, dv_rest: Vec3, dt: f64, gamma: f64, law: &ContactLaw, omega: f64) {
         let p_old = self.impulse();
         let own = scale(p_old, 1.0 / self.m_eff);
         // relative end velocity without this contact's own impulse
@@ -118,9 +121,7 @@ impl Contact {
         let w_free = dot(dv_free, n);
         let w_rest = dot(if self.resting { sub(dv_rest, own) } else { dv_rest }, n);
         let a = (w_free - self.w0) / dt;
-        let e = mat.restitution_at(self.w0.max(0.0));
-        let dt1 = gamma * dt / (1.0 + e);
-        let w_bounce = -e * (self.w0 + a * dt1) + a * (dt - dt1);
+        let w_bounce = law.normal.bounce(self.w0, a, dt, gamma);
         if !self.frozen {
             self.resting = !(self.w0 > 0.0 && w_bounce + (w_rest - w_free) < 0.0);
         }
@@ -128,9 +129,8 @@ impl Contact {
         let w_target = if self.resting { -self.bias } else { w_bounce };
         let lam_j = (self.m_eff * (w_wo - w_target)).max(0.0);
         let lam = self.lambda + omega * (lam_j - self.lambda);
-        // friction
         let mut ft_j = [0.0; 3];
-        if mat.friction_static > 0.0 && lam > 0.0 {
+        if law.friction.acts(lam) {
             let u_wo = sub(dv_wo, scale(n, w_wo));
             let u0 = sub(self.dv0, scale(n, self.w0));
             let u_free = sub(dv_free, scale(n, w_free));
@@ -138,19 +138,85 @@ impl Contact {
             // smooth forces keep acting on the tangential motion after the sticking instant
             let u_target = scale(sub(u_free, u0), (dt - t_stick) / dt);
             let js = scale(sub(u_wo, u_target), self.m_eff);
-            let js_n = norm(js);
-            // once sliding in a step, a contact keeps sliding (μ_d) for the rest of it: the
-            // jump from μ_s to μ_d would otherwise make the iteration flip-flop
-            if !self.slipping && js_n <= mat.friction_static * lam {
-                ft_j = scale(js, -1.0);
-            } else if js_n > 0.0 {
-                self.slipping = true;
-                ft_j = scale(js, -(mat.friction_dynamic * lam).min(js_n) / js_n);
-            }
+            ft_j = law.friction.impulse(js, lam, &mut self.slipping);
         }
         self.lambda = lam;
         for k in 0..3 {
             self.ft[k] += omega * (ft_j[k] - self.ft[k]);
         }
+    }
+}
+
+/// Whether a contact of the last step warm-starts its successor (a resting contact that
+/// carried an impulse).
+#[inline]
+pub fn warms(p: &Contact) -> bool {
+    p.resting && p.lambda > 0.0
+}
+
+impl Contact {
+    /// A candidate contact of a step of `dt` at gap `gap` (negative: overlap), normal `n`
+    /// from i to j, relative velocity `dv0`, reduced mass `m_eff`; `rsmall` is the smaller
+    /// radius (the overlap correction's slop scale).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn new(i: u32, j: u32, law: u32, n: Vec3, gap: f64, dv0: Vec3, m_eff: f64, rsmall: f64, dt: f64) -> Contact {
+        let over = -gap - SLOP * rsmall;
+        Contact {
+            i,
+            j,
+            law,
+            n,
+            gap0: gap,
+            bias: if over > 0.0 { BETA * over / dt } else { 0.0 },
+            w0: dot(dv0, n),
+            dv0,
+            m_eff,
+            ..Default::default()
+        }
+    }
+
+    /// The contact of particles i and j (positions `ri`, `rj`, radii, velocities, masses) if
+    /// their gap is below `skin`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn between(dom: &Domain, ids: (u32, u32, u32), (ri, rj): (Vec3, Vec3), radii: (f64, f64), v: (Vec3, Vec3), m: (f64, f64), skin: f64, dt: f64) -> Option<Contact> {
+        Contact::at_delta(dom.delta(ri, rj), ids, radii, v, m, skin, dt)
+    }
+
+    /// [`between`](Self::between) for a pair whose separation `d` = r_j − r_i (minimum image)
+    /// is known.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub fn at_delta(d: Vec3, (i, j, law): (u32, u32, u32), (rad_i, rad_j): (f64, f64), (vi, vj): (Vec3, Vec3), (mi, mj): (f64, f64), skin: f64, dt: f64) -> Option<Contact> {
+        let dist = norm(d);
+        let gap = dist - rad_i - rad_j;
+        if !(gap < skin && dist > 0.0) {
+            return None;
+        }
+        let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
+        Some(Contact::new(i, j, law, nrm, gap, sub(vi, vj), mi * mj / (mi + mj), rad_i.min(rad_j), dt))
+    }
+
+    /// The contact of particle i with wall face `face` if its gap is below `skin`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn with_wall(dom: &Domain, (i, face, law): (u32, usize, u32), ri: Vec3, rad: f64, vi: Vec3, mi: f64, skin: f64, dt: f64) -> Option<Contact> {
+        let (gap, sign) = dom.wall_gap(ri, rad, face);
+        if !(gap < skin) {
+            return None;
+        }
+        let mut nrm = [0.0; 3];
+        nrm[face / 2] = sign;
+        Some(Contact::new(i, WALL + face as u32, law, nrm, gap, vi, mi, rad, dt))
+    }
+
+    /// Starts from last step's resting contact `p`, its impulses scaled by Δt / Δt_prev.
+    #[inline]
+    pub fn warm_start(&mut self, p: &Contact, ratio: f64) {
+        self.lambda = p.lambda * ratio;
+        self.ft = [p.ft[0] * ratio, p.ft[1] * ratio, p.ft[2] * ratio];
+        self.active = true;
+        self.resting = true;
     }
 }

@@ -54,6 +54,12 @@ impl Domain {
         d
     }
 
+    /// The wall faces (`2 axis + side`) of the non-periodic axes, in order.
+    #[inline(always)]
+    pub fn wall_faces(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..6).filter(|&f| !self.periodic[f / 2])
+    }
+
     /// Gap between a sphere (centre `r`, radius `rad`) and wall `face` (= 2 axis + side, side
     /// 0 the lower wall), and the sign of the wall's normal seen from the sphere (−1 lower,
     /// +1 upper) [length].

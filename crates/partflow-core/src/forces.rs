@@ -1,4 +1,9 @@
-//! Smooth forces: gravity and the near-field attraction–repulsion (MODEL.md §2, book 2.4).
+//! Smooth forces (MODEL.md §1–2): a list of [`Term`]s, each adding its force on a particle,
+//! each saying whether it changes within a step (depends on positions or velocities). The
+//! step evaluates the list at the start of a step and, when a term changes within it, at
+//! every fixed-point iterate; the fast path applies whenever the list does not change within
+//! the step (or the scheme is explicit). A new smooth force (fluid drag, charges, a swarm's
+//! propulsion) is one more variant of [`Term`], with its `add` and its two flags.
 use crate::domain::Domain;
 use crate::error::Error;
 use crate::neighbor::Neighbors;
@@ -73,18 +78,23 @@ impl NearField {
 
     /// Checks ranges, and that the cutoff does not cut off the equilibrium neighbours.
     pub fn validate(&self) -> Result<(), Error> {
+        self.validate_as("nearfield")
+    }
+
+    /// [`validate`](Self::validate) with errors under `key` (`interactions[1].nearfield`).
+    pub fn validate_as(&self, key: &str) -> Result<(), Error> {
         for (k, v) in [("alpha1", self.alpha1), ("beta1", self.beta1), ("alpha2", self.alpha2), ("beta2", self.beta2)] {
             if !(v >= 0.0 && v.is_finite()) {
-                return Err(Error::input(format!("nearfield.{k}"), format!("{v} must be a finite number ≥ 0")));
+                return Err(Error::input(format!("{key}.{k}"), format!("{v} must be a finite number ≥ 0")));
             }
         }
         if !(self.cutoff > 0.0 && self.cutoff.is_finite()) {
-            return Err(Error::input("nearfield.cutoff", format!("{} must be a finite number > 0", self.cutoff)));
+            return Err(Error::input(format!("{key}.cutoff"), format!("{} must be a finite number > 0", self.cutoff)));
         }
         if let Some(de) = self.equilibrium() {
             if self.cutoff < de {
                 return Err(Error::input(
-                    "nearfield.cutoff",
+                    format!("{key}.cutoff"),
                     format!("{} is below the equilibrium separation d_e = {de:.6e}; choose d_e ≤ cutoff ≤ d_+", self.cutoff),
                 ));
             }
@@ -93,58 +103,192 @@ impl NearField {
     }
 }
 
-/// Smooth force on every particle: `force[i] = m_i g + Σ_j f(d_ij) n_ij` over neighbours
-/// closer than the cutoff, summed per particle in neighbour order (deterministic).
-pub fn smooth_forces(
-    position: &[Vec3],
-    mass: &[f64],
-    gravity: Vec3,
-    nearfield: Option<&NearField>,
-    nb: &Neighbors,
-    domain: &Domain,
-    force: &mut [Vec3],
-) {
-    // (each particle reads its row: a few ns per neighbour, split from ~8192 / (1 + row)
-    // particles; the default scenario's 2,500 spheres ran serially before)
-    let weight = if nearfield.is_some() { 1 + nb.list.len() / force.len().max(1) } else { 1 };
-    par::fill_heavy(force, weight, |i| {
-        let m = mass[i];
-        let mut f = [m * gravity[0], m * gravity[1], m * gravity[2]];
-        if let Some(nf) = nearfield {
-            let ri = position[i];
-            let c2 = nf.cutoff * nf.cutoff;
-            for &j in nb.of(i) {
-                let d = domain.delta(ri, position[j as usize]);
-                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                if d2 < c2 && d2 > 0.0 {
-                    let dist = d2.sqrt();
-                    let s = nf.force(dist) / dist;
-                    f[0] += s * d[0];
-                    f[1] += s * d[1];
-                    f[2] += s * d[2];
-                }
-            }
-        }
-        f
-    });
+/// The near-field laws of every pair of materials: `table[a * nm + b]` (`None`: no force).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairNearField {
+    /// Materials.
+    pub nm: usize,
+    /// `nm²` laws, symmetric.
+    pub table: Vec<Option<NearField>>,
 }
 
-/// Near-field potential energy Σ_{i<j} V(d_ij) [energy].
-pub fn nearfield_energy(position: &[Vec3], nf: &NearField, nb: &Neighbors, domain: &Domain) -> f64 {
-    let c2 = nf.cutoff * nf.cutoff;
-    par::sum(position.len(), |i| {
-        let mut e = 0.0;
-        for &j in nb.of(i) {
-            if (j as usize) > i {
-                let d = domain.delta(position[i], position[j as usize]);
-                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                if d2 < c2 && d2 > 0.0 {
-                    e += nf.potential(d2.sqrt());
+impl PairNearField {
+    /// The law between particles `i` and `j` (the material array is not read with one
+    /// material).
+    #[inline(always)]
+    fn of(&self, material: &[u16], i: usize, j: usize) -> Option<&NearField> {
+        if self.nm == 1 {
+            self.table[0].as_ref()
+        } else {
+            self.table[material[i] as usize * self.nm + material[j] as usize].as_ref()
+        }
+    }
+
+    /// The largest cutoff [length].
+    pub fn reach(&self) -> f64 {
+        self.table.iter().flatten().map(|nf| nf.cutoff).fold(0.0, f64::max)
+    }
+}
+
+/// One smooth force.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Term {
+    /// m_i g: a uniform field.
+    Gravity(Vec3),
+    /// The near-field attraction–repulsion of every pair within its cutoff (2.4).
+    NearField(PairNearField),
+}
+
+/// What a term may read of particle `i`.
+#[derive(Clone, Copy)]
+pub struct At<'a> {
+    /// Positions (of the iterate).
+    pub position: &'a [Vec3],
+    /// Velocities (of the iterate).
+    pub velocity: &'a [Vec3],
+    /// Masses.
+    pub mass: &'a [f64],
+    /// Material indices.
+    pub material: &'a [u16],
+    /// Neighbour rows (within [`Forces::reach`] + skin).
+    pub nb: &'a Neighbors,
+    /// The box.
+    pub domain: &'a Domain,
+}
+
+impl Term {
+    /// Whether the force changes with the positions within a step.
+    pub fn depends_on_position(&self) -> bool {
+        matches!(self, Term::NearField(_))
+    }
+
+    /// Whether the force changes with the velocities within a step.
+    pub fn depends_on_velocity(&self) -> bool {
+        false
+    }
+
+    /// The neighbour range the term needs [length] (0: none).
+    pub fn reach(&self) -> f64 {
+        match self {
+            Term::Gravity(_) => 0.0,
+            Term::NearField(nf) => nf.reach(),
+        }
+    }
+
+    /// Adds the term's force on particle `i` to `f`, neighbours in row order.
+    #[inline(always)]
+    pub fn add(&self, i: usize, at: &At, f: &mut Vec3) {
+        match self {
+            Term::Gravity(g) => {
+                let m = at.mass[i];
+                *f = [f[0] + m * g[0], f[1] + m * g[1], f[2] + m * g[2]];
+            }
+            Term::NearField(table) => {
+                let ri = at.position[i];
+                for &j in at.nb.of(i) {
+                    let Some(nf) = table.of(at.material, i, j as usize) else { continue };
+                    let d = at.domain.delta(ri, at.position[j as usize]);
+                    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    if d2 < nf.cutoff * nf.cutoff && d2 > 0.0 {
+                        let dist = d2.sqrt();
+                        let s = nf.force(dist) / dist;
+                        f[0] += s * d[0];
+                        f[1] += s * d[1];
+                        f[2] += s * d[2];
+                    }
                 }
             }
         }
-        e
-    })
+    }
+
+    /// The term's potential energy [energy], if it has one that the ledger does not book
+    /// along the path (gravity's is booked step by step): Σ_{i<j} V(d_ij) for the near-field.
+    pub fn pair_energy(&self, at: &At) -> f64 {
+        match self {
+            Term::Gravity(_) => 0.0,
+            Term::NearField(table) => par::sum(at.position.len(), |i| {
+                let mut e = 0.0;
+                for &j in at.nb.of(i) {
+                    if (j as usize) > i {
+                        let Some(nf) = table.of(at.material, i, j as usize) else { continue };
+                        let d = at.domain.delta(at.position[i], at.position[j as usize]);
+                        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                        if d2 < nf.cutoff * nf.cutoff && d2 > 0.0 {
+                            e += nf.potential(d2.sqrt());
+                        }
+                    }
+                }
+                e
+            }),
+        }
+    }
+}
+
+/// The smooth forces of a run: gravity first, then the other terms, summed in that order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Forces {
+    /// The terms.
+    pub terms: Vec<Term>,
+}
+
+impl Forces {
+    /// Gravity `g`, and the near-field `table` where any pair has one.
+    pub fn new(g: Vec3, nearfield: PairNearField) -> Self {
+        let mut terms = vec![Term::Gravity(g)];
+        if nearfield.table.iter().any(|x| x.is_some()) {
+            terms.push(Term::NearField(nearfield));
+        }
+        Forces { terms }
+    }
+
+    /// Whether some term changes within a step (then the φ-scheme re-evaluates the forces at
+    /// every iterate).
+    pub fn vary_within_step(&self) -> bool {
+        self.terms.iter().any(|t| t.depends_on_position() || t.depends_on_velocity())
+    }
+
+    /// Whether the forces are m g alone (computed where they are used, no array).
+    pub fn gravity_only(&self) -> bool {
+        self.terms.iter().all(|t| matches!(t, Term::Gravity(_)))
+    }
+
+    /// The neighbour range the terms need [length].
+    pub fn reach(&self) -> f64 {
+        self.terms.iter().map(Term::reach).fold(0.0, f64::max)
+    }
+
+    /// The potential energy of the pair terms [energy].
+    pub fn pair_energy(&self, at: &At) -> f64 {
+        self.terms.iter().map(|t| t.pair_energy(at)).sum()
+    }
+
+    /// `force[i]` = Σ of the terms on particle i, for every particle (deterministic: each
+    /// particle's sum in term and neighbour order).
+    pub fn evaluate(&self, at: &At, force: &mut [Vec3]) {
+        // (each particle reads its row: a few ns per neighbour, split from ~8192 / (1 + row)
+        // particles; the default scenario's 2,500 spheres ran serially before)
+        let weight = if self.reach() > 0.0 { 1 + at.nb.list.len() / force.len().max(1) } else { 1 };
+        par::fill_heavy(force, weight, |i| {
+            let mut it = self.terms.iter();
+            // the first term's force as it is (not 0 + it: the sign of a zero is kept)
+            let mut f = match it.next() {
+                Some(Term::Gravity(g)) => {
+                    let m = at.mass[i];
+                    [m * g[0], m * g[1], m * g[2]]
+                }
+                Some(t) => {
+                    let mut f = [0.0; 3];
+                    t.add(i, at, &mut f);
+                    f
+                }
+                None => [0.0; 3],
+            };
+            for t in it {
+                t.add(i, at, &mut f);
+            }
+            f
+        });
+    }
 }
 
 #[cfg(test)]

@@ -17,6 +17,9 @@ pub mod domain;
 pub mod error;
 pub mod forces;
 pub mod generate;
+pub mod integrate;
+pub mod law;
+pub mod ledger;
 pub mod neighbor;
 pub mod observables;
 mod par;
@@ -29,7 +32,7 @@ pub mod table;
 pub use domain::Domain;
 pub use error::Error;
 pub use forces::NearField;
-pub use params::{Integrator, Material, Params, Scheme};
+pub use params::{Integrator, Material, Materials, Params, Scheme};
 pub use simulation::{Simulation, StageTimes, StepReport};
 pub use state::State;
 

@@ -41,13 +41,19 @@ impl Material {
         }
     }
 
-    /// e(Δv_n) = max(e_o (1 − Δv_n / v*), e⁻) (2.50); Δv_n ≥ 0 is the approach speed.
-    #[inline]
-    pub fn restitution_at(&self, dvn: f64) -> f64 {
-        if self.restitution_velocity.is_finite() {
-            (self.restitution * (1.0 - dvn / self.restitution_velocity)).max(self.restitution_min)
-        } else {
-            self.restitution
+    /// The law of a pair of materials `a`, `b` that has no entry of its own: the arithmetic
+    /// mean of each coefficient, and of 1/v* (so a constant law, v* = ∞, counts as slope 0).
+    /// The mean keeps every range the two laws satisfy (e⁻ ≤ e, μ_d ≤ μ_s), is symmetric, and
+    /// gives a material's own law against itself.
+    pub fn mix(a: &Material, b: &Material) -> Material {
+        let mean = |x: f64, y: f64| if x == y { x } else { 0.5 * (x + y) };
+        let slope = mean(1.0 / a.restitution_velocity, 1.0 / b.restitution_velocity);
+        Material {
+            restitution: mean(a.restitution, b.restitution),
+            restitution_velocity: 1.0 / slope,
+            restitution_min: mean(a.restitution_min, b.restitution_min),
+            friction_static: mean(a.friction_static, b.friction_static),
+            friction_dynamic: mean(a.friction_dynamic, b.friction_dynamic),
         }
     }
 
@@ -159,6 +165,63 @@ pub struct Params {
     pub walls: Material,
     /// Near-field attraction–repulsion, if any.
     pub nearfield: Option<NearField>,
+}
+
+/// Several materials: every pair's contact and near-field law, and each material's law
+/// against the walls (`[[materials]]`, `[[interactions]]`, `[domain.walls]`). Indices are those
+/// of [`crate::Simulation::material`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Materials {
+    /// Names, for outputs and error messages.
+    pub names: Vec<String>,
+    /// `names.len()²` laws, row-major and symmetric: `pair[a * nm + b]`.
+    pub pair: Vec<Material>,
+    /// Each material's law against the walls.
+    pub wall: Vec<Material>,
+    /// `names.len()²` near-field laws (row-major, symmetric); `None`: the pair feels none.
+    pub nearfield: Vec<Option<NearField>>,
+}
+
+impl Materials {
+    /// One material with the laws of `params` (`contact`, `walls`, `nearfield`).
+    pub fn single(params: &Params) -> Self {
+        Materials { names: vec!["default".into()], pair: vec![params.contact], wall: vec![params.walls], nearfield: vec![params.nearfield] }
+    }
+
+    /// Number of materials.
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+
+    /// True without materials.
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
+    }
+
+    /// Checks sizes, symmetry and every law's ranges.
+    pub fn validate(&self) -> Result<(), Error> {
+        let nm = self.len();
+        if nm == 0 || nm > u16::MAX as usize {
+            return Err(Error::input("materials", format!("{nm} materials (1 to {} allowed)", u16::MAX)));
+        }
+        if self.pair.len() != nm * nm || self.nearfield.len() != nm * nm || self.wall.len() != nm {
+            return Err(Error::input("materials", "the pair, wall and near-field tables do not match the names"));
+        }
+        for a in 0..nm {
+            for b in 0..nm {
+                let key = format!("interactions[{}, {}]", self.names[a], self.names[b]);
+                if self.pair[a * nm + b] != self.pair[b * nm + a] || self.nearfield[a * nm + b] != self.nearfield[b * nm + a] {
+                    return Err(Error::input(key, "the table is not symmetric"));
+                }
+                self.pair[a * nm + b].validate(&key)?;
+                if let Some(nf) = &self.nearfield[a * nm + b] {
+                    nf.validate_as(&format!("{key}.nearfield"))?;
+                }
+            }
+            self.wall[a].validate(&format!("domain.walls[{}]", self.names[a]))?;
+        }
+        Ok(())
+    }
 }
 
 impl Params {

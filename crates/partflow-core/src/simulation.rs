@@ -16,21 +16,29 @@
 //! accept (or reject and shrink Δt), book the energy, adapt Δt
 //! ```
 //!
-//! The explicit scheme, and the trapezoidal one without a near-field, take the fast path of
-//! `simulation/explicit.rs`, which gives the same numbers bit for bit.
-use crate::contact::{Contact, BETA, SLOP, WALL};
-use crate::solver::{pair_of, Solver};
+//! Where the smooth forces do not change within a step (no term depends on positions or
+//! velocities), or the scheme is explicit, the step takes the fast path of
+//! `simulation/explicit.rs`: another schedule of the same kernels (`integrate`, `contact`,
+//! `ledger`, the solver), which gives the same numbers bit for bit.
+use crate::contact::{warms, Contact};
 use crate::domain::Domain;
 use crate::error::Error;
-use crate::forces::{nearfield_energy, smooth_forces};
+use crate::forces::{At, Forces, PairNearField};
+use crate::integrate;
+use crate::law::{ContactLaw, LawTable};
+pub use crate::ledger::Ledger;
+use crate::ledger::contact_energy;
 use crate::neighbor::{CellList, Neighbors};
 use crate::observables::{observe, Observables};
-use crate::params::{Params, Scheme};
+use crate::params::{Materials, Params, Scheme};
+use crate::solver::{pair_of, Solver};
 use crate::state::State;
 use crate::{dot, norm, par, sub, Vec3};
 use std::time::Instant;
 
+mod checkpoint;
 mod explicit;
+pub use checkpoint::VERSION as CHECKPOINT_VERSION;
 
 /// What one accepted step did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -54,20 +62,6 @@ pub struct StageTimes {
     pub contacts: f64,
     /// Velocity/position updates, convergence measure, acceptance, ledger.
     pub integration: f64,
-}
-
-/// Cumulative energy bookkeeping [energy].
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Ledger {
-    /// Kinetic energy removed by normal impacts (restitution), ≥ 0 up to round-off.
-    pub impact: f64,
-    /// Kinetic energy removed by friction, ≥ 0.
-    pub friction: f64,
-    /// Energy added by the overlap correction, ≥ 0.
-    pub correction: f64,
-    /// Change of the gravitational potential energy since t = 0 (−Σ m g·Δr over the path,
-    /// so periodic wrapping does not break it).
-    pub gravity_potential_change: f64,
 }
 
 /// Everything the recorder writes for one time.
@@ -112,8 +106,13 @@ pub struct Simulation {
     pub state: State,
     /// The box.
     pub domain: Domain,
-    /// Laws and integrator settings.
+    /// Laws and integrator settings (the laws as given at construction; with several
+    /// materials, [`materials`](Self::materials) holds them).
     pub params: Params,
+    /// Material index of each particle `[n]`, into [`materials`](Self::materials).
+    pub material: Vec<u16>,
+    /// The materials and every pair's laws.
+    pub materials: Materials,
     /// Simulated time [time].
     pub time: f64,
     /// Accepted steps.
@@ -138,6 +137,10 @@ pub struct Simulation {
     pub last: StepReport,
     /// Contacts that carried an impulse in the last step.
     pub active_contacts: usize,
+    /// Contact laws, looked up by `Contact::law`.
+    laws: LawTable,
+    /// The smooth force terms.
+    forces: Forces,
     gravity_potential0: f64,
     added_kinetic: f64,
     added_potential: f64,
@@ -187,17 +190,33 @@ enum Attempt {
 }
 
 impl Simulation {
-    /// A simulation of `state` in `domain` under `params`, at t = 0. Checks every input:
-    /// finite positive values, particles inside the box (wholly, on walled axes), no
-    /// overlapping pair, and periodic axes long enough for the minimum image.
-    pub fn new(mut state: State, domain: Domain, params: Params) -> Result<Self, Error> {
+    /// A simulation of `state` in `domain` under `params`, at t = 0, all of one material
+    /// (`params.contact`, `params.walls`, `params.nearfield`). Checks every input: finite
+    /// positive values, particles inside the box (wholly, on walled axes), no overlapping
+    /// pair, and periodic axes long enough for the minimum image.
+    pub fn new(state: State, domain: Domain, params: Params) -> Result<Self, Error> {
+        let materials = Materials::single(&params);
+        let material = vec![0; state.len()];
+        Self::with_materials(state, material, domain, params, materials)
+    }
+
+    /// A simulation of particles of several materials: `material[i]` indexes `materials`,
+    /// whose tables give every pair's contact and near-field law and each material's law
+    /// against the walls (`params.contact`, `params.walls` and `params.nearfield` are not
+    /// used). Checks as [`new`](Self::new) does.
+    pub fn with_materials(mut state: State, material: Vec<u16>, domain: Domain, params: Params, materials: Materials) -> Result<Self, Error> {
         params.validate()?;
+        materials.validate()?;
         state.validate()?;
+        check_materials(&material, state.len(), materials.len())?;
         let n = state.len();
         let rmin = state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         let rmax = state.radius.iter().cloned().fold(0.0, f64::max);
         let len = domain.length();
-        let base = params.nearfield.map_or(0.0, |nf| nf.cutoff);
+        let nm = materials.len();
+        let laws = LawTable { nm, gamma: params.integrator.gamma, laws: materials.pair.iter().chain(&materials.wall).map(ContactLaw::from).collect() };
+        let forces = Forces::new(params.gravity, PairNearField { nm, table: materials.nearfield.clone() });
+        let base = forces.reach();
         for a in 0..3 {
             if domain.periodic[a] && n > 0 && len[a] < 2.0 * (base.max(2.0 * rmax) + 0.5 * rmin) {
                 return Err(Error::input(
@@ -229,6 +248,10 @@ impl Simulation {
             state,
             domain,
             params,
+            material,
+            materials,
+            laws,
+            forces,
             time: 0.0,
             steps: 0,
             rejected: 0,
@@ -310,12 +333,14 @@ impl Simulation {
     /// near-field energy when there is a near-field.
     pub fn record(&mut self) -> Record {
         let obs = observe(&self.state.velocity, &self.state.mass);
-        let nfe = match self.params.nearfield {
-            Some(nf) => {
-                self.cells.build(&self.state.position, &self.state.radius, &self.domain, nf.cutoff, 0.0, &mut self.nb_obs);
-                nearfield_energy(&self.state.position, &nf, &self.nb_obs, &self.domain)
-            }
-            None => 0.0,
+        let reach = self.forces.reach();
+        let nfe = if reach > 0.0 {
+            self.cells.build(&self.state.position, &self.state.radius, &self.domain, reach, 0.0, &mut self.nb_obs);
+            let st = &self.state;
+            let at = At { position: &st.position, velocity: &st.velocity, mass: &st.mass, material: &self.material, nb: &self.nb_obs, domain: &self.domain };
+            self.forces.pair_energy(&at)
+        } else {
+            0.0
         };
         Record {
             time: self.time,
@@ -366,10 +391,19 @@ impl Simulation {
         c
     }
 
-    /// Appends particles (a pour). They must not overlap anything (checked by the caller);
-    /// their potential energy joins the ledger's reference so the balance stays closed.
+    /// Appends particles of the first material (a pour); see
+    /// [`add_particles_of`](Self::add_particles_of).
     pub fn add_particles(&mut self, add: &State) -> Result<(), Error> {
+        self.add_particles_of(add, &vec![0; add.len()])
+    }
+
+    /// Appends particles of materials `material` `[k]` (a pour). They must not overlap
+    /// anything (checked by the caller); their potential energy joins the ledger's reference
+    /// so the balance stays closed.
+    pub fn add_particles_of(&mut self, add: &State, material: &[u16]) -> Result<(), Error> {
         add.validate()?;
+        check_materials(material, add.len(), self.materials.len())?;
+        self.material.extend_from_slice(material);
         let g = self.params.gravity;
         for i in 0..add.len() {
             self.state.position.push(self.domain.wrap(add.position[i]));
@@ -391,115 +425,6 @@ impl Simulation {
     /// reference grows by it.
     pub fn added_energy(&self) -> f64 {
         self.added_kinetic + self.added_potential
-    }
-
-    /// Everything needed to continue bit for bit: state, clock, counters, step size, ledger,
-    /// and the resting contacts that warm-start the next step. See [`restore`](Self::restore).
-    pub fn checkpoint(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(self.checkpoint_len());
-        self.write_checkpoint(&mut |b| out.extend_from_slice(b));
-        out
-    }
-
-    /// Length of [`checkpoint`](Self::checkpoint)'s bytes.
-    pub fn checkpoint_len(&self) -> usize {
-        let warm = self.prev_contacts.iter().filter(|c| c.resting && c.lambda > 0.0).count();
-        CHECKPOINT_MAGIC.len() + 16 + 64 * self.len() + 8 * (8 + 8 + 4 + 1) + 48 * warm + 8
-    }
-
-    /// Streams [`checkpoint`](Self::checkpoint)'s bytes into `sink`, in pieces (no copy of the
-    /// whole).
-    pub fn write_checkpoint(&self, sink: &mut dyn FnMut(&[u8])) {
-        let mut w = Writer { hash: FNV_OFFSET, sink };
-        w.bytes(CHECKPOINT_MAGIC);
-        w.u64(CHECKPOINT_VERSION);
-        let st = &self.state;
-        w.u64(st.len() as u64);
-        for i in 0..st.len() {
-            w.v3(st.position[i]);
-            w.v3(st.velocity[i]);
-            w.f(st.radius[i]);
-            w.f(st.mass[i]);
-        }
-        for x in [self.time, self.dt_next, self.prev_dt, self.accel_max, self.gravity_potential0, self.added_kinetic, self.last.dt, self.added_potential] {
-            w.f(x);
-        }
-        for x in [self.steps, self.rejected, self.iterations_total, self.unconverged, self.sweeps_total, self.last.iterations as u64, self.last.rejected as u64, self.active_contacts as u64] {
-            w.u64(x);
-        }
-        let l = &self.ledger;
-        for x in [l.impact, l.friction, l.correction, l.gravity_potential_change] {
-            w.f(x);
-        }
-        let warm = || self.prev_contacts.iter().filter(|c| c.resting && c.lambda > 0.0);
-        w.u64(warm().count() as u64);
-        for c in warm() {
-            w.u64(c.i as u64);
-            w.u64(c.j as u64);
-            w.f(c.lambda);
-            w.v3(c.ft);
-        }
-        let sum = w.hash;
-        (w.sink)(&sum.to_le_bytes());
-    }
-
-    /// Restores a [`checkpoint`](Self::checkpoint) into a simulation built with the same
-    /// domain and parameters. Errors name what is wrong (foreign file, other version, corrupt).
-    pub fn restore(&mut self, bytes: &[u8]) -> Result<(), Error> {
-        let bad = |w: &str| Error::input("checkpoint", w.to_string());
-        if bytes.len() < CHECKPOINT_MAGIC.len() + 16 || &bytes[..CHECKPOINT_MAGIC.len()] != CHECKPOINT_MAGIC {
-            return Err(bad("not a partflow checkpoint"));
-        }
-        let (body, tail) = bytes.split_at(bytes.len() - 8);
-        if fnv1a(body) != u64::from_le_bytes(tail.try_into().unwrap()) {
-            return Err(bad("corrupted (checksum mismatch)"));
-        }
-        let mut r = Reader { b: body, at: CHECKPOINT_MAGIC.len() };
-        let version = r.u64()?;
-        if version != CHECKPOINT_VERSION {
-            return Err(bad(&format!("written by checkpoint format {version}, this partflow reads {CHECKPOINT_VERSION}")));
-        }
-        let n = r.u64()? as usize;
-        let mut st = State::default();
-        for _ in 0..n {
-            st.position.push(r.v3()?);
-            st.velocity.push(r.v3()?);
-            st.radius.push(r.f()?);
-            st.mass.push(r.f()?);
-        }
-        let fl: Vec<f64> = (0..8).map(|_| r.f()).collect::<Result<_, _>>()?;
-        let it: Vec<u64> = (0..8).map(|_| r.u64()).collect::<Result<_, _>>()?;
-        let lg: Vec<f64> = (0..4).map(|_| r.f()).collect::<Result<_, _>>()?;
-        let m = r.u64()? as usize;
-        let mut prev = Vec::with_capacity(m);
-        for _ in 0..m {
-            let i = r.u64()? as u32;
-            let j = r.u64()? as u32;
-            let lambda = r.f()?;
-            let ft = r.v3()?;
-            prev.push(Contact { i, j, lambda, ft, resting: true, ..Default::default() });
-        }
-        if r.at != body.len() {
-            return Err(bad("corrupted (trailing bytes)"));
-        }
-        // add_particles resizes the scratch buffers; every counter is overwritten below
-        self.state = State::default();
-        self.add_particles(&st)?;
-        self.state = st;
-        [self.time, self.dt_next, self.prev_dt, self.accel_max, self.gravity_potential0, self.added_kinetic, self.last.dt, self.added_potential] =
-            [fl[0], fl[1], fl[2], fl[3], fl[4], fl[5], fl[6], fl[7]];
-        self.steps = it[0];
-        self.rejected = it[1];
-        self.iterations_total = it[2];
-        self.unconverged = it[3];
-        self.sweeps_total = it[4];
-        self.last.iterations = it[5] as u32;
-        self.last.rejected = it[6] as u32;
-        self.active_contacts = it[7] as usize;
-        self.ledger = Ledger { impact: lg[0], friction: lg[1], correction: lg[2], gravity_potential_change: lg[3] };
-        self.prev_contacts = prev;
-        self.state_changed();
-        Ok(())
     }
 
     /// Takes one accepted step, not passing `t_limit`. Rejected attempts are retried with a
@@ -553,9 +478,9 @@ impl Simulation {
                 skin = skin.min(s_cap.max(4.0 * d_est));
             }
             self.check_periodic_reach(skin)?;
-            // the fast path: explicit, or trapezoidal with a smooth force that does not change
-            // within the step (no near-field)
-            let fast = (ip.scheme == Scheme::Explicit || self.params.nearfield.is_none()) && !self.general_pipeline;
+            // the fast path: explicit (one force evaluation per step), or smooth forces that do
+            // not change within the step (the fixed point then needs no force evaluation)
+            let fast = (ip.scheme == Scheme::Explicit || !self.forces.vary_within_step()) && !self.general_pipeline;
             match if fast { self.attempt_fast(dt, skin, vmax)? } else { self.attempt(dt, skin)? } {
                 Attempt::Accepted { iterations, eps, eps0 } => {
                     let report = StepReport { dt, iterations, rejected };
@@ -648,7 +573,7 @@ impl Simulation {
     /// Periodic axes must be longer than twice the interaction reach plus the skin (for the
     /// minimum image); an error otherwise.
     fn check_periodic_reach(&self, skin: f64) -> Result<(), Error> {
-        let base = self.params.nearfield.map_or(0.0, |nf| nf.cutoff);
+        let base = self.forces.reach();
         for a in 0..3 {
             if self.domain.periodic[a] && !self.is_empty() && self.domain.length()[a] < 2.0 * (base.max(2.0 * self.rmax) + skin) {
                 return Err(Error::Diverged { time: self.time, step: self.steps, reason: "particles move too far in one step for the periodic box".into() });
@@ -663,16 +588,19 @@ impl Simulation {
         let n = self.len();
         let ip = self.params.integrator;
         let (explicit, phi, theta) = self.weights();
-        let base = self.params.nearfield.map_or(0.0, |nf| nf.cutoff);
+        let base = self.forces.reach();
         for b in [&mut self.f0, &mut self.fit, &mut self.vf_prev, &mut self.v_new, &mut self.r_it, &mut self.r_prev] {
             b.resize(n, [0.0; 3]);
         }
         let t0 = Instant::now();
         self.ensure_neighbors(base, skin);
         let t1 = Instant::now();
-        let nf = self.params.nearfield;
-        let g = self.params.gravity;
-        smooth_forces(&self.state.position, &self.state.mass, g, nf.as_ref(), &self.nb, &self.domain, &mut self.f0);
+        let vary = self.forces.vary_within_step();
+        {
+            let st = &self.state;
+            let at = At { position: &st.position, velocity: &st.velocity, mass: &st.mass, material: &self.material, nb: &self.nb, domain: &self.domain };
+            self.forces.evaluate(&at, &mut self.f0);
+        }
         let t2 = Instant::now();
         self.build_contacts(dt, skin);
         let t3 = Instant::now();
@@ -691,8 +619,11 @@ impl Simulation {
         for k in 1..=kmax {
             iterations = k;
             let ta = Instant::now();
-            if k > 1 && nf.is_some() {
-                smooth_forces(&self.r_it, &self.state.mass, g, nf.as_ref(), &self.nb, &self.domain, &mut self.fit);
+            if k > 1 && vary {
+                // the forces at the last iterate (r^(K−1), v^(K−1))
+                let st = &self.state;
+                let at = At { position: &self.r_it, velocity: &self.v_new, mass: &st.mass, material: &self.material, nb: &self.nb, domain: &self.domain };
+                self.forces.evaluate(&at, &mut self.fit);
             } else if k == 1 {
                 self.fit.copy_from_slice(&self.f0);
             }
@@ -700,26 +631,22 @@ impl Simulation {
             std::mem::swap(&mut self.vf_prev, &mut self.sv.v_free);
             {
                 let (v, m, f0, fit) = (&self.state.velocity, &self.state.mass, &self.f0, &self.fit);
-                par::fill(&mut self.sv.v_free, |i| {
-                    let s = dt / m[i];
-                    std::array::from_fn(|c| v[i][c] + s * (phi * fit[i][c] + (1.0 - phi) * f0[i][c]))
-                });
+                par::fill(&mut self.sv.v_free, |i| integrate::v_free(v[i], m[i], fit[i], f0[i], dt, phi));
             }
             // inner projected-Jacobi sweeps: the contact impulses converge for this iterate's
             // smooth forces (their convergence rate does not improve with a smaller step)
             // The first sweep visits every candidate; isolated contacts (no particle in two)
             // are then solved exactly, and later sweeps visit only the coupled ones.
-            let law = (ip.gamma, self.params.contact, self.params.walls);
-            self.sweeps_total += self.sv.solve(&self.state.mass, dt, theta, &law, SWEEP_TOL * ip.tol, MAX_SWEEPS, k == 1) as u64;
+            self.sweeps_total += self.sv.solve(&self.state.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, k == 1) as u64;
             let tc = Instant::now();
             {
                 let (m, v_free, imp) = (&self.state.mass, &self.sv.v_free, &self.sv.imp);
-                par::fill(&mut self.v_new, |i| std::array::from_fn(|c| v_free[i][c] + imp[i][c] / m[i]));
+                par::fill(&mut self.v_new, |i| integrate::v_end(v_free[i], imp[i], m[i]));
             }
             std::mem::swap(&mut self.r_prev, &mut self.r_it);
             {
                 let (r, v, vn) = (&self.state.position, &self.state.velocity, &self.v_new);
-                par::fill(&mut self.r_it, |i| std::array::from_fn(|c| r[i][c] + dt * (theta * vn[i][c] + (1.0 - theta) * v[i][c])));
+                par::fill(&mut self.r_it, |i| integrate::moved(r[i], vn[i], v[i], dt, theta));
             }
             let (r, ri, rp) = (&self.state.position, &self.r_it, &self.r_prev);
             // K = 1: the whole first move; later: the change the smooth forces make (the
@@ -785,7 +712,8 @@ impl Simulation {
         // margin: at least 0.3 R_min, and twice the skin for large steps (rebuilds every few
         // steps instead of every one)
         let wide = (skin + (0.3 * self.rmin).max(2.0 * skin)).min(self.periodic_room(base)).max(skin);
-        if self.params.nearfield.is_some() {
+        if base > 0.0 {
+            // the force terms read every neighbour of a particle
             self.cells.build(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.nb);
         } else {
             // only the contact scan reads the rows, and it visits each pair once
@@ -803,24 +731,8 @@ impl Simulation {
         let g = self.params.gravity;
         let v1 = &self.v_new;
         let cs = &self.sv.contacts;
-        let by_first = |f: &(dyn Fn(&Contact) -> f64 + Sync)| sum_by_first(cs, &self.sv.pc_start, &self.sv.pc_list, f);
-        let impact = by_first(&|c: &Contact| {
-            if c.lambda > 0.0 {
-                let w1 = dot(pair_of(c, &|i| v1[i]), c.n);
-                c.lambda * (c.w0 + w1 + c.bias) * 0.5
-            } else {
-                0.0
-            }
-        });
-        let correction = by_first(&|c: &Contact| 0.5 * c.lambda * c.bias);
-        let friction = by_first(&|c: &Contact| {
-            if c.ft != [0.0; 3] {
-                let d1 = pair_of(c, &|i| v1[i]);
-                -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, d1))
-            } else {
-                0.0
-            }
-        });
+        let by_first = |k: usize| sum_by_first(cs, &self.sv.pc_start, &self.sv.pc_list, &|c: &Contact| contact_energy(c, pair_of(c, &|i| v1[i]))[k]);
+        let [impact, correction, friction] = [0, 1, 2].map(by_first);
         let (m, r, ri) = (&self.state.mass, &self.state.position, &self.r_it);
         let dpg = -par::sum(n, |i| m[i] * dot(g, sub(ri[i], r[i])));
         self.ledger.impact += impact;
@@ -853,6 +765,7 @@ impl Simulation {
         let dom = &self.domain;
         let nb = &self.nb;
         let prev = &self.prev_contacts;
+        let (laws, mat) = (&self.laws, &self.material);
         let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
         const CH: usize = 1024;
         let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
@@ -867,28 +780,11 @@ impl Simulation {
                 js.extend(nb.of(i).iter().filter(|&&j| j as usize > i));
                 for &j in &js {
                     let ju = j as usize;
-                    let d = dom.delta(ri, st.position[ju]);
-                    let dist = norm(d);
-                    let gap = dist - rad - st.radius[ju];
-                    if gap < skin && dist > 0.0 {
-                        let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
-                        let dv0 = sub(vi, st.velocity[ju]);
-                        let mj = st.mass[ju];
-                        out.push(new_contact(i as u32, j, nrm, gap, dv0, mi * mj / (mi + mj), rad.min(st.radius[ju]), dt));
-                    }
+                    let ids = (i as u32, j, laws.pair(mat, i, ju));
+                    out.extend(Contact::between(dom, ids, (ri, st.position[ju]), (rad, st.radius[ju]), (vi, st.velocity[ju]), (mi, st.mass[ju]), skin, dt));
                 }
-                for a in 0..3 {
-                    if dom.periodic[a] {
-                        continue;
-                    }
-                    for side in 0..2 {
-                        let (gap, sign) = dom.wall_gap(ri, rad, 2 * a + side);
-                        if gap < skin {
-                            let mut nrm = [0.0; 3];
-                            nrm[a] = sign;
-                            out.push(new_contact(i as u32, WALL + (2 * a + side) as u32, nrm, gap, vi, mi, rad, dt));
-                        }
-                    }
+                for face in dom.wall_faces() {
+                    out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), ri, rad, vi, mi, skin, dt));
                 }
                 // warm start resting contacts from the last step
                 let from = cursor;
@@ -898,12 +794,8 @@ impl Simulation {
                 let mine = &prev[from..cursor];
                 for c in &mut out[start..] {
                     if let Ok(k) = mine.binary_search_by(|p| p.j.cmp(&c.j)) {
-                        let p = &mine[k];
-                        if p.resting && p.lambda > 0.0 {
-                            c.lambda = p.lambda * ratio;
-                            c.ft = [p.ft[0] * ratio, p.ft[1] * ratio, p.ft[2] * ratio];
-                            c.active = true;
-                            c.resting = true;
+                        if warms(&mine[k]) {
+                            c.warm_start(&mine[k], ratio);
                         }
                     }
                 }
@@ -962,72 +854,6 @@ impl Simulation {
     }
 }
 
-const CHECKPOINT_MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
-/// Bumped whenever the checkpoint layout changes.
-pub const CHECKPOINT_VERSION: u64 = 1;
-
-/// Checkpoint bytes into a sink, hashed (FNV-1a) on the way.
-struct Writer<'a> {
-    hash: u64,
-    sink: &'a mut dyn FnMut(&[u8]),
-}
-impl Writer<'_> {
-    fn bytes(&mut self, b: &[u8]) {
-        self.hash = fnv1a_from(self.hash, b);
-        (self.sink)(b);
-    }
-    fn u64(&mut self, x: u64) {
-        self.bytes(&x.to_le_bytes());
-    }
-    fn f(&mut self, x: f64) {
-        self.bytes(&x.to_le_bytes());
-    }
-    fn v3(&mut self, v: Vec3) {
-        let mut b = [0u8; 24];
-        for k in 0..3 {
-            b[8 * k..8 * k + 8].copy_from_slice(&v[k].to_le_bytes());
-        }
-        self.bytes(&b);
-    }
-}
-
-struct Reader<'a> {
-    b: &'a [u8],
-    at: usize,
-}
-impl Reader<'_> {
-    fn take(&mut self) -> Result<[u8; 8], Error> {
-        let s = self.b.get(self.at..self.at + 8).ok_or_else(|| Error::input("checkpoint", "corrupted (truncated)"))?;
-        self.at += 8;
-        Ok(s.try_into().unwrap())
-    }
-    fn u64(&mut self) -> Result<u64, Error> {
-        Ok(u64::from_le_bytes(self.take()?))
-    }
-    fn f(&mut self) -> Result<f64, Error> {
-        Ok(f64::from_le_bytes(self.take()?))
-    }
-    fn v3(&mut self) -> Result<Vec3, Error> {
-        Ok([self.f()?, self.f()?, self.f()?])
-    }
-}
-
-const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
-
-/// FNV-1a 64-bit: a checksum against torn or damaged files (not a cryptographic hash).
-fn fnv1a(b: &[u8]) -> u64 {
-    fnv1a_from(FNV_OFFSET, b)
-}
-
-/// FNV-1a continued from `h` over `b`.
-fn fnv1a_from(mut h: u64, b: &[u8]) -> u64 {
-    for &x in b {
-        h ^= x as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
-
 /// Σ f(c) over the contacts, grouped by their first particle and summed over particles in
 /// fixed blocks: the result does not depend on how many candidates the step holds (which
 /// depends on the neighbour list's history), so restarts reproduce bit for bit.
@@ -1044,18 +870,13 @@ fn sum_by_first(cs: &[Contact], start: &[u32], list: &[u32], f: &(dyn Fn(&Contac
     })
 }
 
-#[allow(clippy::too_many_arguments)]
-fn new_contact(i: u32, j: u32, n: Vec3, gap: f64, dv0: Vec3, m_eff: f64, rsmall: f64, dt: f64) -> Contact {
-    let over = -gap - SLOP * rsmall;
-    Contact {
-        i,
-        j,
-        n,
-        gap0: gap,
-        bias: if over > 0.0 { BETA * over / dt } else { 0.0 },
-        w0: dot(dv0, n),
-        dv0,
-        m_eff,
-        ..Default::default()
+/// `material` must give each of `n` particles one of `nm` materials.
+fn check_materials(material: &[u16], n: usize, nm: usize) -> Result<(), Error> {
+    if material.len() != n {
+        return Err(Error::input("particles.material", format!("{} material indices for {n} particles", material.len())));
     }
+    if let Some(i) = material.iter().position(|&m| m as usize >= nm) {
+        return Err(Error::input(format!("particles.material[{i}]"), format!("{} is not one of the {nm} materials", material[i])));
+    }
+    Ok(())
 }

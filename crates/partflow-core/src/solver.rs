@@ -7,12 +7,13 @@
 //! particles that are in a contact this step. The results do not depend on the numbering:
 //! every sum runs over a particle's contacts in contact order.
 use crate::contact::Contact;
-use crate::params::Material;
+use crate::integrate::v_end;
+use crate::law::LawTable;
 use crate::par::{self, Shared};
 use crate::{norm, sub, Vec3};
 
-/// (γ, particle–particle law, wall law).
-pub(crate) type Law = (f64, Material, Material);
+/// The laws the contacts index (and γ).
+pub(crate) type Law = LawTable;
 
 /// Contacts and the scratch of their solution; kept between steps (no allocation once warm).
 #[derive(Debug, Clone, Default)]
@@ -313,18 +314,11 @@ fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3,
 #[inline]
 fn update_one(c: &mut Contact, m: &[f64], v_free: &[Vec3], imp: impl Fn(usize) -> Vec3, imp_rest: impl Fn(usize) -> Vec3, kc: &[u32], dt: f64, law: &Law) {
     // (imp, imp_rest: the impulse sums of the contact's own particles)
-    let vpre = |i: usize| -> Vec3 {
-        let p = imp(i);
-        std::array::from_fn(|k| v_free[i][k] + p[k] / m[i])
-    };
-    let vrest = |i: usize| -> Vec3 {
-        let p = imp_rest(i);
-        std::array::from_fn(|k| v_free[i][k] + p[k] / m[i])
-    };
+    let vpre = |i: usize| v_end(v_free[i], imp(i), m[i]);
+    let vrest = |i: usize| v_end(v_free[i], imp_rest(i), m[i]);
     let k = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
-    let mat = if c.is_wall() { &law.2 } else { &law.1 };
     let old = c.impulse();
     let (dv, dvf, dvr) = (pair_of(c, &vpre), pair_of(c, &|i| v_free[i]), pair_of(c, &vrest));
-    c.update(dv, dvf, dvr, dt, law.0, mat, 1.0 / k.max(1) as f64);
+    c.update(dv, dvf, dvr, dt, law.gamma, &law.laws[c.law as usize], 1.0 / k.max(1) as f64);
     c.change = norm(sub(c.impulse(), old));
 }

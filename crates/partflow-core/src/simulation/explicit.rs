@@ -22,6 +22,8 @@
 //! reads and writes its own 64 bytes of state and 4 bytes of contact index, and its ~0.3
 //! candidates' 16 bytes each.
 use super::*;
+use crate::contact::WALL;
+use crate::integrate::{moved, v_end};
 
 const NONE: u32 = u32::MAX;
 /// Candidate entries per scan chunk (one task each).
@@ -115,27 +117,21 @@ struct BlockOut {
     vmax2: f64,
 }
 
-/// v + Δt/m (φ F + (1 − φ) F): the general pipeline's v_free when the smooth force does not
-/// change within the step, written the same way so the rounding is the same.
+/// The general pipeline's v_free when the smooth force `f` does not change within the step
+/// (F_new = F_start = f): the same kernel, so the rounding is the same.
 #[inline(always)]
 fn v_free(v: Vec3, m: f64, f: Vec3, dt: f64, phi: f64) -> Vec3 {
-    let s = dt / m;
-    std::array::from_fn(|c| v[c] + s * (phi * f[c] + (1.0 - phi) * f[c]))
+    crate::integrate::v_free(v, m, f, f, dt, phi)
 }
 
-/// The smooth force on i: m g, or the near-field pass's result.
+/// The smooth force on i: m g (the gravity term, computed where it is used), or the force
+/// pass's result.
 #[inline(always)]
 fn force(f0: Option<&[Vec3]>, m: &[f64], g: Vec3, i: usize) -> Vec3 {
     match f0 {
         Some(f) => f[i],
         None => [m[i] * g[0], m[i] * g[1], m[i] * g[2]],
     }
-}
-
-/// r + Δt (θ v' + (1 − θ) v): the general pipeline's position update.
-#[inline(always)]
-fn moved(r: Vec3, v_end: Vec3, v: Vec3, dt: f64, theta: f64) -> Vec3 {
-    std::array::from_fn(|c| r[c] + dt * (theta * v_end[c] + (1.0 - theta) * v[c]))
 }
 
 /// Whether a pair at squared distance `d2` with R_i + R_j = `rsum` is farther apart than the
@@ -236,19 +232,20 @@ impl Simulation {
         let n = self.len();
         let ip = self.params.integrator;
         let (explicit, phi, theta) = self.weights();
-        let base = self.params.nearfield.map_or(0.0, |nf| nf.cutoff);
+        let base = self.forces.reach();
         let t0 = Instant::now();
-        let nf = self.params.nearfield;
-        if nf.is_some() {
-            // the near-field pass reads the rows every step
+        let gravity_only = self.forces.gravity_only();
+        if base > 0.0 {
+            // the force pass reads the rows every step
             self.ensure_neighbors(base, skin);
         }
         self.ensure_candidates(base, skin);
         let t1 = Instant::now();
-        let g = self.params.gravity;
-        let amax = if nf.is_some() {
+        let amax = if !gravity_only {
             self.f0.resize(n, [0.0; 3]);
-            smooth_forces(&self.state.position, &self.state.mass, g, nf.as_ref(), &self.nb, &self.domain, &mut self.f0);
+            let st = &self.state;
+            let at = At { position: &st.position, velocity: &st.velocity, mass: &st.mass, material: &self.material, nb: &self.nb, domain: &self.domain };
+            self.forces.evaluate(&at, &mut self.f0);
             let (f0, m) = (&self.f0, &self.state.mass);
             // a non-finite force must not slip through max (which ignores NaN): it sends the
             // step to the buffered pass, which checks everything
@@ -264,8 +261,7 @@ impl Simulation {
         self.scan_contacts(dt, skin, dt * (vmax + dt * amax), phi, theta);
         self.localize(dt, phi);
         self.sv.sum_impulses();
-        let law = (ip.gamma, self.params.contact, self.params.walls);
-        self.sweeps_total += self.sv.solve(&self.fast.mass, dt, theta, &law, SWEEP_TOL * ip.tol, MAX_SWEEPS, true) as u64;
+        self.sweeps_total += self.sv.solve(&self.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, true) as u64;
         let (mut finite, mut max_contact) = self.contact_moves(dt, theta);
         let (mut iterations, mut eps, mut eps0) = (1, 0.0, 0.0);
         if !explicit && finite {
@@ -277,7 +273,7 @@ impl Simulation {
             if !den.is_finite() {
                 finite = false;
             } else if eps0 > ip.tol && ip.target_iterations >= 2 {
-                self.sweeps_total += self.sv.solve(&self.fast.mass, dt, theta, &law, SWEEP_TOL * ip.tol, MAX_SWEEPS, false) as u64;
+                self.sweeps_total += self.sv.solve(&self.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, false) as u64;
                 (finite, max_contact) = self.contact_moves(dt, theta);
                 (iterations, eps) = (2, 0.0);
             }
@@ -313,7 +309,7 @@ impl Simulation {
             // velocities and forces from a finite state
             // the next step's reach filter, bounded: its Δt, and its v_max from the contact
             // particles' end speeds and the others' free flight (checked when it is used)
-            let close_next = if nf.is_none() {
+            let close_next = if gravity_only {
                 let dt_b = if ip.adaptive { ip.dt_max.max(dt) } else { ip.dt.max(dt) };
                 let v_b = self.fast.v_end.iter().map(|&v| norm(v)).fold(vmax + dt * amax, f64::max) * (1.0 + 1e-6);
                 Some(2.0 * dt_b * (v_b + dt_b * amax) * (1.0 + 1e-6))
@@ -347,7 +343,7 @@ impl Simulation {
         let s_c = (skin + (2.0 * skin).max(0.05 * self.rmin)).min(self.periodic_room(base)).max(skin);
         self.ensure_neighbors(base, s_c);
         let (st, dom, nb) = (&self.state, &self.domain, &self.nb);
-        let half = self.params.nearfield.is_none();
+        let half = base == 0.0;
         let slack = 1.0 + 1e-9;
         let fs = &mut self.fast;
         fs.cand_chunks.resize(n.div_ceil(REFRESH), (Vec::new(), Vec::new()));
@@ -368,16 +364,12 @@ impl Simulation {
                         rsum.push(sum);
                     }
                 }
-                for a in 0..3 {
-                    if dom.periodic[a] {
-                        continue;
-                    }
-                    for side in 0..2 {
-                        let (gap, _) = dom.wall_gap(ri, rad, 2 * a + side);
-                        if gap < s_c * slack + 1e-12 * (dom.upper[a] - dom.lower[a]) {
-                            out.push((i as u32, WALL + (2 * a + side) as u32));
-                            rsum.push(0.0);
-                        }
+                for face in dom.wall_faces() {
+                    let (gap, _) = dom.wall_gap(ri, rad, face);
+                    let a = face / 2;
+                    if gap < s_c * slack + 1e-12 * (dom.upper[a] - dom.lower[a]) {
+                        out.push((i as u32, WALL + face as u32));
+                        rsum.push(0.0);
                     }
                 }
             }
@@ -414,7 +406,8 @@ impl Simulation {
     fn scan_contacts(&mut self, dt: f64, skin: f64, reach: f64, phi: f64, theta: f64) {
         let (st, dom, prev) = (&self.state, &self.domain, &self.prev_contacts);
         let (m, g) = (&st.mass, self.params.gravity);
-        let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
+        let f0 = if self.forces.gravity_only() { None } else { Some(&self.f0[..]) };
+        let (laws, mat) = (&self.laws, &self.material);
         let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
         let close = 2.0 * reach * (1.0 + 1e-6);
         let fs = &mut self.fast;
@@ -462,7 +455,7 @@ impl Simulation {
                     cursor += 1;
                 }
                 let p = &prev[cursor.min(prev.len().saturating_sub(1))..];
-                let warm = !p.is_empty() && (p[0].i, p[0].j) == (i, j) && p[0].resting && p[0].lambda > 0.0;
+                let warm = !p.is_empty() && (p[0].i, p[0].j) == (i, j) && warms(&p[0]);
                 let (ri, rad) = (st.position[iu], st.radius[iu]);
                 if !warm && j < WALL {
                     let ju = j as usize;
@@ -474,13 +467,8 @@ impl Simulation {
                 let vfi = v_free(st.velocity[iu], m[iu], force(f0, m, g, iu), dt, phi);
                 let (mut c, dv_free) = if j >= WALL {
                     let face = (j - WALL) as usize;
-                    let (gap, sign) = dom.wall_gap(ri, rad, face);
-                    if gap >= skin {
-                        continue;
-                    }
-                    let mut nrm = [0.0; 3];
-                    nrm[face / 2] = sign;
-                    (new_contact(i, j, nrm, gap, st.velocity[iu], m[iu], rad, dt), vfi)
+                    let Some(c) = Contact::with_wall(dom, (i, face, laws.wall(mat, iu)), ri, rad, st.velocity[iu], m[iu], skin, dt) else { continue };
+                    (c, vfi)
                 } else {
                     let ju = j as usize;
                     let d = dom.delta(ri, st.position[ju]);
@@ -490,21 +478,12 @@ impl Simulation {
                     if !warm && apart_not_closing(d, d2, rad + st.radius[ju], dv_free) {
                         continue;
                     }
-                    let dist = norm(d);
-                    let gap = dist - rad - st.radius[ju];
-                    if !(gap < skin && dist > 0.0) {
-                        continue;
-                    }
-                    let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
-                    let (mi, mj) = (m[iu], m[ju]);
-                    (new_contact(i, j, nrm, gap, sub(st.velocity[iu], st.velocity[ju]), mi * mj / (mi + mj), rad.min(st.radius[ju]), dt), dv_free)
+                    let ids = (i, j, laws.pair(mat, iu, ju));
+                    let Some(c) = Contact::at_delta(d, ids, (rad, st.radius[ju]), (st.velocity[iu], st.velocity[ju]), (m[iu], m[ju]), skin, dt) else { continue };
+                    (c, dv_free)
                 };
                 if warm {
-                    let p = &p[0];
-                    c.lambda = p.lambda * ratio;
-                    c.ft = [p.ft[0] * ratio, p.ft[1] * ratio, p.ft[2] * ratio];
-                    c.resting = true;
-                    c.active = true;
+                    c.warm_start(&p[0], ratio);
                 } else {
                     c.active = c.closes(dv_free, dt, theta);
                 }
@@ -543,7 +522,7 @@ impl Simulation {
             }
         }
         let (st, g) = (&self.state, self.params.gravity);
-        let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
+        let f0 = if self.forces.gravity_only() { None } else { Some(&self.f0[..]) };
         fs.mass.clear();
         fs.mass.extend(fs.glob.iter().map(|&p| st.mass[p as usize]));
         self.sv.index(fs.glob.len());
@@ -563,7 +542,7 @@ impl Simulation {
         let (mut finite, mut max2) = (true, 0.0f64);
         for (l, &p) in fs.glob.iter().enumerate() {
             let (p, ml) = (p as usize, fs.mass[l]);
-            let vn: Vec3 = std::array::from_fn(|c| vf[l][c] + imp[l][c] / ml);
+            let vn = v_end(vf[l], imp[l], ml);
             let ri = moved(st.position[p], vn, st.velocity[p], dt, theta);
             finite &= vn.iter().all(|x| x.is_finite());
             let dr = sub(ri, st.position[p]);
@@ -579,7 +558,7 @@ impl Simulation {
     fn first_move_sum(&self, dt: f64, phi: f64, theta: f64) -> f64 {
         let (st, fs, g) = (&self.state, &self.fast, self.params.gravity);
         let (m, local, r_end) = (&st.mass, &fs.local, &fs.r_end);
-        let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
+        let f0 = if self.forces.gravity_only() { None } else { Some(&self.f0[..]) };
         par::sum(st.len(), |i| {
             let r = st.position[i];
             let ri = match local[i] {
@@ -609,7 +588,7 @@ impl Simulation {
         let st = &mut self.state;
         let (pos, vel, m) = (&mut st.position, &mut st.velocity, &st.mass);
         let (local, v_end, r_end, cand, rsum, trail) = (&fs.local, &fs.v_end, &fs.r_end, &fs.cand, &fs.cand_rsum, fs.trail);
-        let f0 = if self.params.nearfield.is_some() { Some(&self.f0[..]) } else { None };
+        let f0 = if self.forces.gravity_only() { None } else { Some(&self.f0[..]) };
         // without forces v_free = v + Δt/m (0·0 + 1·0) = v + 0 exactly (for g = +0 bits)
         let free = f0.is_none() && g.iter().all(|x| x.to_bits() == 0);
         let gravity = g != [0.0; 3];
@@ -776,10 +755,10 @@ impl Simulation {
             let (mut s_imp, mut s_cor, mut s_fr) = (0.0, 0.0, 0.0);
             while k < cs.len() && cs[k].i == li {
                 let c = &cs[k];
-                let d1 = pair_of(c, &|l| v1[l]);
-                s_imp += if c.lambda > 0.0 { c.lambda * (c.w0 + dot(d1, c.n) + c.bias) * 0.5 } else { 0.0 };
-                s_cor += 0.5 * c.lambda * c.bias;
-                s_fr += if c.ft != [0.0; 3] { -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, d1)) } else { 0.0 };
+                let [imp, cor, fr] = contact_energy(c, pair_of(c, &|l| v1[l]));
+                s_imp += imp;
+                s_cor += cor;
+                s_fr += fr;
                 k += 1;
             }
             part[0][gi / BLOCK] += s_imp;

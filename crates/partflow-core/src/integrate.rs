@@ -1,0 +1,23 @@
+//! The φ-scheme's update formulas (MODEL.md §5), each written once: every schedule of the
+//! step (the general pipeline, the fast path, its compact copies) calls these, so they round
+//! the same way.
+use crate::Vec3;
+
+/// v_free = v + Δt/m [φ F_new + (1 − φ) F_start]: the end velocity without contact impulses.
+#[inline(always)]
+pub fn v_free(v: Vec3, m: f64, f_new: Vec3, f_start: Vec3, dt: f64, phi: f64) -> Vec3 {
+    let s = dt / m;
+    std::array::from_fn(|c| v[c] + s * (phi * f_new[c] + (1.0 - phi) * f_start[c]))
+}
+
+/// v' = v_free + P/m: the end velocity with the impulse sum P.
+#[inline(always)]
+pub fn v_end(v_free: Vec3, imp: Vec3, m: f64) -> Vec3 {
+    std::array::from_fn(|c| v_free[c] + imp[c] / m)
+}
+
+/// r' = r + Δt [θ v' + (1 − θ) v].
+#[inline(always)]
+pub fn moved(r: Vec3, v_end: Vec3, v: Vec3, dt: f64, theta: f64) -> Vec3 {
+    std::array::from_fn(|c| r[c] + dt * (theta * v_end[c] + (1.0 - theta) * v[c]))
+}

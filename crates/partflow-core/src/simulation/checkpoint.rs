@@ -1,0 +1,235 @@
+//! Checkpoints: everything needed to continue bit for bit (the state, the clock, counters and
+//! step size, the ledger and the resting contacts that warm-start the next step), versioned
+//! and checksummed. The scalars are in [`FLOATS`] and [`INTEGERS`], the one list both writing
+//! and reading go through; the caches are not saved (a restored run rebuilds them, and results
+//! never depend on their history).
+//!
+//! Layout (little-endian, 8-byte words): magic, version, n, n × (position, velocity, radius,
+//! mass, material), the floats (the ledger's four sums among them), the integers, the number
+//! of warm contacts and each one's (i, j, λ, f_t), then an FNV-1a checksum of all that.
+use super::Simulation;
+use crate::contact::{warms, Contact};
+use crate::error::Error;
+use crate::state::State;
+use crate::Vec3;
+
+const MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
+/// Bumped whenever the layout changes (2: the material of each particle).
+pub const VERSION: u64 = 2;
+
+type Field<T> = (fn(&Simulation) -> T, fn(&mut Simulation, T));
+
+/// The floating-point scalars, in file order.
+const FLOATS: [Field<f64>; 12] = [
+    (|s| s.time, |s, x| s.time = x),
+    (|s| s.dt_next, |s, x| s.dt_next = x),
+    (|s| s.prev_dt, |s, x| s.prev_dt = x),
+    (|s| s.accel_max, |s, x| s.accel_max = x),
+    (|s| s.gravity_potential0, |s, x| s.gravity_potential0 = x),
+    (|s| s.added_kinetic, |s, x| s.added_kinetic = x),
+    (|s| s.last.dt, |s, x| s.last.dt = x),
+    (|s| s.added_potential, |s, x| s.added_potential = x),
+    (|s| s.ledger.impact, |s, x| s.ledger.impact = x),
+    (|s| s.ledger.friction, |s, x| s.ledger.friction = x),
+    (|s| s.ledger.correction, |s, x| s.ledger.correction = x),
+    (|s| s.ledger.gravity_potential_change, |s, x| s.ledger.gravity_potential_change = x),
+];
+
+/// The integer scalars, in file order.
+const INTEGERS: [Field<u64>; 8] = [
+    (|s| s.steps, |s, x| s.steps = x),
+    (|s| s.rejected, |s, x| s.rejected = x),
+    (|s| s.iterations_total, |s, x| s.iterations_total = x),
+    (|s| s.unconverged, |s, x| s.unconverged = x),
+    (|s| s.sweeps_total, |s, x| s.sweeps_total = x),
+    (|s| s.last.iterations as u64, |s, x| s.last.iterations = x as u32),
+    (|s| s.last.rejected as u64, |s, x| s.last.rejected = x as u32),
+    (|s| s.active_contacts as u64, |s, x| s.active_contacts = x as usize),
+];
+
+/// Words per particle: position, velocity, radius, mass, material.
+const PARTICLE_WORDS: usize = 9;
+
+impl Simulation {
+    /// Everything needed to continue bit for bit: state, clock, counters, step size, ledger,
+    /// and the resting contacts that warm-start the next step. See [`restore`](Self::restore).
+    pub fn checkpoint(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.checkpoint_len());
+        self.write_checkpoint(&mut |b| out.extend_from_slice(b));
+        out
+    }
+
+    /// Length of [`checkpoint`](Self::checkpoint)'s bytes.
+    pub fn checkpoint_len(&self) -> usize {
+        let warm = self.prev_contacts.iter().filter(|c| warms(c)).count();
+        MAGIC.len() + 16 + 8 * PARTICLE_WORDS * self.len() + 8 * (FLOATS.len() + INTEGERS.len() + 1) + 48 * warm + 8
+    }
+
+    /// Streams [`checkpoint`](Self::checkpoint)'s bytes into `sink`, in pieces (no copy of the
+    /// whole).
+    pub fn write_checkpoint(&self, sink: &mut dyn FnMut(&[u8])) {
+        let mut w = Writer { hash: FNV_OFFSET, sink };
+        w.bytes(MAGIC);
+        w.u64(VERSION);
+        let st = &self.state;
+        w.u64(st.len() as u64);
+        for i in 0..st.len() {
+            w.v3(st.position[i]);
+            w.v3(st.velocity[i]);
+            w.f(st.radius[i]);
+            w.f(st.mass[i]);
+            w.u64(self.material[i] as u64);
+        }
+        for (get, _) in FLOATS {
+            w.f(get(self));
+        }
+        for (get, _) in INTEGERS {
+            w.u64(get(self));
+        }
+        let warm = || self.prev_contacts.iter().filter(|c| warms(c));
+        w.u64(warm().count() as u64);
+        for c in warm() {
+            w.u64(c.i as u64);
+            w.u64(c.j as u64);
+            w.f(c.lambda);
+            w.v3(c.ft);
+        }
+        let sum = w.hash;
+        (w.sink)(&sum.to_le_bytes());
+    }
+
+    /// Restores a [`checkpoint`](Self::checkpoint) into a simulation built with the same
+    /// domain, parameters and materials. Errors name what is wrong (foreign file, other
+    /// version, corrupt); on an error nothing is changed.
+    pub fn restore(&mut self, bytes: &[u8]) -> Result<(), Error> {
+        let bad = |w: &str| Error::input("checkpoint", w.to_string());
+        if bytes.len() < MAGIC.len() + 16 || &bytes[..MAGIC.len()] != MAGIC {
+            return Err(bad("not a partflow checkpoint"));
+        }
+        let (body, tail) = bytes.split_at(bytes.len() - 8);
+        if fnv1a(body) != u64::from_le_bytes(tail.try_into().unwrap()) {
+            return Err(bad("corrupted (checksum mismatch)"));
+        }
+        let mut r = Reader { b: body, at: MAGIC.len() };
+        let version = r.u64()?;
+        if version != VERSION {
+            return Err(bad(&format!("written by checkpoint format {version}, this partflow reads {VERSION}")));
+        }
+        let n = r.u64()? as usize;
+        if n > (body.len() - r.at) / (8 * PARTICLE_WORDS) {
+            return Err(bad("corrupted (truncated)"));
+        }
+        let mut st = State::default();
+        let mut material = Vec::with_capacity(n);
+        for _ in 0..n {
+            st.position.push(r.v3()?);
+            st.velocity.push(r.v3()?);
+            st.radius.push(r.f()?);
+            st.mass.push(r.f()?);
+            let m = r.u64()?;
+            if m >= self.materials.len() as u64 {
+                return Err(bad(&format!("material {m} of a particle is not among the scenario's {}", self.materials.len())));
+            }
+            material.push(m as u16);
+        }
+        let floats: Vec<f64> = FLOATS.iter().map(|_| r.f()).collect::<Result<_, _>>()?;
+        let ints: Vec<u64> = INTEGERS.iter().map(|_| r.u64()).collect::<Result<_, _>>()?;
+        let m = r.u64()? as usize;
+        if m > (body.len() - r.at) / 48 {
+            return Err(bad("corrupted (truncated)"));
+        }
+        let mut prev = Vec::with_capacity(m);
+        for _ in 0..m {
+            let i = r.u64()? as u32;
+            let j = r.u64()? as u32;
+            let lambda = r.f()?;
+            let ft = r.v3()?;
+            prev.push(Contact { i, j, lambda, ft, resting: true, ..Default::default() });
+        }
+        if r.at != body.len() {
+            return Err(bad("corrupted (trailing bytes)"));
+        }
+        // add_particles checks the particles and resizes the scratch buffers; every scalar is
+        // overwritten below
+        let (old_state, old_material) = (std::mem::take(&mut self.state), std::mem::take(&mut self.material));
+        if let Err(e) = self.add_particles_of(&st, &material) {
+            (self.state, self.material) = (old_state, old_material);
+            return Err(e);
+        }
+        for ((_, set), x) in FLOATS.iter().zip(floats) {
+            set(self, x);
+        }
+        for ((_, set), x) in INTEGERS.iter().zip(ints) {
+            set(self, x);
+        }
+        // restored law indices (the checkpoint does not store them: they follow the materials)
+        for c in &mut prev {
+            c.law = if c.is_wall() { self.laws.wall(&self.material, c.i as usize) } else { self.laws.pair(&self.material, c.i as usize, c.j as usize) };
+        }
+        self.prev_contacts = prev;
+        self.state_changed();
+        Ok(())
+    }
+}
+
+/// Checkpoint bytes into a sink, hashed (FNV-1a) on the way.
+struct Writer<'a> {
+    hash: u64,
+    sink: &'a mut dyn FnMut(&[u8]),
+}
+impl Writer<'_> {
+    fn bytes(&mut self, b: &[u8]) {
+        self.hash = fnv1a_from(self.hash, b);
+        (self.sink)(b);
+    }
+    fn u64(&mut self, x: u64) {
+        self.bytes(&x.to_le_bytes());
+    }
+    fn f(&mut self, x: f64) {
+        self.bytes(&x.to_le_bytes());
+    }
+    fn v3(&mut self, v: Vec3) {
+        let mut b = [0u8; 24];
+        for k in 0..3 {
+            b[8 * k..8 * k + 8].copy_from_slice(&v[k].to_le_bytes());
+        }
+        self.bytes(&b);
+    }
+}
+
+struct Reader<'a> {
+    b: &'a [u8],
+    at: usize,
+}
+impl Reader<'_> {
+    fn take(&mut self) -> Result<[u8; 8], Error> {
+        let s = self.b.get(self.at..self.at + 8).ok_or_else(|| Error::input("checkpoint", "corrupted (truncated)"))?;
+        self.at += 8;
+        Ok(s.try_into().unwrap())
+    }
+    fn u64(&mut self) -> Result<u64, Error> {
+        Ok(u64::from_le_bytes(self.take()?))
+    }
+    fn f(&mut self) -> Result<f64, Error> {
+        Ok(f64::from_le_bytes(self.take()?))
+    }
+    fn v3(&mut self) -> Result<Vec3, Error> {
+        Ok([self.f()?, self.f()?, self.f()?])
+    }
+}
+
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// FNV-1a 64-bit: a checksum against torn or damaged files (not a cryptographic hash).
+fn fnv1a(b: &[u8]) -> u64 {
+    fnv1a_from(FNV_OFFSET, b)
+}
+
+/// FNV-1a continued from `h` over `b`.
+fn fnv1a_from(mut h: u64, b: &[u8]) -> u64 {
+    for &x in b {
+        h ^= x as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
