@@ -45,8 +45,14 @@ def read_csv(path: Path) -> dict[str, np.ndarray]:
         body = fh.read()
     if not header or not body.strip():
         raise ValueError(f"{path.name} has no rows")
-    data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2)
-    return {k: data[:, i].copy() for i, k in enumerate(header)}
+    # (text columns, such as final.csv's `material`, come back as string arrays)
+    text = [i for i, k in enumerate(header) if k == "material"]
+    nums = [i for i in range(len(header)) if i not in text]
+    data = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=2, usecols=nums)
+    out = {header[i]: data[:, c].copy() for c, i in enumerate(nums)}
+    for i in text:
+        out[header[i]] = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=1, usecols=[i], dtype=str)
+    return out
 
 
 def energy_plot(series: dict, path: Path):

@@ -224,7 +224,8 @@ class Runner:
                 due //= 2
         if due <= 0:
             return
-        sim._sim.add_particles(pos, np.ascontiguousarray(vel), r, _masses(src, r))
+        material = np.full(len(r), sim.scenario.material_index(src), dtype=np.uint16)
+        sim._sim.add_particles(pos, np.ascontiguousarray(vel), r, _masses(src, r), material)
         sim.n = len(sim.radius)
         self.inserted[k] += due
 

@@ -55,9 +55,16 @@ SCHEMA: dict[str, dict[str, Any]] = {
 }
 FORMATS = ("h5md", "vtk", "plots")
 WALL_KEYS = ("restitution", "friction_static", "friction_dynamic")
-EXPLICIT_KEYS = {"positions", "velocities", "radius", "density", "mass"}
-GENERATED_KEYS = {"count", "region", "radius", "density", "mass", "velocity", "velocity_spread", "arrangement"}
-SOURCE_KEYS = {"rate", "count", "start", "stop", "interval", "region", "radius", "density", "mass", "velocity", "velocity_spread"}
+#: The keys of a contact law (``[contact]``, ``[[materials]]``, ``[[interactions]]``).
+LAW_KEYS = ("restitution", "restitution_velocity", "restitution_min", "friction_static", "friction_dynamic")
+MATERIAL_KEYS = ("name", "density") + LAW_KEYS
+INTERACTION_KEYS = ("pair", "nearfield") + LAW_KEYS
+NEARFIELD_KEYS = ("alpha1", "beta1", "alpha2", "beta2", "cutoff")
+EXPLICIT_KEYS = {"positions", "velocities", "radius", "density", "mass", "material"}
+GENERATED_KEYS = {"count", "region", "radius", "density", "mass", "velocity", "velocity_spread", "arrangement", "material"}
+SOURCE_KEYS = {"rate", "count", "start", "stop", "interval", "region", "radius", "density", "mass", "velocity", "velocity_spread", "material"}
+#: The material of a scenario without ``[[materials]]`` (its laws are ``[contact]``'s).
+DEFAULT_MATERIAL = "default"
 
 #: The built-in scenario of ``partflow run`` without a file: 2,500 cohesive, frictional
 #: spheres (radius 4–6 mm, glass-like density) poured into a 0.25 m box under gravity.
@@ -167,10 +174,28 @@ class Scenario:
         return self.data[section]
 
     # particles ----------------------------------------------------------------------
+    def particle_materials(self):
+        """Material index of each particle of the ``[[particles]]`` groups ``[n]`` (uint16), in
+        the order of :meth:`build_particles`."""
+        import numpy as np
+
+        parts = [np.full(len(g["positions"]) if "positions" in g else g["count"], self.material_index(g), dtype=np.uint16) for g in self.data["particles"]]
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.uint16)
+
+    def laws(self) -> dict:
+        """The per-pair laws the core runs with (:func:`law_table`)."""
+        return law_table(self.data)
+
+    def material_index(self, g: dict) -> int:
+        """Index of the material of group or source ``g``."""
+        names = [m["name"] for m in self.data["materials"]] if "materials" in self.data else [DEFAULT_MATERIAL]
+        return names.index(g.get("material", names[0]))
+
     def build_particles(self):
         """Positions ``[n, 3]``, velocities ``[n, 3]``, radii ``[n]``, masses ``[n]`` of all
         groups in file order; generated groups are placed after (and around) every explicit
-        particle. Raises :class:`ScenarioError` on overlaps or impossible packings."""
+        particle. Raises :class:`ScenarioError` on overlaps or impossible packings. The
+        material of each particle is :meth:`particle_materials`."""
         import numpy as np
 
         from . import _core
@@ -353,9 +378,10 @@ def _apply_overrides(data: dict, overrides: list[str]) -> dict:
 def _resolve(raw: dict) -> dict:
     if not isinstance(raw, dict):
         raise ScenarioError("scenario: expected a table")
+    arrays = ("particles", "sources", "materials", "interactions")
     for k in raw:
-        if k not in SCHEMA and k not in ("particles", "sources"):
-            raise ScenarioError(f"{k}: unknown section{_suggest(k, list(SCHEMA) + ['particles', 'sources'])}")
+        if k not in SCHEMA and k not in arrays:
+            raise ScenarioError(f"{k}: unknown section{_suggest(k, list(SCHEMA) + list(arrays))}")
     out: dict[str, Any] = {}
     for section, keys in SCHEMA.items():
         if section == "nearfield" and section not in raw:
@@ -419,33 +445,35 @@ def _resolve(raw: dict) -> dict:
     out["forces"]["gravity"] = _vec3(out["forces"]["gravity"], "forces.gravity")
 
     c = out["contact"]
-    _material(c, "contact")
-    if "restitution_velocity" in c:
-        c["restitution_velocity"] = _number(c["restitution_velocity"], "contact.restitution_velocity", positive=True)
-        c.setdefault("restitution_min", 0.0)
-    if "restitution_min" in c:
-        c["restitution_min"] = _number(c["restitution_min"], "contact.restitution_min", nonneg=True)
-        if c["restitution_min"] > c["restitution"]:
-            raise ScenarioError(f"contact.restitution_min: {c['restitution_min']} exceeds restitution = {c['restitution']}")
+    _law(c, "contact", {})
+
+    if "nearfield" in out:
+        _nearfield(out["nearfield"], "nearfield")
+
+    names = _materials(raw.get("materials"), c, out)
+    if "interactions" in raw:
+        out["interactions"] = _interactions(raw["interactions"], names, out)
 
     walls = dom.get("walls", {})
     if not isinstance(walls, dict):
         raise ScenarioError("domain.walls: expected a table")
     for k in walls:
-        if k not in WALL_KEYS:
-            raise ScenarioError(f"domain.walls.{k}: unknown key{_suggest(k, WALL_KEYS)}")
-    dom["walls"] = {k: walls.get(k, c[k]) for k in WALL_KEYS}
-    _material(dom["walls"], "domain.walls")
-
-    if "nearfield" in out:
-        nf = out["nearfield"]
-        for k in ("alpha1", "beta1", "alpha2", "beta2"):
-            nf[k] = _number(nf[k], f"nearfield.{k}", nonneg=True)
-        nf["cutoff"] = _number(nf["cutoff"], "nearfield.cutoff", positive=True)
-        if nf["alpha1"] > 0 and nf["alpha2"] > 0 and nf["beta1"] != nf["beta2"]:
-            de = (nf["alpha2"] / nf["alpha1"]) ** (1 / (nf["beta2"] - nf["beta1"]))
-            if nf["cutoff"] < de:
-                raise ScenarioError(f"nearfield.cutoff: {nf['cutoff']} is below the equilibrium separation d_e = {de:.6g}; choose d_e ≤ cutoff ≤ d_+")
+        if k not in WALL_KEYS + ("material",):
+            raise ScenarioError(f"domain.walls.{k}: unknown key{_suggest(k, WALL_KEYS + ('material',))}")
+    if "material" in walls:
+        _known_material(walls["material"], names, "domain.walls.material")
+    if "materials" in out:
+        # each material meets the walls with its own law (or its pair's with the walls'
+        # material), overridden by the keys given here: only those stay in the table
+        dom["walls"] = dict(walls)
+        for k in WALL_KEYS:
+            if k in walls:
+                dom["walls"][k] = _number(walls[k], f"domain.walls.{k}", nonneg=True)
+        for a, w in enumerate(law_table(out)["wall"]):
+            _material(dict(w), "domain.walls")
+    else:
+        dom["walls"] = {k: walls.get(k, c[k]) for k in WALL_KEYS} | ({"material": walls["material"]} if "material" in walls else {})
+        _material(dom["walls"], "domain.walls")
 
     sources = raw.get("sources", [])
     if not isinstance(sources, list):
@@ -455,10 +483,187 @@ def _resolve(raw: dict) -> dict:
         raise ScenarioError("particles: expected an array of tables ([[particles]])")
     if not groups and not sources:
         raise ScenarioError("particles: at least one [[particles]] group (or a [[sources]] pour) is required")
-    out["particles"] = [_group(g, i, dom) for i, g in enumerate(groups)]
+    out["particles"] = [_group(_with_material(g, out, names, f"particles[{i}]"), i, dom) for i, g in enumerate(groups)]
     if sources:
-        out["sources"] = [_source(g, i, dom, run) for i, g in enumerate(sources)]
+        out["sources"] = [_source(_with_material(g, out, names, f"sources[{i}]"), i, dom, run) for i, g in enumerate(sources)]
     return out
+
+
+def _nearfield(nf, key):
+    """Checks a near-field law in place (``key``: where it came from)."""
+    for k in ("alpha1", "beta1", "alpha2", "beta2"):
+        nf[k] = _number(nf[k], f"{key}.{k}", nonneg=True)
+    nf["cutoff"] = _number(nf["cutoff"], f"{key}.cutoff", positive=True)
+    if nf["alpha1"] > 0 and nf["alpha2"] > 0 and nf["beta1"] != nf["beta2"]:
+        de = (nf["alpha2"] / nf["alpha1"]) ** (1 / (nf["beta2"] - nf["beta1"]))
+        if nf["cutoff"] < de:
+            raise ScenarioError(f"{key}.cutoff: {nf['cutoff']} is below the equilibrium separation d_e = {de:.6g}; choose d_e ≤ cutoff ≤ d_+")
+
+
+def _law(m, key, base):
+    """The contact-law keys of ``m`` checked in place, each missing one taken from ``base``
+    (``[contact]``'s resolved table; ``restitution_velocity`` stays absent when neither has it)."""
+    for k in LAW_KEYS:
+        if k not in m and k in base:
+            m[k] = base[k]
+    _material(m, key)
+    if "restitution_velocity" in m:
+        m["restitution_velocity"] = _number(m["restitution_velocity"], f"{key}.restitution_velocity", positive=True)
+        m.setdefault("restitution_min", 0.0)
+    if "restitution_min" in m:
+        m["restitution_min"] = _number(m["restitution_min"], f"{key}.restitution_min", nonneg=True)
+        if m["restitution_min"] > m["restitution"]:
+            raise ScenarioError(f"{key}.restitution_min: {m['restitution_min']} exceeds restitution = {m['restitution']}")
+    return m
+
+
+def _materials(given, contact, out) -> list[str]:
+    """Resolves ``[[materials]]`` into ``out["materials"]`` (every law key filled from
+    ``[contact]``); returns the names (``[DEFAULT_MATERIAL]`` without any)."""
+    if given is None:
+        return [DEFAULT_MATERIAL]
+    if not isinstance(given, list) or not given or not all(isinstance(m, dict) for m in given):
+        raise ScenarioError("materials: expected a non-empty array of tables ([[materials]])")
+    mats, names = [], []
+    for k, m in enumerate(given):
+        key = f"materials[{k}]"
+        for x in m:
+            if x not in MATERIAL_KEYS:
+                raise ScenarioError(f"{key}.{x}: unknown key{_suggest(x, MATERIAL_KEYS)}")
+        name = m.get("name")
+        if name is None:
+            raise ScenarioError(f"{key}.name: missing (required)")
+        if not isinstance(name, str) or not name.strip() or any(ch in name for ch in ',"\n\r'):
+            raise ScenarioError(f"{key}.name: expected a non-empty name without commas, quotes or line breaks, got {name!r}")
+        if name in names:
+            raise ScenarioError(f"{key}.name: duplicate material name {name!r} (also materials[{names.index(name)}])")
+        r = _law(dict(m), key, contact)
+        if "density" in r:
+            r["density"] = _number(r["density"], f"{key}.density", positive=True)
+        names.append(name)
+        mats.append(r)
+    out["materials"] = mats
+    return names
+
+
+def _known_material(name, names, key):
+    if not isinstance(name, str):
+        raise ScenarioError(f"{key}: expected a material name, got {name!r}")
+    if name not in names:
+        known = names if names != [DEFAULT_MATERIAL] else []
+        hint = _suggest(name, known).replace("(did you mean ", '(did you mean "').replace("?)", '"?)') if known else " (the scenario defines no [[materials]])"
+        raise ScenarioError(f'{key}: unknown material "{name}"{hint}')
+    return names.index(name)
+
+
+def _interactions(given, names, out):
+    """Resolves ``[[interactions]]``: each names a pair of materials (once) and overrides
+    some keys of the pair's mixed law; ``nearfield`` is a law, or false for none."""
+    if not isinstance(given, list) or not all(isinstance(x, dict) for x in given):
+        raise ScenarioError("interactions: expected an array of tables ([[interactions]])")
+    res, seen = [], {}
+    for k, x in enumerate(given):
+        key = f"interactions[{k}]"
+        for y in x:
+            if y not in INTERACTION_KEYS:
+                raise ScenarioError(f"{key}.{y}: unknown key{_suggest(y, INTERACTION_KEYS)}")
+        pair = x.get("pair")
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise ScenarioError(f"{key}.pair: expected two material names, e.g. [\"glass\", \"steel\"]")
+        ab = tuple(sorted(_known_material(p, names, f"{key}.pair[{i}]") for i, p in enumerate(pair)))
+        if ab in seen:
+            raise ScenarioError(f"{key}.pair: the pair {pair} is already interactions[{seen[ab]}]")
+        seen[ab] = k
+        r = {"pair": list(pair)}
+        mixed = _mix(_own_law(out, names, ab[0]), _own_law(out, names, ab[1]))
+        base = {y: v for y, v in mixed.items() if not (y == "restitution_velocity" and math.isinf(v))}
+        r |= _law({y: v for y, v in x.items() if y in LAW_KEYS}, key, base)
+        if "nearfield" in x:
+            nf = x["nearfield"]
+            if nf is False:
+                r["nearfield"] = False
+            elif isinstance(nf, dict):
+                for y in nf:
+                    if y not in NEARFIELD_KEYS:
+                        raise ScenarioError(f"{key}.nearfield.{y}: unknown key{_suggest(y, NEARFIELD_KEYS)}")
+                for y in NEARFIELD_KEYS:
+                    if y not in nf:
+                        raise ScenarioError(f"{key}.nearfield.{y}: missing (required)")
+                r["nearfield"] = dict(nf)
+                _nearfield(r["nearfield"], f"{key}.nearfield")
+            else:
+                raise ScenarioError(f"{key}.nearfield: expected a table {{ alpha1, beta1, alpha2, beta2, cutoff }} or false")
+        res.append(r)
+    return res
+
+
+def _own_law(d, names, a) -> dict:
+    """Material ``a``'s own contact law (all five keys; v* = inf for a constant e)."""
+    m = d["materials"][a] if "materials" in d else d["contact"]
+    return {
+        "restitution": m["restitution"],
+        "restitution_velocity": m.get("restitution_velocity", math.inf),
+        "restitution_min": m.get("restitution_min", 0.0),
+        "friction_static": m["friction_static"],
+        "friction_dynamic": m["friction_dynamic"],
+    }
+
+
+def _mix(a: dict, b: dict) -> dict:
+    """The law of a pair of materials without an ``[[interactions]]`` entry: the arithmetic
+    mean of each coefficient, and of 1/v* (a constant law, v* = ∞, has slope 0). The mean is
+    symmetric, gives a material's own law against itself, and keeps every range both laws
+    satisfy (e⁻ ≤ e, μ_d ≤ μ_s), which a geometric or harmonic mean of μ_d and μ_s need not
+    order the same way as the mean of the ranges' ends."""
+    m = {k: 0.5 * (a[k] + b[k]) for k in LAW_KEYS if k != "restitution_velocity"}
+    slope = 0.5 * (1.0 / a["restitution_velocity"] + 1.0 / b["restitution_velocity"])
+    m["restitution_velocity"] = 1.0 / slope if slope > 0 else math.inf
+    return m
+
+
+def _with_material(g, d, names, key):
+    """Group or source ``g`` with its ``material`` checked and its density taken from the
+    material when it gives neither density nor mass."""
+    if not isinstance(g, dict) or "material" not in g and "materials" not in d:
+        return g
+    g = dict(g)
+    name = g.get("material", names[0])
+    a = _known_material(name, names, f"{key}.material")
+    g["material"] = name
+    if "density" not in g and "mass" not in g and "materials" in d and "density" in d["materials"][a]:
+        g["density"] = d["materials"][a]["density"]
+    return g
+
+
+def law_table(d: dict) -> dict:
+    """The resolved per-pair laws of scenario data ``d``, as the core takes them: ``names``,
+    ``pair`` (nm × nm contact laws), ``wall`` (each material against the walls),
+    ``nearfield`` (nm × nm near-field laws or None). A pair without an ``[[interactions]]``
+    entry gets :func:`_mix` of its materials and the global ``[nearfield]``; the walls meet
+    material a with a's own law (or the pair's with ``[domain.walls] material``), overridden
+    by the keys ``[domain.walls]`` gives."""
+    names = [m["name"] for m in d["materials"]] if "materials" in d else [DEFAULT_MATERIAL]
+    nm = len(names)
+    own = [_own_law(d, names, a) for a in range(nm)]
+    pair = [[_mix(own[a], own[b]) if a != b else dict(own[a]) for b in range(nm)] for a in range(nm)]
+    nfs = [[d.get("nearfield") for _ in range(nm)] for _ in range(nm)]
+    for x in d.get("interactions", []):
+        a, b = (names.index(p) for p in x["pair"])
+        law = {k: x.get(k, math.inf if k == "restitution_velocity" else None) for k in LAW_KEYS}
+        for i, j in ((a, b), (b, a)):
+            pair[i][j] = law
+            if "nearfield" in x:
+                nfs[i][j] = x["nearfield"] or None
+    w = d["domain"]["walls"]
+    wall = []
+    for a in range(nm):
+        base = dict(pair[a][names.index(w["material"])] if "material" in w else own[a])
+        for k in WALL_KEYS:
+            if k in w:
+                base[k] = w[k]
+        base["restitution_min"] = min(base["restitution_min"], base["restitution"])
+        wall.append(base)
+    return {"names": names, "pair": pair, "wall": wall, "nearfield": nfs}
 
 
 def _source(g, i, dom, run):
@@ -512,7 +717,7 @@ def _group(g, i, dom, key=None):
         raise ScenarioError(f"{key}: give exactly one of density and mass")
     if "radius" not in g:
         raise ScenarioError(f"{key}.radius: missing (required)")
-    out = {}
+    out = {"material": g["material"]} if "material" in g else {}
     if explicit:
         out["positions"] = _points(g["positions"], f"{key}.positions")
         n = len(out["positions"])

@@ -21,6 +21,8 @@ SERIES_COLUMNS = (
     "nearfield_energy", "total_energy", "added_energy",
 )
 FINAL_COLUMNS = ("id", "x", "y", "z", "vx", "vy", "vz", "radius", "mass")
+#: The last column of ``final.csv`` when the scenario has ``[[materials]]`` (the name).
+MATERIAL_COLUMN = "material"
 
 
 class Interrupted(Exception):
@@ -47,33 +49,29 @@ class Simulation:
             scenario = Scenario.from_dict(scenario)
         self.scenario = scenario
         d = scenario.data
-        c, w, it, dom = d["contact"], d["domain"]["walls"], d["integrator"], d["domain"]
-        inf = float("inf")
-        vstar = c.get("restitution_velocity", inf)
-        emin = c.get("restitution_min", 0.0)
-        contact = (c["restitution"], vstar, emin, c["friction_static"], c["friction_dynamic"])
-        walls = (w["restitution"], vstar, min(emin, w["restitution"]), w["friction_static"], w["friction_dynamic"])
-        nf = d.get("nearfield")
-        nearfield = None if nf is None else (nf["alpha1"], nf["beta1"], nf["alpha2"], nf["beta2"], nf["cutoff"])
-        params = (
-            (dom["lower"], dom["upper"], dom["periodic"]),
-            (d["forces"]["gravity"], contact, walls, nearfield),
-            (it["scheme"], it["adaptive"], it["dt"], it["dt_min"], it["dt_max"], it["phi"], it["tol"], int(it["target_iterations"]), float(it["order"]), it["gamma"]),
-        )
+        dom = d["domain"]
+        setup = {
+            "domain": {k: dom[k] for k in ("lower", "upper", "periodic")},
+            "integrator": d["integrator"],
+            "gravity": d["forces"]["gravity"],
+            "materials": scenario.laws(),
+        }
         groups = d["particles"]
         try:
             if groups and all("positions" not in g and not isinstance(g.get("mass"), list) for g in groups):
                 # generated groups only: placed by the core, no arrays through Python (the
                 # same numbers as build_particles)
                 specs = [
-                    (f"particles[{gi}]", gi, g["count"], g["region"]["lower"], g["region"]["upper"], *_radius_range(g["radius"]),
-                     g["velocity"], g["velocity_spread"], g["arrangement"] == "lattice", g.get("mass"), float(g.get("density", 0.0)))
+                    {"key": f"particles[{gi}]", "index": gi, "count": g["count"], "lower": g["region"]["lower"], "upper": g["region"]["upper"],
+                     "radius_min": _radius_range(g["radius"])[0], "radius_max": _radius_range(g["radius"])[1], "velocity": g["velocity"],
+                     "velocity_spread": g["velocity_spread"], "lattice": g["arrangement"] == "lattice", "mass": g.get("mass"),
+                     "density": float(g.get("density", 0.0)), "material": scenario.material_index(g)}
                     for gi, g in enumerate(groups)
                 ]
-                self._sim = _core.Simulation.generated(specs, d["run"]["seed"], *params)
+                self._sim = _core.Simulation.generated(specs, d["run"]["seed"], **setup)
             else:
                 pos, vel, rad, mass = scenario.build_particles()
-                self._sim = _core.Simulation(pos, vel, rad, mass, *params)
+                self._sim = _core.Simulation(pos, vel, rad, mass, scenario.particle_materials(), **setup)
         except ValueError as e:
             from .scenario import ScenarioError
 
@@ -140,6 +138,16 @@ class Simulation:
         """Masses ``[n]`` [mass]."""
         return self._sim.mass
 
+    @property
+    def material(self) -> np.ndarray:
+        """Material index of each particle ``[n]`` (uint16), into :attr:`materials`."""
+        return self._sim.material
+
+    @property
+    def materials(self) -> list[str]:
+        """Material names by index (``["default"]`` without ``[[materials]]``)."""
+        return self._sim.materials
+
     def record(self) -> dict:
         """Observables of the current state: a dict with every :data:`SERIES_COLUMNS` entry."""
         return self._sim.record()
@@ -180,9 +188,11 @@ class Simulation:
         return {c: np.array([r[c] for r in rows]) for c in SERIES_COLUMNS}
 
     def write_final(self, path: str | Path) -> None:
-        """Writes the current state as ``final.csv`` (``id, x, y, z, vx, vy, vz, radius, mass``)."""
+        """Writes the current state as ``final.csv`` (``id, x, y, z, vx, vy, vz, radius, mass``,
+        and ``material``, by name, when the scenario has ``[[materials]]``)."""
         tmp = Path(str(path) + ".tmp")
-        self._sim.write_state_csv(tmp, ",".join(FINAL_COLUMNS))
+        named = "materials" in self.scenario.data
+        self._sim.write_state_csv(tmp, ",".join(FINAL_COLUMNS + ((MATERIAL_COLUMN,) if named else ())), named)
         os.replace(tmp, path)
 
     def summary(self) -> dict:

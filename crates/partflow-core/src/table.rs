@@ -9,16 +9,21 @@ pub fn csv_rows(cols: &[&[f64]]) -> String {
     assert!(cols.iter().all(|c| c.len() == n), "columns of unequal length");
     let mut s = String::with_capacity(n * (4 + 20 * cols.len()));
     for i in 0..n {
-        push_row(&mut s, i, cols.iter().map(|c| c[i]));
+        push_row(&mut s, i, cols.iter().map(|c| c[i]), "");
     }
     s
 }
 
-/// Appends the line `i,v0,v1,...` (floats in their shortest round-trip form).
-fn push_row(s: &mut String, i: usize, values: impl Iterator<Item = f64>) {
+/// Appends the line `i,v0,v1,...[,label]` (floats in their shortest round-trip form; no
+/// label column when `label` is empty).
+fn push_row(s: &mut String, i: usize, values: impl Iterator<Item = f64>, label: &str) {
     let _ = write!(s, "{i}");
     for v in values {
         let _ = write!(s, ",{v:?}");
+    }
+    if !label.is_empty() {
+        s.push(',');
+        s.push_str(label);
     }
     s.push('\n');
 }
@@ -32,16 +37,21 @@ const CHUNK: usize = 8192;
 pub fn write_rows<W: std::io::Write + Send>(w: &mut W, n: usize, ncols: usize, row: impl Fn(usize, &mut [f64]) + Sync + Send) -> std::io::Result<()> {
     // with the pool's workers as a team: each batch starts at once on every core instead of
     // waking sleeping workers (4 batches of 4 chunks at 125,000 rows on 2 threads)
-    crate::par::on_worker(|| write_batches(w, n, ncols, &row))
+    crate::par::on_worker(|| write_batches(w, n, ncols, &row, &|_| ""))
 }
 
-fn write_batches<W: std::io::Write>(w: &mut W, n: usize, ncols: usize, row: &(impl Fn(usize, &mut [f64]) + Sync)) -> std::io::Result<()> {
+/// [`write_rows`] with a last text column `label(i)` (which must hold no comma or newline).
+pub fn write_labelled_rows<'a, W: std::io::Write + Send>(w: &mut W, n: usize, ncols: usize, row: impl Fn(usize, &mut [f64]) + Sync + Send, label: impl Fn(usize) -> &'a str + Sync + Send) -> std::io::Result<()> {
+    crate::par::on_worker(|| write_batches(w, n, ncols, &row, &label))
+}
+
+fn write_batches<'a, W: std::io::Write>(w: &mut W, n: usize, ncols: usize, row: &(impl Fn(usize, &mut [f64]) + Sync), label: &(impl Fn(usize) -> &'a str + Sync)) -> std::io::Result<()> {
     let format = |k: usize| -> String {
         let mut vals = vec![0.0; ncols];
         let mut s = String::with_capacity(CHUNK * (8 + 20 * ncols));
         for i in k * CHUNK..((k + 1) * CHUNK).min(n) {
             row(i, &mut vals);
-            push_row(&mut s, i, vals.iter().copied());
+            push_row(&mut s, i, vals.iter().copied(), label(i));
         }
         s
     };

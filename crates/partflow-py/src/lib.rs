@@ -29,36 +29,111 @@ fn to_array2<'py>(py: Python<'py>, v: &[[f64; 3]]) -> Bound<'py, PyArray2<f64>> 
     numpy::ndarray::Array2::from_shape_vec((v.len(), 3), flat).unwrap().into_pyarray(py)
 }
 
-fn material(t: Mat) -> core::Material {
-    core::Material { restitution: t.0, restitution_velocity: t.1, restitution_min: t.2, friction_static: t.3, friction_dynamic: t.4 }
+/// `{"lower": [x, y, z], "upper": [x, y, z], "periodic": [bool; 3]}` (the scenario's `[domain]`).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct DomainArgs {
+    lower: [f64; 3],
+    upper: [f64; 3],
+    periodic: [bool; 3],
 }
 
-/// A generated group as `Simulation.generated` takes it.
-type GroupSpec = (String, u64, usize, [f64; 3], [f64; 3], f64, f64, [f64; 3], f64, bool, Option<f64>, f64);
+/// The scenario's resolved `[integrator]` table.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct IntegratorArgs {
+    scheme: String,
+    adaptive: bool,
+    dt: f64,
+    dt_min: f64,
+    dt_max: f64,
+    phi: f64,
+    tol: f64,
+    target_iterations: u32,
+    order: f64,
+    gamma: f64,
+}
 
-type Mat = (f64, f64, f64, f64, f64);
-/// (lower, upper, periodic).
-type DomainArgs = ([f64; 3], [f64; 3], [bool; 3]);
-/// (gravity, contact, walls, nearfield).
-type PhysicsArgs = ([f64; 3], Mat, Mat, Option<Mat>);
-/// (scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma).
-type IntegratorArgs = (String, bool, f64, f64, f64, f64, f64, u32, f64, f64);
+/// One contact law: `{"restitution", "restitution_velocity" (inf: constant), "restitution_min",
+/// "friction_static", "friction_dynamic"}`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct LawArgs {
+    restitution: f64,
+    restitution_velocity: f64,
+    restitution_min: f64,
+    friction_static: f64,
+    friction_dynamic: f64,
+}
 
-fn setup((lower, upper, periodic): DomainArgs, (gravity, contact, walls, nearfield): PhysicsArgs, integrator: IntegratorArgs) -> PyResult<(core::Domain, core::Params)> {
-    let (scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma) = integrator;
-    let scheme = match scheme.as_str() {
+/// One near-field law: `{"alpha1", "beta1", "alpha2", "beta2", "cutoff"}`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct NearFieldArgs {
+    alpha1: f64,
+    beta1: f64,
+    alpha2: f64,
+    beta2: f64,
+    cutoff: f64,
+}
+
+/// The materials: `{"names": [str], "pair": [[law]] (nm × nm), "wall": [law] (nm),
+/// "nearfield": [[near-field law or None]] (nm × nm)}`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct MaterialsArgs {
+    names: Vec<String>,
+    pair: Vec<Vec<LawArgs>>,
+    wall: Vec<LawArgs>,
+    nearfield: Vec<Vec<Option<NearFieldArgs>>>,
+}
+
+/// A generated group: `{"key", "index", "count", "lower", "upper", "radius_min", "radius_max",
+/// "velocity", "velocity_spread", "lattice", "mass" (or None), "density", "material"}`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct GroupArgs {
+    key: String,
+    index: u64,
+    count: usize,
+    lower: [f64; 3],
+    upper: [f64; 3],
+    radius_min: f64,
+    radius_max: f64,
+    velocity: [f64; 3],
+    velocity_spread: f64,
+    lattice: bool,
+    mass: Option<f64>,
+    density: f64,
+    material: u16,
+}
+
+fn law(t: &LawArgs) -> core::Material {
+    core::Material { restitution: t.restitution, restitution_velocity: t.restitution_velocity, restitution_min: t.restitution_min, friction_static: t.friction_static, friction_dynamic: t.friction_dynamic }
+}
+
+fn setup(domain: DomainArgs, integrator: IntegratorArgs, gravity: [f64; 3], materials: MaterialsArgs) -> PyResult<(core::Domain, core::Params, core::Materials)> {
+    let it = integrator;
+    let scheme = match it.scheme.as_str() {
         "trapezoidal" => core::Scheme::Trapezoidal,
         "explicit" => core::Scheme::Explicit,
         s => return Err(PyValueError::new_err(format!("integrator.scheme: unknown scheme {s:?}"))),
     };
-    let params = core::Params {
-        integrator: core::Integrator { scheme, adaptive, dt, dt_min, dt_max, phi, tol, target_iterations, order, gamma },
-        gravity,
-        contact: material(contact),
-        walls: material(walls),
-        nearfield: nearfield.map(|t| core::NearField { alpha1: t.0, beta1: t.1, alpha2: t.2, beta2: t.3, cutoff: t.4 }),
+    let integrator = core::Integrator { scheme, adaptive: it.adaptive, dt: it.dt, dt_min: it.dt_min, dt_max: it.dt_max, phi: it.phi, tol: it.tol, target_iterations: it.target_iterations, order: it.order, gamma: it.gamma };
+    let m = materials;
+    let table = core::Materials {
+        pair: m.pair.iter().flatten().map(law).collect(),
+        wall: m.wall.iter().map(law).collect(),
+        nearfield: m.nearfield.iter().flatten().map(|o| o.as_ref().map(|t| core::NearField { alpha1: t.alpha1, beta1: t.beta1, alpha2: t.alpha2, beta2: t.beta2, cutoff: t.cutoff })).collect(),
+        names: m.names,
     };
-    Ok((core::Domain::new(lower, upper, periodic).map_err(map_err)?, params))
+    // (the first material's laws, for `Params`' one-material fields; the table decides)
+    let params = core::Params { integrator, gravity, contact: table.pair[0], walls: table.wall[0], nearfield: table.nearfield[0] };
+    Ok((core::Domain::new(domain.lower, domain.upper, domain.periodic).map_err(map_err)?, params, table))
+}
+
+fn materials_of(a: &PyReadonlyArray1<u16>) -> Vec<u16> {
+    a.as_array().to_vec()
 }
 
 /// A running simulation (see `partflow.Simulation` for the documented wrapper).
@@ -69,38 +144,42 @@ struct PySimulation {
 
 #[pymethods]
 impl PySimulation {
-    /// `domain`: (lower, upper, periodic); `physics`: (gravity, contact, walls, nearfield or
-    /// None), materials as (e, v*, e_min, μ_s, μ_d), the near-field as (α1, β1, α2, β2,
-    /// cutoff); `integrator`: (scheme, adaptive, dt, dt_min, dt_max, φ, tol, K_d, p, γ).
+    /// Particles `position`, `velocity` `[n, 3]`, `radius`, `mass` `[n]`, `material` `[n]`
+    /// (uint16, into `materials["names"]`); keywords as the types above say (`domain`,
+    /// `integrator`: the scenario's tables; `gravity`; `materials`).
     #[new]
-    fn new(position: PyReadonlyArray2<f64>, velocity: PyReadonlyArray2<f64>, radius: PyReadonlyArray1<f64>, mass: PyReadonlyArray1<f64>, domain: DomainArgs, physics: PhysicsArgs, integrator: IntegratorArgs) -> PyResult<Self> {
+    #[pyo3(signature = (position, velocity, radius, mass, material, *, domain, integrator, gravity, materials))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(position: PyReadonlyArray2<f64>, velocity: PyReadonlyArray2<f64>, radius: PyReadonlyArray1<f64>, mass: PyReadonlyArray1<f64>, material: PyReadonlyArray1<u16>, domain: DomainArgs, integrator: IntegratorArgs, gravity: [f64; 3], materials: MaterialsArgs) -> PyResult<Self> {
         let state = core::State {
             position: vec3s(&position, "position")?,
             velocity: vec3s(&velocity, "velocity")?,
             radius: radius.as_array().to_vec(),
             mass: mass.as_array().to_vec(),
         };
-        let (domain, params) = setup(domain, physics, integrator)?;
-        let inner = core::Simulation::new(state, domain, params).map_err(map_err)?;
+        let (domain, params, table) = setup(domain, integrator, gravity, materials)?;
+        let inner = core::Simulation::with_materials(state, materials_of(&material), domain, params, table).map_err(map_err)?;
         Ok(PySimulation { inner })
     }
 
     /// A simulation of generated groups only, placed by the core in order, each around the
     /// ones before (as `place_group` would place them; no arrays pass through Python).
-    /// `groups`: (key, index, count, region lower, region upper, radius min, radius max,
-    /// velocity, velocity spread, lattice, mass or None, density); the rest as for the
-    /// constructor.
+    /// `groups`: dicts as `GroupArgs` says; the keywords as for the constructor.
     #[staticmethod]
-    fn generated(py: Python<'_>, groups: Vec<GroupSpec>, seed: u64, domain: DomainArgs, physics: PhysicsArgs, integrator: IntegratorArgs) -> PyResult<Self> {
-        let (domain, params) = setup(domain, physics, integrator)?;
+    #[pyo3(signature = (groups, seed, *, domain, integrator, gravity, materials))]
+    fn generated(py: Python<'_>, groups: Vec<GroupArgs>, seed: u64, domain: DomainArgs, integrator: IntegratorArgs, gravity: [f64; 3], materials: MaterialsArgs) -> PyResult<Self> {
+        let (domain, params, table) = setup(domain, integrator, gravity, materials)?;
         let inner = py
             .detach(|| core::on_team(|| {
                 let mut st = core::State::default();
-                for (key, index, count, region_lower, region_upper, radius_min, radius_max, velocity, velocity_spread, lattice, mass, density) in groups {
-                    let group = core::generate::Group { count, lower: region_lower, upper: region_upper, radius_min, radius_max, velocity, velocity_spread, lattice };
-                    let mut rng = core::generate::group_rng(seed, index);
-                    let (p, r, v) = core::generate::place(&group, (&st.position, &st.radius), &domain, &mut rng, &key)?;
+                let mut material = Vec::new();
+                for g in groups {
+                    let group = core::generate::Group { count: g.count, lower: g.lower, upper: g.upper, radius_min: g.radius_min, radius_max: g.radius_max, velocity: g.velocity, velocity_spread: g.velocity_spread, lattice: g.lattice };
+                    let mut rng = core::generate::group_rng(seed, g.index);
+                    let (p, r, v) = core::generate::place(&group, (&st.position, &st.radius), &domain, &mut rng, &g.key)?;
+                    let (mass, density) = (g.mass, g.density);
                     st.mass.extend(r.iter().map(|&r| mass.unwrap_or_else(|| core::generate::sphere_mass(density, r))));
+                    material.resize(material.len() + r.len(), g.material);
                     if st.position.is_empty() {
                         // (one group: no copy)
                         (st.position, st.velocity, st.radius) = (p, v, r);
@@ -110,7 +189,7 @@ impl PySimulation {
                         st.radius.extend_from_slice(&r);
                     }
                 }
-                core::Simulation::new(st, domain, params)
+                core::Simulation::with_materials(st, material, domain, params, table)
             }))
             .map_err(map_err)?;
         Ok(PySimulation { inner })
@@ -168,18 +247,25 @@ impl PySimulation {
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
     }
 
-    /// Writes `header` and one CSV row `i,x,y,z,vx,vy,vz,radius,mass` per particle to `path`
-    /// (floats in their shortest round-trip form), streamed.
-    fn write_state_csv(&self, py: Python<'_>, path: std::path::PathBuf, header: &str) -> PyResult<()> {
+    /// Writes `header` and one CSV row `i,x,y,z,vx,vy,vz,radius,mass` (`,material` by name
+    /// with `material`) per particle to `path` (floats in their shortest round-trip form),
+    /// streamed.
+    #[pyo3(signature = (path, header, material=false))]
+    fn write_state_csv(&self, py: Python<'_>, path: std::path::PathBuf, header: &str, material: bool) -> PyResult<()> {
         use std::io::Write;
-        let st = &self.inner.state;
+        let (st, with_names, material, names) = (&self.inner.state, material, &self.inner.material, &self.inner.materials.names);
         py.detach(|| -> std::io::Result<()> {
             let mut w = std::io::BufWriter::new(std::fs::File::create(&path)?);
             writeln!(w, "{header}")?;
-            core::table::write_rows(&mut w, st.len(), 8, |i, v| {
+            let row = |i: usize, v: &mut [f64]| {
                 let (p, u) = (st.position[i], st.velocity[i]);
                 v.copy_from_slice(&[p[0], p[1], p[2], u[0], u[1], u[2], st.radius[i], st.mass[i]]);
-            })?;
+            };
+            if with_names {
+                core::table::write_labelled_rows(&mut w, st.len(), 8, row, |i| names[material[i] as usize].as_str())?;
+            } else {
+                core::table::write_rows(&mut w, st.len(), 8, row)?;
+            }
             w.flush()
         })
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
@@ -195,10 +281,10 @@ impl PySimulation {
         self.inner.contact_counts().into_pyarray(py)
     }
 
-    /// Appends particles (arrays `[k, 3]`, `[k, 3]`, `[k]`, `[k]`).
-    fn add_particles(&mut self, position: PyReadonlyArray2<f64>, velocity: PyReadonlyArray2<f64>, radius: PyReadonlyArray1<f64>, mass: PyReadonlyArray1<f64>) -> PyResult<()> {
+    /// Appends particles (arrays `[k, 3]`, `[k, 3]`, `[k]`, `[k]`, material `[k]` uint16).
+    fn add_particles(&mut self, position: PyReadonlyArray2<f64>, velocity: PyReadonlyArray2<f64>, radius: PyReadonlyArray1<f64>, mass: PyReadonlyArray1<f64>, material: PyReadonlyArray1<u16>) -> PyResult<()> {
         let st = core::State { position: vec3s(&position, "position")?, velocity: vec3s(&velocity, "velocity")?, radius: radius.as_array().to_vec(), mass: mass.as_array().to_vec() };
-        self.inner.add_particles(&st).map_err(map_err)
+        self.inner.add_particles_of(&st, &materials_of(&material)).map_err(map_err)
     }
 
     /// One accepted step not passing `t_limit`; returns (dt, iterations, rejected).
@@ -270,6 +356,16 @@ impl PySimulation {
     #[getter]
     fn mass<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.inner.state.mass.clone().into_pyarray(py)
+    }
+    /// Material index of each particle `[n]` (uint16).
+    #[getter]
+    fn material<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u16>> {
+        self.inner.material.clone().into_pyarray(py)
+    }
+    /// Material names, by index.
+    #[getter]
+    fn materials(&self) -> Vec<String> {
+        self.inner.materials.names.clone()
     }
 }
 
