@@ -161,7 +161,7 @@ class Runner:
         if "h5md" in self.formats:
             from .writers import H5MDWriter
 
-            self.h5 = H5MDWriter(out / "trajectory.h5", sim.scenario["domain"], sim.radius, sim.mass, append=self.append, n_max=self.n_max)
+            self.h5 = H5MDWriter(out / "trajectory.h5", sim.scenario["domain"], sim.radius, sim.mass, append=self.append, n_max=self.n_max, material=sim.material, names=sim.materials)
             if self.append:
                 self.h5.truncate_after(t)
         if "vtk" in self.formats:
@@ -179,9 +179,9 @@ class Runner:
         sim = self.sim
         step = sim.counters()["steps"]
         if self.h5 is not None:
-            self.h5.frame(step, sim.time, sim.position, sim.velocity, sim.radius, sim.mass)
+            self.h5.frame(step, sim.time, sim.position, sim.velocity, sim.radius, sim.mass, sim.material)
         if self.vtk is not None:
-            self.vtk.frame(sim.time, sim.position, sim.velocity, sim.radius, sim.mass, sim._sim.contact_counts())
+            self.vtk.frame(sim.time, sim.position, sim.velocity, sim.radius, sim.mass, sim._sim.contact_counts(), sim.material)
 
     def _close(self):
         self.fh.close()

@@ -167,8 +167,22 @@ class Scenario:
 
     # output -------------------------------------------------------------------------
     def to_toml(self) -> str:
-        """The resolved scenario as TOML text."""
-        return tomli_w.dumps(self.data)
+        """The resolved scenario as TOML text; with ``[[materials]]``, followed by every pair's
+        resolved law as comments (derived from the tables above: edit those)."""
+        text = tomli_w.dumps(self.data)
+        if "materials" not in self.data:
+            return text
+        t = self.laws()
+        names, nm = t["names"], len(t["names"])
+        fmt = lambda law: ", ".join(f"{k} {law[k]:.6g}" for k in LAW_KEYS)  # noqa: E731
+        nf = lambda x: "none" if x is None else ", ".join(f"{k} {x[k]:.6g}" for k in NEARFIELD_KEYS)  # noqa: E731
+        lines = ["", "# Resolved laws of every pair (derived from [contact], [[materials]], [[interactions]],", "# [nearfield] and [domain.walls]; edit those, not these comments):"]
+        for a in range(nm):
+            for b in range(a, nm):
+                lines.append(f"# {names[a]}–{names[b]}: {fmt(t['pair'][a][b])}; nearfield {nf(t['nearfield'][a][b])}")
+        for a in range(nm):
+            lines.append(f"# walls–{names[a]}: {fmt(t['wall'][a])}")
+        return text + "\n".join(lines) + "\n"
 
     def __getitem__(self, section: str):
         return self.data[section]

@@ -24,10 +24,12 @@ H5MD_OBSERVABLES = (
 class H5MDWriter:
     """``trajectory.h5`` in the H5MD 1.1 layout: ``/h5md`` metadata, ``particles/all/``
     ``position`` and ``velocity`` (``value [frames, n, 3]``, ``step``, ``time``), ``radius`` and
-    ``mass`` ``[n]``, the ``box``, and ``observables/<name>/{value, step, time}`` every record.
-    Chunked and resizable; opened in SWMR mode so readers can follow a running simulation."""
+    ``mass`` ``[n]``, ``species`` ``[n]`` (the material index, −1 for a particle not yet
+    poured; the names in its ``names`` attribute), the ``box``, and
+    ``observables/<name>/{value, step, time}`` every record. Chunked and resizable; opened in
+    SWMR mode so readers can follow a running simulation."""
 
-    def __init__(self, path: Path, domain: dict, radius, mass, append: bool = False, n_max: int | None = None):
+    def __init__(self, path: Path, domain: dict, radius, mass, append: bool = False, n_max: int | None = None, material=None, names=("default",)):
         import h5py
 
         self.path = Path(path)
@@ -58,6 +60,10 @@ class H5MDWriter:
                 full = np.full(n, np.nan)
                 full[: len(v)] = v
                 a.create_dataset(name, data=full)
+            species = np.full(n, -1, dtype=np.int32)
+            species[: len(radius)] = np.zeros(len(radius)) if material is None else material
+            a.create_dataset("species", data=species)
+            a["species"].attrs["names"] = np.array([x.encode() for x in names], dtype=h5py.string_dtype())
             for name in H5MD_OBSERVABLES:
                 g = f.create_group(f"observables/{name}")
                 g.create_dataset("value", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
@@ -74,7 +80,7 @@ class H5MDWriter:
             ds[k] = v
             ds.flush()
 
-    def frame(self, step: int, time: float, position, velocity, radius, mass):
+    def frame(self, step: int, time: float, position, velocity, radius, mass, material=None):
         a = self.f["particles/all"]
         n = a["position/value"].shape[1]
         k = len(radius)
@@ -86,6 +92,8 @@ class H5MDWriter:
         if k and np.isnan(a["radius"][k - 1]):
             a["radius"][:k] = radius
             a["mass"][:k] = mass
+            if material is not None and "species" in a:
+                a["species"][:k] = material
         self.f.flush()
 
     def record(self, step: int, r: dict):
@@ -106,8 +114,8 @@ class H5MDWriter:
 
 class VTKWriter:
     """A ParaView series: ``particles.pvd`` listing ``vtk/particles_NNNNNN.vtu`` (binary VTK XML
-    written by pyevtk) with point arrays ``velocity``, ``speed``, ``radius``, ``mass`` and
-    ``contacts``; the domain as ``box.vtr`` (open it beside the series to see the walls)."""
+    written by pyevtk) with point arrays ``velocity``, ``speed``, ``radius``, ``mass``,
+    ``contacts`` and ``material`` (the index into the scenario's materials); the domain as ``box.vtr`` (open it beside the series to see the walls)."""
 
     def __init__(self, out: Path, domain: dict, append: bool = False):
         from pyevtk.hl import gridToVTK
@@ -122,7 +130,7 @@ class VTKWriter:
         lo, hi = domain["lower"], domain["upper"]
         gridToVTK(str(self.out / "box"), *(np.array([lo[a], hi[a]], dtype=float) for a in range(3)))
 
-    def frame(self, time: float, position, velocity, radius, mass, contacts):
+    def frame(self, time: float, position, velocity, radius, mass, contacts, material=None):
         from pyevtk.hl import pointsToVTK
 
         if len(radius) == 0:  # a pour not yet started: VTK has no empty point set
@@ -139,6 +147,7 @@ class VTKWriter:
                 "radius": np.ascontiguousarray(radius, dtype=float),
                 "mass": np.ascontiguousarray(mass, dtype=float),
                 "contacts": np.ascontiguousarray(contacts, dtype=np.int32),
+                "material": np.ascontiguousarray(np.zeros(len(radius)) if material is None else material, dtype=np.int32),
             },
         )
         self.frames.append((time, name + ".vtu"))
