@@ -107,7 +107,9 @@ def run_partflow_adaptive(n, L, t_end, work, fixed: bool, dt_max: float = 0.008)
     d.mkdir(parents=True, exist_ok=True)
     text = SCENARIO.format(t_end=t_end, L=L, n=n).replace(f"record_every = {t_end}", f"record_every = {t_end / 20}")
     if not fixed:
-        text = text.replace('scheme = "explicit"\nadaptive = false\ndt = 1e-4', f'scheme = "trapezoidal"\nadaptive = true\ndt = 1e-4\ndt_max = {dt_max}')
+        text = text.replace(
+            'scheme = "explicit"\nadaptive = false\ndt = 1e-4', f'scheme = "trapezoidal"\nadaptive = true\ndt = 1e-4\ndt_max = {dt_max}'
+        )
     (d / "scene.toml").write_text(text)
     env = dict(os.environ, RAYON_NUM_THREADS="1")
     wall, rss, _ = timed([sys.executable, "-m", "partflow", "run", str(d / "scene.toml"), "--out", str(d / "out"), "-q"], env=env)
@@ -124,7 +126,11 @@ def run_lammps(L, steps, work):
     d.mkdir(parents=True, exist_ok=True)
     (d / "in.bench").write_text(LAMMPS_INPUT)
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    wall, rss, _ = timed(["lmp", "-in", "in.bench", "-var", "L", str(L), "-var", "steps", str(steps), "-log", "log.lammps", "-screen", "none"], env=env, cwd=d)
+    wall, rss, _ = timed(
+        ["lmp", "-in", "in.bench", "-var", "L", str(L), "-var", "steps", str(steps), "-log", "log.lammps", "-screen", "none"],
+        env=env,
+        cwd=d,
+    )
     log = (d / "log.lammps").read_text()
     m = re.search(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms", log)
     return {"wall": wall, "rss_kb": rss, "loop": float(m.group(1)), "atoms": int(m.group(3))}
@@ -155,9 +161,19 @@ def main():
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sweep", type=int, nargs="*", default=[10_000, 100_000, 1_000_000], help="particle counts of the scaling sweep")
-    ap.add_argument("--sweep-steps", type=int, default=1000, help="steps at every size (the same physical time), in --repeats rounds; sizes below the largest take the median of 3 runs per round")
+    ap.add_argument(
+        "--sweep-steps",
+        type=int,
+        default=1000,
+        help="steps at every size (the same physical time), in --repeats rounds; sizes below the largest take the median of 3 runs per round",
+    )
     ap.add_argument("--adaptive-t-end", type=float, default=1.0, help="physical time of the adaptive-scheme comparison (15,625 particles)")
-    ap.add_argument("--dt-max", type=float, default=0.008, help="largest step of the adaptive run (0.01 reaches 2.0 %% from the fixed-step cooling curve, 0.007 1.4 %%)")
+    ap.add_argument(
+        "--dt-max",
+        type=float,
+        default=0.008,
+        help="largest step of the adaptive run (0.01 reaches 2.0 %% from the fixed-step cooling curve, 0.007 1.4 %%)",
+    )
     args = ap.parse_args()
     have_lammps = shutil.which("lmp") is not None
     work = tempfile.mkdtemp(prefix="partflow-bench-")
@@ -182,7 +198,9 @@ def main():
                 entry[k] = sorted(v, key=lambda r: r["wall"])[len(v) // 2]
         entry["paired_2t"] = statistics.median(a["wall"] / b["wall"] for a, b in zip(runs["partflow_1"], runs["partflow_2"]))
         entry["paired_2t_loop"] = statistics.median(a["sim_wall"] / b["sim_wall"] for a, b in zip(runs["partflow_1"], runs["partflow_2"]))
-        entry["rounds_2t"] = [(a["wall"] / b["wall"], a["sim_wall"] / b["sim_wall"]) for a, b in zip(runs["partflow_1"], runs["partflow_2"])]
+        entry["rounds_2t"] = [
+            (a["wall"] / b["wall"], a["sim_wall"] / b["sim_wall"]) for a, b in zip(runs["partflow_1"], runs["partflow_2"])
+        ]
         rows.append(entry)
         print(json.dumps(entry), flush=True)
     # The sweep in rounds too (every size once per round, the short small-size runs three
@@ -215,9 +233,14 @@ def main():
         L, n = 30, 15625
         steps = round(args.adaptive_t_end / 1e-4)
         # (medians of --repeats: a single 0.5 s run scatters by ±20 % here)
-        adaptive = {"t_end": args.adaptive_t_end, "lammps": median_runs(lambda: run_lammps(L, steps, work), args.repeats)[0] if have_lammps else None,
-                    "adaptive": median_runs(lambda: run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=False, dt_max=args.dt_max), args.repeats)[0],
-                    "fixed": run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=True)}
+        adaptive = {
+            "t_end": args.adaptive_t_end,
+            "lammps": median_runs(lambda: run_lammps(L, steps, work), args.repeats)[0] if have_lammps else None,
+            "adaptive": median_runs(
+                lambda: run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=False, dt_max=args.dt_max), args.repeats
+            )[0],
+            "fixed": run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=True),
+        }
         print(json.dumps({k: v for k, v in adaptive.items() if k != "fixed"}), flush=True)
     write_results(rows, sweep, args, have_lammps, adaptive)
     shutil.rmtree(work, ignore_errors=True)
@@ -231,52 +254,103 @@ def write_results(rows, sweep, args, have_lammps, adaptive=None):
 
     import partflow
 
-    lmp_version = subprocess.run(["lmp", "-h"], capture_output=True, text=True).stdout.split("\n")[1].strip() if have_lammps else "not installed"
-    out = ["# Benchmarks", "", "Produced by `python benchmarks/run.py` "
-           f"(`--repeats {args.repeats} --steps {args.steps}`); whole processes, start-up and particle generation included, "
-           "median of the repeats. Machine: " + f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-           f"Python {platform.python_version()}, partflow {partflow.__version__}, LAMMPS: {lmp_version}.", "",
-           "## Side by side: granular gas, volume fraction 0.3, fixed Δt = 1e-4", "",
-           "| particles | LAMMPS 1 thread [s] | partflow 1 thread [s] | partflow 2 threads [s] | ratio LAMMPS/partflow (1 t) | 2 t vs 1 t, whole process | 2 t vs 1 t, simulation loop | peak RSS LAMMPS / partflow [MB] |",
-           "|---|---|---|---|---|---|---|---|"]
+    lmp_version = (
+        subprocess.run(["lmp", "-h"], capture_output=True, text=True).stdout.split("\n")[1].strip() if have_lammps else "not installed"
+    )
+    out = [
+        "# Benchmarks",
+        "",
+        "Produced by `python benchmarks/run.py` "
+        f"(`--repeats {args.repeats} --steps {args.steps}`); whole processes, start-up and particle generation included, "
+        "median of the repeats. Machine: " + f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, partflow {partflow.__version__}, LAMMPS: {lmp_version}.",
+        "",
+        "## Side by side: granular gas, volume fraction 0.3, fixed Δt = 1e-4",
+        "",
+        "| particles | LAMMPS 1 thread [s] | partflow 1 thread [s] | partflow 2 threads [s] | ratio LAMMPS/partflow (1 t) | 2 t vs 1 t, whole process | 2 t vs 1 t, simulation loop | peak RSS LAMMPS / partflow [MB] |",  # noqa: E501 (a table row)
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for e in rows:
         p1, p2 = e["partflow_1"], e["partflow_2"]
         lm = e.get("lammps")
         lm_wall = f"{lm['wall']:.2f}" if lm else "–"
         ratio = f"{lm['wall'] / p1['wall']:.3f}" if lm else "–"
         rss = f"{lm['rss_kb'] / 1024:.0f}" if lm else "–"
-        out.append(f"| {e['n']:,} | {lm_wall} | {p1['wall']:.2f} | {p2['wall']:.2f} | {ratio} | {e['paired_2t']:.2f}× | {e['paired_2t_loop']:.2f}× | {rss} / {p1['rss_kb'] / 1024:.0f} |")
-    out += ["", "Walls are medians over the rounds; the 2-thread gains are medians of the rounds' ratios (each round runs "
-            "LAMMPS, partflow on 1 and on 2 threads, the order of those two alternating from round to round, and the serial floor). "
-            "The rounds' 2-thread gains, whole process (loop): " + "; ".join(
-                f"{e['n']:,}: " + ", ".join(f"{w:.2f} ({lp:.2f})" for w, lp in e["rounds_2t"]) for e in rows) + "."]
-    out += ["", "Serial floor (the same `partflow run` with one particle and one step: interpreter start, imports, validation, "
-            "set-up, writes) and the most two threads could give the whole process if everything else halved "
-            "(floor + (1-thread wall − floor) / 2): " + "; ".join(
-                f"{e['n']:,}: floor {e['floor']['wall']:.2f} s, ceiling {e['partflow_1']['wall'] / (e['floor']['wall'] + (e['partflow_1']['wall'] - e['floor']['wall']) / 2):.2f}×"
-                for e in rows if "floor" in e) + "."]
-    out += ["", "Particle-steps per second (whole process): " + "; ".join(
-        f"{e['n']:,}: LAMMPS {e['n'] * args.steps / e['lammps']['wall']:.3g}, partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t), {e['n'] * args.steps / e['partflow_2']['wall']:.3g} (2 t)"
-        if "lammps" in e else f"{e['n']:,}: partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t)" for e in rows) + ".", "",
-        "Simulation loop alone (partflow's `wall_time_s`, 1 thread): " + "; ".join(f"{e['n']:,}: {e['partflow_1']['sim_wall']:.2f} s, {1e9 * e['partflow_1']['sim_wall'] / (e['n'] * args.steps):.1f} ns per particle-step" for e in rows) + ".", "",
-        "partflow stage seconds (1 thread): " + "; ".join(f"{e['n']:,}: " + ", ".join(f"{k} {v:.2f}" for k, v in e["partflow_1"]["stages"].items()) for e in rows) + ".", "",
-        f"## Scaling sweep (partflow, 1 thread, same gas, {args.sweep_steps} steps; {args.repeats} rounds, each size once per round, the sizes below the largest as the median of {SWEEP_SMALL} runs)", "",
-        "| particles | ns per particle-step (simulation loop), median | the rounds | relative to the smallest (median of the rounds' ratios) | peak RSS of the whole process [bytes/particle] |", "|---|---|---|---|---|"]
+        out.append(
+            f"| {e['n']:,} | {lm_wall} | {p1['wall']:.2f} | {p2['wall']:.2f} | {ratio} | {e['paired_2t']:.2f}× | {e['paired_2t_loop']:.2f}× | {rss} / {p1['rss_kb'] / 1024:.0f} |"  # noqa: E501 (a table row)
+        )
+    out += [
+        "",
+        "Walls are medians over the rounds; the 2-thread gains are medians of the rounds' ratios (each round runs "
+        "LAMMPS, partflow on 1 and on 2 threads, the order of those two alternating from round to round, and the serial floor). "
+        "The rounds' 2-thread gains, whole process (loop): "
+        + "; ".join(f"{e['n']:,}: " + ", ".join(f"{w:.2f} ({lp:.2f})" for w, lp in e["rounds_2t"]) for e in rows)
+        + ".",
+    ]
+    out += [
+        "",
+        "Serial floor (the same `partflow run` with one particle and one step: interpreter start, imports, validation, "
+        "set-up, writes) and the most two threads could give the whole process if everything else halved "
+        "(floor + (1-thread wall − floor) / 2): "
+        + "; ".join(
+            f"{e['n']:,}: floor {e['floor']['wall']:.2f} s, ceiling {e['partflow_1']['wall'] / (e['floor']['wall'] + (e['partflow_1']['wall'] - e['floor']['wall']) / 2):.2f}×"  # noqa: E501 (a table row)
+            for e in rows
+            if "floor" in e
+        )
+        + ".",
+    ]
+    out += [
+        "",
+        "Particle-steps per second (whole process): "
+        + "; ".join(
+            f"{e['n']:,}: LAMMPS {e['n'] * args.steps / e['lammps']['wall']:.3g}, partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t), {e['n'] * args.steps / e['partflow_2']['wall']:.3g} (2 t)"  # noqa: E501 (a table row)
+            if "lammps" in e
+            else f"{e['n']:,}: partflow {e['n'] * args.steps / e['partflow_1']['wall']:.3g} (1 t)"
+            for e in rows
+        )
+        + ".",
+        "",
+        "Simulation loop alone (partflow's `wall_time_s`, 1 thread): "
+        + "; ".join(
+            f"{e['n']:,}: {e['partflow_1']['sim_wall']:.2f} s, {1e9 * e['partflow_1']['sim_wall'] / (e['n'] * args.steps):.1f} ns per particle-step"
+            for e in rows
+        )
+        + ".",
+        "",
+        "partflow stage seconds (1 thread): "
+        + "; ".join(f"{e['n']:,}: " + ", ".join(f"{k} {v:.2f}" for k, v in e["partflow_1"]["stages"].items()) for e in rows)
+        + ".",
+        "",
+        f"## Scaling sweep (partflow, 1 thread, same gas, {args.sweep_steps} steps; {args.repeats} rounds, each size once per round, the sizes below the largest as the median of {SWEEP_SMALL} runs)",  # noqa: E501 (a table row)
+        "",
+        "| particles | ns per particle-step (simulation loop), median | the rounds | relative to the smallest (median of the rounds' ratios) | peak RSS of the whole process [bytes/particle] |",  # noqa: E501 (a table row)
+        "|---|---|---|---|---|",
+    ]
     for r in sweep:
-        out.append(f"| {r['n']:,} | {r['ns_per_particle_step']:.1f} | {', '.join(f'{x:.1f}' for x in r['rounds'])} | {r['relative']:.2f} | {r['bytes_per_particle']:.0f} |")
+        out.append(
+            f"| {r['n']:,} | {r['ns_per_particle_step']:.1f} | {', '.join(f'{x:.1f}' for x in r['rounds'])} | {r['relative']:.2f} | {r['bytes_per_particle']:.0f} |"  # noqa: E501 (a table row)
+        )
     if adaptive:
         a, f, lm = adaptive["adaptive"], adaptive["fixed"], adaptive["lammps"]
         dev = max(abs(x - y) / y for x, y in zip(a["ke"], f["ke"]))
         T = adaptive["t_end"]
-        out += ["", f"## Adaptive φ-scheme: the same gas (15,625 particles) to t = {T:g} (LAMMPS and adaptive partflow: median of {args.repeats} runs)", "",
-                "| run | steps | whole process [s] | physical time per wall second |", "|---|---|---|---|"]
+        out += [
+            "",
+            f"## Adaptive φ-scheme: the same gas (15,625 particles) to t = {T:g} (LAMMPS and adaptive partflow: median of {args.repeats} runs)",
+            "",
+            "| run | steps | whole process [s] | physical time per wall second |",
+            "|---|---|---|---|",
+        ]
         if lm:
             out.append(f"| LAMMPS, Δt = 1e-4 | {round(T / 1e-4)} | {lm['wall']:.2f} | {T / lm['wall']:.3g} |")
         out.append(f"| partflow explicit, Δt = 1e-4 | {f['steps']} | {f['wall']:.2f} | {T / f['wall']:.3g} |")
         out.append(f"| partflow trapezoidal, adaptive (dt_max = {args.dt_max:g}) | {a['steps']} | {a['wall']:.2f} | {T / a['wall']:.3g} |")
-        out += ["", f"Kinetic energy (cooling curve, 21 points) of the adaptive run against the fixed-step run: largest relative deviation {100 * dev:.2f} %; "
-                f"the gas cools to {f['ke'][-1] / f['ke'][0]:.3f} of its initial kinetic energy."
-                + (f" Physical time per wall second, adaptive partflow / LAMMPS: {lm['wall'] / a['wall']:.2f}×." if lm else "")]
+        out += [
+            "",
+            f"Kinetic energy (cooling curve, 21 points) of the adaptive run against the fixed-step run: largest relative deviation {100 * dev:.2f} %; "
+            f"the gas cools to {f['ke'][-1] / f['ke'][0]:.3f} of its initial kinetic energy."
+            + (f" Physical time per wall second, adaptive partflow / LAMMPS: {lm['wall'] / a['wall']:.2f}×." if lm else ""),
+        ]
     (HERE / "RESULTS.md").write_text("\n".join(out) + "\n\n![cost per particle-step](cost_per_particle_step.png)\n")
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.semilogx([r["n"] for r in sweep], [r["ns_per_particle_step"] for r in sweep], "o-")

@@ -53,7 +53,13 @@ GENERATED = {
     "forces": {"gravity": [0.0, 0.0, -9.81]},
     "contact": {"restitution": 0.5},
     "particles": [
-        {"count": 300, "radius": [0.02, 0.03], "density": 1500.0, "velocity_spread": 0.1, "region": {"lower": [0.0, 0.0, 0.5], "upper": [1.0, 1.0, 1.0]}},
+        {
+            "count": 300,
+            "radius": [0.02, 0.03],
+            "density": 1500.0,
+            "velocity_spread": 0.1,
+            "region": {"lower": [0.0, 0.0, 0.5], "upper": [1.0, 1.0, 1.0]},
+        },
         {"count": 200, "radius": 0.025, "mass": 0.001, "arrangement": "lattice"},
     ],
 }
@@ -69,3 +75,25 @@ def test_generated_groups_are_placed_by_the_core_as_build_particles_places_them(
     assert np.array_equal(sim.position, pos) and np.array_equal(sim.velocity, vel)
     assert np.array_equal(sim.radius, rad) and np.array_equal(sim.mass, mass)
     assert mass[0] == pytest.approx(1500.0 * 4 / 3 * np.pi * rad[0] ** 3, rel=1e-15) and np.all(mass[300:] == 0.001)
+
+
+def test_core_stub_names_what_the_binding_has():
+    """Every class, function and method the typed stub ``_core.pyi`` declares exists in the
+    compiled module, and the module has nothing public that the stub leaves out."""
+    import ast
+    from pathlib import Path
+
+    import partflow
+    from partflow import _core
+
+    tree = ast.parse((Path(partflow.__file__).parent / "_core.pyi").read_text())
+    declared = {n.name: n for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+    dicts = {k for k, n in declared.items() if isinstance(n, ast.ClassDef) and any(getattr(b, "id", "") == "TypedDict" for b in n.bases)}
+    for name in set(declared) - dicts:
+        assert hasattr(_core, name), name
+    for name in ("Simulation",):
+        methods = {m.name for m in declared[name].body if isinstance(m, ast.FunctionDef) and not m.name.startswith("_")}
+        have = {m for m in dir(_core.Simulation) if not m.startswith("_")}
+        assert methods == have, methods ^ have
+    public = {m for m in dir(_core) if not m.startswith("_")}
+    assert public <= set(declared), public - set(declared)

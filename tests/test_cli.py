@@ -105,7 +105,9 @@ def test_run_without_array_outputs_does_not_load_numpy(tmp_path):
     # the end goes from TOML to final.csv without numpy (~65 ms to import)
     sc = write(tmp_path, GAS.format(seed=1) + "[output]\nformats = []\n")
     code = "import sys; from partflow.cli import main; r = main(sys.argv[1:]); print('numpy' in sys.modules); sys.exit(r)"
-    r = subprocess.run([sys.executable, "-c", code, "run", str(sc), "--out", str(tmp_path / "o"), "-q"], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-c", code, "run", str(sc), "--out", str(tmp_path / "o"), "-q"], capture_output=True, text=True, timeout=300
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "False"
     assert (tmp_path / "o" / "final.csv").read_text().count("\n") == 301
@@ -128,11 +130,17 @@ density = 2500
     [
         (("restitution = 0.8", "restitution = 1.5"), "error: contact.restitution: 1.5 is not in [0, 1]"),
         (("restitution = 0.8", "restitutoin = 0.8"), "error: contact.restitutoin: unknown key (did you mean restitution?)"),
-        (("restitution = 0.8", "restitution = 0.8\nfriction_static = 0.1\nfriction_dynamic = 0.2"), "error: contact.friction_dynamic: 0.2 exceeds friction_static = 0.1"),
+        (
+            ("restitution = 0.8", "restitution = 0.8\nfriction_static = 0.1\nfriction_dynamic = 0.2"),
+            "error: contact.friction_dynamic: 0.2 exceeds friction_static = 0.1",
+        ),
         (("restitution = 0.8", "restitution = nan"), "error: contact.restitution: must be finite"),
         (("restitution = 0.8", ""), "error: contact.restitution: missing (required)"),
         (("t_end = 0.01", "t_end = -1"), "error: run.t_end: must be > 0"),
-        (("[run]", "[domain]\nlower = [0, 0, 0]\nupper = [1, -1, 1]\n[run]"), "error: domain.upper[1]: -1.0 is not above lower[1] = 0.0 (inverted domain)"),
+        (
+            ("[run]", "[domain]\nlower = [0, 0, 0]\nupper = [1, -1, 1]\n[run]"),
+            "error: domain.upper[1]: -1.0 is not above lower[1] = 0.0 (inverted domain)",
+        ),
         (("[0.6, 0.5, 0.5]", "[0.995, 0.5, 0.5]"), "error: particles[0].positions[1]: outside the domain"),
         (("[0.6, 0.5, 0.5]", "[0.51, 0.5, 0.5]"), "error: particles[0].positions[1]: overlaps particle 0"),
         (("t_end = 0.01", "t_end = 0.01\n["), "error: scenario: not valid TOML (line 4)"),
@@ -155,7 +163,10 @@ def test_generated_group_that_cannot_be_packed(tmp_path, cli):
 
 
 def test_overlap_in_second_group_names_global_id(tmp_path, cli):
-    text = BASE + '\n[[particles]]\npositions = [[0.2, 0.2, 0.2], [0.3, 0.3, 0.3], [0.4, 0.4, 0.4], [0.605, 0.5, 0.5]]\nradius = 0.01\ndensity = 1\n'
+    text = (
+        BASE
+        + "\n[[particles]]\npositions = [[0.2, 0.2, 0.2], [0.3, 0.3, 0.3], [0.4, 0.4, 0.4], [0.605, 0.5, 0.5]]\nradius = 0.01\ndensity = 1\n"
+    )
     r = cli("run", write(tmp_path, text), "--out", tmp_path / "o")
     assert r.returncode == 2 and r.stderr == "error: particles[1].positions[3]: overlaps particle 1\n", r.stderr
 

@@ -3,7 +3,6 @@ monotone best cost, resume equal to a straight run, and a clear error without a 
 
 import csv
 import json
-import shutil
 import socket
 import subprocess
 import sys
@@ -55,7 +54,11 @@ seed = 0
 def problem_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("ga")
     write(d, BASE, "base.toml")
-    r = subprocess.run([sys.executable, "-m", "partflow", "run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "partflow", "run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q"],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     return d
 
@@ -76,9 +79,21 @@ def dask_cluster(tmp_path):
     """A scheduler and two single-threaded worker processes, started as a user would."""
     port = free_port()
     addr = f"tcp://127.0.0.1:{port}"
-    procs = [subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     for _ in range(2):
-        procs.append(subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", addr, "--nthreads", "1", "--no-dashboard"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "distributed.cli.dask_worker", addr, "--nthreads", "1", "--no-dashboard"],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+        )
     from distributed import Client
 
     deadline = time.time() + 60
@@ -102,7 +117,12 @@ def dask_cluster(tmp_path):
 def test_identify_recovers_restitution_on_external_cluster(problem_dir, dask_cluster, tmp_path):
     write(problem_dir, PROBLEM.format(generations=8, tolerance=1e-4), "problem.toml")
     out = tmp_path / "fit"
-    r = subprocess.run([sys.executable, "-m", "partflow", "identify", problem_dir / "problem.toml", "--scheduler", dask_cluster, "--out", out, "-q"], capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [sys.executable, "-m", "partflow", "identify", problem_dir / "problem.toml", "--scheduler", dask_cluster, "--out", out, "-q"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     best = (out / "best.toml").read_text()
     import tomllib
@@ -117,7 +137,9 @@ def test_identify_recovers_restitution_on_external_cluster(problem_dir, dask_clu
         rows = list(csv.DictReader(fh))
     assert rows[0].keys() == {"generation", "contact.restitution", "cost"}
     # the best toml runs
-    r = subprocess.run([sys.executable, "-m", "partflow", "run", out / "best.toml", "--out", tmp_path / "rerun", "-q"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "partflow", "run", out / "best.toml", "--out", tmp_path / "rerun", "-q"], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stderr
 
 
@@ -145,20 +167,48 @@ def test_resume_equals_straight_run_and_same_seed_same_result(problem_dir, tmp_p
 def test_unreachable_scheduler_is_one_line_exit_2(problem_dir, tmp_path):
     write(problem_dir, PROBLEM.format(generations=2, tolerance=0.0), "problem2.toml")
     port = free_port()
-    r = subprocess.run([sys.executable, "-m", "partflow", "identify", problem_dir / "problem2.toml", "--scheduler", f"tcp://127.0.0.1:{port}", "--out", tmp_path / "x"], capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "partflow",
+            "identify",
+            problem_dir / "problem2.toml",
+            "--scheduler",
+            f"tcp://127.0.0.1:{port}",
+            "--out",
+            tmp_path / "x",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2
     assert r.stderr == f"error: --scheduler tcp://127.0.0.1:{port}: cannot connect (no Dask scheduler answered within 10 s)\n"
 
 
 def test_bad_problem_files(problem_dir, tmp_path):
     cases = [
-        (PROBLEM.format(generations=2, tolerance=0).replace('key = "contact.restitution"', 'key = "contact.restitutoin"'), "error: parameters[0].key: contact.restitutoin: unknown key (did you mean restitution?)"),
-        (PROBLEM.format(generations=2, tolerance=0).replace('"kinetic_energy"', '"kinetic"'), "error: target.quantity: 'kinetic' is not a series column"),
-        (PROBLEM.format(generations=2, tolerance=0).replace("upper = 1.0", "upper = 0.1"), "error: parameters[0]: need finite lower < upper"),
+        (
+            PROBLEM.format(generations=2, tolerance=0).replace('key = "contact.restitution"', 'key = "contact.restitutoin"'),
+            "error: parameters[0].key: contact.restitutoin: unknown key (did you mean restitution?)",
+        ),
+        (
+            PROBLEM.format(generations=2, tolerance=0).replace('"kinetic_energy"', '"kinetic"'),
+            "error: target.quantity: 'kinetic' is not a series column",
+        ),
+        (
+            PROBLEM.format(generations=2, tolerance=0).replace("upper = 1.0", "upper = 0.1"),
+            "error: parameters[0]: need finite lower < upper",
+        ),
     ]
     for text, expected in cases:
         write(problem_dir, text, "bad.toml")
-        r = subprocess.run([sys.executable, "-m", "partflow", "identify", problem_dir / "bad.toml", "--out", tmp_path / "x"], capture_output=True, text=True)
+        r = subprocess.run(
+            [sys.executable, "-m", "partflow", "identify", problem_dir / "bad.toml", "--out", tmp_path / "x"],
+            capture_output=True,
+            text=True,
+        )
         assert r.returncode == 2 and r.stderr.startswith(expected), r.stderr
         assert r.stderr.count("\n") == 1
 

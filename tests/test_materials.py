@@ -32,7 +32,8 @@ restitution = 0.55
 
 # three head-on pairs far apart (glass-glass, glass-rubber, rubber-steel) and two spheres
 # flying into the x = 0 wall (glass, rubber) of a steel box
-PAIRS = """
+PAIRS = (
+    """
 [run]
 t_end = 0.25
 record_every = 0.1
@@ -46,7 +47,9 @@ upper = [1, 1, 1]
 material = "steel"
 [contact]
 restitution = 0.5
-""" + MATERIALS + """
+"""
+    + MATERIALS
+    + """
 [[particles]]
 material = "glass"
 positions = [[0.3, 0.1, 0.5], [0.7, 0.1, 0.5], [0.3, 0.3, 0.5]]
@@ -68,6 +71,7 @@ positions = [[0.2, 0.9, 0.5]]
 velocities = [[-1, 0, 0]]
 radius = 0.05
 """
+)
 
 
 def final(path):
@@ -209,15 +213,31 @@ def test_python_api_gives_materials():
     sim = Simulation(Scenario.from_dict(tomllib.loads(base)))
     assert sim.materials == ["glass", "rubber", "steel"]
     assert sim.material.tolist() == [0, 0, 0, 1, 1, 1, 2, 0]
-    one = Simulation(Scenario.from_dict({"run": {"t_end": 0.1}, "contact": {"restitution": 0.5}, "particles": [{"positions": [[0.5, 0.5, 0.5]], "radius": 0.1, "mass": 1.0}]}))
+    one = Simulation(
+        Scenario.from_dict(
+            {
+                "run": {"t_end": 0.1},
+                "contact": {"restitution": 0.5},
+                "particles": [{"positions": [[0.5, 0.5, 0.5]], "radius": 0.1, "mass": 1.0}],
+            }
+        )
+    )
     assert one.materials == ["default"] and one.material.tolist() == [0]
 
 
 BAD = [
     ('material = "rubber"', 'material = "rubbr"', 'error: particles[1].material: unknown material "rubbr" (did you mean "rubber"?)'),
     ('name = "steel"', 'name = "glass"', "error: materials[2].name: duplicate material name 'glass' (also materials[0])"),
-    ('pair = ["rubber", "glass"]', 'pair = ["rubber", "glas"]', 'error: interactions[0].pair[1]: unknown material "glas" (did you mean "glass"?)'),
-    ('pair = ["rubber", "glass"]\nrestitution = 0.55', 'pair = ["rubber", "glass"]\nrestitution = 0.55\n[[interactions]]\npair = ["glass", "rubber"]', "error: interactions[1].pair: the pair ['glass', 'rubber'] is already interactions[0]"),
+    (
+        'pair = ["rubber", "glass"]',
+        'pair = ["rubber", "glas"]',
+        'error: interactions[0].pair[1]: unknown material "glas" (did you mean "glass"?)',
+    ),
+    (
+        'pair = ["rubber", "glass"]\nrestitution = 0.55',
+        'pair = ["rubber", "glass"]\nrestitution = 0.55\n[[interactions]]\npair = ["glass", "rubber"]',
+        "error: interactions[1].pair: the pair ['glass', 'rubber'] is already interactions[0]",
+    ),
     ("restitution = 0.55", "restitution = 1.55", "error: interactions[0].restitution: 1.55 is not in [0, 1]"),
     ("friction_dynamic = 0.6", "friction_dynamic = 0.9", "error: materials[1].friction_dynamic: 0.9 exceeds friction_static = 0.8"),
     ('material = "steel"\n[contact]', 'material = "iron"\n[contact]', 'error: domain.walls.material: unknown material "iron"'),
@@ -235,6 +255,13 @@ def test_bad_material_input_is_one_line(tmp_path, cli, old, new, message):
 
 
 def test_pair_nearfield_cutoff_is_checked_against_its_own_equilibrium(tmp_path, cli):
-    s = write(tmp_path, NEARFIELD.format(x=0.42, x2=0.445).replace("alpha2 = 4.5e-6, beta2 = 2.0, cutoff = 0.1", "alpha2 = 4.5e-6, beta2 = 2.0, cutoff = 0.03"))
+    s = write(
+        tmp_path,
+        NEARFIELD.format(x=0.42, x2=0.445).replace(
+            "alpha2 = 4.5e-6, beta2 = 2.0, cutoff = 0.1", "alpha2 = 4.5e-6, beta2 = 2.0, cutoff = 0.03"
+        ),
+    )
     r = cli("run", s, "--out", tmp_path / "out", "-q")
-    assert r.returncode == 2 and r.stderr.startswith("error: interactions[1].nearfield.cutoff: 0.03 is below the equilibrium separation d_e = 0.045"), r.stderr
+    assert r.returncode == 2 and r.stderr.startswith(
+        "error: interactions[1].nearfield.cutoff: 0.03 is below the equilibrium separation d_e = 0.045"
+    ), r.stderr

@@ -122,7 +122,9 @@ def _wait_rows(series: Path, n: int, proc, limit=120):
 def test_interrupt_then_resume_equals_straight_run(straight, tmp_path, sig):
     s = write(tmp_path, POUR.format(t_end=0.3, count=400))
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-m", "partflow", "run", s, "--out", out, "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "partflow", "run", s, "--out", out, "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     _wait_rows(out / "series.csv", 8, p)
     p.send_signal(sig)
     _, err = p.communicate(timeout=120)
@@ -175,7 +177,9 @@ def test_resume_further_and_refusals(straight, tmp_path):
 def test_h5md_readable_while_running(tmp_path):
     s = write(tmp_path, POUR.format(t_end=0.6, count=400))
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-m", "partflow", "run", s, "--out", out, "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "partflow", "run", s, "--out", out, "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     try:
         _wait_rows(out / "series.csv", 6, p)
         with h5py.File(out / "trajectory.h5", "r", libver="latest", swmr=True) as f:
@@ -275,7 +279,9 @@ def test_pour_inserts_without_overlap_and_keeps_the_ledger(tmp_path):
         assert v.shape[1] == 400 and np.isnan(v[0, 100:]).all() and np.isfinite(v[-1]).all()
     # interrupted mid-pour and resumed: the same end
     s2 = write(tmp_path, POUR_SOURCE, "b.toml")
-    p = subprocess.Popen([sys.executable, "-m", "partflow", "run", s2, "--out", tmp_path / "b", "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    p = subprocess.Popen(
+        [sys.executable, "-m", "partflow", "run", s2, "--out", tmp_path / "b", "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     _wait_rows(tmp_path / "b" / "series.csv", 10, p)
     p.send_signal(signal.SIGINT)
     p.communicate(timeout=120)

@@ -25,7 +25,13 @@ sets = [x for k, v in TRUTH.items() for x in ("--set", f"{k}={v}")]
 subprocess.run([sys.executable, "-m", "partflow", "run", str(HERE / "base.toml"), "--out", str(HERE / "target"), "-q", *sets], check=True)
 problem = HERE / "problem.toml"
 if a.smoke:
-    text = problem.read_text().replace("population = 40", "population = 6").replace("parents = 8", "parents = 2").replace("children = 8", "children = 2").replace("generations = 40", "generations = 2")
+    text = (
+        problem.read_text()
+        .replace("population = 40", "population = 6")
+        .replace("parents = 8", "parents = 2")
+        .replace("children = 8", "children = 2")
+        .replace("generations = 40", "generations = 2")
+    )
     problem = HERE / "problem-smoke.toml"
     problem.write_text(text)
 cmd = [sys.executable, "-m", "partflow", "identify", str(problem), "--out", a.out]

@@ -16,7 +16,14 @@ def _parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run a scenario (the built-in default without a file)")
     r.add_argument("scenario", nargs="?", help="scenario TOML file")
     r.add_argument("--out", default="partflow-out", help="output directory (default ./partflow-out)")
-    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help="override a scenario key, e.g. contact.restitution=0.5")
+    r.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key, e.g. contact.restitution=0.5",
+    )
     r.add_argument("--threads", type=int, help="worker threads (sets RAYON_NUM_THREADS)")
     r.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     rs = sub.add_parser("resume", help="continue the run in DIR from its checkpoint, appending to its outputs")
@@ -182,13 +189,18 @@ def _identify(args) -> int:
         return _fail("--workers: must be ≥ 1")
     try:
         problem = Problem.from_toml(args.problem)
-        res = identify(problem, args.out, scheduler=args.scheduler, workers=args.workers, resume=args.resume, log=None if args.quiet else print)
+        res = identify(
+            problem, args.out, scheduler=args.scheduler, workers=args.workers, resume=args.resume, log=None if args.quiet else print
+        )
     except ProblemError as e:
         return _fail(str(e))
     except KeyboardInterrupt:
         return _fail(f"interrupted; continue with: partflow identify {args.problem} --out {args.out} --resume", 130)
     if not args.quiet:
-        print(f"best cost {res.best_cost:.6g} after {res.generations} generations: " + ", ".join(f"{k} = {v:.6g}" for k, v in res.best_values.items()))
+        print(
+            f"best cost {res.best_cost:.6g} after {res.generations} generations: "
+            + ", ".join(f"{k} = {v:.6g}" for k, v in res.best_values.items())
+        )
         print(f"outputs in {args.out}: generations.csv population.csv best.toml convergence.png fit.png")
     return 0
 

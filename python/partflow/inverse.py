@@ -21,7 +21,6 @@ import hashlib
 import json
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -95,7 +94,7 @@ class Problem:
         for q, w in weights.items():
             if isinstance(w, bool) or not isinstance(w, (int, float)) or not (w > 0 and math.isfinite(w)):
                 raise ProblemError(f"target.quantities.{q}: weight must be a number > 0")
-        from .simulation import SERIES_COLUMNS
+        from .records import SERIES_COLUMNS
 
         for q in weights:
             if q not in SERIES_COLUMNS or q == "time":
@@ -138,7 +137,10 @@ class Problem:
         if ga["parents"] < 2:
             raise ProblemError("ga.parents: must be ≥ 2")
         ga["tolerance"] = float(ga["tolerance"])
-        digest = hashlib.sha256((digest_text or json.dumps(raw, sort_keys=True, default=str).encode()) + json.dumps([t.tolist(), {k: v.tolist() for k, v in target.items()}]).encode()).hexdigest()
+        digest = hashlib.sha256(
+            (digest_text or json.dumps(raw, sort_keys=True, default=str).encode())
+            + json.dumps([t.tolist(), {k: v.tolist() for k, v in target.items()}]).encode()
+        ).hexdigest()
         return cls(scenario, t, target, weights, keys, np.array(lo), np.array(hi), ga, digest)
 
 
@@ -232,13 +234,15 @@ class _Evaluator:
         if scheduler:
             try:
                 self.client = Client(scheduler, timeout="10s")
-            except (OSError, TimeoutError) as e:
+            except (OSError, TimeoutError):
                 raise ProblemError(f"--scheduler {scheduler}: cannot connect (no Dask scheduler answered within 10 s)") from None
             except ValueError as e:
                 raise ProblemError(f"--scheduler {scheduler}: {e}") from None
         else:
             n = workers or os.cpu_count() or 1
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR)
+            self.cluster = LocalCluster(
+                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
+            )
             self.client = Client(self.cluster)
         self.threads_by_host = self._threads_by_host()
 
@@ -257,8 +261,17 @@ class _Evaluator:
         p = self.problem
         futures = [
             self.client.submit(
-                _evaluate_on_worker, p.scenario, p.keys, [float(x) for x in s], p.target_time, p.target, p.weights, self.threads_by_host,
-                key=f"partflow-eval-{p.digest[:12]}-{generation}-{i}", retries=3, pure=False,
+                _evaluate_on_worker,
+                p.scenario,
+                p.keys,
+                [float(x) for x in s],
+                p.target_time,
+                p.target,
+                p.weights,
+                self.threads_by_host,
+                key=f"partflow-eval-{p.digest[:12]}-{generation}-{i}",
+                retries=3,
+                pure=False,
             )
             for i, s in enumerate(strings)
         ]
@@ -270,7 +283,9 @@ class _Evaluator:
             self.cluster.close()
 
 
-def identify(problem: Problem, out: str | Path, scheduler: str | None = None, workers: int | None = None, resume: bool = False, log=print) -> Result:
+def identify(
+    problem: Problem, out: str | Path, scheduler: str | None = None, workers: int | None = None, resume: bool = False, log=print
+) -> Result:
     """Runs the genetic algorithm of MODEL.md §6 and writes its outputs to ``out``.
 
     Writes ``generations.csv``, ``population.csv``, ``best.toml``, ``convergence.png``,
@@ -351,7 +366,18 @@ def identify(problem: Problem, out: str | Path, scheduler: str | None = None, wo
                 immigrants = [lo + (hi - lo) * rng.random(d) for _ in range(S - P - K)]
                 pop = pop[:P] + children + immigrants
                 costs = costs[:P] + [None] * (S - P)
-            _atomic_json(state_path, {"digest": problem.digest, "generation": gen, "population": [x.tolist() for x in pop], "costs": costs, "history": history, "rng": rng.bit_generator.state, "done": done})
+            _atomic_json(
+                state_path,
+                {
+                    "digest": problem.digest,
+                    "generation": gen,
+                    "population": [x.tolist() for x in pop],
+                    "costs": costs,
+                    "history": history,
+                    "rng": rng.bit_generator.state,
+                    "done": done,
+                },
+            )
             gen += 1
     finally:
         if evaluator is not None:

@@ -161,7 +161,7 @@ def movie(run_dir: str | Path, fps: int = 10) -> Path:
     run_dir = Path(run_dir)
     path = run_dir / "trajectory.h5"
     if not path.exists():
-        raise FileNotFoundError("trajectory.h5 (run with output.formats including \"h5md\")")
+        raise FileNotFoundError('trajectory.h5 (run with output.formats including "h5md")')
     plt = _pyplot()
     with h5py.File(path, "r", libver="latest", swmr=True) as f:
         pos = f["particles/all/position/value"][:]

@@ -54,7 +54,9 @@ def read_checkpoint(path: Path) -> tuple[dict, bytes]:
     except ValueError:
         raise ScenarioError(f"resume: {path} is corrupted") from None
     if header.get("format") != 1:
-        raise ScenarioError(f"resume: {path} was written by partflow {header.get('partflow', '?')} in a format this partflow ({__version__}) does not read")
+        raise ScenarioError(
+            f"resume: {path} was written by partflow {header.get('partflow', '?')} in a format this partflow ({__version__}) does not read"
+        )
     return header, data[8 + n :]
 
 
@@ -137,7 +139,7 @@ class Runner:
 
     # -- outputs ------------------------------------------------------------------------
     def _open(self):
-        from .simulation import SERIES_COLUMNS, _write_row
+        from .records import SERIES_COLUMNS, write_row as _write_row
 
         out, sim = self.out, self.sim
         out.mkdir(parents=True, exist_ok=True)
@@ -161,7 +163,16 @@ class Runner:
         if "h5md" in self.formats:
             from .writers import H5MDWriter
 
-            self.h5 = H5MDWriter(out / "trajectory.h5", sim.scenario["domain"], sim.radius, sim.mass, append=self.append, n_max=self.n_max, material=sim.material, names=sim.materials)
+            self.h5 = H5MDWriter(
+                out / "trajectory.h5",
+                sim.scenario["domain"],
+                sim.radius,
+                sim.mass,
+                append=self.append,
+                n_max=self.n_max,
+                material=sim.material,
+                names=sim.materials,
+            )
             if self.append:
                 self.h5.truncate_after(t)
         if "vtk" in self.formats:
@@ -190,10 +201,18 @@ class Runner:
                 w.close()
 
     def checkpoint(self):
-        from .simulation import _digest
+        from .records import digest as _digest
 
         sim = self.sim
-        header = {"format": 1, "partflow": __version__, "time": sim.time, "steps": sim.counters()["steps"], "wall_time": sim.wall_time, "scenario_digest": _digest(sim.scenario), "inserted": self.inserted}
+        header = {
+            "format": 1,
+            "partflow": __version__,
+            "time": sim.time,
+            "steps": sim.counters()["steps"],
+            "wall_time": sim.wall_time,
+            "scenario_digest": _digest(sim.scenario),
+            "inserted": self.inserted,
+        }
         write_checkpoint(self.out / "checkpoint.bin", header, sim._sim)
 
     def _pour(self, k: int):
@@ -215,9 +234,21 @@ class Runner:
         while due > 0:
             try:
                 pos, r, vel = _core.place_group(
-                    f"sources[{k}]", d["run"]["seed"], 1_000_000 + batch, due, src["region"]["lower"], src["region"]["upper"],
-                    rmin, rmax, src["velocity"], src["velocity_spread"], dom["lower"], dom["upper"], dom["periodic"],
-                    np.ascontiguousarray(sim.position), sim.radius,
+                    f"sources[{k}]",
+                    d["run"]["seed"],
+                    1_000_000 + batch,
+                    due,
+                    src["region"]["lower"],
+                    src["region"]["upper"],
+                    rmin,
+                    rmax,
+                    src["velocity"],
+                    src["velocity_spread"],
+                    dom["lower"],
+                    dom["upper"],
+                    dom["periodic"],
+                    np.ascontiguousarray(sim.position),
+                    sim.radius,
                 )
                 break
             except ValueError:
@@ -232,7 +263,7 @@ class Runner:
     def _look_up(self, next_ck: float, ck_every: float) -> float:
         """Between steps: a pending signal writes a checkpoint and stops the run; a due
         checkpoint is written. Returns the next checkpoint time."""
-        from .simulation import Interrupted
+        from .records import Interrupted
 
         t = self.sim.time
         if self.stop_signal is not None:
@@ -246,7 +277,7 @@ class Runner:
     # -- loop ---------------------------------------------------------------------------
     def run(self) -> list[dict]:
         """Runs to the end time; returns the records (dicts of the series columns) made."""
-        from .simulation import _write_row
+        from .records import write_row as _write_row
 
         sim = self.sim
         t_end = self.t_end
@@ -274,6 +305,7 @@ class Runner:
             self._open()
         old = {}
         if self.out is not None:
+
             def handler(signum, frame):
                 self.stop_signal = signum
 

@@ -62,7 +62,20 @@ INTERACTION_KEYS = ("pair", "nearfield") + LAW_KEYS
 NEARFIELD_KEYS = ("alpha1", "beta1", "alpha2", "beta2", "cutoff")
 EXPLICIT_KEYS = {"positions", "velocities", "radius", "density", "mass", "material"}
 GENERATED_KEYS = {"count", "region", "radius", "density", "mass", "velocity", "velocity_spread", "arrangement", "material"}
-SOURCE_KEYS = {"rate", "count", "start", "stop", "interval", "region", "radius", "density", "mass", "velocity", "velocity_spread", "material"}
+SOURCE_KEYS = {
+    "rate",
+    "count",
+    "start",
+    "stop",
+    "interval",
+    "region",
+    "radius",
+    "density",
+    "mass",
+    "velocity",
+    "velocity_spread",
+    "material",
+}
 #: The material of a scenario without ``[[materials]]`` (its laws are ``[contact]``'s).
 DEFAULT_MATERIAL = "default"
 
@@ -176,7 +189,11 @@ class Scenario:
         names, nm = t["names"], len(t["names"])
         fmt = lambda law: ", ".join(f"{k} {law[k]:.6g}" for k in LAW_KEYS)  # noqa: E731
         nf = lambda x: "none" if x is None else ", ".join(f"{k} {x[k]:.6g}" for k in NEARFIELD_KEYS)  # noqa: E731
-        lines = ["", "# Resolved laws of every pair (derived from [contact], [[materials]], [[interactions]],", "# [nearfield] and [domain.walls]; edit those, not these comments):"]
+        lines = [
+            "",
+            "# Resolved laws of every pair (derived from [contact], [[materials]], [[interactions]],",
+            "# [nearfield] and [domain.walls]; edit those, not these comments):",
+        ]
         for a in range(nm):
             for b in range(a, nm):
                 lines.append(f"# {names[a]}–{names[b]}: {fmt(t['pair'][a][b])}; nearfield {nf(t['nearfield'][a][b])}")
@@ -193,7 +210,10 @@ class Scenario:
         the order of :meth:`build_particles`."""
         import numpy as np
 
-        parts = [np.full(len(g["positions"]) if "positions" in g else g["count"], self.material_index(g), dtype=np.uint16) for g in self.data["particles"]]
+        parts = [
+            np.full(len(g["positions"]) if "positions" in g else g["count"], self.material_index(g), dtype=np.uint16)
+            for g in self.data["particles"]
+        ]
         return np.concatenate(parts) if parts else np.zeros(0, dtype=np.uint16)
 
     def laws(self) -> dict:
@@ -238,10 +258,21 @@ class Scenario:
             rmin, rmax = _radius_range(g["radius"])
             try:
                 pos, r, vel = _core.place_group(
-                    f"particles[{gi}]", d["run"]["seed"], gi, g["count"],
-                    g["region"]["lower"], g["region"]["upper"], rmin, rmax,
-                    g["velocity"], g["velocity_spread"], dom["lower"], dom["upper"], dom["periodic"],
-                    np.ascontiguousarray(np.concatenate(placed_pos)), np.concatenate(placed_rad),
+                    f"particles[{gi}]",
+                    d["run"]["seed"],
+                    gi,
+                    g["count"],
+                    g["region"]["lower"],
+                    g["region"]["upper"],
+                    rmin,
+                    rmax,
+                    g["velocity"],
+                    g["velocity_spread"],
+                    dom["lower"],
+                    dom["upper"],
+                    dom["periodic"],
+                    np.ascontiguousarray(np.concatenate(placed_pos)),
+                    np.concatenate(placed_rad),
                     g["arrangement"] == "lattice",
                 )
             except ValueError as e:
@@ -432,7 +463,7 @@ def _resolve(raw: dict) -> dict:
 
     it = out["integrator"]
     if it["scheme"] not in ("trapezoidal", "explicit"):
-        raise ScenarioError(f"integrator.scheme: {it['scheme']!r} is not \"trapezoidal\" or \"explicit\"")
+        raise ScenarioError(f'integrator.scheme: {it["scheme"]!r} is not "trapezoidal" or "explicit"')
     it["adaptive"] = _bool(it["adaptive"], "integrator.adaptive")
     for k in ("dt", "dt_min", "dt_max", "tol", "order"):
         it[k] = _number(it[k], f"integrator.{k}", positive=True)
@@ -511,7 +542,9 @@ def _nearfield(nf, key):
     if nf["alpha1"] > 0 and nf["alpha2"] > 0 and nf["beta1"] != nf["beta2"]:
         de = (nf["alpha2"] / nf["alpha1"]) ** (1 / (nf["beta2"] - nf["beta1"]))
         if nf["cutoff"] < de:
-            raise ScenarioError(f"{key}.cutoff: {nf['cutoff']} is below the equilibrium separation d_e = {de:.6g}; choose d_e ≤ cutoff ≤ d_+")
+            raise ScenarioError(
+                f"{key}.cutoff: {nf['cutoff']} is below the equilibrium separation d_e = {de:.6g}; choose d_e ≤ cutoff ≤ d_+"
+            )
 
 
 def _law(m, key, base):
@@ -565,7 +598,11 @@ def _known_material(name, names, key):
         raise ScenarioError(f"{key}: expected a material name, got {name!r}")
     if name not in names:
         known = names if names != [DEFAULT_MATERIAL] else []
-        hint = _suggest(name, known).replace("(did you mean ", '(did you mean "').replace("?)", '"?)') if known else " (the scenario defines no [[materials]])"
+        hint = (
+            _suggest(name, known).replace("(did you mean ", '(did you mean "').replace("?)", '"?)')
+            if known
+            else " (the scenario defines no [[materials]])"
+        )
         raise ScenarioError(f'{key}: unknown material "{name}"{hint}')
     return names.index(name)
 
@@ -583,7 +620,7 @@ def _interactions(given, names, out):
                 raise ScenarioError(f"{key}.{y}: unknown key{_suggest(y, INTERACTION_KEYS)}")
         pair = x.get("pair")
         if not isinstance(pair, list) or len(pair) != 2:
-            raise ScenarioError(f"{key}.pair: expected two material names, e.g. [\"glass\", \"steel\"]")
+            raise ScenarioError(f'{key}.pair: expected two material names, e.g. ["glass", "steel"]')
         ab = tuple(sorted(_known_material(p, names, f"{key}.pair[{i}]") for i, p in enumerate(pair)))
         if ab in seen:
             raise ScenarioError(f"{key}.pair: the pair {pair} is already interactions[{seen[ab]}]")
@@ -787,5 +824,5 @@ def _group(g, i, dom, key=None):
     out["velocity_spread"] = _number(g.get("velocity_spread", 0.0), f"{key}.velocity_spread", nonneg=True)
     out["arrangement"] = g.get("arrangement", "random")
     if out["arrangement"] not in ("random", "lattice"):
-        raise ScenarioError(f"{key}.arrangement: {out['arrangement']!r} is not \"random\" or \"lattice\"")
+        raise ScenarioError(f'{key}.arrangement: {out["arrangement"]!r} is not "random" or "lattice"')
     return out

@@ -15,9 +15,17 @@ import numpy as np
 from . import __version__
 
 H5MD_OBSERVABLES = (
-    "kinetic_energy", "bulk_kinetic_energy", "relative_kinetic_energy", "granular_temperature",
-    "potential_energy", "dissipated_energy", "dissipated_impact", "dissipated_friction",
-    "correction_energy", "total_energy", "contacts",
+    "kinetic_energy",
+    "bulk_kinetic_energy",
+    "relative_kinetic_energy",
+    "granular_temperature",
+    "potential_energy",
+    "dissipated_energy",
+    "dissipated_impact",
+    "dissipated_friction",
+    "correction_energy",
+    "total_energy",
+    "contacts",
 )
 
 
@@ -29,7 +37,9 @@ class H5MDWriter:
     ``observables/<name>/{value, step, time}`` every record. Chunked and resizable; opened in
     SWMR mode so readers can follow a running simulation."""
 
-    def __init__(self, path: Path, domain: dict, radius, mass, append: bool = False, n_max: int | None = None, material=None, names=("default",)):
+    def __init__(
+        self, path: Path, domain: dict, radius, mass, append: bool = False, n_max: int | None = None, material=None, names=("default",)
+    ):
         import h5py
 
         self.path = Path(path)
@@ -102,7 +112,11 @@ class H5MDWriter:
         self.f.flush()
 
     def truncate_after(self, t: float):
-        for grp in [self.f["particles/all/position"], self.f["particles/all/velocity"], *[self.f[f"observables/{n}"] for n in H5MD_OBSERVABLES]]:
+        for grp in [
+            self.f["particles/all/position"],
+            self.f["particles/all/velocity"],
+            *[self.f[f"observables/{n}"] for n in H5MD_OBSERVABLES],
+        ]:
             keep = int(np.searchsorted(grp["time"][:], t * (1 + 1e-12), side="right"))
             for name in ("value", "step", "time"):
                 grp[name].resize(keep, axis=0)
@@ -140,7 +154,10 @@ class VTKWriter:
         p = np.ascontiguousarray(position)
         v = np.ascontiguousarray(velocity)
         pointsToVTK(
-            str(self.out / name), np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]), np.ascontiguousarray(p[:, 2]),
+            str(self.out / name),
+            np.ascontiguousarray(p[:, 0]),
+            np.ascontiguousarray(p[:, 1]),
+            np.ascontiguousarray(p[:, 2]),
             data={
                 "velocity": (np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1]), np.ascontiguousarray(v[:, 2])),
                 "speed": np.ascontiguousarray(np.linalg.norm(v, axis=1)),
@@ -164,7 +181,7 @@ class VTKWriter:
 
     def truncate_after(self, t: float):
         keep = [(ft, f) for ft, f in self.frames if ft <= t * (1 + 1e-12)]
-        for ft, f in self.frames[len(keep):]:
+        for ft, f in self.frames[len(keep) :]:
             (self.out / f).unlink(missing_ok=True)
         self.frames = keep
         self._write_pvd()

@@ -15,7 +15,16 @@ use partflow_core::*;
 fn gas(n: usize) -> (State, Domain) {
     let l = (n as f64 / 0.3 * 4.0 / 3.0 * std::f64::consts::PI * 0.125).cbrt();
     let dom = Domain::new([0.0; 3], [l; 3], [true; 3]).unwrap();
-    let g = Group { count: n, lower: [0.0; 3], upper: [l; 3], radius_min: 0.5, radius_max: 0.5, velocity: [0.0; 3], velocity_spread: 1.0, lattice: false };
+    let g = Group {
+        count: n,
+        lower: [0.0; 3],
+        upper: [l; 3],
+        radius_min: 0.5,
+        radius_max: 0.5,
+        velocity: [0.0; 3],
+        velocity_spread: 1.0,
+        lattice: false,
+    };
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(1, 0), "p").unwrap();
     (State { position, velocity, radius, mass: vec![1.0; n] }, dom)
 }
@@ -24,7 +33,13 @@ fn params(scheme: Scheme, dt: f64) -> Params {
     let mut contact = Material::elastic(0.5);
     contact.friction_static = 0.5;
     contact.friction_dynamic = 0.5;
-    Params { integrator: Integrator { scheme, adaptive: false, dt, ..Integrator::default() }, gravity: [0.0; 3], contact, walls: contact, nearfield: None }
+    Params {
+        integrator: Integrator { scheme, adaptive: false, dt, ..Integrator::default() },
+        gravity: [0.0; 3],
+        contact,
+        walls: contact,
+        nearfield: None,
+    }
 }
 
 fn neighbour_build(c: &mut Criterion) {
@@ -33,7 +48,9 @@ fn neighbour_build(c: &mut Criterion) {
         let (st, dom) = gas(n);
         let (mut cl, mut nb) = (CellList::default(), Neighbors::default());
         grp.throughput(Throughput::Elements(n as u64));
-        grp.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| b.iter(|| cl.build_half(&st.position, &st.radius, &dom, 0.0, 0.2, &mut nb)));
+        grp.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| cl.build_half(&st.position, &st.radius, &dom, 0.0, 0.2, &mut nb))
+        });
     }
     grp.finish();
 }
@@ -61,7 +78,16 @@ fn contact_pass(c: &mut Criterion) {
     grp.bench_function("settled_bed_2000", |b| {
         // a bed settled under gravity in a walled box (built only when this bench runs)
         let dom = Domain::new([0.0; 3], [0.1, 0.1, 0.2], [false; 3]).unwrap();
-        let g = Group { count: 2000, lower: [0.0; 3], upper: [0.1, 0.1, 0.2], radius_min: 0.003, radius_max: 0.004, velocity: [0.0; 3], velocity_spread: 0.0, lattice: false };
+        let g = Group {
+            count: 2000,
+            lower: [0.0; 3],
+            upper: [0.1, 0.1, 0.2],
+            radius_min: 0.003,
+            radius_max: 0.004,
+            velocity: [0.0; 3],
+            velocity_spread: 0.0,
+            lattice: false,
+        };
         let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(2, 0), "p").unwrap();
         let mass = radius.iter().map(|r| 2500.0 * 4.19 * r * r * r).collect();
         let mut p = params(Scheme::Explicit, 2e-5);

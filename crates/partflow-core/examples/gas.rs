@@ -12,12 +12,27 @@ fn main() {
     let steps: u64 = a.get(2).map_or(2000, |s| s.parse().unwrap());
     let l = (n as f64 / 0.3 * 4.0 / 3.0 * std::f64::consts::PI * 0.125).cbrt();
     let dom = Domain::new([0.0; 3], [l; 3], [true; 3]).unwrap();
-    let g = Group { count: n, lower: [0.0; 3], upper: [l; 3], radius_min: 0.5, radius_max: 0.5, velocity: [0.0; 3], velocity_spread: 1.0, lattice: false };
+    let g = Group {
+        count: n,
+        lower: [0.0; 3],
+        upper: [l; 3],
+        radius_min: 0.5,
+        radius_max: 0.5,
+        velocity: [0.0; 3],
+        velocity_spread: 1.0,
+        lattice: false,
+    };
     let t = Instant::now();
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(1, 0), "p").unwrap();
     let mass = vec![1.0; n];
     let tg = t.elapsed().as_secs_f64();
-    let mut p = Params { integrator: Integrator { scheme: Scheme::Explicit, adaptive: false, dt: 1e-4, ..Integrator::default() }, gravity: [0.0; 3], contact: Material::elastic(0.5), walls: Material::elastic(0.5), nearfield: None };
+    let mut p = Params {
+        integrator: Integrator { scheme: Scheme::Explicit, adaptive: false, dt: 1e-4, ..Integrator::default() },
+        gravity: [0.0; 3],
+        contact: Material::elastic(0.5),
+        walls: Material::elastic(0.5),
+        nearfield: None,
+    };
     // ADAPTIVE=dt_max: the adaptive trapezoidal scheme instead, STEPS then counts to t = 1
     let adaptive: Option<f64> = std::env::var("ADAPTIVE").ok().map(|s| s.parse().unwrap());
     if let Some(dt_max) = adaptive {
@@ -56,16 +71,21 @@ fn main() {
     let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
     let tn = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let half;
     let t_end = if adaptive.is_some() { 1.0 } else { f64::INFINITY };
     // (advance_steps runs the steps on a worker thread of the pool, as the binding does)
     sim.advance_steps(t_end, steps / 2).unwrap();
-    half = t.elapsed().as_secs_f64();
+    let half = t.elapsed().as_secs_f64();
     sim.advance_steps(t_end, steps - steps / 2).unwrap();
     let w = t.elapsed().as_secs_f64();
     for (k, v) in sim.heap_bytes() {
         println!("{k:>18}: {:8.1} B/particle", v as f64 / n as f64);
     }
     println!("first half {half:.3} s, second half {:.3} s", t.elapsed().as_secs_f64() - half);
-    println!("n {n} steps {} generate {tg:.3} s new {tn:.3} s loop {w:.3} s: {:.1} ns/particle-step; rebuilds {}; {:?}", sim.steps, 1e9 * w / (n as f64 * sim.steps as f64), sim.rebuilds, sim.times);
+    println!(
+        "n {n} steps {} generate {tg:.3} s new {tn:.3} s loop {w:.3} s: {:.1} ns/particle-step; rebuilds {}; {:?}",
+        sim.steps,
+        1e9 * w / (n as f64 * sim.steps as f64),
+        sim.rebuilds,
+        sim.times
+    );
 }

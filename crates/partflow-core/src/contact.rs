@@ -180,7 +180,16 @@ impl Contact {
     /// their gap is below `skin`.
     #[allow(clippy::too_many_arguments)]
     #[inline]
-    pub fn between(dom: &Domain, ids: (u32, u32, u32), (ri, rj): (Vec3, Vec3), radii: (f64, f64), v: (Vec3, Vec3), m: (f64, f64), skin: f64, dt: f64) -> Option<Contact> {
+    pub fn between(
+        dom: &Domain,
+        ids: (u32, u32, u32),
+        (ri, rj): (Vec3, Vec3),
+        radii: (f64, f64),
+        v: (Vec3, Vec3),
+        m: (f64, f64),
+        skin: f64,
+        dt: f64,
+    ) -> Option<Contact> {
         Contact::at_delta(dom.delta(ri, rj), ids, radii, v, m, skin, dt)
     }
 
@@ -188,7 +197,15 @@ impl Contact {
     /// is known.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    pub fn at_delta(d: Vec3, (i, j, law): (u32, u32, u32), (rad_i, rad_j): (f64, f64), (vi, vj): (Vec3, Vec3), (mi, mj): (f64, f64), skin: f64, dt: f64) -> Option<Contact> {
+    pub fn at_delta(
+        d: Vec3,
+        (i, j, law): (u32, u32, u32),
+        (rad_i, rad_j): (f64, f64),
+        (vi, vj): (Vec3, Vec3),
+        (mi, mj): (f64, f64),
+        skin: f64,
+        dt: f64,
+    ) -> Option<Contact> {
         let dist = norm(d);
         let gap = dist - rad_i - rad_j;
         if !(gap < skin && dist > 0.0) {
@@ -201,7 +218,16 @@ impl Contact {
     /// The contact of particle i with wall face `face` if its gap is below `skin`.
     #[allow(clippy::too_many_arguments)]
     #[inline]
-    pub fn with_wall(dom: &Domain, (i, face, law): (u32, usize, u32), ri: Vec3, rad: f64, vi: Vec3, mi: f64, skin: f64, dt: f64) -> Option<Contact> {
+    pub fn with_wall(
+        dom: &Domain,
+        (i, face, law): (u32, usize, u32),
+        ri: Vec3,
+        rad: f64,
+        vi: Vec3,
+        mi: f64,
+        skin: f64,
+        dt: f64,
+    ) -> Option<Contact> {
         let (gap, sign) = dom.wall_gap(ri, rad, face);
         if !(gap < skin) {
             return None;

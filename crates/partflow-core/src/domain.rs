@@ -66,7 +66,7 @@ impl Domain {
     #[inline(always)]
     pub fn wall_gap(&self, r: Vec3, rad: f64, face: usize) -> (f64, f64) {
         let a = face / 2;
-        if face % 2 == 0 {
+        if face.is_multiple_of(2) {
             (r[a] - rad - self.lower[a], -1.0)
         } else {
             (self.upper[a] - r[a] - rad, 1.0)

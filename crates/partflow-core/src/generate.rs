@@ -1,8 +1,8 @@
 //! Random, non-overlapping placement of generated particle groups.
 use crate::domain::Domain;
-use crate::{neighbor, par};
 use crate::error::Error;
 use crate::Vec3;
+use crate::{neighbor, par};
 use rand::{Rng, SeedableRng};
 use rand_distr::StandardNormal;
 use rand_pcg::Pcg64;
@@ -99,7 +99,9 @@ fn place_here(
         h *= 1.26;
     };
     // (`as i64` truncates: floor for x ≥ 0, and negatives clamp to 0 either way)
-    let cell = |p: Vec3| -> [i64; 3] { std::array::from_fn(|a| (((p[a] - domain.lower[a]) / len[a] * dims[a] as f64) as i64).clamp(0, dims[a] - 1)) };
+    let cell = |p: Vec3| -> [i64; 3] {
+        std::array::from_fn(|a| (((p[a] - domain.lower[a]) / len[a] * dims[a] as f64) as i64).clamp(0, dims[a] - 1))
+    };
     // spheres 0..ne are the existing ones, ne + k the group's k-th
     let ne = existing.0.len();
     let mut grid = Grid::new(dims, ne + n);
@@ -322,7 +324,13 @@ impl Melt<'_> {
         // of an odd slab count); fixed by the grid alone, never by the thread count
         let nslab = dims[2].min(MELT_SLABS);
         let slab_planes = |k: usize| (k * dims[2] / nslab, (k + 1) * dims[2] / nslab);
-        let ncolour = if nslab == 1 { 1 } else if domain.periodic[2] && nslab % 2 == 1 { 3 } else { 2 };
+        let ncolour = if nslab == 1 {
+            1
+        } else if domain.periodic[2] && nslab % 2 == 1 {
+            3
+        } else {
+            2
+        };
         let slab_colour = |k: usize| if ncolour == 3 && k == nslab - 1 { 2 } else { k % 2 };
         // the distinct cells c − 1, c, c + 1 along an axis (along x as runs of the cell order)
         let axis = |a: usize, c: usize| neighbor::axis_cells(dims[a], domain.periodic[a], c, 1);
@@ -373,11 +381,16 @@ impl Melt<'_> {
             let sweep_key = mix(stream ^ mix(sweep as u64));
             for colour in 0..ncolour {
                 let (spos_r, srad_r, sidx_r, start_r) = (&spos, &srad, &sidx, &start);
-                let mut mine: Vec<(usize, &mut Vec<Vec3>)> = slab_pos.iter_mut().enumerate().filter(|(k, _)| slab_colour(*k) == colour).collect();
+                let mut mine: Vec<(usize, &mut Vec<Vec3>)> =
+                    slab_pos.iter_mut().enumerate().filter(|(k, _)| slab_colour(*k) == colour).collect();
                 // whether sphere `s` of radius `r` fits at `p` among the spheres of the cells
                 // (zs, ys, xr) around its own; the own slab's spheres (slots s0..s1) as moved
                 // so far, in `local`
-                let fits = |p: Vec3, r: f64, s: usize, (s0, s1, local): (usize, usize, &[Vec3]), (zs, ys, xr): (&[usize], &[usize], &[(usize, usize)])| {
+                let fits = |p: Vec3,
+                            r: f64,
+                            s: usize,
+                            (s0, s1, local): (usize, usize, &[Vec3]),
+                            (zs, ys, xr): (&[usize], &[usize], &[(usize, usize)])| {
                     for &z in zs {
                         for &y in ys {
                             let row = (z * dims[1] + y) * dims[0];
@@ -453,7 +466,13 @@ struct Grid {
 
 impl Grid {
     fn new(dims: [i64; 3], spheres: usize) -> Self {
-        Grid { dims, head: vec![NONE; (dims[0] * dims[1] * dims[2]) as usize], next: vec![NONE; spheres], pos: vec![[0.0; 3]; spheres], rad: vec![0.0; spheres] }
+        Grid {
+            dims,
+            head: vec![NONE; (dims[0] * dims[1] * dims[2]) as usize],
+            next: vec![NONE; spheres],
+            pos: vec![[0.0; 3]; spheres],
+            rad: vec![0.0; spheres],
+        }
     }
     fn index(&self, c: [i64; 3]) -> usize {
         ((c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]) as usize

@@ -115,11 +115,7 @@ pub struct ContactLaw {
 impl From<&Material> for ContactLaw {
     fn from(m: &Material) -> Self {
         ContactLaw {
-            normal: NormalLaw::Restitution(Restitution {
-                e: m.restitution,
-                v_star: m.restitution_velocity,
-                e_min: m.restitution_min,
-            }),
+            normal: NormalLaw::Restitution(Restitution { e: m.restitution, v_star: m.restitution_velocity, e_min: m.restitution_min }),
             friction: if m.friction_static > 0.0 {
                 FrictionLaw::StickSlip { mu_s: m.friction_static, mu_d: m.friction_dynamic }
             } else {

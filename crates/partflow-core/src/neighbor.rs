@@ -281,7 +281,12 @@ impl CellList {
 /// Compressed rows of `(key, value)` pairs grouped by key, stable (in the order `items`
 /// yields them): afterwards the values of key `k` are `list[start[k]..start[k + 1]]`, for
 /// keys `0..keys`. `items` is gone through twice (count, then place).
-pub(crate) fn group_by_key<I: Iterator<Item = (usize, u32)>>(keys: usize, items: impl Fn() -> I, start: &mut Vec<u32>, list: &mut Vec<u32>) {
+pub(crate) fn group_by_key<I: Iterator<Item = (usize, u32)>>(
+    keys: usize,
+    items: impl Fn() -> I,
+    start: &mut Vec<u32>,
+    list: &mut Vec<u32>,
+) {
     start.clear();
     start.resize(keys + 1, 0);
     for (k, _) in items() {

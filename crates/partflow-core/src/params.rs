@@ -32,13 +32,7 @@ pub struct Material {
 impl Material {
     /// A constant-e, frictionless law.
     pub fn elastic(e: f64) -> Self {
-        Material {
-            restitution: e,
-            restitution_velocity: f64::INFINITY,
-            restitution_min: 0.0,
-            friction_static: 0.0,
-            friction_dynamic: 0.0,
-        }
+        Material { restitution: e, restitution_velocity: f64::INFINITY, restitution_min: 0.0, friction_static: 0.0, friction_dynamic: 0.0 }
     }
 
     /// The law of a pair of materials `a`, `b` that has no entry of its own: the arithmetic
@@ -67,7 +61,10 @@ impl Material {
             return Err(Error::input(format!("{key}.restitution_velocity"), "must be > 0"));
         }
         if !(0.0..=e).contains(&self.restitution_min) {
-            return Err(Error::input(format!("{key}.restitution_min"), format!("{} is not in [0, restitution = {e}]", self.restitution_min)));
+            return Err(Error::input(
+                format!("{key}.restitution_min"),
+                format!("{} is not in [0, restitution = {e}]", self.restitution_min),
+            ));
         }
         if !(self.friction_static >= 0.0 && self.friction_static.is_finite()) {
             return Err(Error::input(format!("{key}.friction_static"), "must be a finite number ≥ 0"));
@@ -146,7 +143,10 @@ impl Integrator {
             return Err(Error::input(format!("{k}.dt_min"), format!("{} exceeds dt_max = {}", self.dt_min, self.dt_max)));
         }
         if self.adaptive && self.scheme == Scheme::Trapezoidal && !(self.dt_min..=self.dt_max).contains(&self.dt) {
-            return Err(Error::input(format!("{k}.dt"), format!("{} is not in [dt_min, dt_max] = [{}, {}]", self.dt, self.dt_min, self.dt_max)));
+            return Err(Error::input(
+                format!("{k}.dt"),
+                format!("{} is not in [dt_min, dt_max] = [{}, {}]", self.dt, self.dt_min, self.dt_max),
+            ));
         }
         Ok(())
     }

@@ -26,8 +26,8 @@ use crate::error::Error;
 use crate::forces::{At, Forces, PairNearField};
 use crate::integrate;
 use crate::law::{ContactLaw, LawTable};
-pub use crate::ledger::Ledger;
 use crate::ledger::contact_energy;
+pub use crate::ledger::Ledger;
 use crate::neighbor::{CellList, Neighbors};
 use crate::observables::{observe, Observables};
 use crate::params::{Materials, Params, Scheme};
@@ -204,7 +204,13 @@ impl Simulation {
     /// whose tables give every pair's contact and near-field law and each material's law
     /// against the walls (`params.contact`, `params.walls` and `params.nearfield` are not
     /// used). Checks as [`new`](Self::new) does.
-    pub fn with_materials(mut state: State, material: Vec<u16>, domain: Domain, params: Params, materials: Materials) -> Result<Self, Error> {
+    pub fn with_materials(
+        mut state: State,
+        material: Vec<u16>,
+        domain: Domain,
+        params: Params,
+        materials: Materials,
+    ) -> Result<Self, Error> {
         params.validate()?;
         materials.validate()?;
         state.validate()?;
@@ -214,7 +220,11 @@ impl Simulation {
         let rmax = state.radius.iter().cloned().fold(0.0, f64::max);
         let len = domain.length();
         let nm = materials.len();
-        let laws = LawTable { nm, gamma: params.integrator.gamma, laws: materials.pair.iter().chain(&materials.wall).map(ContactLaw::from).collect() };
+        let laws = LawTable {
+            nm,
+            gamma: params.integrator.gamma,
+            laws: materials.pair.iter().chain(&materials.wall).map(ContactLaw::from).collect(),
+        };
         let forces = Forces::new(params.gravity, PairNearField { nm, table: materials.nearfield.clone() });
         let base = forces.reach();
         for a in 0..3 {
@@ -337,7 +347,14 @@ impl Simulation {
         let nfe = if reach > 0.0 {
             self.cells.build(&self.state.position, &self.state.radius, &self.domain, reach, 0.0, &mut self.nb_obs);
             let st = &self.state;
-            let at = At { position: &st.position, velocity: &st.velocity, mass: &st.mass, material: &self.material, nb: &self.nb_obs, domain: &self.domain };
+            let at = At {
+                position: &st.position,
+                velocity: &st.velocity,
+                mass: &st.mass,
+                material: &self.material,
+                nb: &self.nb_obs,
+                domain: &self.domain,
+            };
             self.forces.pair_energy(&at)
         } else {
             0.0
@@ -520,7 +537,11 @@ impl Simulation {
                     } else {
                         skin_factor *= 2.0 * max_disp / skin + 1.0;
                         if !skin_factor.is_finite() || skin_factor > 1e6 {
-                            return Err(Error::Diverged { time: self.time, step: self.steps, reason: "particles move too far in one step".into() });
+                            return Err(Error::Diverged {
+                                time: self.time,
+                                step: self.steps,
+                                reason: "particles move too far in one step".into(),
+                            });
                         }
                     }
                 }
@@ -576,7 +597,11 @@ impl Simulation {
         let base = self.forces.reach();
         for a in 0..3 {
             if self.domain.periodic[a] && !self.is_empty() && self.domain.length()[a] < 2.0 * (base.max(2.0 * self.rmax) + skin) {
-                return Err(Error::Diverged { time: self.time, step: self.steps, reason: "particles move too far in one step for the periodic box".into() });
+                return Err(Error::Diverged {
+                    time: self.time,
+                    step: self.steps,
+                    reason: "particles move too far in one step for the periodic box".into(),
+                });
             }
         }
         Ok(())
@@ -598,7 +623,14 @@ impl Simulation {
         let vary = self.forces.vary_within_step();
         {
             let st = &self.state;
-            let at = At { position: &st.position, velocity: &st.velocity, mass: &st.mass, material: &self.material, nb: &self.nb, domain: &self.domain };
+            let at = At {
+                position: &st.position,
+                velocity: &st.velocity,
+                mass: &st.mass,
+                material: &self.material,
+                nb: &self.nb,
+                domain: &self.domain,
+            };
             self.forces.evaluate(&at, &mut self.f0);
         }
         let t2 = Instant::now();
@@ -622,7 +654,14 @@ impl Simulation {
             if k > 1 && vary {
                 // the forces at the last iterate (r^(K−1), v^(K−1))
                 let st = &self.state;
-                let at = At { position: &self.r_it, velocity: &self.v_new, mass: &st.mass, material: &self.material, nb: &self.nb, domain: &self.domain };
+                let at = At {
+                    position: &self.r_it,
+                    velocity: &self.v_new,
+                    mass: &st.mass,
+                    material: &self.material,
+                    nb: &self.nb,
+                    domain: &self.domain,
+                };
                 self.forces.evaluate(&at, &mut self.fit);
             } else if k == 1 {
                 self.fit.copy_from_slice(&self.f0);
@@ -731,7 +770,8 @@ impl Simulation {
         let g = self.params.gravity;
         let v1 = &self.v_new;
         let cs = &self.sv.contacts;
-        let by_first = |k: usize| sum_by_first(cs, &self.sv.pc_start, &self.sv.pc_list, &|c: &Contact| contact_energy(c, pair_of(c, &|i| v1[i]))[k]);
+        let by_first =
+            |k: usize| sum_by_first(cs, &self.sv.pc_start, &self.sv.pc_list, &|c: &Contact| contact_energy(c, pair_of(c, &|i| v1[i]))[k]);
         let [impact, correction, friction] = [0, 1, 2].map(by_first);
         let (m, r, ri) = (&self.state.mass, &self.state.position, &self.r_it);
         let dpg = -par::sum(n, |i| m[i] * dot(g, sub(ri[i], r[i])));
@@ -781,7 +821,16 @@ impl Simulation {
                 for &j in &js {
                     let ju = j as usize;
                     let ids = (i as u32, j, laws.pair(mat, i, ju));
-                    out.extend(Contact::between(dom, ids, (ri, st.position[ju]), (rad, st.radius[ju]), (vi, st.velocity[ju]), (mi, st.mass[ju]), skin, dt));
+                    out.extend(Contact::between(
+                        dom,
+                        ids,
+                        (ri, st.position[ju]),
+                        (rad, st.radius[ju]),
+                        (vi, st.velocity[ju]),
+                        (mi, st.mass[ju]),
+                        skin,
+                        dt,
+                    ));
                 }
                 for face in dom.wall_faces() {
                     out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), ri, rad, vi, mi, skin, dt));
@@ -840,7 +889,18 @@ impl Simulation {
             ("cell list", self.cells.heap_bytes()),
             ("neighbour rows", b(&self.nb.start) + b(&self.nb.list) + b(&self.nb_obs.start) + b(&self.nb_obs.list)),
             ("contacts", b(&sv.contacts) + b(&self.prev_contacts) + fs.chunks.iter().map(b).sum::<usize>() + b(&fs.chunks)),
-            ("contact solver", b(&sv.pc_start) + b(&sv.pc_list) + b(&sv.kcount) + b(&sv.coupled) + b(&sv.touched) + b(&sv.v_free) + b(&sv.imp) + b(&sv.imp_rest) + sv.scratch_bytes()),
+            (
+                "contact solver",
+                b(&sv.pc_start)
+                    + b(&sv.pc_list)
+                    + b(&sv.kcount)
+                    + b(&sv.coupled)
+                    + b(&sv.touched)
+                    + b(&sv.v_free)
+                    + b(&sv.imp)
+                    + b(&sv.imp_rest)
+                    + sv.scratch_bytes(),
+            ),
             ("general pipeline", b(&self.f0) + b(&self.fit) + b(&self.vf_prev) + b(&self.v_new) + b(&self.r_it) + b(&self.r_prev)),
             ("explicit path", fs.heap_bytes()),
         ]

@@ -54,7 +54,11 @@ impl Solver {
     /// Builds the per-particle contact rows for `n` particles and sizes the scratch.
     pub fn index(&mut self, n: usize) {
         let cs = &self.contacts;
-        let entries = || cs.iter().enumerate().flat_map(|(k, c)| std::iter::once((c.i as usize, (k as u32) << 1)).chain((!c.is_wall()).then_some((c.j as usize, ((k as u32) << 1) | 1))));
+        let entries = || {
+            cs.iter().enumerate().flat_map(|(k, c)| {
+                std::iter::once((c.i as usize, (k as u32) << 1)).chain((!c.is_wall()).then_some((c.j as usize, ((k as u32) << 1) | 1)))
+            })
+        };
         crate::neighbor::group_by_key(n, entries, &mut self.pc_start, &mut self.pc_list);
         self.kcount.resize(n, 0);
         // Gauss-Seidel sweeps need no relaxation: k = 1 for everyone
@@ -125,7 +129,9 @@ impl Solver {
         });
         {
             let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
-            par::fill(&mut self.kcount, |i| list[st[i] as usize..st[i + 1] as usize].iter().filter(|&&e| cs[(e >> 1) as usize].active).count() as u32);
+            par::fill(&mut self.kcount, |i| {
+                list[st[i] as usize..st[i + 1] as usize].iter().filter(|&&e| cs[(e >> 1) as usize].active).count() as u32
+            });
         }
         let kc = &self.kcount;
         par::update(&mut self.contacts, |_, c| {
@@ -204,7 +210,12 @@ impl Solver {
     fn sweep_coupled(&mut self, m: &[f64], dt: f64, thr: f64, law: &Law) -> bool {
         let again = std::sync::atomic::AtomicBool::new(false);
         let ncol = self.colour_start.len().saturating_sub(1);
-        let (contacts, imp, imp_rest, next_dirty) = (Shared(self.contacts.as_mut_ptr()), Shared(self.imp.as_mut_ptr()), Shared(self.imp_rest.as_mut_ptr()), Shared(self.next_dirty.as_mut_ptr()));
+        let (contacts, imp, imp_rest, next_dirty) = (
+            Shared(self.contacts.as_mut_ptr()),
+            Shared(self.imp.as_mut_ptr()),
+            Shared(self.imp_rest.as_mut_ptr()),
+            Shared(self.next_dirty.as_mut_ptr()),
+        );
         let (v_free, ones, dirty) = (&self.v_free, &self.ones, &self.dirty);
         let (nc, np) = (self.contacts.len(), self.imp.len());
         // SAFETY (every access below): indices are in range (k < nc, particles < np); within
@@ -312,7 +323,16 @@ fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3,
 /// The Jacobi update of one active contact from the previous sweep's impulses.
 #[allow(clippy::too_many_arguments)]
 #[inline]
-fn update_one(c: &mut Contact, m: &[f64], v_free: &[Vec3], imp: impl Fn(usize) -> Vec3, imp_rest: impl Fn(usize) -> Vec3, kc: &[u32], dt: f64, law: &Law) {
+fn update_one(
+    c: &mut Contact,
+    m: &[f64],
+    v_free: &[Vec3],
+    imp: impl Fn(usize) -> Vec3,
+    imp_rest: impl Fn(usize) -> Vec3,
+    kc: &[u32],
+    dt: f64,
+    law: &Law,
+) {
     // (imp, imp_rest: the impulse sums of the contact's own particles)
     let vpre = |i: usize| v_end(v_free[i], imp(i), m[i]);
     let vrest = |i: usize| v_end(v_free[i], imp_rest(i), m[i]);

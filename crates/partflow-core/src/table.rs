@@ -34,18 +34,35 @@ const CHUNK: usize = 8192;
 /// The same rows as [`csv_rows`], streamed into `w`: `row(i, values)` fills the `ncols`
 /// values of row `i` (n rows). Batches of rows are formatted in parallel (a float takes
 /// ~60 ns to format) and written in order; at most one batch is held in memory.
-pub fn write_rows<W: std::io::Write + Send>(w: &mut W, n: usize, ncols: usize, row: impl Fn(usize, &mut [f64]) + Sync + Send) -> std::io::Result<()> {
+pub fn write_rows<W: std::io::Write + Send>(
+    w: &mut W,
+    n: usize,
+    ncols: usize,
+    row: impl Fn(usize, &mut [f64]) + Sync + Send,
+) -> std::io::Result<()> {
     // with the pool's workers as a team: each batch starts at once on every core instead of
     // waking sleeping workers (4 batches of 4 chunks at 125,000 rows on 2 threads)
     crate::par::on_worker(|| write_batches(w, n, ncols, &row, &|_| ""))
 }
 
 /// [`write_rows`] with a last text column `label(i)` (which must hold no comma or newline).
-pub fn write_labelled_rows<'a, W: std::io::Write + Send>(w: &mut W, n: usize, ncols: usize, row: impl Fn(usize, &mut [f64]) + Sync + Send, label: impl Fn(usize) -> &'a str + Sync + Send) -> std::io::Result<()> {
+pub fn write_labelled_rows<'a, W: std::io::Write + Send>(
+    w: &mut W,
+    n: usize,
+    ncols: usize,
+    row: impl Fn(usize, &mut [f64]) + Sync + Send,
+    label: impl Fn(usize) -> &'a str + Sync + Send,
+) -> std::io::Result<()> {
     crate::par::on_worker(|| write_batches(w, n, ncols, &row, &label))
 }
 
-fn write_batches<'a, W: std::io::Write>(w: &mut W, n: usize, ncols: usize, row: &(impl Fn(usize, &mut [f64]) + Sync), label: &(impl Fn(usize) -> &'a str + Sync)) -> std::io::Result<()> {
+fn write_batches<'a, W: std::io::Write>(
+    w: &mut W,
+    n: usize,
+    ncols: usize,
+    row: &(impl Fn(usize, &mut [f64]) + Sync),
+    label: &(impl Fn(usize) -> &'a str + Sync),
+) -> std::io::Result<()> {
     let format = |k: usize| -> String {
         let mut vals = vec![0.0; ncols];
         let mut s = String::with_capacity(CHUNK * (8 + 20 * ncols));

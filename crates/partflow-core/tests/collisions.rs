@@ -99,7 +99,13 @@ fn oblique_wall_friction() {
     let (vn, vt) = (1.0, 2.0);
     let run = |mus: f64, mud: f64| {
         let mut p = params(Scheme::Trapezoidal, e);
-        p.walls = Material { restitution: e, restitution_velocity: f64::INFINITY, restitution_min: 0.0, friction_static: mus, friction_dynamic: mud };
+        p.walls = Material {
+            restitution: e,
+            restitution_velocity: f64::INFINITY,
+            restitution_min: 0.0,
+            friction_static: mus,
+            friction_dynamic: mud,
+        };
         let st = state(&[[0.5, 0.5, 0.2]], &[[vt, 0.0, -vn]], &[0.05], &[1.0]);
         let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
         sim.advance_to(0.2).unwrap();
@@ -126,7 +132,8 @@ fn oblique_wall_friction() {
 fn oblique_pair_friction() {
     let e = 0.7;
     let mut p = params(Scheme::Trapezoidal, e);
-    p.contact = Material { restitution: e, restitution_velocity: f64::INFINITY, restitution_min: 0.0, friction_static: 0.2, friction_dynamic: 0.1 };
+    p.contact =
+        Material { restitution: e, restitution_velocity: f64::INFINITY, restitution_min: 0.0, friction_static: 0.2, friction_dynamic: 0.1 };
     let (m1, m2) = (1.0, 2.0);
     // pair just touching along x (so n = x at impact), tangential relative motion along y
     let st = state(&[[0.45, 0.5, 0.5], [0.55 + 1e-12, 0.5, 0.5]], &[[1.0, 1.0, 0.0], [-1.0, -0.5, 0.0]], &[0.05, 0.05], &[m1, m2]);

@@ -50,7 +50,8 @@ fn explicit(e: f64, dt: f64) -> Params {
 #[test]
 fn settling_bed_matches_general_pipeline() {
     let dom = open_box(0.1);
-    let (position, radius, velocity) = place(&group(400, [0.1; 3], (0.004, 0.006), 0.05), (&[], &[]), &dom, &mut group_rng(5, 0), "p").unwrap();
+    let (position, radius, velocity) =
+        place(&group(400, [0.1; 3], (0.004, 0.006), 0.05), (&[], &[]), &dom, &mut group_rng(5, 0), "p").unwrap();
     let mass = radius.iter().map(|r| 2500.0 * 4.19 * r * r * r).collect();
     let mut p = explicit(0.4, 2e-5);
     p.gravity = [0.0, 0.0, -9.81];
@@ -64,7 +65,8 @@ fn settling_bed_matches_general_pipeline() {
 #[test]
 fn adaptive_trapezoidal_matches_general_pipeline() {
     let dom = open_box(0.1);
-    let (position, radius, velocity) = place(&group(400, [0.1; 3], (0.004, 0.006), 0.05), (&[], &[]), &dom, &mut group_rng(6, 0), "p").unwrap();
+    let (position, radius, velocity) =
+        place(&group(400, [0.1; 3], (0.004, 0.006), 0.05), (&[], &[]), &dom, &mut group_rng(6, 0), "p").unwrap();
     let mass = radius.iter().map(|r| 2500.0 * 4.19 * r * r * r).collect();
     let mut p = params(Scheme::Trapezoidal, 0.4);
     p.contact.friction_static = 0.5;
@@ -76,7 +78,8 @@ fn adaptive_trapezoidal_matches_general_pipeline() {
     assert!(done.last_contacts().iter().filter(|c| c.resting).count() > 100, "the bed must have resting contacts");
     assert!(done.rejected > 0 || done.steps > 100);
     let dom = periodic_box(1.0);
-    let (position, radius, velocity) = place(&group(1500, [1.0; 3], (0.02, 0.03), 1.0), (&[], &[]), &dom, &mut group_rng(8, 0), "p").unwrap();
+    let (position, radius, velocity) =
+        place(&group(1500, [1.0; 3], (0.02, 0.03), 1.0), (&[], &[]), &dom, &mut group_rng(8, 0), "p").unwrap();
     let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
     let mut p = params(Scheme::Trapezoidal, 0.7);
     p.integrator.dt_max = 5e-3;
@@ -91,7 +94,8 @@ fn adaptive_trapezoidal_matches_general_pipeline() {
 #[test]
 fn force_free_gas_matches_general_pipeline() {
     let dom = periodic_box(1.0);
-    let (position, radius, velocity) = place(&group(1500, [1.0; 3], (0.02, 0.03), 1.0), (&[], &[]), &dom, &mut group_rng(12, 0), "p").unwrap();
+    let (position, radius, velocity) =
+        place(&group(1500, [1.0; 3], (0.02, 0.03), 1.0), (&[], &[]), &dom, &mut group_rng(12, 0), "p").unwrap();
     let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
     let sim = Simulation::new(State { position, velocity, radius, mass }, dom, explicit(0.5, 1e-4)).unwrap();
     let mid = same_both_ways(&sim, 0.01234);
@@ -104,7 +108,8 @@ fn force_free_gas_matches_general_pipeline() {
 #[test]
 fn nearfield_gas_matches_general_pipeline() {
     let dom = Domain::new([0.0; 3], [1.0, 1.0, 0.8], [true, true, false]).unwrap();
-    let (position, radius, velocity) = place(&group(1500, [1.0, 1.0, 0.8], (0.02, 0.03), 1.0), (&[], &[]), &dom, &mut group_rng(9, 0), "p").unwrap();
+    let (position, radius, velocity) =
+        place(&group(1500, [1.0, 1.0, 0.8], (0.02, 0.03), 1.0), (&[], &[]), &dom, &mut group_rng(9, 0), "p").unwrap();
     let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
     let mut p = explicit(0.8, 1e-4);
     p.contact.restitution_velocity = 2.0;
@@ -125,7 +130,8 @@ fn fast_path_serial_and_parallel_agree_bitwise() {
         pool.install(|| {
             // large enough that the scan and the state pass split across threads
             let dom = periodic_box(5.0);
-            let (position, radius, velocity) = place(&group(60000, [5.0; 3], (0.04, 0.06), 1.0), (&[], &[]), &dom, &mut group_rng(11, 0), "p").unwrap();
+            let (position, radius, velocity) =
+                place(&group(60000, [5.0; 3], (0.04, 0.06), 1.0), (&[], &[]), &dom, &mut group_rng(11, 0), "p").unwrap();
             let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
             let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, explicit(0.7, 2e-4)).unwrap();
             sim.advance_to(0.03).unwrap();

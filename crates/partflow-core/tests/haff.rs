@@ -15,7 +15,16 @@ fn cooling_curve(seed: u64) -> (Vec<f64>, f64) {
     let nu: f64 = 0.05; // volume fraction
     let l = (n as f64 * 4.0 / 3.0 * std::f64::consts::PI * r * r * r / nu).cbrt();
     let dom = periodic_box(l);
-    let g = Group { count: n, lower: [0.0; 3], upper: [l; 3], radius_min: r, radius_max: r, velocity: [0.0; 3], velocity_spread: 1.0, lattice: false };
+    let g = Group {
+        count: n,
+        lower: [0.0; 3],
+        upper: [l; 3],
+        radius_min: r,
+        radius_max: r,
+        velocity: [0.0; 3],
+        velocity_spread: 1.0,
+        lattice: false,
+    };
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(seed, 0), "p").unwrap();
     let st = State { position, velocity, radius, mass: vec![m; n] };
     let mut p = params(Scheme::Trapezoidal, e);

@@ -60,7 +60,16 @@ fn nearfield_potential_matches_force() {
 
 fn gas(n: usize, l: f64, spread: f64, seed: u64) -> State {
     let dom = periodic_box(l);
-    let g = Group { count: n, lower: [0.0; 3], upper: [l; 3], radius_min: 0.04, radius_max: 0.06, velocity: [0.0; 3], velocity_spread: spread, lattice: false };
+    let g = Group {
+        count: n,
+        lower: [0.0; 3],
+        upper: [l; 3],
+        radius_min: 0.04,
+        radius_max: 0.06,
+        velocity: [0.0; 3],
+        velocity_spread: spread,
+        lattice: false,
+    };
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(seed, 0), "particles[0]").unwrap();
     let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
     State { position, velocity, radius, mass }
@@ -101,7 +110,16 @@ fn periodic_gas_conserves_momentum_and_elastic_energy() {
 #[test]
 fn dense_bed_comes_to_rest() {
     let dom = open_box(0.2);
-    let g = Group { count: 600, lower: [0.0; 3], upper: [0.2, 0.2, 0.2], radius_min: 0.008, radius_max: 0.008, velocity: [0.0; 3], velocity_spread: 0.0, lattice: false };
+    let g = Group {
+        count: 600,
+        lower: [0.0; 3],
+        upper: [0.2, 0.2, 0.2],
+        radius_min: 0.008,
+        radius_max: 0.008,
+        velocity: [0.0; 3],
+        velocity_spread: 0.0,
+        lattice: false,
+    };
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(1, 0), "particles[0]").unwrap();
     let mass = radius.iter().map(|r| 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * r * r * r).collect();
     let mut p = params(Scheme::Trapezoidal, 0.5);
@@ -143,7 +161,16 @@ fn dense_bed_comes_to_rest() {
 fn cell_list_matches_brute_force() {
     for periodic in [[true; 3], [false; 3], [true, false, true]] {
         let dom = Domain::new([0.0; 3], [1.0, 0.8, 0.6], periodic).unwrap();
-        let g = Group { count: 500, lower: [0.0; 3], upper: [1.0, 0.8, 0.6], radius_min: 0.01, radius_max: 0.03, velocity: [0.0; 3], velocity_spread: 0.0, lattice: false };
+        let g = Group {
+            count: 500,
+            lower: [0.0; 3],
+            upper: [1.0, 0.8, 0.6],
+            radius_min: 0.01,
+            radius_max: 0.03,
+            velocity: [0.0; 3],
+            velocity_spread: 0.0,
+            lattice: false,
+        };
         let (pos, rad, _) = place(&g, (&[], &[]), &dom, &mut group_rng(7, 0), "p").unwrap();
         // (reaches from a sliver of the box to half of its shortest side: both cell stencils,
         // and periodic axes of fewer cells than the stencil)
@@ -193,7 +220,16 @@ fn serial_and_parallel_agree_bitwise() {
 #[test]
 fn generation_places_without_overlap() {
     let dom = periodic_box(1.0);
-    let g = Group { count: 1950, lower: [0.0; 3], upper: [1.0; 3], radius_min: 0.035, radius_max: 0.035, velocity: [1.0, 0.0, 0.0], velocity_spread: 0.5, lattice: false };
+    let g = Group {
+        count: 1950,
+        lower: [0.0; 3],
+        upper: [1.0; 3],
+        radius_min: 0.035,
+        radius_max: 0.035,
+        velocity: [1.0, 0.0, 0.0],
+        velocity_spread: 0.5,
+        lattice: false,
+    };
     let (pos, rad, vel) = place(&g, (&[], &[]), &dom, &mut group_rng(0, 0), "particles[0]").unwrap();
     let frac: f64 = rad.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r).sum();
     assert!(frac > 0.35, "volume fraction {frac}");
@@ -213,7 +249,16 @@ fn generation_places_without_overlap() {
 fn checkpoint_restore_continues_bit_for_bit() {
     let make = || {
         let dom = open_box(0.2);
-        let g = Group { count: 300, lower: [0.0; 3], upper: [0.2, 0.2, 0.2], radius_min: 0.006, radius_max: 0.008, velocity: [0.0; 3], velocity_spread: 0.2, lattice: false };
+        let g = Group {
+            count: 300,
+            lower: [0.0; 3],
+            upper: [0.2, 0.2, 0.2],
+            radius_min: 0.006,
+            radius_max: 0.008,
+            velocity: [0.0; 3],
+            velocity_spread: 0.2,
+            lattice: false,
+        };
         let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(5, 0), "p").unwrap();
         let mass = radius.iter().map(|r| 2500.0 * r * r * r).collect();
         let mut p = params(Scheme::Trapezoidal, 0.5);
@@ -250,7 +295,16 @@ fn dense_lattice_and_random_packing() {
     let vf = |rad: &[f64]| rad.iter().map(|r| 4.0 / 3.0 * std::f64::consts::PI * r * r * r).sum::<f64>();
     let r = 0.025;
     let n_lattice = (0.62 / (4.0 / 3.0 * std::f64::consts::PI * r * r * r)) as usize;
-    let g = Group { count: n_lattice, lower: [0.0; 3], upper: [1.0; 3], radius_min: r, radius_max: r, velocity: [0.0; 3], velocity_spread: 0.0, lattice: true };
+    let g = Group {
+        count: n_lattice,
+        lower: [0.0; 3],
+        upper: [1.0; 3],
+        radius_min: r,
+        radius_max: r,
+        velocity: [0.0; 3],
+        velocity_spread: 0.0,
+        lattice: true,
+    };
     let (pos, rad, _) = place(&g, (&[], &[]), &dom, &mut group_rng(0, 0), "p").unwrap();
     assert!(vf(&rad) > 0.61);
     assert!(brute_force(&pos, &rad, &dom, 0.0, 0.0).iter().all(|l| l.is_empty()));
@@ -274,7 +328,16 @@ fn random_arrangement_has_no_touching_pairs() {
     let l = 12.0;
     let dom = periodic_box(l);
     let n = (0.3 * l * l * l / (4.0 / 3.0 * std::f64::consts::PI * 0.125)) as usize;
-    let g = Group { count: n, lower: [0.0; 3], upper: [l; 3], radius_min: 0.5, radius_max: 0.5, velocity: [0.0; 3], velocity_spread: 1.0, lattice: false };
+    let g = Group {
+        count: n,
+        lower: [0.0; 3],
+        upper: [l; 3],
+        radius_min: 0.5,
+        radius_max: 0.5,
+        velocity: [0.0; 3],
+        velocity_spread: 1.0,
+        lattice: false,
+    };
     let (pos, rad, _) = place(&g, (&[], &[]), &dom, &mut group_rng(4, 0), "p").unwrap();
     assert_eq!(pos.len(), n);
     let near = brute_force(&pos, &rad, &dom, 0.0, 1e-6).iter().map(|l| l.len()).sum::<usize>();
@@ -298,7 +361,16 @@ fn generation_is_the_same_on_any_thread_count() {
     let dom = Domain::new([0.0; 3], [35.0, 35.0, 30.0], [true, true, false]).unwrap();
     let existing: Vec<Vec3> = (0..40).map(|k| [0.6 * k as f64 + 0.5, 3.0, 10.0]).collect();
     let er = vec![0.25; existing.len()];
-    let g = Group { count: 28000, lower: [0.0; 3], upper: [35.0, 35.0, 30.0], radius_min: 0.4, radius_max: 0.5, velocity: [0.0; 3], velocity_spread: 1.0, lattice: false };
+    let g = Group {
+        count: 28000,
+        lower: [0.0; 3],
+        upper: [35.0, 35.0, 30.0],
+        radius_min: 0.4,
+        radius_max: 0.5,
+        velocity: [0.0; 3],
+        velocity_spread: 1.0,
+        lattice: false,
+    };
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| place(&g, (&existing, &er), &dom, &mut group_rng(3, 1), "p").unwrap())

@@ -63,7 +63,14 @@ fn each_material_meets_the_walls_with_its_own_law() {
     for scheme in [Scheme::Trapezoidal, Scheme::Explicit] {
         let pos = [[0.2, 0.2, 0.5], [0.2, 0.5, 0.5], [0.2, 0.8, 0.5]];
         let vel = [[-1.0, 0.0, 0.0]; 3];
-        let mut sim = Simulation::with_materials(state(&pos, &vel, &[0.05; 3], &[1.0; 3]), vec![0, 1, 2], open_box(1.0), params(scheme, 0.5), table(E_PAIR, E_WALL, vec![None; 9])).unwrap();
+        let mut sim = Simulation::with_materials(
+            state(&pos, &vel, &[0.05; 3], &[1.0; 3]),
+            vec![0, 1, 2],
+            open_box(1.0),
+            params(scheme, 0.5),
+            table(E_PAIR, E_WALL, vec![None; 9]),
+        )
+        .unwrap();
         sim.advance_to(0.4).unwrap();
         for k in 0..3 {
             let v = sim.state.velocity[k][0];
@@ -85,7 +92,9 @@ fn per_pair_nearfield_holds_its_own_equilibrium() {
     // an a pair (released at 1.5 d_e), a b pair at the same spacing, an a next to a b
     let pos = [[0.4, 0.2, 0.5], [0.4 + d0, 0.2, 0.5], [0.4, 0.5, 0.5], [0.4 + d0, 0.5, 0.5], [0.4, 0.8, 0.5], [0.4 + d0, 0.8, 0.5]];
     let st = state(&pos, &[[0.0; 3]; 6], &[0.004; 6], &[1e-3; 6]);
-    let mut sim = Simulation::with_materials(st, vec![0, 0, 1, 1, 0, 1], open_box(1.0), params(Scheme::Trapezoidal, 1.0), table(E_PAIR, E_WALL, nf)).unwrap();
+    let mut sim =
+        Simulation::with_materials(st, vec![0, 0, 1, 1, 0, 1], open_box(1.0), params(Scheme::Trapezoidal, 1.0), table(E_PAIR, E_WALL, nf))
+            .unwrap();
     let (mut dmin, mut dmax) = (f64::INFINITY, 0.0f64);
     while sim.time < 2.0 {
         sim.step(Some(2.0)).unwrap();
@@ -107,7 +116,16 @@ fn per_pair_nearfield_holds_its_own_equilibrium() {
 #[test]
 fn two_material_bed_both_schedules_and_checkpoint() {
     let dom = Domain::new([0.0; 3], [0.1, 0.1, 0.2], [false; 3]).unwrap();
-    let g = Group { count: 300, lower: [0.0; 3], upper: [0.1, 0.1, 0.2], radius_min: 0.004, radius_max: 0.006, velocity: [0.0; 3], velocity_spread: 0.1, lattice: false };
+    let g = Group {
+        count: 300,
+        lower: [0.0; 3],
+        upper: [0.1, 0.1, 0.2],
+        radius_min: 0.004,
+        radius_max: 0.006,
+        velocity: [0.0; 3],
+        velocity_spread: 0.1,
+        lattice: false,
+    };
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(3, 0), "p").unwrap();
     let mass = radius.iter().map(|&r| generate::sphere_mass(2500.0, r)).collect();
     let material = (0..300).map(|i| (i % 2) as u16).collect();
@@ -115,8 +133,19 @@ fn two_material_bed_both_schedules_and_checkpoint() {
     (glass.friction_static, glass.friction_dynamic) = (0.4, 0.3);
     let mut rubber = Material::elastic(0.3);
     (rubber.friction_static, rubber.friction_dynamic) = (0.8, 0.6);
-    let mix = Material { restitution: 0.5, restitution_velocity: f64::INFINITY, restitution_min: 0.0, friction_static: 0.6, friction_dynamic: 0.45 };
-    let table = Materials { names: vec!["glass".into(), "rubber".into()], pair: vec![glass, mix, mix, rubber], wall: vec![glass, rubber], nearfield: vec![None; 4] };
+    let mix = Material {
+        restitution: 0.5,
+        restitution_velocity: f64::INFINITY,
+        restitution_min: 0.0,
+        friction_static: 0.6,
+        friction_dynamic: 0.45,
+    };
+    let table = Materials {
+        names: vec!["glass".into(), "rubber".into()],
+        pair: vec![glass, mix, mix, rubber],
+        wall: vec![glass, rubber],
+        nearfield: vec![None; 4],
+    };
     let mut p = params(Scheme::Explicit, 0.5);
     p.gravity = [0.0, 0.0, -9.81];
     p.integrator.dt = 2e-5;
@@ -125,7 +154,13 @@ fn two_material_bed_both_schedules_and_checkpoint() {
     general.set_general_pipeline(true);
     fast.advance_to(0.25).unwrap();
     general.advance_to(0.25).unwrap();
-    let bits = |s: &Simulation| (s.state.position.iter().chain(&s.state.velocity).map(|v| v.map(f64::to_bits)).collect::<Vec<_>>(), s.ledger.impact.to_bits(), s.ledger.friction.to_bits());
+    let bits = |s: &Simulation| {
+        (
+            s.state.position.iter().chain(&s.state.velocity).map(|v| v.map(f64::to_bits)).collect::<Vec<_>>(),
+            s.ledger.impact.to_bits(),
+            s.ledger.friction.to_bits(),
+        )
+    };
     assert!(bits(&fast) == bits(&general), "fast path and general pipeline differ");
     assert!(fast.last_contacts().iter().filter(|c| c.resting).count() > 50, "the bed must rest on contacts");
     // checkpoint midway, continue both
@@ -151,10 +186,19 @@ fn material_input_is_checked() {
     let st = state(&[[0.5; 3]], &[[0.0; 3]], &[0.1], &[1.0]);
     let p = params(Scheme::Trapezoidal, 0.5);
     let mut t = table(E_PAIR, E_WALL, vec![None; 9]);
-    assert!(Simulation::with_materials(st.clone(), vec![3], open_box(1.0), p.clone(), t.clone()).unwrap_err().to_string().starts_with("particles.material[0]"));
+    assert!(Simulation::with_materials(st.clone(), vec![3], open_box(1.0), p.clone(), t.clone())
+        .unwrap_err()
+        .to_string()
+        .starts_with("particles.material[0]"));
     t.pair[1].restitution = 0.55; // (a, b) no longer (b, a)
-    assert!(Simulation::with_materials(st.clone(), vec![0], open_box(1.0), p.clone(), t).unwrap_err().to_string().contains("not symmetric"));
+    assert!(Simulation::with_materials(st.clone(), vec![0], open_box(1.0), p.clone(), t)
+        .unwrap_err()
+        .to_string()
+        .contains("not symmetric"));
     let mut t = table(E_PAIR, E_WALL, vec![None; 9]);
     t.wall[2].restitution = 1.5;
-    assert!(Simulation::with_materials(st, vec![0], open_box(1.0), p, t).unwrap_err().to_string().starts_with("domain.walls[c].restitution"));
+    assert!(Simulation::with_materials(st, vec![0], open_box(1.0), p, t)
+        .unwrap_err()
+        .to_string()
+        .starts_with("domain.walls[c].restitution"));
 }

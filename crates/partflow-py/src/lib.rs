@@ -109,22 +109,51 @@ struct GroupArgs {
 }
 
 fn law(t: &LawArgs) -> core::Material {
-    core::Material { restitution: t.restitution, restitution_velocity: t.restitution_velocity, restitution_min: t.restitution_min, friction_static: t.friction_static, friction_dynamic: t.friction_dynamic }
+    core::Material {
+        restitution: t.restitution,
+        restitution_velocity: t.restitution_velocity,
+        restitution_min: t.restitution_min,
+        friction_static: t.friction_static,
+        friction_dynamic: t.friction_dynamic,
+    }
 }
 
-fn setup(domain: DomainArgs, integrator: IntegratorArgs, gravity: [f64; 3], materials: MaterialsArgs) -> PyResult<(core::Domain, core::Params, core::Materials)> {
+fn setup(
+    domain: DomainArgs,
+    integrator: IntegratorArgs,
+    gravity: [f64; 3],
+    materials: MaterialsArgs,
+) -> PyResult<(core::Domain, core::Params, core::Materials)> {
     let it = integrator;
     let scheme = match it.scheme.as_str() {
         "trapezoidal" => core::Scheme::Trapezoidal,
         "explicit" => core::Scheme::Explicit,
         s => return Err(PyValueError::new_err(format!("integrator.scheme: unknown scheme {s:?}"))),
     };
-    let integrator = core::Integrator { scheme, adaptive: it.adaptive, dt: it.dt, dt_min: it.dt_min, dt_max: it.dt_max, phi: it.phi, tol: it.tol, target_iterations: it.target_iterations, order: it.order, gamma: it.gamma };
+    let integrator = core::Integrator {
+        scheme,
+        adaptive: it.adaptive,
+        dt: it.dt,
+        dt_min: it.dt_min,
+        dt_max: it.dt_max,
+        phi: it.phi,
+        tol: it.tol,
+        target_iterations: it.target_iterations,
+        order: it.order,
+        gamma: it.gamma,
+    };
     let m = materials;
     let table = core::Materials {
         pair: m.pair.iter().flatten().map(law).collect(),
         wall: m.wall.iter().map(law).collect(),
-        nearfield: m.nearfield.iter().flatten().map(|o| o.as_ref().map(|t| core::NearField { alpha1: t.alpha1, beta1: t.beta1, alpha2: t.alpha2, beta2: t.beta2, cutoff: t.cutoff })).collect(),
+        nearfield: m
+            .nearfield
+            .iter()
+            .flatten()
+            .map(|o| {
+                o.as_ref().map(|t| core::NearField { alpha1: t.alpha1, beta1: t.beta1, alpha2: t.alpha2, beta2: t.beta2, cutoff: t.cutoff })
+            })
+            .collect(),
         names: m.names,
     };
     // (the first material's laws, for `Params`' one-material fields; the table decides)
@@ -150,7 +179,17 @@ impl PySimulation {
     #[new]
     #[pyo3(signature = (position, velocity, radius, mass, material, *, domain, integrator, gravity, materials))]
     #[allow(clippy::too_many_arguments)]
-    fn new(position: PyReadonlyArray2<f64>, velocity: PyReadonlyArray2<f64>, radius: PyReadonlyArray1<f64>, mass: PyReadonlyArray1<f64>, material: PyReadonlyArray1<u16>, domain: DomainArgs, integrator: IntegratorArgs, gravity: [f64; 3], materials: MaterialsArgs) -> PyResult<Self> {
+    fn new(
+        position: PyReadonlyArray2<f64>,
+        velocity: PyReadonlyArray2<f64>,
+        radius: PyReadonlyArray1<f64>,
+        mass: PyReadonlyArray1<f64>,
+        material: PyReadonlyArray1<u16>,
+        domain: DomainArgs,
+        integrator: IntegratorArgs,
+        gravity: [f64; 3],
+        materials: MaterialsArgs,
+    ) -> PyResult<Self> {
         let state = core::State {
             position: vec3s(&position, "position")?,
             velocity: vec3s(&velocity, "velocity")?,
@@ -167,30 +206,49 @@ impl PySimulation {
     /// `groups`: dicts as `GroupArgs` says; the keywords as for the constructor.
     #[staticmethod]
     #[pyo3(signature = (groups, seed, *, domain, integrator, gravity, materials))]
-    fn generated(py: Python<'_>, groups: Vec<GroupArgs>, seed: u64, domain: DomainArgs, integrator: IntegratorArgs, gravity: [f64; 3], materials: MaterialsArgs) -> PyResult<Self> {
+    fn generated(
+        py: Python<'_>,
+        groups: Vec<GroupArgs>,
+        seed: u64,
+        domain: DomainArgs,
+        integrator: IntegratorArgs,
+        gravity: [f64; 3],
+        materials: MaterialsArgs,
+    ) -> PyResult<Self> {
         let (domain, params, table) = setup(domain, integrator, gravity, materials)?;
         let inner = py
-            .detach(|| core::on_team(|| {
-                let mut st = core::State::default();
-                let mut material = Vec::new();
-                for g in groups {
-                    let group = core::generate::Group { count: g.count, lower: g.lower, upper: g.upper, radius_min: g.radius_min, radius_max: g.radius_max, velocity: g.velocity, velocity_spread: g.velocity_spread, lattice: g.lattice };
-                    let mut rng = core::generate::group_rng(seed, g.index);
-                    let (p, r, v) = core::generate::place(&group, (&st.position, &st.radius), &domain, &mut rng, &g.key)?;
-                    let (mass, density) = (g.mass, g.density);
-                    st.mass.extend(r.iter().map(|&r| mass.unwrap_or_else(|| core::generate::sphere_mass(density, r))));
-                    material.resize(material.len() + r.len(), g.material);
-                    if st.position.is_empty() {
-                        // (one group: no copy)
-                        (st.position, st.velocity, st.radius) = (p, v, r);
-                    } else {
-                        st.position.extend_from_slice(&p);
-                        st.velocity.extend_from_slice(&v);
-                        st.radius.extend_from_slice(&r);
+            .detach(|| {
+                core::on_team(|| {
+                    let mut st = core::State::default();
+                    let mut material = Vec::new();
+                    for g in groups {
+                        let group = core::generate::Group {
+                            count: g.count,
+                            lower: g.lower,
+                            upper: g.upper,
+                            radius_min: g.radius_min,
+                            radius_max: g.radius_max,
+                            velocity: g.velocity,
+                            velocity_spread: g.velocity_spread,
+                            lattice: g.lattice,
+                        };
+                        let mut rng = core::generate::group_rng(seed, g.index);
+                        let (p, r, v) = core::generate::place(&group, (&st.position, &st.radius), &domain, &mut rng, &g.key)?;
+                        let (mass, density) = (g.mass, g.density);
+                        st.mass.extend(r.iter().map(|&r| mass.unwrap_or_else(|| core::generate::sphere_mass(density, r))));
+                        material.resize(material.len() + r.len(), g.material);
+                        if st.position.is_empty() {
+                            // (one group: no copy)
+                            (st.position, st.velocity, st.radius) = (p, v, r);
+                        } else {
+                            st.position.extend_from_slice(&p);
+                            st.velocity.extend_from_slice(&v);
+                            st.radius.extend_from_slice(&r);
+                        }
                     }
-                }
-                core::Simulation::with_materials(st, material, domain, params, table)
-            }))
+                    core::Simulation::with_materials(st, material, domain, params, table)
+                })
+            })
             .map_err(map_err)?;
         Ok(PySimulation { inner })
     }
@@ -282,8 +340,20 @@ impl PySimulation {
     }
 
     /// Appends particles (arrays `[k, 3]`, `[k, 3]`, `[k]`, `[k]`, material `[k]` uint16).
-    fn add_particles(&mut self, position: PyReadonlyArray2<f64>, velocity: PyReadonlyArray2<f64>, radius: PyReadonlyArray1<f64>, mass: PyReadonlyArray1<f64>, material: PyReadonlyArray1<u16>) -> PyResult<()> {
-        let st = core::State { position: vec3s(&position, "position")?, velocity: vec3s(&velocity, "velocity")?, radius: radius.as_array().to_vec(), mass: mass.as_array().to_vec() };
+    fn add_particles(
+        &mut self,
+        position: PyReadonlyArray2<f64>,
+        velocity: PyReadonlyArray2<f64>,
+        radius: PyReadonlyArray1<f64>,
+        mass: PyReadonlyArray1<f64>,
+        material: PyReadonlyArray1<u16>,
+    ) -> PyResult<()> {
+        let st = core::State {
+            position: vec3s(&position, "position")?,
+            velocity: vec3s(&velocity, "velocity")?,
+            radius: radius.as_array().to_vec(),
+            mass: mass.as_array().to_vec(),
+        };
         self.inner.add_particles_of(&st, &materials_of(&material)).map_err(map_err)
     }
 
@@ -369,10 +439,16 @@ impl PySimulation {
     }
 }
 
+/// (position `[k, 3]`, radius `[k]`, velocity `[k, 3]`) of a placed group.
+type Placed<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>);
+
 /// Place a generated group at random without overlap; returns (position, radius, velocity).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (key, seed, index, count, region_lower, region_upper, radius_min, radius_max, velocity, velocity_spread, lower, upper, periodic, existing_position, existing_radius, lattice=false))]
+#[pyo3(signature = (
+    key, seed, index, count, region_lower, region_upper, radius_min, radius_max, velocity, velocity_spread,
+    lower, upper, periodic, existing_position, existing_radius, lattice=false
+))]
 fn place_group<'py>(
     py: Python<'py>,
     key: &str,
@@ -391,9 +467,18 @@ fn place_group<'py>(
     existing_position: PyReadonlyArray2<f64>,
     existing_radius: PyReadonlyArray1<f64>,
     lattice: bool,
-) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>)> {
+) -> PyResult<Placed<'py>> {
     let domain = core::Domain::new(lower, upper, periodic).map_err(map_err)?;
-    let group = core::generate::Group { count, lower: region_lower, upper: region_upper, radius_min, radius_max, velocity, velocity_spread, lattice };
+    let group = core::generate::Group {
+        count,
+        lower: region_lower,
+        upper: region_upper,
+        radius_min,
+        radius_max,
+        velocity,
+        velocity_spread,
+        lattice,
+    };
     let ep = vec3s(&existing_position, "existing_position")?;
     let er = existing_radius.as_array().to_vec();
     let key = key.to_string();

@@ -164,7 +164,11 @@ impl Simulation {
         }
         // restored law indices (the checkpoint does not store them: they follow the materials)
         for c in &mut prev {
-            c.law = if c.is_wall() { self.laws.wall(&self.material, c.i as usize) } else { self.laws.pair(&self.material, c.i as usize, c.j as usize) };
+            c.law = if c.is_wall() {
+                self.laws.wall(&self.material, c.i as usize)
+            } else {
+                self.laws.pair(&self.material, c.i as usize, c.j as usize)
+            };
         }
         self.prev_contacts = prev;
         self.state_changed();

@@ -102,7 +102,15 @@ impl Scratch {
         fn b<T>(v: &Vec<T>) -> usize {
             v.capacity() * std::mem::size_of::<T>()
         }
-        b(&self.cand) + b(&self.cand_rsum) + self.cand_chunks.iter().map(|(a, r)| b(a) + b(r)).sum::<usize>() + b(&self.local) + b(&self.glob) + b(&self.mass) + b(&self.v_end) + b(&self.r_end) + b(&self.blocks)
+        b(&self.cand)
+            + b(&self.cand_rsum)
+            + self.cand_chunks.iter().map(|(a, r)| b(a) + b(r)).sum::<usize>()
+            + b(&self.local)
+            + b(&self.glob)
+            + b(&self.mass)
+            + b(&self.v_end)
+            + b(&self.r_end)
+            + b(&self.blocks)
             + b(&self.near)
             + self.seg_lists.iter().map(|(a, d)| b(a) + b(d)).sum::<usize>()
             + b(&self.scan_list)
@@ -171,7 +179,19 @@ fn keep(dom: &Domain, ri: Vec3, rj: Vec3, vi: Vec3, vj: Vec3, rsum: f64, close: 
 /// the next `c`. `rs`, `vs` start at particle `start`.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-fn filter_run(cand: &[(u32, u32)], rsum: &[f64], mut c: usize, upto: usize, (rs, vs): (&[Vec3], &[Vec3]), start: usize, moved: usize, dom: &Domain, (close, free): (f64, bool), kept: &mut Vec<(u32, u32)>, deferred: &mut Vec<u32>) -> usize {
+fn filter_run(
+    cand: &[(u32, u32)],
+    rsum: &[f64],
+    mut c: usize,
+    upto: usize,
+    (rs, vs): (&[Vec3], &[Vec3]),
+    start: usize,
+    moved: usize,
+    dom: &Domain,
+    (close, free): (f64, bool),
+    kept: &mut Vec<(u32, u32)>,
+    deferred: &mut Vec<u32>,
+) -> usize {
     while c < cand.len() && (cand[c].0 as usize) < upto {
         let (i, j) = cand[c];
         let (iu, ju) = (i as usize - start, j as usize);
@@ -244,7 +264,14 @@ impl Simulation {
         let amax = if !gravity_only {
             self.f0.resize(n, [0.0; 3]);
             let st = &self.state;
-            let at = At { position: &st.position, velocity: &st.velocity, mass: &st.mass, material: &self.material, nb: &self.nb, domain: &self.domain };
+            let at = At {
+                position: &st.position,
+                velocity: &st.velocity,
+                mass: &st.mass,
+                material: &self.material,
+                nb: &self.nb,
+                domain: &self.domain,
+            };
             self.forces.evaluate(&at, &mut self.f0);
             let (f0, m) = (&self.f0, &self.state.mass);
             // a non-finite force must not slip through max (which ignores NaN): it sends the
@@ -467,7 +494,9 @@ impl Simulation {
                 let vfi = v_free(st.velocity[iu], m[iu], force(f0, m, g, iu), dt, phi);
                 let (mut c, dv_free) = if j >= WALL {
                     let face = (j - WALL) as usize;
-                    let Some(c) = Contact::with_wall(dom, (i, face, laws.wall(mat, iu)), ri, rad, st.velocity[iu], m[iu], skin, dt) else { continue };
+                    let Some(c) = Contact::with_wall(dom, (i, face, laws.wall(mat, iu)), ri, rad, st.velocity[iu], m[iu], skin, dt) else {
+                        continue;
+                    };
                     (c, vfi)
                 } else {
                     let ju = j as usize;
@@ -479,7 +508,11 @@ impl Simulation {
                         continue;
                     }
                     let ids = (i, j, laws.pair(mat, iu, ju));
-                    let Some(c) = Contact::at_delta(d, ids, (rad, st.radius[ju]), (st.velocity[iu], st.velocity[ju]), (m[iu], m[ju]), skin, dt) else { continue };
+                    let Some(c) =
+                        Contact::at_delta(d, ids, (rad, st.radius[ju]), (st.velocity[iu], st.velocity[ju]), (m[iu], m[ju]), skin, dt)
+                    else {
+                        continue;
+                    };
                     (c, dv_free)
                 };
                 if warm {

@@ -1,0 +1,132 @@
+"""Typed stub of the compiled binding ``partflow._core`` (crates/partflow-py). Units are the
+scenario's; arrays are float64 unless said otherwise."""
+
+from os import PathLike
+from typing import TypedDict
+
+import numpy as np
+import numpy.typing as npt
+
+F64 = npt.NDArray[np.float64]
+U16 = npt.NDArray[np.uint16]
+
+class SimulationError(Exception):
+    """The run went non-finite, or its step fell below dt_min."""
+
+class Domain(TypedDict):
+    lower: list[float]
+    upper: list[float]
+    periodic: list[bool]
+
+class Integrator(TypedDict):
+    scheme: str  # "trapezoidal" or "explicit"
+    adaptive: bool
+    dt: float
+    dt_min: float
+    dt_max: float
+    phi: float
+    tol: float
+    target_iterations: int
+    order: float
+    gamma: float
+
+class Law(TypedDict):
+    restitution: float
+    restitution_velocity: float  # inf: constant e
+    restitution_min: float
+    friction_static: float
+    friction_dynamic: float
+
+class NearField(TypedDict):
+    alpha1: float
+    beta1: float
+    alpha2: float
+    beta2: float
+    cutoff: float
+
+class Materials(TypedDict):
+    names: list[str]
+    pair: list[list[Law]]  # nm × nm, symmetric
+    wall: list[Law]  # nm
+    nearfield: list[list[NearField | None]]  # nm × nm, symmetric
+
+class Group(TypedDict):
+    key: str
+    index: int
+    count: int
+    lower: list[float]
+    upper: list[float]
+    radius_min: float
+    radius_max: float
+    velocity: list[float]
+    velocity_spread: float
+    lattice: bool
+    mass: float | None
+    density: float
+    material: int
+
+class Simulation:
+    def __init__(
+        self,
+        position: F64,  # [n, 3]
+        velocity: F64,  # [n, 3]
+        radius: F64,  # [n]
+        mass: F64,  # [n]
+        material: U16,  # [n], into materials["names"]
+        *,
+        domain: Domain,
+        integrator: Integrator,
+        gravity: list[float],
+        materials: Materials,
+    ) -> None: ...
+    @staticmethod
+    def generated(
+        groups: list[Group], seed: int, *, domain: Domain, integrator: Integrator, gravity: list[float], materials: Materials
+    ) -> Simulation: ...
+    @property
+    def n(self) -> int: ...
+    @property
+    def time(self) -> float: ...
+    @property
+    def position(self) -> F64: ...
+    @property
+    def velocity(self) -> F64: ...
+    @property
+    def radius(self) -> F64: ...
+    @property
+    def mass(self) -> F64: ...
+    @property
+    def material(self) -> U16: ...
+    @property
+    def materials(self) -> list[str]: ...
+    def advance_to(self, t_end: float) -> None: ...
+    def advance_steps(self, t_end: float, max_steps: int) -> bool: ...
+    def step(self, t_limit: float | None = None) -> tuple[float, int, int]: ...
+    def record(self) -> dict[str, float]: ...
+    def counters(self) -> dict[str, float]: ...
+    def checkpoint(self) -> bytes: ...
+    def write_checkpoint_file(self, path: str | PathLike[str], prefix: bytes) -> None: ...
+    def write_state_csv(self, path: str | PathLike[str], header: str, material: bool = False) -> None: ...
+    def restore(self, data: bytes) -> None: ...
+    def contact_counts(self) -> npt.NDArray[np.uint32]: ...
+    def add_particles(self, position: F64, velocity: F64, radius: F64, mass: F64, material: U16) -> None: ...
+
+def place_group(
+    key: str,
+    seed: int,
+    index: int,
+    count: int,
+    region_lower: list[float],
+    region_upper: list[float],
+    radius_min: float,
+    radius_max: float,
+    velocity: list[float],
+    velocity_spread: float,
+    lower: list[float],
+    upper: list[float],
+    periodic: list[bool],
+    existing_position: F64,
+    existing_radius: F64,
+    lattice: bool = False,
+) -> tuple[F64, F64, F64]: ...
+def sphere_masses(density: float, radius: F64) -> F64: ...
