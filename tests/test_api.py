@@ -97,3 +97,20 @@ def test_core_stub_names_what_the_binding_has():
         assert methods == have, methods ^ have
     public = {m for m in dir(_core) if not m.startswith("_")}
     assert public <= set(declared), public - set(declared)
+
+
+def test_scenario_reference_is_generated_from_the_schema():
+    """docs/scenario.md is what `python -m partflow.schema` prints (regenerate it after a
+    schema change), and every key the scenario accepts is in it."""
+    from pathlib import Path
+
+    from partflow import schema
+    from partflow.scenario import GENERATED_KEYS, SCHEMA, SOURCE_KEYS
+
+    doc = (Path(__file__).parent.parent / "docs" / "scenario.md").read_text()
+    assert doc == schema.reference() + "\n", "docs/scenario.md is stale: python -m partflow.schema > docs/scenario.md"
+    for section, keys in SCHEMA.items():
+        for k in keys:
+            assert f"`{k}`" in doc, f"{section}.{k}"
+    for k in GENERATED_KEYS | SOURCE_KEYS:
+        assert f"`{k}`" in doc, k

@@ -16,6 +16,9 @@ from typing import Any
 
 import tomli_w
 
+from . import schema
+from .schema import OPTIONAL, REQUIRED
+
 __all__ = ["Scenario", "ScenarioError", "DEFAULT_SCENARIO"]
 
 
@@ -23,59 +26,19 @@ class ScenarioError(ValueError):
     """Bad scenario input; ``str(err)`` is ``"<key path>: <what is wrong>"``."""
 
 
-REQUIRED = object()
-OPTIONAL = object()  # absent stays absent
-
-# section -> key -> default
-SCHEMA: dict[str, dict[str, Any]] = {
-    "run": {"t_end": REQUIRED, "record_every": OPTIONAL, "seed": 0},
-    "integrator": {
-        "scheme": "trapezoidal",
-        "adaptive": True,
-        "dt": 1e-4,
-        "dt_min": 1e-9,
-        "dt_max": 1e-3,
-        "phi": 0.5,
-        "tol": 1e-4,
-        "target_iterations": 10,
-        "order": 2,
-        "gamma": 0.01,
-    },
-    "domain": {"lower": [0.0, 0.0, 0.0], "upper": [1.0, 1.0, 1.0], "periodic": [False, False, False], "walls": OPTIONAL},
-    "forces": {"gravity": [0.0, 0.0, 0.0]},
-    "contact": {
-        "restitution": REQUIRED,
-        "restitution_velocity": OPTIONAL,
-        "restitution_min": OPTIONAL,
-        "friction_static": 0.0,
-        "friction_dynamic": 0.0,
-    },
-    "nearfield": {"alpha1": 1e-7, "beta1": 1.0, "alpha2": 2.5e-9, "beta2": 2.0, "cutoff": 0.04},
-    "output": {"every": OPTIONAL, "formats": ["h5md", "vtk", "plots"], "checkpoint_every": OPTIONAL},
-}
+# section -> key -> default, from the schema (the one place that gives defaults, units,
+# ranges and the docs of every key)
+SCHEMA: dict[str, dict[str, Any]] = {name: schema.defaults(name) for name in schema.SECTIONS if "." not in name}
 FORMATS = ("h5md", "vtk", "plots")
 WALL_KEYS = ("restitution", "friction_static", "friction_dynamic")
 #: The keys of a contact law (``[contact]``, ``[[materials]]``, ``[[interactions]]``).
-LAW_KEYS = ("restitution", "restitution_velocity", "restitution_min", "friction_static", "friction_dynamic")
-MATERIAL_KEYS = ("name", "density") + LAW_KEYS
-INTERACTION_KEYS = ("pair", "nearfield") + LAW_KEYS
-NEARFIELD_KEYS = ("alpha1", "beta1", "alpha2", "beta2", "cutoff")
-EXPLICIT_KEYS = {"positions", "velocities", "radius", "density", "mass", "material"}
-GENERATED_KEYS = {"count", "region", "radius", "density", "mass", "velocity", "velocity_spread", "arrangement", "material"}
-SOURCE_KEYS = {
-    "rate",
-    "count",
-    "start",
-    "stop",
-    "interval",
-    "region",
-    "radius",
-    "density",
-    "mass",
-    "velocity",
-    "velocity_spread",
-    "material",
-}
+LAW_KEYS = tuple(k.name for k in schema.LAW)
+NEARFIELD_KEYS = tuple(k.name for k in schema.NEARFIELD)
+MATERIAL_KEYS = schema.names("materials")
+INTERACTION_KEYS = schema.names("interactions")
+EXPLICIT_KEYS = set(schema.names("particles (explicit)"))
+GENERATED_KEYS = set(schema.names("particles (generated)"))
+SOURCE_KEYS = set(schema.names("sources"))
 #: The material of a scenario without ``[[materials]]`` (its laws are ``[contact]``'s).
 DEFAULT_MATERIAL = "default"
 
@@ -448,13 +411,13 @@ def _resolve(raw: dict) -> dict:
         out[section] = sec
 
     run = out["run"]
-    run["t_end"] = _number(run["t_end"], "run.t_end", positive=True)
-    run["record_every"] = _number(run.get("record_every", run["t_end"] / 100), "run.record_every", positive=True)
-    run["seed"] = _number(run["seed"], "run.seed", nonneg=True, integer=True)
+    run["t_end"] = schema.check("run", "t_end", run["t_end"])
+    run["record_every"] = schema.check("run", "record_every", run.get("record_every", run["t_end"] / 100))
+    run["seed"] = schema.check("run", "seed", run["seed"])
 
     o = out["output"]
-    o["every"] = _number(o.get("every", run["record_every"]), "output.every", positive=True)
-    o["checkpoint_every"] = _number(o.get("checkpoint_every", run["t_end"] / 10), "output.checkpoint_every", positive=True)
+    o["every"] = schema.check("output", "every", o.get("every", run["record_every"]))
+    o["checkpoint_every"] = schema.check("output", "checkpoint_every", o.get("checkpoint_every", run["t_end"] / 10))
     if not isinstance(o["formats"], list) or not all(isinstance(f, str) for f in o["formats"]):
         raise ScenarioError("output.formats: expected a list of names from " + ", ".join(FORMATS))
     for f in o["formats"]:
@@ -464,16 +427,8 @@ def _resolve(raw: dict) -> dict:
     it = out["integrator"]
     if it["scheme"] not in ("trapezoidal", "explicit"):
         raise ScenarioError(f'integrator.scheme: {it["scheme"]!r} is not "trapezoidal" or "explicit"')
-    it["adaptive"] = _bool(it["adaptive"], "integrator.adaptive")
-    for k in ("dt", "dt_min", "dt_max", "tol", "order"):
-        it[k] = _number(it[k], f"integrator.{k}", positive=True)
-    it["phi"] = _number(it["phi"], "integrator.phi")
-    if not 0 <= it["phi"] <= 1:
-        raise ScenarioError(f"integrator.phi: {it['phi']} is not in [0, 1]")
-    it["gamma"] = _number(it["gamma"], "integrator.gamma", positive=True)
-    if it["gamma"] > 1:
-        raise ScenarioError(f"integrator.gamma: {it['gamma']} is not in (0, 1]")
-    it["target_iterations"] = _number(it["target_iterations"], "integrator.target_iterations", positive=True, integer=True)
+    for k in ("adaptive", "dt", "dt_min", "dt_max", "tol", "order", "phi", "gamma", "target_iterations"):
+        it[k] = schema.check("integrator", k, it[k])
     if it["dt_min"] > it["dt_max"]:
         raise ScenarioError(f"integrator.dt_min: {it['dt_min']} exceeds dt_max = {it['dt_max']}")
     if it["adaptive"] and it["scheme"] == "trapezoidal" and not it["dt_min"] <= it["dt"] <= it["dt_max"]:
@@ -536,9 +491,8 @@ def _resolve(raw: dict) -> dict:
 
 def _nearfield(nf, key):
     """Checks a near-field law in place (``key``: where it came from)."""
-    for k in ("alpha1", "beta1", "alpha2", "beta2"):
-        nf[k] = _number(nf[k], f"{key}.{k}", nonneg=True)
-    nf["cutoff"] = _number(nf["cutoff"], f"{key}.cutoff", positive=True)
+    for k in NEARFIELD_KEYS:
+        nf[k] = schema.check("nearfield", k, nf[k], f"{key}.{k}")
     if nf["alpha1"] > 0 and nf["alpha2"] > 0 and nf["beta1"] != nf["beta2"]:
         de = (nf["alpha2"] / nf["alpha1"]) ** (1 / (nf["beta2"] - nf["beta1"]))
         if nf["cutoff"] < de:
@@ -555,7 +509,9 @@ def _law(m, key, base):
             m[k] = base[k]
     _material(m, key)
     if "restitution_velocity" in m:
-        m["restitution_velocity"] = _number(m["restitution_velocity"], f"{key}.restitution_velocity", positive=True)
+        m["restitution_velocity"] = schema.check(
+            "contact", "restitution_velocity", m["restitution_velocity"], f"{key}.restitution_velocity"
+        )
         m.setdefault("restitution_min", 0.0)
     if "restitution_min" in m:
         m["restitution_min"] = _number(m["restitution_min"], f"{key}.restitution_min", nonneg=True)
@@ -744,10 +700,8 @@ def _source(g, i, dom, run):
 
 
 def _material(m, key):
-    m["restitution"] = _number(m["restitution"], f"{key}.restitution")
-    if not 0 <= m["restitution"] <= 1:
-        raise ScenarioError(f"{key}.restitution: {m['restitution']} is not in [0, 1]")
-    m["friction_static"] = _number(m["friction_static"], f"{key}.friction_static", nonneg=True)
+    m["restitution"] = schema.check("contact", "restitution", m["restitution"], f"{key}.restitution")
+    m["friction_static"] = schema.check("contact", "friction_static", m["friction_static"], f"{key}.friction_static")
     m["friction_dynamic"] = _number(m["friction_dynamic"], f"{key}.friction_dynamic", nonneg=True)
     if m["friction_dynamic"] > m["friction_static"]:
         raise ScenarioError(f"{key}.friction_dynamic: {m['friction_dynamic']} exceeds friction_static = {m['friction_static']}")

@@ -1,0 +1,297 @@
+"""The scenario schema: every key of a scenario file, with its default, unit, range and meaning,
+in one place. :mod:`partflow.scenario` takes the defaults and the simple checks (type and
+range) from here; ``docs/scenario.md`` is generated from it (``python -m partflow.schema``,
+checked by the tests). Checks that relate keys (``dt_min ≤ dt_max``, a cutoff against its
+equilibrium) stay in :mod:`partflow.scenario`, next to the resolution that needs them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+
+class _Mark:
+    def __init__(self, name):
+        self.name = name
+
+    def __repr__(self):
+        return self.name
+
+
+#: No default: the key must be given.
+REQUIRED = _Mark("REQUIRED")
+#: No default: absent stays absent (or is derived from other keys, as `doc` says).
+OPTIONAL = _Mark("OPTIONAL")
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key. ``kind``: number, integer, bool, vec3, bool3, choice, formats, name, table, law
+    (a near-field table or false), radius, pair, points, per-particle. ``range``: "> 0", "≥ 0",
+    "[a, b]" or "(a, b]" for numbers."""
+
+    name: str
+    default: Any
+    kind: str
+    doc: str
+    unit: str = ""
+    range: str = ""
+    choices: tuple = ()
+
+
+K = Key
+LAW = (
+    K("restitution", REQUIRED, "number", "e_o, the coefficient of restitution at low speed", range="[0, 1]"),
+    K("restitution_velocity", OPTIONAL, "number", "v* of e = max(e_o (1 − Δv/v*), e⁻); absent: constant e", "length/time", "> 0"),
+    K(
+        "restitution_min",
+        OPTIONAL,
+        "number",
+        "e⁻, the lower bound of the velocity-dependent law (0 when v* is given)",
+        range="[0, restitution]",
+    ),
+    K("friction_static", 0.0, "number", "μ_s, static friction", range="≥ 0"),
+    K("friction_dynamic", 0.0, "number", "μ_d, dynamic friction", range="[0, friction_static]"),
+)
+NEARFIELD = (
+    K("alpha1", 1e-7, "number", "α1 of the force α1 d^−β1 − α2 d^−β2 along the line of centres (attraction)", "force·length^β1", "≥ 0"),
+    K("beta1", 1.0, "number", "β1", range="≥ 0"),
+    K("alpha2", 2.5e-9, "number", "α2 (repulsion)", "force·length^β2", "≥ 0"),
+    K("beta2", 2.0, "number", "β2", range="≥ 0"),
+    K("cutoff", 0.04, "number", "d_c, centre-to-centre; must be ≥ d_e = (α2/α1)^(1/(β2−β1))", "length", "> 0"),
+)
+
+#: The tables of a scenario, in file order: name → (doc, keys).
+SECTIONS: dict[str, tuple[str, tuple[Key, ...]]] = {
+    "run": (
+        "What to simulate for how long.",
+        (
+            K("t_end", REQUIRED, "number", "physical end time", "time", "> 0"),
+            K("record_every", OPTIONAL, "number", "time between rows of series.csv (default t_end/100)", "time", "> 0"),
+            K("seed", 0, "integer", "seeds every random choice; same seed, same result", range="≥ 0"),
+        ),
+    ),
+    "integrator": (
+        "The φ-scheme (docs/model.md §5) or the explicit fixed step.",
+        (
+            K(
+                "scheme",
+                "trapezoidal",
+                "choice",
+                "the φ-scheme, or a fixed-step explicit scheme (no iteration)",
+                choices=("trapezoidal", "explicit"),
+            ),
+            K("adaptive", True, "bool", "adapt Δt (trapezoidal only)"),
+            K("dt", 1e-4, "number", "first step (the fixed step when not adaptive)", "time", "> 0"),
+            K("dt_min", 1e-9, "number", "smallest step before the run stops", "time", "> 0"),
+            K("dt_max", 1e-3, "number", "largest step", "time", "> 0"),
+            K("phi", 0.5, "number", "φ, the weight of the new state (1 backward Euler, ½ trapezoid)", range="[0, 1]"),
+            K("tol", 1e-4, "number", "TOL of the fixed-point iteration", range="> 0"),
+            K("target_iterations", 10, "integer", "K_d, the desired (and, when adaptive, largest) number of iterations", range="> 0"),
+            K("order", 2, "number", "p, the order of the contraction in Φ_K", range="> 0"),
+            K("gamma", 0.01, "number", "γ = δt / Δt, the contact time as a fraction of the step", range="(0, 1]"),
+        ),
+    ),
+    "domain": (
+        "The box; faces of non-periodic axes are walls.",
+        (
+            K("lower", [0.0, 0.0, 0.0], "vec3", "lower corner", "length"),
+            K("upper", [1.0, 1.0, 1.0], "vec3", "upper corner (above lower on every axis)", "length"),
+            K("periodic", [False, False, False], "bool3", "periodic axes"),
+            K("walls", OPTIONAL, "table", "the walls' law: [domain.walls] below"),
+        ),
+    ),
+    "domain.walls": (
+        "The law of the walls. Without [[materials]] each key defaults to [contact]'s; with them each "
+        "material meets the walls with its own law, or with its pair's with the walls' `material`, "
+        "and the keys given here override it for every material.",
+        (
+            K("material", OPTIONAL, "name", "the walls' own material (one of [[materials]])"),
+            K("restitution", OPTIONAL, "number", "e against the walls", range="[0, 1]"),
+            K("friction_static", OPTIONAL, "number", "μ_s against the walls", range="≥ 0"),
+            K("friction_dynamic", OPTIONAL, "number", "μ_d against the walls", range="[0, friction_static]"),
+        ),
+    ),
+    "forces": ("External fields.", (K("gravity", [0.0, 0.0, 0.0], "vec3", "g; no [forces] means no gravity", "length/time²"),)),
+    "contact": ("The impact and friction law (of every pair without [[materials]]; their default with them).", LAW),
+    "nearfield": (
+        "Near-field attraction–repulsion between every pair closer than the cutoff (optional: absent means none; "
+        "with [[materials]], the law of every pair without one of its own).",
+        NEARFIELD,
+    ),
+    "output": (
+        "What is written besides series.csv, final.csv, scenario.toml and summary.json.",
+        (
+            K("every", OPTIONAL, "number", "time between trajectory frames (default record_every)", "time", "> 0"),
+            K("formats", ["h5md", "vtk", "plots"], "formats", "any of h5md (trajectory.h5), vtk (particles.pvd), plots"),
+            K("checkpoint_every", OPTIONAL, "number", "time between checkpoints (default t_end/10)", "time", "> 0"),
+        ),
+    ),
+}
+
+_GROUP_COMMON = (
+    K("radius", REQUIRED, "radius", "a number, one per particle (explicit), or [min, max] uniform (generated)", "length", "> 0"),
+    K("density", OPTIONAL, "number", "give density or mass (or neither, with a material that has a density)", "mass/length³", "> 0"),
+    K("mass", OPTIONAL, "number", "a number, or one per particle (explicit)", "mass", "> 0"),
+    K("material", OPTIONAL, "name", "one of [[materials]] (default the first)"),
+)
+_GENERATED = (
+    K("count", REQUIRED, "integer", "how many spheres", range="> 0"),
+    K("region", OPTIONAL, "table", "{ lower = [x, y, z], upper = [x, y, z] } inside the domain (default the domain)", "length"),
+    K("velocity", [0.0, 0.0, 0.0], "vec3", "mean velocity", "length/time"),
+    K("velocity_spread", 0.0, "number", "standard deviation of each Gaussian velocity component", "length/time", "≥ 0"),
+)
+
+#: The arrays of tables: name → (doc, keys).
+ARRAYS: dict[str, tuple[str, tuple[Key, ...]]] = {
+    "materials": (
+        "Materials (optional). Each law key defaults to [contact]'s; a pair of two materials without an [[interactions]] "
+        "entry gets the arithmetic mean of their coefficients (and of 1/v*), see docs/model.md.",
+        (
+            K("name", REQUIRED, "name", "unique; no commas, quotes or line breaks"),
+            K("density", OPTIONAL, "number", "used by its groups and sources that give no density or mass", "mass/length³", "> 0"),
+        )
+        + tuple(Key(k.name, OPTIONAL, k.kind, k.doc + " (default [contact]'s)", k.unit, k.range) for k in LAW),
+    ),
+    "interactions": (
+        "One pair of materials (order does not matter; each pair at most once), overriding the mix.",
+        (K("pair", REQUIRED, "pair", "two material names"),)
+        + tuple(Key(k.name, OPTIONAL, k.kind, k.doc + " (default: the mix)", k.unit, k.range) for k in LAW)
+        + (
+            K(
+                "nearfield",
+                OPTIONAL,
+                "law",
+                "{ alpha1, beta1, alpha2, beta2, cutoff } for this pair, or false for none (default [nearfield])",
+            ),
+        ),
+    ),
+    "particles (explicit)": (
+        "Spheres at given positions (inside the domain, not overlapping).",
+        (
+            K("positions", REQUIRED, "points", "[[x, y, z], ...]", "length"),
+            K("velocities", OPTIONAL, "points", "one per position (default zero)", "length/time"),
+        )
+        + _GROUP_COMMON,
+    ),
+    "particles (generated)": (
+        "Spheres placed at random without overlap (random sequential addition; above 0.2 volume fraction a melted face-centred lattice).",
+        _GENERATED
+        + _GROUP_COMMON
+        + (
+            K(
+                "arrangement",
+                "random",
+                "choice",
+                "random, or lattice (face-centred cubic, filled from the bottom)",
+                choices=("random", "lattice"),
+            ),
+        ),
+    ),
+    "sources": (
+        "Pours (as LAMMPS's fix pour): spheres inserted over time at random in a region, never overlapping.",
+        (
+            K("rate", REQUIRED, "number", "spheres per unit time", "1/time", "> 0"),
+            K("count", OPTIONAL, "integer", "total (default rate × (stop − start))", range="> 0"),
+            K("start", 0.0, "number", "first insertion", "time", "≥ 0"),
+            K("stop", OPTIONAL, "number", "last insertion (default t_end)", "time", "> 0"),
+            K("interval", OPTIONAL, "number", "time between insertion batches (default record_every)", "time", "> 0"),
+        )
+        + tuple(k for k in _GENERATED if k.name != "count")
+        + _GROUP_COMMON,
+    ),
+}
+
+
+def names(array: str) -> tuple[str, ...]:
+    """The keys of an array of tables."""
+    return tuple(k.name for k in ARRAYS[array][1])
+
+
+def defaults(section: str) -> dict[str, Any]:
+    """key → default (or REQUIRED / OPTIONAL) of a table."""
+    return {k.name: k.default for k in SECTIONS[section][1]}
+
+
+def key(section: str, name: str) -> Key:
+    """The schema entry of ``section.name``."""
+    table = SECTIONS.get(section) or ARRAYS[section]
+    return next(k for k in table[1] if k.name == name)
+
+
+def check(section: str, name: str, value, where: str | None = None):
+    """``value`` checked against the schema's kind and range for ``section.name`` (numbers and
+    booleans; ``where`` is the key path in messages); returns it normalised (floats, ints)."""
+    from .scenario import ScenarioError, _bool, _number
+
+    k = key(section, name)
+    where = where or f"{section}.{name}"
+    if k.kind == "bool":
+        return _bool(value, where)
+    if k.kind not in ("number", "integer"):
+        raise ValueError(f"schema: {section}.{name} is not a number")
+    r = k.range
+    v = _number(value, where, positive=r == "> 0", nonneg=r == "≥ 0", integer=k.kind == "integer")
+    if r.startswith(("[", "(")) and "," in r:
+        lo_s, hi_s = (x.strip() for x in r[1:-1].split(","))
+        try:
+            lo, hi = float(lo_s), float(hi_s)
+        except ValueError:
+            return v  # bounded by another key: checked where both are known
+        ok = (v >= lo if r[0] == "[" else v > lo) and (v <= hi if r[-1] == "]" else v < hi)
+        if not ok:
+            raise ScenarioError(f"{where}: {v} is not in {r}")
+    return v
+
+
+def _fmt_default(d) -> str:
+    if d is REQUIRED:
+        return "required"
+    if d is OPTIONAL:
+        return "—"
+    if isinstance(d, bool):
+        return str(d).lower()
+    if isinstance(d, str):
+        return f'"{d}"'
+    if isinstance(d, float) and math.isfinite(d) and d == int(d) and abs(d) < 1e6:
+        return f"{d:g}"
+    if isinstance(d, list):
+        return "[" + ", ".join(_fmt_default(x) for x in d) + "]"
+    return repr(d)
+
+
+def reference() -> str:
+    """docs/scenario.md: every table and key, from the schema."""
+    out = [
+        "# Scenario reference",
+        "",
+        "Generated from `python/partflow/schema.py` by `python -m partflow.schema > docs/scenario.md`",
+        "(a test checks that it is up to date). A scenario is a TOML file; `partflow run FILE --set",
+        "section.key=value` overrides any key. Units are whatever the scenario uses (SI in the examples).",
+        "",
+    ]
+
+    def table(title, doc, keys, array):
+        out.append(f"## `[[{title.split(' ')[0]}]]`{' ' + title.split(' ', 1)[1] if ' ' in title else ''}" if array else f"## `[{title}]`")
+        out.append("")
+        out.append(doc)
+        out.append("")
+        out.append("| key | default | unit | range | meaning |")
+        out.append("|---|---|---|---|---|")
+        for k in keys:
+            choices = " or ".join(f'"{c}"' for c in k.choices)
+            rng = k.range or choices
+            out.append(f"| `{k.name}` | {_fmt_default(k.default)} | {k.unit} | {rng} | {k.doc} |")
+        out.append("")
+
+    for name, (doc, keys) in SECTIONS.items():
+        table(name, doc, keys, False)
+    for name, (doc, keys) in ARRAYS.items():
+        table(name, doc, keys, True)
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(reference())
