@@ -1,6 +1,6 @@
 """Inverse problems: find scenario parameters that reproduce a measured flow.
 
-Zohdi's genetic algorithm (book ch. 5, MODEL.md §6) over any scenario keys, each cost
+Zohdi's genetic algorithm (book ch. 5, docs/model.md §8) over any scenario keys, each cost
 evaluation a whole simulation, spread over a Dask cluster (``dask.distributed``): a
 ``LocalCluster`` by default, or a running scheduler.
 
@@ -286,7 +286,7 @@ class _Evaluator:
 def identify(
     problem: Problem, out: str | Path, scheduler: str | None = None, workers: int | None = None, resume: bool = False, log=print
 ) -> Result:
-    """Runs the genetic algorithm of MODEL.md §6 and writes its outputs to ``out``.
+    """Runs the genetic algorithm of docs/model.md §8 and writes its outputs to ``out``.
 
     Writes ``generations.csv``, ``population.csv``, ``best.toml``, ``convergence.png``,
     ``fit.png``, ``errors.log`` (failed evaluations) and ``ga_state.json`` (the state after

@@ -1,4 +1,4 @@
-//! Impacts and stick–slip friction as impulses resolved within a step (MODEL.md §3–4).
+//! Impacts and stick–slip friction as impulses resolved within a step (docs/model.md §3–4).
 //!
 //! A contact delivers, over one step Δt, the impulse of a collision of duration δt = γΔt
 //! (2.20: Ψ^con = Ī_n δt/Δt). Written with the closing velocity w = (v_i − v_j)·n_ij

@@ -1,4 +1,4 @@
-//! Smooth forces (MODEL.md §1–2): a list of [`Term`]s, each adding its force on a particle,
+//! Smooth forces (docs/model.md §1–2): a list of [`Term`]s, each adding its force on a particle,
 //! each saying whether it changes within a step (depends on positions or velocities). The
 //! step evaluates the list at the start of a step and, when a term changes within it, at
 //! every fixed-point iterate; the fast path applies whenever the list does not change within

@@ -1,4 +1,4 @@
-//! The φ-scheme's update formulas (MODEL.md §5), each written once: every schedule of the
+//! The φ-scheme's update formulas (docs/model.md §6), each written once: every schedule of the
 //! step (the general pipeline, the fast path, its compact copies) calls these, so they round
 //! the same way.
 use crate::Vec3;

@@ -6,8 +6,8 @@
 //! more call there. Dispatch is static (enums), so the solver's inner loop still inlines.
 //!
 //! Laws are looked up per contact in a [`LawTable`]: one entry per ordered pair of materials
-//! and one per material against the walls (MODEL.md §3–4; the mixing of two materials without
-//! an `[[interactions]]` entry is [`crate::params::Material::mix`]).
+//! and one per material against the walls (docs/model.md §3–5; the scenario layer resolves
+//! the table, mixing two materials without an `[[interactions]]` entry).
 use crate::params::Material;
 use crate::{scale, Vec3};
 

@@ -1,4 +1,4 @@
-//! The energy ledger (MODEL.md §3–4): what the contacts remove and add, and the change of the
+//! The energy ledger (docs/model.md §3–4): what the contacts remove and add, and the change of the
 //! gravitational potential along the path. Each contact's share is [`contact_energy`], the one
 //! formula both schedules of the step book with.
 use crate::contact::Contact;

@@ -4,7 +4,7 @@
 //! of Particulate Flows* (SIAM, 2007): polydisperse spheres under external fields, near-field
 //! attraction–repulsion, impacts by a coefficient of restitution with a finite contact time,
 //! stick–slip friction, and the φ-scheme solved by fixed-point (Jacobi) iteration with adaptive
-//! steps. The equations are restated in the project's `MODEL.md`; `ARCHITECTURE.md` describes
+//! steps. The equations are restated in `docs/model.md`; `ARCHITECTURE.md` describes
 //! the data model and the step pipeline.
 //!
 //! The crate is pure Rust. With the default `parallel` feature the per-particle and per-contact

@@ -1,4 +1,4 @@
-//! Observables of a state: energies, granular temperature, momentum (MODEL.md §3, 2.21–2.30).
+//! Observables of a state: energies, granular temperature, momentum (docs/model.md §7, 2.21–2.30).
 use crate::{par, Vec3};
 
 /// Bulk quantities of one state. Energies in [energy], momentum in [mass·length/time].

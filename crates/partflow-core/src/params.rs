@@ -7,14 +7,14 @@ use crate::Vec3;
 /// Time-integration scheme.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Scheme {
-    /// The φ-scheme of MODEL.md §5 solved by fixed-point (Jacobi) iteration.
+    /// The φ-scheme of docs/model.md §6 solved by fixed-point (Jacobi) iteration.
     Trapezoidal,
     /// Fixed-step explicit scheme, one force evaluation per step (symplectic Euler:
     /// velocity first, then position with the new velocity), as explicit DEM codes do.
     Explicit,
 }
 
-/// Impact and friction law of one pair of materials (MODEL.md §3–4).
+/// Impact and friction law of one pair of materials (docs/model.md §3–4).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Material {
     /// e_o, the coefficient of restitution at low speed, in [0, 1]. Required.
@@ -33,22 +33,6 @@ impl Material {
     /// A constant-e, frictionless law.
     pub fn elastic(e: f64) -> Self {
         Material { restitution: e, restitution_velocity: f64::INFINITY, restitution_min: 0.0, friction_static: 0.0, friction_dynamic: 0.0 }
-    }
-
-    /// The law of a pair of materials `a`, `b` that has no entry of its own: the arithmetic
-    /// mean of each coefficient, and of 1/v* (so a constant law, v* = ∞, counts as slope 0).
-    /// The mean keeps every range the two laws satisfy (e⁻ ≤ e, μ_d ≤ μ_s), is symmetric, and
-    /// gives a material's own law against itself.
-    pub fn mix(a: &Material, b: &Material) -> Material {
-        let mean = |x: f64, y: f64| if x == y { x } else { 0.5 * (x + y) };
-        let slope = mean(1.0 / a.restitution_velocity, 1.0 / b.restitution_velocity);
-        Material {
-            restitution: mean(a.restitution, b.restitution),
-            restitution_velocity: 1.0 / slope,
-            restitution_min: mean(a.restitution_min, b.restitution_min),
-            friction_static: mean(a.friction_static, b.friction_static),
-            friction_dynamic: mean(a.friction_dynamic, b.friction_dynamic),
-        }
     }
 
     /// Checks ranges; `key` is the scenario table the values came from.
@@ -84,7 +68,7 @@ impl Material {
 pub struct Integrator {
     /// Scheme (default trapezoidal).
     pub scheme: Scheme,
-    /// Adapt Δt (MODEL.md §5); ignored by the explicit scheme (default true).
+    /// Adapt Δt (docs/model.md §6); ignored by the explicit scheme (default true).
     pub adaptive: bool,
     /// First step, or the fixed step [time] (default 1e-4).
     pub dt: f64,

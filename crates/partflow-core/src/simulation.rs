@@ -556,7 +556,7 @@ impl Simulation {
         }
     }
 
-    /// Φ_K of MODEL.md §5, clamped to [0.1, 2] (ε_K can be exactly 0, e.g. free flight).
+    /// Φ_K of docs/model.md §6, clamped to [0.1, 2] (ε_K can be exactly 0, e.g. free flight).
     fn contraction(&self, k: u32, eps: f64, eps0: f64) -> f64 {
         let ip = self.params.integrator;
         if !(eps > 0.0) || !(eps0 > 0.0) {

@@ -1,4 +1,4 @@
-//! Binary impacts, walls and friction against the closed-form laws of MODEL.md §3–4.
+//! Binary impacts, walls and friction against the closed-form laws of docs/model.md §3–4.
 mod common;
 use common::*;
 use partflow_core::*;
