@@ -233,3 +233,89 @@ def test_failing_simulation_costs_inf_and_is_logged(problem_dir, tmp_path):
     assert all(float(r["integrator.dt"]) > 1e-3 for r in bad)
     assert "SimulationError: run: " in (tmp_path / "o" / "errors.log").read_text()
     assert res.best_cost < 1
+
+
+# nine spheres dropped onto the floor of a walled box, far apart (they never meet): the cost
+# of e is smooth, and the walls' restitution is derived from [contact]
+BOUNCE = """
+[run]
+t_end = 0.8
+record_every = 0.02
+[forces]
+gravity = [0, 0, -9.81]
+[domain]
+upper = [0.6, 0.6, 0.5]
+[contact]
+restitution = 0.9
+[[particles]]
+positions = [[0.1, 0.1, 0.3], [0.3, 0.1, 0.35], [0.5, 0.1, 0.4], [0.1, 0.3, 0.25], [0.3, 0.3, 0.3],
+             [0.5, 0.3, 0.35], [0.1, 0.5, 0.4], [0.3, 0.5, 0.45], [0.5, 0.5, 0.3]]
+radius = 0.02
+density = 2500
+[output]
+formats = []
+"""
+
+BOUNCE_PROBLEM = """
+scenario = "base.toml"
+[target]
+series = "target/series.csv"
+quantity = "kinetic_energy"
+[[parameters]]
+key = "contact.restitution"
+lower = 0.2
+upper = 1.0
+"""
+
+
+def test_design_string_means_what_set_means_and_best_toml_reproduces(tmp_path, cli):
+    """A target made with `--set contact.restitution=0.62` (the walls follow [contact]) is
+    recovered within 0.01 with the default GA settings; best.toml pins no derived value, and
+    running it gives the series of `run base.toml --set` with the best value, bit for bit."""
+    write(tmp_path, BOUNCE, "base.toml")
+    r = cli("run", tmp_path / "base.toml", "--set", "contact.restitution=0.62", "--out", tmp_path / "target", "-q")
+    assert r.returncode == 0, r.stderr
+    write(tmp_path, BOUNCE_PROBLEM, "problem.toml")
+    r = cli("identify", tmp_path / "problem.toml", "--out", tmp_path / "fit", "--workers", "2", "-q")
+    assert r.returncode == 0, r.stderr
+    import tomllib
+
+    best = tomllib.loads((tmp_path / "fit" / "best.toml").read_text())
+    e = best["contact"]["restitution"]
+    assert abs(e - 0.62) < 0.01, e
+    assert "walls" not in best["domain"], best["domain"]
+    with open(tmp_path / "fit" / "population.csv") as fh:
+        costs = {float(row["cost"]) for row in csv.DictReader(fh)}
+    assert len(costs) > 10, "every candidate got the same cost: the design string does not reach the walls"
+    r = cli("run", tmp_path / "fit" / "best.toml", "--out", tmp_path / "rerun", "-q")
+    assert r.returncode == 0, r.stderr
+    r = cli("run", tmp_path / "base.toml", "--set", f"contact.restitution={e!r}", "--out", tmp_path / "direct", "-q")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "rerun" / "series.csv").read_bytes() == (tmp_path / "direct" / "series.csv").read_bytes()
+
+
+def test_replicates_average_over_seeds(tmp_path, problem_dir):
+    """`[ga] replicates = k`: each string's cost is the mean over k runs with seeds seed,
+    seed + 1, ...; population.csv gives the cost and its spread."""
+    import math
+
+    from partflow.inverse import evaluate
+
+    text = PROBLEM.format(generations=1, tolerance=1e-9).replace("seed = 0\n", "seed = 0\nreplicates = 3\n")
+    p = Problem.from_toml(write(problem_dir, text, "problem-rep.toml"))
+    assert p.ga["replicates"] == 3
+    res = identify(p, tmp_path / "rep", workers=2, log=None)
+    with open(tmp_path / "rep" / "population.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert set(rows[0]) == {"generation", "contact.restitution", "cost", "cost_spread"} and len(rows) == 8
+    row = rows[0]
+    e = float(row["contact.restitution"])
+    runs = [evaluate(p.scenario, p.keys, [e], p.target_time, p.target, p.weights, replicate=r)[0] for r in range(3)]
+    mean = sum(runs) / 3
+    sd = math.sqrt(sum((c - mean) ** 2 for c in runs) / 2)
+    assert float(row["cost"]) == pytest.approx(mean, rel=1e-12) and float(row["cost_spread"]) == pytest.approx(sd, rel=1e-9)
+    assert sd > 0, "the replicates ran the same seed"
+    assert res.best_cost <= float(row["cost"])
+    for bad in ("replicates = 0", "replicates = 1.5"):
+        with pytest.raises(Exception, match="ga.replicates"):
+            Problem.from_toml(write(problem_dir, text.replace("replicates = 3", bad), "problem-bad.toml"))

@@ -35,14 +35,15 @@ class ProblemError(ScenarioError):
     """Bad problem file or unreachable cluster; ``str(err)`` is ``"<key path>: <what>"``."""
 
 
-GA_DEFAULTS = {"population": 20, "parents": 6, "children": 6, "generations": 50, "tolerance": 1e-3, "seed": 0}
+GA_DEFAULTS = {"population": 20, "parents": 6, "children": 6, "generations": 50, "tolerance": 1e-3, "seed": 0, "replicates": 1}
 
 
 @dataclass
 class Problem:
     """A validated identification problem.
 
-    ``scenario``: the resolved base scenario (dict); ``target_time`` ``[m]`` and
+    ``scenario``: the base scenario as given (dict; a design string is applied to it as
+    ``partflow run --set`` applies overrides, see :func:`design_scenario`); ``target_time`` ``[m]`` and
     ``target`` ``{quantity: [m]}`` the measured series; ``weights`` per quantity;
     ``keys``, ``lower``, ``upper`` ``[d]`` the design variables and their bounds; ``ga`` the
     settings (S, P, K, G, tolerance, seed). ``digest`` identifies the problem for ``--resume``.
@@ -79,7 +80,7 @@ class Problem:
             raise ProblemError("scenario: missing (required)")
         sc_path = base / raw["scenario"]
         try:
-            scenario = Scenario.from_toml(sc_path).data
+            scenario = Scenario.from_toml(sc_path).given
         except ScenarioError as e:
             raise ProblemError(f"scenario ({sc_path.name}): {e}") from None
         tgt = raw.get("target")
@@ -127,7 +128,7 @@ class Problem:
             if k not in GA_DEFAULTS:
                 raise ProblemError(f"ga.{k}: unknown key")
             ga[k] = v
-        for k in ("population", "parents", "children", "generations"):
+        for k in ("population", "parents", "children", "generations", "replicates"):
             if isinstance(ga[k], bool) or not isinstance(ga[k], int) or ga[k] < 1:
                 raise ProblemError(f"ga.{k}: must be an integer ≥ 1")
         if ga["parents"] + ga["children"] > ga["population"]:
@@ -182,24 +183,39 @@ def cost(series: dict[str, np.ndarray], target_time, target: dict[str, np.ndarra
     return c if math.isfinite(c) else math.inf
 
 
-def evaluate(scenario: dict, keys: list[str], values: list[float], target_time, target, weights, threads: int | None = None):
-    """Runs one design string; returns ``(cost, error message or None)``. A failing or
-    non-finite run costs ``inf``."""
+def design_scenario(scenario: dict, keys: list[str], values, t_end_min: float, replicate: int = 0) -> Scenario:
+    """The scenario a design string runs: ``scenario`` (as given) with ``key=value`` for each
+    design variable, exactly as ``partflow run SCENARIO --set key=value`` applies them (so a
+    value derived from a varied key follows it), ``run.t_end`` raised to ``t_end_min`` when the
+    target goes further, and, for replicate r > 0, ``run.seed`` raised by r."""
+    overrides = [f"{k}={float(v)!r}" for k, v in zip(keys, values)]
+    sc = Scenario(_apply_overrides(_copy(scenario), overrides))
+    extra = []
+    if sc.data["run"]["t_end"] < t_end_min:
+        extra.append(f"run.t_end={float(t_end_min)!r}")
+    if replicate:
+        extra.append(f"run.seed={sc.data['run']['seed'] + replicate}")
+    return sc.with_overrides(extra) if extra else sc
+
+
+def evaluate(
+    scenario: dict, keys: list[str], values: list[float], target_time, target, weights, threads: int | None = None, replicate: int = 0
+):
+    """Runs one design string (replicate ``replicate``: its ``run.seed`` raised by that);
+    returns ``(cost, error message or None)``. A failing or non-finite run costs ``inf``."""
     if threads is not None:
         os.environ.setdefault("RAYON_NUM_THREADS", str(threads))
     from .simulation import Simulation
 
     try:
-        overrides = [f"{k}={float(v)!r}" for k, v in zip(keys, values)]
-        sc = Scenario(_apply_overrides(_copy(scenario), overrides))
-        sc.data["run"]["t_end"] = max(sc.data["run"]["t_end"], float(target_time[-1]))
+        sc = design_scenario(scenario, keys, values, float(target_time[-1]), replicate)
         series = Simulation(sc).run()
         return cost(series, target_time, target, weights), None
     except Exception as e:  # noqa: BLE001 - any failure of a candidate is its cost, logged
         return math.inf, f"{type(e).__name__}: {e}"
 
 
-def _evaluate_on_worker(scenario, keys, values, target_time, target, weights, threads_by_host):
+def _evaluate_on_worker(scenario, keys, values, target_time, target, weights, threads_by_host, replicate=0):
     from distributed import get_worker
 
     try:
@@ -207,7 +223,7 @@ def _evaluate_on_worker(scenario, keys, values, target_time, target, weights, th
         threads = threads_by_host.get(host, 1)
     except ValueError:
         threads = 1
-    return evaluate(scenario, keys, values, target_time, target, weights, threads)
+    return evaluate(scenario, keys, values, target_time, target, weights, threads, replicate)
 
 
 @dataclass
@@ -258,7 +274,11 @@ class _Evaluator:
         return {h: max(1, host_cores[h] // per_host[h]) for h in per_host}
 
     def __call__(self, generation: int, strings: list[np.ndarray]):
+        """``(cost, spread, message)`` per string: the mean cost over ``ga.replicates`` runs
+        (separate tasks, seeds seed, seed + 1, ...), their standard deviation, the first
+        failure's message."""
         p = self.problem
+        k = p.ga["replicates"]
         futures = [
             self.client.submit(
                 _evaluate_on_worker,
@@ -269,13 +289,27 @@ class _Evaluator:
                 p.target,
                 p.weights,
                 self.threads_by_host,
-                key=f"partflow-eval-{p.digest[:12]}-{generation}-{i}",
+                r,
+                key=f"partflow-eval-{p.digest[:12]}-{generation}-{i}" + (f"-r{r}" if r else ""),
                 retries=3,
                 pure=False,
             )
             for i, s in enumerate(strings)
+            for r in range(k)
         ]
-        return self.client.gather(futures)
+        got = self.client.gather(futures)
+        out = []
+        for i in range(len(strings)):
+            runs = got[i * k : (i + 1) * k]
+            cs = [float(c) for c, _ in runs]
+            msg = next((m for _, m in runs if m), None)
+            if all(math.isfinite(c) for c in cs):
+                mean = sum(cs) / k
+                spread = math.sqrt(sum((c - mean) ** 2 for c in cs) / (k - 1)) if k > 1 else 0.0
+            else:
+                mean, spread = math.inf, math.inf
+            out.append((mean, spread, msg))
+        return out
 
     def close(self):
         self.client.close()
@@ -326,7 +360,7 @@ def identify(
         with open(out / "generations.csv", "w", newline="") as fh:
             csv.writer(fh).writerow(["generation", "best_cost", "parent_mean_cost", "population_mean_cost", *problem.keys])
         with open(out / "population.csv", "w", newline="") as fh:
-            csv.writer(fh).writerow(["generation", *problem.keys, "cost"])
+            csv.writer(fh).writerow(["generation", *problem.keys, "cost"] + (["cost_spread"] if ga["replicates"] > 1 else []))
     evaluator = None
     try:
         gen = gen0
@@ -337,9 +371,9 @@ def identify(
                 results = evaluator(gen, [pop[i] for i in todo])
                 with open(out / "population.csv", "a", newline="") as fh, open(out / "errors.log", "a") as err:
                     w = csv.writer(fh)
-                    for i, (c, msg) in zip(todo, results):
+                    for i, (c, spread, msg) in zip(todo, results):
                         costs[i] = c = float(c)
-                        w.writerow([gen, *map(repr, map(float, pop[i])), repr(c)])
+                        w.writerow([gen, *map(repr, map(float, pop[i])), repr(c)] + ([repr(float(spread))] if ga["replicates"] > 1 else []))
                         if msg:
                             err.write(f"generation {gen}: {dict(zip(problem.keys, map(float, pop[i])))}: {msg}\n")
             order = sorted(range(S), key=lambda i: (costs[i], i))
@@ -414,7 +448,9 @@ def _atomic_json(path: Path, obj):
 
 
 def _write_best(problem: Problem, best: dict, out: Path):
-    sc = Scenario(_apply_overrides(_copy(problem.scenario), [f"{k}={v!r}" for k, v in best.items()]))
+    """best.toml: the scenario the best string ran (replicate 0), so `partflow run best.toml`
+    gives its series bit for bit."""
+    sc = design_scenario(problem.scenario, list(best), list(best.values()), float(problem.target_time[-1]))
     (out / "best.toml").write_text(sc.to_toml())
 
 
@@ -444,7 +480,6 @@ def _plots(problem: Problem, history, best, out: Path):
     from .simulation import Simulation
 
     sc = Scenario.from_toml(out / "best.toml")
-    sc.data["run"]["t_end"] = max(sc.data["run"]["t_end"], float(problem.target_time[-1]))
     try:
         series = Simulation(sc).run()
     except Exception:  # noqa: BLE001 - a best string that fails has cost inf; plot the target alone

@@ -9,6 +9,7 @@ resolved scenario, and running that again gives the same result. Errors are
 from __future__ import annotations
 
 import copy
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -118,6 +119,9 @@ class Scenario:
     """
 
     def __init__(self, data: dict[str, Any]):
+        #: The scenario as given (after ``--set`` overrides), before any default was filled
+        #: in: overrides and design strings apply to it, so derived values follow them.
+        self.given = copy.deepcopy(data)
         self.data = _resolve(data)
 
     # construction -------------------------------------------------------------------
@@ -138,14 +142,25 @@ class Scenario:
         return cls(_apply_overrides(copy.deepcopy(DEFAULT_SCENARIO), overrides or []))
 
     def with_overrides(self, overrides: list[str]) -> "Scenario":
-        """A copy with ``section.key=value`` overrides applied (values parsed as TOML)."""
-        return Scenario(_apply_overrides(copy.deepcopy(self.data), overrides))
+        """A copy with ``section.key=value`` overrides applied (values parsed as TOML) to the
+        scenario as given, as ``partflow run --set`` applies them: a value derived from an
+        overridden key (the walls' law from ``[contact]``, ``record_every`` from ``t_end``)
+        follows it."""
+        return Scenario(_apply_overrides(copy.deepcopy(self.given), overrides))
 
     # output -------------------------------------------------------------------------
     def to_toml(self) -> str:
-        """The resolved scenario as TOML text; with ``[[materials]]``, followed by every pair's
-        resolved law as comments (derived from the tables above: edit those)."""
-        text = tomli_w.dumps(self.data)
+        """The resolved scenario as TOML text: every key given and every constant default as a
+        key; every value derived from other keys (``record_every`` from ``t_end``, the walls'
+        law from ``[contact]``, a group's density from its material, ...) as a comment
+        after them, so that an edit of the keys it comes from carries over. Reading it back
+        resolves to the same scenario (the same run, bit for bit). With ``[[materials]]``,
+        every pair's resolved law follows as comments too."""
+        pinned, derived = _split(self.given, self.data)
+        text = tomli_w.dumps(pinned)
+        if derived:
+            text += "\n# Derived values, not pinned: each follows the keys it comes from when this file is edited.\n"
+            text += "".join(f"# {k} = {_toml_value(v)}  ({why})\n" for k, v, why in derived)
         if "materials" not in self.data:
             return text
         t = self.laws()
@@ -253,6 +268,78 @@ class Scenario:
         rad = np.concatenate([p[2] for p in parts])
         mass = np.concatenate([p[3] for p in parts])
         return pos, vel, rad, mass
+
+
+#: Where a value that was not given comes from (key pattern → the keys it follows).
+_DERIVED_FROM = {
+    "run.record_every": "run.t_end / 100",
+    "output.every": "run.record_every",
+    "output.checkpoint_every": "run.t_end / 10",
+    "contact.restitution_min": "0 with restitution_velocity",
+    "domain.walls": "[contact], or each material's law",
+    "materials": "[contact]",
+    "interactions": "the mean of the pair's materials",
+    "sources.stop": "run.t_end",
+    "sources.interval": "run.record_every",
+    "sources.count": "rate × (stop − start)",
+    "density": "the group's material",
+    "region": "the domain",
+}
+
+
+def _why(path: str, section: str, key: str) -> str:
+    for pattern in (f"{section}.{key}", section, key):
+        if pattern in _DERIVED_FROM:
+            return "from " + _DERIVED_FROM[pattern]
+    return "default"
+
+
+def _toml_value(v) -> str:
+    """``v`` as an inline TOML value on one line (for the comments of :meth:`Scenario.to_toml`)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return repr(v)
+
+
+def _split(given: dict, data: dict):
+    """(pinned, derived) of resolved ``data`` against what was ``given``: pinned holds every
+    given key and every constant default of the tables; derived lists (key path, value, whence)
+    of the rest, which a reader resolves anew from the pinned keys."""
+    pinned: dict[str, Any] = {}
+    derived: list[tuple[str, Any, str]] = []
+    for section, value in data.items():
+        g = given.get(section) if isinstance(given, dict) else None
+        if isinstance(value, list):
+            entries = []
+            for i, entry in enumerate(value):
+                ge = g[i] if isinstance(g, list) and i < len(g) and isinstance(g[i], dict) else {}
+                entries.append({k: v for k, v in entry.items() if k in ge})
+                derived += [(f"{section}[{i}].{k}", v, _why("", section, k)) for k, v in entry.items() if k not in ge]
+            pinned[section] = entries
+            continue
+        g = g if isinstance(g, dict) else {}
+        defaults = SCHEMA.get(section, {})
+        sec = {}
+        for k, v in value.items():
+            if isinstance(v, dict):  # [domain.walls]: only what was given is pinned
+                gk = g.get(k) if isinstance(g.get(k), dict) else {}
+                if gk:
+                    sec[k] = {x: y for x, y in v.items() if x in gk}
+                derived += [(f"{section}.{k}.{x}", y, _why("", f"{section}.{k}", x)) for x, y in v.items() if x not in gk]
+            elif k in g or defaults.get(k, OPTIONAL) not in (REQUIRED, OPTIONAL):
+                sec[k] = v
+            else:
+                derived.append((f"{section}.{k}", v, _why("", section, k)))
+        pinned[section] = sec
+    return pinned, derived
 
 
 def _radius_range(rad) -> tuple[float, float]:

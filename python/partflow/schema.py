@@ -8,7 +8,6 @@ equilibrium) stay in :mod:`partflow.scenario`, next to the resolution that needs
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 
@@ -26,19 +25,16 @@ REQUIRED = _Mark("REQUIRED")
 OPTIONAL = _Mark("OPTIONAL")
 
 
-@dataclass(frozen=True)
 class Key:
     """One key. ``kind``: number, integer, bool, vec3, bool3, choice, formats, name, table, law
     (a near-field table or false), radius, pair, points, per-particle. ``range``: "> 0", "≥ 0",
-    "[a, b]" or "(a, b]" for numbers."""
+    "[a, b]" or "(a, b]" for numbers. (A plain class: a dataclass would import inspect and a
+    NamedTuple compile its annotations, ~6 ms and ~1 ms of every start.)"""
 
-    name: str
-    default: Any
-    kind: str
-    doc: str
-    unit: str = ""
-    range: str = ""
-    choices: tuple = ()
+    __slots__ = ("name", "default", "kind", "doc", "unit", "range", "choices")
+
+    def __init__(self, name: str, default: Any, kind: str, doc: str, unit: str = "", range: str = "", choices: tuple = ()):
+        self.name, self.default, self.kind, self.doc, self.unit, self.range, self.choices = name, default, kind, doc, unit, range, choices
 
 
 K = Key

@@ -57,7 +57,7 @@ impl Domain {
     /// The wall faces (`2 axis + side`) of the non-periodic axes, in order.
     #[inline(always)]
     pub fn wall_faces(&self) -> impl Iterator<Item = usize> + '_ {
-        (0..6).filter(|&f| !self.periodic[f / 2])
+        (0..3).filter(|&a| !self.periodic[a]).flat_map(|a| [2 * a, 2 * a + 1])
     }
 
     /// Gap between a sphere (centre `r`, radius `rad`) and wall `face` (= 2 axis + side, side

@@ -227,8 +227,11 @@ impl Term {
 /// The smooth forces of a run: gravity first, then the other terms, summed in that order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Forces {
-    /// The terms.
-    pub terms: Vec<Term>,
+    terms: Vec<Term>,
+    // what the step asks every step, from the terms (they do not change after `new`)
+    vary: bool,
+    gravity_only: bool,
+    reach: f64,
 }
 
 impl Forces {
@@ -238,23 +241,31 @@ impl Forces {
         if nearfield.table.iter().any(|x| x.is_some()) {
             terms.push(Term::NearField(nearfield));
         }
-        Forces { terms }
+        let vary = terms.iter().any(|t| t.depends_on_position() || t.depends_on_velocity());
+        let gravity_only = terms.iter().all(|t| matches!(t, Term::Gravity(_)));
+        let reach = terms.iter().map(Term::reach).fold(0.0, f64::max);
+        Forces { terms, vary, gravity_only, reach }
+    }
+
+    /// The terms, in summation order.
+    pub fn terms(&self) -> &[Term] {
+        &self.terms
     }
 
     /// Whether some term changes within a step (then the φ-scheme re-evaluates the forces at
     /// every iterate).
     pub fn vary_within_step(&self) -> bool {
-        self.terms.iter().any(|t| t.depends_on_position() || t.depends_on_velocity())
+        self.vary
     }
 
     /// Whether the forces are m g alone (computed where they are used, no array).
     pub fn gravity_only(&self) -> bool {
-        self.terms.iter().all(|t| matches!(t, Term::Gravity(_)))
+        self.gravity_only
     }
 
     /// The neighbour range the terms need [length].
     pub fn reach(&self) -> f64 {
-        self.terms.iter().map(Term::reach).fold(0.0, f64::max)
+        self.reach
     }
 
     /// The potential energy of the pair terms [energy].

@@ -806,6 +806,7 @@ impl Simulation {
         let nb = &self.nb;
         let prev = &self.prev_contacts;
         let (laws, mat) = (&self.laws, &self.material);
+        let faces: Vec<usize> = dom.wall_faces().collect();
         let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
         const CH: usize = 1024;
         let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
@@ -832,7 +833,7 @@ impl Simulation {
                         dt,
                     ));
                 }
-                for face in dom.wall_faces() {
+                for &face in &faces {
                     out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), ri, rad, vi, mi, skin, dt));
                 }
                 // warm start resting contacts from the last step

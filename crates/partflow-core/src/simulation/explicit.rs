@@ -371,6 +371,7 @@ impl Simulation {
         self.ensure_neighbors(base, s_c);
         let (st, dom, nb) = (&self.state, &self.domain, &self.nb);
         let half = base == 0.0;
+        let faces: Vec<usize> = self.domain.wall_faces().collect();
         let slack = 1.0 + 1e-9;
         let fs = &mut self.fast;
         fs.cand_chunks.resize(n.div_ceil(REFRESH), (Vec::new(), Vec::new()));
@@ -391,7 +392,7 @@ impl Simulation {
                         rsum.push(sum);
                     }
                 }
-                for face in dom.wall_faces() {
+                for &face in &faces {
                     let (gap, _) = dom.wall_gap(ri, rad, face);
                     let a = face / 2;
                     if gap < s_c * slack + 1e-12 * (dom.upper[a] - dom.lower[a]) {
