@@ -147,7 +147,21 @@ pub struct Simulation {
     accel_max: f64,
     rmin: f64,
     rmax: f64,
-    // scratch, rebuilt every step
+    /// The caches: rebuilt when needed, never saved, dropped by a restore.
+    cache: Caches,
+    prev_contacts: Vec<Contact>,
+    prev_dt: f64,
+    /// Run every step through the general pipeline (the reference the fast path is tested
+    /// against).
+    general_pipeline: bool,
+}
+
+/// What a step rebuilds from the state when it needs it (cell list, neighbour rows, contact
+/// candidates, the solver's and the schedules' buffers) and what it remembers to skip work (the
+/// maximum speed, the displacement bound of the rows). Results never depend on it: a restore
+/// drops it whole.
+#[derive(Debug, Clone, Default)]
+struct Caches {
     cells: CellList,
     nb: Neighbors,
     nb_obs: Neighbors,
@@ -156,8 +170,6 @@ pub struct Simulation {
     nb_skin: f64,
     nb_valid: bool,
     sv: Solver,
-    prev_contacts: Vec<Contact>,
-    prev_dt: f64,
     // general pipeline only (allocated on its first use)
     f0: Vec<Vec3>,
     fit: Vec<Vec3>,
@@ -165,11 +177,8 @@ pub struct Simulation {
     v_new: Vec<Vec3>,
     r_it: Vec<Vec3>,
     r_prev: Vec<Vec3>,
-    // explicit fast path
+    // the fast path's
     fast: explicit::Scratch,
-    /// Run every step through the general pipeline (the reference the fast path is tested
-    /// against).
-    general_pipeline: bool,
     /// max |v| of the state, when the last commit computed it (cleared when the state changes).
     vmax_cache: Option<f64>,
     /// max |m g| / m over the particles (the smooth acceleration without a near-field).
@@ -275,25 +284,10 @@ impl Simulation {
             active_contacts: 0,
             rmin,
             rmax,
-            cells: CellList::default(),
-            nb: Neighbors::default(),
-            nb_obs: Neighbors::default(),
-            drift: 0.0,
-            nb_skin: 0.0,
-            nb_valid: false,
-            sv: Solver::default(),
+            cache: Caches::default(),
             prev_contacts: Vec::new(),
             prev_dt: 0.0,
-            f0: Vec::new(),
-            fit: Vec::new(),
-            vf_prev: Vec::new(),
-            v_new: Vec::new(),
-            r_it: Vec::new(),
-            r_prev: Vec::new(),
-            fast: explicit::Scratch::default(),
             general_pipeline: false,
-            vmax_cache: None,
-            gravity_accel: 0.0,
         };
         sim.state_changed();
         if let Some((i, j)) = sim.first_overlap() {
@@ -307,10 +301,10 @@ impl Simulation {
     /// The first overlapping pair `(i, j)`, i < j, if any (overlap beyond 1e-9 of the radius).
     pub fn first_overlap(&mut self) -> Option<(usize, usize)> {
         let st = &self.state;
-        self.cells.build(&st.position, &st.radius, &self.domain, 0.0, 0.0, &mut self.nb_obs);
+        self.cache.cells.build(&st.position, &st.radius, &self.domain, 0.0, 0.0, &mut self.cache.nb_obs);
         let mut best: Option<(usize, usize)> = None;
         for i in 0..st.len() {
-            for &j in self.nb_obs.of(i) {
+            for &j in self.cache.nb_obs.of(i) {
                 let j = j as usize;
                 let d = norm(self.domain.delta(st.position[i], st.position[j]));
                 if d < (st.radius[i] + st.radius[j]) * (1.0 - 1e-9) {
@@ -345,14 +339,14 @@ impl Simulation {
         let obs = observe(&self.state.velocity, &self.state.mass);
         let reach = self.forces.reach();
         let nfe = if reach > 0.0 {
-            self.cells.build(&self.state.position, &self.state.radius, &self.domain, reach, 0.0, &mut self.nb_obs);
+            self.cache.cells.build(&self.state.position, &self.state.radius, &self.domain, reach, 0.0, &mut self.cache.nb_obs);
             let st = &self.state;
             let at = At {
                 position: &st.position,
                 velocity: &st.velocity,
                 mass: &st.mass,
                 material: &self.material,
-                nb: &self.nb_obs,
+                nb: &self.cache.nb_obs,
                 domain: &self.domain,
             };
             self.forces.pair_energy(&at)
@@ -431,7 +425,7 @@ impl Simulation {
             self.added_potential -= add.mass[i] * dot(g, add.position[i]);
             self.added_kinetic += 0.5 * add.mass[i] * dot(add.velocity[i], add.velocity[i]);
         }
-        self.nb_valid = false;
+        self.cache.nb_valid = false;
         self.rmin = self.state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         self.rmax = self.state.radius.iter().cloned().fold(0.0, f64::max);
         self.state_changed();
@@ -470,7 +464,7 @@ impl Simulation {
                 return Ok(self.last);
             }
             // displacement estimate: no particle may move more than half the skin
-            let vmax = match self.vmax_cache {
+            let vmax = match self.cache.vmax_cache {
                 Some(v) => v,
                 None => par::max(self.len(), |i| norm(self.state.velocity[i])),
             };
@@ -614,7 +608,14 @@ impl Simulation {
         let ip = self.params.integrator;
         let (explicit, phi, theta) = self.weights();
         let base = self.forces.reach();
-        for b in [&mut self.f0, &mut self.fit, &mut self.vf_prev, &mut self.v_new, &mut self.r_it, &mut self.r_prev] {
+        for b in [
+            &mut self.cache.f0,
+            &mut self.cache.fit,
+            &mut self.cache.vf_prev,
+            &mut self.cache.v_new,
+            &mut self.cache.r_it,
+            &mut self.cache.r_prev,
+        ] {
             b.resize(n, [0.0; 3]);
         }
         let t0 = Instant::now();
@@ -628,10 +629,10 @@ impl Simulation {
                 velocity: &st.velocity,
                 mass: &st.mass,
                 material: &self.material,
-                nb: &self.nb,
+                nb: &self.cache.nb,
                 domain: &self.domain,
             };
-            self.forces.evaluate(&at, &mut self.f0);
+            self.forces.evaluate(&at, &mut self.cache.f0);
         }
         let t2 = Instant::now();
         self.build_contacts(dt, skin);
@@ -646,8 +647,8 @@ impl Simulation {
         let mut eps0 = 0.0;
         let mut converged = false;
         let mut iterations = 0;
-        self.sv.sum_impulses();
-        self.r_it.copy_from_slice(&self.state.position);
+        self.cache.sv.sum_impulses();
+        self.cache.r_it.copy_from_slice(&self.state.position);
         for k in 1..=kmax {
             iterations = k;
             let ta = Instant::now();
@@ -655,39 +656,40 @@ impl Simulation {
                 // the forces at the last iterate (r^(K−1), v^(K−1))
                 let st = &self.state;
                 let at = At {
-                    position: &self.r_it,
-                    velocity: &self.v_new,
+                    position: &self.cache.r_it,
+                    velocity: &self.cache.v_new,
                     mass: &st.mass,
                     material: &self.material,
-                    nb: &self.nb,
+                    nb: &self.cache.nb,
                     domain: &self.domain,
                 };
-                self.forces.evaluate(&at, &mut self.fit);
+                self.forces.evaluate(&at, &mut self.cache.fit);
             } else if k == 1 {
-                self.fit.copy_from_slice(&self.f0);
+                self.cache.fit.copy_from_slice(&self.cache.f0);
             }
             let tb = Instant::now();
-            std::mem::swap(&mut self.vf_prev, &mut self.sv.v_free);
+            std::mem::swap(&mut self.cache.vf_prev, &mut self.cache.sv.v_free);
             {
-                let (v, m, f0, fit) = (&self.state.velocity, &self.state.mass, &self.f0, &self.fit);
-                par::fill(&mut self.sv.v_free, |i| integrate::v_free(v[i], m[i], fit[i], f0[i], dt, phi));
+                let (v, m, f0, fit) = (&self.state.velocity, &self.state.mass, &self.cache.f0, &self.cache.fit);
+                par::fill(&mut self.cache.sv.v_free, |i| integrate::v_free(v[i], m[i], fit[i], f0[i], dt, phi));
             }
             // inner projected-Jacobi sweeps: the contact impulses converge for this iterate's
             // smooth forces (their convergence rate does not improve with a smaller step)
             // The first sweep visits every candidate; isolated contacts (no particle in two)
             // are then solved exactly, and later sweeps visit only the coupled ones.
-            self.sweeps_total += self.sv.solve(&self.state.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, k == 1) as u64;
+            self.sweeps_total +=
+                self.cache.sv.solve(&self.state.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, k == 1) as u64;
             let tc = Instant::now();
             {
-                let (m, v_free, imp) = (&self.state.mass, &self.sv.v_free, &self.sv.imp);
-                par::fill(&mut self.v_new, |i| integrate::v_end(v_free[i], imp[i], m[i]));
+                let (m, v_free, imp) = (&self.state.mass, &self.cache.sv.v_free, &self.cache.sv.imp);
+                par::fill(&mut self.cache.v_new, |i| integrate::v_end(v_free[i], imp[i], m[i]));
             }
-            std::mem::swap(&mut self.r_prev, &mut self.r_it);
+            std::mem::swap(&mut self.cache.r_prev, &mut self.cache.r_it);
             {
-                let (r, v, vn) = (&self.state.position, &self.state.velocity, &self.v_new);
-                par::fill(&mut self.r_it, |i| integrate::moved(r[i], vn[i], v[i], dt, theta));
+                let (r, v, vn) = (&self.state.position, &self.state.velocity, &self.cache.v_new);
+                par::fill(&mut self.cache.r_it, |i| integrate::moved(r[i], vn[i], v[i], dt, theta));
             }
-            let (r, ri, rp) = (&self.state.position, &self.r_it, &self.r_prev);
+            let (r, ri, rp) = (&self.state.position, &self.cache.r_it, &self.cache.r_prev);
             // K = 1: the whole first move; later: the change the smooth forces make (the
             // contact impulses are converged by the sweeps above, which a smaller step does
             // not speed up, so they do not drive the step size)
@@ -696,7 +698,7 @@ impl Simulation {
             } else if k == 1 {
                 par::sum(n, |i| norm(sub(ri[i], rp[i])))
             } else {
-                let (vf, vp) = (&self.sv.v_free, &self.vf_prev);
+                let (vf, vp) = (&self.cache.sv.v_free, &self.cache.vf_prev);
                 dt * theta * par::sum(n, |i| norm(sub(vf[i], vp[i])))
             };
             let den = if explicit { 1.0 } else { par::sum(n, |i| norm(sub(ri[i], r[i]))) };
@@ -717,7 +719,7 @@ impl Simulation {
             }
         }
         let te = Instant::now();
-        let vsum = par::sum(n, |i| self.v_new[i][0] + self.v_new[i][1] + self.v_new[i][2]);
+        let vsum = par::sum(n, |i| self.cache.v_new[i][0] + self.cache.v_new[i][1] + self.cache.v_new[i][2]);
         if !vsum.is_finite() {
             return Ok(Attempt::NonFinite);
         }
@@ -725,7 +727,7 @@ impl Simulation {
             return Ok(Attempt::Unconverged { eps, eps0 });
         }
         let max_disp = {
-            let (r, ri) = (&self.state.position, &self.r_it);
+            let (r, ri) = (&self.state.position, &self.cache.r_it);
             par::max(n, |i| norm(sub(ri[i], r[i])))
         };
         if max_disp >= 0.5 * skin {
@@ -735,7 +737,7 @@ impl Simulation {
             self.unconverged += 1;
         }
         self.commit(dt);
-        self.drift += self.drift_step(max_disp);
+        self.cache.drift += self.drift_step(max_disp);
         self.times.integration += te.elapsed().as_secs_f64();
         Ok(Attempt::Accepted { iterations, eps, eps0 })
     }
@@ -745,7 +747,7 @@ impl Simulation {
     /// every pair this step can need; otherwise they are rebuilt with a wider skin (a Verlet
     /// list). Rows are sorted, so results do not depend on when they were built.
     fn ensure_neighbors(&mut self, base: f64, skin: f64) {
-        if self.nb_valid && 2.0 * self.drift + skin <= self.nb_skin {
+        if self.cache.nb_valid && 2.0 * self.cache.drift + skin <= self.cache.nb_skin {
             return;
         }
         // margin: at least 0.3 R_min, and twice the skin for large steps (rebuilds every few
@@ -753,14 +755,14 @@ impl Simulation {
         let wide = (skin + (0.3 * self.rmin).max(2.0 * skin)).min(self.periodic_room(base)).max(skin);
         if base > 0.0 {
             // the force terms read every neighbour of a particle
-            self.cells.build(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.nb);
+            self.cache.cells.build(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.cache.nb);
         } else {
             // only the contact scan reads the rows, and it visits each pair once
-            self.cells.build_half(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.nb);
+            self.cache.cells.build_half(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.cache.nb);
         }
-        self.nb_skin = wide;
-        self.nb_valid = true;
-        self.drift = 0.0;
+        self.cache.nb_skin = wide;
+        self.cache.nb_valid = true;
+        self.cache.drift = 0.0;
         self.rebuilds += 1;
     }
 
@@ -768,32 +770,30 @@ impl Simulation {
     fn commit(&mut self, dt: f64) {
         let n = self.len();
         let g = self.params.gravity;
-        let v1 = &self.v_new;
-        let cs = &self.sv.contacts;
-        let by_first =
-            |k: usize| sum_by_first(cs, &self.sv.pc_start, &self.sv.pc_list, &|c: &Contact| contact_energy(c, pair_of(c, &|i| v1[i]))[k]);
+        let v1 = &self.cache.v_new;
+        let cs = &self.cache.sv.contacts;
+        let by_first = |k: usize| {
+            sum_by_first(cs, &self.cache.sv.pc_start, &self.cache.sv.pc_list, &|c: &Contact| contact_energy(c, pair_of(c, &|i| v1[i]))[k])
+        };
         let [impact, correction, friction] = [0, 1, 2].map(by_first);
-        let (m, r, ri) = (&self.state.mass, &self.state.position, &self.r_it);
+        let (m, r, ri) = (&self.state.mass, &self.state.position, &self.cache.r_it);
         let dpg = -par::sum(n, |i| m[i] * dot(g, sub(ri[i], r[i])));
         self.ledger.impact += impact;
         self.ledger.friction += friction;
         self.ledger.correction += correction;
         self.ledger.gravity_potential_change += dpg;
         // largest smooth acceleration, for the next step's displacement estimate
-        let (f0, mm) = (&self.f0, &self.state.mass);
+        let (f0, mm) = (&self.cache.f0, &self.state.mass);
         self.accel_max = par::max(n, |i| norm(f0[i]) / mm[i]);
         let dom = self.domain;
-        std::mem::swap(&mut self.state.velocity, &mut self.v_new);
+        std::mem::swap(&mut self.state.velocity, &mut self.cache.v_new);
         {
-            let ri = &self.r_it;
+            let ri = &self.cache.r_it;
             par::fill(&mut self.state.position, |i| dom.wrap(ri[i]));
         }
         self.time += dt;
-        // keep the contacts that carried an impulse (sorted by (i, j): the warm starts look them up)
-        self.prev_contacts.clear();
-        self.prev_contacts.extend(self.sv.contacts.iter().filter(|c| c.lambda > 0.0).copied());
-        self.active_contacts = self.prev_contacts.len();
-        self.vmax_cache = None;
+        self.keep_contacts(|i| i);
+        self.cache.vmax_cache = None;
         self.prev_dt = dt;
     }
 
@@ -803,7 +803,7 @@ impl Simulation {
         let n = self.len();
         let st = &self.state;
         let dom = &self.domain;
-        let nb = &self.nb;
+        let nb = &self.cache.nb;
         let prev = &self.prev_contacts;
         let (laws, mat) = (&self.laws, &self.material);
         let faces: Vec<usize> = dom.wall_faces().collect();
@@ -852,21 +852,43 @@ impl Simulation {
             }
             out
         });
-        self.sv.contacts.clear();
+        self.cache.sv.contacts.clear();
         for ch in chunks {
-            self.sv.contacts.extend(ch);
+            self.cache.sv.contacts.extend(ch);
         }
-        self.sv.index(n);
+        self.cache.sv.index(n);
+    }
+
+    /// Forgets every cache (a restored run rebuilds them; results never depend on them).
+    fn drop_caches(&mut self) {
+        self.cache = Caches::default();
+        self.state_changed();
+    }
+
+    /// Keeps the contacts of the accepted step that carried an impulse, as the next step's
+    /// warm starts and for `last_contacts` (sorted by (i, j); `index` maps the solver's
+    /// particle numbering to the state's).
+    fn keep_contacts(&mut self, index: impl Fn(u32) -> u32) {
+        self.prev_contacts.clear();
+        self.prev_contacts.extend(self.cache.sv.contacts.iter().filter(|c| c.lambda > 0.0).map(|c| {
+            let mut c = *c;
+            c.i = index(c.i);
+            if !c.is_wall() {
+                c.j = index(c.j);
+            }
+            c
+        }));
+        self.active_contacts = self.prev_contacts.len();
     }
 
     /// Call after changing `state` by hand between steps: drops what the last step cached
     /// about it.
     pub fn state_changed(&mut self) {
-        self.vmax_cache = None;
-        self.fast.cand_skin = 0.0;
-        self.nb_valid = false;
+        self.cache.vmax_cache = None;
+        self.cache.fast.cand_skin = 0.0;
+        self.cache.nb_valid = false;
         let (g, m) = (self.params.gravity, &self.state.mass);
-        self.gravity_accel = par::max(self.state.len(), |i| norm([m[i] * g[0], m[i] * g[1], m[i] * g[2]]) / m[i]);
+        self.cache.gravity_accel = par::max(self.state.len(), |i| norm([m[i] * g[0], m[i] * g[1], m[i] * g[2]]) / m[i]);
     }
 
     /// A bound on the displacement of a step whose largest displacement was computed as `d`
@@ -883,12 +905,12 @@ impl Simulation {
             v.capacity() * std::mem::size_of::<T>()
         }
         let st = &self.state;
-        let sv = &self.sv;
-        let fs = &self.fast;
+        let sv = &self.cache.sv;
+        let fs = &self.cache.fast;
         vec![
             ("state", b(&st.position) + b(&st.velocity) + b(&st.radius) + b(&st.mass)),
-            ("cell list", self.cells.heap_bytes()),
-            ("neighbour rows", b(&self.nb.start) + b(&self.nb.list) + b(&self.nb_obs.start) + b(&self.nb_obs.list)),
+            ("cell list", self.cache.cells.heap_bytes()),
+            ("neighbour rows", b(&self.cache.nb.start) + b(&self.cache.nb.list) + b(&self.cache.nb_obs.start) + b(&self.cache.nb_obs.list)),
             ("contacts", b(&sv.contacts) + b(&self.prev_contacts) + fs.chunks.iter().map(b).sum::<usize>() + b(&fs.chunks)),
             (
                 "contact solver",
@@ -902,7 +924,15 @@ impl Simulation {
                     + b(&sv.imp_rest)
                     + sv.scratch_bytes(),
             ),
-            ("general pipeline", b(&self.f0) + b(&self.fit) + b(&self.vf_prev) + b(&self.v_new) + b(&self.r_it) + b(&self.r_prev)),
+            (
+                "general pipeline",
+                b(&self.cache.f0)
+                    + b(&self.cache.fit)
+                    + b(&self.cache.vf_prev)
+                    + b(&self.cache.v_new)
+                    + b(&self.cache.r_it)
+                    + b(&self.cache.r_prev),
+            ),
             ("explicit path", fs.heap_bytes()),
         ]
     }

@@ -171,7 +171,7 @@ impl Simulation {
             };
         }
         self.prev_contacts = prev;
-        self.state_changed();
+        self.drop_caches();
         Ok(())
     }
 }

@@ -262,18 +262,18 @@ impl Simulation {
         self.ensure_candidates(base, skin);
         let t1 = Instant::now();
         let amax = if !gravity_only {
-            self.f0.resize(n, [0.0; 3]);
+            self.cache.f0.resize(n, [0.0; 3]);
             let st = &self.state;
             let at = At {
                 position: &st.position,
                 velocity: &st.velocity,
                 mass: &st.mass,
                 material: &self.material,
-                nb: &self.nb,
+                nb: &self.cache.nb,
                 domain: &self.domain,
             };
-            self.forces.evaluate(&at, &mut self.f0);
-            let (f0, m) = (&self.f0, &self.state.mass);
+            self.forces.evaluate(&at, &mut self.cache.f0);
+            let (f0, m) = (&self.cache.f0, &self.state.mass);
             // a non-finite force must not slip through max (which ignores NaN): it sends the
             // step to the buffered pass, which checks everything
             if par::sum(n, |i| f0[i][0] + f0[i][1] + f0[i][2]).is_finite() {
@@ -282,13 +282,13 @@ impl Simulation {
                 f64::NAN
             }
         } else {
-            self.gravity_accel
+            self.cache.gravity_accel
         };
         let t2 = Instant::now();
         self.scan_contacts(dt, skin, dt * (vmax + dt * amax), phi, theta);
         self.localize(dt, phi);
-        self.sv.sum_impulses();
-        self.sweeps_total += self.sv.solve(&self.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, true) as u64;
+        self.cache.sv.sum_impulses();
+        self.sweeps_total += self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, true) as u64;
         let (mut finite, mut max_contact) = self.contact_moves(dt, theta);
         let (mut iterations, mut eps, mut eps0) = (1, 0.0, 0.0);
         if !explicit && finite {
@@ -300,7 +300,8 @@ impl Simulation {
             if !den.is_finite() {
                 finite = false;
             } else if eps0 > ip.tol && ip.target_iterations >= 2 {
-                self.sweeps_total += self.sv.solve(&self.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, false) as u64;
+                self.sweeps_total +=
+                    self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, false) as u64;
                 (finite, max_contact) = self.contact_moves(dt, theta);
                 (iterations, eps) = (2, 0.0);
             }
@@ -338,20 +339,20 @@ impl Simulation {
             // particles' end speeds and the others' free flight (checked when it is used)
             let close_next = if gravity_only {
                 let dt_b = if ip.adaptive { ip.dt_max.max(dt) } else { ip.dt.max(dt) };
-                let v_b = self.fast.v_end.iter().map(|&v| norm(v)).fold(vmax + dt * amax, f64::max) * (1.0 + 1e-6);
+                let v_b = self.cache.fast.v_end.iter().map(|&v| norm(v)).fold(vmax + dt * amax, f64::max) * (1.0 + 1e-6);
                 Some(2.0 * dt_b * (v_b + dt_b * amax) * (1.0 + 1e-6))
             } else {
                 None
             };
             self.state_pass(dt, phi, theta, close_next);
             if close_next.is_some() {
-                self.fast.near_steps = Some(self.steps + 1);
+                self.cache.fast.near_steps = Some(self.steps + 1);
             }
             self.commit_explicit(dt, amax, self.drift_step(max_contact).max(others));
             Attempt::Accepted { iterations, eps, eps0 }
         };
-        for &p in &self.fast.glob {
-            self.fast.local[p as usize] = NONE;
+        for &p in &self.cache.fast.glob {
+            self.cache.fast.local[p as usize] = NONE;
         }
         self.times.integration += t3.elapsed().as_secs_f64();
         Ok(outcome)
@@ -360,7 +361,7 @@ impl Simulation {
     /// Keeps the candidate list valid: every pair and wall with a gap below `skin` now is in
     /// it. Taken with a gap s_c > skin, it stays valid while 2 × drift + skin ≤ s_c.
     fn ensure_candidates(&mut self, base: f64, skin: f64) {
-        let fs = &self.fast;
+        let fs = &self.cache.fast;
         if fs.cand_skin > 0.0 && 2.0 * fs.cand_drift + skin <= fs.cand_skin {
             return;
         }
@@ -369,11 +370,11 @@ impl Simulation {
         // gas: 16 → 10 rebuilds, ~9 % less time than with s_c − s ≥ s; 3 s gained nothing)
         let s_c = (skin + (2.0 * skin).max(0.05 * self.rmin)).min(self.periodic_room(base)).max(skin);
         self.ensure_neighbors(base, s_c);
-        let (st, dom, nb) = (&self.state, &self.domain, &self.nb);
+        let (st, dom, nb) = (&self.state, &self.domain, &self.cache.nb);
         let half = base == 0.0;
         let faces: Vec<usize> = self.domain.wall_faces().collect();
         let slack = 1.0 + 1e-9;
-        let fs = &mut self.fast;
+        let fs = &mut self.cache.fast;
         fs.cand_chunks.resize(n.div_ceil(REFRESH), (Vec::new(), Vec::new()));
         fs.cand_chunks.truncate(n.div_ceil(REFRESH));
         par::update_blocks(&mut fs.cand_chunks, 4 * n, |ch, (out, rsum)| {
@@ -434,11 +435,11 @@ impl Simulation {
     fn scan_contacts(&mut self, dt: f64, skin: f64, reach: f64, phi: f64, theta: f64) {
         let (st, dom, prev) = (&self.state, &self.domain, &self.prev_contacts);
         let (m, g) = (&st.mass, self.params.gravity);
-        let f0 = if self.forces.gravity_only() { None } else { Some(&self.f0[..]) };
+        let f0 = if self.forces.gravity_only() { None } else { Some(&self.cache.f0[..]) };
         let (laws, mat) = (&self.laws, &self.material);
         let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
         let close = 2.0 * reach * (1.0 + 1e-6);
-        let fs = &mut self.fast;
+        let fs = &mut self.cache.fast;
         // The state pass left the candidates that a filter with `near_close` ≥ close keeps:
         // every other one is farther than the filter below (and not last step's contact),
         // so going through `near` and last step's contacts finds the same contacts.
@@ -526,9 +527,9 @@ impl Simulation {
                 }
             }
         });
-        self.sv.contacts.clear();
+        self.cache.sv.contacts.clear();
         for ch in &fs.chunks {
-            self.sv.contacts.extend_from_slice(ch);
+            self.cache.sv.contacts.extend_from_slice(ch);
         }
     }
 
@@ -536,13 +537,13 @@ impl Simulation {
     /// the solver on just those: masses, free velocities, contact rows.
     fn localize(&mut self, dt: f64, phi: f64) {
         let n = self.len();
-        let fs = &mut self.fast;
+        let fs = &mut self.cache.fast;
         if fs.local.len() != n {
             fs.local.clear();
             fs.local.resize(n, NONE);
         }
         fs.glob.clear();
-        for c in &mut self.sv.contacts {
+        for c in &mut self.cache.sv.contacts {
             for p in [&mut c.i, &mut c.j] {
                 if *p >= WALL {
                     continue;
@@ -556,21 +557,21 @@ impl Simulation {
             }
         }
         let (st, g) = (&self.state, self.params.gravity);
-        let f0 = if self.forces.gravity_only() { None } else { Some(&self.f0[..]) };
+        let f0 = if self.forces.gravity_only() { None } else { Some(&self.cache.f0[..]) };
         fs.mass.clear();
         fs.mass.extend(fs.glob.iter().map(|&p| st.mass[p as usize]));
-        self.sv.index(fs.glob.len());
+        self.cache.sv.index(fs.glob.len());
         for (l, &p) in fs.glob.iter().enumerate() {
             let p = p as usize;
-            self.sv.v_free[l] = v_free(st.velocity[p], st.mass[p], force(f0, &st.mass, g, p), dt, phi);
+            self.cache.sv.v_free[l] = v_free(st.velocity[p], st.mass[p], force(f0, &st.mass, g, p), dt, phi);
         }
     }
 
     /// End velocity and position of the contact particles; returns whether all are finite and
     /// the largest move among them.
     fn contact_moves(&mut self, dt: f64, theta: f64) -> (bool, f64) {
-        let fs = &mut self.fast;
-        let (st, vf, imp) = (&self.state, &self.sv.v_free, &self.sv.imp);
+        let fs = &mut self.cache.fast;
+        let (st, vf, imp) = (&self.state, &self.cache.sv.v_free, &self.cache.sv.imp);
         fs.v_end.clear();
         fs.r_end.clear();
         let (mut finite, mut max2) = (true, 0.0f64);
@@ -590,9 +591,9 @@ impl Simulation {
     /// Σ |r¹ − r| over all particles after the first iteration, in the general pipeline's
     /// blocks and order (particles without contacts move by their free velocity).
     fn first_move_sum(&self, dt: f64, phi: f64, theta: f64) -> f64 {
-        let (st, fs, g) = (&self.state, &self.fast, self.params.gravity);
+        let (st, fs, g) = (&self.state, &self.cache.fast, self.params.gravity);
         let (m, local, r_end) = (&st.mass, &fs.local, &fs.r_end);
-        let f0 = if self.forces.gravity_only() { None } else { Some(&self.f0[..]) };
+        let f0 = if self.forces.gravity_only() { None } else { Some(&self.cache.f0[..]) };
         par::sum(st.len(), |i| {
             let r = st.position[i];
             let ri = match local[i] {
@@ -617,12 +618,12 @@ impl Simulation {
     /// segment are tested after the pass. The list is the same for any number of segments.
     fn state_pass(&mut self, dt: f64, phi: f64, theta: f64, close_next: Option<f64>) {
         let n = self.len();
-        let fs = &mut self.fast;
+        let fs = &mut self.cache.fast;
         let (dom, g) = (&self.domain, self.params.gravity);
         let st = &mut self.state;
         let (pos, vel, m) = (&mut st.position, &mut st.velocity, &st.mass);
         let (local, v_end, r_end, cand, rsum, trail) = (&fs.local, &fs.v_end, &fs.r_end, &fs.cand, &fs.cand_rsum, fs.trail);
-        let f0 = if self.forces.gravity_only() { None } else { Some(&self.f0[..]) };
+        let f0 = if self.forces.gravity_only() { None } else { Some(&self.cache.f0[..]) };
         // without forces v_free = v + Δt/m (0·0 + 1·0) = v + 0 exactly (for g = +0 bits)
         let free = f0.is_none() && g.iter().all(|x| x.to_bits() == 0);
         let gravity = g != [0.0; 3];
@@ -753,7 +754,7 @@ impl Simulation {
     /// new buffers, the exact largest move, then accept (swap) or reject.
     fn buffered_update(&mut self, dt: f64, skin: f64, amax: f64, phi: f64, theta: f64, it: (u32, f64, f64)) -> Attempt {
         let saved = (self.state.position.clone(), self.state.velocity.clone());
-        self.fast.near_steps = None;
+        self.cache.fast.near_steps = None;
         self.state_pass(dt, phi, theta, None);
         let max_disp = {
             let (r0, v0, vn) = (&saved.0, &saved.1, &self.state.velocity);
@@ -776,8 +777,8 @@ impl Simulation {
     /// contacts) after the state pass has made the new state.
     fn commit_explicit(&mut self, dt: f64, amax: f64, moved_at_most: f64) {
         let n = self.len();
-        let fs = &self.fast;
-        let (cs, glob, v1) = (&self.sv.contacts, &fs.glob, &fs.v_end);
+        let fs = &self.cache.fast;
+        let (cs, glob, v1) = (&self.cache.sv.contacts, &fs.glob, &fs.v_end);
         // Σ over particles in blocks of 4096 of Σ over their first contacts: par::sum's
         // grouping, without the particles that have none (they add exact zeros)
         let nb = n.div_ceil(BLOCK);
@@ -808,21 +809,14 @@ impl Simulation {
             self.ledger.gravity_potential_change += -b.iter().map(|o| o.gravity_work).sum::<f64>();
         }
         self.accel_max = amax;
-        self.vmax_cache = Some(b.iter().map(|o| o.vmax2).fold(0.0, f64::max).sqrt());
-        self.drift += moved_at_most;
-        self.fast.cand_drift += moved_at_most;
+        self.cache.vmax_cache = Some(b.iter().map(|o| o.vmax2).fold(0.0, f64::max).sqrt());
+        self.cache.drift += moved_at_most;
+        self.cache.fast.cand_drift += moved_at_most;
         self.time += dt;
-        let fs = &self.fast;
-        self.prev_contacts.clear();
-        self.prev_contacts.extend(self.sv.contacts.iter().filter(|c| c.lambda > 0.0).map(|c| {
-            let mut c = *c;
-            c.i = fs.glob[c.i as usize];
-            if !c.is_wall() {
-                c.j = fs.glob[c.j as usize];
-            }
-            c
-        }));
-        self.active_contacts = self.prev_contacts.len();
+        // the compact contacts back in the state's numbering
+        let glob = std::mem::take(&mut self.cache.fast.glob);
+        self.keep_contacts(|l| glob[l as usize]);
+        self.cache.fast.glob = glob;
         self.prev_dt = dt;
     }
 }
