@@ -16,8 +16,30 @@ import sys as _sys
 if "numpy" not in _sys.modules:
     _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from .scenario import DEFAULT_SCENARIO, Scenario, ScenarioError  # noqa: E402
-from .simulation import SERIES_COLUMNS, Simulation, SimulationError  # noqa: E402
-
 __all__ = ["Scenario", "ScenarioError", "Simulation", "SimulationError", "SERIES_COLUMNS", "DEFAULT_SCENARIO"]
 __version__ = "0.1.0"
+
+_WHERE = {
+    "Scenario": "scenario",
+    "ScenarioError": "scenario",
+    "DEFAULT_SCENARIO": "scenario",
+    "Simulation": "simulation",
+    "SimulationError": "simulation",
+    "SERIES_COLUMNS": "records",
+}
+
+
+def __getattr__(name):
+    # (loaded on first use: `partflow` on the command line reaches its own Ctrl-C handling
+    # before the heavier modules load, and a bare `import partflow` stays cheap)
+    if name in _WHERE:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_WHERE[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'partflow' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_WHERE))

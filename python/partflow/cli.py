@@ -52,6 +52,11 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stdout = open(os.devnull, "w")
         return 0
+    except KeyboardInterrupt:
+        # Ctrl-C outside the run loop (start-up, set-up, plotting): no traceback; what was
+        # written stays (the loop itself checkpoints and exits 130 on its own)
+        print("partflow: interrupted", file=sys.stderr)
+        return 130
 
 
 def _main(argv: list[str] | None = None) -> int:
@@ -105,6 +110,9 @@ def _run(args, resume: bool = False) -> int:
         os.remove(probe)
     except OSError as e:
         return _fail(f"--out {out}: cannot write there ({e.strerror})")
+    lock = _lock(out)
+    if lock is None:
+        return _fail(f"--out {out}: another partflow command is running in it (its lock is {out}/.partflow.lock)")
     if not args.quiet:
         what = f"resuming at t = {sim.time:.6g}" if resume else f"{sim.n} particles"
         print(f"partflow: {what}, t_end = {sc['run']['t_end']:g}, output in {out}")
@@ -114,6 +122,8 @@ def _run(args, resume: bool = False) -> int:
         from .runner import Runner
 
         Runner(sim, out, progress=not args.quiet and sys.stdout.isatty(), append=resume).run()
+    except ScenarioError as e:  # a damaged output refused before anything was changed
+        return _fail(str(e))
     except SimulationError as e:
         code = _fail(str(e) + "; outputs so far kept", 1)
     except Interrupted as e:
@@ -129,6 +139,20 @@ def _run(args, resume: bool = False) -> int:
     if not args.quiet:
         print(format_summary(s))
     return code
+
+
+def _lock(out):
+    """An exclusive lock on ``out`` for this process (released when it ends, even by kill -9),
+    or None when another partflow command holds it."""
+    import fcntl
+
+    fh = open(os.path.join(out, ".partflow.lock"), "a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        fh.close()
+        return None
+    return fh
 
 
 def _plot(args) -> int:
@@ -159,7 +183,12 @@ def _info(args) -> int:
     try:
         with open(p) as fh:
             s = json.load(fh)
-    except ValueError:
+        if not isinstance(s, dict) or not isinstance(s.get("time"), (int, float)):
+            raise ValueError
+        from .simulation import format_summary as _fs
+
+        _fs(s)
+    except (ValueError, KeyError, TypeError, OSError, RecursionError):
         return _fail(f"info: {p} is corrupted")
     import tomllib
 

@@ -78,6 +78,8 @@ class Problem:
                 raise ProblemError(f"{k}: unknown key")
         if "scenario" not in raw:
             raise ProblemError("scenario: missing (required)")
+        if not isinstance(raw["scenario"], str):
+            raise ProblemError(f"scenario: expected a file name, got {raw['scenario']!r}")
         sc_path = base / raw["scenario"]
         try:
             scenario = Scenario.from_toml(sc_path).given
@@ -86,6 +88,12 @@ class Problem:
         tgt = raw.get("target")
         if not isinstance(tgt, dict) or "series" not in tgt:
             raise ProblemError("target.series: missing (required)")
+        if not isinstance(tgt["series"], str):
+            raise ProblemError(f"target.series: expected a file name, got {tgt['series']!r}")
+        if "quantity" in tgt and not isinstance(tgt["quantity"], str):
+            raise ProblemError(f"target.quantity: expected a series column name, got {tgt['quantity']!r}")
+        if "quantities" in tgt and not (isinstance(tgt["quantities"], dict) and tgt["quantities"]):
+            raise ProblemError("target.quantities: expected a table of column = weight, e.g. { kinetic_energy = 1.0 }")
         for k in tgt:
             if k not in ("series", "quantity", "quantities"):
                 raise ProblemError(f"target.{k}: unknown key")
@@ -102,10 +110,12 @@ class Problem:
                 raise ProblemError(f"target.quantity: {q!r} is not a series column")
         t, target = _read_series(base / tgt["series"], list(weights))
         params = raw.get("parameters")
-        if not isinstance(params, list) or not params:
+        if not isinstance(params, list) or not params or not all(isinstance(p, dict) for p in params):
             raise ProblemError("parameters: at least one [[parameters]] entry is required")
         keys, lo, hi = [], [], []
         for i, p in enumerate(params):
+            if "key" in p and not isinstance(p["key"], str):
+                raise ProblemError(f'parameters[{i}].key: expected a scenario key such as "contact.restitution", got {p["key"]!r}')
             for k in p:
                 if k not in ("key", "lower", "upper"):
                     raise ProblemError(f"parameters[{i}].{k}: unknown key")
@@ -124,6 +134,8 @@ class Problem:
             lo.append(float(a))
             hi.append(float(b))
         ga = dict(GA_DEFAULTS)
+        if not isinstance(raw.get("ga", {}), dict):
+            raise ProblemError("ga: expected a table")
         for k, v in raw.get("ga", {}).items():
             if k not in GA_DEFAULTS:
                 raise ProblemError(f"ga.{k}: unknown key")
@@ -137,7 +149,15 @@ class Problem:
             raise ProblemError("ga.children: at most parents (children come from ranked parent pairs)")
         if ga["parents"] < 2:
             raise ProblemError("ga.parents: must be ≥ 2")
-        ga["tolerance"] = float(ga["tolerance"])
+        tol = ga["tolerance"]
+        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (tol >= 0 and math.isfinite(tol)):
+            raise ProblemError(f"ga.tolerance: expected a finite number ≥ 0, got {tol!r}")
+        ga["tolerance"] = float(tol)
+        if isinstance(ga["seed"], bool) or not isinstance(ga["seed"], int) or not 0 <= ga["seed"] < 2**63:
+            raise ProblemError(f"ga.seed: expected an integer in [0, 2^63), got {ga['seed']!r}")
+        for k in ("population", "generations", "replicates"):
+            if ga[k] > 10**6:
+                raise ProblemError(f"ga.{k}: {ga[k]} is beyond 10^6 (each is a whole simulation)")
         digest = hashlib.sha256(
             (digest_text or json.dumps(raw, sort_keys=True, default=str).encode())
             + json.dumps([t.tolist(), {k: v.tolist() for k, v in target.items()}]).encode()

@@ -112,7 +112,8 @@ def snapshot_plot(final: dict, path: Path, domain=None):
     """3D view of a state coloured by speed."""
     plt = _pyplot()
     pos = np.stack([final["x"], final["y"], final["z"]], axis=1)
-    speed = np.sqrt(final["vx"] ** 2 + final["vy"] ** 2 + final["vz"] ** 2)
+    with np.errstate(all="ignore"):
+        speed = np.sqrt(final["vx"] ** 2 + final["vy"] ** 2 + final["vz"] ** 2)
     radius = final["radius"]
     n = len(radius)
     fig = plt.figure(figsize=(6, 6))
@@ -168,7 +169,8 @@ def movie(run_dir: str | Path, fps: int = 10) -> Path:
         vel = f["particles/all/velocity/value"][:]
         times = f["particles/all/position/time"][:]
         radius = f["particles/all/radius"][:]
-    speed = np.linalg.norm(vel, axis=2)
+    with np.errstate(all="ignore"):
+        speed = np.linalg.norm(vel, axis=2)
     vmax = max(float(speed.max()), 1e-12)
     fig = plt.figure(figsize=(5, 5))
     ax = fig.add_subplot(projection="3d")

@@ -51,12 +51,17 @@ def read_checkpoint(path: Path) -> tuple[dict, bytes]:
     (n,) = struct.unpack("<I", data[4:8])
     try:
         header = json.loads(data[8 : 8 + n])
-    except ValueError:
+    except (ValueError, RecursionError):
         raise ScenarioError(f"resume: {path} is corrupted") from None
+    if not isinstance(header, dict):
+        raise ScenarioError(f"resume: {path} is corrupted (its header is not a partflow checkpoint header)")
     if header.get("format") != 1:
         raise ScenarioError(
             f"resume: {path} was written by partflow {header.get('partflow', '?')} in a format this partflow ({__version__}) does not read"
         )
+    fields = {"time": (int, float), "steps": int, "scenario_digest": str, "inserted": list, "wall_time": (int, float)}
+    if "time" not in header or any(k in header and not isinstance(header[k], t) for k, t in fields.items()):
+        raise ScenarioError(f"resume: {path} is corrupted (its header is not a partflow checkpoint header)")
     return header, data[8 + n :]
 
 
@@ -143,13 +148,15 @@ class Runner:
 
         out, sim = self.out, self.sim
         out.mkdir(parents=True, exist_ok=True)
-        (out / "scenario.toml").write_text(sim.scenario.to_toml())
         t = sim.time
         series = out / "series.csv"
         if self.append:
-            with open(series, newline="") as fh:
-                rows = list(csv.reader(fh))
-            rows = [rows[0]] + [r for r in rows[1:] if float(r[0]) <= t * (1 + 1e-12)]
+            # everything that can refuse comes before anything is changed
+            rows = self._check_outputs(t)
+        else:
+            self._remove_stale()
+        (out / "scenario.toml").write_text(sim.scenario.to_toml())
+        if self.append:
             with open(series, "w", newline="") as fh:
                 csv.writer(fh).writerows(rows)
             self.fh = open(series, "a", newline="")
@@ -185,6 +192,57 @@ class Runner:
             self._frame()
             if self.h5 is not None:
                 self.h5.record(0, sim.initial)
+
+    def _check_outputs(self, t: float) -> list:
+        """Reads what a resume appends to (series.csv, the trajectory's files); raises
+        ScenarioError, one line, when one is damaged or foreign, before anything is changed.
+        Returns series.csv's rows up to ``t``."""
+        from .records import SERIES_COLUMNS
+        from .scenario import ScenarioError
+
+        out = self.out
+        try:
+            with open(out / "series.csv", newline="") as fh:
+                rows = list(csv.reader(fh))
+            if not rows or rows[0] != list(SERIES_COLUMNS):
+                raise ValueError("not a partflow series.csv")
+            kept = [rows[0]] + [r for r in rows[1:] if float(r[0]) <= t * (1 + 1e-12)]
+        except (OSError, ValueError, IndexError) as e:
+            raise ScenarioError(f"resume: {out}/series.csv is damaged ({e})") from None
+        if "vtk" in self.formats and (out / "particles.pvd").exists():
+            import xml.etree.ElementTree as ET
+
+            try:
+                ET.parse(out / "particles.pvd")
+            except ET.ParseError:
+                raise ScenarioError(f"resume: {out}/particles.pvd is damaged (not XML)") from None
+        if "h5md" in self.formats and (out / "trajectory.h5").exists():
+            from .writers import check_readable
+
+            try:
+                check_readable(out / "trajectory.h5")
+            except OSError as e:
+                raise ScenarioError(f"resume: {e}") from None
+        return kept
+
+    def _remove_stale(self):
+        """A fresh run into a directory of an earlier one: the earlier run's outputs of formats
+        this run does not write go, so that nothing in the directory is from another run."""
+        import shutil
+
+        out = self.out
+        stale = {
+            "h5md": ["trajectory.h5"],
+            "vtk": ["particles.pvd", "box.vtr", "vtk"],
+            "plots": ["energy.png", "temperature.png", "snapshot.png", "movie.gif"],
+        }
+        for fmt, names in stale.items():
+            for name in names if fmt not in self.formats else (["vtk"] if fmt == "vtk" else []):
+                p = out / name
+                if p.is_dir():
+                    shutil.rmtree(p)
+                elif p.exists():
+                    p.unlink()
 
     def _frame(self):
         sim = self.sim
@@ -267,6 +325,8 @@ class Runner:
 
         t = self.sim.time
         if self.stop_signal is not None:
+            if self.out is not None:
+                self.sim.write_final(self.out / "final.csv")  # the state at that time
             self.checkpoint()
             raise Interrupted(self.stop_signal, t)
         if t >= next_ck:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -72,19 +73,53 @@ def _suggest(key: str, known) -> str:
     return f" (did you mean {close[0]}?)" if close else ""
 
 
+def _show(value) -> str:
+    """A number for an error message: short, whatever its size."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**30:
+        return f"{float(value):.6g}" if abs(value) < 10**308 else "a number beyond 1e308"
+    return repr(value) if not isinstance(value, float) or abs(value) < 1e16 else f"{value:.6g}"
+
+
 def _number(value, key, *, positive=False, nonneg=False, integer=False):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{key}: expected a number, got {value!r}")
-    if integer and not float(value).is_integer():
-        raise ScenarioError(f"{key}: expected an integer, got {value!r}")
-    v = float(value)
+        raise ScenarioError(f"{key}: expected a number, got {_show(value) if isinstance(value, (int, float)) else repr(value)[:80]}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise ScenarioError(f"{key}: must be finite, got {_show(value)}") from None
     if not math.isfinite(v):
-        raise ScenarioError(f"{key}: must be finite, got {value!r}")
+        raise ScenarioError(f"{key}: must be finite, got {_show(value)}")
+    if integer and not (isinstance(value, int) or v.is_integer()):
+        raise ScenarioError(f"{key}: expected an integer, got {_show(value)}")
     if positive and not v > 0:
-        raise ScenarioError(f"{key}: must be > 0, got {value!r}")
+        raise ScenarioError(f"{key}: must be > 0, got {_show(value)}")
     if nonneg and not v >= 0:
-        raise ScenarioError(f"{key}: must be ≥ 0, got {value!r}")
-    return int(v) if integer else v
+        raise ScenarioError(f"{key}: must be ≥ 0, got {_show(value)}")
+    if integer:  # a Python int keeps every digit (a float would round seeds above 2^53)
+        return value if isinstance(value, int) else int(v)
+    return v
+
+
+def machine_memory() -> int:
+    """Bytes of physical memory, the honest bound on what a run can hold."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 1 << 34
+
+
+#: Bytes a particle costs a run at its peak (measured: ~190-230 B at 10^6, benchmarks/),
+#: with room for the outputs' buffers.
+BYTES_PER_PARTICLE = 256
+#: Bytes a record, frame or checkpoint time costs the run loop's lists.
+BYTES_PER_TIME = 128
+
+
+def _check_count(n, key, what="particles"):
+    """Refuses, before any work, a count the machine cannot hold."""
+    most = machine_memory() // (BYTES_PER_PARTICLE if what == "particles" else BYTES_PER_TIME)
+    if n > most:
+        raise ScenarioError(f"{key}: {_show(n)} {what} need more memory than this machine has (at most ~{most:.3g})")
 
 
 def _vec3(value, key):
@@ -410,16 +445,31 @@ def _check_explicit(explicit, groups, dom):
             raise ScenarioError(f"particles[{gi}].positions[{k}]: overlaps particle {gid[b]}")
 
 
+#: The largest scenario or problem file read [bytes] (a scenario is a few kB; explicit
+#: positions of 10^5 spheres ~5 MB).
+MAX_FILE_BYTES = 64 << 20
+
+
 def _read_toml(path) -> dict:
     p = Path(path)
     try:
-        text = p.read_text()
+        if not p.exists():
+            raise FileNotFoundError
+        if not p.is_file():
+            raise ScenarioError(f"scenario: {p} is not a regular file")
+        if p.stat().st_size > MAX_FILE_BYTES:
+            raise ScenarioError(f"scenario: {p} is larger than {MAX_FILE_BYTES >> 20} MB")
+        text = p.read_bytes().decode("utf-8")
     except FileNotFoundError:
         raise ScenarioError(f"scenario: file not found: {p}") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"scenario: {p} is not UTF-8 text (byte {e.start})") from None
     except OSError as e:
         raise ScenarioError(f"scenario: cannot read {p}: {e.strerror}") from None
     try:
         return tomllib.loads(text)
+    except RecursionError:
+        raise ScenarioError("scenario: not valid TOML (nested too deep)") from None
     except tomllib.TOMLDecodeError as e:
         line = getattr(e, "lineno", None)
         if line is None:
@@ -433,6 +483,8 @@ def _read_toml(path) -> dict:
 def _parse_value(text: str):
     try:
         return tomllib.loads(f"v = {text}")["v"]
+    except RecursionError:
+        raise ScenarioError(f"--set {text[:40]}...: nested too deep") from None
     except tomllib.TOMLDecodeError:
         return text
 
@@ -505,6 +557,12 @@ def _resolve(raw: dict) -> dict:
     o = out["output"]
     o["every"] = schema.check("output", "every", o.get("every", run["record_every"]))
     o["checkpoint_every"] = schema.check("output", "checkpoint_every", o.get("checkpoint_every", run["t_end"] / 10))
+    for key, every in (
+        ("run.record_every", run["record_every"]),
+        ("output.every", o["every"]),
+        ("output.checkpoint_every", o["checkpoint_every"]),
+    ):
+        _check_count(math.ceil(run["t_end"] / every), key, f"times (t_end / {key.split('.')[1]})")
     if not isinstance(o["formats"], list) or not all(isinstance(f, str) for f in o["formats"]):
         raise ScenarioError("output.formats: expected a list of names from " + ", ".join(FORMATS))
     for f in o["formats"]:
@@ -783,6 +841,7 @@ def _source(g, i, dom, run):
     out["interval"] = _number(g.get("interval", run["record_every"]), f"{key}.interval", positive=True)
     default_count = max(1, int(math.floor(out["rate"] * (out["stop"] - out["start"]) + 1e-9)))
     out["count"] = _number(g.get("count", default_count), f"{key}.count", positive=True, integer=True)
+    _check_count(out["count"], f"{key}.count" if "count" in g else f"{key}.rate")
     return out
 
 
@@ -837,6 +896,7 @@ def _group(g, i, dom, key=None):
                     out[k] = _number(v, f"{key}.{k}", positive=True)
         return out
     out["count"] = _number(g["count"], f"{key}.count", positive=True, integer=True)
+    _check_count(out["count"], f"{key}.count")
     region = g.get("region", {"lower": dom["lower"], "upper": dom["upper"]})
     if not isinstance(region, dict) or set(region) - {"lower", "upper"}:
         raise ScenarioError(f"{key}.region: expected {{ lower = [x, y, z], upper = [x, y, z] }}")
@@ -861,6 +921,20 @@ def _group(g, i, dom, key=None):
     for k in ("density", "mass"):
         if k in g:
             out[k] = _number(g[k], f"{key}.{k}", positive=True)
+    rmin, rmax = _radius_range(out["radius"])
+    for a in range(3):
+        if hi[a] - lo[a] < 2 * rmax:
+            raise ScenarioError(
+                f"{key}.region: {hi[a] - lo[a]:.6g} across along axis {a}, thinner than a sphere of radius {rmax:.6g}: nothing can be placed"
+            )
+    # before any work proportional to the count: the spheres' own volume must fit (at most
+    # 0.74, close packing; the core refuses random packings above 0.58 once radii are drawn)
+    fill = out["count"] * 4 / 3 * math.pi * rmin**3 / math.prod(hi[a] - lo[a] for a in range(3))
+    if not key.startswith("sources") and fill > 0.74:
+        shown = f"{rmin}" if rmin == rmax else f"[{rmin}, {rmax}]"
+        raise ScenarioError(f"{key}.count: cannot place {_show(out['count'])} spheres of radius {shown} in the region")
+    if "density" in out and not math.isfinite(out["density"] * 4 / 3 * math.pi * rmax**3):
+        raise ScenarioError(f"{key}.density: {_show(out['density'])} gives masses beyond the largest float")
     out["velocity"] = _vec3(g.get("velocity", [0.0, 0.0, 0.0]), f"{key}.velocity")
     out["velocity_spread"] = _number(g.get("velocity_spread", 0.0), f"{key}.velocity_spread", nonneg=True)
     out["arrangement"] = g.get("arrangement", "random")

@@ -66,7 +66,7 @@ SECTIONS: dict[str, tuple[str, tuple[Key, ...]]] = {
         (
             K("t_end", REQUIRED, "number", "physical end time", "time", "> 0"),
             K("record_every", OPTIONAL, "number", "time between rows of series.csv (default t_end/100)", "time", "> 0"),
-            K("seed", 0, "integer", "seeds every random choice; same seed, same result", range="≥ 0"),
+            K("seed", 0, "integer", "seeds every random choice; same seed, same result", range="[0, 18446744073709551615]"),
         ),
     ),
     "integrator": (
@@ -85,7 +85,13 @@ SECTIONS: dict[str, tuple[str, tuple[Key, ...]]] = {
             K("dt_max", 1e-3, "number", "largest step", "time", "> 0"),
             K("phi", 0.5, "number", "φ, the weight of the new state (1 backward Euler, ½ trapezoid)", range="[0, 1]"),
             K("tol", 1e-4, "number", "TOL of the fixed-point iteration", range="> 0"),
-            K("target_iterations", 10, "integer", "K_d, the desired (and, when adaptive, largest) number of iterations", range="> 0"),
+            K(
+                "target_iterations",
+                10,
+                "integer",
+                "K_d, the desired (and, when adaptive, largest) number of iterations",
+                range="[1, 10000]",
+            ),
             K("order", 2, "number", "p, the order of the contraction in Φ_K", range="> 0"),
             K("gamma", 0.01, "number", "γ = δt / Δt, the contact time as a fraction of the step", range="(0, 1]"),
         ),
@@ -232,13 +238,15 @@ def check(section: str, name: str, value, where: str | None = None):
     v = _number(value, where, positive=r == "> 0", nonneg=r == "≥ 0", integer=k.kind == "integer")
     if r.startswith(("[", "(")) and "," in r:
         lo_s, hi_s = (x.strip() for x in r[1:-1].split(","))
-        try:
-            lo, hi = float(lo_s), float(hi_s)
+        try:  # (whole bounds as ints: 2^64 must not pass as the float 1.8446744073709552e19)
+            lo, hi = (int(x) if k.kind == "integer" else float(x) for x in (lo_s, hi_s))
         except ValueError:
             return v  # bounded by another key: checked where both are known
         ok = (v >= lo if r[0] == "[" else v > lo) and (v <= hi if r[-1] == "]" else v < hi)
         if not ok:
-            raise ScenarioError(f"{where}: {v} is not in {r}")
+            from .scenario import _show
+
+            raise ScenarioError(f"{where}: {_show(v)} is not in {r}")
     return v
 
 

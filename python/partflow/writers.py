@@ -44,7 +44,13 @@ class H5MDWriter:
 
         self.path = Path(path)
         if append and self.path.exists():
-            self.f = h5py.File(self.path, "r+", libver="latest")
+            try:
+                self.f = h5py.File(self.path, "r+", libver="latest")
+            except OSError:
+                # a run killed while writing leaves the file marked open for (SWMR) writing
+                # and h5py refuses to open it again: copy what it holds into a clean file
+                repair(self.path)
+                self.f = h5py.File(self.path, "r+", libver="latest")
         else:
             self.f = f = h5py.File(self.path, "w", libver="latest")
             h = f.create_group("h5md")
@@ -126,6 +132,37 @@ class H5MDWriter:
         self.f.close()
 
 
+def repair(path: Path) -> None:
+    """Rewrites an H5MD file that a killed run left marked as open for writing: reads it as a
+    SWMR reader may, copies every group, dataset and attribute into a new file and renames it
+    over the old one. Raises OSError (one line) when even that cannot read it."""
+    import h5py
+
+    path = Path(path)
+    tmp = path.with_name(path.name + ".repair")
+    try:
+        with h5py.File(path, "r", libver="latest", swmr=True) as src, h5py.File(tmp, "w", libver="latest") as dst:
+            for k, v in src.attrs.items():
+                dst.attrs[k] = v
+            for name in src:
+                src.copy(src[name], dst, name=name)
+    except (OSError, KeyError, RuntimeError) as e:
+        tmp.unlink(missing_ok=True)
+        raise OSError(f"{path} is damaged beyond repair ({str(e).splitlines()[0][:120]})") from None
+    os.replace(tmp, path)
+
+
+def check_readable(path: Path) -> None:
+    """Raises OSError (one line) unless ``path`` opens as an HDF5 file (as a SWMR reader)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r", libver="latest", swmr=True) as f:
+            f["particles/all/position/time"][()]
+    except (OSError, KeyError, RuntimeError) as e:
+        raise OSError(f"{path} is damaged ({str(e).splitlines()[0][:120]})") from None
+
+
 class VTKWriter:
     """A ParaView series: ``particles.pvd`` listing ``vtk/particles_NNNNNN.vtu`` (binary VTK XML
     written by pyevtk) with point arrays ``velocity``, ``speed``, ``radius``, ``mass``,
@@ -153,6 +190,8 @@ class VTKWriter:
         name = f"vtk/particles_{k:06d}"
         p = np.ascontiguousarray(position)
         v = np.ascontiguousarray(velocity)
+        with np.errstate(all="ignore"):  # (a speed that overflows is inf in the file, not a warning)
+            speed = np.ascontiguousarray(np.linalg.norm(v, axis=1))
         pointsToVTK(
             str(self.out / name),
             np.ascontiguousarray(p[:, 0]),
@@ -160,7 +199,7 @@ class VTKWriter:
             np.ascontiguousarray(p[:, 2]),
             data={
                 "velocity": (np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1]), np.ascontiguousarray(v[:, 2])),
-                "speed": np.ascontiguousarray(np.linalg.norm(v, axis=1)),
+                "speed": speed,
                 "radius": np.ascontiguousarray(radius, dtype=float),
                 "mass": np.ascontiguousarray(mass, dtype=float),
                 "contacts": np.ascontiguousarray(contacts, dtype=np.int32),

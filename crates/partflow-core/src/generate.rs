@@ -498,9 +498,11 @@ fn velocities(group: &Group, n: usize, rng: &mut Pcg64) -> Vec<Vec3> {
 }
 
 fn fmt_radius(g: &Group) -> String {
+    // (short whatever the size: `{}` writes 1e308 with all its 309 digits)
+    let short = |x: f64| if x != 0.0 && !(1e-6..1e16).contains(&x.abs()) { format!("{x:e}") } else { format!("{x}") };
     if g.radius_min == g.radius_max {
-        format!("{}", g.radius_min)
+        short(g.radius_min)
     } else {
-        format!("[{}, {}]", g.radius_min, g.radius_max)
+        format!("[{}, {}]", short(g.radius_min), short(g.radius_max))
     }
 }

@@ -474,11 +474,38 @@ impl Simulation {
                 let d = |dt: f64| vmax * dt + amax * dt * dt;
                 if 4.0 * d(dt) > s_cap {
                     let lim = if amax > 0.0 { (-vmax + (vmax * vmax + amax * s_cap).sqrt()) / (2.0 * amax) } else { s_cap / (4.0 * vmax) };
+                    // every step advances time by at least dt_min, or the run stops (a speed
+                    // that overflows, or one so high that the bound allows no step)
+                    if !(lim >= ip.dt_min) {
+                        let (i, v) = self.fastest();
+                        return Err(Error::Diverged {
+                            time: self.time,
+                            step: self.steps,
+                            reason: format!(
+                                "particle {i} moves at {v:.3e}: the step that keeps every move below R_min/8 is {lim:.3e}, below dt_min = {:e}",
+                                ip.dt_min
+                            ),
+                        });
+                    }
                     dt = dt.min(lim);
                     clamped = true;
                 }
             }
             let d_est = vmax * dt + amax * dt * dt;
+            // a fixed step must keep every move well below a radius, or collisions pass through
+            // one another and through the walls: stop rather than return wrong physics
+            if !adaptive && !(d_est <= s_cap) {
+                let (i, v) = self.fastest();
+                let ok = if amax > 0.0 { (-vmax + (vmax * vmax + 4.0 * amax * s_cap).sqrt()) / (2.0 * amax) } else { s_cap / vmax };
+                return Err(Error::Diverged {
+                    time: self.time,
+                    step: self.steps,
+                    reason: format!(
+                        "the fixed step dt = {dt:e} moves particle {i} (speed {v:.3e}) by up to {d_est:.3e}, more than half the smallest \
+                         radius ({s_cap:.3e}), so its collisions cannot be resolved; take integrator.dt below {ok:.3e} or adaptive = true"
+                    ),
+                });
+            }
             // The skin only has to exceed twice the largest move (every pair that can meet
             // this step is then a candidate); the floor keeps it from vanishing at rest. The
             // explicit path's candidate list costs per pair within its skin, so it keeps a
@@ -548,6 +575,12 @@ impl Simulation {
                 });
             }
         }
+    }
+
+    /// The fastest particle and its speed (for error messages).
+    fn fastest(&self) -> (usize, f64) {
+        let v = &self.state.velocity;
+        (0..v.len()).map(|i| (i, norm(v[i]))).fold((0, 0.0), |a, b| if b.1 > a.1 || b.1.is_nan() { b } else { a })
     }
 
     /// Φ_K of docs/model.md §6, clamped to [0.1, 2] (ε_K can be exactly 0, e.g. free flight).
