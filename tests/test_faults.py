@@ -284,3 +284,10 @@ def test_environment_gives_no_warning_lines(tmp_path):
     """(The runs above read stderr as one line: numpy warnings must not add lines.)"""
     r = run("run", write(tmp_path, ONE.format(v="1e200")), "--out", tmp_path / "o", "-q", timeout=30, env=dict(os.environ))
     assert r.stderr.count("\n") == 1, r.stderr
+
+
+def test_resume_to_t_end_1e308_and_absurd_thread_counts_are_one_line(tmp_path):
+    s = write(tmp_path, ONE.format(v=1))
+    assert run("run", s, "--out", tmp_path / "o", "-q").returncode == 0
+    assert "run.record_every" in one_line(run("resume", tmp_path / "o", "--t-end", "1e308", "-q"), 2)
+    assert one_line(run("run", s, "--threads", "1000000000", "--out", tmp_path / "p", "-q"), 2).startswith("error: --threads: must be in")

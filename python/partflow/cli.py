@@ -85,8 +85,9 @@ def _fail(msg: str, code: int = 2) -> int:
 
 def _run(args, resume: bool = False) -> int:
     if args.threads is not None:
-        if args.threads < 1:
-            return _fail("--threads: must be ≥ 1")
+        most = max(256, 4 * (os.cpu_count() or 1))
+        if not 1 <= args.threads <= most:
+            return _fail(f"--threads: must be in [1, {most}] (this machine has {os.cpu_count()} cores)")
         os.environ["RAYON_NUM_THREADS"] = str(args.threads)
     # the core (and its thread pool) loads only after RAYON_NUM_THREADS is final
     from .scenario import Scenario, ScenarioError
@@ -130,6 +131,8 @@ def _run(args, resume: bool = False) -> int:
         code = _fail(f"{e}; checkpoint written, continue with: partflow resume {out}", 128 + e.signum)
     except OSError as e:
         code = _fail(f"--out {out}: {e.strerror or e} (outputs written so far are kept)", 2)
+    except KeyboardInterrupt:  # after the loop (writing, plotting): what was written stays
+        code = _fail(f"interrupted after the run; final.csv and the checkpoint are written in {out}", 130)
     s = sim.summary()
     s["status"] = "finished" if code == 0 else ("interrupted" if code >= 128 else "failed")
     try:

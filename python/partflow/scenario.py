@@ -118,7 +118,7 @@ BYTES_PER_TIME = 128
 def _check_count(n, key, what="particles"):
     """Refuses, before any work, a count the machine cannot hold."""
     most = machine_memory() // (BYTES_PER_PARTICLE if what == "particles" else BYTES_PER_TIME)
-    if n > most:
+    if not n <= most:
         raise ScenarioError(f"{key}: {_show(n)} {what} need more memory than this machine has (at most ~{most:.3g})")
 
 
@@ -562,7 +562,7 @@ def _resolve(raw: dict) -> dict:
         ("output.every", o["every"]),
         ("output.checkpoint_every", o["checkpoint_every"]),
     ):
-        _check_count(math.ceil(run["t_end"] / every), key, f"times (t_end / {key.split('.')[1]})")
+        _check_count(run["t_end"] / every, key, f"times (t_end / {key.split('.')[1]})")
     if not isinstance(o["formats"], list) or not all(isinstance(f, str) for f in o["formats"]):
         raise ScenarioError("output.formats: expected a list of names from " + ", ".join(FORMATS))
     for f in o["formats"]:
