@@ -62,7 +62,10 @@ def test_h5md_layout(straight):
         assert np.all(np.diff(pos["step"][:]) > 0)
         assert f["particles/all/velocity/value"].shape == (nframes, 400, 3)
         assert f["particles/all/radius"].shape == (400,) and f["particles/all/mass"].shape == (400,)
-        assert list(f["particles/all/box/edges"][:]) == pytest.approx([0.12, 0.12, 0.3])
+        # (time-dependent since issue 18: MDAnalysis's reader takes no other form)
+        edges = f["particles/all/box/edges"]
+        assert edges["value"].shape == (nframes, 3) and np.array_equal(edges["time"][:], pos["time"][:])
+        assert list(edges["value"][-1]) == pytest.approx([0.12, 0.12, 0.3])
         assert [b.decode() for b in f["particles/all/box"].attrs["boundary"]] == ["none"] * 3
         ke = f["observables/kinetic_energy"]
         assert ke["value"].shape == ke["time"].shape == (31,)

@@ -34,6 +34,11 @@ def _parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="energy.png, temperature.png, snapshot.png of a run directory")
     pl.add_argument("dir", help="run directory")
     pl.add_argument("--movie", action="store_true", help="also movie.gif from trajectory.h5")
+    pl.add_argument("--render", action="store_true", help="also render.png: spheres at their radius in the box (pyvista or pvpython)")
+    ex = sub.add_parser("export", help="the run's frames as extended XYZ or a LAMMPS dump (OVITO, VMD, LAMMPS rerun)")
+    ex.add_argument("dir", help="run directory")
+    ex.add_argument("--format", required=True, help="xyz or lammps-dump")
+    ex.add_argument("--out", help="file to write (default DIR/trajectory.xyz or DIR/trajectory.dump)")
     inf = sub.add_parser("info", help="what ran in DIR, how long, how far it got, the energy ledger")
     inf.add_argument("dir", help="run directory")
     i = sub.add_parser("identify", help="find scenario parameters that reproduce a target series (genetic algorithm on Dask)")
@@ -75,6 +80,8 @@ def _main(argv: list[str] | None = None) -> int:
         return _plot(args)
     if args.verb == "info":
         return _info(args)
+    if args.verb == "export":
+        return _export(args)
     return 2
 
 
@@ -168,9 +175,26 @@ def _plot(args) -> int:
         paths = plot_dir(d)
         if args.movie:
             paths.append(movie(d))
-    except (OSError, ValueError, KeyError) as e:
+        if args.render:
+            from .plots import render
+
+            paths.append(render(d))
+    except (OSError, ValueError, KeyError, RuntimeError) as e:
         return _fail(f"plot: {e}")
     print("wrote " + " ".join(str(p) for p in paths))
+    return 0
+
+
+def _export(args) -> int:
+    from .export import ExportError, export
+
+    try:
+        path = export(args.dir, args.format, args.out)
+    except ExportError as e:
+        return _fail(str(e))
+    except OSError as e:
+        return _fail(f"export: {e.strerror or e}")
+    print(f"wrote {path}")
     return 0
 
 

@@ -109,23 +109,59 @@ def _scatter3d(ax, pos, speed, radius, vmax, domain=None):
 
 
 def snapshot_plot(final: dict, path: Path, domain=None):
-    """3D view of a state coloured by speed."""
+    """The final state seen from the front (−y), every sphere a disc of its true radius,
+    coloured by speed and drawn back to front, inside the box; above :data:`SNAPSHOT_MAX`
+    particles a slab around the middle of the box holding about that many, named in the
+    title."""
     plt = _pyplot()
-    pos = np.stack([final["x"], final["y"], final["z"]], axis=1)
+    from matplotlib.collections import EllipseCollection
+    from matplotlib.patches import Rectangle
+
+    x, y, z, radius = final["x"], final["y"], final["z"], final["radius"]
     with np.errstate(all="ignore"):
         speed = np.sqrt(final["vx"] ** 2 + final["vy"] ** 2 + final["vz"] ** 2)
-    radius = final["radius"]
     n = len(radius)
-    fig = plt.figure(figsize=(6, 6))
-    ax = fig.add_subplot(projection="3d")
-    if n > SNAPSHOT_MAX:
-        keep = np.sort(np.random.default_rng(0).choice(n, SNAPSHOT_MAX, replace=False))
-        ax.set_title(f"{SNAPSHOT_MAX:,} of {n:,} particles (random subset)", fontsize=9)
-        pos, radius, shown = pos[keep], radius[keep], speed[keep]
+    if domain is None:
+        lo = [x.min() - radius.max(), y.min() - radius.max(), z.min() - radius.max()]
+        hi = [x.max() + radius.max(), y.max() + radius.max(), z.max() + radius.max()]
     else:
-        shown = speed
-    sc = _scatter3d(ax, pos, shown, radius, max(speed.max(), 1e-12), domain)
-    fig.colorbar(sc, ax=ax, shrink=0.6, label="speed")
+        lo, hi = domain
+    title = f"{n:,} particles, seen from the front"
+    keep = np.arange(n)
+    if n > SNAPSHOT_MAX:
+        # the slab |y − y_mid| < h holding SNAPSHOT_MAX particles
+        mid = 0.5 * (lo[1] + hi[1])
+        h = np.sort(np.abs(y - mid))[SNAPSHOT_MAX - 1]
+        keep = np.nonzero(np.abs(y - mid) <= h)[0]
+        title = f"{len(keep):,} of {n:,} particles: the slab |y − {mid:.3g}| ≤ {h:.3g}, seen from the front"
+    order = keep[np.argsort(-y[keep])]  # farthest first: nearer spheres are drawn over them
+    w, hgt = hi[0] - lo[0], hi[2] - lo[2]
+    fig, ax = plt.subplots(figsize=(6.4, min(9.0, max(3.0, 5.6 * hgt / max(w, 1e-300)))))
+    vmax = max(float(np.nanmax(speed)) if n else 0.0, 1e-12)
+    if n:
+        discs = EllipseCollection(
+            2 * radius[order],
+            2 * radius[order],
+            np.zeros(len(order)),
+            units="xy",
+            offsets=np.column_stack([x[order], z[order]]),
+            offset_transform=ax.transData,
+            cmap="viridis",
+            edgecolors="0.15",
+            linewidths=0.3,
+        )
+        discs.set_array(speed[order])
+        discs.set_clim(0.0, vmax)
+        ax.add_collection(discs)
+        fig.colorbar(discs, ax=ax, shrink=0.8, label="speed")
+    ax.add_patch(Rectangle((lo[0], lo[2]), w, hgt, fill=False, edgecolor="black", linewidth=1.2))
+    pad = 0.02 * max(w, hgt)
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[2] - pad, hi[2] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x")
+    ax.set_ylabel("z")
+    ax.set_title(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -186,3 +222,97 @@ def movie(run_dir: str | Path, fps: int = 10) -> Path:
     anim.save(out, writer=PillowWriter(fps=fps))
     plt.close(fig)
     return out
+
+
+#: The ParaView state of a run, written beside ``particles.pvd``: ``pvpython view.py`` (or
+#: ``paraview --script=view.py``) shows the spheres at their true radius, coloured by speed,
+#: inside the box; ``pvpython view.py PNG`` saves that view offscreen.
+VIEW_PY = """\"\"\"ParaView view of this run: pvpython view.py [render.png] (or paraview --script=view.py).\"\"\"
+import os
+import sys
+
+from paraview.simple import (
+    ColorBy, GetActiveViewOrCreate, Glyph, Outline, PVDReader, Render, ResetCamera, SaveScreenshot, Show,
+    XMLRectilinearGridReader, GetAnimationScene,
+)
+
+here = os.path.dirname(os.path.abspath(__file__))
+particles = PVDReader(FileName=os.path.join(here, "particles.pvd"))
+GetAnimationScene().UpdateAnimationUsingDataTimeSteps()
+GetAnimationScene().AnimationTime = particles.TimestepValues[-1] if particles.TimestepValues else 0.0
+spheres = Glyph(Input=particles, GlyphType="Sphere")
+spheres.ScaleArray = ["POINTS", "radius"]
+spheres.ScaleFactor = 2.0  # the glyph is a sphere of radius 0.5: scaled by the diameter
+spheres.GlyphMode = "All Points"
+spheres.GlyphType.ThetaResolution = 16
+spheres.GlyphType.PhiResolution = 16
+view = GetActiveViewOrCreate("RenderView")
+shown = Show(spheres, view)
+ColorBy(shown, ("POINTS", "speed"))
+shown.RescaleTransferFunctionToDataRange(True, False)
+shown.SetScalarBarVisibility(view, True)
+box = Outline(Input=XMLRectilinearGridReader(FileName=[os.path.join(here, "box.vtr")]))
+Show(box, view).DiffuseColor = [0.0, 0.0, 0.0]
+view.CameraPosition = [1.0, -2.5, 1.2]
+view.CameraViewUp = [0.0, 0.0, 1.0]
+ResetCamera()
+Render()
+if len(sys.argv) > 1:
+    SaveScreenshot(sys.argv[1], view, ImageResolution=[900, 900])
+    print("wrote", sys.argv[1])
+"""
+
+
+def write_view(run_dir: str | Path) -> Path:
+    """Writes ``view.py``, the run's ParaView state (:data:`VIEW_PY`)."""
+    path = Path(run_dir) / "view.py"
+    path.write_text(VIEW_PY)
+    return path
+
+
+def render(run_dir: str | Path) -> Path:
+    """``render.png``: the last frame's spheres at their true radius, coloured by speed, in the
+    box, headless: with ParaView's ``pvpython`` (running ``view.py``) when on the PATH, else
+    with pyvista (VTK's own readers). Raises RuntimeError when neither is installed."""
+    import shutil
+    import subprocess
+
+    run_dir = Path(run_dir)
+    png = run_dir / "render.png"
+    if not (run_dir / "particles.pvd").exists():
+        raise FileNotFoundError('particles.pvd (run with output.formats including "vtk")')
+    tried = []
+    pvpython = shutil.which("pvpython")
+    if pvpython:
+        view = write_view(run_dir)
+        # ParaView builds with EGL or OSMesa render offscreen; Debian's (Qt, X) needs a
+        # virtual display
+        commands = [[pvpython, "--force-offscreen-rendering", str(view), str(png)]]
+        if shutil.which("xvfb-run"):
+            commands.append(["xvfb-run", "-a", pvpython, str(view), str(png)])
+        for cmd in commands:
+            png.unlink(missing_ok=True)
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+            if r.returncode == 0 and png.exists():
+                return png
+            tried.append(f"{' '.join(cmd[:2])}: exit {r.returncode}")
+    try:
+        import pyvista as pv
+    except ImportError:
+        what = "; ".join(tried) if tried else "neither is installed"
+        raise RuntimeError(
+            f"--render needs ParaView's pvpython (apt-get install paraview xvfb) or pyvista (pip install pyvista): {what}"
+        ) from None
+    import xml.etree.ElementTree as ET
+
+    frames = [d.get("file") for d in ET.parse(run_dir / "particles.pvd").getroot().iter("DataSet")]
+    cloud = pv.read(run_dir / frames[-1])
+    glyphs = cloud.glyph(geom=pv.Sphere(radius=1.0, theta_resolution=16, phi_resolution=16), scale="radius", orient=False)
+    p = pv.Plotter(off_screen=True, window_size=(900, 900))
+    p.add_mesh(glyphs, scalars="speed", cmap="viridis", scalar_bar_args={"title": "speed"})
+    p.add_mesh(pv.read(run_dir / "box.vtr").outline(), color="black", line_width=2)
+    p.camera_position = [(1.0, -2.5, 1.2), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)]
+    p.reset_camera()
+    p.screenshot(str(png))
+    p.close()
+    return png

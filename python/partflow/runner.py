@@ -179,6 +179,7 @@ class Runner:
                 n_max=self.n_max,
                 material=sim.material,
                 names=sim.materials,
+                units=sim.scenario["run"].get("units"),
             )
             if self.append:
                 self.h5.truncate_after(t)
@@ -186,6 +187,9 @@ class Runner:
             from .writers import VTKWriter
 
             self.vtk = VTKWriter(out, sim.scenario["domain"], append=self.append)
+            from .plots import write_view
+
+            write_view(out)  # the ParaView state: pvpython view.py
             if self.append:
                 self.vtk.truncate_after(t)
         if not self.append:
@@ -233,7 +237,7 @@ class Runner:
         out = self.out
         stale = {
             "h5md": ["trajectory.h5"],
-            "vtk": ["particles.pvd", "box.vtr", "vtk"],
+            "vtk": ["particles.pvd", "box.vtr", "vtk", "view.py", "render.png"],
             "plots": ["energy.png", "temperature.png", "snapshot.png", "movie.gif"],
         }
         for fmt, names in stale.items():

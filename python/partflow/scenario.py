@@ -553,6 +553,8 @@ def _resolve(raw: dict) -> dict:
     run["t_end"] = schema.check("run", "t_end", run["t_end"])
     run["record_every"] = schema.check("run", "record_every", run.get("record_every", run["t_end"] / 100))
     run["seed"] = schema.check("run", "seed", run["seed"])
+    if "units" in run and run["units"] not in ("si",):
+        raise ScenarioError(f'run.units: {run["units"]!r} is not "si" (or leave it out: no unit attributes)')
 
     o = out["output"]
     o["every"] = schema.check("output", "every", o.get("every", run["record_every"]))

@@ -67,6 +67,14 @@ SECTIONS: dict[str, tuple[str, tuple[Key, ...]]] = {
             K("t_end", REQUIRED, "number", "physical end time", "time", "> 0"),
             K("record_every", OPTIONAL, "number", "time between rows of series.csv (default t_end/100)", "time", "> 0"),
             K("seed", 0, "integer", "seeds every random choice; same seed, same result", range="[0, 18446744073709551615]"),
+            K(
+                "units",
+                OPTIONAL,
+                "choice",
+                "the units the scenario's numbers are in: si (m, kg, s) puts unit attributes into trajectory.h5; "
+                "absent: unit-free (MDAnalysis then reads it with convert_units=False)",
+                choices=("si",),
+            ),
         ),
     ),
     "integrator": (

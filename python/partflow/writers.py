@@ -33,16 +33,31 @@ class H5MDWriter:
     """``trajectory.h5`` in the H5MD 1.1 layout: ``/h5md`` metadata, ``particles/all/``
     ``position`` and ``velocity`` (``value [frames, n, 3]``, ``step``, ``time``), ``radius`` and
     ``mass`` ``[n]``, ``species`` ``[n]`` (the material index, −1 for a particle not yet
-    poured; the names in its ``names`` attribute), the ``box``, and
-    ``observables/<name>/{value, step, time}`` every record. Chunked and resizable; opened in
-    SWMR mode so readers can follow a running simulation."""
+    poured; the names in its ``names`` attribute), the ``box`` (``edges`` time-dependent,
+    ``{value [frames, 3], step, time}``, as MDAnalysis's reader requires; ``offset``), and
+    ``observables/<name>/{value, step, time}`` every record. With ``units`` ("si") every
+    dataset carries its ``unit`` attribute. Chunked and resizable; opened in SWMR mode so
+    readers can follow a running simulation."""
+
+    #: The ``unit`` attributes of a scenario in SI units (UDUNITS strings, as H5MD asks).
+    SI = {"length": "m", "velocity": "m s-1", "time": "s", "mass": "kg", "energy": "kg m2 s-2", "temperature": "kg m2 s-2"}
 
     def __init__(
-        self, path: Path, domain: dict, radius, mass, append: bool = False, n_max: int | None = None, material=None, names=("default",)
+        self,
+        path: Path,
+        domain: dict,
+        radius,
+        mass,
+        append: bool = False,
+        n_max: int | None = None,
+        material=None,
+        names=("default",),
+        units: str | None = None,
     ):
         import h5py
 
         self.path = Path(path)
+        self.edges = np.subtract(domain["upper"], domain["lower"]).astype(float)
         if append and self.path.exists():
             try:
                 self.f = h5py.File(self.path, "r+", libver="latest")
@@ -63,7 +78,10 @@ class H5MDWriter:
             box = a.create_group("box")
             box.attrs["dimension"] = np.int32(3)
             box.attrs["boundary"] = np.array([b"periodic" if p else b"none" for p in domain["periodic"]], dtype="S8")
-            box.create_dataset("edges", data=np.subtract(domain["upper"], domain["lower"]))
+            e = box.create_group("edges")
+            e.create_dataset("value", shape=(0, 3), maxshape=(None, 3), dtype="f8", chunks=(256, 3))
+            e.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
+            e.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
             box.create_dataset("offset", data=np.asarray(domain["lower"], dtype=float))
             # with a pour the particle count grows: rows of particles not yet inserted are NaN
             n = max(n_max or 0, len(radius))
@@ -85,6 +103,25 @@ class H5MDWriter:
                 g.create_dataset("value", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
                 g.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
                 g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
+            if units == "si":
+                u = self.SI
+                for path, kind in (
+                    ("particles/all/position/value", "length"),
+                    ("particles/all/velocity/value", "velocity"),
+                    ("particles/all/position/time", "time"),
+                    ("particles/all/velocity/time", "time"),
+                    ("particles/all/box/edges/value", "length"),
+                    ("particles/all/box/edges/time", "time"),
+                    ("particles/all/box/offset", "length"),
+                    ("particles/all/radius", "length"),
+                    ("particles/all/mass", "mass"),
+                ):
+                    f[path].attrs["unit"] = u[kind]
+                for name in H5MD_OBSERVABLES:
+                    kind = "temperature" if name == "granular_temperature" else None if name == "contacts" else "energy"
+                    if kind:
+                        f[f"observables/{name}/value"].attrs["unit"] = u[kind]
+                    f[f"observables/{name}/time"].attrs["unit"] = u["time"]
         self.f.swmr_mode = True
 
     @staticmethod
@@ -105,6 +142,8 @@ class H5MDWriter:
         pad = lambda x: np.concatenate([x, np.full((n - k, 3), np.nan)]) if k < n else x  # noqa: E731
         self._append(a["position"], step, time, pad(position))
         self._append(a["velocity"], step, time, pad(velocity))
+        if self._box_in_time():
+            self._append(a["box/edges"], step, time, self.edges)
         if k and np.isnan(a["radius"][k - 1]):
             a["radius"][:k] = radius
             a["mass"][:k] = mass
@@ -112,17 +151,26 @@ class H5MDWriter:
                 a["species"][:k] = material
         self.f.flush()
 
+    def _box_in_time(self) -> bool:
+        """(files of partflow 0.1.0 before 2026-12-16 hold fixed edges; a resume keeps them)"""
+        import h5py
+
+        return isinstance(self.f["particles/all/box/edges"], h5py.Group)
+
     def record(self, step: int, r: dict):
         for name in H5MD_OBSERVABLES:
             self._append(self.f[f"observables/{name}"], step, r["time"], float(r[name]))
         self.f.flush()
 
     def truncate_after(self, t: float):
-        for grp in [
+        groups = [
             self.f["particles/all/position"],
             self.f["particles/all/velocity"],
             *[self.f[f"observables/{n}"] for n in H5MD_OBSERVABLES],
-        ]:
+        ]
+        if self._box_in_time():
+            groups.append(self.f["particles/all/box/edges"])
+        for grp in groups:
             keep = int(np.searchsorted(grp["time"][:], t * (1 + 1e-12), side="right"))
             for name in ("value", "step", "time"):
                 grp[name].resize(keep, axis=0)
