@@ -123,6 +123,10 @@ pub struct Simulation {
     pub iterations_total: u64,
     /// Contact sweeps over all iterations of accepted and rejected attempts.
     pub sweeps_total: u64,
+    /// Contact solves (one per fixed-point iteration with contacts) over all attempts.
+    pub solves_total: u64,
+    /// Of those, the solves that stopped at `MAX_SWEEPS` with impulses still changing.
+    pub solves_capped: u64,
     /// Neighbour-list builds.
     pub rebuilds: u64,
     /// Accepted steps whose iteration stopped at K_d unconverged (fixed step only).
@@ -277,6 +281,8 @@ impl Simulation {
             iterations_total: 0,
             unconverged: 0,
             sweeps_total: 0,
+            solves_total: 0,
+            solves_capped: 0,
             rebuilds: 0,
             ledger: Ledger::default(),
             times: StageTimes::default(),
@@ -710,8 +716,8 @@ impl Simulation {
             // smooth forces (their convergence rate does not improve with a smaller step)
             // The first sweep visits every candidate; isolated contacts (no particle in two)
             // are then solved exactly, and later sweeps visit only the coupled ones.
-            self.sweeps_total +=
-                self.cache.sv.solve(&self.state.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, k == 1) as u64;
+            let sweeps = self.cache.sv.solve(&self.state.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, k == 1);
+            self.count_solve(sweeps);
             let tc = Instant::now();
             {
                 let (m, v_free, imp) = (&self.state.mass, &self.cache.sv.v_free, &self.cache.sv.imp);
@@ -890,6 +896,13 @@ impl Simulation {
             self.cache.sv.contacts.extend(ch);
         }
         self.cache.sv.index(n);
+    }
+
+    /// Books one contact solve of `sweeps` sweeps (and whether it ended at the cap).
+    fn count_solve(&mut self, sweeps: u32) {
+        self.sweeps_total += sweeps as u64;
+        self.solves_total += 1;
+        self.solves_capped += self.cache.sv.capped as u64;
     }
 
     /// Forgets every cache (a restored run rebuilds them; results never depend on them).

@@ -48,6 +48,8 @@ pub(crate) struct Solver {
     pub imp: Vec<Vec3>,
     /// Σ of the resting contacts' impulses on each particle.
     pub imp_rest: Vec<Vec3>,
+    /// Whether the last solve stopped at its sweep cap with impulses still changing.
+    pub capped: bool,
 }
 
 impl Solver {
@@ -96,6 +98,7 @@ impl Solver {
         self.update_contacts(m, dt, theta, law);
         self.sum_impulses();
         let mut sweeps = 1;
+        self.capped = false;
         if first {
             par::update(&mut self.contacts, |_, c| c.frozen = c.active);
         }
@@ -104,12 +107,15 @@ impl Solver {
             for &i in &self.touched {
                 self.dirty[i as usize] = true;
             }
+            let mut changing = true;
             for _ in 2..=max_sweeps {
                 sweeps += 1;
-                if !self.sweep_coupled(m, dt, thr, law) {
+                changing = self.sweep_coupled(m, dt, thr, law);
+                if !changing {
                     break;
                 }
             }
+            self.capped = changing;
             for &i in &self.touched {
                 self.dirty[i as usize] = false;
             }

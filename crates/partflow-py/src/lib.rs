@@ -399,6 +399,8 @@ impl PySimulation {
         d.set_item("rejected", s.rejected)?;
         d.set_item("iterations", s.iterations_total)?;
         d.set_item("sweeps", s.sweeps_total)?;
+        d.set_item("solves", s.solves_total)?;
+        d.set_item("solves_capped", s.solves_capped)?;
         d.set_item("unconverged", s.unconverged)?;
         d.set_item("time_neighbor", s.times.neighbor)?;
         d.set_item("time_forces", s.times.forces)?;

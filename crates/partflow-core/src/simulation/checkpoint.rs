@@ -36,7 +36,7 @@ const FLOATS: [Field<f64>; 12] = [
 ];
 
 /// The integer scalars, in file order.
-const INTEGERS: [Field<u64>; 8] = [
+const INTEGERS: [Field<u64>; 10] = [
     (|s| s.steps, |s, x| s.steps = x),
     (|s| s.rejected, |s, x| s.rejected = x),
     (|s| s.iterations_total, |s, x| s.iterations_total = x),
@@ -45,6 +45,8 @@ const INTEGERS: [Field<u64>; 8] = [
     (|s| s.last.iterations as u64, |s, x| s.last.iterations = x as u32),
     (|s| s.last.rejected as u64, |s, x| s.last.rejected = x as u32),
     (|s| s.active_contacts as u64, |s, x| s.active_contacts = x as usize),
+    (|s| s.solves_total, |s, x| s.solves_total = x),
+    (|s| s.solves_capped, |s, x| s.solves_capped = x),
 ];
 
 /// Words per particle: position, velocity, radius, mass, material.

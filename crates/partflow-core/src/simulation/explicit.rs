@@ -288,7 +288,8 @@ impl Simulation {
         self.scan_contacts(dt, skin, dt * (vmax + dt * amax), phi, theta);
         self.localize(dt, phi);
         self.cache.sv.sum_impulses();
-        self.sweeps_total += self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, true) as u64;
+        let sweeps = self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, true);
+        self.count_solve(sweeps);
         let (mut finite, mut max_contact) = self.contact_moves(dt, theta);
         let (mut iterations, mut eps, mut eps0) = (1, 0.0, 0.0);
         if !explicit && finite {
@@ -300,8 +301,8 @@ impl Simulation {
             if !den.is_finite() {
                 finite = false;
             } else if eps0 > ip.tol && ip.target_iterations >= 2 {
-                self.sweeps_total +=
-                    self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, false) as u64;
+                let sweeps = self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, false);
+                self.count_solve(sweeps);
                 (finite, max_contact) = self.contact_moves(dt, theta);
                 (iterations, eps) = (2, 0.0);
             }

@@ -1,0 +1,187 @@
+"""The dense side-by-side: a settling bed, partflow against LAMMPS (GRANULAR).
+
+    python benchmarks/dense.py [--rounds 1] [--out benchmarks/RESULTS.md]
+
+2,197 spheres (radius uniform in [4, 6] mm, density 2500) dropped at 0.5 m/s from the upper
+part of a walled 0.25 × 0.25 × 0.4 m box under gravity, e = 0.6, μ = 0.4, no near-field,
+settled for 0.4 s. LAMMPS (1 thread) with a contact stiffness that keeps impact overlaps
+below 1 % of R (k_n = 3.3e6 N/m, Δt = 2e-6 s, damping for e = 0.6 at the mean mass);
+partflow the same box and spheres as a generated group, the default adaptive scheme, no
+array outputs, on 1 and on 2 threads. Compared: CPU time (user + system) and wall time of the
+whole processes, and the settled beds (median and 95th percentile of the centres' heights),
+partflow's contact solves and how many stopped at their sweep cap. Appends a section to
+``--out`` (default: print it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+LAMMPS_INPUT = """units si
+atom_style sphere
+atom_modify map array
+boundary f f f
+comm_modify vel yes
+region box block 0 0.25 0 0.25 0 0.4 units box
+create_box 1 box
+region ins block 0.006 0.244 0.006 0.244 0.156 0.394 units box
+lattice sc 0.0184
+create_atoms 1 region ins
+displace_atoms all random 0.002 0.002 0.002 31 units box
+variable d atom 0.008+0.004*random(0,1,777)
+set type 1 diameter v_d
+set type 1 density 2500
+velocity all set 0 0 -0.5
+pair_style granular
+pair_coeff * * hooke 3.3e6 22360 tangential linear_history 2.4e6 0 0.4 damping mass_velocity
+fix wx all wall/gran granular hooke 3.3e6 22360 tangential linear_history 2.4e6 0 0.4 damping mass_velocity xplane 0 0.25
+fix wy all wall/gran granular hooke 3.3e6 22360 tangential linear_history 2.4e6 0 0.4 damping mass_velocity yplane 0 0.25
+fix wz all wall/gran granular hooke 3.3e6 22360 tangential linear_history 2.4e6 0 0.4 damping mass_velocity zplane 0 0.4
+fix grav all gravity 9.81 vector 0 0 -1
+fix 1 all nve/sphere
+neighbor 0.002 bin
+neigh_modify every 1 delay 0
+timestep 2e-6
+run 200000
+write_dump all custom final.dump id x y z radius
+"""
+
+SCENARIO = """[run]
+t_end = 0.4
+record_every = 0.01
+[domain]
+upper = [0.25, 0.25, 0.4]
+[forces]
+gravity = [0, 0, -9.81]
+[contact]
+restitution = 0.6
+friction_static = 0.4
+friction_dynamic = 0.4
+[output]
+formats = []
+[[particles]]
+count = 2197
+region = { lower = [0, 0, 0.15], upper = [0.25, 0.25, 0.4] }
+radius = [0.004, 0.006]
+density = 2500
+velocity = [0, 0, -0.5]
+velocity_spread = 0.05
+"""
+
+
+def timed(cmd, env=None, cwd=None):
+    """(wall s, CPU s of the child: user + system)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    p = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=cwd)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if p.returncode != 0:
+        raise RuntimeError(f"{cmd[0]} failed: {p.stderr[-400:]}")
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def heights(z):
+    z = sorted(z)
+    return statistics.median(z), z[int(0.95 * (len(z) - 1))]
+
+
+def run_lammps(work: Path):
+    d = work / "lmp"
+    d.mkdir()
+    (d / "in.dense").write_text(LAMMPS_INPUT)
+    wall, cpu = timed(["lmp", "-in", "in.dense", "-log", "log.lammps", "-screen", "none"], dict(os.environ, OMP_NUM_THREADS="1"), d)
+    rows = (d / "final.dump").read_text().splitlines()
+    k = rows.index(next(r for r in rows if r.startswith("ITEM: ATOMS")))
+    z = [float(r.split()[3]) for r in rows[k + 1 :]]
+    return {"wall": wall, "cpu": cpu, "n": len(z), "heights": heights(z)}
+
+
+def run_partflow(work: Path, threads: int):
+    d = work / f"pf{threads}"
+    d.mkdir()
+    (d / "s.toml").write_text(SCENARIO)
+    env = dict(os.environ, RAYON_NUM_THREADS=str(threads))
+    wall, cpu = timed([sys.executable, "-m", "partflow", "run", str(d / "s.toml"), "--out", str(d / "out"), "-q"], env)
+    s = json.loads((d / "out" / "summary.json").read_text())
+    import csv
+
+    with open(d / "out" / "final.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    z = [float(r["z"]) for r in rows]
+    return {
+        "wall": wall,
+        "cpu": cpu,
+        "loop": s["wall_time_s"],
+        "n": len(z),
+        "heights": heights(z),
+        "steps": s["steps"],
+        "iterations": s["mean_iterations"],
+        "solves": s.get("contact_solves"),
+        "capped": s.get("contact_solves_capped"),
+        "sweeps": s.get("contact_sweeps_per_solve"),
+        "stages": s["stage_s"],
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--out", type=Path)
+    args = ap.parse_args()
+    work = Path(tempfile.mkdtemp())
+    have_lmp = shutil.which("lmp") is not None
+    res = {"lmp": [], "pf1": [], "pf2": []}
+    for r in range(args.rounds):
+        w = work / f"r{r}"
+        w.mkdir()
+        if have_lmp:
+            res["lmp"].append(run_lammps(w))
+        for t in (1, 2) if r % 2 == 0 else (2, 1):
+            res[f"pf{t}"].append(run_partflow(w, t))
+    med = lambda runs, k: statistics.median(x[k] for x in runs)  # noqa: E731
+    p1, p2 = res["pf1"], res["pf2"]
+    lines = [
+        f"## Dense side-by-side: a settling bed of 2,197 spheres (`python benchmarks/dense.py`, {args.rounds} round(s))",
+        "",
+        "| run | CPU [s] | wall [s] | bed: median / 95th percentile height [m] | steps | iterations per step | contact solves (at the cap) | sweeps per solve |",  # noqa: E501
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    if res["lmp"]:
+        lm = res["lmp"]
+        h = lm[-1]["heights"]
+        lines.append(
+            f"| LAMMPS, 1 thread, Δt = 2e-6 | {med(lm, 'cpu'):.2f} | {med(lm, 'wall'):.2f} | {h[0]:.4f} / {h[1]:.4f} | 200,000 | | | |"
+        )
+    for name, runs in (("partflow, 1 thread", p1), ("partflow, 2 threads", p2)):
+        x = runs[-1]
+        lines.append(
+            f"| {name} | {med(runs, 'cpu'):.2f} | {med(runs, 'wall'):.2f} | {x['heights'][0]:.4f} / {x['heights'][1]:.4f} | {x['steps']:,} | "
+            f"{x['iterations']:.2f} | {x['solves']:,} ({x['capped']:,}) | {x['sweeps']:.1f} |"
+        )
+    lines.append("")
+    if res["lmp"]:
+        lines.append(f"CPU time, LAMMPS / partflow (1 thread): {med(res['lmp'], 'cpu') / med(p1, 'cpu'):.2f}×. ")
+    lines.append(
+        f"Two threads against one, wall: {med(p1, 'wall') / med(p2, 'wall'):.2f}× (simulation loop {med(p1, 'loop') / med(p2, 'loop'):.2f}×). "
+        f"partflow stages, 1 thread [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in p1[-1]["stages"].items()) + "."
+    )
+    text = "\n".join(lines) + "\n"
+    if args.out:
+        with open(args.out, "a") as fh:
+            fh.write("\n" + text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
