@@ -286,6 +286,13 @@ def test_environment_gives_no_warning_lines(tmp_path):
     assert r.stderr.count("\n") == 1, r.stderr
 
 
+def test_t_end_1e308_is_refused_before_the_first_step(tmp_path):
+    r = run(
+        "run", write(tmp_path, ONE.format(v=1).replace("t_end = 0.2", "t_end = 1e308\nrecord_every = 1e307")), "--out", tmp_path / "o", "-q"
+    )
+    assert one_line(r, 2).startswith("error: run.t_end: 1e+308 needs at least")
+
+
 def test_resume_to_t_end_1e308_and_absurd_thread_counts_are_one_line(tmp_path):
     s = write(tmp_path, ONE.format(v=1))
     assert run("run", s, "--out", tmp_path / "o", "-q").returncode == 0

@@ -111,6 +111,8 @@ def machine_memory() -> int:
 #: Bytes a particle costs a run at its peak (measured: ~190-230 B at 10^6, benchmarks/),
 #: with room for the outputs' buffers.
 BYTES_PER_PARTICLE = 256
+#: The most steps a run may need at its largest step (t_end / dt_max, or / dt when fixed).
+MAX_STEPS = 10**12
 #: Bytes a record, frame or checkpoint time costs the run loop's lists.
 BYTES_PER_TIME = 128
 
@@ -580,6 +582,14 @@ def _resolve(raw: dict) -> dict:
         raise ScenarioError(f"integrator.dt_min: {it['dt_min']} exceeds dt_max = {it['dt_max']}")
     if it["adaptive"] and it["scheme"] == "trapezoidal" and not it["dt_min"] <= it["dt"] <= it["dt_max"]:
         raise ScenarioError(f"integrator.dt: {it['dt']} is not in [dt_min, dt_max] = [{it['dt_min']}, {it['dt_max']}]")
+    # the fewest steps the run can take, before any of them: a run that needs more than
+    # MAX_STEPS cannot end (10^12 steps of one particle are days of work)
+    adaptive = it["adaptive"] and it["scheme"] == "trapezoidal"
+    longest, name = (it["dt_max"], "dt_max") if adaptive else (it["dt"], "dt")
+    if not run["t_end"] / longest <= MAX_STEPS:
+        raise ScenarioError(
+            f"run.t_end: {_show(run['t_end'])} needs at least {run['t_end'] / longest:.3g} steps of integrator.{name} (at most {MAX_STEPS:.0e})"
+        )
 
     dom = out["domain"]
     dom["lower"] = _vec3(dom["lower"], "domain.lower")
