@@ -661,18 +661,7 @@ impl Simulation {
         self.ensure_neighbors(base, skin);
         let t1 = Instant::now();
         let vary = self.forces.vary_within_step();
-        {
-            let st = &self.state;
-            let at = At {
-                position: &st.position,
-                velocity: &st.velocity,
-                mass: &st.mass,
-                material: &self.material,
-                nb: &self.cache.nb,
-                domain: &self.domain,
-            };
-            self.forces.evaluate(&at, &mut self.cache.f0);
-        }
+        self.forces_at_start();
         let t2 = Instant::now();
         self.build_contacts(dt, skin);
         let t3 = Instant::now();
@@ -896,6 +885,22 @@ impl Simulation {
             self.cache.sv.contacts.extend(ch);
         }
         self.cache.sv.index(n);
+    }
+
+    /// F(t): the smooth forces at the start of the step, into `f0` (from the rows `nb`).
+    fn forces_at_start(&mut self) {
+        let n = self.len();
+        self.cache.f0.resize(n, [0.0; 3]);
+        let st = &self.state;
+        let at = At {
+            position: &st.position,
+            velocity: &st.velocity,
+            mass: &st.mass,
+            material: &self.material,
+            nb: &self.cache.nb,
+            domain: &self.domain,
+        };
+        self.forces.evaluate(&at, &mut self.cache.f0);
     }
 
     /// Books one contact solve of `sweeps` sweeps (and whether it ended at the cap).

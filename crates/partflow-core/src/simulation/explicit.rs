@@ -262,17 +262,7 @@ impl Simulation {
         self.ensure_candidates(base, skin);
         let t1 = Instant::now();
         let amax = if !gravity_only {
-            self.cache.f0.resize(n, [0.0; 3]);
-            let st = &self.state;
-            let at = At {
-                position: &st.position,
-                velocity: &st.velocity,
-                mass: &st.mass,
-                material: &self.material,
-                nb: &self.cache.nb,
-                domain: &self.domain,
-            };
-            self.forces.evaluate(&at, &mut self.cache.f0);
+            self.forces_at_start();
             let (f0, m) = (&self.cache.f0, &self.state.mass);
             // a non-finite force must not slip through max (which ignores NaN): it sends the
             // step to the buffered pass, which checks everything
