@@ -12,6 +12,9 @@ use crate::law::LawTable;
 use crate::par::{self, Shared};
 use crate::{norm, sub, Vec3};
 
+/// Contacts a colour needs before its Gauss–Seidel updates run in parallel pieces.
+pub(crate) static PARALLEL_COLOUR_MIN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(4096);
+
 /// The laws the contacts index (and γ).
 pub(crate) type Law = LawTable;
 
@@ -271,10 +274,14 @@ impl Solver {
                 list.iter().for_each(|&k| update(k as usize));
                 continue;
             }
-            // a contact update is ~50 ns: pieces of 64, split when a colour has a few hundred
+            // a contact update is ~50 ns: pieces of 64, in parallel only from PARALLEL_COLOUR_MIN
+            // contacts (measured, a settling bed of 2,197 spheres, 2 threads against 1: with
+            // colours of a few hundred contacts split, 0.8x, the start and end of each
+            // colour's parallel loop outweighing its work; from 4,096, 1.0x)
             const PIECE: usize = 64;
             let mut pieces = vec![(); list.len().div_ceil(PIECE)];
-            par::update_blocks(&mut pieces, 32 * list.len(), |t, _| {
+            let split = list.len() >= PARALLEL_COLOUR_MIN.load(std::sync::atomic::Ordering::Relaxed);
+            par::update_blocks(&mut pieces, if split { usize::MAX } else { 0 }, |t, _| {
                 for &k in &list[t * PIECE..((t + 1) * PIECE).min(list.len())] {
                     update(k as usize);
                 }
