@@ -456,8 +456,11 @@ impl Simulation {
             let mut clamped = false;
             if let Some(t) = t_limit {
                 let remaining = t - self.time;
-                // land exactly on t_limit; also absorb a sliver shorter than 1e-9 Δt
-                if dt >= remaining * (1.0 - 1e-9) {
+                // land exactly on t_limit; also absorb a sliver shorter than 1e-6 Δt (12,500
+                // fixed steps of 2e-5 s summed to 3e-14 s short of t = 0.25: the landing step
+                // of 3e-14 s that followed, warm-started by the ratio below, flung a sphere to
+                // 104 m/s)
+                if dt >= remaining * (1.0 - 1e-6) {
                     dt = remaining;
                     clamped = true;
                 }
@@ -835,7 +838,7 @@ impl Simulation {
         let prev = &self.prev_contacts;
         let (laws, mat) = (&self.laws, &self.material);
         let faces: Vec<usize> = dom.wall_faces().collect();
-        let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
+        let ratio = self.warm_ratio(dt);
         const CH: usize = 1024;
         let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
         par::fill_blocks(&mut chunks, 4 * n, |ch| {
@@ -901,6 +904,20 @@ impl Simulation {
             domain: &self.domain,
         };
         self.forces.evaluate(&at, &mut self.cache.f0);
+    }
+
+    /// The factor of last step's impulses that warm-starts this step's: Δt / Δt_prev (a resting
+    /// contact's impulse grows with the step), or 0, no warm start, after a step below 1 % of
+    /// this one (a step shortened to land on a time): the ratio then multiplied impulses
+    /// that are mostly the overlap correction's, which does not shrink with the step (2e-5 s
+    /// after a 5e-11 s landing: 4e5 times) and flung the spheres of a bed. (A cap at 2 instead
+    /// slowed the default scenario's fixed points: 189 rejected steps against none.)
+    fn warm_ratio(&self, dt: f64) -> f64 {
+        if self.prev_dt >= 1e-2 * dt {
+            dt / self.prev_dt
+        } else {
+            0.0
+        }
     }
 
     /// Books one contact solve of `sweeps` sweeps (and whether it ended at the cap).

@@ -428,7 +428,7 @@ impl Simulation {
         let (m, g) = (&st.mass, self.params.gravity);
         let f0 = if self.forces.gravity_only() { None } else { Some(&self.cache.f0[..]) };
         let (laws, mat) = (&self.laws, &self.material);
-        let ratio = if self.prev_dt > 0.0 { dt / self.prev_dt } else { 0.0 };
+        let ratio = self.warm_ratio(dt);
         let close = 2.0 * reach * (1.0 + 1e-6);
         let fs = &mut self.cache.fast;
         // The state pass left the candidates that a filter with `near_close` ≥ close keeps:
