@@ -146,10 +146,10 @@ fn two_material_bed_both_schedules_and_checkpoint() {
         wall: vec![glass, rubber],
         nearfield: vec![None; 4],
     };
-    // (the trapezoidal scheme's fast path: the explicit one at dt = 2e-5 flung one sphere of
-    // this bed to 104 m/s at t = 0.25, which its fixed-step check now stops)
-    let mut p = params(Scheme::Trapezoidal, 0.5);
+    // (at t = 0.25 this bed found the landing-step bug of tests/faults.rs)
+    let mut p = params(Scheme::Explicit, 0.5);
     p.gravity = [0.0, 0.0, -9.81];
+    p.integrator.dt = 2e-5;
     let sim = Simulation::with_materials(State { position, velocity, radius, mass }, material, dom, p, table).unwrap();
     let (mut fast, mut general) = (sim.clone(), sim.clone());
     general.set_general_pipeline(true);
