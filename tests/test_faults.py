@@ -228,15 +228,17 @@ def test_rerun_with_fewer_formats_leaves_no_stale_outputs(tmp_path):
 
 
 def test_sigint_during_start_up_or_plots_gives_no_traceback(tmp_path):
-    """SIGINT at any moment after the interpreter has started (its own start-up, ~40 ms here,
-    is Python's): exit 130, no traceback; in the loop also a checkpoint and final.csv."""
+    """SIGINT at any moment after partflow's code runs (the interpreter's own start, ~40 ms
+    here, is Python's): exit 130, no traceback; in the loop also a checkpoint and final.csv.
+    The start-up case sends it as soon as the output directory is locked, while the run is
+    still being set up (writers, imports), before the loop."""
     s = write(tmp_path, POUR)
-    for delay in (0.15, 0.3):
-        p = _popen("run", s, "--out", tmp_path / f"o{delay}", "-q")
-        time.sleep(delay)
-        p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=120)
-        assert p.returncode in (130, 0) and "Traceback" not in err, (p.returncode, err)
+    out0 = tmp_path / "o0"
+    p = _popen("run", s, "--out", out0, "-q")
+    _wait(lambda: (out0 / ".partflow.lock").exists(), p)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode in (130, 0) and "Traceback" not in err, (p.returncode, err)
     out = tmp_path / "loop"
     p = _popen("run", s, "--out", out, "-q")
     _wait(lambda: (out / "series.csv").exists() and (out / "series.csv").read_text().count("\n") > 5, p)
