@@ -240,13 +240,15 @@ class Runner:
             "vtk": ["particles.pvd", "box.vtr", "vtk", "view.py", "render.png"],
             "plots": ["energy.png", "temperature.png", "snapshot.png", "movie.gif"],
         }
-        for fmt, names in stale.items():
-            for name in names if fmt not in self.formats else (["vtk"] if fmt == "vtk" else []):
-                p = out / name
-                if p.is_dir():
-                    shutil.rmtree(p)
-                elif p.exists():
-                    p.unlink()
+        gone = [name for fmt, names in stale.items() if fmt not in self.formats for name in names]
+        if "vtk" in self.formats:
+            gone.append("vtk")  # its frames: this run writes its own from frame 0
+        for name in gone:
+            p = out / name
+            if p.is_dir():
+                shutil.rmtree(p)
+            elif p.exists():
+                p.unlink()
 
     def _frame(self):
         sim = self.sim

@@ -237,7 +237,7 @@ class Scenario:
 
     def material_index(self, g: dict) -> int:
         """Index of the material of group or source ``g``."""
-        names = [m["name"] for m in self.data["materials"]] if "materials" in self.data else [DEFAULT_MATERIAL]
+        names = material_names(self.data)
         return names.index(g.get("material", names[0]))
 
     def build_particles(self):
@@ -799,6 +799,11 @@ def _with_material(g, d, names, key):
     return g
 
 
+def material_names(d: dict) -> list[str]:
+    """The material names of resolved scenario data ``d``, by index."""
+    return [m["name"] for m in d["materials"]] if "materials" in d else [DEFAULT_MATERIAL]
+
+
 def law_table(d: dict) -> dict:
     """The resolved per-pair laws of scenario data ``d``, as the core takes them: ``names``,
     ``pair`` (nm × nm contact laws), ``wall`` (each material against the walls),
@@ -806,7 +811,7 @@ def law_table(d: dict) -> dict:
     entry gets :func:`_mix` of its materials and the global ``[nearfield]``; the walls meet
     material a with a's own law (or the pair's with ``[domain.walls] material``), overridden
     by the keys ``[domain.walls]`` gives."""
-    names = [m["name"] for m in d["materials"]] if "materials" in d else [DEFAULT_MATERIAL]
+    names = material_names(d)
     nm = len(names)
     own = [_own_law(d, names, a) for a in range(nm)]
     pair = [[_mix(own[a], own[b]) if a != b else dict(own[a]) for b in range(nm)] for a in range(nm)]

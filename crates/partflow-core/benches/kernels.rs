@@ -65,7 +65,7 @@ fn nearfield_pass(c: &mut Criterion) {
         let mut f = vec![[0.0; 3]; n];
         let forces = Forces::new([0.0, 0.0, -1.0], PairNearField { nm: 1, table: vec![Some(nf)] });
         let material = vec![0u16; n];
-        let at = At { position: &st.position, velocity: &st.velocity, mass: &st.mass, material: &material, nb: &nb, domain: &dom };
+        let at = At::of_state(&st, &material, &nb, &dom);
         grp.throughput(Throughput::Elements(n as u64));
         grp.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| b.iter(|| forces.evaluate(&at, &mut f)));
     }

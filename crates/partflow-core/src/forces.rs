@@ -156,6 +156,13 @@ pub struct At<'a> {
     pub domain: &'a Domain,
 }
 
+impl<'a> At<'a> {
+    /// The state's own positions, velocities and masses (the start of a step, or a record).
+    pub fn of_state(st: &'a crate::state::State, material: &'a [u16], nb: &'a Neighbors, domain: &'a Domain) -> Self {
+        At { position: &st.position, velocity: &st.velocity, mass: &st.mass, material, nb, domain }
+    }
+}
+
 impl Term {
     /// Whether the force changes with the positions within a step.
     pub fn depends_on_position(&self) -> bool {

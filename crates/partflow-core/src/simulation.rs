@@ -346,16 +346,7 @@ impl Simulation {
         let reach = self.forces.reach();
         let nfe = if reach > 0.0 {
             self.cache.cells.build(&self.state.position, &self.state.radius, &self.domain, reach, 0.0, &mut self.cache.nb_obs);
-            let st = &self.state;
-            let at = At {
-                position: &st.position,
-                velocity: &st.velocity,
-                mass: &st.mass,
-                material: &self.material,
-                nb: &self.cache.nb_obs,
-                domain: &self.domain,
-            };
-            self.forces.pair_energy(&at)
+            self.forces.pair_energy(&At::of_state(&self.state, &self.material, &self.cache.nb_obs, &self.domain))
         } else {
             0.0
         };
@@ -894,15 +885,7 @@ impl Simulation {
     fn forces_at_start(&mut self) {
         let n = self.len();
         self.cache.f0.resize(n, [0.0; 3]);
-        let st = &self.state;
-        let at = At {
-            position: &st.position,
-            velocity: &st.velocity,
-            mass: &st.mass,
-            material: &self.material,
-            nb: &self.cache.nb,
-            domain: &self.domain,
-        };
+        let at = At::of_state(&self.state, &self.material, &self.cache.nb, &self.domain);
         self.forces.evaluate(&at, &mut self.cache.f0);
     }
 
