@@ -48,42 +48,7 @@ fn fixed_step_too_long_for_the_spheres_stops() {
 /// of it starts its contacts cold: landing anywhere, even 2.5e-6 of a step, flings nothing.
 #[test]
 fn landing_on_record_times_flings_no_sphere() {
-    use partflow_core::generate::{group_rng, place, Group};
-    let dom = Domain::new([0.0; 3], [0.1, 0.1, 0.2], [false; 3]).unwrap();
-    let g = Group {
-        count: 300,
-        lower: [0.0; 3],
-        upper: [0.1, 0.1, 0.2],
-        radius_min: 0.004,
-        radius_max: 0.006,
-        velocity: [0.0; 3],
-        velocity_spread: 0.1,
-        lattice: false,
-    };
-    let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(3, 0), "p").unwrap();
-    let mass = radius.iter().map(|&r| generate::sphere_mass(2500.0, r)).collect();
-    let mut p = params(Scheme::Explicit, 0.5);
-    p.gravity = [0.0, 0.0, -9.81];
-    p.integrator.dt = 2e-5;
-    let mut glass = Material::elastic(0.7);
-    (glass.friction_static, glass.friction_dynamic) = (0.4, 0.3);
-    let mut rubber = Material::elastic(0.3);
-    (rubber.friction_static, rubber.friction_dynamic) = (0.8, 0.6);
-    let mix = Material {
-        restitution: 0.5,
-        restitution_velocity: f64::INFINITY,
-        restitution_min: 0.0,
-        friction_static: 0.6,
-        friction_dynamic: 0.45,
-    };
-    let table = Materials {
-        names: vec!["glass".into(), "rubber".into()],
-        pair: vec![glass, mix, mix, rubber],
-        wall: vec![glass, rubber],
-        nearfield: vec![None; 4],
-    };
-    let material = (0..300).map(|i| (i % 2) as u16).collect();
-    let mut sim = Simulation::with_materials(State { position, velocity, radius, mass }, material, dom, p, table).unwrap();
+    let mut sim = two_material_bed();
     let vmax = |s: &Simulation| s.state.velocity.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).fold(0.0, f64::max);
     let mut fastest = 0.0f64;
     // 12,500 steps straight to 0.25 (its landing step was the 3e-14 s sliver), then targets

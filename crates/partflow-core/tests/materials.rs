@@ -3,7 +3,6 @@
 //! checkpoints carry every particle's material.
 mod common;
 use common::*;
-use partflow_core::generate::{group_rng, place, Group};
 use partflow_core::*;
 
 /// Three materials whose pairs have distinct restitutions; the walls of each its own.
@@ -115,42 +114,8 @@ fn per_pair_nearfield_holds_its_own_equilibrium() {
 /// bit for bit, and a checkpoint taken midway continues bit for bit with the materials.
 #[test]
 fn two_material_bed_both_schedules_and_checkpoint() {
-    let dom = Domain::new([0.0; 3], [0.1, 0.1, 0.2], [false; 3]).unwrap();
-    let g = Group {
-        count: 300,
-        lower: [0.0; 3],
-        upper: [0.1, 0.1, 0.2],
-        radius_min: 0.004,
-        radius_max: 0.006,
-        velocity: [0.0; 3],
-        velocity_spread: 0.1,
-        lattice: false,
-    };
-    let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(3, 0), "p").unwrap();
-    let mass = radius.iter().map(|&r| generate::sphere_mass(2500.0, r)).collect();
-    let material = (0..300).map(|i| (i % 2) as u16).collect();
-    let mut glass = Material::elastic(0.7);
-    (glass.friction_static, glass.friction_dynamic) = (0.4, 0.3);
-    let mut rubber = Material::elastic(0.3);
-    (rubber.friction_static, rubber.friction_dynamic) = (0.8, 0.6);
-    let mix = Material {
-        restitution: 0.5,
-        restitution_velocity: f64::INFINITY,
-        restitution_min: 0.0,
-        friction_static: 0.6,
-        friction_dynamic: 0.45,
-    };
-    let table = Materials {
-        names: vec!["glass".into(), "rubber".into()],
-        pair: vec![glass, mix, mix, rubber],
-        wall: vec![glass, rubber],
-        nearfield: vec![None; 4],
-    };
     // (at t = 0.25 this bed found the landing-step bug of tests/faults.rs)
-    let mut p = params(Scheme::Explicit, 0.5);
-    p.gravity = [0.0, 0.0, -9.81];
-    p.integrator.dt = 2e-5;
-    let sim = Simulation::with_materials(State { position, velocity, radius, mass }, material, dom, p, table).unwrap();
+    let sim = two_material_bed();
     let (mut fast, mut general) = (sim.clone(), sim.clone());
     general.set_general_pipeline(true);
     fast.advance_to(0.25).unwrap();
