@@ -30,8 +30,10 @@ use crate::domain::Domain;
 use crate::law::ContactLaw;
 use crate::{dot, norm, scale, sub, Vec3};
 
-/// Partner index of a wall contact (`face = 2 axis + side`, side 0 lower, 1 upper).
-pub const WALL: u32 = u32::MAX - 8;
+/// Partner index of a wall contact: `WALL + feature`, features 0..6 the box faces
+/// (`face = 2 axis + side`, side 0 lower, 1 upper), then those of the walls
+/// ([`crate::walls`]). Particle indices stay below it.
+pub const WALL: u32 = 1 << 31;
 
 /// Overlap correction: overlaps beyond `SLOP` × the smaller radius are pushed apart at
 /// `BETA` × overlap per step. The energy this adds is booked in the ledger.
@@ -39,7 +41,7 @@ pub const BETA: f64 = 0.2;
 /// See [`BETA`].
 pub const SLOP: f64 = 1e-3;
 
-/// One candidate contact of a step: particle `i` with particle `j`, or with wall face
+/// One candidate contact of a step: particle `i` with particle `j`, or with wall feature
 /// `j − WALL`.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Contact {
@@ -75,6 +77,9 @@ pub struct Contact {
     pub frozen: bool,
     /// |impulse change| of the last update [mass·length/time].
     pub change: f64,
+    /// Velocity of the wall's material at the contact point (zero for a pair and for the box
+    /// faces) [length/time]: the relative velocity is v_i − vw.
+    pub vw: Vec3,
 }
 
 impl Contact {

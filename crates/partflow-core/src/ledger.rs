@@ -16,6 +16,8 @@ pub struct Ledger {
     /// Change of the gravitational potential energy since t = 0 (−Σ m g·Δr over the path,
     /// so periodic wrapping does not break it).
     pub gravity_potential_change: f64,
+    /// Work of the moving walls on the particles, Σ P·v_wall over their contacts' impulses P.
+    pub wall_work: f64,
 }
 
 /// What contact `c` did to the energy over its step, given the pair's relative end velocity

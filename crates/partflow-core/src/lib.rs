@@ -20,6 +20,7 @@ pub mod generate;
 pub mod integrate;
 pub mod law;
 pub mod ledger;
+pub mod mesh;
 pub mod neighbor;
 pub mod observables;
 mod par;
@@ -28,13 +29,16 @@ pub mod simulation;
 mod solver;
 pub mod state;
 pub mod table;
+pub mod walls;
 
 pub use domain::Domain;
 pub use error::Error;
 pub use forces::NearField;
+pub use mesh::Mesh;
 pub use params::{Integrator, Material, Materials, Params, Scheme};
 pub use simulation::{Simulation, StageTimes, StepReport};
 pub use state::State;
+pub use walls::{Hole, Motion, Outlet, Shape, Wall};
 
 /// Runs `f` on a worker thread of the pool with the pool's other workers waiting actively
 /// as its team, as the step loop runs (the caller waits): the parallel loops inside `f`

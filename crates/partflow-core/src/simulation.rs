@@ -33,6 +33,7 @@ use crate::observables::{observe, Observables};
 use crate::params::{Materials, Params, Scheme};
 use crate::solver::{pair_of, Solver};
 use crate::state::State;
+use crate::walls::{cross, Outlet, Wall, Walls, BOX_FEATURES};
 use crate::{dot, norm, par, sub, Vec3};
 use std::time::Instant;
 
@@ -83,6 +84,12 @@ pub struct Record {
     pub ledger: Ledger,
     /// Contacts that carried an impulse in the last step (particle pairs and walls).
     pub contacts: usize,
+    /// Particles removed by the outlets so far.
+    pub discharged: u64,
+    /// Their mass [mass].
+    pub discharged_mass: f64,
+    /// Kinetic + gravitational energy they carried out [energy].
+    pub discharged_energy: f64,
 }
 
 impl Record {
@@ -111,6 +118,11 @@ pub struct Simulation {
     pub params: Params,
     /// Material index of each particle `[n]`, into [`materials`](Self::materials).
     pub material: Vec<u16>,
+    /// Persistent id of each particle `[n]`: its index when it joined the run (an outlet
+    /// removes particles; the others keep their ids and their order).
+    pub id: Vec<u64>,
+    /// The id the next added particle gets.
+    pub next_id: u64,
     /// The materials and every pair's laws.
     pub materials: Materials,
     /// Simulated time [time].
@@ -141,6 +153,23 @@ pub struct Simulation {
     pub last: StepReport,
     /// Contacts that carried an impulse in the last step.
     pub active_contacts: usize,
+    /// Particles removed by the outlets, their mass and the energy they carried out.
+    pub discharged: u64,
+    /// See [`discharged`](Self::discharged) [mass].
+    pub discharged_mass: f64,
+    /// See [`discharged`](Self::discharged) [energy].
+    pub discharged_energy: f64,
+    /// Per wall (of [`set_walls`](Self::set_walls)): the cumulative impulse the particles
+    /// gave it and its angular impulse about its (moving) centre, `[px, py, pz, lx, ly, lz]`
+    /// [mass·length/time, mass·length²/time]: differences over an interval divided by its
+    /// length are the mean force and torque.
+    pub wall_load: Vec<[f64; 6]>,
+    /// The walls besides the box faces.
+    walls: Walls,
+    outlets: Vec<Outlet>,
+    /// The wall loads and wall work of the attempt in progress (booked when it is accepted).
+    pending_load: Vec<[f64; 6]>,
+    pending_work: f64,
     /// Contact laws, looked up by `Contact::law`.
     laws: LawTable,
     /// The smooth force terms.
@@ -174,6 +203,11 @@ struct Caches {
     nb_skin: f64,
     nb_valid: bool,
     sv: Solver,
+    /// Per particle: the walls within the rows' skin (candidate ids, `WALL + first feature`),
+    /// and their mesh triangles `(wall, triangle)`; built with the rows.
+    wall_rows: Neighbors,
+    tri_start: Vec<u32>,
+    tri_list: Vec<(u32, u32)>,
     // general pipeline only (allocated on its first use)
     f0: Vec<Vec3>,
     fit: Vec<Vec3>,
@@ -271,9 +305,19 @@ impl Simulation {
             state,
             domain,
             params,
+            id: (0..n as u64).collect(),
+            next_id: n as u64,
             material,
             materials,
             laws,
+            discharged: 0,
+            discharged_mass: 0.0,
+            discharged_energy: 0.0,
+            wall_load: Vec::new(),
+            walls: Walls::default(),
+            outlets: Vec::new(),
+            pending_load: Vec::new(),
+            pending_work: 0.0,
             forces,
             time: 0.0,
             steps: 0,
@@ -359,7 +403,38 @@ impl Simulation {
             nearfield_energy: nfe,
             ledger: self.ledger,
             contacts: self.active_contacts,
+            discharged: self.discharged,
+            discharged_mass: self.discharged_mass,
+            discharged_energy: self.discharged_energy,
         }
+    }
+
+    /// Adds walls besides the box faces, and outlets (regions whose particles leave the run).
+    /// Every wall must lie in the box; every particle on the particles' side of every wall
+    /// (else an error naming the first such particle and wall, `walls[k]`). Before the first
+    /// step.
+    pub fn set_walls(&mut self, walls: Vec<Wall>, outlets: Vec<Outlet>) -> Result<(), Error> {
+        let w = Walls::new(walls, &self.domain)?;
+        for (k, o) in outlets.iter().enumerate() {
+            if !(0..3).all(|a| o.lower[a].is_finite() && o.upper[a].is_finite() && o.upper[a] > o.lower[a]) {
+                return Err(Error::input(format!("outlets[{k}].region"), "upper must exceed lower, all finite"));
+            }
+        }
+        for i in 0..self.len() {
+            if let Some(k) = w.outside(self.state.position[i], self.state.radius[i]) {
+                return Err(Error::input(format!("particles.position[{i}]"), format!("outside walls[{k}]")));
+            }
+        }
+        self.wall_load = vec![[0.0; 6]; w.list.len()];
+        self.walls = w;
+        self.outlets = outlets;
+        self.drop_caches();
+        Ok(())
+    }
+
+    /// The walls (besides the box faces).
+    pub fn walls(&self) -> &Walls {
+        &self.walls
     }
 
     /// Advances until `time == t_end` exactly (the last step is shortened to land on it).
@@ -412,6 +487,8 @@ impl Simulation {
         add.validate()?;
         check_materials(material, add.len(), self.materials.len())?;
         self.material.extend_from_slice(material);
+        self.id.extend(self.next_id..self.next_id + add.len() as u64);
+        self.next_id += add.len() as u64;
         let g = self.params.gravity;
         for i in 0..add.len() {
             self.state.position.push(self.domain.wrap(add.position[i]));
@@ -516,11 +593,16 @@ impl Simulation {
                 skin = skin.min(s_cap.max(4.0 * d_est));
             }
             self.check_periodic_reach(skin)?;
+            self.walls.set_time(self.time);
             // the fast path: explicit (one force evaluation per step), or smooth forces that do
             // not change within the step (the fixed point then needs no force evaluation)
             let fast = (ip.scheme == Scheme::Explicit || !self.forces.vary_within_step()) && !self.general_pipeline;
             match if fast { self.attempt_fast(dt, skin, vmax)? } else { self.attempt(dt, skin)? } {
                 Attempt::Accepted { iterations, eps, eps0 } => {
+                    self.book_walls(dt);
+                    if !self.outlets.is_empty() {
+                        self.discharge();
+                    }
                     let report = StepReport { dt, iterations, rejected };
                     self.last = report;
                     self.steps += 1;
@@ -758,6 +840,7 @@ impl Simulation {
         if !converged {
             self.unconverged += 1;
         }
+        self.pending_work = wall_pending(&self.walls, &self.cache.sv.contacts, &self.state, &|i| i as usize, &mut self.pending_load);
         self.commit(dt);
         self.cache.drift += self.drift_step(max_disp);
         self.times.integration += te.elapsed().as_secs_f64();
@@ -781,6 +864,9 @@ impl Simulation {
         } else {
             // only the contact scan reads the rows, and it visits each pair once
             self.cache.cells.build_half(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.cache.nb);
+        }
+        if !self.walls.is_empty() {
+            self.wall_rows(wide);
         }
         self.cache.nb_skin = wide;
         self.cache.nb_valid = true;
@@ -829,6 +915,7 @@ impl Simulation {
         let prev = &self.prev_contacts;
         let (laws, mat) = (&self.laws, &self.material);
         let faces: Vec<usize> = dom.wall_faces().collect();
+        let (walls, wall_rows, tri_start, tri_list) = (&self.walls, &self.cache.wall_rows, &self.cache.tri_start, &self.cache.tri_list);
         let ratio = self.warm_ratio(dt);
         const CH: usize = 1024;
         let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
@@ -858,6 +945,12 @@ impl Simulation {
                 for &face in &faces {
                     out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), ri, rad, vi, mi, skin, dt));
                 }
+                if !walls.is_empty() {
+                    let tris = &tri_list[tri_start[i] as usize..tri_start[i + 1] as usize];
+                    for &j in wall_rows.of(i) {
+                        walls.contacts(dom, (i as u32, j), (laws, mat), (ri, rad, vi, mi), tris, skin, dt, &mut out);
+                    }
+                }
                 // warm start resting contacts from the last step
                 let from = cursor;
                 while cursor < prev.len() && prev[cursor].i as usize == i {
@@ -879,6 +972,113 @@ impl Simulation {
             self.cache.sv.contacts.extend(ch);
         }
         self.cache.sv.index(n);
+    }
+
+    /// The walls within `reach` of each particle, and their mesh triangles, into the rows
+    /// `wall_rows`, `tri_start`/`tri_list`.
+    fn wall_rows(&mut self, reach: f64) {
+        let n = self.len();
+        let (st, walls) = (&self.state, &self.walls);
+        const CH: usize = 1024;
+        // per chunk: row lengths, rows, triangle-row lengths, triangles
+        type Chunk = (Vec<u32>, Vec<u32>, Vec<u32>, Vec<(u32, u32)>);
+        let mut chunks: Vec<Chunk> = vec![Default::default(); n.div_ceil(CH)];
+        par::fill_blocks(&mut chunks, 8 * n * walls.list.len(), |ch| {
+            let (mut counts, mut rows, mut tcounts, mut tris) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            for i in ch * CH..((ch + 1) * CH).min(n) {
+                let (r0, t0) = (rows.len(), tris.len());
+                walls.near(st.position[i], st.radius[i], reach, &mut rows, &mut tris);
+                counts.push((rows.len() - r0) as u32);
+                tcounts.push((tris.len() - t0) as u32);
+            }
+            (counts, rows, tcounts, tris)
+        });
+        let c = &mut self.cache;
+        for v in [&mut c.wall_rows.start, &mut c.tri_start] {
+            v.clear();
+            v.push(0);
+        }
+        c.wall_rows.list.clear();
+        c.tri_list.clear();
+        for (counts, rows, tcounts, tris) in chunks {
+            for (k, t) in counts.into_iter().zip(tcounts) {
+                c.wall_rows.start.push(c.wall_rows.start.last().unwrap() + k);
+                c.tri_start.push(c.tri_start.last().unwrap() + t);
+            }
+            c.wall_rows.list.extend(rows);
+            c.tri_list.extend(tris);
+        }
+    }
+
+    /// Books the accepted step's wall loads and wall work, and the walls' own motion in the
+    /// rows' displacement bound.
+    fn book_walls(&mut self, dt: f64) {
+        if self.walls.is_empty() {
+            return;
+        }
+        for (l, p) in self.wall_load.iter_mut().zip(&self.pending_load) {
+            for k in 0..6 {
+                l[k] += p[k];
+            }
+        }
+        self.ledger.wall_work += self.pending_work;
+        let d = self.walls.surface_speed() * dt;
+        self.cache.drift += d;
+        self.cache.fast.add_drift(d);
+    }
+
+    /// Removes the particles whose centre lies in an outlet (after an accepted step), booking
+    /// their number, mass and energy.
+    fn discharge(&mut self) {
+        let st = &self.state;
+        let inside = |r: Vec3| self.outlets.iter().any(|o| (0..3).all(|a| r[a] >= o.lower[a] && r[a] < o.upper[a]));
+        if !(0..st.len()).any(|i| inside(st.position[i])) {
+            return;
+        }
+        let g = self.params.gravity;
+        let n = st.len();
+        let mut map = vec![u32::MAX; n];
+        let mut keep = 0usize;
+        for i in 0..n {
+            let (r, v, m) = (self.state.position[i], self.state.velocity[i], self.state.mass[i]);
+            if inside(r) {
+                let potential = -m * dot(g, r);
+                self.discharged += 1;
+                self.discharged_mass += m;
+                self.discharged_energy += 0.5 * m * dot(v, v) + potential;
+                self.gravity_potential0 -= potential;
+                continue;
+            }
+            map[i] = keep as u32;
+            let st = &mut self.state;
+            st.position[keep] = st.position[i];
+            st.velocity[keep] = st.velocity[i];
+            st.radius[keep] = st.radius[i];
+            st.mass[keep] = st.mass[i];
+            self.material[keep] = self.material[i];
+            self.id[keep] = self.id[i];
+            keep += 1;
+        }
+        let st = &mut self.state;
+        st.position.truncate(keep);
+        st.velocity.truncate(keep);
+        st.radius.truncate(keep);
+        st.mass.truncate(keep);
+        self.material.truncate(keep);
+        self.id.truncate(keep);
+        self.prev_contacts.retain(|c| map[c.i as usize] != u32::MAX && (c.is_wall() || map[c.j as usize] != u32::MAX));
+        for c in &mut self.prev_contacts {
+            c.i = map[c.i as usize];
+            if !c.is_wall() {
+                c.j = map[c.j as usize];
+            }
+        }
+        self.active_contacts = self.prev_contacts.len();
+        if keep > 0 {
+            self.rmin = self.state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
+            self.rmax = self.state.radius.iter().cloned().fold(0.0, f64::max);
+        }
+        self.state_changed();
     }
 
     /// F(t): the smooth forces at the start of the step, into `f0` (from the rows `nb`).
@@ -1010,6 +1210,35 @@ fn sum_by_first(cs: &[Contact], start: &[u32], list: &[u32], f: &(dyn Fn(&Contac
         }
         s
     })
+}
+
+/// The loads of an attempt's contacts on the walls (into `load`, one entry per wall) and the
+/// walls' work on the particles, Σ P·v_wall; `global` maps the contacts' particle numbers to
+/// the state's. Summed in contact order.
+fn wall_pending(walls: &Walls, cs: &[Contact], st: &State, global: &dyn Fn(u32) -> usize, load: &mut Vec<[f64; 6]>) -> f64 {
+    load.clear();
+    load.resize(walls.list.len(), [0.0; 6]);
+    if walls.is_empty() {
+        return 0.0;
+    }
+    let mut work = 0.0;
+    let t = walls.time();
+    for c in cs.iter().filter(|c| c.is_wall() && c.j - crate::contact::WALL >= BOX_FEATURES && c.lambda > 0.0) {
+        let w = walls.wall_of(c.j - crate::contact::WALL);
+        let i = global(c.i);
+        let p = c.impulse();
+        work += dot(p, c.vw);
+        let point = crate::walls::add(st.position[i], crate::scale(c.n, st.radius[i] + c.gap0));
+        let m = &walls.list[w].motion;
+        let centre = crate::walls::add(m.center, crate::scale(m.velocity, t));
+        let torque = cross(sub(point, centre), crate::scale(p, -1.0));
+        let l = &mut load[w];
+        for k in 0..3 {
+            l[k] -= p[k];
+            l[3 + k] += torque[k];
+        }
+    }
+    work
 }
 
 /// `material` must give each of `n` particles one of `nm` materials.

@@ -307,11 +307,11 @@ impl Solver {
     }
 }
 
-/// v_i − v_j (v_i for a wall) of a contact, from a per-particle velocity.
+/// v_i − v_j (v_i − v_wall for a wall) of a contact, from a per-particle velocity.
 #[inline]
 pub(crate) fn pair_of(c: &Contact, f: &dyn Fn(usize) -> Vec3) -> Vec3 {
     if c.is_wall() {
-        f(c.i as usize)
+        sub(f(c.i as usize), c.vw)
     } else {
         sub(f(c.i as usize), f(c.j as usize))
     }

@@ -14,13 +14,14 @@ use crate::state::State;
 use crate::Vec3;
 
 const MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
-/// Bumped whenever the layout changes (2: the material of each particle).
-pub const VERSION: u64 = 2;
+/// Bumped whenever the layout changes (2: the material of each particle; 3: its id, the wall
+/// work, the outlets' counts and the wall loads).
+pub const VERSION: u64 = 3;
 
 type Field<T> = (fn(&Simulation) -> T, fn(&mut Simulation, T));
 
 /// The floating-point scalars, in file order.
-const FLOATS: [Field<f64>; 12] = [
+const FLOATS: [Field<f64>; 15] = [
     (|s| s.time, |s, x| s.time = x),
     (|s| s.dt_next, |s, x| s.dt_next = x),
     (|s| s.prev_dt, |s, x| s.prev_dt = x),
@@ -33,10 +34,13 @@ const FLOATS: [Field<f64>; 12] = [
     (|s| s.ledger.friction, |s, x| s.ledger.friction = x),
     (|s| s.ledger.correction, |s, x| s.ledger.correction = x),
     (|s| s.ledger.gravity_potential_change, |s, x| s.ledger.gravity_potential_change = x),
+    (|s| s.ledger.wall_work, |s, x| s.ledger.wall_work = x),
+    (|s| s.discharged_mass, |s, x| s.discharged_mass = x),
+    (|s| s.discharged_energy, |s, x| s.discharged_energy = x),
 ];
 
 /// The integer scalars, in file order.
-const INTEGERS: [Field<u64>; 10] = [
+const INTEGERS: [Field<u64>; 12] = [
     (|s| s.steps, |s, x| s.steps = x),
     (|s| s.rejected, |s, x| s.rejected = x),
     (|s| s.iterations_total, |s, x| s.iterations_total = x),
@@ -47,10 +51,12 @@ const INTEGERS: [Field<u64>; 10] = [
     (|s| s.active_contacts as u64, |s, x| s.active_contacts = x as usize),
     (|s| s.solves_total, |s, x| s.solves_total = x),
     (|s| s.solves_capped, |s, x| s.solves_capped = x),
+    (|s| s.discharged, |s, x| s.discharged = x),
+    (|s| s.next_id, |s, x| s.next_id = x),
 ];
 
-/// Words per particle: position, velocity, radius, mass, material.
-const PARTICLE_WORDS: usize = 9;
+/// Words per particle: position, velocity, radius, mass, material, id.
+const PARTICLE_WORDS: usize = 10;
 
 impl Simulation {
     /// Everything needed to continue bit for bit: state, clock, counters, step size, ledger,
@@ -64,7 +70,13 @@ impl Simulation {
     /// Length of [`checkpoint`](Self::checkpoint)'s bytes.
     pub fn checkpoint_len(&self) -> usize {
         let warm = self.prev_contacts.iter().filter(|c| warms(c)).count();
-        MAGIC.len() + 16 + 8 * PARTICLE_WORDS * self.len() + 8 * (FLOATS.len() + INTEGERS.len() + 1) + 48 * warm + 8
+        MAGIC.len()
+            + 16
+            + 8 * PARTICLE_WORDS * self.len()
+            + 8 * (FLOATS.len() + INTEGERS.len() + 2)
+            + 48 * self.wall_load.len()
+            + 48 * warm
+            + 8
     }
 
     /// Streams [`checkpoint`](Self::checkpoint)'s bytes into `sink`, in pieces (no copy of the
@@ -81,12 +93,19 @@ impl Simulation {
             w.f(st.radius[i]);
             w.f(st.mass[i]);
             w.u64(self.material[i] as u64);
+            w.u64(self.id[i]);
         }
         for (get, _) in FLOATS {
             w.f(get(self));
         }
         for (get, _) in INTEGERS {
             w.u64(get(self));
+        }
+        w.u64(self.wall_load.len() as u64);
+        for l in &self.wall_load {
+            for &x in l {
+                w.f(x);
+            }
         }
         let warm = || self.prev_contacts.iter().filter(|c| warms(c));
         w.u64(warm().count() as u64);
@@ -123,6 +142,7 @@ impl Simulation {
         }
         let mut st = State::default();
         let mut material = Vec::with_capacity(n);
+        let mut id = Vec::with_capacity(n);
         for _ in 0..n {
             st.position.push(r.v3()?);
             st.velocity.push(r.v3()?);
@@ -133,9 +153,20 @@ impl Simulation {
                 return Err(bad(&format!("material {m} of a particle is not among the scenario's {}", self.materials.len())));
             }
             material.push(m as u16);
+            id.push(r.u64()?);
         }
         let floats: Vec<f64> = FLOATS.iter().map(|_| r.f()).collect::<Result<_, _>>()?;
         let ints: Vec<u64> = INTEGERS.iter().map(|_| r.u64()).collect::<Result<_, _>>()?;
+        let nw = r.u64()? as usize;
+        if nw != self.wall_load.len() {
+            return Err(bad(&format!("holds loads of {nw} walls, the scenario has {}", self.wall_load.len())));
+        }
+        let mut wall_load = vec![[0.0; 6]; nw];
+        for l in &mut wall_load {
+            for x in l.iter_mut() {
+                *x = r.f()?;
+            }
+        }
         let m = r.u64()? as usize;
         if m > (body.len() - r.at) / 48 {
             return Err(bad("corrupted (truncated)"));
@@ -164,10 +195,12 @@ impl Simulation {
         for ((_, set), x) in INTEGERS.iter().zip(ints) {
             set(self, x);
         }
+        self.id = id;
+        self.wall_load = wall_load;
         // restored law indices (the checkpoint does not store them: they follow the materials)
         for c in &mut prev {
             c.law = if c.is_wall() {
-                self.laws.wall(&self.material, c.i as usize)
+                self.walls.law(&self.laws, &self.material, c.i as usize, c.j - crate::contact::WALL)
             } else {
                 self.laws.pair(&self.material, c.i as usize, c.j as usize)
             };

@@ -24,6 +24,7 @@
 use super::*;
 use crate::contact::WALL;
 use crate::integrate::{moved, v_end};
+use crate::walls::BOX_FEATURES;
 
 const NONE: u32 = u32::MAX;
 /// Candidate entries per scan chunk (one task each).
@@ -97,6 +98,11 @@ pub(crate) struct Scratch {
 }
 
 impl Scratch {
+    /// Adds `d` to the candidates' displacement bound (a wall surface moved).
+    pub(super) fn add_drift(&mut self, d: f64) {
+        self.cand_drift += d;
+    }
+
     /// Bytes of its buffers (capacities).
     pub(super) fn heap_bytes(&self) -> usize {
         fn b<T>(v: &Vec<T>) -> usize {
@@ -210,13 +216,15 @@ fn filter_run(
     c
 }
 
-/// `out` = the sorted union of the pairs `a` and the pairs of the contacts `b` (both sorted).
-fn merge_pairs(a: &[(u32, u32)], b: &[Contact], out: &mut Vec<(u32, u32)>) {
+/// `out` = the sorted union of the pairs `a` and the pairs of the contacts `b` (both sorted),
+/// a wall contact's partner as its wall's candidate id (`cand_of`; several contacts of one
+/// mesh give one entry).
+fn merge_pairs(a: &[(u32, u32)], b: &[Contact], cand_of: &dyn Fn(u32) -> u32, out: &mut Vec<(u32, u32)>) {
     out.clear();
     out.reserve(a.len() + b.len());
     let (mut x, mut y) = (0, 0);
     while x < a.len() || y < b.len() {
-        let pb = b.get(y).map(|c| (c.i, c.j));
+        let pb = b.get(y).map(|c| (c.i, if c.is_wall() { cand_of(c.j) } else { c.j }));
         match (a.get(x), pb) {
             (Some(&p), Some(q)) if p == q => {
                 out.push(p);
@@ -238,6 +246,7 @@ fn merge_pairs(a: &[(u32, u32)], b: &[Contact], out: &mut Vec<(u32, u32)>) {
             (None, None) => unreachable!(),
         }
     }
+    out.dedup();
 }
 
 impl Simulation {
@@ -298,6 +307,12 @@ impl Simulation {
             }
         }
         let converged = explicit || eps <= ip.tol;
+        if !self.walls.is_empty() {
+            // (before the state pass moves the particles: the loads' lever arms are at r(t))
+            let glob = &self.cache.fast.glob;
+            self.pending_work =
+                wall_pending(&self.walls, &self.cache.sv.contacts, &self.state, &|l| glob[l as usize] as usize, &mut self.pending_load);
+        }
         let t3 = Instant::now();
         self.times.neighbor += (t1 - t0).as_secs_f64();
         self.times.forces += (t2 - t1).as_secs_f64();
@@ -362,6 +377,7 @@ impl Simulation {
         let s_c = (skin + (2.0 * skin).max(0.05 * self.rmin)).min(self.periodic_room(base)).max(skin);
         self.ensure_neighbors(base, s_c);
         let (st, dom, nb) = (&self.state, &self.domain, &self.cache.nb);
+        let wall_rows = (!self.walls.is_empty()).then_some(&self.cache.wall_rows);
         let half = base == 0.0;
         let faces: Vec<usize> = self.domain.wall_faces().collect();
         let slack = 1.0 + 1e-9;
@@ -389,6 +405,13 @@ impl Simulation {
                     let a = face / 2;
                     if gap < s_c * slack + 1e-12 * (dom.upper[a] - dom.lower[a]) {
                         out.push((i as u32, WALL + face as u32));
+                        rsum.push(0.0);
+                    }
+                }
+                // the walls within the rows' skin (≥ s_c): a superset of those within s_c
+                if let Some(rows) = wall_rows {
+                    for &j in rows.of(i) {
+                        out.push((i as u32, j));
                         rsum.push(0.0);
                     }
                 }
@@ -428,6 +451,7 @@ impl Simulation {
         let (m, g) = (&st.mass, self.params.gravity);
         let f0 = if self.forces.gravity_only() { None } else { Some(&self.cache.f0[..]) };
         let (laws, mat) = (&self.laws, &self.material);
+        let (walls, tri_start, tri_list) = (&self.walls, &self.cache.tri_start, &self.cache.tri_list);
         let ratio = self.warm_ratio(dt);
         let close = 2.0 * reach * (1.0 + 1e-6);
         let fs = &mut self.cache.fast;
@@ -436,7 +460,7 @@ impl Simulation {
         // so going through `near` and last step's contacts finds the same contacts.
         let use_near = fs.near_steps == Some(self.steps) && close <= fs.near_close;
         if use_near {
-            merge_pairs(&fs.near, prev, &mut fs.scan_list);
+            merge_pairs(&fs.near, prev, &|j| walls.candidate_of(j), &mut fs.scan_list);
         }
         let cand: &[(u32, u32)] = if use_near { &fs.scan_list } else { &fs.cand };
         let nc = cand.len();
@@ -486,6 +510,28 @@ impl Simulation {
                 }
                 let vfi = v_free(st.velocity[iu], m[iu], force(f0, m, g, iu), dt, phi);
                 let (mut c, dv_free) = if j >= WALL {
+                    if j - WALL >= BOX_FEATURES {
+                        // a wall (a mesh: maybe several contacts), each warm-started from its own
+                        // predecessor
+                        let tris =
+                            if tri_start.is_empty() { &[][..] } else { &tri_list[tri_start[iu] as usize..tri_start[iu + 1] as usize] };
+                        let from = out.len();
+                        walls.contacts(dom, (i, j), (laws, mat), (ri, rad, st.velocity[iu], m[iu]), tris, skin, dt, out);
+                        let mut keep = from;
+                        for k in from..out.len() {
+                            let mut c = out[k];
+                            match prev.binary_search_by(|p| (p.i, p.j).cmp(&(c.i, c.j))) {
+                                Ok(q) if warms(&prev[q]) => c.warm_start(&prev[q], ratio),
+                                _ => c.active = c.closes(sub(vfi, c.vw), dt, theta),
+                            }
+                            if c.active {
+                                out[keep] = c;
+                                keep += 1;
+                            }
+                        }
+                        out.truncate(keep);
+                        continue;
+                    }
                     let face = (j - WALL) as usize;
                     let Some(c) = Contact::with_wall(dom, (i, face, laws.wall(mat, iu)), ri, rad, st.velocity[iu], m[iu], skin, dt) else {
                         continue;

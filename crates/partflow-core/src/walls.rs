@@ -1,0 +1,607 @@
+//! Walls beyond the box faces (docs/model.md §5): planes (optionally with a circular hole),
+//! tubes (cylinders and cones: a straight meridian from (t0, r0) to (t1, r1) swept about an
+//! axis) and triangle meshes, each optionally in rigid motion.
+//!
+//! A wall meets a sphere at the point of its surface nearest the centre: the contact's normal
+//! is the direction from the centre to that point, its gap the distance less the radius, and
+//! the law sees the velocity of the wall's material there ([`Motion::velocity_at`]), so a
+//! turning drum drags its bed by the same friction law a still one applies. A wall is an
+//! infinite-mass partner: the contact's reduced mass is the particle's.
+//!
+//! Contacts carry `j = WALL + feature`: features 0..6 are the box faces
+//! ([`crate::domain::Domain::wall_faces`]), then each wall's features in order (one for an
+//! analytic wall; faces, edges and vertices for a mesh, see [`crate::mesh`]). Feature ids are
+//! stable from step to step, so a resting contact warm-starts its successor.
+use crate::contact::{Contact, WALL};
+use crate::error::Error;
+use crate::law::LawTable;
+use crate::mesh::Mesh;
+use crate::{dot, norm, scale, sub, Vec3};
+
+/// Features of the box: its six faces.
+pub const BOX_FEATURES: u32 = 6;
+
+/// A rigid motion: the wall's material at x moves with `velocity + angular_velocity × (x − c)`,
+/// `c` = `center` + `velocity` t.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Motion {
+    /// Translation velocity [length/time].
+    pub velocity: Vec3,
+    /// Angular velocity vector [1/time].
+    pub angular_velocity: Vec3,
+    /// Centre of rotation at t = 0 [length].
+    pub center: Vec3,
+}
+
+impl Motion {
+    /// The velocity of the wall's material at point `x` at time `t` [length/time].
+    #[inline]
+    pub fn velocity_at(&self, x: Vec3, t: f64) -> Vec3 {
+        let c = add(self.center, scale(self.velocity, t));
+        let w = cross(self.angular_velocity, sub(x, c));
+        add(self.velocity, w)
+    }
+
+    /// Whether the wall's material is at rest.
+    pub fn is_still(&self) -> bool {
+        self.velocity == [0.0; 3] && self.angular_velocity == [0.0; 3]
+    }
+
+    /// Maps a point of the wall at t = 0 to its place at time `t`.
+    pub fn place(&self, x: Vec3, t: f64) -> Vec3 {
+        let c = self.center;
+        add(add(c, rotate(sub(x, c), self.angular_velocity, t)), scale(self.velocity, t))
+    }
+
+    /// Maps a direction of the wall at t = 0 to its direction at time `t`.
+    pub fn turn(&self, d: Vec3, t: f64) -> Vec3 {
+        rotate(d, self.angular_velocity, t)
+    }
+}
+
+/// A circular orifice in a plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Hole {
+    /// Centre (projected onto the plane) [length].
+    pub center: Vec3,
+    /// Radius [length].
+    pub radius: f64,
+}
+
+/// The geometry of a wall.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Shape {
+    /// A half-space boundary: particles live on the side `normal` points to. With a hole it
+    /// is a thin plate (both faces act; the hole's rim is a circle particles can touch).
+    Plane {
+        /// A point of the plane [length].
+        point: Vec3,
+        /// Unit normal, towards the particles.
+        normal: Vec3,
+        /// Optional orifice.
+        hole: Option<Hole>,
+    },
+    /// A cylinder (`radii[0] == radii[1]`) or a cone: the surface at distance r(t) from the
+    /// axis, r linear from `radii[0]` at `extent[0]` to `radii[1]` at `extent[1]` (t along
+    /// `axis` from `point`). Without an extent, an infinite cylinder. Both faces act; `inside`
+    /// says where particles are placed (inside: a drum, a silo, a hopper; outside: a post).
+    Tube {
+        /// A point on the axis [length].
+        point: Vec3,
+        /// Unit axis.
+        axis: Vec3,
+        /// Radii at the two ends [length].
+        radii: [f64; 2],
+        /// From–to along the axis [length]; `None`: infinite (then the radii are equal).
+        extent: Option<[f64; 2]>,
+        /// Particles inside.
+        inside: bool,
+    },
+    /// A triangle mesh (both faces act).
+    Mesh(Box<Mesh>),
+}
+
+/// One wall: geometry at t = 0, rigid motion, and the material its contacts use (`None`: the
+/// box walls' law of the particle's material).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Wall {
+    /// Geometry at t = 0.
+    pub shape: Shape,
+    /// Rigid motion.
+    pub motion: Motion,
+    /// Material index (into the run's materials), or `None`.
+    pub material: Option<u16>,
+}
+
+/// Where a sphere meets a wall: the gap, the unit normal from the centre towards the wall, and
+/// the nearest point of the wall.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Touch {
+    /// Distance less the radius [length] (negative: overlap).
+    pub gap: f64,
+    /// Unit normal from the sphere's centre to the wall.
+    pub n: Vec3,
+    /// The wall's nearest point [length].
+    pub point: Vec3,
+    /// Whether the centre is on the side particles belong to (placement).
+    pub allowed: bool,
+}
+
+/// The contact of a centre `r` with the point `q` of a wall (a rim, an edge, a vertex).
+#[inline]
+fn touch_point(r: Vec3, rad: f64, q: Vec3) -> Touch {
+    let d = sub(q, r);
+    let dist = norm(d);
+    let n = if dist > 0.0 { scale(d, 1.0 / dist) } else { [0.0, 0.0, -1.0] };
+    Touch { gap: dist - rad, n, point: q, allowed: true }
+}
+
+/// A unit vector perpendicular to unit `a`.
+fn perpendicular(a: Vec3) -> Vec3 {
+    let t = if a[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+    let p = sub(t, scale(a, dot(t, a)));
+    scale(p, 1.0 / norm(p))
+}
+
+impl Shape {
+    /// Where a sphere of centre `r`, radius `rad` meets this (analytic) shape.
+    pub fn touch(&self, r: Vec3, rad: f64) -> Touch {
+        match self {
+            Shape::Plane { point, normal, hole } => {
+                let s = dot(sub(r, *point), *normal);
+                if let Some(h) = hole {
+                    let q = sub(sub(r, h.center), scale(*normal, dot(sub(r, h.center), *normal)));
+                    let rho = norm(q);
+                    if rho < h.radius {
+                        let e = if rho > 0.0 { scale(q, 1.0 / rho) } else { perpendicular(*normal) };
+                        let mut t = touch_point(r, rad, add(h.center, scale(e, h.radius)));
+                        t.allowed = s >= 0.0;
+                        return t;
+                    }
+                    // a plate: the face on the centre's side
+                    let n = if s >= 0.0 { scale(*normal, -1.0) } else { *normal };
+                    return Touch { gap: s.abs() - rad, n, point: sub(r, scale(*normal, s)), allowed: s >= 0.0 };
+                }
+                Touch { gap: s - rad, n: scale(*normal, -1.0), point: sub(r, scale(*normal, s)), allowed: s >= 0.0 }
+            }
+            Shape::Tube { point, axis, radii, extent, inside } => {
+                let d = sub(r, *point);
+                let t = dot(d, *axis);
+                let q = sub(d, scale(*axis, t));
+                let rho = norm(q);
+                let e = if rho > 0.0 { scale(q, 1.0 / rho) } else { perpendicular(*axis) };
+                let (a, b) = match extent {
+                    Some(x) => ([x[0], radii[0]], [x[1], radii[1]]),
+                    None => ([t - 1.0, radii[0]], [t + 1.0, radii[0]]),
+                };
+                // the meridian segment A→B in (t, ρ); P the centre's (t, ρ)
+                let (ut, ur) = (b[0] - a[0], b[1] - a[1]);
+                let l2 = ut * ut + ur * ur;
+                let tau = ((t - a[0]) * ut + (rho - a[1]) * ur) / l2;
+                if (0.0..=1.0).contains(&tau) {
+                    let l = l2.sqrt();
+                    // unit meridian normal towards the axis side: (ur, −ut)/l has ρ-part −ut/l…
+                    let (nt, nr) = (ur / l, -ut / l);
+                    // signed distance, positive on the axis side when ut > 0
+                    let (nt, nr) = if nr <= 0.0 { (nt, nr) } else { (-nt, -nr) };
+                    let sigma = (t - a[0]) * nt + (rho - a[1]) * nr;
+                    let nu = add(scale(*axis, nt), scale(e, nr)); // towards the axis side
+                    let toward_axis = sigma >= 0.0;
+                    let n = if toward_axis { scale(nu, -1.0) } else { nu };
+                    let point = add(r, scale(n, sigma.abs()));
+                    return Touch { gap: sigma.abs() - rad, n, point, allowed: toward_axis == *inside };
+                }
+                let c = if tau < 0.0 { a } else { b };
+                touch_point(r, rad, add(add(*point, scale(*axis, c[0])), scale(e, c[1])))
+            }
+            Shape::Mesh(_) => unreachable!("meshes meet spheres through crate::mesh"),
+        }
+    }
+
+    /// This shape at time `t` under `motion`.
+    pub fn moved(&self, motion: &Motion, t: f64) -> Shape {
+        match self {
+            Shape::Plane { point, normal, hole } => Shape::Plane {
+                point: motion.place(*point, t),
+                normal: motion.turn(*normal, t),
+                hole: hole.map(|h| Hole { center: motion.place(h.center, t), radius: h.radius }),
+            },
+            Shape::Tube { point, axis, radii, extent, inside } => {
+                Shape::Tube { point: motion.place(*point, t), axis: motion.turn(*axis, t), radii: *radii, extent: *extent, inside: *inside }
+            }
+            Shape::Mesh(m) => Shape::Mesh(Box::new(m.moved(motion, t))),
+        }
+    }
+
+    /// Whether `motion` moves this shape's surface (a turning drum about its own axis, or a
+    /// turntable about its normal, does not: only its material moves).
+    pub fn moves_under(&self, motion: &Motion) -> bool {
+        if motion.velocity != [0.0; 3] {
+            return true;
+        }
+        let w = motion.angular_velocity;
+        if w == [0.0; 3] {
+            return false;
+        }
+        let parallel = |a: Vec3| norm(cross(w, a)) <= 1e-12 * norm(w);
+        match self {
+            Shape::Plane { point, normal, hole } => {
+                !(parallel(*normal) && dot(sub(motion.center, *point), *normal).abs() <= 1e-12 * (1.0 + norm(*point)))
+                    || hole.is_some_and(|h| norm(cross(sub(h.center, motion.center), *normal)) > 1e-12 * (1.0 + norm(h.center)))
+            }
+            Shape::Tube { point, axis, .. } => {
+                let off = sub(motion.center, *point);
+                !(parallel(*axis) && norm(cross(off, *axis)) <= 1e-12 * (1.0 + norm(*point)))
+            }
+            Shape::Mesh(_) => true,
+        }
+    }
+}
+
+/// A box region whose particles leave the run (centre in `[lower, upper)`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outlet {
+    /// Lower corner [length].
+    pub lower: Vec3,
+    /// Upper corner [length].
+    pub upper: Vec3,
+}
+
+/// The walls of a run, their geometry now, and the feature numbering.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Walls {
+    /// As given (t = 0).
+    pub list: Vec<Wall>,
+    /// Geometry at `at_time`.
+    now: Vec<Shape>,
+    at_time: f64,
+    /// Feature id (after the box faces) of each wall's first feature, and one past the last.
+    first: Vec<u32>,
+    /// Whether each wall's surface moves.
+    moving: Vec<bool>,
+    /// Bound on the speed of any moving surface point inside the box [length/time].
+    surface_speed: f64,
+}
+
+impl Walls {
+    /// The walls `list` of a run in box `dom` (each checked: finite, unit directions, inside
+    /// the box).
+    pub fn new(mut list: Vec<Wall>, dom: &crate::Domain) -> Result<Walls, Error> {
+        for (k, w) in list.iter_mut().enumerate() {
+            normalise(&mut w.shape, k)?;
+        }
+        let mut first = vec![0u32];
+        let mut moving = Vec::with_capacity(list.len());
+        let (lo, hi) = (dom.lower, dom.upper);
+        let diag = norm(sub(hi, lo));
+        let mut surface_speed = 0.0f64;
+        for (k, w) in list.iter().enumerate() {
+            check_wall(w, k, dom)?;
+            let count = match &w.shape {
+                Shape::Mesh(m) => m.features(),
+                _ => 1,
+            };
+            first.push(first[k] + count);
+            let mv = w.shape.moves_under(&w.motion);
+            moving.push(mv);
+            if mv {
+                let reach = diag + norm(sub(w.motion.center, lo)).max(norm(sub(w.motion.center, hi)));
+                surface_speed = surface_speed.max(norm(w.motion.velocity) + norm(w.motion.angular_velocity) * reach);
+            }
+        }
+        let now = list.iter().map(|w| w.shape.clone()).collect();
+        Ok(Walls { list, now, at_time: 0.0, first, moving, surface_speed })
+    }
+
+    /// Whether there are walls besides the box faces.
+    #[inline]
+    pub fn is_empty(&self) -> bool {
+        self.list.is_empty()
+    }
+
+    /// The time the geometry is at [time].
+    pub fn time(&self) -> f64 {
+        self.at_time
+    }
+
+    /// Bound on how fast any moving wall surface moves [length/time] (0: none moves).
+    pub fn surface_speed(&self) -> f64 {
+        self.surface_speed
+    }
+
+    /// Brings the geometry to time `t` (a no-op for walls whose surface does not move).
+    pub fn set_time(&mut self, t: f64) {
+        if self.at_time == t {
+            return;
+        }
+        for (k, w) in self.list.iter().enumerate() {
+            if self.moving[k] {
+                self.now[k] = w.shape.moved(&w.motion, t);
+            }
+        }
+        self.at_time = t;
+    }
+
+    /// The wall of feature `f` (≥ [`BOX_FEATURES`]).
+    #[inline]
+    pub fn wall_of(&self, f: u32) -> usize {
+        self.first.partition_point(|&x| x <= f - BOX_FEATURES) - 1
+    }
+
+    /// The feature id of wall `w`'s first feature.
+    #[inline]
+    pub fn first_feature(&self, w: usize) -> u32 {
+        BOX_FEATURES + self.first[w]
+    }
+
+    /// The partner index a candidate list uses for wall `w`: `WALL` + its first feature.
+    #[inline]
+    pub fn candidate(&self, w: usize) -> u32 {
+        WALL + self.first_feature(w)
+    }
+
+    /// The candidate id of the wall a contact partner `j ≥ WALL` belongs to (`j` itself for box
+    /// faces and analytic walls).
+    #[inline]
+    pub fn candidate_of(&self, j: u32) -> u32 {
+        let f = j - WALL;
+        if f < BOX_FEATURES || self.list.is_empty() {
+            j
+        } else {
+            self.candidate(self.wall_of(f))
+        }
+    }
+
+    /// Walls whose gap to the sphere (`r`, `rad`) is below `reach`, as candidate ids
+    /// (ascending), into `out`; meshes add the triangles within reach to `tris` as
+    /// `(wall, triangle)`.
+    pub fn near(&self, r: Vec3, rad: f64, reach: f64, out: &mut Vec<u32>, tris: &mut Vec<(u32, u32)>) {
+        for (w, s) in self.now.iter().enumerate() {
+            match s {
+                Shape::Mesh(m) => {
+                    let before = tris.len();
+                    m.near(r, rad + reach, w as u32, tris);
+                    if tris.len() > before {
+                        out.push(self.candidate(w));
+                    }
+                }
+                _ => {
+                    if s.touch(r, rad).gap < reach {
+                        out.push(self.candidate(w));
+                    }
+                }
+            }
+        }
+    }
+
+    /// The law index of particle `i` (materials `mat`) against the wall of feature `f`.
+    #[inline]
+    pub fn law(&self, laws: &LawTable, mat: &[u16], i: usize, f: u32) -> u32 {
+        if f < BOX_FEATURES {
+            return laws.wall(mat, i);
+        }
+        match self.list[self.wall_of(f)].material {
+            Some(m) => (mat.get(i).map_or(0, |&a| a as usize) * laws.nm + m as usize) as u32,
+            None => laws.wall(mat, i),
+        }
+    }
+
+    /// The contacts of particle `i` (centre `ri`, radius `rad`, velocity `vi`, mass `mi`,
+    /// materials `mat`) with the wall of candidate id `j` whose gap is below `skin`, appended
+    /// to `out` sorted by feature; `tris`: the particle's mesh triangles `(wall, triangle)`
+    /// from [`near`](Self::near) (only read for a mesh). Box faces too (`j − WALL` < 6).
+    #[allow(clippy::too_many_arguments)]
+    pub fn contacts(
+        &self,
+        dom: &crate::Domain,
+        (i, j): (u32, u32),
+        (laws, mat): (&LawTable, &[u16]),
+        (ri, rad, vi, mi): (Vec3, f64, Vec3, f64),
+        tris: &[(u32, u32)],
+        skin: f64,
+        dt: f64,
+        out: &mut Vec<Contact>,
+    ) {
+        let f = j - WALL;
+        if f < BOX_FEATURES {
+            out.extend(Contact::with_wall(dom, (i, f as usize, laws.wall(mat, i as usize)), ri, rad, vi, mi, skin, dt));
+            return;
+        }
+        let w = self.wall_of(f);
+        let law = self.law(laws, mat, i as usize, f);
+        let wall = &self.list[w];
+        let mut push = |feature: u32, t: Touch| {
+            if t.gap < skin {
+                let vw = wall.motion.velocity_at(t.point, self.at_time);
+                let mut c = Contact::new(i, WALL + feature, law, t.n, t.gap, sub(vi, vw), mi, rad, dt);
+                c.vw = vw;
+                out.push(c);
+            }
+        };
+        match &self.now[w] {
+            Shape::Mesh(m) => {
+                let from = tris.partition_point(|&(ww, _)| (ww as usize) < w);
+                let to = tris.partition_point(|&(ww, _)| (ww as usize) <= w);
+                let mine: Vec<u32> = tris[from..to].iter().map(|&(_, t)| t).collect();
+                for (local, t) in m.touches(ri, rad, &mine) {
+                    push(self.first_feature(w) + local, t);
+                }
+            }
+            s => push(f, s.touch(ri, rad)),
+        }
+    }
+
+    /// Whether a sphere (`r`, `rad`) lies wholly on the particles' side of every wall; the
+    /// first wall it does not, otherwise.
+    pub fn outside(&self, r: Vec3, rad: f64) -> Option<usize> {
+        self.now.iter().position(|s| match s {
+            Shape::Mesh(m) => m.overlaps(r, rad),
+            _ => {
+                let t = s.touch(r, rad);
+                t.gap < 0.0 || !t.allowed
+            }
+        })
+    }
+}
+
+/// Makes directions unit vectors and puts a hole's centre on its plane.
+fn normalise(s: &mut Shape, k: usize) -> Result<(), Error> {
+    let unit = |v: &mut Vec3, key: &str| -> Result<(), Error> {
+        let l = norm(*v);
+        if !(l > 0.0 && l.is_finite()) {
+            return Err(Error::input(format!("walls[{k}].{key}"), "must be a finite non-zero vector"));
+        }
+        *v = scale(*v, 1.0 / l);
+        Ok(())
+    };
+    match s {
+        Shape::Plane { point, normal, hole } => {
+            unit(normal, "normal")?;
+            if let Some(h) = hole {
+                h.center = sub(h.center, scale(*normal, dot(sub(h.center, *point), *normal)));
+            }
+        }
+        Shape::Tube { axis, .. } => unit(axis, "axis")?,
+        Shape::Mesh(_) => {}
+    }
+    Ok(())
+}
+
+fn check_wall(w: &Wall, k: usize, dom: &crate::Domain) -> Result<(), Error> {
+    let key = |f: &str| format!("walls[{k}].{f}");
+    let finite = |v: Vec3| v.iter().all(|x| x.is_finite());
+    let unit = |v: Vec3| (norm(v) - 1.0).abs() < 1e-9;
+    let inside =
+        |p: Vec3| (0..3).all(|a| p[a] >= dom.lower[a] - 1e-9 * (1.0 + p[a].abs()) && p[a] <= dom.upper[a] + 1e-9 * (1.0 + p[a].abs()));
+    let m = &w.motion;
+    if !(finite(m.velocity) && finite(m.angular_velocity) && finite(m.center)) {
+        return Err(Error::input(key("velocity"), "the motion must be finite"));
+    }
+    let corners: Vec<Vec3> = (0..8).map(|c| std::array::from_fn(|a| if c >> a & 1 == 0 { dom.lower[a] } else { dom.upper[a] })).collect();
+    match &w.shape {
+        Shape::Plane { point, normal, hole } => {
+            if !(finite(*point) && unit(*normal)) {
+                return Err(Error::input(key("normal"), "must be a finite non-zero vector"));
+            }
+            let s: Vec<f64> = corners.iter().map(|c| dot(sub(*c, *point), *normal)).collect();
+            if s.iter().all(|&x| x >= 0.0) || s.iter().all(|&x| x <= 0.0) {
+                return Err(Error::input(key("point"), "the plane does not cut the domain box (a wall outside the box)"));
+            }
+            if let Some(h) = hole {
+                if !(finite(h.center) && h.radius > 0.0 && h.radius.is_finite()) {
+                    return Err(Error::input(key("hole.radius"), "must be a finite number > 0"));
+                }
+            }
+        }
+        Shape::Tube { point, axis, radii, extent, .. } => {
+            if !(finite(*point) && unit(*axis)) {
+                return Err(Error::input(key("axis"), "must be a finite non-zero vector"));
+            }
+            if !radii.iter().all(|r| r.is_finite() && *r >= 0.0) || radii[0].max(radii[1]) <= 0.0 {
+                return Err(Error::input(key("radius"), "must be finite, ≥ 0, and not both 0"));
+            }
+            match extent {
+                Some(x) => {
+                    if !(x[0].is_finite() && x[1].is_finite() && x[1] > x[0]) {
+                        return Err(Error::input(key("extent"), "must be [from, to] with to > from"));
+                    }
+                    for t in x {
+                        let c = add(*point, scale(*axis, *t));
+                        if !inside(c) {
+                            return Err(Error::input(key("extent"), "the axis leaves the domain box (a wall outside the box)"));
+                        }
+                    }
+                }
+                None => {
+                    if radii[0] != radii[1] {
+                        return Err(Error::input(key("extent"), "a cone needs an extent"));
+                    }
+                    if !inside(*point) {
+                        return Err(Error::input(key("point"), "the axis point lies outside the domain box"));
+                    }
+                }
+            }
+        }
+        Shape::Mesh(mesh) => {
+            let (lo, hi) = mesh.bounds();
+            if !(inside(lo) && inside(hi)) {
+                return Err(Error::input(key("file"), format!("the mesh spans {lo:?}–{hi:?}, outside the domain box")));
+            }
+        }
+    }
+    Ok(())
+}
+
+#[inline(always)]
+pub(crate) fn add(a: Vec3, b: Vec3) -> Vec3 {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+
+#[inline(always)]
+pub(crate) fn cross(a: Vec3, b: Vec3) -> Vec3 {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+/// `v` turned by the angle |ω| t about ω (Rodrigues).
+fn rotate(v: Vec3, w: Vec3, t: f64) -> Vec3 {
+    let wn = norm(w);
+    if wn == 0.0 || t == 0.0 {
+        return v;
+    }
+    let k = scale(w, 1.0 / wn);
+    let (s, c) = (wn * t).sin_cos();
+    add(add(scale(v, c), scale(cross(k, v), s)), scale(k, dot(k, v) * (1.0 - c)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plane_gap_and_normal() {
+        let s = Shape::Plane { point: [0.0, 0.0, 1.0], normal: [0.0, 0.0, 1.0], hole: None };
+        let t = s.touch([0.3, 0.2, 1.5], 0.1);
+        assert!((t.gap - 0.4).abs() < 1e-15);
+        assert_eq!(t.n, [0.0, 0.0, -1.0]);
+        assert_eq!(t.point, [0.3, 0.2, 1.0]);
+    }
+
+    #[test]
+    fn hole_rim_is_a_circle() {
+        let h = Hole { center: [0.0; 3], radius: 1.0 };
+        let s = Shape::Plane { point: [0.0; 3], normal: [0.0, 0.0, 1.0], hole: Some(h) };
+        // above the hole, off-centre: the nearest rim point
+        let t = s.touch([0.5, 0.0, 0.5], 0.1);
+        assert!((t.gap - (0.5f64.hypot(0.5) - 0.1)).abs() < 1e-15);
+        assert!((t.point[0] - 1.0).abs() < 1e-15);
+        // below the plate, outside the hole: the lower face
+        let t = s.touch([2.0, 0.0, -0.3], 0.1);
+        assert!((t.gap - 0.2).abs() < 1e-15 && t.n == [0.0, 0.0, 1.0] && !t.allowed);
+    }
+
+    #[test]
+    fn cylinder_and_cone() {
+        let cyl = Shape::Tube { point: [0.0; 3], axis: [0.0, 0.0, 1.0], radii: [1.0, 1.0], extent: None, inside: true };
+        let t = cyl.touch([0.5, 0.0, 7.0], 0.1);
+        assert!((t.gap - 0.4).abs() < 1e-15 && (t.n[0] - 1.0).abs() < 1e-15 && t.allowed);
+        let t = cyl.touch([1.5, 0.0, 7.0], 0.1);
+        assert!((t.gap - 0.4).abs() < 1e-15 && (t.n[0] + 1.0).abs() < 1e-15 && !t.allowed);
+        // a 45° cone r = t from t = 0 to 1: a centre on the axis at t = 0.5 is 0.5/√2 away
+        let cone = Shape::Tube { point: [0.0; 3], axis: [0.0, 0.0, 1.0], radii: [0.0, 1.0], extent: Some([0.0, 1.0]), inside: true };
+        let t = cone.touch([1e-3, 0.0, 0.5], 0.0);
+        assert!((t.gap - (0.5 - 1e-3) / 2f64.sqrt()).abs() < 1e-12, "{t:?}");
+        assert!(t.allowed);
+        // beyond the wide end: the rim
+        let t = cone.touch([0.5, 0.0, 1.5], 0.0);
+        assert!((t.point[0] - 1.0).abs() < 1e-12 && (t.point[2] - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rotation_turns_by_the_angle() {
+        let m = Motion { velocity: [0.0; 3], angular_velocity: [0.0, 0.0, 2.0], center: [1.0, 0.0, 0.0] };
+        let p = m.place([2.0, 0.0, 0.0], std::f64::consts::PI / 4.0);
+        assert!((p[0] - 1.0).abs() < 1e-12 && (p[1] - 1.0).abs() < 1e-12);
+        let v = m.velocity_at([2.0, 0.0, 0.0], 0.0);
+        assert!((v[1] - 2.0).abs() < 1e-15);
+    }
+}

@@ -1,0 +1,254 @@
+//! Walls beyond the box (planes, holes, tubes, meshes, moving walls, outlets) against the
+//! closed-form laws and against the box faces.
+mod common;
+use common::*;
+use partflow_core::*;
+
+fn plane(point: [f64; 3], normal: [f64; 3]) -> Wall {
+    Wall { shape: Shape::Plane { point, normal, hole: None }, motion: Motion::default(), material: None }
+}
+
+fn unit(v: [f64; 3]) -> [f64; 3] {
+    let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    [v[0] / l, v[1] / l, v[2] / l]
+}
+
+fn dotp(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// A sphere thrown at an inclined plane (no gravity, frictionless): its normal velocity in the
+/// plane's frame reverses with factor e, its tangential velocity is kept.
+#[test]
+fn rebound_on_an_inclined_plane_is_the_restitution_law_in_its_frame() {
+    for scheme in [Scheme::Trapezoidal, Scheme::Explicit] {
+        // (not e = 0: the sphere then stays on the plane, and whatever overlap the landing step
+        // leaves, the overlap correction, booked in the ledger, pushes out slowly)
+        for e in [1.0, 0.7, 0.3] {
+            let nrm = unit([0.0, 0.2, 1.0]);
+            let v0 = [0.3, -0.4, -1.0];
+            let st = state(&[[0.5, 0.5, 0.5]], &[v0], &[0.02], &[1.0]);
+            let mut sim = Simulation::new(st, open_box(1.0), params(scheme, e)).unwrap();
+            sim.set_walls(vec![plane([0.5, 0.5, 0.2], [0.0, 0.2, 1.0])], vec![]).unwrap();
+            sim.advance_to(0.5).unwrap();
+            let v = sim.state.velocity[0];
+            let (vn0, vn) = (dotp(v0, nrm), dotp(v, nrm));
+            assert!(rel_err(vn, -e * vn0) < 1e-9, "{scheme:?} e={e}: v_n {vn} vs {}", -e * vn0);
+            let t0: Vec<f64> = (0..3).map(|k| v0[k] - vn0 * nrm[k]).collect();
+            let t: Vec<f64> = (0..3).map(|k| v[k] - vn * nrm[k]).collect();
+            for k in 0..3 {
+                assert!((t[k] - t0[k]).abs() < 1e-12, "{scheme:?} e={e}: tangential {t:?} vs {t0:?}");
+            }
+            let lost = 0.5 * (1.0 - e * e) * vn0 * vn0;
+            assert!((sim.ledger.impact - lost).abs() < 1e-9, "{} vs {lost}", sim.ledger.impact);
+        }
+    }
+}
+
+/// The unit cube (scaled by `l`, shifted by `o`) as 12 triangles.
+fn cube_mesh(l: f64, o: f64) -> Mesh {
+    let v: Vec<[f64; 3]> = (0..8).map(|c| [o + l * (c & 1) as f64, o + l * (c >> 1 & 1) as f64, o + l * (c >> 2 & 1) as f64]).collect();
+    let quads = [[0u32, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]];
+    let mut t = Vec::new();
+    for q in quads {
+        t.push([q[0], q[1], q[2]]);
+        t.push([q[0], q[2], q[3]]);
+    }
+    Mesh::new(v, t)
+}
+
+/// Spheres bouncing in a closed mesh box give the rebounds of the same box's analytic faces,
+/// including spheres sent into edges and corners, and none leaks.
+#[test]
+fn mesh_box_rebounds_as_the_analytic_box() {
+    let (l, o) = (0.8, 0.1);
+    let r = 0.03;
+    // aimed at a face, at an edge (two faces at once), into a corner (three), and obliquely
+    let pos = [[0.5, 0.5, 0.5], [0.3, 0.3, 0.6], [0.7, 0.7, 0.7], [0.25, 0.6, 0.4]];
+    let vel = [[0.0, 0.0, -1.0], [-1.0, -1.0, 0.0], [1.0, 1.0, 1.0], [-0.7, 0.2, 0.9]];
+    let rad = [r; 4];
+    let mass = [1.0, 2.0, 1.5, 0.7];
+    for scheme in [Scheme::Trapezoidal, Scheme::Explicit] {
+        let p = params(scheme, 0.8);
+        let inner = Domain::new([o; 3], [o + l; 3], [false; 3]).unwrap();
+        let mut boxed = Simulation::new(state(&pos, &vel, &rad, &mass), inner, p.clone()).unwrap();
+        let mut meshed = Simulation::new(state(&pos, &vel, &rad, &mass), open_box(1.0), p).unwrap();
+        let mesh = Wall { shape: Shape::Mesh(Box::new(cube_mesh(l, o))), motion: Motion::default(), material: None };
+        meshed.set_walls(vec![mesh], vec![]).unwrap();
+        for t in [0.3, 0.6, 1.2, 2.0] {
+            boxed.advance_to(t).unwrap();
+            meshed.advance_to(t).unwrap();
+            for i in 0..4 {
+                for k in 0..3 {
+                    let (a, b) = (boxed.state.velocity[i][k], meshed.state.velocity[i][k]);
+                    assert!(
+                        (a - b).abs() < 1e-9,
+                        "{scheme:?} t={t} sphere {i}: box {:?} mesh {:?}",
+                        boxed.state.velocity[i],
+                        meshed.state.velocity[i]
+                    );
+                    let x = meshed.state.position[i][k];
+                    assert!(x - r >= o - 1e-4 && x + r <= o + l + 1e-4, "leaked: {:?}", meshed.state.position[i]);
+                }
+            }
+        }
+        assert!((boxed.ledger.impact - meshed.ledger.impact).abs() < 1e-9 * boxed.ledger.impact.max(1.0));
+    }
+}
+
+/// A sphere dropped onto the shared edge of two coplanar triangles rebounds as from one plane.
+#[test]
+fn shared_edge_of_coplanar_triangles_is_one_plane() {
+    let v = vec![[0.1, 0.1, 0.2], [0.9, 0.1, 0.2], [0.9, 0.9, 0.2], [0.1, 0.9, 0.2]];
+    let tris = vec![[0, 1, 2], [0, 2, 3]];
+    let e = 0.6;
+    let mut p = params(Scheme::Trapezoidal, e);
+    p.gravity = [0.0, 0.0, -9.81];
+    // on the diagonal x = y, and just off it
+    for x in [0.5, 0.5 + 1e-7] {
+        let st = || state(&[[x, 0.5, 0.5]], &[[0.0; 3]], &[0.02], &[1.0]);
+        let mut on_mesh = Simulation::new(st(), open_box(1.0), p.clone()).unwrap();
+        let m = Wall { shape: Shape::Mesh(Box::new(Mesh::new(v.clone(), tris.clone()))), motion: Motion::default(), material: None };
+        on_mesh.set_walls(vec![m], vec![]).unwrap();
+        let mut on_plane = Simulation::new(st(), open_box(1.0), p.clone()).unwrap();
+        on_plane.set_walls(vec![plane([0.5, 0.5, 0.2], [0.0, 0.0, 1.0])], vec![]).unwrap();
+        for t in [0.2, 0.3, 0.5, 0.8] {
+            on_mesh.advance_to(t).unwrap();
+            on_plane.advance_to(t).unwrap();
+            let (a, b) = (on_mesh.state.velocity[0], on_plane.state.velocity[0]);
+            for k in 0..3 {
+                assert!((a[k] - b[k]).abs() < 1e-9, "x={x} t={t}: mesh {a:?} plane {b:?}");
+            }
+        }
+        assert!(on_mesh.last_contacts().len() <= 1, "{:?}", on_mesh.last_contacts());
+    }
+}
+
+/// A drum turning about its axis drags a resting sphere along by friction; the walls' work on
+/// the particles closes the energy balance.
+#[test]
+fn turning_drum_drags_a_sphere_and_the_ledger_closes() {
+    let mut p = params(Scheme::Trapezoidal, 0.5);
+    p.gravity = [0.0, 0.0, -9.81];
+    p.walls.friction_static = 0.5;
+    p.walls.friction_dynamic = 0.4;
+    let r = 0.01;
+    let drum = Wall {
+        shape: Shape::Tube { point: [0.5, 0.5, 0.5], axis: [1.0, 0.0, 0.0], radii: [0.2, 0.2], extent: Some([-0.3, 0.3]), inside: true },
+        motion: Motion { velocity: [0.0; 3], angular_velocity: [3.0, 0.0, 0.0], center: [0.5, 0.5, 0.5] },
+        material: None,
+    };
+    let st = state(&[[0.5, 0.5, 0.3 + r + 1e-4]], &[[0.0; 3]], &[r], &[1.0]);
+    let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+    sim.set_walls(vec![drum], vec![]).unwrap();
+    let e0 = sim.record().total();
+    sim.advance_to(0.3).unwrap();
+    let v = sim.state.velocity[0];
+    // the drum's bottom moves in +y at ω R = 0.6 m/s: the sphere is carried that way
+    assert!(v[1] > 0.05, "sphere not dragged: {v:?}");
+    assert!(sim.ledger.wall_work > 0.0, "the drum did no work: {}", sim.ledger.wall_work);
+    let r = sim.record();
+    let imbalance = r.total() - e0 - r.ledger.wall_work;
+    assert!(imbalance.abs() < 1e-6 * r.ledger.wall_work.max(1e-3), "imbalance {imbalance:e}, wall work {}", r.ledger.wall_work);
+    // the drum feels the sphere's weight, on average, and a torque against its turning
+    let load = sim.wall_load[0];
+    assert!(load[2] < 0.0 && load[3] < 0.0, "{load:?}");
+}
+
+/// Spheres fall through a hole into an outlet: counted, removed, ids kept, balance closed.
+#[test]
+fn outlet_below_a_hole_discharges() {
+    let mut p = params(Scheme::Trapezoidal, 0.5);
+    p.gravity = [0.0, 0.0, -9.81];
+    let plate = Wall {
+        shape: Shape::Plane { point: [0.5, 0.5, 0.3], normal: [0.0, 0.0, 1.0], hole: Some(Hole { center: [0.5, 0.5, 0.3], radius: 0.05 }) },
+        motion: Motion::default(),
+        material: None,
+    };
+    let r = 0.01;
+    // two above the hole, one beside it (stays on the plate)
+    let st = state(&[[0.5, 0.5, 0.5], [0.52, 0.5, 0.6], [0.8, 0.5, 0.4]], &[[0.0; 3]; 3], &[r; 3], &[1.0, 2.0, 3.0]);
+    let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+    sim.set_walls(vec![plate], vec![Outlet { lower: [0.0; 3], upper: [1.0, 1.0, 0.1] }]).unwrap();
+    let e0 = sim.record().total();
+    sim.advance_to(1.0).unwrap();
+    assert_eq!(sim.discharged, 2);
+    assert_eq!(sim.discharged_mass, 3.0);
+    assert_eq!(sim.id, vec![2]);
+    assert!((sim.state.position[0][2] - (0.3 + r)).abs() < 1e-3, "{:?}", sim.state.position);
+    let rec = sim.record();
+    let imbalance = rec.total() + rec.discharged_energy - e0;
+    assert!(imbalance.abs() < 1e-9 * e0.abs(), "imbalance {imbalance:e}");
+}
+
+/// The fast path and the general pipeline agree bit for bit with walls, and a checkpoint
+/// resumes bit for bit.
+#[test]
+fn walls_fast_path_general_pipeline_and_resume_agree() {
+    let mut p = params(Scheme::Trapezoidal, 0.6);
+    p.gravity = [0.0, 0.0, -9.81];
+    p.contact.friction_static = 0.4;
+    p.contact.friction_dynamic = 0.3;
+    p.walls = p.contact;
+    let walls = || {
+        vec![
+            Wall {
+                shape: Shape::Tube {
+                    point: [0.5, 0.5, 0.0],
+                    axis: [0.0, 0.0, 1.0],
+                    radii: [0.03, 0.3],
+                    extent: Some([0.1, 0.5]),
+                    inside: true,
+                },
+                motion: Motion::default(),
+                material: None,
+            },
+            plane([0.5, 0.5, 0.62], [0.1, 0.0, -1.0]),
+        ]
+    };
+    let mut pos = Vec::new();
+    for k in 0..40 {
+        let (a, z) = (k as f64 * 2.39996, 0.3 + 0.006 * k as f64);
+        let rho = 0.03 + 0.004 * (k % 10) as f64;
+        pos.push([0.5 + rho * a.cos(), 0.5 + rho * a.sin(), z]);
+    }
+    let n = pos.len();
+    let st = state(&pos, &vec![[0.0; 3]; n], &vec![0.008; n], &vec![1e-3; n]);
+    let dom = open_box(1.0);
+    let outlets = vec![Outlet { lower: [0.0; 3], upper: [1.0, 1.0, 0.05] }];
+    let resumed_params = p.clone();
+    let mut fast = Simulation::new(st.clone(), dom, p.clone()).unwrap();
+    fast.set_walls(walls(), outlets.clone()).unwrap();
+    let mut general = Simulation::new(st, dom, p).unwrap();
+    general.set_walls(walls(), outlets).unwrap();
+    general.set_general_pipeline(true);
+    fast.advance_to(0.2).unwrap();
+    general.advance_to(0.2).unwrap();
+    let ck = fast.checkpoint();
+    fast.advance_to(0.4).unwrap();
+    general.advance_to(0.4).unwrap();
+    assert_eq!(fast.state, general.state);
+    assert_eq!(fast.ledger, general.ledger);
+    assert_eq!(fast.wall_load, general.wall_load);
+    assert!(fast.discharged > 0 && fast.discharged == general.discharged, "{} {}", fast.discharged, general.discharged);
+    let mut resumed = Simulation::new(State::default(), dom, resumed_params).unwrap();
+    resumed.set_walls(walls(), vec![Outlet { lower: [0.0; 3], upper: [1.0, 1.0, 0.05] }]).unwrap();
+    resumed.restore(&ck).unwrap();
+    resumed.advance_to(0.4).unwrap();
+    assert_eq!(resumed.state, fast.state);
+    assert_eq!(resumed.id, fast.id);
+    assert_eq!(resumed.wall_load, fast.wall_load);
+}
+
+/// A wall outside the box, a particle through a wall: errors that name them.
+#[test]
+fn misplaced_walls_and_particles_are_errors() {
+    let st = state(&[[0.5, 0.5, 0.1]], &[[0.0; 3]], &[0.02], &[1.0]);
+    let mut sim = Simulation::new(st, open_box(1.0), params(Scheme::Trapezoidal, 1.0)).unwrap();
+    let e = sim.set_walls(vec![plane([0.5, 0.5, 2.0], [0.0, 0.0, 1.0])], vec![]).unwrap_err();
+    assert!(e.to_string().contains("walls[0]"), "{e}");
+    let e = sim.set_walls(vec![plane([0.5, 0.5, 0.5], [0.0, 0.0, 1.0])], vec![]).unwrap_err();
+    assert!(e.to_string().contains("outside walls[0]"), "{e}");
+    let e = sim.set_walls(vec![plane([0.5, 0.5, 0.5], [0.0, 0.0, 0.0])], vec![]).unwrap_err();
+    assert!(e.to_string().contains("walls[0].normal"), "{e}");
+}
