@@ -65,6 +65,30 @@ class Group(TypedDict):
     density: float
     material: int
 
+class Hole(TypedDict):
+    center: list[float]
+    radius: float
+
+class Wall(TypedDict):
+    type: str  # "plane", "cylinder", "cone" or "mesh"
+    point: list[float] | None
+    normal: list[float] | None
+    hole: Hole | None
+    axis: list[float] | None
+    radii: list[float] | None  # [r0, r1]
+    extent: list[float] | None  # [from, to]; None: infinite
+    inside: bool
+    vertices: list[list[float]] | None  # mesh [k, 3]
+    triangles: list[list[int]] | None  # mesh [m, 3]
+    velocity: list[float]
+    angular_velocity: list[float]  # a vector
+    center: list[float]
+    material: int | None
+
+class Outlet(TypedDict):
+    lower: list[float]
+    upper: list[float]
+
 class Simulation:
     def __init__(
         self,
@@ -78,10 +102,20 @@ class Simulation:
         integrator: Integrator,
         gravity: list[float],
         materials: Materials,
+        walls: list[Wall] = [],
+        outlets: list[Outlet] = [],
     ) -> None: ...
     @staticmethod
     def generated(
-        groups: list[Group], seed: int, *, domain: Domain, integrator: Integrator, gravity: list[float], materials: Materials
+        groups: list[Group],
+        seed: int,
+        *,
+        domain: Domain,
+        integrator: Integrator,
+        gravity: list[float],
+        materials: Materials,
+        walls: list[Wall] = [],
+        outlets: list[Outlet] = [],
     ) -> Simulation: ...
     @property
     def n(self) -> int: ...
@@ -99,6 +133,13 @@ class Simulation:
     def material(self) -> U16: ...
     @property
     def materials(self) -> list[str]: ...
+    @property
+    def id(self) -> npt.NDArray[np.uint64]: ...  # [n] persistent ids
+    @property
+    def wall_load(self) -> F64: ...  # [walls, 6] cumulative impulse, angular impulse
+    @property
+    def walls_moving(self) -> bool: ...
+    def wall_surfaces(self) -> tuple[F64, npt.NDArray[np.uint32], npt.NDArray[np.uint32]]: ...
     def advance_to(self, t_end: float) -> None: ...
     def advance_steps(self, t_end: float, max_steps: int) -> bool: ...
     def step(self, t_limit: float | None = None) -> tuple[float, int, int]: ...
@@ -128,5 +169,6 @@ def place_group(
     existing_position: F64,
     existing_radius: F64,
     lattice: bool = False,
+    walls: list[Wall] = [],
 ) -> tuple[F64, F64, F64]: ...
 def sphere_masses(density: float, radius: F64) -> F64: ...

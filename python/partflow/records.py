@@ -29,6 +29,10 @@ SERIES_COLUMNS = (
     "nearfield_energy",
     "total_energy",
     "added_energy",
+    "wall_work",
+    "discharged",
+    "discharged_mass",
+    "discharged_energy",
 )
 FINAL_COLUMNS = ("id", "x", "y", "z", "vx", "vy", "vz", "radius", "mass")
 #: The last column of ``final.csv`` when the scenario has ``[[materials]]`` (the name).
@@ -84,6 +88,12 @@ def format_summary(s: dict) -> str:
         f"friction {e['dissipated_friction']:.3e}, overlap correction −{e['overlap_correction']:.3e})",
         f"energy imbalance     {e['imbalance']:.3e}",
     ]
+    if "discharged" in s:
+        lines.insert(
+            -1,
+            f"walls and outlets    wall work {e['wall_work']:.6e}, discharged {s['discharged']} particles "
+            f"({s['discharged_mass']:.6g} mass, {e['discharged']:.6e} energy)",
+        )
     for k, v in s.get("similitude", {}).items():
         lines.append(f"similitude           {k} = {v:.4g}")
     return "\n".join(lines)

@@ -150,9 +150,11 @@ class Runner:
         out.mkdir(parents=True, exist_ok=True)
         t = sim.time
         series = out / "series.csv"
+        wall_rows = None
         if self.append:
             # everything that can refuse comes before anything is changed
             rows = self._check_outputs(t)
+            wall_rows = self._check_walls_csv(t)
         else:
             self._remove_stale()
         (out / "scenario.toml").write_text(sim.scenario.to_toml())
@@ -166,7 +168,9 @@ class Runner:
             self.writer = csv.writer(self.fh)
             self.writer.writerow(SERIES_COLUMNS)
             _write_row(self.writer, self.fh, sim.initial)
-        self.h5 = self.vtk = None
+        self.h5 = self.vtk = self.geometry = self.walls_fh = None
+        if sim.scenario.data.get("walls"):
+            self._open_walls(t, wall_rows)
         if "h5md" in self.formats:
             from .writers import H5MDWriter
 
@@ -192,10 +196,55 @@ class Runner:
             write_view(out)  # the ParaView state: pvpython view.py
             if self.append:
                 self.vtk.truncate_after(t)
+            if sim.scenario.data.get("walls"):
+                from .writers import GeometryWriter
+
+                self.geometry = GeometryWriter(out, sim._sim.walls_moving, append=self.append)
+                if self.append:
+                    self.geometry.truncate_after(t)
         if not self.append:
             self._frame()
             if self.h5 is not None:
                 self.h5.record(0, sim.initial)
+
+    # -- walls.csv: per record and wall, the mean force and torque over the interval -------
+    WALLS_COLUMNS = ("time", "wall", "fx", "fy", "fz", "tx", "ty", "tz")
+
+    def _check_walls_csv(self, t: float):
+        """walls.csv's rows up to ``t`` (a resume rewrites it with them); None without walls."""
+        from .scenario import ScenarioError
+
+        if not self.sim.scenario.data.get("walls"):
+            return None
+        p = self.out / "walls.csv"
+        try:
+            with open(p, newline="") as fh:
+                rows = list(csv.reader(fh))
+            if not rows or rows[0] != list(self.WALLS_COLUMNS):
+                raise ValueError("not a partflow walls.csv")
+            return [rows[0]] + [r for r in rows[1:] if float(r[0]) <= t * (1 + 1e-12)]
+        except (OSError, ValueError, IndexError) as e:
+            raise ScenarioError(f"resume: {p} is damaged ({e})") from None
+
+    def _open_walls(self, t: float, rows):
+        p = self.out / "walls.csv"
+        with open(p, "w", newline="") as fh:
+            csv.writer(fh).writerows(rows or [self.WALLS_COLUMNS])
+        self.walls_fh = open(p, "a", newline="")
+        self.walls_writer = csv.writer(self.walls_fh)
+        self.last_load = (t, self.sim._sim.wall_load)
+
+    def _walls_row(self):
+        """Appends one row per wall: the change of its cumulative impulse and angular impulse
+        since the last record, over the time since."""
+        t0, l0 = self.last_load
+        t, load = self.sim.time, self.sim._sim.wall_load
+        if t > t0:
+            mean = (load - l0) / (t - t0)
+            for k, row in enumerate(mean):
+                self.walls_writer.writerow([repr(t), k] + [repr(float(x)) for x in row])
+            self.walls_fh.flush()
+        self.last_load = (t, load)
 
     def _check_outputs(self, t: float) -> list:
         """Reads what a resume appends to (series.csv, the trajectory's files); raises
@@ -241,6 +290,9 @@ class Runner:
             "plots": ["energy.png", "temperature.png", "snapshot.png", "movie.gif"],
         }
         gone = [name for fmt, names in stale.items() if fmt not in self.formats for name in names]
+        gone += ["geometry.vtp", "geometry.pvd"]  # this run writes its own (or has no walls)
+        if not self.sim.scenario.data.get("walls"):
+            gone.append("walls.csv")
         if "vtk" in self.formats:
             gone.append("vtk")  # its frames: this run writes its own from frame 0
         for name in gone:
@@ -254,12 +306,16 @@ class Runner:
         sim = self.sim
         step = sim.counters()["steps"]
         if self.h5 is not None:
-            self.h5.frame(step, sim.time, sim.position, sim.velocity, sim.radius, sim.mass, sim.material)
+            self.h5.frame(step, sim.time, sim.position, sim.velocity, sim.radius, sim.mass, sim.material, ids=sim._sim.id)
         if self.vtk is not None:
             self.vtk.frame(sim.time, sim.position, sim.velocity, sim.radius, sim.mass, sim._sim.contact_counts(), sim.material)
+        if self.geometry is not None:
+            self.geometry.frame(sim.time, sim._sim.wall_surfaces())
 
     def _close(self):
         self.fh.close()
+        if self.walls_fh is not None:
+            self.walls_fh.close()
         for w in (self.h5, self.vtk):
             if w is not None:
                 w.close()
@@ -313,6 +369,7 @@ class Runner:
                     dom["periodic"],
                     np.ascontiguousarray(sim.position),
                     sim.radius,
+                    walls=sim.scenario.wall_args(),
                 )
                 break
             except ValueError:
@@ -413,6 +470,8 @@ class Runner:
                     rows.append(r)
                     if self.out is not None:
                         _write_row(self.writer, self.fh, r)
+                        if self.walls_fh is not None:
+                            self._walls_row()
                         if self.h5 is not None:
                             self.h5.record(sim.counters()["steps"], r)
                     if self.on_record is not None:

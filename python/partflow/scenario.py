@@ -41,6 +41,14 @@ INTERACTION_KEYS = schema.names("interactions")
 EXPLICIT_KEYS = set(schema.names("particles (explicit)"))
 GENERATED_KEYS = set(schema.names("particles (generated)"))
 SOURCE_KEYS = set(schema.names("sources"))
+WALL_TYPE_KEYS = {
+    "plane": {"point", "normal", "hole"},
+    "cylinder": {"point", "axis", "radius", "extent", "inside"},
+    "cone": {"point", "axis", "radii", "extent", "inside"},
+    "mesh": {"file", "scale", "translate"},
+}
+#: Keys every wall type takes.
+WALL_COMMON_KEYS = {"type", "velocity", "angular_velocity", "center", "material"}
 #: The material of a scenario without ``[[materials]]`` (its laws are ``[contact]``'s).
 DEFAULT_MATERIAL = "default"
 
@@ -170,8 +178,13 @@ class Scenario:
     @classmethod
     def from_toml(cls, path: str | Path, overrides: list[str] | None = None) -> "Scenario":
         """Read, override (``section.key=value`` strings) and validate a TOML file."""
-        raw = _read_toml(path)
-        return cls(_apply_overrides(raw, overrides or []))
+        raw = _apply_overrides(_read_toml(path), overrides or [])
+        # mesh files are relative to the scenario file: kept absolute (the run directory's
+        # scenario.toml then still finds them)
+        for w in raw.get("walls", []) if isinstance(raw.get("walls"), list) else []:
+            if isinstance(w, dict) and isinstance(w.get("file"), str) and w["file"] and not Path(w["file"]).is_absolute():
+                w["file"] = str((Path(path).resolve().parent / w["file"]).resolve())
+        return cls(raw)
 
     @classmethod
     def default(cls, overrides: list[str] | None = None) -> "Scenario":
@@ -218,6 +231,45 @@ class Scenario:
 
     def __getitem__(self, section: str):
         return self.data[section]
+
+    # walls --------------------------------------------------------------------------
+    def wall_args(self) -> list[dict]:
+        """The ``[[walls]]`` as the core takes them (every key present; meshes read from their
+        files, once)."""
+        cached = getattr(self, "_wall_args", None)
+        if cached is not None:
+            return cached
+        names = material_names(self.data)
+        out = []
+        for k, w in enumerate(self.data.get("walls", [])):
+            t = w["type"]
+            a = {x: None for x in ("point", "normal", "hole", "axis", "radii", "extent", "vertices", "triangles", "material")}
+            a.update(type=t, inside=w.get("inside", True), velocity=w["velocity"])
+            for x in ("point", "normal", "hole", "axis", "extent"):
+                if x in w:
+                    a[x] = w[x]
+            if t == "cylinder":
+                a["radii"] = [w["radius"], w["radius"]]
+            elif t == "cone":
+                a["radii"] = w["radii"]
+            if t in ("cylinder", "cone"):
+                n = math.hypot(*w["axis"])
+                a["angular_velocity"] = [w["angular_velocity"] * x / n for x in w["axis"]]
+            else:
+                a["angular_velocity"] = w["angular_velocity"]
+            a["center"] = w.get("center", w.get("point", [0.0, 0.0, 0.0]))
+            if t == "mesh":
+                v, tri = load_mesh(w["file"], w["scale"], w["translate"], f"walls[{k}]")
+                a["vertices"], a["triangles"] = v.tolist(), tri.tolist()
+            if "material" in w:
+                a["material"] = names.index(w["material"])
+            out.append(a)
+        self._wall_args = out
+        return out
+
+    def outlet_args(self) -> list[dict]:
+        """The ``[[outlets]]`` as the core takes them."""
+        return [o["region"] for o in self.data.get("outlets", [])]
 
     # particles ----------------------------------------------------------------------
     def particle_materials(self):
@@ -289,6 +341,7 @@ class Scenario:
                     np.ascontiguousarray(np.concatenate(placed_pos)),
                     np.concatenate(placed_rad),
                     g["arrangement"] == "lattice",
+                    walls=self.wall_args(),
                 )
             except ValueError as e:
                 raise ScenarioError(str(e)) from None
@@ -527,7 +580,7 @@ def _apply_overrides(data: dict, overrides: list[str]) -> dict:
 def _resolve(raw: dict) -> dict:
     if not isinstance(raw, dict):
         raise ScenarioError("scenario: expected a table")
-    arrays = ("particles", "sources", "materials", "interactions")
+    arrays = ("particles", "sources", "materials", "interactions", "walls", "outlets")
     for k in raw:
         if k not in SCHEMA and k not in arrays:
             raise ScenarioError(f"{k}: unknown section{_suggest(k, list(SCHEMA) + list(arrays))}")
@@ -640,9 +693,160 @@ def _resolve(raw: dict) -> dict:
         raise ScenarioError("particles: expected an array of tables ([[particles]])")
     if not groups and not sources:
         raise ScenarioError("particles: at least one [[particles]] group (or a [[sources]] pour) is required")
+    if "walls" in raw:
+        out["walls"] = _walls(raw["walls"], names)
+    if "outlets" in raw:
+        out["outlets"] = _outlets(raw["outlets"])
     out["particles"] = [_group(_with_material(g, out, names, f"particles[{i}]"), i, dom) for i, g in enumerate(groups)]
     if sources:
         out["sources"] = [_source(_with_material(g, out, names, f"sources[{i}]"), i, dom, run) for i, g in enumerate(sources)]
+    return out
+
+
+def _walls(walls, names) -> list[dict]:
+    """The ``[[walls]]``, checked and resolved (directions as given; the core normalises them
+    and checks that each wall lies in the box)."""
+    if not isinstance(walls, list):
+        raise ScenarioError("walls: expected an array of tables ([[walls]])")
+    out = []
+    for k, w in enumerate(walls):
+        key = f"walls[{k}]"
+        if not isinstance(w, dict):
+            raise ScenarioError(f"{key}: expected a table")
+        t = w.get("type")
+        if t is None:
+            raise ScenarioError(f"{key}.type: missing (required)")
+        if t not in WALL_TYPE_KEYS:
+            raise ScenarioError(
+                f"{key}.type: {t!r} is not one of " + ", ".join(f'"{x}"' for x in WALL_TYPE_KEYS) + _suggest(str(t), WALL_TYPE_KEYS)
+            )
+        allowed = WALL_TYPE_KEYS[t] | WALL_COMMON_KEYS
+        for x in w:
+            if x not in allowed:
+                other = [n for n, ks in WALL_TYPE_KEYS.items() if x in ks]
+                hint = f" (a key of {', '.join(other)} walls)" if other else _suggest(x, allowed)
+                raise ScenarioError(f"{key}.{x}: unknown key for a {t}{hint}")
+        r: dict[str, Any] = {"type": t}
+        need = lambda x: w[x] if x in w else (_ for _ in ()).throw(ScenarioError(f"{key}.{x}: missing (required for a {t})"))  # noqa: E731
+        if t in ("plane", "cylinder", "cone"):
+            r["point"] = _vec3(need("point"), f"{key}.point")
+        if t == "plane":
+            r["normal"] = _direction(need("normal"), f"{key}.normal")
+            if "hole" in w:
+                h = w["hole"]
+                if not isinstance(h, dict) or set(h) != {"center", "radius"}:
+                    raise ScenarioError(f"{key}.hole: expected {{ center = [x, y, z], radius = r }}")
+                r["hole"] = {
+                    "center": _vec3(h["center"], f"{key}.hole.center"),
+                    "radius": _number(h["radius"], f"{key}.hole.radius", positive=True),
+                }
+        if t in ("cylinder", "cone"):
+            r["axis"] = _direction(need("axis"), f"{key}.axis")
+            r["inside"] = _bool(w.get("inside", True), f"{key}.inside")
+            if t == "cylinder":
+                r["radius"] = _number(need("radius"), f"{key}.radius", positive=True)
+            else:
+                rr = need("radii")
+                if not isinstance(rr, list) or len(rr) != 2:
+                    raise ScenarioError(f"{key}.radii: expected [r0, r1]")
+                r["radii"] = [_number(x, f"{key}.radii[{j}]", nonneg=True) for j, x in enumerate(rr)]
+                if max(r["radii"]) <= 0:
+                    raise ScenarioError(f"{key}.radii: both are 0")
+            if "extent" in w or t == "cone":
+                e = need("extent")
+                if not isinstance(e, list) or len(e) != 2:
+                    raise ScenarioError(f"{key}.extent: expected [from, to]")
+                e = [_number(x, f"{key}.extent[{j}]") for j, x in enumerate(e)]
+                if not e[1] > e[0]:
+                    raise ScenarioError(f"{key}.extent: to = {e[1]} is not above from = {e[0]}")
+                r["extent"] = e
+        if t == "mesh":
+            f = need("file")
+            if not isinstance(f, str) or not f:
+                raise ScenarioError(f"{key}.file: expected a file name")
+            r["file"] = f
+            r["scale"] = _number(w.get("scale", 1.0), f"{key}.scale", positive=True)
+            r["translate"] = _vec3(w.get("translate", [0.0, 0.0, 0.0]), f"{key}.translate")
+        r["velocity"] = _vec3(w.get("velocity", [0.0, 0.0, 0.0]), f"{key}.velocity")
+        if t in ("cylinder", "cone"):
+            r["angular_velocity"] = _number(w.get("angular_velocity", 0.0), f"{key}.angular_velocity")
+        else:
+            r["angular_velocity"] = _vec3(w.get("angular_velocity", [0.0, 0.0, 0.0]), f"{key}.angular_velocity")
+        if "center" in w:
+            r["center"] = _vec3(w["center"], f"{key}.center")
+        if "material" in w:
+            _known_material(w["material"], names, f"{key}.material")
+            r["material"] = w["material"]
+        out.append(r)
+    return out
+
+
+def load_mesh(path, scale: float, translate, key: str):
+    """(vertices ``[k, 3]``, triangles ``[m, 3]``) of an ASCII or binary STL file (read with
+    numpy-stl), scaled then translated, coincident vertices merged; triangles with non-finite
+    or coincident vertices or zero area are dropped with a note on stderr. An unreadable file
+    is a :class:`ScenarioError`."""
+    import sys
+
+    import numpy as np
+
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(f"{key}.file: {path}: no such file")
+    try:
+        from stl import mesh as stl_mesh
+
+        m = stl_mesh.Mesh.from_file(str(p))
+        tri = np.asarray(m.vectors, dtype=float).reshape(-1, 3, 3)
+    except Exception as e:  # numpy-stl raises several kinds for a damaged file
+        raise ScenarioError(
+            f"{key}.file: {path}: not a readable STL file ({str(e).splitlines()[0] if str(e) else type(e).__name__})"
+        ) from None
+    tri = tri * scale + np.asarray(translate, dtype=float)
+    finite = np.isfinite(tri).all(axis=(1, 2))
+    size = np.ptp(tri[finite].reshape(-1, 3), axis=0).max() if finite.any() else 0.0
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    good = finite & (area > 1e-12 * size * size)
+    verts, inverse = np.unique(tri[good].reshape(-1, 3), axis=0, return_inverse=True)
+    idx = inverse.reshape(-1, 3)
+    distinct = (idx[:, 0] != idx[:, 1]) & (idx[:, 1] != idx[:, 2]) & (idx[:, 0] != idx[:, 2])
+    idx = idx[distinct]
+    dropped = len(tri) - len(idx)
+    if dropped:
+        print(
+            f"partflow: {key}: dropped {dropped} of {len(tri)} triangles of {p.name} "
+            f"({int((~finite).sum())} with non-finite vertices, the rest degenerate)",
+            file=sys.stderr,
+        )
+    if len(idx) == 0:
+        raise ScenarioError(f"{key}.file: {path}: no usable triangle")
+    return np.ascontiguousarray(verts), np.ascontiguousarray(idx.astype(np.uint32))
+
+
+def _direction(v, key):
+    v = _vec3(v, key)
+    if not math.hypot(*v) > 0:
+        raise ScenarioError(f"{key}: must be a non-zero vector")
+    return v
+
+
+def _outlets(outlets) -> list[dict]:
+    if not isinstance(outlets, list):
+        raise ScenarioError("outlets: expected an array of tables ([[outlets]])")
+    out = []
+    for k, o in enumerate(outlets):
+        key = f"outlets[{k}]"
+        if not isinstance(o, dict) or set(o) - {"region"}:
+            bad = next((x for x in o if x != "region"), None) if isinstance(o, dict) else None
+            raise ScenarioError(f"{key}.{bad}: unknown key" if bad else f"{key}: expected a table")
+        reg = o.get("region")
+        if not isinstance(reg, dict) or set(reg) != {"lower", "upper"}:
+            raise ScenarioError(f"{key}.region: expected {{ lower = [x, y, z], upper = [x, y, z] }}")
+        lo, hi = _vec3(reg["lower"], f"{key}.region.lower"), _vec3(reg["upper"], f"{key}.region.upper")
+        for a in range(3):
+            if not hi[a] > lo[a]:
+                raise ScenarioError(f"{key}.region.upper[{a}]: {hi[a]} is not above lower[{a}] = {lo[a]}")
+        out.append({"region": {"lower": lo, "upper": hi}})
     return out
 
 

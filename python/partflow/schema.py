@@ -212,6 +212,60 @@ ARRAYS: dict[str, tuple[str, tuple[Key, ...]]] = {
         + tuple(k for k in _GENERATED if k.name != "count")
         + _GROUP_COMMON,
     ),
+    "walls": (
+        "Walls besides the box faces (optional): planes, cylinders, cones and STL meshes, each optionally moving; "
+        "every wall must lie in the domain box, and every particle on the particles' side of every wall. "
+        "A wall meets a sphere at its nearest point; a moving wall lends the contact the velocity of its material "
+        "there (docs/model.md §5). Which keys apply depends on `type`.",
+        (
+            K("type", REQUIRED, "choice", "the geometry", choices=("plane", "cylinder", "cone", "mesh")),
+            K("point", OPTIONAL, "vec3", "plane: a point of it; cylinder, cone: a point on the axis (required for these)", "length"),
+            K("normal", OPTIONAL, "vec3", "plane (required): towards the particles' side; any length, normalised for you"),
+            K(
+                "hole",
+                OPTIONAL,
+                "table",
+                "plane: { center = [x, y, z], radius = r }, a circular orifice (the plane is then a plate)",
+                "length",
+            ),
+            K("axis", OPTIONAL, "vec3", "cylinder, cone (required): the axis direction, normalised for you"),
+            K("radius", OPTIONAL, "number", "cylinder (required)", "length", "> 0"),
+            K("radii", OPTIONAL, "pair", "cone (required): [r0, r1], the radius at extent[0] and at extent[1]", "length"),
+            K(
+                "extent",
+                OPTIONAL,
+                "pair",
+                "cylinder, cone: [from, to] along the axis from point (cone: required; cylinder: absent = infinite)",
+                "length",
+            ),
+            K("inside", True, "bool", "cylinder, cone: particles inside (a drum, a silo, a hopper), or outside (a post)"),
+            K("file", OPTIONAL, "name", "mesh (required): an ASCII or binary STL file, relative to the scenario file"),
+            K("scale", 1.0, "number", "mesh: factor applied to the file's coordinates", range="> 0"),
+            K("translate", [0.0, 0.0, 0.0], "vec3", "mesh: added after scaling", "length"),
+            K("velocity", [0.0, 0.0, 0.0], "vec3", "rigid translation of the wall", "length/time"),
+            K(
+                "angular_velocity",
+                OPTIONAL,
+                "number",
+                "rotation: a number (rad/s about the axis) for cylinders and cones, a vector about `center` for planes and meshes (default 0)",
+                "1/time",
+            ),
+            K("center", OPTIONAL, "vec3", "centre of rotation (default `point`; for a mesh the origin)", "length"),
+            K("material", OPTIONAL, "name", "one of [[materials]]: its pair law with each particle's; absent: the [domain.walls] law"),
+        ),
+    ),
+    "outlets": (
+        "Regions whose particles leave the run (counted in series.csv's discharged columns; their rows in trajectory.h5 are NaN from then on).",
+        (
+            K(
+                "region",
+                REQUIRED,
+                "table",
+                "{ lower = [x, y, z], upper = [x, y, z] }: a particle whose centre enters it is removed",
+                "length",
+            ),
+        ),
+    ),
 }
 
 

@@ -40,6 +40,8 @@ class Simulation:
             "integrator": d["integrator"],
             "gravity": d["forces"]["gravity"],
             "materials": scenario.laws(),
+            "walls": scenario.wall_args(),
+            "outlets": scenario.outlet_args(),
         }
         groups = d["particles"]
         try:
@@ -71,7 +73,7 @@ class Simulation:
         except ValueError as e:
             from .scenario import ScenarioError
 
-            raise ScenarioError(str(e)) from None
+            raise ScenarioError(_particle_key(str(e), groups)) from None
         self.n = self._sim.n
         self.initial = self.record()
         self.wall_time = 0.0
@@ -195,8 +197,11 @@ class Simulation:
         """Run summary: counts, rates, stage timers, the energy ledger, similitude numbers."""
         c = self.counters()
         last = self.record()
-        e0 = self.initial["total_energy"] + last.get("added_energy", 0.0)
+        # the reference: what was there, what the pours brought, what the moving walls did,
+        # less what the outlets carried out
+        e0 = self.initial["total_energy"] + last["added_energy"] + last["wall_work"] - last["discharged_energy"]
         steps = max(c["steps"], 1)
+        self.n = self._sim.n
         s = {
             "particles": self.n,
             "time": self.time,
@@ -220,6 +225,11 @@ class Simulation:
                 "imbalance": last["total_energy"] - e0,
             },
         }
+        if self.scenario.data.get("walls") or self.scenario.data.get("outlets"):
+            s["energy"]["wall_work"] = last["wall_work"]
+            s["energy"]["discharged"] = last["discharged_energy"]
+            s["discharged"] = last["discharged"]
+            s["discharged_mass"] = last["discharged_mass"]
         nf = self.scenario.data.get("nearfield")
         if nf is not None:
             m = float(self.mass.mean())
@@ -230,3 +240,20 @@ class Simulation:
                 "alpha2/(m L^(beta2+1)) T^2": nf["alpha2"] / m * t**2 * length ** (-(nf["beta2"] + 1)),
             }
         return s
+
+
+def _particle_key(message: str, groups: list) -> str:
+    """A core message about ``particles.position[i]`` in the file's terms,
+    ``particles[g].positions[k]`` (explicit groups) or ``particles[g]`` (generated)."""
+    import re
+
+    m = re.match(r"particles\.position\[(\d+)\]: (.*)", message)
+    if not m:
+        return message
+    i, rest = int(m.group(1)), m.group(2)
+    for g, grp in enumerate(groups):
+        n = len(grp["positions"]) if "positions" in grp else grp["count"]
+        if i < n:
+            return f"particles[{g}].positions[{i}]: {rest}" if "positions" in grp else f"particles[{g}]: sphere {i}: {rest}"
+        i -= n
+    return message

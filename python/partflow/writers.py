@@ -133,22 +133,33 @@ class H5MDWriter:
             ds[k] = v
             ds.flush()
 
-    def frame(self, step: int, time: float, position, velocity, radius, mass, material=None):
+    def frame(self, step: int, time: float, position, velocity, radius, mass, material=None, ids=None):
+        """One frame; ``ids`` ``[k]`` (ascending) are the rows the particles go in (default
+        0..k): rows of particles not poured yet, or removed by an outlet, are NaN."""
         a = self.f["particles/all"]
         n = a["position/value"].shape[1]
         k = len(radius)
-        if k > n:
-            raise ValueError(f"trajectory.h5 holds {n} particles, the run has {k}")
-        pad = lambda x: np.concatenate([x, np.full((n - k, 3), np.nan)]) if k < n else x  # noqa: E731
-        self._append(a["position"], step, time, pad(position))
-        self._append(a["velocity"], step, time, pad(velocity))
+        ids = np.arange(k) if ids is None else np.asarray(ids, dtype=np.int64)
+        if k and ids[-1] >= n:
+            raise ValueError(f"trajectory.h5 holds {n} particles, the run has particle {ids[-1]}")
+
+        def rows(x):
+            if k == n:
+                return x
+            full = np.full((n, 3), np.nan)
+            full[ids] = x
+            return full
+
+        self._append(a["position"], step, time, rows(position))
+        self._append(a["velocity"], step, time, rows(velocity))
         if self._box_in_time():
             self._append(a["box/edges"], step, time, self.edges)
-        if k and np.isnan(a["radius"][k - 1]):
-            a["radius"][:k] = radius
-            a["mass"][:k] = mass
+        if k and np.isnan(a["radius"][ids[-1]]):
+            new = np.isnan(a["radius"][:][ids])
+            a["radius"][ids[new]] = np.asarray(radius)[new]
+            a["mass"][ids[new]] = np.asarray(mass)[new]
             if material is not None and "species" in a:
-                a["species"][:k] = material
+                a["species"][ids[new]] = np.asarray(material)[new]
         self.f.flush()
 
     def _box_in_time(self) -> bool:
@@ -275,3 +286,64 @@ class VTKWriter:
 
     def close(self):
         pass
+
+
+def write_vtp(path: Path, vertices, triangles, wall) -> None:
+    """The walls' surfaces as a VTK XML PolyData file (ASCII): triangles with a cell array
+    ``wall`` (the index into ``[[walls]]``). Written to a temporary name, then renamed."""
+    v = np.asarray(vertices, dtype=float).reshape(-1, 3)
+    t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    w = np.asarray(wall, dtype=np.int64)
+    fmt = lambda a: " ".join(repr(float(x)) if a.dtype.kind == "f" else str(int(x)) for x in a.ravel())  # noqa: E731
+    text = (
+        '<?xml version="1.0"?>\n<VTKFile type="PolyData" version="0.1" byte_order="LittleEndian">\n<PolyData>\n'
+        f'<Piece NumberOfPoints="{len(v)}" NumberOfVerts="0" NumberOfLines="0" NumberOfStrips="0" NumberOfPolys="{len(t)}">\n'
+        f'<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">{fmt(v)}</DataArray></Points>\n'
+        f'<Polys><DataArray type="Int64" Name="connectivity" format="ascii">{fmt(t)}</DataArray>\n'
+        f'<DataArray type="Int64" Name="offsets" format="ascii">{fmt(np.arange(1, len(t) + 1) * 3)}</DataArray></Polys>\n'
+        f'<CellData Scalars="wall"><DataArray type="Int32" Name="wall" format="ascii">{fmt(w)}</DataArray></CellData>\n'
+        "</Piece>\n</PolyData>\n</VTKFile>\n"
+    )
+    tmp = Path(str(path) + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+class GeometryWriter:
+    """The walls for ParaView: ``geometry.vtp`` when no wall surface moves; otherwise one
+    ``vtk/geometry_NNNNNN.vtp`` per frame listed in ``geometry.pvd`` (open it beside
+    ``particles.pvd``: the same times)."""
+
+    def __init__(self, out: Path, moving: bool, append: bool = False):
+        self.out, self.moving = Path(out), moving
+        self.pvd = self.out / "geometry.pvd"
+        self.frames: list[tuple[float, str]] = []
+        if moving:
+            (self.out / "vtk").mkdir(parents=True, exist_ok=True)
+            if append and self.pvd.exists():
+                root = ET.parse(self.pvd).getroot()
+                self.frames = [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
+        self.written = False
+
+    def frame(self, time: float, surfaces) -> None:
+        if not self.moving:
+            if not self.written:
+                write_vtp(self.out / "geometry.vtp", *surfaces)
+                self.written = True
+            return
+        name = f"vtk/geometry_{len(self.frames):06d}.vtp"
+        write_vtp(self.out / name, *surfaces)
+        self.frames.append((time, name))
+        root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
+        coll = ET.SubElement(root, "Collection")
+        for t, f in self.frames:
+            ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part="0", file=f)
+        tmp = self.pvd.with_suffix(".pvd.tmp")
+        ET.ElementTree(root).write(tmp, xml_declaration=True)
+        os.replace(tmp, self.pvd)
+
+    def truncate_after(self, t: float) -> None:
+        keep = [(ft, f) for ft, f in self.frames if ft <= t * (1 + 1e-12)]
+        for _, f in self.frames[len(keep) :]:
+            (self.out / f).unlink(missing_ok=True)
+        self.frames = keep

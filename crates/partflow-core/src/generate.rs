@@ -1,6 +1,7 @@
 //! Random, non-overlapping placement of generated particle groups.
 use crate::domain::Domain;
 use crate::error::Error;
+use crate::walls::Walls;
 use crate::Vec3;
 use crate::{neighbor, par};
 use rand::{Rng, SeedableRng};
@@ -53,7 +54,21 @@ pub fn place(
     // on a pool worker with the others as its team, as the step loop: the melt's 36 or more
     // parallel phases then start at once instead of each waking a sleeping worker (measured
     // 125,000 spheres, 2 threads: the second worker began 2.5 ms into a 5 ms phase)
-    par::on_worker(|| place_here(group, existing, domain, rng, key))
+    place_within(group, existing, domain, &Walls::default(), rng, key)
+}
+
+/// [`place`] where only the room the `walls` leave counts: every sphere lies wholly on the
+/// particles' side of every wall.
+#[allow(clippy::type_complexity)]
+pub fn place_within(
+    group: &Group,
+    existing: (&[Vec3], &[f64]),
+    domain: &Domain,
+    walls: &Walls,
+    rng: &mut Pcg64,
+    key: &str,
+) -> Result<(Vec<Vec3>, Vec<f64>, Vec<Vec3>), Error> {
+    par::on_worker(|| place_here(group, existing, domain, walls, rng, key))
 }
 
 #[allow(clippy::type_complexity)]
@@ -61,6 +76,7 @@ fn place_here(
     group: &Group,
     existing: (&[Vec3], &[f64]),
     domain: &Domain,
+    walls: &Walls,
     rng: &mut Pcg64,
     key: &str,
 ) -> Result<(Vec<Vec3>, Vec<f64>, Vec<Vec3>), Error> {
@@ -68,7 +84,10 @@ fn place_here(
     let mut radii: Vec<f64> = (0..n).map(|_| group.radius_min + (group.radius_max - group.radius_min) * rng.random::<f64>()).collect();
     // largest first: small spheres fill the gaps the large ones leave
     radii.sort_by(|a, b| b.partial_cmp(a).unwrap());
-    let cannot = || Error::input(format!("{key}.count"), format!("cannot place {n} spheres of radius {} in the region", fmt_radius(group)));
+    let within = if walls.is_empty() { "" } else { " within the walls" };
+    let cannot =
+        || Error::input(format!("{key}.count"), format!("cannot place {n} spheres of radius {} in the region{within}", fmt_radius(group)));
+    let allowed = |p: Vec3, r: f64| walls.is_empty() || walls.outside(p, r).is_none();
     let mut vol_region = 1.0;
     let mut vol_spheres = 0.0;
     for a in 0..3 {
@@ -160,7 +179,7 @@ fn place_here(
                     lo + (hi - lo) * rng.random::<f64>()
                 });
                 let p = domain.wrap(p);
-                if fits(&grid, p, r, usize::MAX) {
+                if allowed(p, r) && fits(&grid, p, r, usize::MAX) {
                     grid.insert(ne + pos.len(), cell(p), p, r);
                     pos.push(p);
                     break;
@@ -187,7 +206,7 @@ fn place_here(
                                 }
                                 let p = domain.wrap(p);
                                 // (the grid holds the existing spheres only: none, none to overlap)
-                                if existing.0.is_empty() || fits(&grid, p, rm, usize::MAX) {
+                                if allowed(p, rm) && (existing.0.is_empty() || fits(&grid, p, rm, usize::MAX)) {
                                     sites.push(p);
                                 }
                             }
@@ -238,7 +257,7 @@ fn place_here(
         // sweeps of 0.5 R, 0.40 after 18 of 0.6 R, 0.46 after 30 of 0.7 R)
         let dilute = vol_spheres < 0.35 * vol_region;
         let (sweeps, step) = if dilute { (18, 0.6) } else { (40, 0.5) };
-        let melt = Melt { group, domain, existing, h, step: step * group.radius_max };
+        let melt = Melt { group, domain, walls, existing, h, step: step * group.radius_max };
         melt.run(&mut pos, &radii, sweeps, rng);
     }
     // neighbours in space become neighbours in memory: order by cell (z, then y, then x)
@@ -281,6 +300,7 @@ const MELT_SLABS: usize = 24;
 struct Melt<'a> {
     group: &'a Group,
     domain: &'a Domain,
+    walls: &'a Walls,
     existing: (&'a [Vec3], &'a [f64]),
     /// Smallest cell width [length].
     h: f64,
@@ -434,7 +454,10 @@ impl Melt<'_> {
                                         continue;
                                     }
                                     let p = domain.wrap(p);
-                                    if cell3(p) == [x, y, z] && fits(p, r, s, (s0, s1, local), (&zs[..nz], &ys[..ny], &xr[..nx])) {
+                                    if cell3(p) == [x, y, z]
+                                        && (self.walls.is_empty() || self.walls.outside(p, r).is_none())
+                                        && fits(p, r, s, (s0, s1, local), (&zs[..nz], &ys[..ny], &xr[..nx]))
+                                    {
                                         local[s - s0] = p;
                                     }
                                 }

@@ -9,14 +9,14 @@ pub fn csv_rows(cols: &[&[f64]]) -> String {
     assert!(cols.iter().all(|c| c.len() == n), "columns of unequal length");
     let mut s = String::with_capacity(n * (4 + 20 * cols.len()));
     for i in 0..n {
-        push_row(&mut s, i, cols.iter().map(|c| c[i]), "");
+        push_row(&mut s, i as u64, cols.iter().map(|c| c[i]), "");
     }
     s
 }
 
 /// Appends the line `i,v0,v1,...[,label]` (floats in their shortest round-trip form; no
 /// label column when `label` is empty).
-fn push_row(s: &mut String, i: usize, values: impl Iterator<Item = f64>, label: &str) {
+fn push_row(s: &mut String, i: u64, values: impl Iterator<Item = f64>, label: &str) {
     let _ = write!(s, "{i}");
     for v in values {
         let _ = write!(s, ",{v:?}");
@@ -42,7 +42,7 @@ pub fn write_rows<W: std::io::Write + Send>(
 ) -> std::io::Result<()> {
     // with the pool's workers as a team: each batch starts at once on every core instead of
     // waking sleeping workers (4 batches of 4 chunks at 125,000 rows on 2 threads)
-    crate::par::on_worker(|| write_batches(w, n, ncols, &row, &|_| ""))
+    crate::par::on_worker(|| write_batches(w, n, ncols, &|i| i as u64, &row, &|_| ""))
 }
 
 /// [`write_rows`] with a last text column `label(i)` (which must hold no comma or newline).
@@ -53,13 +53,27 @@ pub fn write_labelled_rows<'a, W: std::io::Write + Send>(
     row: impl Fn(usize, &mut [f64]) + Sync + Send,
     label: impl Fn(usize) -> &'a str + Sync + Send,
 ) -> std::io::Result<()> {
-    crate::par::on_worker(|| write_batches(w, n, ncols, &row, &label))
+    crate::par::on_worker(|| write_batches(w, n, ncols, &|i| i as u64, &row, &label))
+}
+
+/// [`write_labelled_rows`] with row `i`'s first column `id(i)` instead of `i` (and no label
+/// where `label` gives "").
+pub fn write_rows_by_id<'a, W: std::io::Write + Send>(
+    w: &mut W,
+    n: usize,
+    ncols: usize,
+    id: impl Fn(usize) -> u64 + Sync + Send,
+    row: impl Fn(usize, &mut [f64]) + Sync + Send,
+    label: impl Fn(usize) -> &'a str + Sync + Send,
+) -> std::io::Result<()> {
+    crate::par::on_worker(|| write_batches(w, n, ncols, &id, &row, &label))
 }
 
 fn write_batches<'a, W: std::io::Write>(
     w: &mut W,
     n: usize,
     ncols: usize,
+    id: &(impl Fn(usize) -> u64 + Sync),
     row: &(impl Fn(usize, &mut [f64]) + Sync),
     label: &(impl Fn(usize) -> &'a str + Sync),
 ) -> std::io::Result<()> {
@@ -68,7 +82,7 @@ fn write_batches<'a, W: std::io::Write>(
         let mut s = String::with_capacity(CHUNK * (8 + 20 * ncols));
         for i in k * CHUNK..((k + 1) * CHUNK).min(n) {
             row(i, &mut vals);
-            push_row(&mut s, i, vals.iter().copied(), label(i));
+            push_row(&mut s, id(i), vals.iter().copied(), label(i));
         }
         s
     };

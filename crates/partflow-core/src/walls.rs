@@ -444,6 +444,123 @@ impl Walls {
     }
 }
 
+impl Walls {
+    /// The walls' surfaces at the current time as triangles, for drawing: vertices, triangles
+    /// and the wall of each triangle. Analytic walls are tessellated (64 segments around)
+    /// and clipped to the box `dom`.
+    pub fn surfaces(&self, dom: &crate::Domain) -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<u32>) {
+        const SEG: usize = 64;
+        let (mut v, mut t, mut w) = (Vec::new(), Vec::new(), Vec::new());
+        // two rings of SEG points (as pushed), joined by quads
+        let band = |v: &Vec<Vec3>, t: &mut Vec<[u32; 3]>, w: &mut Vec<u32>, base: usize, wall: usize| {
+            for k in 0..SEG {
+                let (a, b) = (base + k, base + (k + 1) % SEG);
+                let (c, d) = (a + SEG, b + SEG);
+                debug_assert!(d < v.len());
+                t.push([a as u32, b as u32, d as u32]);
+                t.push([a as u32, d as u32, c as u32]);
+                w.extend([wall as u32; 2]);
+            }
+        };
+        for (k, s) in self.now.iter().enumerate() {
+            match s {
+                Shape::Plane { point, normal, hole } => {
+                    let e1 = perpendicular(*normal);
+                    let e2 = cross(*normal, e1);
+                    let c = match hole {
+                        Some(h) => h.center,
+                        None => plane_centroid(dom, *point, *normal).unwrap_or(*point),
+                    };
+                    let inner = hole.map_or(0.0, |h| h.radius);
+                    let base = v.len();
+                    for ring in 0..2 {
+                        for j in 0..SEG {
+                            let a = 2.0 * std::f64::consts::PI * j as f64 / SEG as f64;
+                            let d = add(scale(e1, a.cos()), scale(e2, a.sin()));
+                            let r = if ring == 0 { inner } else { exit_distance(dom, c, d).max(inner) };
+                            v.push(add(c, scale(d, r)));
+                        }
+                    }
+                    band(&v, &mut t, &mut w, base, k);
+                }
+                Shape::Tube { point, axis, radii, extent, .. } => {
+                    let ext = extent.unwrap_or_else(|| axis_span(dom, *point, *axis));
+                    let e1 = perpendicular(*axis);
+                    let e2 = cross(*axis, e1);
+                    let base = v.len();
+                    for ring in 0..2 {
+                        let c = add(*point, scale(*axis, ext[ring]));
+                        for j in 0..SEG {
+                            let a = 2.0 * std::f64::consts::PI * j as f64 / SEG as f64;
+                            v.push(add(c, scale(add(scale(e1, a.cos()), scale(e2, a.sin())), radii[ring])));
+                        }
+                    }
+                    band(&v, &mut t, &mut w, base, k);
+                }
+                Shape::Mesh(m) => {
+                    let base = v.len() as u32;
+                    v.extend_from_slice(&m.vertices);
+                    t.extend(m.triangles.iter().map(|tr| tr.map(|x| x + base)));
+                    w.extend(std::iter::repeat_n(k as u32, m.triangles.len()));
+                }
+            }
+        }
+        (v, t, w)
+    }
+}
+
+/// The centroid of the polygon where a plane cuts the box (None if it does not).
+fn plane_centroid(dom: &crate::Domain, p: Vec3, n: Vec3) -> Option<Vec3> {
+    let corner = |c: usize| -> Vec3 { std::array::from_fn(|a| if c >> a & 1 == 0 { dom.lower[a] } else { dom.upper[a] }) };
+    let (mut sum, mut k) = ([0.0; 3], 0.0);
+    for c in 0..8 {
+        for a in 0..3 {
+            if c >> a & 1 == 0 {
+                let (x, y) = (corner(c), corner(c | 1 << a));
+                let (sx, sy) = (dot(sub(x, p), n), dot(sub(y, p), n));
+                if (sx <= 0.0) != (sy <= 0.0) {
+                    sum = add(sum, add(x, scale(sub(y, x), sx / (sx - sy))));
+                    k += 1.0;
+                }
+            }
+        }
+    }
+    (k > 0.0).then(|| scale(sum, 1.0 / k))
+}
+
+/// How far from `c` (inside the box) along unit `d` the box ends.
+fn exit_distance(dom: &crate::Domain, c: Vec3, d: Vec3) -> f64 {
+    (0..3)
+        .map(|a| {
+            if d[a] > 1e-300 {
+                (dom.upper[a] - c[a]) / d[a]
+            } else if d[a] < -1e-300 {
+                (dom.lower[a] - c[a]) / d[a]
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(f64::INFINITY, f64::min)
+        .max(0.0)
+}
+
+/// The range of t where the line `p + t a` is inside the box.
+fn axis_span(dom: &crate::Domain, p: Vec3, a: Vec3) -> [f64; 2] {
+    let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+    for k in 0..3 {
+        if a[k].abs() > 1e-300 {
+            let (t0, t1) = ((dom.lower[k] - p[k]) / a[k], (dom.upper[k] - p[k]) / a[k]);
+            lo = lo.max(t0.min(t1));
+            hi = hi.min(t0.max(t1));
+        }
+    }
+    if lo <= hi && lo.is_finite() && hi.is_finite() {
+        [lo, hi]
+    } else {
+        [0.0, 0.0]
+    }
+}
+
 /// Makes directions unit vectors and puts a hole's centre on its plane.
 fn normalise(s: &mut Shape, k: usize) -> Result<(), Error> {
     let unit = |v: &mut Vec3, key: &str| -> Result<(), Error> {

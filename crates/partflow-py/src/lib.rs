@@ -108,6 +108,78 @@ struct GroupArgs {
     material: u16,
 }
 
+/// One wall, every key present (`None` where the type has no such key): `{"type": "plane" |
+/// "cylinder" | "cone" | "mesh", "point", "normal", "hole": {"center", "radius"} | None,
+/// "axis", "radii": [r0, r1], "extent": [from, to] | None, "inside", "vertices": [[x, y, z]],
+/// "triangles": [[a, b, c]], "velocity", "angular_velocity" (a vector), "center", "material":
+/// index | None}`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct WallArgs {
+    r#type: String,
+    point: Option<[f64; 3]>,
+    normal: Option<[f64; 3]>,
+    hole: Option<HoleArgs>,
+    axis: Option<[f64; 3]>,
+    radii: Option<[f64; 2]>,
+    extent: Option<[f64; 2]>,
+    inside: bool,
+    vertices: Option<Vec<[f64; 3]>>,
+    triangles: Option<Vec<[u32; 3]>>,
+    velocity: [f64; 3],
+    angular_velocity: [f64; 3],
+    center: [f64; 3],
+    material: Option<u16>,
+}
+
+/// `{"center": [x, y, z], "radius": r}`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct HoleArgs {
+    center: [f64; 3],
+    radius: f64,
+}
+
+/// `{"lower": [x, y, z], "upper": [x, y, z]}`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct OutletArgs {
+    lower: [f64; 3],
+    upper: [f64; 3],
+}
+
+fn walls_of(walls: Vec<WallArgs>) -> PyResult<Vec<core::Wall>> {
+    let need = |v: Option<[f64; 3]>, k: usize, key: &str| v.ok_or_else(|| PyValueError::new_err(format!("walls[{k}].{key}: missing")));
+    walls
+        .into_iter()
+        .enumerate()
+        .map(|(k, w)| {
+            let shape = match w.r#type.as_str() {
+                "plane" => core::Shape::Plane {
+                    point: need(w.point, k, "point")?,
+                    normal: need(w.normal, k, "normal")?,
+                    hole: w.hole.map(|h| core::Hole { center: h.center, radius: h.radius }),
+                },
+                "cylinder" | "cone" => core::Shape::Tube {
+                    point: need(w.point, k, "point")?,
+                    axis: need(w.axis, k, "axis")?,
+                    radii: w.radii.ok_or_else(|| PyValueError::new_err(format!("walls[{k}].radius: missing")))?,
+                    extent: w.extent,
+                    inside: w.inside,
+                },
+                "mesh" => core::Shape::Mesh(Box::new(core::Mesh::new(w.vertices.unwrap_or_default(), w.triangles.unwrap_or_default()))),
+                t => return Err(PyValueError::new_err(format!("walls[{k}].type: unknown wall type {t:?}"))),
+            };
+            let motion = core::Motion { velocity: w.velocity, angular_velocity: w.angular_velocity, center: w.center };
+            Ok(core::Wall { shape, motion, material: w.material })
+        })
+        .collect()
+}
+
+fn outlets_of(o: Vec<OutletArgs>) -> Vec<core::Outlet> {
+    o.into_iter().map(|o| core::Outlet { lower: o.lower, upper: o.upper }).collect()
+}
+
 fn law(t: &LawArgs) -> core::Material {
     core::Material {
         restitution: t.restitution,
@@ -177,7 +249,7 @@ impl PySimulation {
     /// (uint16, into `materials["names"]`); keywords as the types above say (`domain`,
     /// `integrator`: the scenario's tables; `gravity`; `materials`).
     #[new]
-    #[pyo3(signature = (position, velocity, radius, mass, material, *, domain, integrator, gravity, materials))]
+    #[pyo3(signature = (position, velocity, radius, mass, material, *, domain, integrator, gravity, materials, walls=vec![], outlets=vec![]))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         position: PyReadonlyArray2<f64>,
@@ -189,7 +261,10 @@ impl PySimulation {
         integrator: IntegratorArgs,
         gravity: [f64; 3],
         materials: MaterialsArgs,
+        walls: Vec<WallArgs>,
+        outlets: Vec<OutletArgs>,
     ) -> PyResult<Self> {
+        let (walls, outlets) = (walls_of(walls)?, outlets_of(outlets));
         let state = core::State {
             position: vec3s(&position, "position")?,
             velocity: vec3s(&velocity, "velocity")?,
@@ -197,7 +272,8 @@ impl PySimulation {
             mass: mass.as_array().to_vec(),
         };
         let (domain, params, table) = setup(domain, integrator, gravity, materials)?;
-        let inner = core::Simulation::with_materials(state, materials_of(&material), domain, params, table).map_err(map_err)?;
+        let mut inner = core::Simulation::with_materials(state, materials_of(&material), domain, params, table).map_err(map_err)?;
+        inner.set_walls(walls, outlets).map_err(map_err)?;
         Ok(PySimulation { inner })
     }
 
@@ -205,7 +281,8 @@ impl PySimulation {
     /// ones before (as `place_group` would place them; no arrays pass through Python).
     /// `groups`: dicts as `GroupArgs` says; the keywords as for the constructor.
     #[staticmethod]
-    #[pyo3(signature = (groups, seed, *, domain, integrator, gravity, materials))]
+    #[pyo3(signature = (groups, seed, *, domain, integrator, gravity, materials, walls=vec![], outlets=vec![]))]
+    #[allow(clippy::too_many_arguments)]
     fn generated(
         py: Python<'_>,
         groups: Vec<GroupArgs>,
@@ -214,8 +291,12 @@ impl PySimulation {
         integrator: IntegratorArgs,
         gravity: [f64; 3],
         materials: MaterialsArgs,
+        walls: Vec<WallArgs>,
+        outlets: Vec<OutletArgs>,
     ) -> PyResult<Self> {
         let (domain, params, table) = setup(domain, integrator, gravity, materials)?;
+        let (walls, outlets) = (walls_of(walls)?, outlets_of(outlets));
+        let placing = core::walls::Walls::new(walls.clone(), &domain).map_err(map_err)?;
         let inner = py
             .detach(|| {
                 core::on_team(|| {
@@ -233,7 +314,8 @@ impl PySimulation {
                             lattice: g.lattice,
                         };
                         let mut rng = core::generate::group_rng(seed, g.index);
-                        let (p, r, v) = core::generate::place(&group, (&st.position, &st.radius), &domain, &mut rng, &g.key)?;
+                        let (p, r, v) =
+                            core::generate::place_within(&group, (&st.position, &st.radius), &domain, &placing, &mut rng, &g.key)?;
                         let (mass, density) = (g.mass, g.density);
                         st.mass.extend(r.iter().map(|&r| mass.unwrap_or_else(|| core::generate::sphere_mass(density, r))));
                         material.resize(material.len() + r.len(), g.material);
@@ -246,7 +328,9 @@ impl PySimulation {
                             st.radius.extend_from_slice(&r);
                         }
                     }
-                    core::Simulation::with_materials(st, material, domain, params, table)
+                    let mut sim = core::Simulation::with_materials(st, material, domain, params, table)?;
+                    sim.set_walls(walls, outlets)?;
+                    Ok(sim)
                 })
             })
             .map_err(map_err)?;
@@ -305,13 +389,14 @@ impl PySimulation {
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
     }
 
-    /// Writes `header` and one CSV row `i,x,y,z,vx,vy,vz,radius,mass` (`,material` by name
+    /// Writes `header` and one CSV row `id,x,y,z,vx,vy,vz,radius,mass` (`,material` by name
     /// with `material`) per particle to `path` (floats in their shortest round-trip form),
     /// streamed.
     #[pyo3(signature = (path, header, material=false))]
     fn write_state_csv(&self, py: Python<'_>, path: std::path::PathBuf, header: &str, material: bool) -> PyResult<()> {
         use std::io::Write;
         let (st, with_names, material, names) = (&self.inner.state, material, &self.inner.material, &self.inner.materials.names);
+        let id = &self.inner.id;
         py.detach(|| -> std::io::Result<()> {
             let mut w = std::io::BufWriter::new(std::fs::File::create(&path)?);
             writeln!(w, "{header}")?;
@@ -319,11 +404,8 @@ impl PySimulation {
                 let (p, u) = (st.position[i], st.velocity[i]);
                 v.copy_from_slice(&[p[0], p[1], p[2], u[0], u[1], u[2], st.radius[i], st.mass[i]]);
             };
-            if with_names {
-                core::table::write_labelled_rows(&mut w, st.len(), 8, row, |i| names[material[i] as usize].as_str())?;
-            } else {
-                core::table::write_rows(&mut w, st.len(), 8, row)?;
-            }
+            let label = |i: usize| if with_names { names[material[i] as usize].as_str() } else { "" };
+            core::table::write_rows_by_id(&mut w, st.len(), 8, |i| id[i], row, label)?;
             w.flush()
         })
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
@@ -388,6 +470,10 @@ impl PySimulation {
         d.set_item("momentum_y", r.obs.momentum[1])?;
         d.set_item("momentum_z", r.obs.momentum[2])?;
         d.set_item("contacts", r.contacts)?;
+        d.set_item("wall_work", r.ledger.wall_work)?;
+        d.set_item("discharged", r.discharged)?;
+        d.set_item("discharged_mass", r.discharged_mass)?;
+        d.set_item("discharged_energy", r.discharged_energy)?;
         Ok(d)
     }
 
@@ -439,7 +525,35 @@ impl PySimulation {
     fn materials(&self) -> Vec<String> {
         self.inner.materials.names.clone()
     }
+    /// Persistent id of each particle `[n]` (its index when it joined the run; outlets remove
+    /// particles, the others keep their ids).
+    #[getter]
+    fn id<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
+        self.inner.id.clone().into_pyarray(py)
+    }
+    /// Per wall: cumulative impulse on it and angular impulse about its centre `[walls, 6]`.
+    #[getter]
+    fn wall_load<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let flat: Vec<f64> = self.inner.wall_load.iter().flatten().copied().collect();
+        numpy::ndarray::Array2::from_shape_vec((self.inner.wall_load.len(), 6), flat).unwrap().into_pyarray(py)
+    }
+    /// Whether any wall's surface moves (a drum turning about its own axis does not).
+    #[getter]
+    fn walls_moving(&self) -> bool {
+        self.inner.walls().surface_speed() > 0.0
+    }
+    /// The walls' triangles at the current time, for drawing: (vertices `[k, 3]`, triangles
+    /// `[m, 3]`, wall of each triangle `[m]`); analytic walls tessellated within the box.
+    fn wall_surfaces<'py>(&self, py: Python<'py>) -> Placed3<'py> {
+        let (v, t, w) = self.inner.walls().surfaces(&self.inner.domain);
+        let tf: Vec<u32> = t.iter().flatten().copied().collect();
+        let tri = numpy::ndarray::Array2::from_shape_vec((t.len(), 3), tf).unwrap().into_pyarray(py);
+        (to_array2(py, &v), tri, w.into_pyarray(py))
+    }
 }
+
+/// Vertices, triangles and the wall of each triangle.
+type Placed3<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<u32>>, Bound<'py, PyArray1<u32>>);
 
 /// (position `[k, 3]`, radius `[k]`, velocity `[k, 3]`) of a placed group.
 type Placed<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray2<f64>>);
@@ -449,7 +563,7 @@ type Placed<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray1<f64>>, Bound<
 #[allow(clippy::too_many_arguments)]
 #[pyo3(signature = (
     key, seed, index, count, region_lower, region_upper, radius_min, radius_max, velocity, velocity_spread,
-    lower, upper, periodic, existing_position, existing_radius, lattice=false
+    lower, upper, periodic, existing_position, existing_radius, lattice=false, walls=vec![]
 ))]
 fn place_group<'py>(
     py: Python<'py>,
@@ -469,8 +583,10 @@ fn place_group<'py>(
     existing_position: PyReadonlyArray2<f64>,
     existing_radius: PyReadonlyArray1<f64>,
     lattice: bool,
+    walls: Vec<WallArgs>,
 ) -> PyResult<Placed<'py>> {
     let domain = core::Domain::new(lower, upper, periodic).map_err(map_err)?;
+    let walls = core::walls::Walls::new(walls_of(walls)?, &domain).map_err(map_err)?;
     let group = core::generate::Group {
         count,
         lower: region_lower,
@@ -487,7 +603,7 @@ fn place_group<'py>(
     let (p, r, v) = py
         .detach(|| {
             let mut rng = core::generate::group_rng(seed, index);
-            core::generate::place(&group, (&ep, &er), &domain, &mut rng, &key)
+            core::generate::place_within(&group, (&ep, &er), &domain, &walls, &mut rng, &key)
         })
         .map_err(map_err)?;
     Ok((to_array2(py, &p), r.into_pyarray(py), to_array2(py, &v)))
