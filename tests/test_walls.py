@@ -1,0 +1,300 @@
+"""[[walls]] and [[outlets]] through the CLI: the rebound laws in a wall's frame, an STL box
+against the analytic box, a hopper's discharge and its outputs, a turning drum and the energy
+balance, resume, and one-line errors for misplaced walls and unreadable meshes."""
+
+import csv
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+from conftest import write
+
+
+def run(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "partflow", *map(str, args)], capture_output=True, text=True, timeout=timeout)
+
+
+def read_csv(path):
+    with open(path) as fh:
+        rows = list(csv.DictReader(fh))
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def one_line(r, code):
+    assert r.returncode == code, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), r.stderr
+    return r.stderr
+
+
+PLANE = """
+[run]
+t_end = 0.6
+[domain]
+upper = [1, 1, 1]
+[contact]
+restitution = {e}
+[[walls]]
+type = "plane"
+point = [0.5, 0.5, 0.2]
+normal = [0, 0.2, 1]
+[[particles]]
+positions = [[0.5, 0.5, 0.5]]
+velocities = [[0.3, -0.4, -1.0]]
+radius = 0.02
+mass = 1.0
+[output]
+formats = ["vtk"]
+"""
+
+
+@pytest.mark.parametrize("e", [1.0, 0.6])
+def test_rebound_on_an_inclined_plane_in_its_frame(tmp_path, e):
+    r = run("run", write(tmp_path, PLANE.format(e=e)), "--out", tmp_path / "out", "-q")
+    assert r.returncode == 0, r.stderr
+    f = read_csv(tmp_path / "out" / "final.csv")
+    v0 = np.array([0.3, -0.4, -1.0])
+    v = np.array([f["vx"][0], f["vy"][0], f["vz"][0]])
+    n = np.array([0, 0.2, 1.0]) / np.linalg.norm([0, 0.2, 1.0])
+    assert v @ n == pytest.approx(-e * (v0 @ n), rel=1e-9)
+    assert v - (v @ n) * n == pytest.approx(v0 - (v0 @ n) * n, abs=1e-12)
+    # ParaView's reader opens the wall's surface (written with the vtk format)
+    vtk = pytest.importorskip("vtk")
+    rd = vtk.vtkXMLPolyDataReader()
+    rd.SetFileName(str(tmp_path / "out" / "geometry.vtp"))
+    rd.Update()
+    poly = rd.GetOutput()
+    assert poly.GetNumberOfCells() == 128 and poly.GetCellData().GetArray("wall") is not None
+    lo, hi = np.array(poly.GetBounds()[0::2]), np.array(poly.GetBounds()[1::2])
+    assert np.all(lo >= -1e-9) and np.all(hi <= 1 + 1e-9), "the plane is clipped to the box"
+
+
+def _stl(path, lo, hi, binary):
+    """A closed box [lo, hi]³ as 12 triangles (numpy-stl), split along different diagonals."""
+    from stl import Mode
+    from stl import mesh as stl_mesh
+
+    c = np.array([[lo + (hi - lo) * (k >> a & 1) for a in range(3)] for k in range(8)])
+    quads = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+    tris = []
+    for q in quads:
+        tris += [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]
+    m = stl_mesh.Mesh(np.zeros(len(tris), dtype=stl_mesh.Mesh.dtype))
+    m.vectors[:] = c[np.array(tris)]
+    m.save(str(path), mode=Mode.BINARY if binary else Mode.ASCII)
+
+
+BOXED = """
+[run]
+t_end = 1.5
+record_every = 0.05
+[domain]
+lower = [{lo}, {lo}, {lo}]
+upper = [{hi}, {hi}, {hi}]
+[forces]
+gravity = [0, 0, -3]
+[contact]
+restitution = 0.8
+{walls}
+[[particles]]
+# at a face, into an edge, into a corner, obliquely, and one dropped onto a bottom edge
+positions = [[0.5007, 0.4991, 0.5011], [0.3013, 0.2991, 0.6], [0.7013, 0.6987, 0.7], [0.2513, 0.6017, 0.4031], [0.1437, 0.5021, 0.3011]]
+velocities = [[0, 0, -1], [-1, -1, 0], [1, 1, 1], [-0.7, 0.2, 0.9], [-0.5, 0, -0.5]]
+radius = 0.03
+mass = [1.0, 2.0, 1.5, 0.7, 1.2]
+[output]
+formats = ["h5md"]
+"""
+
+
+@pytest.mark.parametrize("binary", [False, True])
+def test_stl_box_rebounds_as_the_analytic_box_and_holds_its_spheres(tmp_path, binary):
+    _stl(tmp_path / "box.stl", 0.1, 0.9, binary)
+    mesh = '[[walls]]\ntype = "mesh"\nfile = "box.stl"'
+    a = run("run", write(tmp_path, BOXED.format(lo=0.1, hi=0.9, walls=""), "a.toml"), "--out", tmp_path / "a", "-q")
+    b = run("run", write(tmp_path, BOXED.format(lo=0, hi=1, walls=mesh), "b.toml"), "--out", tmp_path / "b", "-q")
+    assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
+    fa, fb = read_csv(tmp_path / "a" / "final.csv"), read_csv(tmp_path / "b" / "final.csv")
+    for k in ("x", "y", "z", "vx", "vy", "vz"):
+        assert fb[k] == pytest.approx(fa[k], abs=1e-9), k
+    with h5py.File(tmp_path / "b" / "trajectory.h5") as f:
+        x = f["particles/all/position/value"][:]
+    assert np.all(x - 0.03 >= 0.1 - 1e-4) and np.all(x + 0.03 <= 0.9 + 1e-4), "a sphere leaked through the mesh"
+    sa, sb = read_csv(tmp_path / "a" / "series.csv"), read_csv(tmp_path / "b" / "series.csv")
+    assert sb["dissipated_impact"] == pytest.approx(sa["dissipated_impact"], rel=1e-9, abs=1e-12)
+
+
+HOPPER = """
+[run]
+t_end = 0.35
+record_every = 0.01
+[domain]
+lower = [0, 0, -0.1]
+upper = [0.2, 0.2, 0.3]
+[forces]
+gravity = [0, 0, -9.81]
+[contact]
+restitution = 0.5
+friction_static = 0.5
+friction_dynamic = 0.4
+[[walls]]
+type = "cone"
+point = [0.1, 0.1, 0.0]
+axis = [0, 0, 1]
+radii = [0.02, 0.09]
+extent = [0, 0.15]
+[[walls]]
+type = "cylinder"
+point = [0.1, 0.1, 0.0]
+axis = [0, 0, 1]
+radius = 0.09
+extent = [0.15, 0.3]
+[[outlets]]
+region = {{ lower = [0, 0, -0.1], upper = [0.2, 0.2, -0.05] }}
+[[particles]]
+count = 300
+radius = [0.004, 0.005]
+density = 2500
+region = {{ lower = [0.01, 0.01, 0.05], upper = [0.19, 0.19, 0.29] }}
+[output]
+formats = {formats}
+"""
+
+
+def test_hopper_discharges_through_its_outlet(tmp_path):
+    s = write(tmp_path, HOPPER.format(formats='["h5md", "vtk"]'))
+    r = run("run", s, "--out", tmp_path / "out", "-q")
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "out"
+    se = read_csv(out / "series.csv")
+    d = se["discharged"]
+    assert d[0] == 0 and d[-1] > 20 and np.all(np.diff(d) >= 0), d
+    f = read_csv(out / "final.csv")
+    assert len(f["id"]) == 300 - d[-1]
+    assert se["discharged_mass"][-1] == pytest.approx(2500 * 4 / 3 * np.pi * np.mean(np.linspace(0.004, 0.005, 50) ** 3) * d[-1], rel=0.1)
+    # the balance closes with what left
+    e0 = se["total_energy"][0]
+    imbalance = se["total_energy"] + se["discharged_energy"] - se["wall_work"] - e0
+    assert np.abs(imbalance).max() < 1e-9 * e0
+    # every particle stays inside the hopper until it leaves through the orifice
+    with h5py.File(out / "trajectory.h5") as h:
+        x = h["particles/all/position/value"][:]
+        gone = np.isnan(x[-1, :, 0])
+        assert gone.sum() == d[-1]
+        last = x[-1][~gone]
+        assert set(f["id"].astype(int)) == set(np.flatnonzero(~gone)), "final.csv ids are the rows still present"
+        # once NaN, NaN for ever
+        nan = np.isnan(x[:, :, 0])
+        assert np.all(nan[1:] >= nan[:-1])
+    above = last[:, 2] > 0.01
+    rho = np.hypot(last[above, 0] - 0.1, last[above, 1] - 0.1)
+    assert np.all(rho <= 0.09 + 1e-4)
+    # walls.csv: a row per record and wall; the walls carry the bed's weight, pointing down
+    w = read_csv(out / "walls.csv")
+    assert len(w["time"]) == 2 * (len(se["time"]) - 1)
+    fz = w["fz"][w["time"] > 0.2]
+    assert np.mean(fz) < 0
+    assert (out / "geometry.vtp").exists()
+
+
+def test_hopper_resumes_bit_for_bit(tmp_path):
+    s = write(tmp_path, HOPPER.format(formats='["h5md"]').replace("t_end = 0.35", "t_end = 0.2"))
+    assert run("run", s, "--out", tmp_path / "straight", "-q", "--set", "run.t_end=0.3", "--set", "run.record_every=0.01").returncode == 0
+    assert run("run", s, "--out", tmp_path / "part", "-q", "--set", "run.record_every=0.01").returncode == 0
+    r = run("resume", tmp_path / "part", "--t-end", "0.3", "-q")
+    assert r.returncode == 0, r.stderr
+    for name in ("final.csv", "walls.csv"):
+        assert (tmp_path / "part" / name).read_bytes() == (tmp_path / "straight" / name).read_bytes(), name
+    a, b = read_csv(tmp_path / "part" / "series.csv"), read_csv(tmp_path / "straight" / "series.csv")
+    for k in ("discharged", "total_energy", "wall_work", "discharged_energy"):
+        assert np.array_equal(a[k], b[k]), k
+
+
+DRUM = """
+[run]
+t_end = 0.6
+record_every = 0.05
+[domain]
+lower = [0, 0, 0]
+upper = [0.1, 0.3, 0.3]
+[forces]
+gravity = [0, 0, -9.81]
+[contact]
+restitution = 0.4
+friction_static = 0.6
+friction_dynamic = 0.5
+[[walls]]
+type = "cylinder"
+point = [0.05, 0.15, 0.15]
+axis = [1, 0, 0]
+radius = 0.12
+extent = [-0.05, 0.05]
+angular_velocity = 4.0
+[[particles]]
+count = 200
+radius = 0.006
+density = 2500
+region = { lower = [0.005, 0.06, 0.04], upper = [0.095, 0.24, 0.12] }
+[output]
+formats = ["plots"]
+"""
+
+
+def test_turning_drum_turns_its_bed_and_the_balance_closes(tmp_path):
+    r = run("run", write(tmp_path, DRUM), "--out", tmp_path / "out", "-q")
+    assert r.returncode == 0, r.stderr
+    f = read_csv(tmp_path / "out" / "final.csv")
+    # ω = +4 about +x: the drum's +y side moves up and carries the bed up with it (the bed
+    # leans; its centre of mass moves to +y), and the bed's weight, off the axis, turns
+    # against the drum (a negative torque about x in walls.csv)
+    com_y = np.average(f["y"], weights=f["mass"])
+    assert com_y > 0.15 + 0.02, com_y
+    w = read_csv(tmp_path / "out" / "walls.csv")
+    assert np.mean(w["tx"][w["time"] > 0.3]) < 0
+    se = read_csv(tmp_path / "out" / "series.csv")
+    assert se["wall_work"][-1] > 0
+    imbalance = se["total_energy"] - se["wall_work"] - se["total_energy"][0]
+    assert np.abs(imbalance).max() < 1e-6 * se["wall_work"][-1]
+    assert (tmp_path / "out" / "snapshot.png").exists()
+
+
+def test_wall_and_particle_errors_are_one_line(tmp_path):
+    base = PLANE.format(e=0.5)
+    r = run("run", write(tmp_path, base.replace("point = [0.5, 0.5, 0.2]", "point = [0.5, 0.5, 1.2]")), "--out", tmp_path / "o")
+    assert "walls[0].point" in one_line(r, 2)
+    r = run(
+        "run",
+        write(
+            tmp_path,
+            base.replace("positions = [[0.5, 0.5, 0.5]]", "positions = [[0.5, 0.5, 0.5], [0.5, 0.5, 0.1]]")
+            .replace("mass = 1.0", "mass = [1.0, 1.0]")
+            .replace("velocities = [[0.3, -0.4, -1.0]]", ""),
+        ),
+        "--out",
+        tmp_path / "o",
+    )
+    assert "particles[0].positions[1]: outside walls[0]" in one_line(r, 2)
+    r = run("run", write(tmp_path, base.replace("normal = [0, 0.2, 1]", "radius = 0.1")), "--out", tmp_path / "o")
+    assert "walls[0].radius: unknown key for a plane (a key of cylinder walls)" in one_line(r, 2)
+    (tmp_path / "bad.stl").write_bytes(b"solid x\nfacet normal 0 0 1\n outer loop\n  vertex 0 0\n")
+    mesh = base.replace('type = "plane"\npoint = [0.5, 0.5, 0.2]\nnormal = [0, 0.2, 1]', 'type = "mesh"\nfile = "bad.stl"')
+    r = run("run", write(tmp_path, mesh), "--out", tmp_path / "o")
+    assert "walls[0].file" in one_line(r, 2)
+    r = run("run", write(tmp_path, mesh.replace("bad.stl", "missing.stl")), "--out", tmp_path / "o")
+    assert "no such file" in one_line(r, 2)
+
+
+def test_degenerate_triangles_are_dropped_with_a_note(tmp_path):
+    from stl import mesh as stl_mesh
+
+    _stl(tmp_path / "box.stl", 0.1, 0.9, True)
+    m = stl_mesh.Mesh.from_file(str(tmp_path / "box.stl"))
+    extra = np.zeros(2, dtype=stl_mesh.Mesh.dtype)
+    extra["vectors"][0] = [[0.2, 0.2, 0.1], [0.2, 0.2, 0.1], [0.3, 0.2, 0.1]]  # repeated vertex
+    extra["vectors"][1] = [[0.2, 0.2, 0.1], [0.3, 0.2, 0.1], [0.4, 0.2, 0.1]]  # zero area
+    stl_mesh.Mesh(np.concatenate([m.data, extra])).save(str(tmp_path / "box.stl"))
+    s = write(tmp_path, BOXED.format(lo=0, hi=1, walls='[[walls]]\ntype = "mesh"\nfile = "box.stl"').replace("t_end = 1.5", "t_end = 0.1"))
+    r = run("run", s, "--out", tmp_path / "o", "-q")
+    assert r.returncode == 0, r.stderr
+    assert "walls[0]: dropped 2 of 14 triangles" in r.stderr
