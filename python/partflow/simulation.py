@@ -213,7 +213,7 @@ class Simulation:
             "contact_solves_capped": c["solves_capped"],
             "contact_sweeps_per_solve": c["sweeps"] / max(c["solves"], 1),
             "wall_time_s": self.wall_time,
-            "particle_steps_per_s": self.n * c["steps"] / self.wall_time if self.wall_time > 0 else float("nan"),
+            "particle_steps_per_s": c["particle_steps"] / self.wall_time if self.wall_time > 0 else float("nan"),
             "stage_s": {k[5:]: c[k] for k in ("time_neighbor", "time_forces", "time_contacts", "time_integration")},
             "energy": {
                 "initial": e0,

@@ -131,6 +131,8 @@ pub struct Simulation {
     pub steps: u64,
     /// Rejected attempts.
     pub rejected: u64,
+    /// Σ over accepted steps of the particles stepped (outlets and pours change the count).
+    pub particle_steps: u64,
     /// Fixed-point iterations over all accepted steps.
     pub iterations_total: u64,
     /// Contact sweeps over all iterations of accepted and rejected attempts.
@@ -167,6 +169,9 @@ pub struct Simulation {
     /// The walls besides the box faces.
     walls: Walls,
     outlets: Vec<Outlet>,
+    /// The step the overlap correction's velocity is taken over (the step before landing on a
+    /// time shortened it) [time].
+    bias_dt: f64,
     /// The wall loads and wall work of the attempt in progress (booked when it is accepted).
     pending_load: Vec<[f64; 6]>,
     pending_work: f64,
@@ -317,11 +322,13 @@ impl Simulation {
             walls: Walls::default(),
             outlets: Vec::new(),
             pending_load: Vec::new(),
+            bias_dt: 0.0,
             pending_work: 0.0,
             forces,
             time: 0.0,
             steps: 0,
             rejected: 0,
+            particle_steps: 0,
             iterations_total: 0,
             unconverged: 0,
             sweeps_total: 0,
@@ -521,6 +528,8 @@ impl Simulation {
         let mut skin_factor = 1.0;
         loop {
             let mut dt = if adaptive { self.dt_next } else { ip.dt };
+            let nominal = dt;
+            let mut cap = f64::INFINITY;
             let mut clamped = false;
             if let Some(t) = t_limit {
                 let remaining = t - self.time;
@@ -565,6 +574,7 @@ impl Simulation {
                         });
                     }
                     dt = dt.min(lim);
+                    cap = lim;
                     clamped = true;
                 }
             }
@@ -594,6 +604,11 @@ impl Simulation {
             }
             self.check_periodic_reach(skin)?;
             self.walls.set_time(self.time);
+            // the overlap correction spreads over the step the run would take, not over a step
+            // shortened to land on a time: a landing step of 4e-8 s after steps of 6e-5 s
+            // pushed the overlaps of a hopper's bed apart at 1500 times their speed (3 J of
+            // correction energy into a 0.3 J bed)
+            self.bias_dt = dt.max(nominal.min(cap));
             // the fast path: explicit (one force evaluation per step), or smooth forces that do
             // not change within the step (the fixed point then needs no force evaluation)
             let fast = (ip.scheme == Scheme::Explicit || !self.forces.vary_within_step()) && !self.general_pipeline;
@@ -606,6 +621,7 @@ impl Simulation {
                     let report = StepReport { dt, iterations, rejected };
                     self.last = report;
                     self.steps += 1;
+                    self.particle_steps += self.len() as u64;
                     self.iterations_total += iterations as u64;
                     if adaptive {
                         let phi = self.contraction(iterations, eps, eps0);
@@ -917,6 +933,7 @@ impl Simulation {
         let faces: Vec<usize> = dom.wall_faces().collect();
         let (walls, wall_rows, tri_start, tri_list) = (&self.walls, &self.cache.wall_rows, &self.cache.tri_start, &self.cache.tri_list);
         let ratio = self.warm_ratio(dt);
+        let dtb = self.bias_dt;
         const CH: usize = 1024;
         let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
         par::fill_blocks(&mut chunks, 4 * n, |ch| {
@@ -939,16 +956,16 @@ impl Simulation {
                         (vi, st.velocity[ju]),
                         (mi, st.mass[ju]),
                         skin,
-                        dt,
+                        dtb,
                     ));
                 }
                 for &face in &faces {
-                    out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), ri, rad, vi, mi, skin, dt));
+                    out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), ri, rad, vi, mi, skin, dtb));
                 }
                 if !walls.is_empty() {
                     let tris = &tri_list[tri_start[i] as usize..tri_start[i + 1] as usize];
                     for &j in wall_rows.of(i) {
-                        walls.contacts(dom, (i as u32, j), (laws, mat), (ri, rad, vi, mi), tris, skin, dt, &mut out);
+                        walls.contacts(dom, (i as u32, j), (laws, mat), (ri, rad, vi, mi), tris, skin, dtb, &mut out);
                     }
                 }
                 // warm start resting contacts from the last step

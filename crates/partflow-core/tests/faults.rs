@@ -60,3 +60,38 @@ fn landing_on_record_times_flings_no_sphere() {
     assert!(fastest < 3.0, "a sphere reached {fastest} m/s");
     assert!(sim.last_contacts().iter().filter(|c| c.resting).count() > 100, "the bed must be resting");
 }
+
+/// The overlap correction's velocity is taken over the step the run would take, not over a
+/// step shortened to land on a time: a sphere 2 % of its radius into the floor, landing 1e-9 s
+/// later, was pushed out at 0.2 × overlap / 1e-9 s = 38,000 m/s (a hopper's bed gained 3 J of
+/// correction energy in one landing step of 4e-8 s).
+#[test]
+fn landing_step_does_not_scale_the_overlap_correction() {
+    for scheme in [Scheme::Trapezoidal, Scheme::Explicit] {
+        let mut p = params(scheme, 0.5);
+        p.gravity = [0.0, 0.0, -9.81];
+        let r = 0.01;
+        let st = state(&[[0.5, 0.5, r + 0.01]], &[[0.0; 3]], &[r], &[1.0]);
+        let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+        sim.advance_to(0.2).unwrap();
+        sim.state.position[0][2] = 0.98 * r;
+        sim.state_changed();
+        let t = sim.time;
+        // what a whole step does to the overlap, and what the landing step does
+        let mut whole = sim.clone();
+        whole.step(None).unwrap();
+        sim.advance_to(t + 1e-9).unwrap();
+        let (v, v_whole) = (sim.state.velocity[0][2], whole.state.velocity[0][2]);
+        assert!(
+            v_whole > 0.0 && v <= 1.01 * v_whole,
+            "{scheme:?}: pushed out at {v} m/s by a 1e-9 s landing step ({v_whole} by a whole one)"
+        );
+        if scheme == Scheme::Trapezoidal {
+            // (the explicit scheme keeps the correction's velocity: 0.2 × 2 % R / 1e-5 s flings
+            // the sphere, landing or not)
+            sim.advance_to(t + 0.05).unwrap();
+            let z = sim.state.position[0][2];
+            assert!((z - r).abs() < 2e-3 * r, "{scheme:?}: the overlap is corrected to {z}");
+        }
+    }
+}

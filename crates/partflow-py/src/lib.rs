@@ -483,6 +483,7 @@ impl PySimulation {
         let d = PyDict::new(py);
         d.set_item("steps", s.steps)?;
         d.set_item("rejected", s.rejected)?;
+        d.set_item("particle_steps", s.particle_steps)?;
         d.set_item("iterations", s.iterations_total)?;
         d.set_item("sweeps", s.sweeps_total)?;
         d.set_item("solves", s.solves_total)?;

@@ -40,7 +40,7 @@ const FLOATS: [Field<f64>; 15] = [
 ];
 
 /// The integer scalars, in file order.
-const INTEGERS: [Field<u64>; 12] = [
+const INTEGERS: [Field<u64>; 13] = [
     (|s| s.steps, |s, x| s.steps = x),
     (|s| s.rejected, |s, x| s.rejected = x),
     (|s| s.iterations_total, |s, x| s.iterations_total = x),
@@ -53,6 +53,7 @@ const INTEGERS: [Field<u64>; 12] = [
     (|s| s.solves_capped, |s, x| s.solves_capped = x),
     (|s| s.discharged, |s, x| s.discharged = x),
     (|s| s.next_id, |s, x| s.next_id = x),
+    (|s| s.particle_steps, |s, x| s.particle_steps = x),
 ];
 
 /// Words per particle: position, velocity, radius, mass, material, id.

@@ -453,6 +453,7 @@ impl Simulation {
         let (laws, mat) = (&self.laws, &self.material);
         let (walls, tri_start, tri_list) = (&self.walls, &self.cache.tri_start, &self.cache.tri_list);
         let ratio = self.warm_ratio(dt);
+        let dtb = self.bias_dt;
         let close = 2.0 * reach * (1.0 + 1e-6);
         let fs = &mut self.cache.fast;
         // The state pass left the candidates that a filter with `near_close` ≥ close keeps:
@@ -516,7 +517,7 @@ impl Simulation {
                         let tris =
                             if tri_start.is_empty() { &[][..] } else { &tri_list[tri_start[iu] as usize..tri_start[iu + 1] as usize] };
                         let from = out.len();
-                        walls.contacts(dom, (i, j), (laws, mat), (ri, rad, st.velocity[iu], m[iu]), tris, skin, dt, out);
+                        walls.contacts(dom, (i, j), (laws, mat), (ri, rad, st.velocity[iu], m[iu]), tris, skin, dtb, out);
                         let mut keep = from;
                         for k in from..out.len() {
                             let mut c = out[k];
@@ -533,7 +534,7 @@ impl Simulation {
                         continue;
                     }
                     let face = (j - WALL) as usize;
-                    let Some(c) = Contact::with_wall(dom, (i, face, laws.wall(mat, iu)), ri, rad, st.velocity[iu], m[iu], skin, dt) else {
+                    let Some(c) = Contact::with_wall(dom, (i, face, laws.wall(mat, iu)), ri, rad, st.velocity[iu], m[iu], skin, dtb) else {
                         continue;
                     };
                     (c, vfi)
@@ -548,7 +549,7 @@ impl Simulation {
                     }
                     let ids = (i, j, laws.pair(mat, iu, ju));
                     let Some(c) =
-                        Contact::at_delta(d, ids, (rad, st.radius[ju]), (st.velocity[iu], st.velocity[ju]), (m[iu], m[ju]), skin, dt)
+                        Contact::at_delta(d, ids, (rad, st.radius[ju]), (st.velocity[iu], st.velocity[ju]), (m[iu], m[ju]), skin, dtb)
                     else {
                         continue;
                     };
