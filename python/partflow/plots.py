@@ -108,11 +108,12 @@ def _scatter3d(ax, pos, speed, radius, vmax, domain=None):
     return sc
 
 
-def snapshot_plot(final: dict, path: Path, domain=None):
+def snapshot_plot(final: dict, path: Path, domain=None, walls=None):
     """The final state seen from the front (−y), every sphere a disc of its true radius,
     coloured by speed and drawn back to front, inside the box; above :data:`SNAPSHOT_MAX`
     particles a slab around the middle of the box holding about that many, named in the
-    title."""
+    title. ``walls``: (vertices ``[k, 3]``, triangles ``[m, 3]``) drawn as their edges, faint,
+    behind the spheres."""
     plt = _pyplot()
     from matplotlib.collections import EllipseCollection
     from matplotlib.patches import Rectangle
@@ -155,6 +156,13 @@ def snapshot_plot(final: dict, path: Path, domain=None):
         ax.add_collection(discs)
         fig.colorbar(discs, ax=ax, shrink=0.8, label="speed")
     ax.add_patch(Rectangle((lo[0], lo[2]), w, hgt, fill=False, edgecolor="black", linewidth=1.2))
+    if walls is not None and len(walls[1]):
+        from matplotlib.collections import LineCollection
+
+        v, t = walls
+        edges = np.unique(np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1), axis=0)
+        seg = v[edges][:, :, [0, 2]]
+        ax.add_collection(LineCollection(seg, colors="0.45", linewidths=0.4, alpha=0.35, zorder=0))
     pad = 0.02 * max(w, hgt)
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
     ax.set_ylim(lo[2] - pad, hi[2] + pad)
@@ -165,6 +173,21 @@ def snapshot_plot(final: dict, path: Path, domain=None):
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def read_vtp(path: Path):
+    """(vertices ``[k, 3]``, triangles ``[m, 3]``) of a geometry.vtp partflow wrote (ASCII
+    PolyData), or None where there is none."""
+    import xml.etree.ElementTree as ET
+
+    if not Path(path).exists():
+        return None
+    root = ET.parse(path).getroot()
+    arrays = {a.get("Name"): a.text for a in root.iter("DataArray")}
+    points = next(a.text for a in root.iter("DataArray") if a.get("NumberOfComponents") == "3")
+    v = np.array(points.split(), dtype=float).reshape(-1, 3)
+    t = np.array((arrays.get("connectivity") or "").split(), dtype=np.int64).reshape(-1, 3)
+    return v, t
 
 
 def _domain(run_dir: Path):
@@ -185,7 +208,7 @@ def plot_dir(run_dir: str | Path) -> list[Path]:
     energy_plot(series, out[0])
     temperature_plot(series, out[1])
     if (run_dir / "final.csv").exists():
-        snapshot_plot(read_csv(run_dir / "final.csv"), run_dir / "snapshot.png", _domain(run_dir))
+        snapshot_plot(read_csv(run_dir / "final.csv"), run_dir / "snapshot.png", _domain(run_dir), read_vtp(run_dir / "geometry.vtp"))
         out.append(run_dir / "snapshot.png")
     return out
 

@@ -482,6 +482,11 @@ class Runner:
                     next_ck = self._look_up(next_ck, ck_every)
             if self.out is not None:
                 sim.write_final(self.out / "final.csv")
+                if sim.scenario.data.get("walls"):
+                    # the walls as they end (the snapshot draws them), whatever the formats
+                    from .writers import write_vtp
+
+                    write_vtp(self.out / "geometry.vtp", *sim._sim.wall_surfaces())
                 self.checkpoint()
         finally:
             if bar:

@@ -310,9 +310,9 @@ def write_vtp(path: Path, vertices, triangles, wall) -> None:
 
 
 class GeometryWriter:
-    """The walls for ParaView: ``geometry.vtp`` when no wall surface moves; otherwise one
-    ``vtk/geometry_NNNNNN.vtp`` per frame listed in ``geometry.pvd`` (open it beside
-    ``particles.pvd``: the same times)."""
+    """The walls for ParaView: ``geometry.vtp`` when no wall surface moves (the run rewrites it
+    at its end, whatever the formats); otherwise one ``vtk/geometry_NNNNNN.vtp`` per frame
+    listed in ``geometry.pvd`` (open it beside ``particles.pvd``: the same times)."""
 
     def __init__(self, out: Path, moving: bool, append: bool = False):
         self.out, self.moving = Path(out), moving
