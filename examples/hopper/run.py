@@ -17,6 +17,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
 HERE = Path(__file__).parent
@@ -33,11 +35,7 @@ t = np.array([float(r["time"]) for r in rows])
 m = np.array([float(r["discharged_mass"]) for r in rows])
 n = np.array([float(r["discharged"]) for r in rows])
 
-import matplotlib
-
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
 fig, ax = plt.subplots(figsize=(6, 4))
 ax.plot(t, 1e3 * m, "k-")
 ax.set_xlabel("time (s)")
