@@ -28,6 +28,9 @@ pub struct Mesh {
     /// Triangles as vertex indices.
     pub triangles: Vec<[u32; 3]>,
     normal: Vec<Vec3>,
+    /// normal · (a vertex) of each triangle: |normal · r − offset| bounds r's distance to it
+    /// from below (one product rules out most triangles in reach of the rows but not of a step).
+    offset: Vec<f64>,
     group: Vec<u32>,
     groups: u32,
     group_normal: Vec<Vec3>,
@@ -201,7 +204,22 @@ impl Mesh {
             })
             .collect();
         let grid = Grid::build(&vertices, &triangles);
-        Mesh { vertices, triangles, normal, group, groups, group_normal, group_point, edge_feature, vertex_feature, features, closed, grid }
+        let offset = triangles.iter().zip(&normal).map(|(t, &n)| dot(n, vertices[t[0] as usize])).collect();
+        Mesh {
+            vertices,
+            triangles,
+            normal,
+            offset,
+            group,
+            groups,
+            group_normal,
+            group_point,
+            edge_feature,
+            vertex_feature,
+            features,
+            closed,
+            grid,
+        }
     }
 
     /// Number of features (groups, real edges, real vertices).
@@ -240,6 +258,9 @@ impl Mesh {
     pub fn near(&self, r: Vec3, reach: f64, wall: u32, out: &mut Vec<(u32, u32)>) {
         let before = out.len();
         self.grid.visit(r, reach, |t| {
+            if self.plane_distance(t as usize, r) >= reach {
+                return;
+            }
             let (q, _) = self.nearest(t as usize, r);
             let d = sub(q, r);
             if dot(d, d) < reach * reach {
@@ -257,14 +278,61 @@ impl Mesh {
         out.truncate(w);
     }
 
+    /// Whether any triangle lies within `reach` of `r`.
+    pub fn any_within(&self, r: Vec3, reach: f64) -> bool {
+        let mut hit = false;
+        self.grid.visit(r, reach, |t| {
+            if !hit {
+                let (q, _) = self.nearest(t as usize, r);
+                hit = norm(sub(q, r)) < reach;
+            }
+        });
+        hit
+    }
+
     /// The contacts of a sphere (`r`, `rad`) with the features of triangles `tris`, as
     /// `(local feature, touch)`, sorted by feature.
     pub fn touches(&self, r: Vec3, rad: f64, tris: &[u32]) -> Vec<(u32, Touch)> {
+        let mut out = Vec::new();
+        self.touches_each(r, rad, f64::INFINITY, tris.iter().copied(), |f, t| out.push((f, t)));
+        out
+    }
+
+    /// The gap between a sphere (`r`, `rad`) and triangle `t`.
+    pub fn gap(&self, t: usize, r: Vec3, rad: f64) -> f64 {
+        let (q, _) = self.nearest(t, r);
+        norm(sub(q, r)) - rad
+    }
+
+    /// |distance of `r` from triangle `t`'s plane|, a lower bound of its distance from `t`.
+    #[inline]
+    fn plane_distance(&self, t: usize, r: Vec3) -> f64 {
+        (dot(self.normal[t], r) - self.offset[t]).abs()
+    }
+
+    /// [`touches`](Self::touches) with a gap below `within` only, each handed to `emit` in
+    /// feature order; no allocation for up to 32 triangles (the step calls it for every sphere
+    /// near a mesh). A triangle whose plane is `within` or farther from the sphere is skipped
+    /// whole: its features are at least that far too.
+    pub fn touches_each(&self, r: Vec3, rad: f64, within: f64, tris: impl ExactSizeIterator<Item = u32>, mut emit: impl FnMut(u32, Touch)) {
+        const STACK: usize = 32;
+        let n = tris.len();
         // (feature, dist², touch) per triangle, and the features each triangle rules out
-        let mut found: Vec<(u32, f64, Touch)> = Vec::with_capacity(tris.len());
-        let mut shadowed: Vec<u32> = Vec::new();
-        for &t in tris {
+        let (mut found_s, mut shadow_s) = ([(u32::MAX, 0.0, Touch::default()); STACK], [u32::MAX; 6 * STACK]);
+        let (mut found_h, mut shadow_h) = (Vec::new(), Vec::new());
+        let (found, shadowed): (&mut [(u32, f64, Touch)], &mut [u32]) = if n <= STACK {
+            (&mut found_s[..n], &mut shadow_s[..6 * n])
+        } else {
+            found_h.resize(n, (u32::MAX, 0.0, Touch::default()));
+            shadow_h.resize(6 * n, u32::MAX);
+            (&mut found_h[..], &mut shadow_h[..])
+        };
+        let (mut nf, mut ns) = (0, 0);
+        for t in tris {
             let tu = t as usize;
+            if self.plane_distance(tu, r) - rad >= within {
+                continue;
+            }
             let (q, region) = self.nearest(tu, r);
             let f = match region {
                 Region::Inside => self.group[tu],
@@ -286,28 +354,35 @@ impl Mesh {
             for k in 0..3 {
                 let e = self.edge_feature[tu][k];
                 if e >= self.groups && e != mine {
-                    shadowed.push(e);
+                    shadowed[ns] = e;
+                    ns += 1;
                 }
                 let v = self.vertex_feature[self.triangles[tu][k] as usize];
                 if v >= self.groups && v != mine {
-                    shadowed.push(v);
+                    shadowed[ns] = v;
+                    ns += 1;
                 }
             }
             if let Some((f, touch)) = feature {
                 let d = sub(q, r);
-                found.push((f, dot(d, d), touch));
+                found[nf] = (f, dot(d, d), touch);
+                nf += 1;
             }
         }
+        if nf == 0 {
+            return;
+        }
+        let (found, shadowed) = (&mut found[..nf], &mut shadowed[..ns]);
         shadowed.sort_unstable();
-        found.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
-        let mut out: Vec<(u32, Touch)> = Vec::new();
-        for (f, _, t) in found {
-            if out.last().is_some_and(|o| o.0 == f) || (f >= self.groups && shadowed.binary_search(&f).is_ok()) {
+        found.sort_unstable_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let mut last = u32::MAX;
+        for &(f, _, t) in found.iter() {
+            if f == last || (f >= self.groups && shadowed.binary_search(&f).is_ok()) {
                 continue;
             }
-            out.push((f, t));
+            last = f;
+            emit(f, t);
         }
-        out
     }
 
     /// Whether a sphere (`r`, `rad`) overlaps the mesh or, for a closed mesh, lies outside it.
@@ -320,29 +395,45 @@ impl Mesh {
         hit || (self.closed && !self.contains(r))
     }
 
-    /// For a closed mesh: whether `r` lies inside (crossings of a ray, odd).
+    /// For a closed mesh: whether `r` lies inside (crossings of a ray, odd). The ray runs along
+    /// +x from `r` moved by ~10⁻⁷ of the mesh's size across it (so that it meets no edge of an
+    /// axis-aligned mesh), through the grid's row of cells only.
     fn contains(&self, r: Vec3) -> bool {
-        // a direction unlikely to graze an edge of an axis-aligned mesh
-        let d = {
-            let d = [0.934_172_358_962_716, 0.303_530_999_103_342_6, 0.187_592_474_085_079_8];
-            scale(d, 1.0 / norm(d))
-        };
+        let g = &self.grid;
+        if g.start.is_empty() {
+            return false;
+        }
+        let o = [r[0], r[1] + 3.183_098_861_837_907e-8 * g.size, r[2] + 2.718_281_828_459_045e-8 * g.size];
+        let cell = |x: f64, a: usize| ((x - g.lower[a]) / g.h).floor();
+        let (cy, cz) = (cell(o[1], 1), cell(o[2], 2));
+        if cy < 0.0 || cz < 0.0 || cy >= g.dims[1] as f64 || cz >= g.dims[2] as f64 {
+            return false;
+        }
+        let (cy, cz) = (cy as usize, cz as usize);
+        let cx0 = cell(o[0], 0).max(0.0) as usize;
+        let mut seen: Vec<u32> = Vec::new();
+        for cx in cx0.min(g.dims[0])..g.dims[0] {
+            let c = (cz * g.dims[1] + cy) * g.dims[0] + cx;
+            seen.extend_from_slice(&g.list[g.start[c] as usize..g.start[c + 1] as usize]);
+        }
+        seen.sort_unstable();
+        seen.dedup();
         let mut crossings = 0;
-        for tri in &self.triangles {
-            let [a, b, c] = tri.map(|k| self.vertices[k as usize]);
-            // Möller–Trumbore
+        for &t in &seen {
+            let [a, b, c] = self.triangles[t as usize].map(|k| self.vertices[k as usize]);
+            // Möller–Trumbore with the direction (1, 0, 0)
             let (e1, e2) = (sub(b, a), sub(c, a));
-            let p = cross(d, e2);
+            let p = [0.0, -e2[2], e2[1]];
             let det = dot(e1, p);
             if det.abs() < 1e-300 {
                 continue;
             }
-            let s = sub(r, a);
+            let s = sub(o, a);
             let u = dot(s, p) / det;
             let q = cross(s, e1);
-            let v = dot(d, q) / det;
-            let t = dot(e2, q) / det;
-            if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 0.0 {
+            let v = q[0] / det;
+            let tt = dot(e2, q) / det;
+            if u >= 0.0 && v >= 0.0 && u + v <= 1.0 && tt > 0.0 {
                 crossings += 1;
             }
         }

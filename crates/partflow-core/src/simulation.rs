@@ -995,6 +995,7 @@ impl Simulation {
     /// `wall_rows`, `tri_start`/`tri_list`.
     fn wall_rows(&mut self, reach: f64) {
         let n = self.len();
+        self.walls.prepare(&self.domain, reach + self.rmax);
         let (st, walls) = (&self.state, &self.walls);
         const CH: usize = 1024;
         // per chunk: row lengths, rows, triangle-row lengths, triangles

@@ -115,7 +115,7 @@ pub struct Wall {
 
 /// Where a sphere meets a wall: the gap, the unit normal from the centre towards the wall, and
 /// the nearest point of the wall.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Touch {
     /// Distance less the radius [length] (negative: overlap).
     pub gap: f64,
@@ -261,6 +261,23 @@ pub struct Walls {
     moving: Vec<bool>,
     /// Bound on the speed of any moving surface point inside the box [length/time].
     surface_speed: f64,
+    /// Which still walls come near each cell of a coarse grid over the box.
+    grid: WallGrid,
+}
+
+/// A coarse grid over the box listing, per cell, the still walls that come within `reach` of
+/// it: a sphere's wall candidates are then the walls of its cell (usually none) and the moving
+/// ones, so 20 walls do not cost 20 tests per sphere at every row rebuild.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct WallGrid {
+    lower: Vec3,
+    h: Vec3,
+    dims: [usize; 3],
+    /// Walls within reach of a cell: `list[start[c]..start[c + 1]]`.
+    start: Vec<u32>,
+    list: Vec<u32>,
+    /// The reach the grid was built for (0: not built) [length].
+    reach: f64,
 }
 
 impl Walls {
@@ -290,7 +307,7 @@ impl Walls {
             }
         }
         let now = list.iter().map(|w| w.shape.clone()).collect();
-        Ok(Walls { list, now, at_time: 0.0, first, moving, surface_speed })
+        Ok(Walls { list, now, at_time: 0.0, first, moving, surface_speed, grid: WallGrid::default() })
     }
 
     /// Whether there are walls besides the box faces.
@@ -352,11 +369,83 @@ impl Walls {
         }
     }
 
+    /// Makes the coarse grid hold every still wall within `reach` (≥ radius + skin of any
+    /// sphere [`near`](Self::near) will be asked about) of each cell; built once (again only
+    /// for a wider reach, then with twice it).
+    pub fn prepare(&mut self, dom: &crate::Domain, reach: f64) {
+        if self.list.is_empty() || (self.grid.reach > 0.0 && reach <= self.grid.reach) {
+            return;
+        }
+        let reach = if self.grid.reach > 0.0 { 2.0 * reach } else { 1.5 * reach };
+        let len = dom.length();
+        // cells about 4 reaches wide, at most 32 per axis
+        let dims: [usize; 3] = std::array::from_fn(|a| ((len[a] / (4.0 * reach)).floor() as usize).clamp(1, 32));
+        let h: Vec3 = std::array::from_fn(|a| len[a] / dims[a] as f64);
+        let half = 0.5 * norm(h);
+        let mut pairs: Vec<(usize, u32)> = Vec::new();
+        for z in 0..dims[2] {
+            for y in 0..dims[1] {
+                for x in 0..dims[0] {
+                    let c = [
+                        dom.lower[0] + (x as f64 + 0.5) * h[0],
+                        dom.lower[1] + (y as f64 + 0.5) * h[1],
+                        dom.lower[2] + (z as f64 + 0.5) * h[2],
+                    ];
+                    let cell = (z * dims[1] + y) * dims[0] + x;
+                    for (w, s) in self.now.iter().enumerate() {
+                        if self.moving[w] {
+                            continue;
+                        }
+                        let near = match s {
+                            Shape::Mesh(m) => m.any_within(c, half + reach),
+                            _ => s.touch(c, 0.0).gap.abs() <= half + reach,
+                        };
+                        if near {
+                            pairs.push((cell, w as u32));
+                        }
+                    }
+                }
+            }
+        }
+        let g = &mut self.grid;
+        crate::neighbor::group_by_key(dims[0] * dims[1] * dims[2], || pairs.iter().copied(), &mut g.start, &mut g.list);
+        (g.lower, g.h, g.dims, g.reach) = (dom.lower, h, dims, reach);
+    }
+
     /// Walls whose gap to the sphere (`r`, `rad`) is below `reach`, as candidate ids
     /// (ascending), into `out`; meshes add the triangles within reach to `tris` as
-    /// `(wall, triangle)`.
+    /// `(wall, triangle)`. With the grid [`prepare`](Self::prepare)d for at least
+    /// `rad + reach`, only the walls of the sphere's cell and the moving ones are tested.
     pub fn near(&self, r: Vec3, rad: f64, reach: f64, out: &mut Vec<u32>, tris: &mut Vec<(u32, u32)>) {
-        for (w, s) in self.now.iter().enumerate() {
+        let g = &self.grid;
+        if g.reach >= rad + reach {
+            let c: [usize; 3] = std::array::from_fn(|a| (((r[a] - g.lower[a]) / g.h[a]).max(0.0) as usize).min(g.dims[a] - 1));
+            let cell = (c[2] * g.dims[1] + c[1]) * g.dims[0] + c[0];
+            let listed = &g.list[g.start[cell] as usize..g.start[cell + 1] as usize];
+            let mut k = 0;
+            for w in 0..self.now.len() {
+                let take = if self.moving[w] {
+                    true
+                } else if k < listed.len() && listed[k] as usize == w {
+                    k += 1;
+                    true
+                } else {
+                    false
+                };
+                if take {
+                    self.near_one(w, r, rad, reach, out, tris);
+                }
+            }
+            return;
+        }
+        for w in 0..self.now.len() {
+            self.near_one(w, r, rad, reach, out, tris);
+        }
+    }
+
+    fn near_one(&self, w: usize, r: Vec3, rad: f64, reach: f64, out: &mut Vec<u32>, tris: &mut Vec<(u32, u32)>) {
+        {
+            let s = &self.now[w];
             match s {
                 Shape::Mesh(m) => {
                     let before = tris.len();
@@ -371,6 +460,19 @@ impl Walls {
                     }
                 }
             }
+        }
+    }
+
+    /// Whether the wall of candidate id `j` comes within `gap` of the sphere (`r`, `rad`)
+    /// (a mesh: through one of the sphere's triangles `tris`, `(wall, triangle)`).
+    pub fn within(&self, j: u32, r: Vec3, rad: f64, tris: &[(u32, u32)], gap: f64) -> bool {
+        let w = self.wall_of(j - WALL);
+        match &self.now[w] {
+            Shape::Mesh(m) => {
+                let from = tris.partition_point(|&(ww, _)| (ww as usize) < w);
+                tris[from..].iter().take_while(|&&(ww, _)| ww as usize == w).any(|&(_, t)| m.gap(t as usize, r, rad) < gap)
+            }
+            s => s.touch(r, rad).gap < gap,
         }
     }
 
@@ -422,10 +524,8 @@ impl Walls {
             Shape::Mesh(m) => {
                 let from = tris.partition_point(|&(ww, _)| (ww as usize) < w);
                 let to = tris.partition_point(|&(ww, _)| (ww as usize) <= w);
-                let mine: Vec<u32> = tris[from..to].iter().map(|&(_, t)| t).collect();
-                for (local, t) in m.touches(ri, rad, &mine) {
-                    push(self.first_feature(w) + local, t);
-                }
+                let first = self.first_feature(w);
+                m.touches_each(ri, rad, skin, tris[from..to].iter().map(|&(_, t)| t), |local, t| push(first + local, t));
             }
             s => push(f, s.touch(ri, rad)),
         }

@@ -378,6 +378,7 @@ impl Simulation {
         self.ensure_neighbors(base, s_c);
         let (st, dom, nb) = (&self.state, &self.domain, &self.cache.nb);
         let wall_rows = (!self.walls.is_empty()).then_some(&self.cache.wall_rows);
+        let (walls, tri_start, tri_list) = (&self.walls, &self.cache.tri_start, &self.cache.tri_list);
         let half = base == 0.0;
         let faces: Vec<usize> = self.domain.wall_faces().collect();
         let slack = 1.0 + 1e-9;
@@ -408,11 +409,14 @@ impl Simulation {
                         rsum.push(0.0);
                     }
                 }
-                // the walls within the rows' skin (≥ s_c): a superset of those within s_c
+                // the walls (of those within the rows' wider skin) within s_c
                 if let Some(rows) = wall_rows {
+                    let tris = &tri_list[tri_start[i] as usize..tri_start[i + 1] as usize];
                     for &j in rows.of(i) {
-                        out.push((i as u32, j));
-                        rsum.push(0.0);
+                        if walls.within(j, ri, rad, tris, s_c * slack) {
+                            out.push((i as u32, j));
+                            rsum.push(0.0);
+                        }
                     }
                 }
             }
