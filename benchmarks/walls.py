@@ -86,9 +86,8 @@ def twenty_walls() -> str:
         )
     for z, ax in ((0.002, 1), (L - 0.002, -1)):
         for r0 in (0.3, 0.32):
-            out.append(
-                f'[[walls]]\ntype = "cone"\npoint = [{c}, {c}, {z}]\naxis = [0, 0, {ax}]\nradii = [{r0 * L / 2:.4f}, {r0 * L / 2 + 0.001:.4f}]\nextent = [0, 0.001]'
-            )
+            rr = f"[{r0 * L / 2:.4f}, {r0 * L / 2 + 0.001:.4f}]"
+            out.append(f'[[walls]]\ntype = "cone"\npoint = [{c}, {c}, {z}]\naxis = [0, 0, {ax}]\nradii = {rr}\nextent = [0, 0.001]')
     return "\n".join(out)
 
 
