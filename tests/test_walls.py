@@ -298,3 +298,44 @@ def test_degenerate_triangles_are_dropped_with_a_note(tmp_path):
     r = run("run", s, "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
     assert "walls[0]: dropped 2 of 14 triangles" in r.stderr
+
+
+PISTON = """
+[run]
+t_end = 0.5
+record_every = 0.1
+[domain]
+upper = [1, 1, 1]
+[contact]
+restitution = 1.0
+[[walls]]
+type = "plane"
+point = [0.5, 0.5, 0.9]
+normal = [0, 0, -1]
+velocity = [0, 0, -0.8]
+[[particles]]
+positions = [[0.5, 0.5, 0.6]]
+radius = 0.02
+mass = 2.0
+[output]
+formats = ["vtk"]
+"""
+
+
+def test_moving_piston_through_the_cli_and_its_geometry_series(tmp_path):
+    r = run("run", write(tmp_path, PISTON), "--out", tmp_path / "out", "-q")
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "out"
+    assert read_csv(out / "final.csv")["vz"][0] == pytest.approx(-1.6, rel=1e-9)
+    se = read_csv(out / "series.csv")
+    assert se["wall_work"][-1] == pytest.approx(0.5 * 2.0 * 1.6**2, rel=1e-9)
+    # one surface per frame, the plane lower by 0.8 m/s × the frame's time
+    import xml.etree.ElementTree as ET
+
+    from partflow.plots import read_vtp
+
+    frames = [(float(d.get("timestep")), d.get("file")) for d in ET.parse(out / "geometry.pvd").getroot().iter("DataSet")]
+    assert [t for t, _ in frames] == pytest.approx([0, 0.1, 0.2, 0.3, 0.4, 0.5])
+    for t, f in frames:
+        v, _ = read_vtp(out / f)
+        assert v[:, 2] == pytest.approx(np.full(len(v), 0.9 - 0.8 * t), abs=1e-12)

@@ -444,6 +444,13 @@ impl Simulation {
         &self.walls
     }
 
+    /// The walls' surfaces at the current time, for drawing (see [`Walls::surfaces`]).
+    pub fn wall_surfaces(&mut self) -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<u32>) {
+        // (the next step starts from this time too: nothing it computes changes)
+        self.walls.set_time(self.time);
+        self.walls.surfaces(&self.domain)
+    }
+
     /// Advances until `time == t_end` exactly (the last step is shortened to land on it).
     pub fn advance_to(&mut self, t_end: f64) -> Result<(), Error> {
         par::on_worker(|| {

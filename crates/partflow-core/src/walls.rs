@@ -722,10 +722,15 @@ fn check_wall(w: &Wall, k: usize, dom: &crate::Domain) -> Result<(), Error> {
                     if !(x[0].is_finite() && x[1].is_finite() && x[1] > x[0]) {
                         return Err(Error::input(key("extent"), "must be [from, to] with to > from"));
                     }
-                    for t in x {
+                    for (t, r) in x.iter().zip(radii) {
                         let c = add(*point, scale(*axis, *t));
                         if !inside(c) {
                             return Err(Error::input(key("extent"), "the axis leaves the domain box (a wall outside the box)"));
+                        }
+                        // the rim circle's extent along each axis: r √(1 − a_k²)
+                        let ext: Vec3 = std::array::from_fn(|k| r * (1.0 - axis[k] * axis[k]).max(0.0).sqrt());
+                        if !(inside(add(c, ext)) && inside(sub(c, ext))) {
+                            return Err(Error::input(key("radius"), format!("the wall's rim (radius {r}) reaches outside the domain box")));
                         }
                     }
                 }

@@ -252,3 +252,40 @@ fn misplaced_walls_and_particles_are_errors() {
     let e = sim.set_walls(vec![plane([0.5, 0.5, 0.5], [0.0, 0.0, 0.0])], vec![]).unwrap_err();
     assert!(e.to_string().contains("walls[0].normal"), "{e}");
 }
+
+/// A piston (a plane moving at V) hits a sphere at rest: the sphere leaves at (1 + e) V, as
+/// from an infinitely heavy partner, and the piston's work is the kinetic energy gained plus
+/// what the impact dissipated.
+#[test]
+fn moving_piston_throws_a_sphere_at_one_plus_e_times_its_speed() {
+    for scheme in [Scheme::Trapezoidal, Scheme::Explicit] {
+        for e in [1.0, 0.6] {
+            let v = 0.8;
+            let piston = Wall {
+                shape: Shape::Plane { point: [0.5, 0.5, 0.9], normal: [0.0, 0.0, -1.0], hole: None },
+                motion: Motion { velocity: [0.0, 0.0, -v], angular_velocity: [0.0; 3], center: [0.5, 0.5, 0.9] },
+                material: None,
+            };
+            let st = state(&[[0.5, 0.5, 0.6]], &[[0.0; 3]], &[0.02], &[2.0]);
+            let mut sim = Simulation::new(st, open_box(1.0), params(scheme, e)).unwrap();
+            sim.set_walls(vec![piston], vec![]).unwrap();
+            // the piston reaches the sphere at t = (0.9 − 0.62)/0.8 = 0.35 s; the sphere (1.8 m/s
+            // at e = 1) reaches the floor at 0.35 + 0.58/1.8 = 0.67 s
+            sim.advance_to(0.5).unwrap();
+            let vz = sim.state.velocity[0][2];
+            assert!(rel_err(vz, -(1.0 + e) * v) < 1e-9, "{scheme:?} e={e}: {vz} vs {}", -(1.0 + e) * v);
+            let ke = 0.5 * 2.0 * vz * vz;
+            let r = sim.record();
+            assert!(
+                (r.ledger.wall_work - ke - r.ledger.impact).abs() < 1e-9,
+                "work {} vs {} + {}",
+                r.ledger.wall_work,
+                ke,
+                r.ledger.impact
+            );
+            // the piston felt the impulse m (1 + e) V upwards (it pushes down)
+            let p = sim.wall_load[0][2];
+            assert!(rel_err(p, 2.0 * (1.0 + e) * v) < 1e-9, "{p}");
+        }
+    }
+}

@@ -545,8 +545,8 @@ impl PySimulation {
     }
     /// The walls' triangles at the current time, for drawing: (vertices `[k, 3]`, triangles
     /// `[m, 3]`, wall of each triangle `[m]`); analytic walls tessellated within the box.
-    fn wall_surfaces<'py>(&self, py: Python<'py>) -> Placed3<'py> {
-        let (v, t, w) = self.inner.walls().surfaces(&self.inner.domain);
+    fn wall_surfaces<'py>(&mut self, py: Python<'py>) -> Placed3<'py> {
+        let (v, t, w) = self.inner.wall_surfaces();
         let tf: Vec<u32> = t.iter().flatten().copied().collect();
         let tri = numpy::ndarray::Array2::from_shape_vec((t.len(), 3), tf).unwrap().into_pyarray(py);
         (to_array2(py, &v), tri, w.into_pyarray(py))
