@@ -256,7 +256,7 @@ import sys
 
 from paraview.simple import (
     ColorBy, GetActiveViewOrCreate, Glyph, Outline, PVDReader, Render, ResetCamera, SaveScreenshot, Show,
-    XMLRectilinearGridReader, GetAnimationScene,
+    XMLPolyDataReader, XMLRectilinearGridReader, GetAnimationScene,
 )
 
 here = os.path.dirname(os.path.abspath(__file__))
@@ -276,6 +276,12 @@ shown.RescaleTransferFunctionToDataRange(True, False)
 shown.SetScalarBarVisibility(view, True)
 box = Outline(Input=XMLRectilinearGridReader(FileName=[os.path.join(here, "box.vtr")]))
 Show(box, view).DiffuseColor = [0.0, 0.0, 0.0]
+# the walls, translucent, coloured by their index: a series when they move, else one surface
+for name, reader in (("geometry.pvd", PVDReader), ("geometry.vtp", XMLPolyDataReader)):
+    if os.path.exists(os.path.join(here, name)):
+        walls = Show(reader(FileName=os.path.join(here, name)), view)
+        walls.Opacity = 0.25
+        break
 view.CameraPosition = [1.0, -2.5, 1.2]
 view.CameraViewUp = [0.0, 0.0, 1.0]
 ResetCamera()
