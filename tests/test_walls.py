@@ -339,3 +339,42 @@ def test_moving_piston_through_the_cli_and_its_geometry_series(tmp_path):
     for t, f in frames:
         v, _ = read_vtp(out / f)
         assert v[:, 2] == pytest.approx(np.full(len(v), 0.9 - 0.8 * t), abs=1e-12)
+
+
+def test_generated_groups_fill_only_where_the_walls_allow(tmp_path):
+    """A lattice group and a dense random group (the melted lattice: 0.47 of the drum's volume)
+    in a box that is mostly outside a cylinder: every sphere lies wholly inside it."""
+    s = tmp_path / "melt.toml"
+    s.write_text(
+        """[run]
+t_end = 0.005
+[domain]
+upper = [0.1, 0.1, 0.1]
+[contact]
+restitution = 0.5
+[[walls]]
+type = "cylinder"
+point = [0.05, 0.05, 0]
+axis = [0, 0, 1]
+radius = 0.04
+extent = [0, 0.1]
+[[particles]]
+count = 200
+radius = 0.002
+density = 2500
+arrangement = "lattice"
+region = { lower = [0.0, 0.0, 0.0], upper = [0.1, 0.1, 0.02] }
+[[particles]]
+count = 7000
+radius = 0.002
+density = 2500
+[output]
+formats = []
+"""
+    )
+    r = run("run", s, "--out", tmp_path / "out", "-q")
+    assert r.returncode == 0, r.stderr
+    f = read_csv(tmp_path / "out" / "final.csv")
+    assert len(f["x"]) == 7200
+    rho = np.hypot(f["x"] - 0.05, f["y"] - 0.05)
+    assert np.all(rho + f["radius"] <= 0.04 + 1e-9)
