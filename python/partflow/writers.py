@@ -222,7 +222,37 @@ def check_readable(path: Path) -> None:
         raise OSError(f"{path} is damaged ({str(e).splitlines()[0][:120]})") from None
 
 
-class VTKWriter:
+class _Series:
+    """A ParaView collection (``.pvd``) of frames ``(time, file)``, rewritten atomically after
+    each frame; ``truncate_after`` drops the frames after a time (a resume)."""
+
+    frames: list[tuple[float, str]]
+    out: Path
+    pvd: Path
+
+    def _read_pvd(self) -> None:
+        root = ET.parse(self.pvd).getroot()
+        self.frames = [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
+
+    def _write_pvd(self) -> None:
+        root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
+        coll = ET.SubElement(root, "Collection")
+        for t, f in self.frames:
+            ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part="0", file=f)
+        tmp = self.pvd.with_suffix(".pvd.tmp")
+        ET.ElementTree(root).write(tmp, xml_declaration=True)
+        os.replace(tmp, self.pvd)
+
+    def truncate_after(self, t: float) -> None:
+        keep = [(ft, f) for ft, f in self.frames if ft <= t * (1 + 1e-12)]
+        for _, f in self.frames[len(keep) :]:
+            (self.out / f).unlink(missing_ok=True)
+        self.frames = keep
+        if self.pvd.exists() or keep:
+            self._write_pvd()
+
+
+class VTKWriter(_Series):
     """A ParaView series: ``particles.pvd`` listing ``vtk/particles_NNNNNN.vtu`` (binary VTK XML
     written by pyevtk) with point arrays ``velocity``, ``speed``, ``radius``, ``mass``,
     ``contacts`` and ``material`` (the index into the scenario's materials); the domain as ``box.vtr`` (open it beside the series to see the walls)."""
@@ -235,8 +265,7 @@ class VTKWriter:
         self.pvd = self.out / "particles.pvd"
         self.frames: list[tuple[float, str]] = []
         if append and self.pvd.exists():
-            root = ET.parse(self.pvd).getroot()
-            self.frames = [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
+            self._read_pvd()
         lo, hi = domain["lower"], domain["upper"]
         gridToVTK(str(self.out / "box"), *(np.array([lo[a], hi[a]], dtype=float) for a in range(3)))
 
@@ -268,22 +297,6 @@ class VTKWriter:
         self.frames.append((time, name + ".vtu"))
         self._write_pvd()
 
-    def _write_pvd(self):
-        root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
-        coll = ET.SubElement(root, "Collection")
-        for t, f in self.frames:
-            ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part="0", file=f)
-        tmp = self.pvd.with_suffix(".pvd.tmp")
-        ET.ElementTree(root).write(tmp, xml_declaration=True)
-        os.replace(tmp, self.pvd)
-
-    def truncate_after(self, t: float):
-        keep = [(ft, f) for ft, f in self.frames if ft <= t * (1 + 1e-12)]
-        for ft, f in self.frames[len(keep) :]:
-            (self.out / f).unlink(missing_ok=True)
-        self.frames = keep
-        self._write_pvd()
-
     def close(self):
         pass
 
@@ -309,7 +322,7 @@ def write_vtp(path: Path, vertices, triangles, wall) -> None:
     os.replace(tmp, path)
 
 
-class GeometryWriter:
+class GeometryWriter(_Series):
     """The walls for ParaView: ``geometry.vtp`` when no wall surface moves (the run rewrites it
     at its end, whatever the formats); otherwise one ``vtk/geometry_NNNNNN.vtp`` per frame
     listed in ``geometry.pvd`` (open it beside ``particles.pvd``: the same times)."""
@@ -321,8 +334,7 @@ class GeometryWriter:
         if moving:
             (self.out / "vtk").mkdir(parents=True, exist_ok=True)
             if append and self.pvd.exists():
-                root = ET.parse(self.pvd).getroot()
-                self.frames = [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
+                self._read_pvd()
         self.written = False
 
     def frame(self, time: float, surfaces) -> None:
@@ -334,16 +346,4 @@ class GeometryWriter:
         name = f"vtk/geometry_{len(self.frames):06d}.vtp"
         write_vtp(self.out / name, *surfaces)
         self.frames.append((time, name))
-        root = ET.Element("VTKFile", type="Collection", version="0.1", byte_order="LittleEndian")
-        coll = ET.SubElement(root, "Collection")
-        for t, f in self.frames:
-            ET.SubElement(coll, "DataSet", timestep=repr(t), group="", part="0", file=f)
-        tmp = self.pvd.with_suffix(".pvd.tmp")
-        ET.ElementTree(root).write(tmp, xml_declaration=True)
-        os.replace(tmp, self.pvd)
-
-    def truncate_after(self, t: float) -> None:
-        keep = [(ft, f) for ft, f in self.frames if ft <= t * (1 + 1e-12)]
-        for _, f in self.frames[len(keep) :]:
-            (self.out / f).unlink(missing_ok=True)
-        self.frames = keep
+        self._write_pvd()
