@@ -146,6 +146,18 @@ class Simulation:
         """Material names by index (``["default"]`` without ``[[materials]]``)."""
         return self._sim.materials
 
+    @property
+    def id(self) -> np.ndarray:
+        """Persistent id of each particle ``[n]`` (uint64): its index when it joined the run;
+        an outlet removes particles and the others keep theirs (``final.csv``'s ``id``)."""
+        return self._sim.id
+
+    @property
+    def wall_load(self) -> np.ndarray:
+        """Per ``[[walls]]`` entry: the cumulative impulse the particles gave it and its angular
+        impulse about its centre ``[walls, 6]`` (``walls.csv`` holds their rates)."""
+        return self._sim.wall_load
+
     def record(self) -> dict:
         """Observables of the current state: a dict with every :data:`SERIES_COLUMNS` entry."""
         return self._sim.record()
