@@ -378,3 +378,28 @@ formats = []
     assert len(f["x"]) == 7200
     rho = np.hypot(f["x"] - 0.05, f["y"] - 0.05)
     assert np.all(rho + f["radius"] <= 0.04 + 1e-9)
+
+
+def test_paraview_view_shows_the_walls(tmp_path):
+    """pvpython view.py draws the walls (geometry.vtp) with the spheres: the picture differs
+    from the same view with the walls' file taken away."""
+    import shutil
+
+    if not shutil.which("pvpython") or not shutil.which("xvfb-run"):
+        pytest.skip("ParaView's pvpython with xvfb-run is not installed (apt-get install paraview xvfb)")
+    import matplotlib.image as mpimg
+
+    s = write(tmp_path, HOPPER.format(formats='["vtk"]').replace("t_end = 0.35", "t_end = 0.02").replace("count = 300", "count = 60"))
+    out = tmp_path / "out"
+    assert run("run", s, "--out", out, "-q").returncode == 0
+    shots = []
+    for name in ("with.png", "without.png"):
+        r = subprocess.run(
+            ["xvfb-run", "-a", "pvpython", str(out / "view.py"), str(tmp_path / name)], capture_output=True, text=True, timeout=600
+        )
+        assert r.returncode == 0, r.stderr[-500:]
+        shots.append(mpimg.imread(tmp_path / name))
+        if name == "with.png":
+            (out / "geometry.vtp").rename(tmp_path / "geometry.vtp")
+    diff = np.abs(shots[0] - shots[1]).mean()
+    assert diff > 0.01, diff
