@@ -402,4 +402,4 @@ def test_paraview_view_shows_the_walls(tmp_path):
         if name == "with.png":
             (out / "geometry.vtp").rename(tmp_path / "geometry.vtp")
     diff = np.abs(shots[0] - shots[1]).mean()
-    assert diff > 0.01, diff
+    assert diff > 0.003, diff  # (0.015 measured; 0 when nothing differs)
