@@ -250,8 +250,21 @@ impl Mesh {
     }
 
     /// The mesh at time `t` under `motion`.
+    /// A rigid motion keeps the topology (groups, features): only the vertices, normals and
+    /// planes move, and the grid is rebuilt (O(triangles), every step of a moving mesh).
     pub fn moved(&self, motion: &Motion, t: f64) -> Mesh {
-        Mesh::new(self.vertices.iter().map(|&v| motion.place(v, t)).collect(), self.triangles.clone())
+        let vertices: Vec<Vec3> = self.vertices.iter().map(|&v| motion.place(v, t)).collect();
+        let normal: Vec<Vec3> = self.normal.iter().map(|&n| motion.turn(n, t)).collect();
+        let offset = self.triangles.iter().zip(&normal).map(|(tr, &n)| dot(n, vertices[tr[0] as usize])).collect();
+        Mesh {
+            grid: Grid::build(&vertices, &self.triangles),
+            group_normal: self.group_normal.iter().map(|&n| motion.turn(n, t)).collect(),
+            group_point: self.group_point.iter().map(|&p| motion.place(p, t)).collect(),
+            vertices,
+            normal,
+            offset,
+            ..self.clone()
+        }
     }
 
     /// Appends `(wall, triangle)` for every triangle within `reach` of `r` (ascending).

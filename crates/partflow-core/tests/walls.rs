@@ -289,3 +289,53 @@ fn moving_piston_throws_a_sphere_at_one_plus_e_times_its_speed() {
         }
     }
 }
+
+/// A mesh moves as the analytic wall it triangulates: a square of two triangles as a piston
+/// throws the sphere as the moving plane does, and a square turning about its normal (a
+/// turntable, geometry unmoved) drags a resting sphere as the turning plane does.
+#[test]
+fn moving_mesh_matches_the_moving_plane() {
+    let square = |z: f64| Mesh::new(vec![[0.1, 0.1, z], [0.9, 0.1, z], [0.9, 0.9, z], [0.1, 0.9, z]], vec![[0, 1, 2], [0, 2, 3]]);
+    let v = 0.8;
+    let down = Motion { velocity: [0.0, 0.0, -v], angular_velocity: [0.0; 3], center: [0.5, 0.5, 0.9] };
+    let spin = Motion { velocity: [0.0; 3], angular_velocity: [0.0, 0.0, 2.0], center: [0.5, 0.5, 0.2] };
+    let cases = [
+        // (the piston reaches the sphere at 0.35 s and throws it down: v_z)
+        (
+            Shape::Mesh(Box::new(square(0.9))),
+            Shape::Plane { point: [0.5, 0.5, 0.9], normal: [0.0, 0.0, -1.0], hole: None },
+            down,
+            [0.0; 3],
+            0.5,
+            2,
+        ),
+        // (the sphere lands at 0.28 s, 0.1 m from the axis, where the table moves at 0.2 m/s in +y)
+        (
+            Shape::Mesh(Box::new(square(0.2))),
+            Shape::Plane { point: [0.5, 0.5, 0.2], normal: [0.0, 0.0, 1.0], hole: None },
+            spin,
+            [0.0, 0.0, -9.81],
+            0.6,
+            1,
+        ),
+    ];
+    for (mesh, plane, motion, g, t_end, moved) in cases {
+        let run = |shape: Shape| {
+            let mut p = params(Scheme::Trapezoidal, 0.7);
+            p.gravity = g;
+            p.walls.friction_static = 0.5;
+            p.walls.friction_dynamic = 0.4;
+            let st = state(&[[0.6, 0.5, 0.6]], &[[0.0; 3]], &[0.02], &[1.0]);
+            let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+            sim.set_walls(vec![Wall { shape, motion, material: None }], vec![]).unwrap();
+            sim.advance_to(t_end).unwrap();
+            (sim.state.velocity[0], sim.ledger.wall_work)
+        };
+        let ((vm, wm), (vp, wp)) = (run(mesh), run(plane));
+        for k in 0..3 {
+            assert!((vm[k] - vp[k]).abs() < 1e-9, "mesh {vm:?} plane {vp:?}");
+        }
+        assert!(vp[moved].abs() > 0.05, "the wall did nothing: {vp:?}");
+        assert!((wm - wp).abs() < 1e-9 * wp.abs().max(1e-3), "{wm} vs {wp}");
+    }
+}
