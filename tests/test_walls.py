@@ -403,3 +403,34 @@ def test_paraview_view_shows_the_walls(tmp_path):
             (out / "geometry.vtp").rename(tmp_path / "geometry.vtp")
     diff = np.abs(shots[0] - shots[1]).mean()
     assert diff > 0.003, diff  # (0.015 measured; 0 when nothing differs)
+
+
+@pytest.mark.parametrize(
+    "wall,message",
+    [
+        ('type = "plane"\npoint = [0.5, 0.5, 0.2]\nnormal = "up"', "walls[0].normal: expected a list of 3 numbers"),
+        ('type = "plane"\npoint = [0.5, 0.5, 0.2]\nnormal = [0, 0, 0]', "walls[0].normal: must be a non-zero vector"),
+        ('type = "cylinder"\npoint = [0.5, 0.5, 0.2]\naxis = [0, 0, 1]\nradius = -1', "walls[0].radius: must be > 0"),
+        (
+            'type = "cylinder"\npoint = [0.5, 0.5, 0.2]\naxis = [0, 0, 1]\nradius = 0.6\nextent = [0, 0.5]',
+            "walls[0].radius: the wall's rim",
+        ),
+        ('type = "cone"\npoint = [0.5, 0.5, 0.1]\naxis = [0, 0, 1]\nradii = [0.1, 0.2]\nextent = [0.5, 0.1]', "walls[0].extent: to = 0.1"),
+        ('type = "cone"\npoint = [0.5, 0.5, 0.1]\naxis = [0, 0, 1]\nradii = [0.1]', "walls[0].radii: expected [r0, r1]"),
+        ('type = "mesh"\nfile = "adir"', "walls[0].file:"),
+        ('type = "mesh"\nfile = 3', "walls[0].file: expected a file name"),
+        ('type = "sphere"', "walls[0].type: 'sphere' is not one of"),
+        (
+            'type = "cylinder"\npoint = [0.5, 0.5, 0.2]\naxis = [0, 0, 1]\nradius = 0.3\nangular_velocity = [1, 0, 0]',
+            "angular_velocity: expected a number",
+        ),
+        ('type = "plane"\npoint = [0.5, 0.5, 0.2]\nnormal = [0, 0, 1]\nvelocity = [1e400, 0, 0]', "walls[0].velocity[0]: must be finite"),
+        ('type = "plane"\npoint = [0.5, 0.5, 0.2]\nnormal = [0, 0, 1]\nmaterial = "steel"', 'walls[0].material: unknown material "steel"'),
+    ],
+)
+def test_bad_wall_keys_are_one_line(tmp_path, wall, message):
+    (tmp_path / "adir").mkdir()
+    s = write(
+        tmp_path, PLANE.format(e=0.5).split("[[walls]]")[0] + "[[walls]]\n" + wall + "\n[[particles]]" + PLANE.split("[[particles]]")[1]
+    )
+    assert message in one_line(run("run", s, "--out", tmp_path / "o"), 2)

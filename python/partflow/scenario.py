@@ -791,8 +791,10 @@ def load_mesh(path, scale: float, translate, key: str):
     import numpy as np
 
     p = Path(path)
-    if not p.is_file():
+    if not p.exists():
         raise ScenarioError(f"{key}.file: {path}: no such file")
+    if not p.is_file():
+        raise ScenarioError(f"{key}.file: {path}: not a file")
     try:
         from stl import mesh as stl_mesh
 
