@@ -5,6 +5,7 @@ balance, resume, and one-line errors for misplaced walls and unreadable meshes."
 import csv
 import subprocess
 import sys
+import time
 
 import h5py
 import numpy as np
@@ -394,9 +395,14 @@ def test_paraview_view_shows_the_walls(tmp_path):
     assert run("run", s, "--out", out, "-q").returncode == 0
     shots = []
     for name in ("with.png", "without.png"):
-        r = subprocess.run(
-            ["xvfb-run", "-a", "pvpython", str(out / "view.py"), str(tmp_path / name)], capture_output=True, text=True, timeout=600
-        )
+        # (xvfb-run -a started right after another one can fail to open its display: retried)
+        for _ in range(3):
+            r = subprocess.run(
+                ["xvfb-run", "-a", "pvpython", str(out / "view.py"), str(tmp_path / name)], capture_output=True, text=True, timeout=600
+            )
+            if r.returncode == 0:
+                break
+            time.sleep(1.0)
         assert r.returncode == 0, r.stderr[-500:]
         shots.append(mpimg.imread(tmp_path / name))
         if name == "with.png":
