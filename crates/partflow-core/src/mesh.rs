@@ -17,8 +17,8 @@
 //!
 //! Both sides of every triangle act. A closed mesh (every edge shared by two triangles) also
 //! tells inside from outside (by ray parity) for placing particles.
-use crate::walls::{add, cross, Motion, Touch};
-use crate::{dot, norm, scale, sub, Vec3};
+use crate::walls::{touch_point, Motion, Touch};
+use crate::{add, cross, dot, norm, scale, sub, Vec3};
 
 /// A triangle mesh and what contact needs of it (groups, features, a grid of triangles).
 #[derive(Debug, Clone, PartialEq)]
@@ -98,13 +98,7 @@ impl Mesh {
             x
         }
         let size = {
-            let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-            for v in &vertices {
-                for a in 0..3 {
-                    lo[a] = lo[a].min(v[a]);
-                    hi[a] = hi[a].max(v[a]);
-                }
-            }
+            let (lo, hi) = bounds_of(&vertices);
             norm(sub(hi, lo)).max(f64::MIN_POSITIVE)
         };
         let mut k = 0;
@@ -239,14 +233,7 @@ impl Mesh {
 
     /// Lower and upper corners of the vertices [length].
     pub fn bounds(&self) -> (Vec3, Vec3) {
-        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        for v in &self.vertices {
-            for a in 0..3 {
-                lo[a] = lo[a].min(v[a]);
-                hi[a] = hi[a].max(v[a]);
-            }
-        }
-        (lo, hi)
+        bounds_of(&self.vertices)
     }
 
     /// The mesh at time `t` under `motion`.
@@ -356,7 +343,7 @@ impl Mesh {
             // face with the centre right above it, is the face's; one on an inner edge off to
             // the side is no feature's (the triangle across that edge decides)
             let feature = if f >= self.groups {
-                Some((f, touch_at(r, rad, q)))
+                Some((f, touch_point(r, rad, q)))
             } else if region == Region::Inside || self.above(f, r, q) {
                 Some((f, self.face_touch(f, r, rad)))
             } else {
@@ -400,12 +387,7 @@ impl Mesh {
 
     /// Whether a sphere (`r`, `rad`) overlaps the mesh or, for a closed mesh, lies outside it.
     pub fn overlaps(&self, r: Vec3, rad: f64) -> bool {
-        let mut hit = false;
-        self.grid.visit(r, rad, |t| {
-            let (q, _) = self.nearest(t as usize, r);
-            hit |= norm(sub(q, r)) < rad;
-        });
-        hit || (self.closed && !self.contains(r))
+        self.any_within(r, rad) || (self.closed && !self.contains(r))
     }
 
     /// For a closed mesh: whether `r` lies inside (crossings of a ray, odd). The ray runs along
@@ -473,7 +455,6 @@ impl Mesh {
     /// The nearest point of triangle `t` to `p`, and its region.
     fn nearest(&self, t: usize, p: Vec3) -> (Vec3, Region) {
         let [a, b, c] = self.triangles[t].map(|k| self.vertices[k as usize]);
-        let _ = self.normal[t];
         let (ab, ac, ap) = (sub(b, a), sub(c, a), sub(p, a));
         let (d1, d2) = (dot(ab, ap), dot(ac, ap));
         if d1 <= 0.0 && d2 <= 0.0 {
@@ -510,24 +491,23 @@ impl Mesh {
     }
 }
 
-fn touch_at(r: Vec3, rad: f64, q: Vec3) -> Touch {
-    let d = sub(q, r);
-    let dist = norm(d);
-    let n = if dist > 0.0 { scale(d, 1.0 / dist) } else { [0.0, 0.0, -1.0] };
-    Touch { gap: dist - rad, n, point: q, allowed: true }
+/// Lower and upper corners of `vertices`.
+fn bounds_of(vertices: &[Vec3]) -> (Vec3, Vec3) {
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for v in vertices {
+        for a in 0..3 {
+            lo[a] = lo[a].min(v[a]);
+            hi[a] = hi[a].max(v[a]);
+        }
+    }
+    (lo, hi)
 }
 
 impl Grid {
     /// Cells of about the mean triangle size (at most ~4 per triangle), each listing the
     /// triangles whose bounding box meets it.
     fn build(vertices: &[Vec3], triangles: &[[u32; 3]]) -> Grid {
-        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        for v in vertices {
-            for a in 0..3 {
-                lo[a] = lo[a].min(v[a]);
-                hi[a] = hi[a].max(v[a]);
-            }
-        }
+        let (lo, hi) = bounds_of(vertices);
         if triangles.is_empty() {
             return Grid::default();
         }

@@ -33,8 +33,8 @@ use crate::observables::{observe, Observables};
 use crate::params::{Materials, Params, Scheme};
 use crate::solver::{pair_of, Solver};
 use crate::state::State;
-use crate::walls::{cross, Outlet, Wall, Walls, BOX_FEATURES};
-use crate::{dot, norm, par, sub, Vec3};
+use crate::walls::{Outlet, Wall, Walls, BOX_FEATURES};
+use crate::{add, cross, dot, norm, par, scale, sub, Vec3};
 use std::time::Instant;
 
 mod checkpoint;
@@ -513,9 +513,6 @@ impl Simulation {
             self.added_potential -= add.mass[i] * dot(g, add.position[i]);
             self.added_kinetic += 0.5 * add.mass[i] * dot(add.velocity[i], add.velocity[i]);
         }
-        self.cache.nb_valid = false;
-        self.rmin = self.state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
-        self.rmax = self.state.radius.iter().cloned().fold(0.0, f64::max);
         self.state_changed();
         Ok(())
     }
@@ -1099,10 +1096,6 @@ impl Simulation {
             }
         }
         self.active_contacts = self.prev_contacts.len();
-        if keep > 0 {
-            self.rmin = self.state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
-            self.rmax = self.state.radius.iter().cloned().fold(0.0, f64::max);
-        }
         self.state_changed();
     }
 
@@ -1160,6 +1153,8 @@ impl Simulation {
     /// Call after changing `state` by hand between steps: drops what the last step cached
     /// about it.
     pub fn state_changed(&mut self) {
+        self.rmin = self.state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
+        self.rmax = self.state.radius.iter().cloned().fold(0.0, f64::max);
         self.cache.vmax_cache = None;
         self.cache.fast.cand_skin = 0.0;
         self.cache.nb_valid = false;
@@ -1253,10 +1248,10 @@ fn wall_pending(walls: &Walls, cs: &[Contact], st: &State, global: &dyn Fn(u32) 
         let i = global(c.i);
         let p = c.impulse();
         work += dot(p, c.vw);
-        let point = crate::walls::add(st.position[i], crate::scale(c.n, st.radius[i] + c.gap0));
+        let point = add(st.position[i], scale(c.n, st.radius[i] + c.gap0));
         let m = &walls.list[w].motion;
-        let centre = crate::walls::add(m.center, crate::scale(m.velocity, t));
-        let torque = cross(sub(point, centre), crate::scale(p, -1.0));
+        let centre = add(m.center, scale(m.velocity, t));
+        let torque = cross(sub(point, centre), scale(p, -1.0));
         let l = &mut load[w];
         for k in 0..3 {
             l[k] -= p[k];

@@ -16,7 +16,7 @@ use crate::contact::{Contact, WALL};
 use crate::error::Error;
 use crate::law::LawTable;
 use crate::mesh::Mesh;
-use crate::{dot, norm, scale, sub, Vec3};
+use crate::{add, cross, dot, norm, scale, sub, Vec3};
 
 /// Features of the box: its six faces.
 pub const BOX_FEATURES: u32 = 6;
@@ -129,7 +129,7 @@ pub struct Touch {
 
 /// The contact of a centre `r` with the point `q` of a wall (a rim, an edge, a vertex).
 #[inline]
-fn touch_point(r: Vec3, rad: f64, q: Vec3) -> Touch {
+pub(crate) fn touch_point(r: Vec3, rad: f64, q: Vec3) -> Touch {
     let d = sub(q, r);
     let dist = norm(d);
     let n = if dist > 0.0 { scale(d, 1.0 / dist) } else { [0.0, 0.0, -1.0] };
@@ -444,22 +444,16 @@ impl Walls {
     }
 
     fn near_one(&self, w: usize, r: Vec3, rad: f64, reach: f64, out: &mut Vec<u32>, tris: &mut Vec<(u32, u32)>) {
-        {
-            let s = &self.now[w];
-            match s {
-                Shape::Mesh(m) => {
-                    let before = tris.len();
-                    m.near(r, rad + reach, w as u32, tris);
-                    if tris.len() > before {
-                        out.push(self.candidate(w));
-                    }
-                }
-                _ => {
-                    if s.touch(r, rad).gap < reach {
-                        out.push(self.candidate(w));
-                    }
-                }
+        let near = match &self.now[w] {
+            Shape::Mesh(m) => {
+                let before = tris.len();
+                m.near(r, rad + reach, w as u32, tris);
+                tris.len() > before
             }
+            s => s.touch(r, rad).gap < reach,
+        };
+        if near {
+            out.push(self.candidate(w));
         }
     }
 
@@ -468,10 +462,7 @@ impl Walls {
     pub fn within(&self, j: u32, r: Vec3, rad: f64, tris: &[(u32, u32)], gap: f64) -> bool {
         let w = self.wall_of(j - WALL);
         match &self.now[w] {
-            Shape::Mesh(m) => {
-                let from = tris.partition_point(|&(ww, _)| (ww as usize) < w);
-                tris[from..].iter().take_while(|&&(ww, _)| ww as usize == w).any(|&(_, t)| m.gap(t as usize, r, rad) < gap)
-            }
+            Shape::Mesh(m) => of_wall(tris, w).iter().any(|&(_, t)| m.gap(t as usize, r, rad) < gap),
             s => s.touch(r, rad).gap < gap,
         }
     }
@@ -522,10 +513,8 @@ impl Walls {
         };
         match &self.now[w] {
             Shape::Mesh(m) => {
-                let from = tris.partition_point(|&(ww, _)| (ww as usize) < w);
-                let to = tris.partition_point(|&(ww, _)| (ww as usize) <= w);
                 let first = self.first_feature(w);
-                m.touches_each(ri, rad, skin, tris[from..to].iter().map(|&(_, t)| t), |local, t| push(first + local, t));
+                m.touches_each(ri, rad, skin, of_wall(tris, w).iter().map(|&(_, t)| t), |local, t| push(first + local, t));
             }
             s => push(f, s.touch(ri, rad)),
         }
@@ -661,6 +650,13 @@ fn axis_span(dom: &crate::Domain, p: Vec3, a: Vec3) -> [f64; 2] {
     }
 }
 
+/// The entries of wall `w` in a sphere's `(wall, triangle)` row (sorted by wall).
+fn of_wall(tris: &[(u32, u32)], w: usize) -> &[(u32, u32)] {
+    let from = tris.partition_point(|&(ww, _)| (ww as usize) < w);
+    let to = tris.partition_point(|&(ww, _)| (ww as usize) <= w);
+    &tris[from..to]
+}
+
 /// Makes directions unit vectors and puts a hole's centre on its plane.
 fn normalise(s: &mut Shape, k: usize) -> Result<(), Error> {
     let unit = |v: &mut Vec3, key: &str| -> Result<(), Error> {
@@ -752,16 +748,6 @@ fn check_wall(w: &Wall, k: usize, dom: &crate::Domain) -> Result<(), Error> {
         }
     }
     Ok(())
-}
-
-#[inline(always)]
-pub(crate) fn add(a: Vec3, b: Vec3) -> Vec3 {
-    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
-}
-
-#[inline(always)]
-pub(crate) fn cross(a: Vec3, b: Vec3) -> Vec3 {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 /// `v` turned by the angle |ω| t about ω (Rodrigues).
