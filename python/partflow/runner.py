@@ -123,6 +123,21 @@ class _Progress:
         sys.stdout.flush()
 
 
+def _rows_up_to(path: Path, columns, t: float) -> list:
+    """A CSV output's header and its rows of time ≤ ``t`` (what a resume keeps); a file that is
+    missing, foreign or damaged is one ScenarioError line."""
+    from .scenario import ScenarioError
+
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(fh))
+        if not rows or rows[0] != list(columns):
+            raise ValueError(f"not a partflow {path.name}")
+        return [rows[0]] + [r for r in rows[1:] if float(r[0]) <= t * (1 + 1e-12)]
+    except (OSError, ValueError, IndexError) as e:
+        raise ScenarioError(f"resume: {path} is damaged ({e})") from None
+
+
 class Runner:
     """Runs a :class:`~partflow.simulation.Simulation` to its end time with its outputs."""
 
@@ -212,19 +227,10 @@ class Runner:
 
     def _check_walls_csv(self, t: float):
         """walls.csv's rows up to ``t`` (a resume rewrites it with them); None without walls."""
-        from .scenario import ScenarioError
 
         if not self.sim.scenario.data.get("walls"):
             return None
-        p = self.out / "walls.csv"
-        try:
-            with open(p, newline="") as fh:
-                rows = list(csv.reader(fh))
-            if not rows or rows[0] != list(self.WALLS_COLUMNS):
-                raise ValueError("not a partflow walls.csv")
-            return [rows[0]] + [r for r in rows[1:] if float(r[0]) <= t * (1 + 1e-12)]
-        except (OSError, ValueError, IndexError) as e:
-            raise ScenarioError(f"resume: {p} is damaged ({e})") from None
+        return _rows_up_to(self.out / "walls.csv", self.WALLS_COLUMNS, t)
 
     def _open_walls(self, t: float, rows):
         p = self.out / "walls.csv"
@@ -254,14 +260,7 @@ class Runner:
         from .scenario import ScenarioError
 
         out = self.out
-        try:
-            with open(out / "series.csv", newline="") as fh:
-                rows = list(csv.reader(fh))
-            if not rows or rows[0] != list(SERIES_COLUMNS):
-                raise ValueError("not a partflow series.csv")
-            kept = [rows[0]] + [r for r in rows[1:] if float(r[0]) <= t * (1 + 1e-12)]
-        except (OSError, ValueError, IndexError) as e:
-            raise ScenarioError(f"resume: {out}/series.csv is damaged ({e})") from None
+        kept = _rows_up_to(out / "series.csv", SERIES_COLUMNS, t)
         if "vtk" in self.formats and (out / "particles.pvd").exists():
             import xml.etree.ElementTree as ET
 
