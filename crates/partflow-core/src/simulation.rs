@@ -967,7 +967,7 @@ impl Simulation {
                     out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), ri, rad, vi, mi, skin, dtb));
                 }
                 if !walls.is_empty() {
-                    let tris = &tri_list[tri_start[i] as usize..tri_start[i + 1] as usize];
+                    let tris = tri_row(tri_start, tri_list, i);
                     for &j in wall_rows.of(i) {
                         walls.contacts(dom, (i as u32, j), (laws, mat), (ri, rad, vi, mi), tris, skin, dtb, &mut out);
                     }
@@ -1259,6 +1259,16 @@ fn wall_pending(walls: &Walls, cs: &[Contact], st: &State, global: &dyn Fn(u32) 
         }
     }
     work
+}
+
+/// Particle `i`'s mesh triangles `(wall, triangle)` in the rows `tri_start`/`tri_list` (none
+/// before the rows are built).
+#[inline]
+fn tri_row<'a>(tri_start: &[u32], tri_list: &'a [(u32, u32)], i: usize) -> &'a [(u32, u32)] {
+    match tri_start.get(i..i + 2) {
+        Some(&[a, b]) => &tri_list[a as usize..b as usize],
+        _ => &[],
+    }
 }
 
 /// `material` must give each of `n` particles one of `nm` materials.

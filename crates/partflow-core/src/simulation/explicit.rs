@@ -411,7 +411,7 @@ impl Simulation {
                 }
                 // the walls (of those within the rows' wider skin) within s_c
                 if let Some(rows) = wall_rows {
-                    let tris = &tri_list[tri_start[i] as usize..tri_start[i + 1] as usize];
+                    let tris = tri_row(tri_start, tri_list, i);
                     for &j in rows.of(i) {
                         if walls.within(j, ri, rad, tris, s_c * slack) {
                             out.push((i as u32, j));
@@ -518,8 +518,7 @@ impl Simulation {
                     if j - WALL >= BOX_FEATURES {
                         // a wall (a mesh: maybe several contacts), each warm-started from its own
                         // predecessor
-                        let tris =
-                            if tri_start.is_empty() { &[][..] } else { &tri_list[tri_start[iu] as usize..tri_start[iu + 1] as usize] };
+                        let tris = tri_row(tri_start, tri_list, iu);
                         let from = out.len();
                         walls.contacts(dom, (i, j), (laws, mat), (ri, rad, st.velocity[iu], m[iu]), tris, skin, dtb, out);
                         let mut keep = from;
