@@ -228,11 +228,20 @@ struct Caches {
     gravity_accel: f64,
 }
 
-/// Most contact sweeps per fixed-point iteration.
-pub const MAX_SWEEPS: u32 = 20;
-/// The contact sweeps stop when no impulse changes by more than `SWEEP_TOL × TOL` of
-/// itself.
+/// Most contact sweeps per fixed-point iteration (a sweep visits only the contacts of the
+/// particles whose impulses changed in the last one, so the late sweeps of a slow cluster
+/// cost that cluster only).
+pub const MAX_SWEEPS: u32 = 200;
+/// A contact's impulse has converged when its last change is at most `SWEEP_TOL × TOL` of
+/// itself, or when it changes the pair's relative velocity by at most
+/// `SWEEP_VEL × SLOP × R_min / Δt`: over the step, a tenth of the overlap the correction
+/// tolerates ([`crate::contact::SLOP`] × R_min). The relative test alone is out of reach in
+/// a resting bed: an impact's impulse spreads through the bed's sticking and sliding contacts
+/// at a rate of ~0.95 per Gauss–Seidel sweep, and 40 % of the solves still had contacts
+/// changing by more than 1e-6 of themselves after 400 sweeps (docs/model.md §4).
 pub const SWEEP_TOL: f64 = 1e-2;
+/// See [`SWEEP_TOL`].
+pub const SWEEP_VEL: f64 = 0.1;
 
 enum Attempt {
     Accepted { iterations: u32, eps: f64, eps0: f64 },
@@ -715,6 +724,11 @@ impl Simulation {
         (0..3).filter(|&a| self.domain.periodic[a]).map(|a| 0.5 * len[a] - reach).fold(f64::INFINITY, f64::min)
     }
 
+    /// The contact sweeps' tolerance for a step of `dt` (see [`SWEEP_TOL`]).
+    pub(crate) fn sweep_tol(&self, dt: f64) -> crate::solver::SweepTol {
+        crate::solver::SweepTol { rel: SWEEP_TOL * self.params.integrator.tol, vel: SWEEP_VEL * crate::contact::SLOP * self.rmin / dt }
+    }
+
     /// The floor of ε_K's denominator, 1e-6 N R_min (a bed at rest does not divide by zero).
     fn eps_floor(&self) -> f64 {
         1e-6 * self.len() as f64 * self.rmin
@@ -801,7 +815,7 @@ impl Simulation {
             // smooth forces (their convergence rate does not improve with a smaller step)
             // The first sweep visits every candidate; isolated contacts (no particle in two)
             // are then solved exactly, and later sweeps visit only the coupled ones.
-            let sweeps = self.cache.sv.solve(&self.state.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, k == 1);
+            let sweeps = self.cache.sv.solve(&self.state.mass, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, k == 1);
             self.count_solve(sweeps);
             let tc = Instant::now();
             {

@@ -15,6 +15,17 @@ use crate::{norm, sub, Vec3};
 /// Contacts a colour needs before its Gauss–Seidel updates run in parallel pieces.
 pub(crate) static PARALLEL_COLOUR_MIN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(4096);
 
+/// When a contact's impulse has converged: its last change is at most `rel` of itself, or
+/// changes the pair's relative velocity by at most `vel` [length/time].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SweepTol {
+    pub rel: f64,
+    pub vel: f64,
+}
+
+/// `Solver::colour_of` of a contact that is not coupled.
+const NO_COLOUR: u8 = u8::MAX;
+
 /// The laws the contacts index (and γ).
 pub(crate) type Law = LawTable;
 
@@ -41,8 +52,18 @@ pub(crate) struct Solver {
     /// Colours taken at each particle (bit c), while colouring.
     taken: Vec<u64>,
     colour: Vec<u8>,
+    /// This sweep's contacts by colour (`work[work_start[c]..work_start[c + 1]]`): the
+    /// coupled contacts of the particles whose impulses changed in the last sweep.
+    work: Vec<u32>,
+    work_start: Vec<u32>,
+    /// Colour of each contact while it is coupled (`NO_COLOUR` otherwise), and whether it is
+    /// already in the next sweep's work.
+    colour_of: Vec<u8>,
+    queued: Vec<bool>,
+    sub_work: Vec<u32>,
+    /// The particles marked in `next_dirty` during a sweep.
+    marked: Vec<u32>,
     ones: Vec<u32>,
-    dirty: Vec<bool>,
     next_dirty: Vec<bool>,
     sub_imp: Vec<(Vec3, Vec3)>,
     /// End-of-step velocity without impulses, per particle [length/time].
@@ -68,7 +89,6 @@ impl Solver {
         self.kcount.resize(n, 0);
         // Gauss-Seidel sweeps need no relaxation: k = 1 for everyone
         self.ones.resize(n, 1);
-        self.dirty.resize(n, false);
         self.next_dirty.resize(n, false);
         for b in [&mut self.v_free, &mut self.imp, &mut self.imp_rest] {
             b.resize(n, [0.0; 3]);
@@ -77,7 +97,12 @@ impl Solver {
 
     /// Bytes of the private scratch (capacities).
     pub fn scratch_bytes(&self) -> usize {
-        4 * self.ones.capacity() + self.dirty.capacity() + self.next_dirty.capacity() + 48 * self.sub_imp.capacity()
+        4 * self.ones.capacity()
+            + self.next_dirty.capacity()
+            + 48 * self.sub_imp.capacity()
+            + 5 * self.work.capacity()
+            + self.colour_of.capacity()
+            + self.queued.capacity()
     }
 
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
@@ -97,46 +122,54 @@ impl Solver {
     /// `first` marks the step's first iteration, whose first sweep decides impact or resting
     /// for the rest of the step. Leaves `imp`/`imp_rest` summed; returns the sweeps done.
     #[allow(clippy::too_many_arguments)]
-    pub fn solve(&mut self, m: &[f64], dt: f64, theta: f64, law: &Law, thr: f64, max_sweeps: u32, first: bool) -> u32 {
-        self.update_contacts(m, dt, theta, law);
+    pub fn solve(&mut self, m: &[f64], dt: f64, theta: f64, law: &Law, tol: SweepTol, max_sweeps: u32, first: bool) -> u32 {
+        let activated = self.update_contacts(m, dt, theta, law, first);
         self.sum_impulses();
         let mut sweeps = 1;
         self.capped = false;
         if first {
             par::update(&mut self.contacts, |_, c| c.frozen = c.active);
+            self.colour_of.clear();
+            self.colour_of.resize(self.contacts.len(), NO_COLOUR);
+            self.queued.resize(self.contacts.len(), false);
         }
-        self.collect_coupled();
+        // the same active contacts as the last solve of this step: the same coupled set
+        if first || activated {
+            self.collect_coupled();
+        }
         if !self.coupled.is_empty() {
-            for &i in &self.touched {
-                self.dirty[i as usize] = true;
-            }
+            self.work.clone_from(&self.by_colour);
+            self.work_start.clone_from(&self.colour_start);
             let mut changing = true;
             for _ in 2..=max_sweeps {
                 sweeps += 1;
-                changing = self.sweep_coupled(m, dt, thr, law);
+                changing = self.sweep_coupled(m, dt, tol, law);
                 if !changing {
                     break;
                 }
             }
             self.capped = changing;
-            for &i in &self.touched {
-                self.dirty[i as usize] = false;
-            }
             self.resum_touched();
         }
         sweeps
     }
 
     /// One Jacobi sweep over the contacts: activation, then the impulse update, each from the
-    /// previous iterate's impulses and this iterate's smooth forces.
-    fn update_contacts(&mut self, m: &[f64], dt: f64, theta: f64, law: &Law) {
+    /// previous iterate's impulses and this iterate's smooth forces. Returns whether a contact
+    /// became active (the per-particle counts are recounted then, and on the `first` solve).
+    fn update_contacts(&mut self, m: &[f64], dt: f64, theta: f64, law: &Law, first: bool) -> bool {
         let (v_free, imp, imp_rest) = (&self.v_free, &self.imp, &self.imp_rest);
+        let activated = std::sync::atomic::AtomicBool::new(false);
         par::update(&mut self.contacts, |_, c| {
             if !c.active {
                 c.active = c.closes(pair_of(c, &|i| v_free[i]), dt, theta);
+                if c.active {
+                    activated.store(true, std::sync::atomic::Ordering::Relaxed);
+                }
             }
         });
-        {
+        let activated = activated.into_inner();
+        if first || activated {
             let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
             par::fill(&mut self.kcount, |i| {
                 list[st[i] as usize..st[i + 1] as usize].iter().filter(|&&e| cs[(e >> 1) as usize].active).count() as u32
@@ -150,11 +183,17 @@ impl Solver {
                 c.change = 0.0;
             }
         });
+        activated
     }
 
     /// The active contacts with a particle in more than one contact (sorted), and their
     /// particles (sorted, unique).
     fn collect_coupled(&mut self) {
+        for &k in &self.coupled {
+            if let Some(c) = self.colour_of.get_mut(k as usize) {
+                *c = NO_COLOUR;
+            }
+        }
         let kc = &self.kcount;
         self.coupled.clear();
         for (k, c) in self.contacts.iter().enumerate() {
@@ -206,6 +245,7 @@ impl Solver {
         for (t, &k) in self.coupled.iter().enumerate() {
             let col = self.colour[t] as usize;
             self.by_colour[next[col] as usize] = k;
+            self.colour_of[k as usize] = col as u8;
             next[col] += 1;
         }
     }
@@ -216,8 +256,7 @@ impl Solver {
     /// not depend on the order or the thread count; colour 63, the overflow, one by one). A
     /// contact whose impulse changes by more than `thr` of itself marks its particles for the
     /// next sweep; returns whether any did.
-    fn sweep_coupled(&mut self, m: &[f64], dt: f64, thr: f64, law: &Law) -> bool {
-        let again = std::sync::atomic::AtomicBool::new(false);
+    fn sweep_coupled(&mut self, m: &[f64], dt: f64, tol: SweepTol, law: &Law) -> bool {
         let ncol = self.colour_start.len().saturating_sub(1);
         let (contacts, imp, imp_rest, next_dirty) = (
             Shared(self.contacts.as_mut_ptr()),
@@ -225,31 +264,28 @@ impl Solver {
             Shared(self.imp_rest.as_mut_ptr()),
             Shared(self.next_dirty.as_mut_ptr()),
         );
-        let (v_free, ones, dirty) = (&self.v_free, &self.ones, &self.dirty);
+        let (v_free, ones) = (&self.v_free, &self.ones);
         let (nc, np) = (self.contacts.len(), self.imp.len());
         // SAFETY (every access below): indices are in range (k < nc, particles < np); within
         // one colour each contact and each particle is touched by one update only, and the
         // colours run one after the other
-        let update = |k: usize| {
+        let update = |k: usize, marked: &mut Vec<u32>| {
             debug_assert!(k < nc);
             let c = unsafe { &mut *contacts.at(k) };
             let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
             debug_assert!(i < np && (wall || j < np));
-            if !(dirty[i] || (!wall && dirty[j])) {
-                return;
-            }
             let (p_old, rest_old) = (c.impulse(), c.resting);
             // (read element by element: other tasks write other particles' sums meanwhile)
             update_one(c, m, v_free, |p| unsafe { *imp.at(p) }, |p| unsafe { *imp_rest.at(p) }, ones, dt, law);
             let (p_new, rest_new) = (c.impulse(), c.resting);
-            if c.change > thr * norm(p_new) {
-                unsafe {
-                    *next_dirty.at(i) = true;
-                    if !wall {
-                        *next_dirty.at(j) = true;
+            if c.change > tol.rel * norm(p_new) && c.change > tol.vel * c.m_eff {
+                for p in [i, j].into_iter().take(if wall { 1 } else { 2 }) {
+                    let flag = unsafe { &mut *next_dirty.at(p) };
+                    if !*flag {
+                        *flag = true;
+                        marked.push(p as u32);
                     }
                 }
-                again.store(true, std::sync::atomic::Ordering::Relaxed);
             }
             let dp = sub(p_new, p_old);
             let dr = sub(if rest_new { p_new } else { [0.0; 3] }, if rest_old { p_old } else { [0.0; 3] });
@@ -268,10 +304,13 @@ impl Solver {
                 }
             }
         };
+        let mut marked = std::mem::take(&mut self.marked);
+        marked.clear();
         for col in 0..ncol {
-            let list = &self.by_colour[self.colour_start[col] as usize..self.colour_start[col + 1] as usize];
-            if col == 63 {
-                list.iter().for_each(|&k| update(k as usize));
+            let list = &self.work[self.work_start[col] as usize..self.work_start[col + 1] as usize];
+            let split = list.len() >= PARALLEL_COLOUR_MIN.load(std::sync::atomic::Ordering::Relaxed);
+            if col == 63 || !split {
+                list.iter().for_each(|&k| update(k as usize, &mut marked));
                 continue;
             }
             // a contact update is ~50 ns: pieces of 64, in parallel only from PARALLEL_COLOUR_MIN
@@ -279,20 +318,64 @@ impl Solver {
             // colours of a few hundred contacts split, 0.8x, the start and end of each
             // colour's parallel loop outweighing its work; from 4,096, 1.0x)
             const PIECE: usize = 64;
-            let mut pieces = vec![(); list.len().div_ceil(PIECE)];
-            let split = list.len() >= PARALLEL_COLOUR_MIN.load(std::sync::atomic::Ordering::Relaxed);
-            par::update_blocks(&mut pieces, if split { usize::MAX } else { 0 }, |t, _| {
+            let mut pieces = vec![Vec::new(); list.len().div_ceil(PIECE)];
+            par::update_blocks(&mut pieces, usize::MAX, |t, buf| {
                 for &k in &list[t * PIECE..((t + 1) * PIECE).min(list.len())] {
-                    update(k as usize);
+                    update(k as usize, buf);
                 }
             });
+            for b in &pieces {
+                marked.extend_from_slice(b);
+            }
         }
-        for &i in &self.touched {
+        self.marked = marked;
+        if self.marked.is_empty() {
+            false
+        } else {
+            self.next_work();
+            true
+        }
+    }
+
+    /// The next sweep's work: the coupled contacts of the `marked` particles (it clears their
+    /// `next_dirty`), by colour; the overflow colour in ascending order, as it is swept
+    /// one by one.
+    fn next_work(&mut self) {
+        let ncol = self.colour_start.len() - 1;
+        let mut counts = [0u32; 64];
+        self.work.clear();
+        for &i in &self.marked {
             let i = i as usize;
-            self.dirty[i] = self.next_dirty[i];
             self.next_dirty[i] = false;
+            for &e in &self.pc_list[self.pc_start[i] as usize..self.pc_start[i + 1] as usize] {
+                let k = (e >> 1) as usize;
+                let col = self.colour_of[k];
+                if col != NO_COLOUR && !self.queued[k] {
+                    self.queued[k] = true;
+                    counts[col as usize] += 1;
+                    self.work.push(k as u32);
+                }
+            }
         }
-        again.into_inner()
+        self.work_start.clear();
+        self.work_start.push(0);
+        for &c in &counts[..ncol] {
+            let last = *self.work_start.last().unwrap();
+            self.work_start.push(last + c);
+        }
+        let mut next: [u32; 64] = [0; 64];
+        next[..ncol].copy_from_slice(&self.work_start[..ncol]);
+        self.sub_work.resize(self.work.len(), 0);
+        for &k in &self.work {
+            self.queued[k as usize] = false;
+            let col = self.colour_of[k as usize] as usize;
+            self.sub_work[next[col] as usize] = k;
+            next[col] += 1;
+        }
+        std::mem::swap(&mut self.work, &mut self.sub_work);
+        if ncol == 64 {
+            self.work[self.work_start[63] as usize..].sort_unstable();
+        }
     }
 
     /// Re-sums the impulses of the touched particles exactly, in contact order.

@@ -106,7 +106,8 @@ fn periodic_gas_conserves_momentum_and_elastic_energy() {
 }
 
 /// A bed of spheres poured into a box settles under gravity: it comes to rest, overlaps stay
-/// below 1% of the radius and do not creep, and the ledger closes.
+/// below 1% of the radius and do not creep, the ledger closes, and the contact solves
+/// converge (at most 1 % of them stop at the sweep cap).
 #[test]
 fn dense_bed_comes_to_rest() {
     let dom = open_box(0.2);
@@ -153,6 +154,8 @@ fn dense_bed_comes_to_rest() {
     assert!(vmax < 1e-3, "bed not at rest: vmax {vmax}");
     assert!(r2.obs.kinetic_energy < 1e-9 * e0.abs().max(1.0), "kinetic energy {}", r2.obs.kinetic_energy);
     assert!((r2.total() - e0).abs() < 1e-2 * (r2.dissipated()), "ledger imbalance {} of dissipated {}", r2.total() - e0, r2.dissipated());
+    assert!(sim.solves_total > 1000, "solves {}", sim.solves_total);
+    assert!(100 * sim.solves_capped <= sim.solves_total, "{} of {} solves at the cap", sim.solves_capped, sim.solves_total);
 }
 
 /// The cell list finds exactly the pairs brute force finds, with periodic images,

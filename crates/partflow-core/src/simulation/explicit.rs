@@ -287,7 +287,7 @@ impl Simulation {
         self.scan_contacts(dt, skin, dt * (vmax + dt * amax), phi, theta);
         self.localize(dt, phi);
         self.cache.sv.sum_impulses();
-        let sweeps = self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, true);
+        let sweeps = self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, true);
         self.count_solve(sweeps);
         let (mut finite, mut max_contact) = self.contact_moves(dt, theta);
         let (mut iterations, mut eps, mut eps0) = (1, 0.0, 0.0);
@@ -300,7 +300,7 @@ impl Simulation {
             if !den.is_finite() {
                 finite = false;
             } else if eps0 > ip.tol && ip.target_iterations >= 2 {
-                let sweeps = self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, SWEEP_TOL * ip.tol, MAX_SWEEPS, false);
+                let sweeps = self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, false);
                 self.count_solve(sweeps);
                 (finite, max_contact) = self.contact_moves(dt, theta);
                 (iterations, eps) = (2, 0.0);
