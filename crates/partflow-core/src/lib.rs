@@ -49,12 +49,12 @@ pub fn on_team<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     par::on_worker(f)
 }
 
-/// Sets how many contacts a colour of the Gauss–Seidel sweeps needs before it runs in parallel
-/// pieces (default 4096). For tests that check the parallel path on small systems; results
+/// Sets how many contacts a phase of the Gauss–Seidel sweeps needs before its groups run in
+/// parallel (default 4096). For tests that check the parallel path on small systems; results
 /// never depend on it.
 #[doc(hidden)]
-pub fn set_parallel_colour_min(contacts: usize) {
-    solver::PARALLEL_COLOUR_MIN.store(contacts, std::sync::atomic::Ordering::Relaxed);
+pub fn set_parallel_sweep_min(contacts: usize) {
+    solver::PARALLEL_SWEEP_MIN.store(contacts, std::sync::atomic::Ordering::Relaxed);
 }
 
 /// A 3-vector `[x, y, z]`.

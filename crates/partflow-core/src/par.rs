@@ -182,7 +182,7 @@ where
 }
 
 /// A pointer to the elements of a slice that tasks on several threads index disjointly
-/// (here, and in the solver's colour sweeps).
+/// (here, and in the solver's grouped sweeps).
 pub(crate) struct Shared<T>(pub(crate) *mut T);
 
 // SAFETY: only used to hand disjoint elements to tasks (see the callers)

@@ -815,7 +815,8 @@ impl Simulation {
             // smooth forces (their convergence rate does not improve with a smaller step)
             // The first sweep visits every candidate; isolated contacts (no particle in two)
             // are then solved exactly, and later sweeps visit only the coupled ones.
-            let sweeps = self.cache.sv.solve(&self.state.mass, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, k == 1);
+            let sweeps =
+                self.cache.sv.solve(&self.state.mass, &self.state.position, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, k == 1);
             self.count_solve(sweeps);
             let tc = Instant::now();
             {

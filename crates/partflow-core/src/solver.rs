@@ -1,6 +1,7 @@
 //! The contact sub-problem of one step: the candidate contacts, the per-particle contact rows,
 //! the impulse sums, and the sweeps that converge the impulses (one projected-Jacobi sweep
-//! over every contact, then Gauss–Seidel sweeps over the coupled ones).
+//! over every contact, then Gauss–Seidel sweeps over the coupled ones, in slab groups that
+//! run in parallel; each sweep visits only the contacts of particles the last one changed).
 //!
 //! Particle indices here are those of the arrays handed in (`mass`, `v_free`): the general
 //! pipeline passes the whole state, the explicit fast path a compact copy of only the
@@ -12,8 +13,8 @@ use crate::law::LawTable;
 use crate::par::{self, Shared};
 use crate::{norm, sub, Vec3};
 
-/// Contacts a colour needs before its Gauss–Seidel updates run in parallel pieces.
-pub(crate) static PARALLEL_COLOUR_MIN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(4096);
+/// Contacts a phase of a sweep needs before its groups run in parallel.
+pub(crate) static PARALLEL_SWEEP_MIN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(4096);
 
 /// When a contact's impulse has converged: its last change is at most `rel` of itself, or
 /// changes the pair's relative velocity by at most `vel` [length/time].
@@ -23,8 +24,12 @@ pub(crate) struct SweepTol {
     pub vel: f64,
 }
 
-/// `Solver::colour_of` of a contact that is not coupled.
-const NO_COLOUR: u8 = u8::MAX;
+/// `Solver::group_of` of a contact that is not coupled.
+const NO_GROUP: u16 = u16::MAX;
+
+/// Touched particles per slab (at most [`MAX_SLABS`]; one slab below twice this).
+const SLAB_PARTICLES: usize = 512;
+const MAX_SLABS: usize = 64;
 
 /// The laws the contacts index (and γ).
 pub(crate) type Law = LawTable;
@@ -44,25 +49,28 @@ pub(crate) struct Solver {
     pub coupled: Vec<u32>,
     /// Particles of the coupled contacts (sorted, unique).
     pub touched: Vec<u32>,
-    /// The coupled contacts by colour (`by_colour[colour_start[c]..colour_start[c + 1]]`,
-    /// ascending): no two contacts of a colour share a particle, so a colour's updates are
-    /// independent and may run in any order, on any number of threads.
-    by_colour: Vec<u32>,
-    colour_start: Vec<u32>,
-    /// Colours taken at each particle (bit c), while colouring.
-    taken: Vec<u64>,
-    colour: Vec<u8>,
-    /// This sweep's contacts by colour (`work[work_start[c]..work_start[c + 1]]`): the
+    /// The coupled contacts by group (`by_group[group_start[g]..group_start[g + 1]]`, in
+    /// contact order); see [`Solver::group`].
+    by_group: Vec<u32>,
+    group_start: Vec<u32>,
+    /// The groups of each phase: `phase_start[p]..phase_start[p + 1]`.
+    phase_start: [usize; 5],
+    /// Slab of each touched particle, while grouping.
+    slab: Vec<u16>,
+    /// This sweep's contacts by group (`work[work_start[g]..work_start[g + 1]]`): the
     /// coupled contacts of the particles whose impulses changed in the last sweep.
     work: Vec<u32>,
     work_start: Vec<u32>,
-    /// Colour of each contact while it is coupled (`NO_COLOUR` otherwise), and whether it is
+    /// Group of each contact while it is coupled (`NO_GROUP` otherwise), and whether it is
     /// already in the next sweep's work.
-    colour_of: Vec<u8>,
+    group_of: Vec<u16>,
     queued: Vec<bool>,
     sub_work: Vec<u32>,
-    /// The particles marked in `next_dirty` during a sweep.
+    counts: Vec<u32>,
+    /// The particles marked in the last sweep, in update order.
     marked: Vec<u32>,
+    /// Per group, the particles its updates marked in `next_dirty` during a sweep.
+    marks: Vec<Vec<u32>>,
     ones: Vec<u32>,
     next_dirty: Vec<bool>,
     sub_imp: Vec<(Vec3, Vec3)>,
@@ -101,7 +109,7 @@ impl Solver {
             + self.next_dirty.capacity()
             + 48 * self.sub_imp.capacity()
             + 5 * self.work.capacity()
-            + self.colour_of.capacity()
+            + 2 * self.group_of.capacity()
             + self.queued.capacity()
     }
 
@@ -122,24 +130,24 @@ impl Solver {
     /// `first` marks the step's first iteration, whose first sweep decides impact or resting
     /// for the rest of the step. Leaves `imp`/`imp_rest` summed; returns the sweeps done.
     #[allow(clippy::too_many_arguments)]
-    pub fn solve(&mut self, m: &[f64], dt: f64, theta: f64, law: &Law, tol: SweepTol, max_sweeps: u32, first: bool) -> u32 {
+    pub fn solve(&mut self, m: &[f64], pos: &[Vec3], dt: f64, theta: f64, law: &Law, tol: SweepTol, max_sweeps: u32, first: bool) -> u32 {
         let activated = self.update_contacts(m, dt, theta, law, first);
         self.sum_impulses();
         let mut sweeps = 1;
         self.capped = false;
         if first {
             par::update(&mut self.contacts, |_, c| c.frozen = c.active);
-            self.colour_of.clear();
-            self.colour_of.resize(self.contacts.len(), NO_COLOUR);
+            self.group_of.clear();
+            self.group_of.resize(self.contacts.len(), NO_GROUP);
             self.queued.resize(self.contacts.len(), false);
         }
         // the same active contacts as the last solve of this step: the same coupled set
         if first || activated {
-            self.collect_coupled();
+            self.collect_coupled(pos);
         }
         if !self.coupled.is_empty() {
-            self.work.clone_from(&self.by_colour);
-            self.work_start.clone_from(&self.colour_start);
+            self.work.clone_from(&self.by_group);
+            self.work_start.clone_from(&self.group_start);
             let mut changing = true;
             for _ in 2..=max_sweeps {
                 sweeps += 1;
@@ -187,11 +195,11 @@ impl Solver {
     }
 
     /// The active contacts with a particle in more than one contact (sorted), and their
-    /// particles (sorted, unique).
-    fn collect_coupled(&mut self) {
+    /// particles (sorted, unique), then their [groups](Solver::group).
+    fn collect_coupled(&mut self, pos: &[Vec3]) {
         for &k in &self.coupled {
-            if let Some(c) = self.colour_of.get_mut(k as usize) {
-                *c = NO_COLOUR;
+            if let Some(g) = self.group_of.get_mut(k as usize) {
+                *g = NO_GROUP;
             }
         }
         let kc = &self.kcount;
@@ -211,53 +219,88 @@ impl Solver {
         }
         self.touched.sort_unstable();
         self.touched.dedup();
-        // Greedy colouring in contact order: each contact takes the lowest colour free at
-        // both its particles (at most 63; the rest share colour 63, swept one by one).
-        self.taken.resize(self.kcount.len(), 0);
-        self.colour.clear();
-        let mut counts = [0u32; 64];
-        for &k in &self.coupled {
-            let c = &self.contacts[k as usize];
-            let (i, j) = (c.i as usize, c.j as usize);
-            let used = self.taken[i] | if c.is_wall() { 0 } else { self.taken[j] };
-            let col = (used.trailing_ones() as usize).min(63);
-            if col < 63 {
-                self.taken[i] |= 1 << col;
-                if !c.is_wall() {
-                    self.taken[j] |= 1 << col;
+        self.group(pos);
+    }
+
+    /// Splits the coupled contacts into groups swept one after the other within a group (in
+    /// contact order) and in parallel across the groups of a phase. The touched particles are
+    /// cut into B slabs of about equal counts across the widest axis of their extent
+    /// (B from their count only, never from the threads: the result is the same on any
+    /// number). Phase 0: the contacts within each slab; phase 1: those across boundaries
+    /// 0|1, 2|3, …; phase 2: across 1|2, 3|4, …; phase 3 (one group): any contact spanning
+    /// more than one boundary. No two groups of a phase share a particle.
+    fn group(&mut self, pos: &[Vec3]) {
+        let nslab = (self.touched.len() / SLAB_PARTICLES).clamp(1, MAX_SLABS);
+        self.slab.resize(self.kcount.len(), 0);
+        if nslab > 1 {
+            let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+            for &i in &self.touched {
+                let r = pos[i as usize];
+                for a in 0..3 {
+                    lo[a] = lo[a].min(r[a]);
+                    hi[a] = hi[a].max(r[a]);
                 }
             }
-            self.colour.push(col as u8);
-            counts[col] += 1;
+            let axis = (0..3).fold(0, |b, a| if hi[a] - lo[a] > hi[b] - lo[b] { a } else { b });
+            // equal counts from a histogram of 16 bins per slab
+            let nbin = 16 * nslab;
+            let w = (hi[axis] - lo[axis]).max(f64::MIN_POSITIVE) / nbin as f64;
+            let bin = |i: u32| (((pos[i as usize][axis] - lo[axis]) / w) as usize).min(nbin - 1);
+            let mut count = vec![0usize; nbin];
+            for &i in &self.touched {
+                count[bin(i)] += 1;
+            }
+            let (mut slab_of_bin, mut seen) = (vec![0u16; nbin], 0usize);
+            for b in 0..nbin {
+                slab_of_bin[b] = ((seen * nslab) / self.touched.len()).min(nslab - 1) as u16;
+                seen += count[b];
+            }
+            for &i in &self.touched {
+                self.slab[i as usize] = slab_of_bin[bin(i)];
+            }
+        } else {
+            for &i in &self.touched {
+                self.slab[i as usize] = 0;
+            }
         }
-        for &i in &self.touched {
-            self.taken[i as usize] = 0;
+        let (even, odd) = (nslab / 2, (nslab - 1) / 2);
+        self.phase_start = [0, nslab, nslab + even, nslab + even + odd, nslab + even + odd + 1];
+        let ngroup = self.phase_start[4];
+        let mut counts = vec![0u32; ngroup];
+        for &k in &self.coupled {
+            let c = &self.contacts[k as usize];
+            let si = self.slab[c.i as usize] as usize;
+            let sj = if c.is_wall() { si } else { self.slab[c.j as usize] as usize };
+            let g = match si.abs_diff(sj) {
+                0 => si,
+                1 if si.min(sj) % 2 == 0 => nslab + si.min(sj) / 2,
+                1 => nslab + even + si.min(sj) / 2,
+                _ => ngroup - 1,
+            };
+            self.group_of[k as usize] = g as u16;
+            counts[g] += 1;
         }
-        let ncol = counts.iter().rposition(|&x| x > 0).map_or(0, |c| c + 1);
-        self.colour_start.clear();
-        self.colour_start.push(0);
-        for &k in &counts[..ncol] {
-            let last = *self.colour_start.last().unwrap();
-            self.colour_start.push(last + k);
+        self.group_start.clear();
+        self.group_start.push(0);
+        for &c in &counts {
+            let last = *self.group_start.last().unwrap();
+            self.group_start.push(last + c);
         }
-        self.by_colour.resize(self.coupled.len(), 0);
-        let mut next: Vec<u32> = self.colour_start[..ncol].to_vec();
-        for (t, &k) in self.coupled.iter().enumerate() {
-            let col = self.colour[t] as usize;
-            self.by_colour[next[col] as usize] = k;
-            self.colour_of[k as usize] = col as u8;
-            next[col] += 1;
+        self.by_group.resize(self.coupled.len(), 0);
+        let mut next: Vec<u32> = self.group_start[..ngroup].to_vec();
+        for &k in &self.coupled {
+            let g = self.group_of[k as usize] as usize;
+            self.by_group[next[g] as usize] = k;
+            next[g] += 1;
         }
     }
 
-    /// One Gauss–Seidel sweep over the coupled contacts that touch a particle whose impulse
-    /// changed in the last sweep, colour by colour (each contact sees the impulses of the
-    /// colours before its own; within a colour no two share a particle, so the result does
-    /// not depend on the order or the thread count; colour 63, the overflow, one by one). A
-    /// contact whose impulse changes by more than `thr` of itself marks its particles for the
-    /// next sweep; returns whether any did.
+    /// One Gauss–Seidel sweep over this sweep's work, phase by phase (each contact sees
+    /// every update before it in its group and in the phases before; the groups of a phase
+    /// share no particle, so the result does not depend on the thread count). A contact that
+    /// has not converged ([`SweepTol`]) marks its particles for the next sweep; returns
+    /// whether any did.
     fn sweep_coupled(&mut self, m: &[f64], dt: f64, tol: SweepTol, law: &Law) -> bool {
-        let ncol = self.colour_start.len().saturating_sub(1);
         let (contacts, imp, imp_rest, next_dirty) = (
             Shared(self.contacts.as_mut_ptr()),
             Shared(self.imp.as_mut_ptr()),
@@ -266,9 +309,9 @@ impl Solver {
         );
         let (v_free, ones) = (&self.v_free, &self.ones);
         let (nc, np) = (self.contacts.len(), self.imp.len());
-        // SAFETY (every access below): indices are in range (k < nc, particles < np); within
-        // one colour each contact and each particle is touched by one update only, and the
-        // colours run one after the other
+        // SAFETY (every access below): indices are in range (k < nc, particles < np); the
+        // groups of a phase share no contact and no particle, and the phases run one after
+        // the other
         let update = |k: usize, marked: &mut Vec<u32>| {
             debug_assert!(k < nc);
             let c = unsafe { &mut *contacts.at(k) };
@@ -304,31 +347,33 @@ impl Solver {
                 }
             }
         };
-        let mut marked = std::mem::take(&mut self.marked);
-        marked.clear();
-        for col in 0..ncol {
-            let list = &self.work[self.work_start[col] as usize..self.work_start[col + 1] as usize];
-            let split = list.len() >= PARALLEL_COLOUR_MIN.load(std::sync::atomic::Ordering::Relaxed);
-            if col == 63 || !split {
-                list.iter().for_each(|&k| update(k as usize, &mut marked));
+        let ngroup = self.phase_start[4];
+        let mut marks = std::mem::take(&mut self.marks);
+        marks.resize_with(ngroup, Vec::new);
+        let (work, ws) = (&self.work, &self.work_start);
+        let min = PARALLEL_SWEEP_MIN.load(std::sync::atomic::Ordering::Relaxed);
+        for ph in 0..4 {
+            let (g0, g1) = (self.phase_start[ph], self.phase_start[ph + 1]);
+            let size = (ws[g1] - ws[g0]) as usize;
+            if size == 0 {
                 continue;
             }
-            // a contact update is ~50 ns: pieces of 64, in parallel only from PARALLEL_COLOUR_MIN
-            // contacts (measured, a settling bed of 2,197 spheres, 2 threads against 1: with
-            // colours of a few hundred contacts split, 0.8x, the start and end of each
-            // colour's parallel loop outweighing its work; from 4,096, 1.0x)
-            const PIECE: usize = 64;
-            let mut pieces = vec![Vec::new(); list.len().div_ceil(PIECE)];
-            par::update_blocks(&mut pieces, usize::MAX, |t, buf| {
-                for &k in &list[t * PIECE..((t + 1) * PIECE).min(list.len())] {
+            // a contact update is ~25 ns; a phase's parallel loop costs a few microseconds
+            // to start and end
+            let par = g1 - g0 > 1 && size >= min;
+
+            par::update_blocks(&mut marks[g0..g1], if par { usize::MAX } else { 0 }, |t, buf| {
+                buf.clear();
+                let g = g0 + t;
+                for &k in &work[ws[g] as usize..ws[g + 1] as usize] {
                     update(k as usize, buf);
                 }
             });
-            for b in &pieces {
-                marked.extend_from_slice(b);
+            for b in &marks[g0..g1] {
+                self.marked.extend_from_slice(b);
             }
         }
-        self.marked = marked;
+        self.marks = marks;
         if self.marked.is_empty() {
             false
         } else {
@@ -337,45 +382,44 @@ impl Solver {
         }
     }
 
-    /// The next sweep's work: the coupled contacts of the `marked` particles (it clears their
-    /// `next_dirty`), by colour; the overflow colour in ascending order, as it is swept
-    /// one by one.
+    /// The next sweep's work: the coupled contacts of the `marked` particles (it clears
+    /// them and their `next_dirty`), by group, in the order they were marked.
     fn next_work(&mut self) {
-        let ncol = self.colour_start.len() - 1;
-        let mut counts = [0u32; 64];
+        let ngroup = self.phase_start[4];
+        self.counts.clear();
+        self.counts.resize(ngroup, 0);
         self.work.clear();
         for &i in &self.marked {
             let i = i as usize;
             self.next_dirty[i] = false;
             for &e in &self.pc_list[self.pc_start[i] as usize..self.pc_start[i + 1] as usize] {
                 let k = (e >> 1) as usize;
-                let col = self.colour_of[k];
-                if col != NO_COLOUR && !self.queued[k] {
+                let g = self.group_of[k];
+                if g != NO_GROUP && !self.queued[k] {
                     self.queued[k] = true;
-                    counts[col as usize] += 1;
+                    self.counts[g as usize] += 1;
                     self.work.push(k as u32);
                 }
             }
         }
+        self.marked.clear();
         self.work_start.clear();
         self.work_start.push(0);
-        for &c in &counts[..ncol] {
+        for g in 0..ngroup {
             let last = *self.work_start.last().unwrap();
-            self.work_start.push(last + c);
+            self.work_start.push(last + self.counts[g]);
         }
-        let mut next: [u32; 64] = [0; 64];
-        next[..ncol].copy_from_slice(&self.work_start[..ncol]);
+        for g in 0..ngroup {
+            self.counts[g] = self.work_start[g];
+        }
         self.sub_work.resize(self.work.len(), 0);
         for &k in &self.work {
             self.queued[k as usize] = false;
-            let col = self.colour_of[k as usize] as usize;
-            self.sub_work[next[col] as usize] = k;
-            next[col] += 1;
+            let g = self.group_of[k as usize] as usize;
+            self.sub_work[self.counts[g] as usize] = k;
+            self.counts[g] += 1;
         }
         std::mem::swap(&mut self.work, &mut self.sub_work);
-        if ncol == 64 {
-            self.work[self.work_start[63] as usize..].sort_unstable();
-        }
     }
 
     /// Re-sums the impulses of the touched particles exactly, in contact order.

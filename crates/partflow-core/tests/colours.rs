@@ -1,5 +1,6 @@
-//! The coloured Gauss–Seidel sweeps split into parallel pieces give the serial result bit for
-//! bit. (Colours run in parallel only from 4,096 contacts; here the threshold is lowered so
+//! The grouped Gauss–Seidel sweeps (slabs, then the contacts across their boundaries) run in
+//! parallel give the serial result bit for bit. (A phase runs its groups in parallel only from
+//! 4,096 contacts; here the threshold is lowered so
 //! that a dense stack small enough for a test takes the parallel path.)
 mod common;
 use common::*;
@@ -7,8 +8,8 @@ use partflow_core::*;
 
 #[cfg(feature = "parallel")]
 #[test]
-fn coloured_sweeps_split_in_pieces_agree_bitwise() {
-    set_parallel_colour_min(64);
+fn grouped_sweeps_in_parallel_agree_bitwise() {
+    set_parallel_sweep_min(64);
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {

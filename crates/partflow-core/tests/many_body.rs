@@ -402,8 +402,8 @@ fn generation_is_the_same_on_any_thread_count() {
 }
 
 /// A touching cubic stack settling under gravity with friction: ~8,000 coupled contacts, so
-/// the Gauss–Seidel colours are swept in parallel pieces; 1, 2 and 3 threads give the same
-/// bits.
+/// the Gauss–Seidel sweeps run their slab groups in parallel; 1, 2 and 3 threads give the
+/// same bits.
 #[cfg(feature = "parallel")]
 #[test]
 fn dense_stack_serial_and_parallel_agree_bitwise() {

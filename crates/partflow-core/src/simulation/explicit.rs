@@ -74,8 +74,9 @@ pub(crate) struct Scratch {
     local: Vec<u32>,
     /// Compact → global index.
     glob: Vec<u32>,
-    /// Masses of the compact particles.
+    /// Masses and start positions of the compact particles.
     mass: Vec<f64>,
+    pos: Vec<Vec3>,
     /// End-of-step velocity and (unwrapped) position of the compact particles.
     v_end: Vec<Vec3>,
     r_end: Vec<Vec3>,
@@ -287,7 +288,8 @@ impl Simulation {
         self.scan_contacts(dt, skin, dt * (vmax + dt * amax), phi, theta);
         self.localize(dt, phi);
         self.cache.sv.sum_impulses();
-        let sweeps = self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, true);
+        let sweeps =
+            self.cache.sv.solve(&self.cache.fast.mass, &self.cache.fast.pos, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, true);
         self.count_solve(sweeps);
         let (mut finite, mut max_contact) = self.contact_moves(dt, theta);
         let (mut iterations, mut eps, mut eps0) = (1, 0.0, 0.0);
@@ -300,7 +302,16 @@ impl Simulation {
             if !den.is_finite() {
                 finite = false;
             } else if eps0 > ip.tol && ip.target_iterations >= 2 {
-                let sweeps = self.cache.sv.solve(&self.cache.fast.mass, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, false);
+                let sweeps = self.cache.sv.solve(
+                    &self.cache.fast.mass,
+                    &self.cache.fast.pos,
+                    dt,
+                    theta,
+                    &self.laws,
+                    self.sweep_tol(dt),
+                    MAX_SWEEPS,
+                    false,
+                );
                 self.count_solve(sweeps);
                 (finite, max_contact) = self.contact_moves(dt, theta);
                 (iterations, eps) = (2, 0.0);
@@ -601,6 +612,8 @@ impl Simulation {
         let f0 = if self.forces.gravity_only() { None } else { Some(&self.cache.f0[..]) };
         fs.mass.clear();
         fs.mass.extend(fs.glob.iter().map(|&p| st.mass[p as usize]));
+        fs.pos.clear();
+        fs.pos.extend(fs.glob.iter().map(|&p| st.position[p as usize]));
         self.cache.sv.index(fs.glob.len());
         for (l, &p) in fs.glob.iter().enumerate() {
             let p = p as usize;
