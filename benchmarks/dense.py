@@ -1,6 +1,7 @@
 """The dense side-by-side: a settling bed, partflow against LAMMPS (GRANULAR).
 
     python benchmarks/dense.py [--rounds 1] [--out benchmarks/RESULTS.md]
+    python benchmarks/dense.py --beds 2197 100000 [--out benchmarks/RESULTS.md]
 
 2,197 spheres (radius uniform in [4, 6] mm, density 2500) dropped at 0.5 m/s from the upper
 part of a walled 0.25 × 0.25 × 0.4 m box under gravity, e = 0.6, μ = 0.4, no near-field,
@@ -11,6 +12,12 @@ array outputs, on 1 and on 2 threads. Compared: CPU time (user + system) and wal
 whole processes, and the settled beds (median and 95th percentile of the centres' heights),
 partflow's contact solves and how many stopped at their sweep cap. Appends a section to
 ``--out`` (default: print it).
+
+``--beds``: the cost per particle-step of settled beds (1 thread). 2,197 is the bed above;
+a larger count is a lattice fill (face-centred cubic from the floor, radii 4–6 mm) of a box
+sqrt(N / 10^5) m wide, which collapses and settles under gravity. Each bed runs to
+``--settle`` s, then resumes for ``--measure`` s more; the resumed part is the one timed
+(the simulation loop's wall time over particles × steps).
 """
 
 from __future__ import annotations
@@ -134,15 +141,108 @@ def run_partflow(work: Path, threads: int):
     }
 
 
+BED = """[run]
+t_end = {t_end}
+record_every = {t_end}
+[domain]
+upper = [{w}, {w}, 0.3]
+[forces]
+gravity = [0, 0, -9.81]
+[contact]
+restitution = 0.6
+friction_static = 0.4
+friction_dynamic = 0.4
+[output]
+formats = []
+[[particles]]
+count = {n}
+arrangement = "lattice"
+region = {{ lower = [0, 0, 0], upper = [{w}, {w}, 0.3] }}
+radius = [0.004, 0.006]
+density = 2500
+"""
+
+
+def settled_cost(work: Path, n: int, t_settle: float, t_measure: float) -> dict:
+    """Settle a bed of n spheres to t_settle, resume it for t_measure; the resumed part's cost."""
+    d = work / f"bed{n}"
+    d.mkdir()
+    if n == 2197:
+        text = SCENARIO.replace("t_end = 0.4", f"t_end = {t_settle}")
+    else:
+        text = BED.format(n=n, w=round((n / 1e5) ** 0.5, 6), t_end=t_settle)
+    (d / "s.toml").write_text(text)
+    env = dict(os.environ, RAYON_NUM_THREADS="1")
+    out = d / "out"
+    subprocess.run([sys.executable, "-m", "partflow", "run", str(d / "s.toml"), "--out", str(out), "-q"], env=env, check=True)
+    s0 = json.loads((out / "summary.json").read_text())
+    subprocess.run([sys.executable, "-m", "partflow", "resume", str(out), "--t-end", str(t_settle + t_measure), "-q"], env=env, check=True)
+    s1 = json.loads((out / "summary.json").read_text())
+    steps = s1["steps"] - s0["steps"]
+    solves = s1["contact_solves"] - s0["contact_solves"]
+    sweeps = s1["contact_sweeps_per_solve"] * s1["contact_solves"] - s0["contact_sweeps_per_solve"] * s0["contact_solves"]
+    loop = s1["wall_time_s"] - s0["wall_time_s"]
+    return {
+        "n": n,
+        "settle_loop": s0["wall_time_s"],
+        "settle_capped": (s0["contact_solves_capped"], s0["contact_solves"]),
+        "steps": steps,
+        "loop": loop,
+        "ns": 1e9 * loop / (n * steps),
+        "capped": (s1["contact_solves_capped"] - s0["contact_solves_capped"], solves),
+        "sweeps": sweeps / max(solves, 1),
+        "iterations": (s1["mean_iterations"] * s1["steps"] - s0["mean_iterations"] * s0["steps"]) / steps,
+    }
+
+
+def beds(args):
+    work = Path(tempfile.mkdtemp())
+    rows = [settled_cost(work, n, args.settle, args.measure) for n in args.beds]
+    base = rows[0]["ns"]
+    lines = [
+        f"## Settled beds, cost per particle-step (`python benchmarks/dense.py --beds {' '.join(map(str, args.beds))}`, 1 thread)",
+        "",
+        f"Each bed settles to t = {args.settle:g} s, then resumes for {args.measure:g} s; the resumed part is timed.",
+        "",
+        "| spheres | settling: loop [s], solves at the cap | settled: steps | loop [s] | ns per particle-step | × the first | iterations per step | sweeps per solve | solves at the cap |",  # noqa: E501
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['n']:,} | {r['settle_loop']:.1f}, {r['settle_capped'][0]:,} of {r['settle_capped'][1]:,} | {r['steps']:,} | {r['loop']:.2f} | "
+            f"{r['ns']:.0f} | {r['ns'] / base:.2f} | {r['iterations']:.2f} | {r['sweeps']:.1f} | {r['capped'][0]:,} of {r['capped'][1]:,} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--out", type=Path)
+    ap.add_argument("--beds", type=int, nargs="*", help="settled beds' cost per particle-step instead (sphere counts)")
+    ap.add_argument("--settle", type=float, default=0.3)
+    ap.add_argument("--measure", type=float, default=0.05)
     args = ap.parse_args()
+    if args.beds:
+        text = beds(args)
+        if args.out:
+            with open(args.out, "a") as fh:
+                fh.write("\n" + text)
+        print(text)
+        return
+    text = side_by_side(args.rounds)
+    if args.out:
+        with open(args.out, "a") as fh:
+            fh.write("\n" + text)
+    print(text)
+
+
+def side_by_side(rounds: int) -> str:
+    """The dense side-by-side in `rounds` rounds, as a RESULTS.md section."""
     work = Path(tempfile.mkdtemp())
     have_lmp = shutil.which("lmp") is not None
     res = {"lmp": [], "pf1": [], "pf2": []}
-    for r in range(args.rounds):
+    for r in range(rounds):
         w = work / f"r{r}"
         w.mkdir()
         if have_lmp:
@@ -152,7 +252,7 @@ def main():
     med = lambda runs, k: statistics.median(x[k] for x in runs)  # noqa: E731
     p1, p2 = res["pf1"], res["pf2"]
     lines = [
-        f"## Dense side-by-side: a settling bed of 2,197 spheres (`python benchmarks/dense.py`, {args.rounds} round(s))",
+        f"## Dense side-by-side: a settling bed of 2,197 spheres (`python benchmarks/dense.py`, {rounds} round(s))",
         "",
         "| run | CPU [s] | wall [s] | bed: median / 95th percentile height [m] | steps | iterations per step | contact solves (at the cap) | sweeps per solve |",  # noqa: E501
         "|---|---|---|---|---|---|---|---|",
@@ -176,11 +276,7 @@ def main():
         f"Two threads against one, wall: {med(p1, 'wall') / med(p2, 'wall'):.2f}× (simulation loop {med(p1, 'loop') / med(p2, 'loop'):.2f}×). "
         f"partflow stages, 1 thread [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in p1[-1]["stages"].items()) + "."
     )
-    text = "\n".join(lines) + "\n"
-    if args.out:
-        with open(args.out, "a") as fh:
-            fh.write("\n" + text)
-    print(text)
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
-"""partflow against LAMMPS (GRANULAR) on the same granular gas, plus a scaling sweep.
+"""partflow against LAMMPS (GRANULAR) on the same granular gas, plus a scaling sweep, plus
+the dense side-by-side of benchmarks/dense.py (a settling bed).
 
-    python benchmarks/run.py [--sizes 30 60] [--repeats 3] [--sweep 10000 100000 1000000]
+    python benchmarks/run.py [--sizes 30 60] [--repeats 3] [--sweep 10000 100000 1000000] [--dense-rounds 1]
 
 Builds nothing by hand: partflow is the installed package (`pip install .`), LAMMPS the
 Debian `lmp` binary if present. Whole processes are timed (start-up and particle generation
@@ -174,6 +175,7 @@ def main():
         default=0.008,
         help="largest step of the adaptive run (0.01 reaches 2.0 %% from the fixed-step cooling curve, 0.007 1.4 %%)",
     )
+    ap.add_argument("--dense-rounds", type=int, default=1, help="rounds of the dense side-by-side (benchmarks/dense.py; 0: skip it)")
     args = ap.parse_args()
     have_lammps = shutil.which("lmp") is not None
     work = tempfile.mkdtemp(prefix="partflow-bench-")
@@ -242,11 +244,15 @@ def main():
             "fixed": run_partflow_adaptive(n, L, args.adaptive_t_end, work, fixed=True),
         }
         print(json.dumps({k: v for k, v in adaptive.items() if k != "fixed"}), flush=True)
-    write_results(rows, sweep, args, have_lammps, adaptive)
+    sys.path.insert(0, str(HERE))
+    import dense
+
+    extra = dense.side_by_side(args.dense_rounds) if args.dense_rounds > 0 else ""
+    write_results(rows, sweep, args, have_lammps, adaptive, extra)
     shutil.rmtree(work, ignore_errors=True)
 
 
-def write_results(rows, sweep, args, have_lammps, adaptive=None):
+def write_results(rows, sweep, args, have_lammps, adaptive=None, extra=""):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -351,6 +357,8 @@ def write_results(rows, sweep, args, have_lammps, adaptive=None):
             f"the gas cools to {f['ke'][-1] / f['ke'][0]:.3f} of its initial kinetic energy."
             + (f" Physical time per wall second, adaptive partflow / LAMMPS: {lm['wall'] / a['wall']:.2f}×." if lm else ""),
         ]
+    if extra:
+        out += ["", extra.rstrip("\n")]
     (HERE / "RESULTS.md").write_text("\n".join(out) + "\n\n![cost per particle-step](cost_per_particle_step.png)\n")
     fig, ax = plt.subplots(figsize=(5, 3.5))
     ax.semilogx([r["n"] for r in sweep], [r["ns_per_particle_step"] for r in sweep], "o-")

@@ -223,6 +223,7 @@ class Simulation:
             "mean_contact_sweeps": c["sweeps"] / max(c["iterations"], 1),
             "contact_solves": c["solves"],
             "contact_solves_capped": c["solves_capped"],
+            "contact_sweep_cap": c["sweep_cap"],
             "contact_sweeps_per_solve": c["sweeps"] / max(c["solves"], 1),
             "wall_time_s": self.wall_time,
             "particle_steps_per_s": c["particle_steps"] / self.wall_time if self.wall_time > 0 else float("nan"),

@@ -488,6 +488,7 @@ impl PySimulation {
         d.set_item("sweeps", s.sweeps_total)?;
         d.set_item("solves", s.solves_total)?;
         d.set_item("solves_capped", s.solves_capped)?;
+        d.set_item("sweep_cap", partflow_core::simulation::MAX_SWEEPS)?;
         d.set_item("unconverged", s.unconverged)?;
         d.set_item("time_neighbor", s.times.neighbor)?;
         d.set_item("time_forces", s.times.forces)?;
