@@ -75,7 +75,7 @@ pub struct Contact {
     pub slipping: bool,
     /// Whether `resting` is fixed for the rest of the step (after the first iteration).
     pub frozen: bool,
-    /// |impulse change| of the last update [mass·length/time].
+    /// |impulse change|² of the last update [(mass·length/time)²].
     pub change: f64,
     /// Velocity of the wall's material at the contact point (zero for a pair and for the box
     /// faces) [length/time]: the relative velocity is v_i − vw.

@@ -10,10 +10,11 @@ pub fn v_free(v: Vec3, m: f64, f_new: Vec3, f_start: Vec3, dt: f64, phi: f64) ->
     std::array::from_fn(|c| v[c] + s * (phi * f_new[c] + (1.0 - phi) * f_start[c]))
 }
 
-/// v' = v_free + P/m: the end velocity with the impulse sum P.
+/// v' = v_free + P/m: the end velocity with the impulse sum P (`inv_m` = 1/m, which every
+/// caller takes as `1.0 / m`: one division, not three, in the solver's inner loop).
 #[inline(always)]
-pub fn v_end(v_free: Vec3, imp: Vec3, m: f64) -> Vec3 {
-    std::array::from_fn(|c| v_free[c] + imp[c] / m)
+pub fn v_end(v_free: Vec3, imp: Vec3, inv_m: f64) -> Vec3 {
+    std::array::from_fn(|c| v_free[c] + imp[c] * inv_m)
 }
 
 /// r' = r + Δt [θ v' + (1 − θ) v].

@@ -789,6 +789,14 @@ impl Simulation {
         self.cache.r_it.copy_from_slice(&self.state.position);
         for k in 1..=kmax {
             iterations = k;
+            if k > 1 && !vary {
+                // forces that do not vary within the step give the same free velocities at
+                // every iterate, so the contact solve (converged by its sweeps) and the move
+                // are those of K − 1: ε_K = 0 without solving again
+                eps = 0.0;
+                converged = true;
+                break;
+            }
             let ta = Instant::now();
             if k > 1 && vary {
                 // the forces at the last iterate (r^(K−1), v^(K−1))
@@ -821,7 +829,7 @@ impl Simulation {
             let tc = Instant::now();
             {
                 let (m, v_free, imp) = (&self.state.mass, &self.cache.sv.v_free, &self.cache.sv.imp);
-                par::fill(&mut self.cache.v_new, |i| integrate::v_end(v_free[i], imp[i], m[i]));
+                par::fill(&mut self.cache.v_new, |i| integrate::v_end(v_free[i], imp[i], 1.0 / m[i]));
             }
             std::mem::swap(&mut self.cache.r_prev, &mut self.cache.r_it);
             {

@@ -11,7 +11,7 @@ use crate::contact::Contact;
 use crate::integrate::v_end;
 use crate::law::LawTable;
 use crate::par::{self, Shared};
-use crate::{norm, sub, Vec3};
+use crate::{dot, sub, Vec3};
 
 /// Contacts a phase of a sweep needs before its groups run in parallel.
 pub(crate) static PARALLEL_SWEEP_MIN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(4096);
@@ -74,6 +74,8 @@ pub(crate) struct Solver {
     ones: Vec<u32>,
     next_dirty: Vec<bool>,
     sub_imp: Vec<(Vec3, Vec3)>,
+    /// 1/m per particle, for this solve [1/mass].
+    inv_m: Vec<f64>,
     /// End-of-step velocity without impulses, per particle [length/time].
     pub v_free: Vec<Vec3>,
     /// Σ of the contact impulses on each particle [mass·length/time].
@@ -131,7 +133,9 @@ impl Solver {
     /// for the rest of the step. Leaves `imp`/`imp_rest` summed; returns the sweeps done.
     #[allow(clippy::too_many_arguments)]
     pub fn solve(&mut self, m: &[f64], pos: &[Vec3], dt: f64, theta: f64, law: &Law, tol: SweepTol, max_sweeps: u32, first: bool) -> u32 {
-        let activated = self.update_contacts(m, dt, theta, law, first);
+        self.inv_m.resize(m.len(), 0.0);
+        par::fill(&mut self.inv_m, |i| 1.0 / m[i]);
+        let activated = self.update_contacts(dt, theta, law, first);
         self.sum_impulses();
         let mut sweeps = 1;
         self.capped = false;
@@ -151,7 +155,7 @@ impl Solver {
             let mut changing = true;
             for _ in 2..=max_sweeps {
                 sweeps += 1;
-                changing = self.sweep_coupled(m, dt, tol, law);
+                changing = self.sweep_coupled(dt, tol, law);
                 if !changing {
                     break;
                 }
@@ -165,8 +169,8 @@ impl Solver {
     /// One Jacobi sweep over the contacts: activation, then the impulse update, each from the
     /// previous iterate's impulses and this iterate's smooth forces. Returns whether a contact
     /// became active (the per-particle counts are recounted then, and on the `first` solve).
-    fn update_contacts(&mut self, m: &[f64], dt: f64, theta: f64, law: &Law, first: bool) -> bool {
-        let (v_free, imp, imp_rest) = (&self.v_free, &self.imp, &self.imp_rest);
+    fn update_contacts(&mut self, dt: f64, theta: f64, law: &Law, first: bool) -> bool {
+        let (v_free, imp, imp_rest, inv_m) = (&self.v_free, &self.imp, &self.imp_rest, &self.inv_m);
         let activated = std::sync::atomic::AtomicBool::new(false);
         par::update(&mut self.contacts, |_, c| {
             if !c.active {
@@ -186,7 +190,7 @@ impl Solver {
         let kc = &self.kcount;
         par::update(&mut self.contacts, |_, c| {
             if c.active {
-                update_one(c, m, v_free, |i| imp[i], |i| imp_rest[i], kc, dt, law);
+                update_one(c, inv_m, v_free, |i| imp[i], |i| imp_rest[i], kc, dt, law);
             } else {
                 c.change = 0.0;
             }
@@ -300,14 +304,14 @@ impl Solver {
     /// share no particle, so the result does not depend on the thread count). A contact that
     /// has not converged ([`SweepTol`]) marks its particles for the next sweep; returns
     /// whether any did.
-    fn sweep_coupled(&mut self, m: &[f64], dt: f64, tol: SweepTol, law: &Law) -> bool {
+    fn sweep_coupled(&mut self, dt: f64, tol: SweepTol, law: &Law) -> bool {
         let (contacts, imp, imp_rest, next_dirty) = (
             Shared(self.contacts.as_mut_ptr()),
             Shared(self.imp.as_mut_ptr()),
             Shared(self.imp_rest.as_mut_ptr()),
             Shared(self.next_dirty.as_mut_ptr()),
         );
-        let (v_free, ones) = (&self.v_free, &self.ones);
+        let (v_free, ones, inv_m) = (&self.v_free, &self.ones, &self.inv_m);
         let (nc, np) = (self.contacts.len(), self.imp.len());
         // SAFETY (every access below): indices are in range (k < nc, particles < np); the
         // groups of a phase share no contact and no particle, and the phases run one after
@@ -319,9 +323,10 @@ impl Solver {
             debug_assert!(i < np && (wall || j < np));
             let (p_old, rest_old) = (c.impulse(), c.resting);
             // (read element by element: other tasks write other particles' sums meanwhile)
-            update_one(c, m, v_free, |p| unsafe { *imp.at(p) }, |p| unsafe { *imp_rest.at(p) }, ones, dt, law);
+            update_one(c, inv_m, v_free, |p| unsafe { *imp.at(p) }, |p| unsafe { *imp_rest.at(p) }, ones, dt, law);
             let (p_new, rest_new) = (c.impulse(), c.resting);
-            if c.change > tol.rel * norm(p_new) && c.change > tol.vel * c.m_eff {
+            // (squared: |Δp| > rel |p| and |Δp| > vel m_eff)
+            if c.change > tol.rel * tol.rel * dot(p_new, p_new) && c.change > (tol.vel * c.m_eff).powi(2) {
                 for p in [i, j].into_iter().take(if wall { 1 } else { 2 }) {
                     let flag = unsafe { &mut *next_dirty.at(p) };
                     if !*flag {
@@ -465,7 +470,7 @@ fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3,
 #[inline]
 fn update_one(
     c: &mut Contact,
-    m: &[f64],
+    inv_m: &[f64],
     v_free: &[Vec3],
     imp: impl Fn(usize) -> Vec3,
     imp_rest: impl Fn(usize) -> Vec3,
@@ -474,11 +479,12 @@ fn update_one(
     law: &Law,
 ) {
     // (imp, imp_rest: the impulse sums of the contact's own particles)
-    let vpre = |i: usize| v_end(v_free[i], imp(i), m[i]);
-    let vrest = |i: usize| v_end(v_free[i], imp_rest(i), m[i]);
+    let vpre = |i: usize| v_end(v_free[i], imp(i), inv_m[i]);
+    let vrest = |i: usize| v_end(v_free[i], imp_rest(i), inv_m[i]);
     let k = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
     let old = c.impulse();
     let (dv, dvf, dvr) = (pair_of(c, &vpre), pair_of(c, &|i| v_free[i]), pair_of(c, &vrest));
     c.update(dv, dvf, dvr, dt, law.gamma, &law.laws[c.law as usize], 1.0 / k.max(1) as f64);
-    c.change = norm(sub(c.impulse(), old));
+    let d = sub(c.impulse(), old);
+    c.change = dot(d, d);
 }

@@ -255,9 +255,8 @@ impl Simulation {
     /// near-field; `vmax` is max |v| of the state. Commits when accepted.
     ///
     /// Without a near-field the smooth force (gravity) is the same at every iterate, so the
-    /// φ-scheme's fixed point settles at K = 2 (ε_2 = 0: the free velocities do not change)
-    /// unless K = 1 already meets the tolerance; the contacts get the general pipeline's
-    /// sweeps for each iteration.
+    /// φ-scheme's fixed point settles at K = 2 (ε_2 = 0: the free velocities do not change,
+    /// nor then the converged contact impulses) unless K = 1 already meets the tolerance.
     pub(super) fn attempt_fast(&mut self, dt: f64, skin: f64, vmax: f64) -> Result<Attempt, Error> {
         let n = self.len();
         let ip = self.params.integrator;
@@ -291,7 +290,7 @@ impl Simulation {
         let sweeps =
             self.cache.sv.solve(&self.cache.fast.mass, &self.cache.fast.pos, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, true);
         self.count_solve(sweeps);
-        let (mut finite, mut max_contact) = self.contact_moves(dt, theta);
+        let (mut finite, max_contact) = self.contact_moves(dt, theta);
         let (mut iterations, mut eps, mut eps0) = (1, 0.0, 0.0);
         if !explicit && finite {
             // ε_1 = Σ|r¹ − r⁰| / max(Σ|r¹ − r|, floor) with r⁰ = r: the numerator is the
@@ -302,18 +301,8 @@ impl Simulation {
             if !den.is_finite() {
                 finite = false;
             } else if eps0 > ip.tol && ip.target_iterations >= 2 {
-                let sweeps = self.cache.sv.solve(
-                    &self.cache.fast.mass,
-                    &self.cache.fast.pos,
-                    dt,
-                    theta,
-                    &self.laws,
-                    self.sweep_tol(dt),
-                    MAX_SWEEPS,
-                    false,
-                );
-                self.count_solve(sweeps);
-                (finite, max_contact) = self.contact_moves(dt, theta);
+                // K = 2 needs no second solve: the same free velocities, the same converged
+                // impulses (see `attempt`)
                 (iterations, eps) = (2, 0.0);
             }
         }
@@ -631,7 +620,7 @@ impl Simulation {
         let (mut finite, mut max2) = (true, 0.0f64);
         for (l, &p) in fs.glob.iter().enumerate() {
             let (p, ml) = (p as usize, fs.mass[l]);
-            let vn = v_end(vf[l], imp[l], ml);
+            let vn = v_end(vf[l], imp[l], 1.0 / ml);
             let ri = moved(st.position[p], vn, st.velocity[p], dt, theta);
             finite &= vn.iter().all(|x| x.is_finite());
             let dr = sub(ri, st.position[p]);
