@@ -50,7 +50,7 @@ pub fn on_team<R: Send>(f: impl FnOnce() -> R + Send) -> R {
 }
 
 /// Sets how many contacts a phase of the Gauss–Seidel sweeps needs before its groups run in
-/// parallel (default 4096). For tests that check the parallel path on small systems; results
+/// parallel (default 1024). For tests that check the parallel path on small systems; results
 /// never depend on it.
 #[doc(hidden)]
 pub fn set_parallel_sweep_min(contacts: usize) {

@@ -14,7 +14,7 @@ use crate::par::{self, Shared};
 use crate::{dot, sub, Vec3};
 
 /// Contacts a phase of a sweep needs before its groups run in parallel.
-pub(crate) static PARALLEL_SWEEP_MIN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(4096);
+pub(crate) static PARALLEL_SWEEP_MIN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(1024);
 
 /// When a contact's impulse has converged: its last change is at most `rel` of itself, or
 /// changes the pair's relative velocity by at most `vel` [length/time].
@@ -364,14 +364,27 @@ impl Solver {
                 continue;
             }
             // a contact update is ~25 ns; a phase's parallel loop costs a few microseconds
-            // to start and end
-            let par = g1 - g0 > 1 && size >= min;
-
-            par::update_blocks(&mut marks[g0..g1], if par { usize::MAX } else { 0 }, |t, buf| {
-                buf.clear();
-                let g = g0 + t;
-                for &k in &work[ws[g] as usize..ws[g + 1] as usize] {
-                    update(k as usize, buf);
+            // to start and end. One task per thread, each a run of neighbouring groups of
+            // about equal work: the same thread tends to take the same run every sweep, so
+            // its slabs stay in its caches (one task per group, claimed in any order, moved
+            // them between the cores)
+            let nt = if g1 - g0 > 1 && size >= min { par::threads().min(g1 - g0).min(64) } else { 1 };
+            let mut cuts = [g1; 65];
+            cuts[0] = g0;
+            for r in 1..nt {
+                let target = ws[g0] + (size * r / nt) as u32;
+                cuts[r] = (g0 + ws[g0..g1].partition_point(|&w| w < target)).clamp(cuts[r - 1], g1);
+            }
+            let bufs = Shared(marks.as_mut_ptr());
+            let mut tasks = vec![(); nt];
+            par::update_blocks(&mut tasks, if nt > 1 { usize::MAX } else { 0 }, |r, _| {
+                for g in cuts[r]..cuts[r + 1] {
+                    // SAFETY: the runs of groups are disjoint, so each buffer has one task
+                    let buf = unsafe { &mut *bufs.at(g) };
+                    buf.clear();
+                    for &k in &work[ws[g] as usize..ws[g + 1] as usize] {
+                        update(k as usize, buf);
+                    }
                 }
             });
             for b in &marks[g0..g1] {

@@ -1,6 +1,6 @@
 //! The grouped Gauss–Seidel sweeps (slabs, then the contacts across their boundaries) run in
 //! parallel give the serial result bit for bit. (A phase runs its groups in parallel only from
-//! 4,096 contacts; here the threshold is lowered so
+//! 1,024 contacts; here the threshold is lowered so
 //! that a dense stack small enough for a test takes the parallel path.)
 mod common;
 use common::*;
