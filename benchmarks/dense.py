@@ -98,6 +98,17 @@ def timed(cmd, env=None, cwd=None):
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+def max_overlap(xyz, r) -> float:
+    """Largest overlap of two spheres over the smaller radius (0 when none touch)."""
+    import numpy as np
+
+    xyz, r = np.asarray(xyz), np.asarray(r)
+    d = np.sqrt(((xyz[:, None, :] - xyz[None, :, :]) ** 2).sum(-1))
+    ov = (r[:, None] + r[None, :] - d) / np.minimum(r[:, None], r[None, :])
+    np.fill_diagonal(ov, -1.0)
+    return max(float(ov.max()), 0.0)
+
+
 def heights(z):
     z = sorted(z)
     return statistics.median(z), z[int(0.95 * (len(z) - 1))]
@@ -110,8 +121,10 @@ def run_lammps(work: Path):
     wall, cpu = timed(["lmp", "-in", "in.dense", "-log", "log.lammps", "-screen", "none"], dict(os.environ, OMP_NUM_THREADS="1"), d)
     rows = (d / "final.dump").read_text().splitlines()
     k = rows.index(next(r for r in rows if r.startswith("ITEM: ATOMS")))
-    z = [float(r.split()[3]) for r in rows[k + 1 :]]
-    return {"wall": wall, "cpu": cpu, "n": len(z), "heights": heights(z)}
+    atoms = [[float(x) for x in r.split()[1:5]] for r in rows[k + 1 :]]
+    z = [a[2] for a in atoms]
+    ov = max_overlap([a[:3] for a in atoms], [a[3] for a in atoms])
+    return {"wall": wall, "cpu": cpu, "n": len(z), "heights": heights(z), "overlap": ov}
 
 
 def run_partflow(work: Path, threads: int):
@@ -126,7 +139,9 @@ def run_partflow(work: Path, threads: int):
     with open(d / "out" / "final.csv") as fh:
         rows = list(csv.DictReader(fh))
     z = [float(r["z"]) for r in rows]
+    ov = max_overlap([[float(r[k]) for k in "xyz"] for r in rows], [float(r["radius"]) for r in rows])
     return {
+        "overlap": ov,
         "wall": wall,
         "cpu": cpu,
         "loop": s["wall_time_s"],
@@ -254,19 +269,21 @@ def side_by_side(rounds: int) -> str:
     lines = [
         f"## Dense side-by-side: a settling bed of 2,197 spheres (`python benchmarks/dense.py`, {rounds} round(s))",
         "",
-        "| run | CPU [s] | wall [s] | bed: median / 95th percentile height [m] | steps | iterations per step | contact solves (at the cap) | sweeps per solve |",  # noqa: E501
-        "|---|---|---|---|---|---|---|---|",
+        "| run | CPU [s] | wall [s] | bed: median / 95th percentile height [m] | largest overlap / R | steps | iterations per step | contact solves (at the cap) | sweeps per solve |",  # noqa: E501
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     if res["lmp"]:
         lm = res["lmp"]
         h = lm[-1]["heights"]
         lines.append(
-            f"| LAMMPS, 1 thread, Δt = 2e-6 | {med(lm, 'cpu'):.2f} | {med(lm, 'wall'):.2f} | {h[0]:.4f} / {h[1]:.4f} | 200,000 | | | |"
+            f"| LAMMPS, 1 thread, Δt = 2e-6 | {med(lm, 'cpu'):.2f} | {med(lm, 'wall'):.2f} | {h[0]:.4f} / {h[1]:.4f} | "
+            f"{lm[-1]['overlap']:.4f} | 200,000 | | | |"
         )
     for name, runs in (("partflow, 1 thread", p1), ("partflow, 2 threads", p2)):
         x = runs[-1]
         lines.append(
-            f"| {name} | {med(runs, 'cpu'):.2f} | {med(runs, 'wall'):.2f} | {x['heights'][0]:.4f} / {x['heights'][1]:.4f} | {x['steps']:,} | "
+            f"| {name} | {med(runs, 'cpu'):.2f} | {med(runs, 'wall'):.2f} | {x['heights'][0]:.4f} / {x['heights'][1]:.4f} | "
+            f"{x['overlap']:.4f} | {x['steps']:,} | "
             f"{x['iterations']:.2f} | {x['solves']:,} ({x['capped']:,}) | {x['sweeps']:.1f} |"
         )
     lines.append("")
