@@ -60,7 +60,7 @@ neighbor 0.002 bin
 neigh_modify every 1 delay 0
 timestep 2e-6
 run 200000
-write_dump all custom final.dump id x y z radius
+write_dump all custom final.dump id x y z radius vx vy vz
 """
 
 SCENARIO = """[run]
@@ -121,10 +121,11 @@ def run_lammps(work: Path):
     wall, cpu = timed(["lmp", "-in", "in.dense", "-log", "log.lammps", "-screen", "none"], dict(os.environ, OMP_NUM_THREADS="1"), d)
     rows = (d / "final.dump").read_text().splitlines()
     k = rows.index(next(r for r in rows if r.startswith("ITEM: ATOMS")))
-    atoms = [[float(x) for x in r.split()[1:5]] for r in rows[k + 1 :]]
+    atoms = [[float(x) for x in r.split()[1:8]] for r in rows[k + 1 :]]
     z = [a[2] for a in atoms]
     ov = max_overlap([a[:3] for a in atoms], [a[3] for a in atoms])
-    return {"wall": wall, "cpu": cpu, "n": len(z), "heights": heights(z), "overlap": ov}
+    speed = statistics.median((a[4] ** 2 + a[5] ** 2 + a[6] ** 2) ** 0.5 for a in atoms)
+    return {"wall": wall, "cpu": cpu, "n": len(z), "heights": heights(z), "overlap": ov, "speed": speed}
 
 
 def run_partflow(work: Path, threads: int):
@@ -140,8 +141,10 @@ def run_partflow(work: Path, threads: int):
         rows = list(csv.DictReader(fh))
     z = [float(r["z"]) for r in rows]
     ov = max_overlap([[float(r[k]) for k in "xyz"] for r in rows], [float(r["radius"]) for r in rows])
+    speed = statistics.median(sum(float(r[k]) ** 2 for k in ("vx", "vy", "vz")) ** 0.5 for r in rows)
     return {
         "overlap": ov,
+        "speed": speed,
         "wall": wall,
         "cpu": cpu,
         "loop": s["wall_time_s"],
@@ -269,21 +272,21 @@ def side_by_side(rounds: int) -> str:
     lines = [
         f"## Dense side-by-side: a settling bed of 2,197 spheres (`python benchmarks/dense.py`, {rounds} round(s))",
         "",
-        "| run | CPU [s] | wall [s] | bed: median / 95th percentile height [m] | largest overlap / R | steps | iterations per step | contact solves (at the cap) | sweeps per solve |",  # noqa: E501
-        "|---|---|---|---|---|---|---|---|---|",
+        "| run | CPU [s] | wall [s] | bed: median / 95th percentile height [m] | largest overlap / R | median speed [m/s] | steps | iterations per step | contact solves (at the cap) | sweeps per solve |",  # noqa: E501
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     if res["lmp"]:
         lm = res["lmp"]
         h = lm[-1]["heights"]
         lines.append(
             f"| LAMMPS, 1 thread, Δt = 2e-6 | {med(lm, 'cpu'):.2f} | {med(lm, 'wall'):.2f} | {h[0]:.4f} / {h[1]:.4f} | "
-            f"{lm[-1]['overlap']:.4f} | 200,000 | | | |"
+            f"{lm[-1]['overlap']:.4f} | {lm[-1]['speed']:.1e} | 200,000 | | | |"
         )
     for name, runs in (("partflow, 1 thread", p1), ("partflow, 2 threads", p2)):
         x = runs[-1]
         lines.append(
             f"| {name} | {med(runs, 'cpu'):.2f} | {med(runs, 'wall'):.2f} | {x['heights'][0]:.4f} / {x['heights'][1]:.4f} | "
-            f"{x['overlap']:.4f} | {x['steps']:,} | "
+            f"{x['overlap']:.4f} | {x['speed']:.1e} | {x['steps']:,} | "
             f"{x['iterations']:.2f} | {x['solves']:,} ({x['capped']:,}) | {x['sweeps']:.1f} |"
         )
     lines.append("")
