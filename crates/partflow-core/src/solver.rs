@@ -368,12 +368,18 @@ impl Solver {
             // about equal work: the same thread tends to take the same run every sweep, so
             // its slabs stay in its caches (one task per group, claimed in any order, moved
             // them between the cores)
-            let nt = if g1 - g0 > 1 && size >= min { par::threads().min(g1 - g0).min(64) } else { 1 };
+            let mut nt = if g1 - g0 > 1 && size >= min { par::threads().min(g1 - g0).min(64) } else { 1 };
             let mut cuts = [g1; 65];
             cuts[0] = g0;
             for r in 1..nt {
                 let target = ws[g0] + (size * r / nt) as u32;
                 cuts[r] = (g0 + ws[g0..g1].partition_point(|&w| w < target)).clamp(cuts[r - 1], g1);
+            }
+            // a run much heavier than its share (the work of a sweep gathers where the bed
+            // moves) would keep the others waiting: then one thread does it all
+            let heaviest = (0..nt).map(|r| (ws[cuts[r + 1]] - ws[cuts[r]]) as usize).max().unwrap_or(0);
+            if heaviest * 4 > size * 3 {
+                (nt, cuts[1]) = (1, g1);
             }
             let bufs = Shared(marks.as_mut_ptr());
             let mut tasks = vec![(); nt];
