@@ -3,9 +3,11 @@ against the analytic box, a hopper's discharge and its outputs, a turning drum a
 balance, resume, and one-line errors for misplaced walls and unreadable meshes."""
 
 import csv
+import json
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import h5py
 import numpy as np
@@ -440,3 +442,21 @@ def test_bad_wall_keys_are_one_line(tmp_path, wall, message):
         tmp_path, PLANE.format(e=0.5).split("[[walls]]")[0] + "[[walls]]\n" + wall + "\n[[particles]]" + PLANE.split("[[particles]]")[1]
     )
     assert message in one_line(run("run", s, "--out", tmp_path / "o"), 2)
+
+
+def test_drum_example_books_no_runaway_self_stress(tmp_path):
+    """The drum example's rough lining (μ 2.5 > 1) makes wedges whose friction feeds the normal
+    impulse that allows it: the sweeps cannot settle them. Warm-started from one step to the
+    next, the unsettled impulses grew into a self-stress that the turning wall worked against:
+    by t = 0.25 s it had done 4.8 J of work on a bed holding 0.18 J, booked as 5.9 J of
+    overlap correction and 4.3 J of impacts (10⁵ J by 0.5 s; it all cancelled in the
+    balance). A solve's unsettled contacts now start the next step cold: 0.27 J of wall
+    work, 0.02 J of correction."""
+    drum = Path(__file__).resolve().parents[1] / "examples" / "drum" / "drum.toml"
+    r = run("run", drum, "--out", tmp_path / "out", "-q", "--set", "run.t_end=0.25", "--set", "output.formats=[]")
+    assert r.returncode == 0, r.stderr
+    e = json.loads((tmp_path / "out" / "summary.json").read_text())["energy"]
+    bed = e["final"]  # the bed's kinetic + potential energy, as the summary books it
+    assert 0.1 < bed < 0.3, e
+    assert e["wall_work"] < 3 * bed and e["overlap_correction"] < 0.5 * bed, e
+    assert abs(e["imbalance"]) < 1e-9, e

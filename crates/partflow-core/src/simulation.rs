@@ -789,10 +789,11 @@ impl Simulation {
         self.cache.r_it.copy_from_slice(&self.state.position);
         for k in 1..=kmax {
             iterations = k;
-            if k > 1 && !vary {
+            if k > 1 && !vary && !self.cache.sv.capped {
                 // forces that do not vary within the step give the same free velocities at
                 // every iterate, so the contact solve (converged by its sweeps) and the move
-                // are those of K − 1: ε_K = 0 without solving again
+                // are those of K − 1: ε_K = 0 without solving again (a solve that stopped at
+                // its cap goes on below)
                 eps = 0.0;
                 converged = true;
                 break;
@@ -1161,9 +1162,21 @@ impl Simulation {
     /// warm starts and for `last_contacts` (sorted by (i, j); `index` maps the solver's
     /// particle numbering to the state's).
     fn keep_contacts(&mut self, index: impl Fn(u32) -> u32) {
+        // the impulses a solve left unsettled at its cap are no start for the next: where they
+        // cannot settle (friction beyond μ = 1 in a wedge feeding its own normal impulse),
+        // each step's sweeps grew the last step's self-stress further (a drum's bed of 0.2 J
+        // booked 10⁵ J of impact and correction energy, which cancelled in the balance)
+        let mut cold = Vec::new();
+        if self.cache.sv.capped {
+            cold.resize(self.cache.sv.contacts.len(), false);
+            for &k in self.cache.sv.unsettled() {
+                cold[k as usize] = true;
+            }
+        }
         self.prev_contacts.clear();
-        self.prev_contacts.extend(self.cache.sv.contacts.iter().filter(|c| c.lambda > 0.0).map(|c| {
+        self.prev_contacts.extend(self.cache.sv.contacts.iter().enumerate().filter(|(_, c)| c.lambda > 0.0).map(|(k, c)| {
             let mut c = *c;
+            c.resting &= !cold.get(k).copied().unwrap_or(false);
             c.i = index(c.i);
             if !c.is_wall() {
                 c.j = index(c.j);

@@ -105,6 +105,15 @@ impl Solver {
         }
     }
 
+    /// The contacts still changing when the last solve stopped at its cap (empty otherwise).
+    pub fn unsettled(&self) -> &[u32] {
+        if self.capped {
+            &self.work
+        } else {
+            &[]
+        }
+    }
+
     /// Bytes of the private scratch (capacities).
     pub fn scratch_bytes(&self) -> usize {
         4 * self.ones.capacity()

@@ -290,7 +290,7 @@ impl Simulation {
         let sweeps =
             self.cache.sv.solve(&self.cache.fast.mass, &self.cache.fast.pos, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, true);
         self.count_solve(sweeps);
-        let (mut finite, max_contact) = self.contact_moves(dt, theta);
+        let (mut finite, mut max_contact) = self.contact_moves(dt, theta);
         let (mut iterations, mut eps, mut eps0) = (1, 0.0, 0.0);
         if !explicit && finite {
             // ε_1 = Σ|r¹ − r⁰| / max(Σ|r¹ − r|, floor) with r⁰ = r: the numerator is the
@@ -301,8 +301,23 @@ impl Simulation {
             if !den.is_finite() {
                 finite = false;
             } else if eps0 > ip.tol && ip.target_iterations >= 2 {
-                // K = 2 needs no second solve: the same free velocities, the same converged
-                // impulses (see `attempt`)
+                // K = 2 needs no second solve when the first converged: the same free
+                // velocities, the same impulses (see `attempt`); one that stopped at its cap
+                // goes on from where it stopped
+                if self.cache.sv.capped {
+                    let sweeps = self.cache.sv.solve(
+                        &self.cache.fast.mass,
+                        &self.cache.fast.pos,
+                        dt,
+                        theta,
+                        &self.laws,
+                        self.sweep_tol(dt),
+                        MAX_SWEEPS,
+                        false,
+                    );
+                    self.count_solve(sweeps);
+                    (finite, max_contact) = self.contact_moves(dt, theta);
+                }
                 (iterations, eps) = (2, 0.0);
             }
         }
