@@ -119,9 +119,10 @@ impl Solver {
         4 * self.ones.capacity()
             + self.next_dirty.capacity()
             + 48 * self.sub_imp.capacity()
-            + 5 * self.work.capacity()
-            + 2 * self.group_of.capacity()
+            + 4 * (self.work.capacity() + self.sub_work.capacity() + self.by_group.capacity() + self.marked.capacity())
+            + 2 * (self.group_of.capacity() + self.slab.capacity())
             + self.queued.capacity()
+            + 8 * self.inv_m.capacity()
     }
 
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
@@ -137,7 +138,8 @@ impl Solver {
 
     /// One fixed-point iteration's contact solve for the current `v_free`: activation, one
     /// Jacobi sweep (relaxed by 1/k), then Gauss–Seidel sweeps over the coupled contacts until
-    /// no impulse changes by more than `thr` of itself (at most `max_sweeps` sweeps in all).
+    /// every contact meets `tol` (at most `max_sweeps` sweeps in all; `pos`: the particles'
+    /// positions, for the slab groups).
     /// `first` marks the step's first iteration, whose first sweep decides impact or resting
     /// for the rest of the step. Leaves `imp`/`imp_rest` summed; returns the sweeps done.
     #[allow(clippy::too_many_arguments)]

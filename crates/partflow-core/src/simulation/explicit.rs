@@ -115,6 +115,7 @@ impl Scratch {
             + b(&self.local)
             + b(&self.glob)
             + b(&self.mass)
+            + b(&self.pos)
             + b(&self.v_end)
             + b(&self.r_end)
             + b(&self.blocks)
