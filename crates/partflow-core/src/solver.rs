@@ -66,7 +66,6 @@ pub(crate) struct Solver {
     group_of: Vec<u16>,
     queued: Vec<bool>,
     sub_work: Vec<u32>,
-    counts: Vec<u32>,
     /// The particles marked in the last sweep, in update order.
     marked: Vec<u32>,
     /// Per group, the particles its updates marked in `next_dirty` during a sweep.
@@ -281,7 +280,6 @@ impl Solver {
         let (even, odd) = (nslab / 2, (nslab - 1) / 2);
         self.phase_start = [0, nslab, nslab + even, nslab + even + odd, nslab + even + odd + 1];
         let ngroup = self.phase_start[4];
-        let mut counts = vec![0u32; ngroup];
         for &k in &self.coupled {
             let c = &self.contacts[k as usize];
             let si = self.slab[c.i as usize] as usize;
@@ -293,21 +291,14 @@ impl Solver {
                 _ => ngroup - 1,
             };
             self.group_of[k as usize] = g as u16;
-            counts[g] += 1;
         }
-        self.group_start.clear();
-        self.group_start.push(0);
-        for &c in &counts {
-            let last = *self.group_start.last().unwrap();
-            self.group_start.push(last + c);
-        }
-        self.by_group.resize(self.coupled.len(), 0);
-        let mut next: Vec<u32> = self.group_start[..ngroup].to_vec();
-        for &k in &self.coupled {
-            let g = self.group_of[k as usize] as usize;
-            self.by_group[next[g] as usize] = k;
-            next[g] += 1;
-        }
+        let (coupled, group_of) = (&self.coupled, &self.group_of);
+        crate::neighbor::group_by_key(
+            ngroup,
+            || coupled.iter().map(|&k| (group_of[k as usize] as usize, k)),
+            &mut self.group_start,
+            &mut self.by_group,
+        );
     }
 
     /// One Gauss–Seidel sweep over this sweep's work, phase by phase (each contact sees
@@ -420,9 +411,6 @@ impl Solver {
     /// The next sweep's work: the coupled contacts of the `marked` particles (it clears
     /// them and their `next_dirty`), by group, in the order they were marked.
     fn next_work(&mut self) {
-        let ngroup = self.phase_start[4];
-        self.counts.clear();
-        self.counts.resize(ngroup, 0);
         self.work.clear();
         for &i in &self.marked {
             let i = i as usize;
@@ -432,28 +420,21 @@ impl Solver {
                 let g = self.group_of[k];
                 if g != NO_GROUP && !self.queued[k] {
                     self.queued[k] = true;
-                    self.counts[g as usize] += 1;
                     self.work.push(k as u32);
                 }
             }
         }
         self.marked.clear();
-        self.work_start.clear();
-        self.work_start.push(0);
-        for g in 0..ngroup {
-            let last = *self.work_start.last().unwrap();
-            self.work_start.push(last + self.counts[g]);
-        }
-        for g in 0..ngroup {
-            self.counts[g] = self.work_start[g];
-        }
-        self.sub_work.resize(self.work.len(), 0);
         for &k in &self.work {
             self.queued[k as usize] = false;
-            let g = self.group_of[k as usize] as usize;
-            self.sub_work[self.counts[g] as usize] = k;
-            self.counts[g] += 1;
         }
+        let (work, group_of) = (&self.work, &self.group_of);
+        crate::neighbor::group_by_key(
+            self.phase_start[4],
+            || work.iter().map(|&k| (group_of[k as usize] as usize, k)),
+            &mut self.work_start,
+            &mut self.sub_work,
+        );
         std::mem::swap(&mut self.work, &mut self.sub_work);
     }
 
