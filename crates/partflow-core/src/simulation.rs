@@ -824,9 +824,7 @@ impl Simulation {
             // smooth forces (their convergence rate does not improve with a smaller step)
             // The first sweep visits every candidate; isolated contacts (no particle in two)
             // are then solved exactly, and later sweeps visit only the coupled ones.
-            let sweeps =
-                self.cache.sv.solve(&self.state.mass, &self.state.position, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, k == 1);
-            self.count_solve(sweeps);
+            self.solve_contacts(dt, theta, k == 1, false);
             let tc = Instant::now();
             {
                 let (m, v_free, imp) = (&self.state.mass, &self.cache.sv.v_free, &self.cache.sv.imp);
@@ -1145,8 +1143,13 @@ impl Simulation {
         }
     }
 
-    /// Books one contact solve of `sweeps` sweeps (and whether it ended at the cap).
-    fn count_solve(&mut self, sweeps: u32) {
+    /// One contact solve of the step's contacts (`compact`: on the fast path's compact copy of
+    /// their particles, else on the whole state), booked in the counters.
+    fn solve_contacts(&mut self, dt: f64, theta: f64, first: bool, compact: bool) {
+        let tol = self.sweep_tol(dt);
+        let (m, pos) =
+            if compact { (&self.cache.fast.mass[..], &self.cache.fast.pos[..]) } else { (&self.state.mass[..], &self.state.position[..]) };
+        let sweeps = self.cache.sv.solve(m, pos, dt, theta, &self.laws, tol, MAX_SWEEPS, first);
         self.sweeps_total += sweeps as u64;
         self.solves_total += 1;
         self.solves_capped += self.cache.sv.capped as u64;

@@ -75,8 +75,8 @@ pub(crate) struct Scratch {
     /// Compact → global index.
     glob: Vec<u32>,
     /// Masses and start positions of the compact particles.
-    mass: Vec<f64>,
-    pos: Vec<Vec3>,
+    pub(super) mass: Vec<f64>,
+    pub(super) pos: Vec<Vec3>,
     /// End-of-step velocity and (unwrapped) position of the compact particles.
     v_end: Vec<Vec3>,
     r_end: Vec<Vec3>,
@@ -288,9 +288,7 @@ impl Simulation {
         self.scan_contacts(dt, skin, dt * (vmax + dt * amax), phi, theta);
         self.localize(dt, phi);
         self.cache.sv.sum_impulses();
-        let sweeps =
-            self.cache.sv.solve(&self.cache.fast.mass, &self.cache.fast.pos, dt, theta, &self.laws, self.sweep_tol(dt), MAX_SWEEPS, true);
-        self.count_solve(sweeps);
+        self.solve_contacts(dt, theta, true, true);
         let (mut finite, mut max_contact) = self.contact_moves(dt, theta);
         let (mut iterations, mut eps, mut eps0) = (1, 0.0, 0.0);
         if !explicit && finite {
@@ -306,17 +304,7 @@ impl Simulation {
                 // velocities, the same impulses (see `attempt`); one that stopped at its cap
                 // goes on from where it stopped
                 if self.cache.sv.capped {
-                    let sweeps = self.cache.sv.solve(
-                        &self.cache.fast.mass,
-                        &self.cache.fast.pos,
-                        dt,
-                        theta,
-                        &self.laws,
-                        self.sweep_tol(dt),
-                        MAX_SWEEPS,
-                        false,
-                    );
-                    self.count_solve(sweeps);
+                    self.solve_contacts(dt, theta, false, true);
                     (finite, max_contact) = self.contact_moves(dt, theta);
                 }
                 (iterations, eps) = (2, 0.0);
