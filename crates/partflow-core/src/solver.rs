@@ -73,7 +73,7 @@ pub(crate) struct Solver {
     ones: Vec<u32>,
     next_dirty: Vec<bool>,
     sub_imp: Vec<(Vec3, Vec3)>,
-    /// 1/m per particle, for this solve [1/mass].
+    /// 1/m per particle, for this step's solves [1/mass].
     inv_m: Vec<f64>,
     /// End-of-step velocity without impulses, per particle [length/time].
     pub v_free: Vec<Vec3>,
@@ -143,8 +143,11 @@ impl Solver {
     /// for the rest of the step. Leaves `imp`/`imp_rest` summed; returns the sweeps done.
     #[allow(clippy::too_many_arguments)]
     pub fn solve(&mut self, m: &[f64], pos: &[Vec3], dt: f64, theta: f64, law: &Law, tol: SweepTol, max_sweeps: u32, first: bool) -> u32 {
-        self.inv_m.resize(m.len(), 0.0);
-        par::fill(&mut self.inv_m, |i| 1.0 / m[i]);
+        if first {
+            // (the masses are those of the whole step)
+            self.inv_m.resize(m.len(), 0.0);
+            par::fill(&mut self.inv_m, |i| 1.0 / m[i]);
+        }
         let activated = self.update_contacts(dt, theta, law, first);
         self.sum_impulses();
         let mut sweeps = 1;
