@@ -241,14 +241,7 @@ def main():
     ap.add_argument("--settle", type=float, default=0.3)
     ap.add_argument("--measure", type=float, default=0.05)
     args = ap.parse_args()
-    if args.beds:
-        text = beds(args)
-        if args.out:
-            with open(args.out, "a") as fh:
-                fh.write("\n" + text)
-        print(text)
-        return
-    text = side_by_side(args.rounds)
+    text = beds(args) if args.beds else side_by_side(args.rounds)
     if args.out:
         with open(args.out, "a") as fh:
             fh.write("\n" + text)
