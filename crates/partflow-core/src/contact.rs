@@ -105,43 +105,52 @@ impl Contact {
         self.gap0 <= 0.0 || self.gap0 <= dt * (theta * w + (1.0 - theta) * self.w0)
     }
 
-    /// One Jacobi update of an active contact. `dv` is v_i − v_j at the end of the step with
-    /// the previous iterate's impulses, `dv_free` the same with smooth forces only (gravity,
-    /// near-field: the E terms of the collision), `dv_rest` with smooth forces and the
-    /// impulses of the resting contacts; `omega` in (0, 1] is the relaxation.
+    /// What an update takes from the smooth forces alone (`dv_free`: v_i − v_j at the end of
+    /// the step without impulses): fixed while the iterate's smooth forces are, so computed
+    /// once per solve and read by every sweep.
+    #[inline]
+    pub fn target(&self, dv_free: Vec3, dt: f64, gamma: f64, law: &ContactLaw) -> Target {
+        let n = self.n;
+        let w_free = dot(dv_free, n);
+        let a = (w_free - self.w0) / dt;
+        let u0 = sub(self.dv0, scale(n, self.w0));
+        let u_free = sub(dv_free, scale(n, w_free));
+        Target { w_free, w_bounce: law.normal.bounce(self.w0, a, dt, gamma), du_free: sub(u_free, u0), inv_m_eff: 1.0 / self.m_eff }
+    }
+
+    /// One update of an active contact. `dv` is v_i − v_j at the end of the step with the
+    /// current impulses, `t` the contact's [`target`](Self::target), `dv_rest` (asked only
+    /// while `resting` is not frozen) v_i − v_j with smooth forces and the impulses of the
+    /// resting contacts; `after_stick` = [`after_stick`]`(dt, γ)`; `omega` in (0, 1] is the
+    /// relaxation.
     ///
     /// Impacts elsewhere are simultaneous impacts, not forces during this collision: they
     /// enter through the fixed point (the end velocity meets the target with all impulses
     /// applied), not through E, so an elastic gas keeps its energy exactly. Resting contacts
     /// (the floor under a stack) do count for the resting test: a rebound that they push back
     /// within the step cannot leave the contact.
-    #[allow(clippy::too_many_arguments)]
-    pub fn update(&mut self, dv: Vec3, dv_free: Vec3, dv_rest: Vec3, dt: f64, gamma: f64, law: &ContactLaw, omega: f64) {
+    #[inline]
+    pub fn update(&mut self, dv: Vec3, dv_rest: impl FnOnce() -> Vec3, t: &Target, after_stick: [f64; 2], law: &ContactLaw, omega: f64) {
         let p_old = self.impulse();
-        let own = scale(p_old, 1.0 / self.m_eff);
+        let own = scale(p_old, t.inv_m_eff);
         // relative end velocity without this contact's own impulse
         let dv_wo = sub(dv, own);
         let n = self.n;
         let w_wo = dot(dv_wo, n);
-        let w_free = dot(dv_free, n);
-        let w_rest = dot(if self.resting { sub(dv_rest, own) } else { dv_rest }, n);
-        let a = (w_free - self.w0) / dt;
-        let w_bounce = law.normal.bounce(self.w0, a, dt, gamma);
         if !self.frozen {
-            self.resting = !(self.w0 > 0.0 && w_bounce + (w_rest - w_free) < 0.0);
+            let dv_rest = dv_rest();
+            let w_rest = dot(if self.resting { sub(dv_rest, own) } else { dv_rest }, n);
+            self.resting = !(self.w0 > 0.0 && t.w_bounce + (w_rest - t.w_free) < 0.0);
         }
         // the overlap correction belongs to persistent contacts; an impact separates anyway
-        let w_target = if self.resting { -self.bias } else { w_bounce };
+        let w_target = if self.resting { -self.bias } else { t.w_bounce };
         let lam_j = (self.m_eff * (w_wo - w_target)).max(0.0);
         let lam = self.lambda + omega * (lam_j - self.lambda);
         let mut ft_j = [0.0; 3];
         if law.friction.acts(lam) {
             let u_wo = sub(dv_wo, scale(n, w_wo));
-            let u0 = sub(self.dv0, scale(n, self.w0));
-            let u_free = sub(dv_free, scale(n, w_free));
-            let t_stick = if self.resting { dt } else { gamma * dt };
             // smooth forces keep acting on the tangential motion after the sticking instant
-            let u_target = scale(sub(u_free, u0), (dt - t_stick) / dt);
+            let u_target = scale(t.du_free, after_stick[self.resting as usize]);
             let js = scale(sub(u_wo, u_target), self.m_eff);
             ft_j = law.friction.impulse(js, lam, &mut self.slipping);
         }
@@ -150,6 +159,29 @@ impl Contact {
             self.ft[k] += omega * (ft_j[k] - self.ft[k]);
         }
     }
+}
+
+/// The part of a contact's update fixed while the iterate's smooth forces are
+/// ([`Contact::target`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Target {
+    /// Closing velocity at the end of the step under smooth forces alone [length/time].
+    pub w_free: f64,
+    /// Closing velocity at the end of the step after an impact (restitution) [length/time].
+    pub w_bounce: f64,
+    /// u_free − u0: the tangential relative velocity the smooth forces add over the step
+    /// [length/time].
+    pub du_free: Vec3,
+    /// 1/m_eff [1/mass].
+    pub inv_m_eff: f64,
+}
+
+/// (Δt − t_stick)/Δt of an impact (t_stick = γΔt) and of a resting contact (t_stick = Δt,
+/// so exactly 0): the share of the step in which the smooth forces act on a stuck pair's
+/// tangential motion.
+#[inline]
+pub fn after_stick(dt: f64, gamma: f64) -> [f64; 2] {
+    [(dt - gamma * dt) / dt, 0.0]
 }
 
 /// Whether a contact of the last step warm-starts its successor (a resting contact that

@@ -7,7 +7,7 @@
 //! pipeline passes the whole state, the explicit fast path a compact copy of only the
 //! particles that are in a contact this step. The results do not depend on the numbering:
 //! every sum runs over a particle's contacts in contact order.
-use crate::contact::Contact;
+use crate::contact::{after_stick, Contact, Target};
 use crate::integrate::v_end;
 use crate::law::LawTable;
 use crate::par::{self, Shared};
@@ -70,9 +70,10 @@ pub(crate) struct Solver {
     marked: Vec<u32>,
     /// Per group, the particles its updates marked in `next_dirty` during a sweep.
     marks: Vec<Vec<u32>>,
-    ones: Vec<u32>,
     next_dirty: Vec<bool>,
     sub_imp: Vec<(Vec3, Vec3)>,
+    /// Per contact, the part of its update this solve's smooth forces fix.
+    targets: Vec<Target>,
     /// 1/m per particle, for this step's solves [1/mass].
     inv_m: Vec<f64>,
     /// End-of-step velocity without impulses, per particle [length/time].
@@ -96,8 +97,6 @@ impl Solver {
         };
         crate::neighbor::group_by_key(n, entries, &mut self.pc_start, &mut self.pc_list);
         self.kcount.resize(n, 0);
-        // Gauss-Seidel sweeps need no relaxation: k = 1 for everyone
-        self.ones.resize(n, 1);
         self.next_dirty.resize(n, false);
         for b in [&mut self.v_free, &mut self.imp, &mut self.imp_rest] {
             b.resize(n, [0.0; 3]);
@@ -115,7 +114,7 @@ impl Solver {
 
     /// Bytes of the private scratch (capacities).
     pub fn scratch_bytes(&self) -> usize {
-        4 * self.ones.capacity()
+        std::mem::size_of::<Target>() * self.targets.capacity()
             + self.next_dirty.capacity()
             + 48 * self.sub_imp.capacity()
             + 4 * (self.work.capacity() + self.sub_work.capacity() + self.by_group.capacity() + self.marked.capacity())
@@ -201,9 +200,16 @@ impl Solver {
             });
         }
         let kc = &self.kcount;
-        par::update(&mut self.contacts, |_, c| {
+        let after = after_stick(dt, law.gamma);
+        self.targets.resize(self.contacts.len(), Target::default());
+        let targets = Shared(self.targets.as_mut_ptr());
+        par::update(&mut self.contacts, |k, c| {
             if c.active {
-                update_one(c, inv_m, v_free, |i| imp[i], |i| imp_rest[i], kc, dt, law);
+                // SAFETY: one task per contact k, and k < contacts.len() = targets.len()
+                let t = unsafe { &mut *targets.at(k) };
+                *t = c.target(pair_of(c, &|i| v_free[i]), dt, law.gamma, &law.laws[c.law as usize]);
+                let n = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
+                update_one(c, t, inv_m, v_free, |i| imp[i], |i| imp_rest[i], 1.0 / n.max(1) as f64, after, law);
             } else {
                 c.change = 0.0;
             }
@@ -316,7 +322,8 @@ impl Solver {
             Shared(self.imp_rest.as_mut_ptr()),
             Shared(self.next_dirty.as_mut_ptr()),
         );
-        let (v_free, ones, inv_m) = (&self.v_free, &self.ones, &self.inv_m);
+        let (v_free, targets, inv_m) = (&self.v_free, &self.targets, &self.inv_m);
+        let after = after_stick(dt, law.gamma);
         let (nc, np) = (self.contacts.len(), self.imp.len());
         // SAFETY (every access below): indices are in range (k < nc, particles < np); the
         // groups of a phase share no contact and no particle, and the phases run one after
@@ -328,7 +335,7 @@ impl Solver {
             debug_assert!(i < np && (wall || j < np));
             let (p_old, rest_old) = (c.impulse(), c.resting);
             // (read element by element: other tasks write other particles' sums meanwhile)
-            update_one(c, inv_m, v_free, |p| unsafe { *imp.at(p) }, |p| unsafe { *imp_rest.at(p) }, ones, dt, law);
+            update_one(c, &targets[k], inv_m, v_free, |p| unsafe { *imp.at(p) }, |p| unsafe { *imp_rest.at(p) }, 1.0, after, law);
             let (p_new, rest_new) = (c.impulse(), c.resting);
             // (squared: |Δp| > rel |p| and |Δp| > vel m_eff)
             if c.change > tol.rel * tol.rel * dot(p_new, p_new) && c.change > (tol.vel * c.m_eff).powi(2) {
@@ -479,26 +486,31 @@ fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3,
     (s, r)
 }
 
-/// The Jacobi update of one active contact from the previous sweep's impulses.
+/// The update of one active contact from the impulse sums `imp`/`imp_rest` of its particles
+/// (the previous sweep's in the Jacobi sweep, the current ones in Gauss–Seidel sweeps), with
+/// relaxation `omega`.
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(always)]
 fn update_one(
     c: &mut Contact,
+    t: &Target,
     inv_m: &[f64],
     v_free: &[Vec3],
     imp: impl Fn(usize) -> Vec3,
     imp_rest: impl Fn(usize) -> Vec3,
-    kc: &[u32],
-    dt: f64,
+    omega: f64,
+    after_stick: [f64; 2],
     law: &Law,
 ) {
-    // (imp, imp_rest: the impulse sums of the contact's own particles)
     let vpre = |i: usize| v_end(v_free[i], imp(i), inv_m[i]);
     let vrest = |i: usize| v_end(v_free[i], imp_rest(i), inv_m[i]);
-    let k = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
+    let (i, j, vw) = (c.i as usize, c.j as usize, c.is_wall().then_some(c.vw));
+    let pair = |f: &dyn Fn(usize) -> Vec3| match vw {
+        Some(vw) => sub(f(i), vw),
+        None => sub(f(i), f(j)),
+    };
     let old = c.impulse();
-    let (dv, dvf, dvr) = (pair_of(c, &vpre), pair_of(c, &|i| v_free[i]), pair_of(c, &vrest));
-    c.update(dv, dvf, dvr, dt, law.gamma, &law.laws[c.law as usize], 1.0 / k.max(1) as f64);
+    c.update(pair(&vpre), || pair(&vrest), t, after_stick, &law.laws[c.law as usize], omega);
     let d = sub(c.impulse(), old);
     c.change = dot(d, d);
 }
