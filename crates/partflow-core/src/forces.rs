@@ -57,6 +57,21 @@ impl NearField {
         }
     }
 
+    /// f(d)/d from d² (the factor of the separation vector), for d² < cutoff² and d² > 0.
+    /// For β1 = 1, β2 = 2 (the book's laws) with one reciprocal: f(d)/d = (α1 − α2/d)/d² =
+    /// s (α1 − α2 s) s with s = 1/d; this is most of the near-field's cost (the square root
+    /// and three divisions per pair before; within a few ulps of [`force`](Self::force)/d).
+    #[inline(always)]
+    pub fn force_over_d(&self, d2: f64) -> f64 {
+        let dist = d2.sqrt();
+        if self.beta1 == 1.0 && self.beta2 == 2.0 {
+            let s = 1.0 / dist;
+            s * s * (self.alpha1 - self.alpha2 * s)
+        } else {
+            self.force(dist) / dist
+        }
+    }
+
     /// Pair potential V(d) [energy] with dV/dd = f(d), shifted so V(d_c) = 0.
     #[inline]
     pub fn potential(&self, d: f64) -> f64 {
@@ -130,6 +145,45 @@ impl PairNearField {
     }
 }
 
+/// Pairs of a row taken at a time by [`nearfield_row`].
+const ROW_CHUNK: usize = 32;
+
+/// Adds to `f` the near-field force of one law on particle `i` from its whole neighbour row,
+/// in row order. The row goes in chunks: separations first, then f(d)/d of the whole chunk
+/// with no branch (pairs beyond the cutoff get 0), which the compiler turns into paired
+/// square roots and divisions; a branch per pair on the cutoff and one square root and
+/// division after another left the loop waiting on each (~19 ns a pair on the default
+/// scenario). Adding 0 for a pair beyond the cutoff leaves the sum as it was.
+#[inline(always)]
+fn nearfield_row(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
+    let (ri, c2) = (at.position[i], nf.cutoff * nf.cutoff);
+    let book = nf.beta1 == 1.0 && nf.beta2 == 2.0;
+    let (mut d, mut s) = ([[0.0; 3]; ROW_CHUNK], [0.0; ROW_CHUNK]);
+    for row in at.nb.of(i).chunks(ROW_CHUNK) {
+        let n = row.len();
+        for (k, &j) in row.iter().enumerate() {
+            d[k] = at.domain.delta(ri, at.position[j as usize]);
+            s[k] = d[k][0] * d[k][0] + d[k][1] * d[k][1] + d[k][2] * d[k][2];
+        }
+        if book {
+            for x in &mut s[..n] {
+                let inside = *x < c2 && *x > 0.0;
+                let v = nf.force_over_d(if inside { *x } else { 1.0 });
+                *x = if inside { v } else { 0.0 };
+            }
+        } else {
+            for x in &mut s[..n] {
+                *x = if *x < c2 && *x > 0.0 { nf.force_over_d(*x) } else { 0.0 };
+            }
+        }
+        for k in 0..n {
+            f[0] += s[k] * d[k][0];
+            f[1] += s[k] * d[k][1];
+            f[2] += s[k] * d[k][2];
+        }
+    }
+}
+
 /// One smooth force.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Term {
@@ -191,17 +245,24 @@ impl Term {
                 *f = [f[0] + m * g[0], f[1] + m * g[1], f[2] + m * g[2]];
             }
             Term::NearField(table) => {
-                let ri = at.position[i];
-                for &j in at.nb.of(i) {
-                    let Some(nf) = table.of(at.material, i, j as usize) else { continue };
-                    let d = at.domain.delta(ri, at.position[j as usize]);
-                    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    if d2 < nf.cutoff * nf.cutoff && d2 > 0.0 {
-                        let dist = d2.sqrt();
-                        let s = nf.force(dist) / dist;
-                        f[0] += s * d[0];
-                        f[1] += s * d[1];
-                        f[2] += s * d[2];
+                // (one material: the law is looked up once per row, not per pair)
+                match (table.nm, table.table.first()) {
+                    (1, Some(Some(nf))) => nearfield_row(nf, i, at, f),
+                    (1, _) => {}
+                    _ => {
+                        let ri = at.position[i];
+                        for &j in at.nb.of(i) {
+                            if let Some(nf) = table.of(at.material, i, j as usize) {
+                                let d = at.domain.delta(ri, at.position[j as usize]);
+                                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                                if d2 < nf.cutoff * nf.cutoff && d2 > 0.0 {
+                                    let s = nf.force_over_d(d2);
+                                    f[0] += s * d[0];
+                                    f[1] += s * d[1];
+                                    f[2] += s * d[2];
+                                }
+                            }
+                        }
                     }
                 }
             }
@@ -312,6 +373,20 @@ impl Forces {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The one-reciprocal form of f(d)/d agrees with f(d)/d to a few ulps of its terms (the
+    /// two terms nearly cancel at d_e, so the bound is on them, not on their difference).
+    #[test]
+    fn force_over_d_matches_force() {
+        let nf = NearField { alpha1: 1e-3, beta1: 1.0, alpha2: 1.1e-5, beta2: 2.0, cutoff: 0.02 };
+        for d in [1e-4, 0.004, 0.0109, 0.011, 0.0137, 0.0199] {
+            let (a, b) = (nf.force_over_d(d * d), nf.force(d) / d);
+            let scale = nf.alpha1 / (d * d) + nf.alpha2 / (d * d * d);
+            assert!((a - b).abs() <= 1e-15 * scale, "d {d}: {a} vs {b}");
+        }
+        let other = NearField { alpha1: 2.0, beta1: 1.5, alpha2: 0.1, beta2: 3.0, cutoff: 1.0 };
+        assert_eq!(other.force_over_d(0.25), other.force(0.5) / 0.5);
+    }
 
     /// The multiplied powers agree with `powf` to a few ulps (whole β), and are `powf`
     /// itself otherwise. (That the potential stays the force's antiderivative, through these
