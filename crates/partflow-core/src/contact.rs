@@ -243,6 +243,12 @@ impl Contact {
         skin: f64,
         dt: f64,
     ) -> Option<Contact> {
+        // (most pairs of a row are farther: rule them out without the square root; the
+        // margin keeps the test below exact)
+        let far = (rad_i + rad_j + skin) * (1.0 + 1e-9);
+        if dot(d, d) > far * far {
+            return None;
+        }
         let dist = norm(d);
         let gap = dist - rad_i - rad_j;
         if !(gap < skin && dist > 0.0) {
