@@ -84,6 +84,9 @@ pub(crate) struct Solver {
     pub imp_rest: Vec<Vec3>,
     /// Whether the last solve stopped at its sweep cap with impulses still changing.
     pub capped: bool,
+    /// Whether an active contact of this solve decides resting at each update (one that
+    /// became active after the step's first solve).
+    unfrozen: bool,
 }
 
 impl Solver {
@@ -148,11 +151,15 @@ impl Solver {
             par::fill(&mut self.inv_m, |i| 1.0 / m[i]);
         }
         let activated = self.update_contacts(dt, theta, law, first);
+        if first {
+            par::update(&mut self.contacts, |_, c| c.frozen = c.active);
+        }
+        // (contacts stay active for the step; those activated after its first solve decide)
+        self.unfrozen = !first && (self.unfrozen || activated);
         self.sum_impulses();
         let mut sweeps = 1;
         self.capped = false;
         if first {
-            par::update(&mut self.contacts, |_, c| c.frozen = c.active);
             self.group_of.clear();
             self.group_of.resize(self.contacts.len(), NO_GROUP);
             self.queued.resize(self.contacts.len(), false);
@@ -323,6 +330,7 @@ impl Solver {
             Shared(self.next_dirty.as_mut_ptr()),
         );
         let (v_free, targets, inv_m) = (&self.v_free, &self.targets, &self.inv_m);
+        let unfrozen = self.unfrozen;
         let after = after_stick(dt, law.gamma);
         let (nc, np) = (self.contacts.len(), self.imp.len());
         // SAFETY (every access below): indices are in range (k < nc, particles < np); the
@@ -348,18 +356,32 @@ impl Solver {
                 }
             }
             let dp = sub(p_new, p_old);
-            let dr = sub(if rest_new { p_new } else { [0.0; 3] }, if rest_old { p_old } else { [0.0; 3] });
             unsafe {
-                let (pi, ri) = (&mut *imp.at(i), &mut *imp_rest.at(i));
+                let pi = &mut *imp.at(i);
                 for a in 0..3 {
                     pi[a] += dp[a];
-                    ri[a] += dr[a];
                 }
                 if !wall {
-                    let (pj, rj) = (&mut *imp.at(j), &mut *imp_rest.at(j));
+                    let pj = &mut *imp.at(j);
                     for a in 0..3 {
                         pj[a] -= dp[a];
-                        rj[a] -= dr[a];
+                    }
+                }
+            }
+            // (only a contact whose resting is not frozen reads the resting sums; they are
+            // summed exactly after the sweeps)
+            if unfrozen {
+                let dr = sub(if rest_new { p_new } else { [0.0; 3] }, if rest_old { p_old } else { [0.0; 3] });
+                unsafe {
+                    let ri = &mut *imp_rest.at(i);
+                    for a in 0..3 {
+                        ri[a] += dr[a];
+                    }
+                    if !wall {
+                        let rj = &mut *imp_rest.at(j);
+                        for a in 0..3 {
+                            rj[a] -= dr[a];
+                        }
                     }
                 }
             }
