@@ -27,6 +27,12 @@ pub(crate) struct SweepTol {
 /// `Solver::group_of` of a contact that is not coupled.
 const NO_GROUP: u16 = u16::MAX;
 
+/// Weights of the solver's per-element loops against [`par::fill`]'s few ns: a contact's
+/// update ~40 ns, a particle's impulse sums over its ~6 contacts ~25 ns (so the Jacobi pass
+/// and the sums of a 2,500-sphere bed run on every thread).
+const UPDATE_WEIGHT: usize = 8;
+const SUM_WEIGHT: usize = 4;
+
 /// Touched particles per slab (at most [`MAX_SLABS`]; one slab below twice this).
 const SLAB_PARTICLES: usize = 512;
 const MAX_SLABS: usize = 64;
@@ -131,7 +137,7 @@ impl Solver {
         let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
         let n = self.pc_start.len().saturating_sub(1);
         self.sub_imp.resize(n, ([0.0; 3], [0.0; 3]));
-        par::fill(&mut self.sub_imp, |i| impulse_sums(cs, st, list, i));
+        par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |i| impulse_sums(cs, st, list, i));
         for i in 0..n {
             (self.imp[i], self.imp_rest[i]) = self.sub_imp[i];
         }
@@ -210,7 +216,7 @@ impl Solver {
         let after = after_stick(dt, law.gamma);
         self.targets.resize(self.contacts.len(), Target::default());
         let targets = Shared(self.targets.as_mut_ptr());
-        par::update(&mut self.contacts, |k, c| {
+        par::update_heavy(&mut self.contacts, UPDATE_WEIGHT, |k, c| {
             if c.active {
                 // SAFETY: one task per contact k, and k < contacts.len() = targets.len()
                 let t = unsafe { &mut *targets.at(k) };
@@ -474,7 +480,7 @@ impl Solver {
     fn resum_touched(&mut self) {
         let (cs, st, list, touched) = (&self.contacts, &self.pc_start, &self.pc_list, &self.touched);
         self.sub_imp.resize(touched.len(), ([0.0; 3], [0.0; 3]));
-        par::fill(&mut self.sub_imp, |t| impulse_sums(cs, st, list, touched[t] as usize));
+        par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |t| impulse_sums(cs, st, list, touched[t] as usize));
         for (t, &i) in self.touched.iter().enumerate() {
             self.imp[i as usize] = self.sub_imp[t].0;
             self.imp_rest[i as usize] = self.sub_imp[t].1;
