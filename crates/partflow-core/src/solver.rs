@@ -90,6 +90,8 @@ pub(crate) struct Solver {
     pub imp_rest: Vec<Vec3>,
     /// Whether the last solve stopped at its sweep cap with impulses still changing.
     pub capped: bool,
+    /// The free velocities of the last solve [length/time].
+    v_last: Vec<Vec3>,
     /// Whether an active contact of this solve decides resting at each update (one that
     /// became active after the step's first solve).
     unfrozen: bool,
@@ -130,6 +132,7 @@ impl Solver {
             + 2 * (self.group_of.capacity() + self.slab.capacity())
             + self.queued.capacity()
             + 8 * self.inv_m.capacity()
+            + 24 * self.v_last.capacity()
     }
 
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
@@ -146,7 +149,8 @@ impl Solver {
     /// One fixed-point iteration's contact solve for the current `v_free`: activation, one
     /// Jacobi sweep (relaxed by 1/k), then Gauss–Seidel sweeps over the coupled contacts until
     /// every contact meets `tol` (at most `max_sweeps` sweeps in all; `pos`: the particles'
-    /// positions, for the slab groups).
+    /// positions, for the slab groups). A later solve of the step solves again only around
+    /// the particles [`mark_moved`](Solver::mark_moved) marks.
     /// `first` marks the step's first iteration, whose first sweep decides impact or resting
     /// for the rest of the step. Leaves `imp`/`imp_rest` summed; returns the sweeps done.
     #[allow(clippy::too_many_arguments)]
@@ -156,12 +160,17 @@ impl Solver {
             self.inv_m.resize(m.len(), 0.0);
             par::fill(&mut self.inv_m, |i| 1.0 / m[i]);
         }
-        let activated = self.update_contacts(dt, theta, law, first);
+        let activated = self.activate(dt, theta);
+        // (contacts stay active for the step; those activated after its first solve decide
+        // resting at every update)
+        self.unfrozen = !first && (self.unfrozen || activated);
+        if !first {
+            self.mark_moved(tol.vel);
+        }
+        self.jacobi(dt, law, first || activated, !first);
         if first {
             par::update(&mut self.contacts, |_, c| c.frozen = c.active);
         }
-        // (contacts stay active for the step; those activated after its first solve decide)
-        self.unfrozen = !first && (self.unfrozen || activated);
         self.sum_impulses();
         let mut sweeps = 1;
         self.capped = false;
@@ -175,27 +184,72 @@ impl Solver {
             self.collect_coupled(pos);
         }
         if !self.coupled.is_empty() {
-            self.work.clone_from(&self.by_group);
-            self.work_start.clone_from(&self.group_start);
-            let mut changing = true;
-            for _ in 2..=max_sweeps {
+            // the first solve sweeps every coupled contact; a later one of the same step
+            // starts from the contacts of the particles `mark_moved` marked
+            let mut changing = first || !self.marked.is_empty();
+            if first {
+                self.work.clone_from(&self.by_group);
+                self.work_start.clone_from(&self.group_start);
+            } else if changing {
+                self.next_work();
+            }
+            while changing && sweeps < max_sweeps {
                 sweeps += 1;
                 changing = self.sweep_coupled(dt, tol, law);
-                if !changing {
-                    break;
-                }
             }
             self.capped = changing;
             self.resum_touched();
         }
+        for &i in &self.marked {
+            self.next_dirty[i as usize] = false;
+        }
+        self.marked.clear();
+        self.v_last.clone_from(&self.v_free);
         sweeps
     }
 
-    /// One Jacobi sweep over the contacts: activation, then the impulse update, each from the
-    /// previous iterate's impulses and this iterate's smooth forces. Returns whether a contact
-    /// became active (the per-particle counts are recounted then, and on the `first` solve).
-    fn update_contacts(&mut self, dt: f64, theta: f64, law: &Law, first: bool) -> bool {
-        let (v_free, imp, imp_rest, inv_m) = (&self.v_free, &self.imp, &self.imp_rest, &self.inv_m);
+    /// Marks, for a later solve of the step, the particles around which it must solve again:
+    /// those whose free velocity moved by more than half the sweeps' velocity floor `vel`
+    /// since the last solve (a pair of unmarked particles changed its relative free velocity
+    /// by less than the floor: its contact is as converged as the sweeps leave it), those of
+    /// contacts activated after the step's first solve, and those of the contacts the last
+    /// solve left unsettled at its cap. Re-solving everything instead turned the sweeps' own
+    /// tolerance into noise between iterates, on which the fixed point stalled (settled
+    /// cohesive bed: K up to 10 and rejected steps).
+    fn mark_moved(&mut self, vel: f64) {
+        let (dirty, marked) = (&mut self.next_dirty, &mut self.marked);
+        let mut mark = |p: u32| {
+            if !dirty[p as usize] {
+                dirty[p as usize] = true;
+                marked.push(p);
+            }
+        };
+        let floor = 0.25 * vel * vel;
+        for (i, (v, w)) in self.v_free.iter().zip(&self.v_last).enumerate() {
+            let d = sub(*v, *w);
+            if dot(d, d) > floor {
+                mark(i as u32);
+            }
+        }
+        let cs = &self.contacts;
+        let mut pair = |c: &Contact| {
+            mark(c.i);
+            if !c.is_wall() {
+                mark(c.j);
+            }
+        };
+        if self.unfrozen {
+            cs.iter().filter(|c| c.active && !c.frozen).for_each(&mut pair);
+        }
+        if self.capped {
+            self.work.iter().for_each(|&k| pair(&cs[k as usize]));
+        }
+    }
+
+    /// Activates the contacts whose gap closes within the step under this iterate's free
+    /// velocities; returns whether one did.
+    fn activate(&mut self, dt: f64, theta: f64) -> bool {
+        let v_free = &self.v_free;
         let activated = std::sync::atomic::AtomicBool::new(false);
         par::update(&mut self.contacts, |_, c| {
             if !c.active {
@@ -205,14 +259,23 @@ impl Solver {
                 }
             }
         });
-        let activated = activated.into_inner();
-        if first || activated {
+        activated.into_inner()
+    }
+
+    /// One Jacobi sweep over the active contacts, each from the previous iterate's impulses
+    /// and this iterate's smooth forces (the per-particle counts recounted first when
+    /// `recount`). With `only_marked`, a coupled contact neither of whose particles is
+    /// marked keeps its impulse (see [`Solver::mark_moved`]); every contact's target is
+    /// computed anew.
+    fn jacobi(&mut self, dt: f64, law: &Law, recount: bool, only_marked: bool) {
+        if recount {
             let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
             par::fill(&mut self.kcount, |i| {
                 list[st[i] as usize..st[i + 1] as usize].iter().filter(|&&e| cs[(e >> 1) as usize].active).count() as u32
             });
         }
-        let kc = &self.kcount;
+        let (v_free, imp, imp_rest, inv_m) = (&self.v_free, &self.imp, &self.imp_rest, &self.inv_m);
+        let (kc, dirty) = (&self.kcount, &self.next_dirty);
         let after = after_stick(dt, law.gamma);
         self.targets.resize(self.contacts.len(), Target::default());
         let targets = Shared(self.targets.as_mut_ptr());
@@ -222,12 +285,15 @@ impl Solver {
                 let t = unsafe { &mut *targets.at(k) };
                 *t = c.target(pair_of(c, &|i| v_free[i]), dt, law.gamma, &law.laws[c.law as usize]);
                 let n = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
-                update_one(c, t, inv_m, v_free, |i| imp[i], |i| imp_rest[i], 1.0 / n.max(1) as f64, after, law);
+                if only_marked && n > 1 && !dirty[c.i as usize] && (c.is_wall() || !dirty[c.j as usize]) {
+                    c.change = 0.0;
+                } else {
+                    update_one(c, t, inv_m, v_free, |i| imp[i], |i| imp_rest[i], 1.0 / n.max(1) as f64, after, law);
+                }
             } else {
                 c.change = 0.0;
             }
         });
-        activated
     }
 
     /// The active contacts with a particle in more than one contact (sorted), and their

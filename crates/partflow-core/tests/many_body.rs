@@ -444,3 +444,39 @@ fn dense_stack_serial_and_parallel_agree_bitwise() {
         assert_eq!(a.3.ledger, b.3.ledger);
     }
 }
+
+/// A settled cohesive bed (the built-in scenario's near-field, 500 spheres): the fixed point
+/// converges in a few iterates and never rejects a step. A later iterate re-solving every
+/// contact from scratch met the sweeps' own tolerance as noise between iterates: K 7.4 per
+/// step with 45 of 109 steps rejected over the same window.
+#[test]
+fn settled_cohesive_bed_does_not_stall_the_fixed_point() {
+    use partflow_core::generate::sphere_mass;
+    let dom = Domain::new([0.0; 3], [0.1, 0.1, 0.2], [false; 3]).unwrap();
+    let g = Group {
+        count: 500,
+        lower: [0.0, 0.0, 0.05],
+        upper: [0.1, 0.1, 0.2],
+        radius_min: 0.004,
+        radius_max: 0.006,
+        velocity: [0.0, 0.0, -0.5],
+        velocity_spread: 0.05,
+        lattice: false,
+    };
+    let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(0, 0), "particles[0]").unwrap();
+    let mass = radius.iter().map(|&r| sphere_mass(2500.0, r)).collect();
+    let mut p = params(Scheme::Trapezoidal, 0.6);
+    p.gravity = [0.0, 0.0, -9.81];
+    (p.contact.friction_static, p.contact.friction_dynamic) = (0.4, 0.3);
+    p.walls = p.contact;
+    p.nearfield = Some(NearField { alpha1: 1e-3, beta1: 1.0, alpha2: 1.1e-5, beta2: 2.0, cutoff: 0.02 });
+    let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    sim.advance_to(0.3).unwrap();
+    let (s0, k0, r0) = (sim.steps, sim.iterations_total, sim.rejected);
+    sim.advance_to(0.4).unwrap();
+    let (steps, k, rejected) = (sim.steps - s0, sim.iterations_total - k0, sim.rejected - r0);
+    let r = sim.record();
+    assert!(r.contacts > 800, "a bed: {} contacts", r.contacts);
+    assert!(rejected == 0, "{rejected} of {steps} steps rejected");
+    assert!(k as f64 <= 5.0 * steps as f64, "K per step {}", k as f64 / steps as f64);
+}
