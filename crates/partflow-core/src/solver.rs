@@ -427,35 +427,24 @@ impl Solver {
                     }
                 }
             }
-            let dp = sub(p_new, p_old);
-            unsafe {
-                let pi = &mut *imp.at(i);
+            // the change on i, and its opposite on j
+            let apply = |sums: &Shared<Vec3>, d: Vec3| unsafe {
+                let si = &mut *sums.at(i);
                 for a in 0..3 {
-                    pi[a] += dp[a];
+                    si[a] += d[a];
                 }
                 if !wall {
-                    let pj = &mut *imp.at(j);
+                    let sj = &mut *sums.at(j);
                     for a in 0..3 {
-                        pj[a] -= dp[a];
+                        sj[a] -= d[a];
                     }
                 }
-            }
+            };
+            apply(&imp, sub(p_new, p_old));
             // (only a contact whose resting is not frozen reads the resting sums; they are
             // summed exactly after the sweeps)
             if unfrozen {
-                let dr = sub(if rest_new { p_new } else { [0.0; 3] }, if rest_old { p_old } else { [0.0; 3] });
-                unsafe {
-                    let ri = &mut *imp_rest.at(i);
-                    for a in 0..3 {
-                        ri[a] += dr[a];
-                    }
-                    if !wall {
-                        let rj = &mut *imp_rest.at(j);
-                        for a in 0..3 {
-                            rj[a] -= dr[a];
-                        }
-                    }
-                }
+                apply(&imp_rest, sub(if rest_new { p_new } else { [0.0; 3] }, if rest_old { p_old } else { [0.0; 3] }));
             }
         };
         let ngroup = self.phase_start[4];
