@@ -546,10 +546,17 @@ impl Solver {
 /// v_i − v_j (v_i − v_wall for a wall) of a contact, from a per-particle velocity.
 #[inline]
 pub(crate) fn pair_of(c: &Contact, f: &dyn Fn(usize) -> Vec3) -> Vec3 {
-    if c.is_wall() {
-        sub(f(c.i as usize), c.vw)
-    } else {
-        sub(f(c.i as usize), f(c.j as usize))
+    ends(c)(f)
+}
+
+/// [`pair_of`] for contact `c`, holding a copy of its ends (so it can be used while the
+/// contact itself is borrowed for its update).
+#[inline(always)]
+fn ends(c: &Contact) -> impl Fn(&dyn Fn(usize) -> Vec3) -> Vec3 {
+    let (i, j, vw) = (c.i as usize, c.j as usize, c.is_wall().then_some(c.vw));
+    move |f| match vw {
+        Some(vw) => sub(f(i), vw),
+        None => sub(f(i), f(j)),
     }
 }
 
@@ -587,11 +594,7 @@ fn update_one(
 ) {
     let vpre = |i: usize| v_end(v_free[i], imp(i), inv_m[i]);
     let vrest = |i: usize| v_end(v_free[i], imp_rest(i), inv_m[i]);
-    let (i, j, vw) = (c.i as usize, c.j as usize, c.is_wall().then_some(c.vw));
-    let pair = |f: &dyn Fn(usize) -> Vec3| match vw {
-        Some(vw) => sub(f(i), vw),
-        None => sub(f(i), f(j)),
-    };
+    let pair = ends(c);
     let old = c.impulse();
     c.update(pair(&vpre), || pair(&vrest), t, after_stick, &law.laws[c.law as usize], omega);
     let d = sub(c.impulse(), old);
