@@ -183,6 +183,44 @@ impl CellList {
     }
 }
 
+/// The pairs of the full rows `nb` whose centres are closer than R_i + R_j + `skin`, each
+/// in the row of its lower index (sorted, as in `nb`): the contact candidates of a near
+/// field's rows, whose cutoff can hold several times as many pairs.
+pub fn contact_rows(nb: &Neighbors, position: &[Vec3], radius: &[f64], domain: &Domain, skin: f64, out: &mut Neighbors) {
+    let n = position.len();
+    const CH: usize = 2048;
+    let mut chunks: Vec<(Vec<u32>, Vec<u32>)> = vec![(Vec::new(), Vec::new()); n.div_ceil(CH)];
+    par::fill_blocks(&mut chunks, 4 * nb.list.len(), |ch| {
+        let domain = *domain;
+        let (mut counts, mut list) = (Vec::with_capacity(CH), Vec::with_capacity(CH * 8));
+        for i in ch * CH..((ch + 1) * CH).min(n) {
+            let before = list.len();
+            let (ri, rad_i) = (position[i], radius[i]);
+            for &j in nb.of(i).iter().filter(|&&j| j as usize > i) {
+                let d = domain.delta(ri, position[j as usize]);
+                let r = rad_i + radius[j as usize] + skin;
+                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r * r {
+                    list.push(j);
+                }
+            }
+            counts.push((list.len() - before) as u32);
+        }
+        (counts, list)
+    });
+    out.start.clear();
+    out.start.reserve(n + 1);
+    out.start.push(0);
+    out.list.clear();
+    let mut acc = 0u32;
+    for (counts, list) in &chunks {
+        for &k in counts {
+            acc += k;
+            out.start.push(acc);
+        }
+        out.list.extend_from_slice(list);
+    }
+}
+
 impl CellList {
     /// Half rows (each pair in the row of its lower index, sorted) from the cells binned by
     /// [`build_rows`](Self::build_rows): every particle against the later ones of its own

@@ -207,6 +207,9 @@ struct Caches {
     drift: f64,
     nb_skin: f64,
     nb_valid: bool,
+    /// With a near field (full rows `nb` out to its cutoff): the rows' pairs within
+    /// R_i + R_j + `nb_skin`, each once (half rows); built with them.
+    contact_rows: Neighbors,
     sv: Solver,
     /// Per particle: the walls within the rows' skin (candidate ids, `WALL + first feature`),
     /// and their mesh triangles `(wall, triangle)`; built with the rows.
@@ -903,6 +906,8 @@ impl Simulation {
         if base > 0.0 {
             // the force terms read every neighbour of a particle
             self.cache.cells.build(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.cache.nb);
+            let (st, c) = (&self.state, &mut self.cache);
+            crate::neighbor::contact_rows(&c.nb, &st.position, &st.radius, &self.domain, wide, &mut c.contact_rows);
         } else {
             // only the contact scan reads the rows, and it visits each pair once
             self.cache.cells.build_half(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.cache.nb);
@@ -953,7 +958,8 @@ impl Simulation {
         let n = self.len();
         let st = &self.state;
         let dom = &self.domain;
-        let nb = &self.cache.nb;
+        // half rows of the pairs that can be in contact
+        let rows = if self.forces.reach() > 0.0 { &self.cache.contact_rows } else { &self.cache.nb };
         let prev = &self.prev_contacts;
         let (laws, mat) = (&self.laws, &self.material);
         let faces: Vec<usize> = dom.wall_faces().collect();
@@ -964,14 +970,11 @@ impl Simulation {
         let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
         par::fill_blocks(&mut chunks, 4 * n, |ch| {
             let mut out = Vec::new();
-            let mut js: Vec<u32> = Vec::new();
             let mut cursor = prev.partition_point(|p| (p.i as usize) < ch * CH);
             for i in ch * CH..((ch + 1) * CH).min(n) {
                 let (ri, vi, rad, mi) = (st.position[i], st.velocity[i], st.radius[i], st.mass[i]);
                 let start = out.len();
-                js.clear();
-                js.extend(nb.of(i).iter().filter(|&&j| j as usize > i));
-                for &j in &js {
+                for &j in rows.of(i) {
                     let ju = j as usize;
                     let ids = (i as u32, j, laws.pair(mat, i, ju));
                     out.extend(Contact::between(
@@ -1220,7 +1223,15 @@ impl Simulation {
         vec![
             ("state", b(&st.position) + b(&st.velocity) + b(&st.radius) + b(&st.mass)),
             ("cell list", self.cache.cells.heap_bytes()),
-            ("neighbour rows", b(&self.cache.nb.start) + b(&self.cache.nb.list) + b(&self.cache.nb_obs.start) + b(&self.cache.nb_obs.list)),
+            (
+                "neighbour rows",
+                b(&self.cache.nb.start)
+                    + b(&self.cache.nb.list)
+                    + b(&self.cache.nb_obs.start)
+                    + b(&self.cache.nb_obs.list)
+                    + b(&self.cache.contact_rows.start)
+                    + b(&self.cache.contact_rows.list),
+            ),
             ("contacts", b(&sv.contacts) + b(&self.prev_contacts) + fs.chunks.iter().map(b).sum::<usize>() + b(&fs.chunks)),
             (
                 "contact solver",
