@@ -55,6 +55,10 @@ pub(crate) struct Solver {
     pub coupled: Vec<u32>,
     /// Particles of the coupled contacts (sorted, unique).
     pub touched: Vec<u32>,
+    /// `crow_list[crow_start[i]..crow_start[i + 1]]`: the coupled contacts of particle i, in
+    /// contact order (what a sweep queues when i changes).
+    crow_start: Vec<u32>,
+    crow_list: Vec<u32>,
     /// The coupled contacts by group (`by_group[group_start[g]..group_start[g + 1]]`, in
     /// contact order); see [`Solver::group`].
     by_group: Vec<u32>,
@@ -129,6 +133,7 @@ impl Solver {
             + self.next_dirty.capacity()
             + 48 * self.sub_imp.capacity()
             + 4 * (self.work.capacity() + self.sub_work.capacity() + self.by_group.capacity() + self.marked.capacity())
+            + 4 * (self.crow_start.capacity() + self.crow_list.capacity())
             + 2 * (self.group_of.capacity() + self.slab.capacity())
             + self.queued.capacity()
             + 8 * self.inv_m.capacity()
@@ -321,6 +326,18 @@ impl Solver {
         }
         self.touched.sort_unstable();
         self.touched.dedup();
+        let (cs, coupled) = (&self.contacts, &self.coupled);
+        crate::neighbor::group_by_key(
+            self.kcount.len(),
+            || {
+                coupled.iter().flat_map(|&k| {
+                    let c = &cs[k as usize];
+                    std::iter::once((c.i as usize, k)).chain((!c.is_wall()).then_some((c.j as usize, k)))
+                })
+            },
+            &mut self.crow_start,
+            &mut self.crow_list,
+        );
         self.group(pos);
     }
 
@@ -508,12 +525,11 @@ impl Solver {
         for &i in &self.marked {
             let i = i as usize;
             self.next_dirty[i] = false;
-            for &e in &self.pc_list[self.pc_start[i] as usize..self.pc_start[i + 1] as usize] {
-                let k = (e >> 1) as usize;
-                let g = self.group_of[k];
-                if g != NO_GROUP && !self.queued[k] {
-                    self.queued[k] = true;
-                    self.work.push(k as u32);
+            for &k in &self.crow_list[self.crow_start[i] as usize..self.crow_start[i + 1] as usize] {
+                let q = &mut self.queued[k as usize];
+                if !*q {
+                    *q = true;
+                    self.work.push(k);
                 }
             }
         }
