@@ -99,6 +99,10 @@ pub(crate) struct Solver {
     /// Whether an active contact of this solve decides resting at each update (one that
     /// became active after the step's first solve).
     unfrozen: bool,
+    /// Per particle, whether a contact of it changed since its sums were last summed exactly
+    /// (set by the updates; the particles so marked, in index order, in `stale_list`).
+    stale: Flags,
+    stale_list: Vec<u32>,
 }
 
 impl Solver {
@@ -113,6 +117,7 @@ impl Solver {
         crate::neighbor::group_by_key(n, entries, &mut self.pc_start, &mut self.pc_list);
         self.kcount.resize(n, 0);
         self.next_dirty.resize(n, false);
+        self.stale.0.resize_with(n, Default::default);
         for b in [&mut self.v_free, &mut self.imp, &mut self.imp_rest] {
             b.resize(n, [0.0; 3]);
         }
@@ -134,6 +139,8 @@ impl Solver {
             + 48 * self.sub_imp.capacity()
             + 4 * (self.work.capacity() + self.sub_work.capacity() + self.by_group.capacity() + self.marked.capacity())
             + 4 * (self.crow_start.capacity() + self.crow_list.capacity())
+            + self.stale.0.capacity()
+            + 4 * self.stale_list.capacity()
             + 2 * (self.group_of.capacity() + self.slab.capacity())
             + self.queued.capacity()
             + 8 * self.inv_m.capacity()
@@ -175,8 +182,12 @@ impl Solver {
         self.jacobi(dt, law, first || activated, !first);
         if first {
             par::update(&mut self.contacts, |_, c| c.frozen = c.active);
+            // (a new step's candidates, warm-started: every sum anew)
+            self.sum_impulses();
+            self.collect_stale();
+        } else {
+            self.resum_stale();
         }
-        self.sum_impulses();
         let mut sweeps = 1;
         self.capped = false;
         if first {
@@ -203,7 +214,7 @@ impl Solver {
                 changing = self.sweep_coupled(dt, tol, law);
             }
             self.capped = changing;
-            self.resum_touched();
+            self.resum_stale();
         }
         for &i in &self.marked {
             self.next_dirty[i as usize] = false;
@@ -280,7 +291,7 @@ impl Solver {
             });
         }
         let (v_free, imp, imp_rest, inv_m) = (&self.v_free, &self.imp, &self.imp_rest, &self.inv_m);
-        let (kc, dirty) = (&self.kcount, &self.next_dirty);
+        let (kc, dirty, stale) = (&self.kcount, &self.next_dirty, &self.stale);
         let after = after_stick(dt, law.gamma);
         self.targets.resize(self.contacts.len(), Target::default());
         let targets = Shared(self.targets.as_mut_ptr());
@@ -294,6 +305,7 @@ impl Solver {
                     c.change = 0.0;
                 } else {
                     update_one(c, t, inv_m, v_free, |i| imp[i], |i| imp_rest[i], 1.0 / n.max(1) as f64, after, law);
+                    mark_stale(stale, c);
                 }
             } else {
                 c.change = 0.0;
@@ -316,16 +328,6 @@ impl Solver {
                 self.coupled.push(k as u32);
             }
         }
-        self.touched.clear();
-        for &k in &self.coupled {
-            let c = &self.contacts[k as usize];
-            self.touched.push(c.i);
-            if !c.is_wall() {
-                self.touched.push(c.j);
-            }
-        }
-        self.touched.sort_unstable();
-        self.touched.dedup();
         let (cs, coupled) = (&self.contacts, &self.coupled);
         crate::neighbor::group_by_key(
             self.kcount.len(),
@@ -338,6 +340,9 @@ impl Solver {
             &mut self.crow_start,
             &mut self.crow_list,
         );
+        let st = &self.crow_start;
+        self.touched.clear();
+        self.touched.extend((0..st.len() - 1).filter(|&i| st[i + 1] > st[i]).map(|i| i as u32));
         self.group(pos);
     }
 
@@ -418,7 +423,7 @@ impl Solver {
             Shared(self.imp_rest.as_mut_ptr()),
             Shared(self.next_dirty.as_mut_ptr()),
         );
-        let (v_free, targets, inv_m) = (&self.v_free, &self.targets, &self.inv_m);
+        let (v_free, targets, inv_m, stale) = (&self.v_free, &self.targets, &self.inv_m, &self.stale);
         let unfrozen = self.unfrozen;
         let after = after_stick(dt, law.gamma);
         let (nc, np) = (self.contacts.len(), self.imp.len());
@@ -434,6 +439,7 @@ impl Solver {
             // (read element by element: other tasks write other particles' sums meanwhile)
             update_one(c, &targets[k], inv_m, v_free, |p| unsafe { *imp.at(p) }, |p| unsafe { *imp_rest.at(p) }, 1.0, after, law);
             let (p_new, rest_new) = (c.impulse(), c.resting);
+            mark_stale(stale, c);
             // (squared: |Δp| > rel |p| and |Δp| > vel m_eff)
             if c.change > tol.rel * tol.rel * dot(p_new, p_new) && c.change > (tol.vel * c.m_eff).powi(2) {
                 for p in [i, j].into_iter().take(if wall { 1 } else { 2 }) {
@@ -547,12 +553,27 @@ impl Solver {
         std::mem::swap(&mut self.work, &mut self.sub_work);
     }
 
-    /// Re-sums the impulses of the touched particles exactly, in contact order.
-    fn resum_touched(&mut self) {
-        let (cs, st, list, touched) = (&self.contacts, &self.pc_start, &self.pc_list, &self.touched);
-        self.sub_imp.resize(touched.len(), ([0.0; 3], [0.0; 3]));
-        par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |t| impulse_sums(cs, st, list, touched[t] as usize));
-        for (t, &i) in self.touched.iter().enumerate() {
+    /// Takes the stale particles into `stale_list` (in index order) and clears their flags.
+    fn collect_stale(&mut self) {
+        use std::sync::atomic::Ordering::Relaxed;
+        self.stale_list.clear();
+        for (i, f) in self.stale.0.iter().enumerate() {
+            if f.load(Relaxed) {
+                f.store(false, Relaxed);
+                self.stale_list.push(i as u32);
+            }
+        }
+    }
+
+    /// Re-sums exactly, in contact order, the impulses of the particles whose contacts changed
+    /// since their last exact sum (the others' sums are still exact: the same terms in the
+    /// same order).
+    fn resum_stale(&mut self) {
+        self.collect_stale();
+        let (cs, st, list, stale) = (&self.contacts, &self.pc_start, &self.pc_list, &self.stale_list);
+        self.sub_imp.resize(stale.len(), ([0.0; 3], [0.0; 3]));
+        par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |t| impulse_sums(cs, st, list, stale[t] as usize));
+        for (t, &i) in self.stale_list.iter().enumerate() {
             self.imp[i as usize] = self.sub_imp[t].0;
             self.imp_rest[i as usize] = self.sub_imp[t].1;
         }
@@ -573,6 +594,27 @@ fn ends(c: &Contact) -> impl Fn(&dyn Fn(usize) -> Vec3) -> Vec3 {
     move |f| match vw {
         Some(vw) => sub(f(i), vw),
         None => sub(f(i), f(j)),
+    }
+}
+
+/// Flags the particles of contact `c` as [stale](Solver::stale).
+#[inline(always)]
+fn mark_stale(stale: &Flags, c: &Contact) {
+    stale.0[c.i as usize].store(true, std::sync::atomic::Ordering::Relaxed);
+    if !c.is_wall() {
+        stale.0[c.j as usize].store(true, std::sync::atomic::Ordering::Relaxed);
+    }
+}
+
+/// Per-particle flags that the parallel updates of contacts sharing a particle may set at
+/// once.
+#[derive(Debug, Default)]
+struct Flags(Vec<std::sync::atomic::AtomicBool>);
+
+impl Clone for Flags {
+    fn clone(&self) -> Flags {
+        use std::sync::atomic::{AtomicBool, Ordering::Relaxed};
+        Flags(self.0.iter().map(|f| AtomicBool::new(f.load(Relaxed))).collect())
     }
 }
 
