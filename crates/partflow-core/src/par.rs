@@ -88,6 +88,28 @@ where
     partial.iter().sum()
 }
 
+/// [`sum`] of each component of `f(i)`: each the same number [`sum`] gives for it, in one
+/// pass.
+pub(crate) fn sums<const N: usize, F>(n: usize, f: F) -> [f64; N]
+where
+    F: Fn(usize) -> [f64; N] + Sync + Send,
+{
+    const B: usize = 4096;
+    let nb = n.div_ceil(B);
+    let mut partial = vec![[0.0; N]; nb];
+    fill(&mut partial, |b| {
+        let mut s = [0.0; N];
+        for i in b * B..((b + 1) * B).min(n) {
+            let x = f(i);
+            for k in 0..N {
+                s[k] += x[k];
+            }
+        }
+        s
+    });
+    std::array::from_fn(|k| partial.iter().map(|p| p[k]).sum())
+}
+
 /// Maximum of `f(i)` over `0..n` (0 for n = 0); exact, so order does not matter.
 pub(crate) fn max<F>(n: usize, f: F) -> f64
 where

@@ -927,10 +927,8 @@ impl Simulation {
         let g = self.params.gravity;
         let v1 = &self.cache.v_new;
         let cs = &self.cache.sv.contacts;
-        let by_first = |k: usize| {
-            sum_by_first(cs, &self.cache.sv.pc_start, &self.cache.sv.pc_list, &|c: &Contact| contact_energy(c, pair_of(c, &|i| v1[i]))[k])
-        };
-        let [impact, correction, friction] = [0, 1, 2].map(by_first);
+        let [impact, correction, friction] =
+            sum_by_first(cs, &self.cache.sv.pc_start, &self.cache.sv.pc_list, &|c: &Contact| contact_energy(c, pair_of(c, &|i| v1[i])));
         let (m, r, ri) = (&self.state.mass, &self.state.position, &self.cache.r_it);
         let dpg = -par::sum(n, |i| m[i] * dot(g, sub(ri[i], r[i])));
         self.ledger.impact += impact;
@@ -1269,13 +1267,16 @@ impl Simulation {
 /// Σ f(c) over the contacts, grouped by their first particle and summed over particles in
 /// fixed blocks: the result does not depend on how many candidates the step holds (which
 /// depends on the neighbour list's history), so restarts reproduce bit for bit.
-fn sum_by_first(cs: &[Contact], start: &[u32], list: &[u32], f: &(dyn Fn(&Contact) -> f64 + Sync)) -> f64 {
+fn sum_by_first<const N: usize>(cs: &[Contact], start: &[u32], list: &[u32], f: &(dyn Fn(&Contact) -> [f64; N] + Sync)) -> [f64; N] {
     let n = start.len().saturating_sub(1);
-    par::sum(n, |i| {
-        let mut s = 0.0;
+    par::sums(n, |i| {
+        let mut s = [0.0; N];
         for &e in &list[start[i] as usize..start[i + 1] as usize] {
             if e & 1 == 0 {
-                s += f(&cs[(e >> 1) as usize]);
+                let x = f(&cs[(e >> 1) as usize]);
+                for k in 0..N {
+                    s[k] += x[k];
+                }
             }
         }
         s
