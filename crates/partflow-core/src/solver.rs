@@ -75,7 +75,8 @@ pub(crate) struct Solver {
     /// already in the next sweep's work.
     group_of: Vec<u16>,
     queued: Vec<bool>,
-    sub_work: Vec<u32>,
+    /// The next sweep's work of each group, while it is gathered.
+    sub_work: Vec<Vec<u32>>,
     /// The particles marked in the last sweep, in update order.
     marked: Vec<u32>,
     /// Per group, the particles its updates marked in `next_dirty` during a sweep.
@@ -137,7 +138,10 @@ impl Solver {
         std::mem::size_of::<Target>() * self.targets.capacity()
             + self.next_dirty.capacity()
             + 48 * self.sub_imp.capacity()
-            + 4 * (self.work.capacity() + self.sub_work.capacity() + self.by_group.capacity() + self.marked.capacity())
+            + 4 * (self.work.capacity()
+                + self.sub_work.iter().map(Vec::capacity).sum::<usize>()
+                + self.by_group.capacity()
+                + self.marked.capacity())
             + 4 * (self.crow_start.capacity() + self.crow_list.capacity())
             + self.stale.0.capacity()
             + 4 * self.stale_list.capacity()
@@ -527,7 +531,10 @@ impl Solver {
     /// The next sweep's work: the coupled contacts of the `marked` particles (it clears
     /// them and their `next_dirty`), by group, in the order they were marked.
     fn next_work(&mut self) {
-        self.work.clear();
+        let ngroup = self.phase_start[4];
+        let by = &mut self.sub_work;
+        by.resize_with(ngroup, Vec::new);
+        by.iter_mut().for_each(Vec::clear);
         for &i in &self.marked {
             let i = i as usize;
             self.next_dirty[i] = false;
@@ -535,22 +542,21 @@ impl Solver {
                 let q = &mut self.queued[k as usize];
                 if !*q {
                     *q = true;
-                    self.work.push(k);
+                    by[self.group_of[k as usize] as usize].push(k);
                 }
             }
         }
         self.marked.clear();
-        for &k in &self.work {
-            self.queued[k as usize] = false;
+        self.work.clear();
+        self.work_start.clear();
+        self.work_start.push(0);
+        for b in &by[..ngroup] {
+            for &k in b {
+                self.queued[k as usize] = false;
+            }
+            self.work.extend_from_slice(b);
+            self.work_start.push(self.work.len() as u32);
         }
-        let (work, group_of) = (&self.work, &self.group_of);
-        crate::neighbor::group_by_key(
-            self.phase_start[4],
-            || work.iter().map(|&k| (group_of[k as usize] as usize, k)),
-            &mut self.work_start,
-            &mut self.sub_work,
-        );
-        std::mem::swap(&mut self.work, &mut self.sub_work);
     }
 
     /// Takes the stale particles into `stale_list` (in index order) and clears their flags.
