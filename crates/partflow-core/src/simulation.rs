@@ -965,9 +965,12 @@ impl Simulation {
         let ratio = self.warm_ratio(dt);
         let dtb = self.bias_dt;
         const CH: usize = 1024;
-        let mut chunks: Vec<Vec<Contact>> = vec![Vec::new(); n.div_ceil(CH)];
-        par::fill_blocks(&mut chunks, 4 * n, |ch| {
-            let mut out = Vec::new();
+        // (the fast path's chunk buffers: their capacity stays from step to step)
+        let mut chunks = std::mem::take(&mut self.cache.fast.chunks);
+        chunks.resize(n.div_ceil(CH), Vec::new());
+        chunks.truncate(n.div_ceil(CH));
+        par::update_blocks(&mut chunks, 4 * n, |ch, out| {
+            out.clear();
             let mut cursor = prev.partition_point(|p| (p.i as usize) < ch * CH);
             for i in ch * CH..((ch + 1) * CH).min(n) {
                 let (ri, vi, rad, mi) = (st.position[i], st.velocity[i], st.radius[i], st.mass[i]);
@@ -992,7 +995,7 @@ impl Simulation {
                 if !walls.is_empty() {
                     let tris = tri_row(tri_start, tri_list, i);
                     for &j in wall_rows.of(i) {
-                        walls.contacts(dom, (i as u32, j), (laws, mat), (ri, rad, vi, mi), tris, skin, dtb, &mut out);
+                        walls.contacts(dom, (i as u32, j), (laws, mat), (ri, rad, vi, mi), tris, skin, dtb, out);
                     }
                 }
                 // warm start resting contacts from the last step
@@ -1009,12 +1012,12 @@ impl Simulation {
                     }
                 }
             }
-            out
         });
         self.cache.sv.contacts.clear();
-        for ch in chunks {
-            self.cache.sv.contacts.extend(ch);
+        for ch in &chunks {
+            self.cache.sv.contacts.extend_from_slice(ch);
         }
+        self.cache.fast.chunks = chunks;
         self.cache.sv.index(n);
     }
 

@@ -606,9 +606,14 @@ fn ends(c: &Contact) -> impl Fn(&dyn Fn(usize) -> Vec3) -> Vec3 {
 /// Flags the particles of contact `c` as [stale](Solver::stale).
 #[inline(always)]
 fn mark_stale(stale: &Flags, c: &Contact) {
-    stale.0[c.i as usize].store(true, std::sync::atomic::Ordering::Relaxed);
-    if !c.is_wall() {
-        stale.0[c.j as usize].store(true, std::sync::atomic::Ordering::Relaxed);
+    use std::sync::atomic::Ordering::Relaxed;
+    // (written once per solve: a store at every update kept the flags' cache lines moving
+    // between the cores of a parallel sweep)
+    for p in [c.i, c.j].into_iter().take(if c.is_wall() { 1 } else { 2 }) {
+        let f = &stale.0[p as usize];
+        if !f.load(Relaxed) {
+            f.store(true, Relaxed);
+        }
     }
 }
 
