@@ -101,6 +101,33 @@ def test_vtk_series_reads_with_vtk(straight):
     assert b.GetOutput().GetBounds() == pytest.approx((0, 0.12, 0, 0.12, 0, 0.3))
 
 
+def test_points_vtu_is_pyevtks_file(tmp_path):
+    """The frame writer writes the file pyevtk's pointsToVTK writes, byte for byte (and VTK
+    reads back the same numbers)."""
+    from pyevtk.hl import pointsToVTK
+
+    from partflow.writers import write_points_vtu
+
+    rng = np.random.default_rng(3)
+    n = 257
+    p, v = rng.random((n, 3)), rng.random((n, 3)) - 0.5
+    data = {"velocity": v, "speed": np.linalg.norm(v, axis=1), "radius": rng.random(n), "contacts": rng.integers(0, 7, n).astype(np.int32)}
+    cols = lambda a: tuple(np.ascontiguousarray(a[:, k]) for k in range(3))  # noqa: E731
+    pointsToVTK(str(tmp_path / "a"), *cols(p), data={k: cols(a) if a.ndim == 2 else a for k, a in data.items()})
+    write_points_vtu(tmp_path / "b.vtu", p, data)
+    assert (tmp_path / "b.vtu").read_bytes() == (tmp_path / "a.vtu").read_bytes()
+    vtk = pytest.importorskip("vtk")
+    from vtk.util.numpy_support import vtk_to_numpy
+
+    r = vtk.vtkXMLUnstructuredGridReader()
+    r.SetFileName(str(tmp_path / "b.vtu"))
+    r.Update()
+    g = r.GetOutput()
+    assert np.array_equal(vtk_to_numpy(g.GetPoints().GetData()), p)
+    assert np.array_equal(vtk_to_numpy(g.GetPointData().GetArray("velocity")), v)
+    assert np.array_equal(vtk_to_numpy(g.GetPointData().GetArray("contacts")), data["contacts"])
+
+
 def test_plots_and_movie(straight):
     out = straight / "out"
     for name in ("energy.png", "temperature.png", "snapshot.png"):

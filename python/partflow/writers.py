@@ -273,8 +273,6 @@ class VTKWriter(_Series):
         gridToVTK(str(self.out / "box"), *(np.array([lo[a], hi[a]], dtype=float) for a in range(3)))
 
     def frame(self, time: float, position, velocity, radius, mass, contacts, material=None):
-        from pyevtk.hl import pointsToVTK
-
         if len(radius) == 0:  # a pour not yet started: VTK has no empty point set
             return
         k = len(self.frames)
@@ -283,13 +281,11 @@ class VTKWriter(_Series):
         v = np.ascontiguousarray(velocity)
         with np.errstate(all="ignore"):  # (a speed that overflows is inf in the file, not a warning)
             speed = np.ascontiguousarray(np.linalg.norm(v, axis=1))
-        pointsToVTK(
-            str(self.out / name),
-            np.ascontiguousarray(p[:, 0]),
-            np.ascontiguousarray(p[:, 1]),
-            np.ascontiguousarray(p[:, 2]),
-            data={
-                "velocity": (np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1]), np.ascontiguousarray(v[:, 2])),
+        write_points_vtu(
+            self.out / (name + ".vtu"),
+            p,
+            {
+                "velocity": v,
                 "speed": speed,
                 "radius": np.ascontiguousarray(radius, dtype=float),
                 "mass": np.ascontiguousarray(mass, dtype=float),
@@ -302,6 +298,53 @@ class VTKWriter(_Series):
 
     def close(self):
         pass
+
+
+_VTK_TYPES = {"float64": "Float64", "int32": "Int32", "uint8": "UInt8"}
+
+
+def write_points_vtu(path: Path, points, data: dict) -> None:
+    """Points (``[n, 3]``) as a VTK XML UnstructuredGrid of vertex cells, with point arrays
+    ``data`` (name → ``[n]`` or ``[n, 3]``, float64 or int32), raw appended binary: the file
+    pyevtk's ``pointsToVTK`` writes, byte for byte (tested), without its Python loop over
+    every component of every vector (30 ms a frame of 2,500 spheres, 1.2 s at 10⁵)."""
+    p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    n = len(p)
+    cells = [
+        ("connectivity", np.arange(n, dtype=np.int32)),
+        ("offsets", np.arange(1, n + 1, dtype=np.int32)),
+        ("types", np.ones(n, dtype=np.uint8)),  # VTK_VERTEX
+    ]
+    arrays = [np.ascontiguousarray(a) for a in data.values()]
+    blocks = [p] + [a for _, a in cells] + arrays
+    offsets = np.concatenate([[0], np.cumsum([8 + b.nbytes for b in blocks])])
+
+    def entry(name, a, k):
+        comps = 3 if a.ndim == 2 else 1
+        t = _VTK_TYPES[a.dtype.name]
+        return f'<DataArray Name="{name}" NumberOfComponents="{comps}" type="{t}" format="appended" offset="{offsets[k]}"/>\n'
+
+    names = list(data)
+    scalars = next((k for k, a in zip(names, arrays) if a.ndim == 1), None)
+    vectors = next((k for k, a in zip(names, arrays) if a.ndim == 2), None)
+    attrs = "".join(f' {kind}="{k}"' for kind, k in (("Scalars", scalars), ("Vectors", vectors)) if k)
+    head = (
+        '<?xml version="1.0"?>\n'
+        '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n'
+        f'<UnstructuredGrid>\n<Piece NumberOfPoints="{n}" NumberOfCells="{n}">\n<Points>\n'
+        + entry("points", p, 0)
+        + "</Points>\n<Cells>\n"
+        + "".join(entry(name, a, 1 + k) for k, (name, a) in enumerate(cells))
+        + f"</Cells>\n<PointData{attrs}>\n"
+        + "".join(entry(name, a, 4 + k) for k, (name, a) in enumerate(zip(names, arrays)))
+        + '</PointData>\n</Piece>\n</UnstructuredGrid>\n<AppendedData encoding="raw">\n_'
+    )
+    with open(path, "wb") as fh:
+        fh.write(head.encode())
+        for b in blocks:
+            fh.write(np.uint64(b.nbytes).astype("<u8").tobytes())
+            fh.write(b.astype(b.dtype.newbyteorder("<"), copy=False).tobytes())
+        fh.write(b"\n</AppendedData>\n</VTKFile>")
 
 
 def write_vtp(path: Path, vertices, triangles, wall) -> None:
