@@ -168,7 +168,10 @@ impl Solver {
     /// positions, for the slab groups). A later solve of the step solves again only around
     /// the particles [`mark_moved`](Solver::mark_moved) marks.
     /// `first` marks the step's first iteration, whose first sweep decides impact or resting
-    /// for the rest of the step. Leaves `imp`/`imp_rest` summed; returns the sweeps done.
+    /// for the rest of the step. Expects `imp`/`imp_rest` summed ([`sum_impulses`] after the
+    /// step's contacts were built) and leaves them summed; returns the sweeps done.
+    ///
+    /// [`sum_impulses`]: Solver::sum_impulses
     #[allow(clippy::too_many_arguments)]
     pub fn solve(&mut self, m: &[f64], pos: &[Vec3], dt: f64, theta: f64, law: &Law, tol: SweepTol, max_sweeps: u32, first: bool) -> u32 {
         if first {
@@ -186,12 +189,9 @@ impl Solver {
         self.jacobi(dt, law, first || activated, !first);
         if first {
             par::update(&mut self.contacts, |_, c| c.frozen = c.active);
-            // (a new step's candidates, warm-started: every sum anew)
-            self.sum_impulses();
-            self.collect_stale();
-        } else {
-            self.resum_stale();
         }
+        // (the caller summed the step's candidates before its first solve)
+        self.resum_stale();
         let mut sweeps = 1;
         self.capped = false;
         if first {
