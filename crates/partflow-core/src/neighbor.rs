@@ -168,18 +168,7 @@ impl CellList {
         });
         // the cell-ordered copy is only for the scan above: give its 32 bytes per particle back
         self.sorted = Vec::new();
-        out.start.clear();
-        out.start.reserve(n + 1);
-        out.start.push(0);
-        out.list.clear();
-        let mut acc = 0u32;
-        for (counts, list) in &chunks {
-            for &k in counts {
-                acc += k;
-                out.start.push(acc);
-            }
-            out.list.extend_from_slice(list);
-        }
+        join_rows(n, &chunks, out);
     }
 }
 
@@ -207,12 +196,17 @@ pub fn contact_rows(nb: &Neighbors, position: &[Vec3], radius: &[f64], domain: &
         }
         (counts, list)
     });
+    join_rows(n, &chunks, out);
+}
+
+/// The rows of `n` particles from chunks of consecutive rows, each (row lengths, entries).
+fn join_rows(n: usize, chunks: &[(Vec<u32>, Vec<u32>)], out: &mut Neighbors) {
     out.start.clear();
     out.start.reserve(n + 1);
     out.start.push(0);
     out.list.clear();
     let mut acc = 0u32;
-    for (counts, list) in &chunks {
+    for (counts, list) in chunks {
         for &k in counts {
             acc += k;
             out.start.push(acc);
