@@ -58,7 +58,6 @@ class H5MDWriter:
 
         self.path = Path(path)
         self.edges = np.subtract(domain["upper"], domain["lower"]).astype(float)
-        self._handles: dict = {}
         if append and self.path.exists():
             try:
                 self.f = h5py.File(self.path, "r+", libver="latest")
@@ -126,10 +125,9 @@ class H5MDWriter:
         self.f.swmr_mode = True
 
     def _append(self, path: str, step, time, value):
-        # (the datasets' handles are kept: looking them up by name cost more than writing)
-        g = self._handles.get(path)
-        if g is None:
-            g = self._handles[path] = tuple(self.f[f"{path}/{name}"] for name in ("value", "step", "time"))
+        # (looked up at every append: handles kept across appends, cheaper, made a run
+        # interrupted by SIGINT crash at its exit in 1 of 4 tries)
+        g = tuple(self.f[f"{path}/{name}"] for name in ("value", "step", "time"))
         k = g[0].shape[0]
         for ds, v in zip(g, (value, step, time)):
             ds.resize(k + 1, axis=0)
