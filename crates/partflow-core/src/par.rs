@@ -75,21 +75,10 @@ pub(crate) fn sum<F>(n: usize, f: F) -> f64
 where
     F: Fn(usize) -> f64 + Sync + Send,
 {
-    const B: usize = 4096;
-    let nb = n.div_ceil(B);
-    let mut partial = vec![0.0; nb];
-    fill(&mut partial, |b| {
-        let mut s = 0.0;
-        for i in b * B..((b + 1) * B).min(n) {
-            s += f(i);
-        }
-        s
-    });
-    partial.iter().sum()
+    sums(n, |i| [f(i)])[0]
 }
 
-/// [`sum`] of each component of `f(i)`: each the same number [`sum`] gives for it, in one
-/// pass.
+/// [`sum`] of each component of `f(i)`, in one pass.
 pub(crate) fn sums<const N: usize, F>(n: usize, f: F) -> [f64; N]
 where
     F: Fn(usize) -> [f64; N] + Sync + Send,

@@ -209,10 +209,9 @@ struct Caches {
     nb_valid: bool,
     /// With a near field (full rows `nb` out to its cutoff): the rows' pairs within
     /// R_i + R_j + `nb_skin`, each once (half rows), for the general pipeline's contact scan;
-    /// `contact_rows_of`: the build of the rows (`nb_builds`) they were filtered from.
+    /// `contact_rows_valid`: filtered from the rows as they are now (a rebuild clears it).
     contact_rows: Neighbors,
-    contact_rows_of: Option<u64>,
-    nb_builds: u64,
+    contact_rows_valid: bool,
     sv: Solver,
     /// Per particle: the walls within the rows' skin (candidate ids, `WALL + first feature`),
     /// and their mesh triangles `(wall, triangle)`; built with the rows.
@@ -775,11 +774,11 @@ impl Simulation {
         }
         let t0 = Instant::now();
         self.ensure_neighbors(base, skin);
-        if base > 0.0 && self.cache.contact_rows_of != Some(self.cache.nb_builds) {
+        if base > 0.0 && !self.cache.contact_rows_valid {
             // (the fast path has a candidate list of its own: only this pipeline filters them)
             let (st, c) = (&self.state, &mut self.cache);
             crate::neighbor::contact_rows(&c.nb, &st.position, &st.radius, &self.domain, c.nb_skin, &mut c.contact_rows);
-            c.contact_rows_of = Some(c.nb_builds);
+            c.contact_rows_valid = true;
         }
         let t1 = Instant::now();
         let vary = self.forces.vary_within_step();
@@ -926,7 +925,7 @@ impl Simulation {
         self.cache.nb_valid = true;
         self.cache.drift = 0.0;
         self.rebuilds += 1;
-        self.cache.nb_builds += 1;
+        self.cache.contact_rows_valid = false;
     }
 
     /// Books the energy of the accepted step and makes r^K, v^K the new state.
