@@ -236,7 +236,7 @@ impl<T> Shared<T> {
 mod team {
     use std::cell::Cell;
     use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-    use std::sync::Mutex;
+    use std::sync::{Arc, Mutex};
 
     /// Bits of the task count and of the next task index in [`Team::next`] (the epoch above).
     const BITS: u32 = 18;
@@ -274,25 +274,27 @@ mod team {
     fn empty(_: usize) {}
 
     /// Runs `f` with the pool's other workers helping in [`run`] until it returns.
-    pub(super) fn lead<'s, R, F: FnOnce() -> R>(s: &rayon::Scope<'s>, f: F) -> R {
-        let team = Team {
+    pub(super) fn lead<R, F: FnOnce() -> R>(s: &rayon::Scope<'_>, f: F) -> R {
+        // Shared with the helpers, which may start only after `f` has returned (a short
+        // `f`, such as writing a small final.csv): each holds the team until it has seen
+        // `quit`. (A team on the leader's stack was gone by then, and a late helper spun
+        // forever on the reused memory: `partflow run` hung at its end at 100 % CPU.)
+        let team = Arc::new(Team {
             next: AtomicU64::new(0),
             job: Mutex::new(Job { epoch: 0, body: &empty as &(dyn Fn(usize) + Sync) }),
             finished: AtomicUsize::new(0),
             panicked: AtomicBool::new(false),
             quit: AtomicBool::new(false),
-        };
+        });
         let me = rayon::current_thread_index();
-        // SAFETY: the helpers only use `team` until `quit`, which is set below before
-        // `team` goes; the scope waits for them to return before `lead` does
-        let shared: &'s Team = unsafe { &*(&team as *const Team) };
         for _ in 1..rayon::current_num_threads() {
+            let shared = Arc::clone(&team);
             s.spawn(move |_| {
                 // (the leader, or a helper, may pick this up itself in a rayon wait inside a
                 // task: it must not spin here, below the task)
                 if rayon::current_thread_index() != me && free() {
                     BUSY.with(|b| b.set(true));
-                    help(shared);
+                    help(&shared);
                     BUSY.with(|b| b.set(false));
                 }
             });
@@ -306,7 +308,7 @@ mod team {
             }
         }
         let _quit = Quit(&team);
-        LEADS.with(|l| l.set(&team));
+        LEADS.with(|l| l.set(Arc::as_ptr(&team)));
         BUSY.with(|b| b.set(true));
         f()
     }
