@@ -65,12 +65,14 @@ GENERATED = {
 }
 
 
-def test_generated_groups_are_placed_by_the_core_as_build_particles_places_them():
+def test_generated_groups_are_placed_by_the_core_as_particles_build_places_them():
     # Simulation places generated-only scenarios in the core without arrays through Python;
-    # Scenario.build_particles is the same placement through numpy: the same numbers
+    # partflow.particles.build is the same placement through numpy: the same numbers
+    from partflow.particles import build
+
     sc = Scenario.from_dict(GENERATED)
     sim = Simulation(sc)
-    pos, vel, rad, mass = sc.build_particles()
+    pos, vel, rad, mass = build(sc)
     assert sim.n == 500
     assert np.array_equal(sim.position, pos) and np.array_equal(sim.velocity, vel)
     assert np.array_equal(sim.radius, rad) and np.array_equal(sim.mass, mass)

@@ -8,35 +8,28 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-#: Columns of ``series.csv``, in order (a public contract: extend, never rename).
-SERIES_COLUMNS = (
-    "time",
-    "dt",
-    "iterations",
-    "kinetic_energy",
-    "bulk_kinetic_energy",
-    "relative_kinetic_energy",
-    "granular_temperature",
-    "potential_energy",
-    "dissipated_energy",
-    "momentum_x",
-    "momentum_y",
-    "momentum_z",
-    "contacts",
-    "dissipated_impact",
-    "dissipated_friction",
-    "correction_energy",
-    "nearfield_energy",
-    "total_energy",
-    "added_energy",
-    "wall_work",
-    "discharged",
-    "discharged_mass",
-    "discharged_energy",
-)
-FINAL_COLUMNS = ("id", "x", "y", "z", "vx", "vy", "vz", "radius", "mass")
+from . import _core
+
+#: The recorded columns as the core declares them (name, unit, meaning, count, h5md), in
+#: ``series.csv``'s order: the one list series.csv, the record dict, the H5MD observables and
+#: the docs derive from (a public contract: extend, never rename).
+COLUMNS: tuple[dict, ...] = tuple(_core.series_columns())
+#: Columns of ``series.csv``, in order.
+SERIES_COLUMNS: tuple[str, ...] = tuple(c["name"] for c in COLUMNS)
+#: The unit of each column ("" for a count).
+UNITS: dict[str, str] = {c["name"]: c["unit"] for c in COLUMNS}
+#: The columns trajectory.h5 keeps as observables.
+H5MD_OBSERVABLES: tuple[str, ...] = tuple(c["name"] for c in COLUMNS if c["h5md"])
+#: The energy ledger's entries (name, summary, role, meaning), in the core's order.
+LEDGER: tuple[dict, ...] = tuple(_core.ledger_entries())
+#: The per-particle fields (name, kind, width, unit, columns, saved, output, exported, varies,
+#: doc), in the core's order.
+FIELDS: tuple[dict, ...] = tuple(_core.fields())
 #: The last column of ``final.csv`` when the scenario has ``[[materials]]`` (the name).
 MATERIAL_COLUMN = "material"
+#: Columns of ``final.csv`` without ``[[materials]]``: the output fields' columns (``id``
+#: first; ``material`` only by name, with materials).
+FINAL_COLUMNS: tuple[str, ...] = tuple(c for f in FIELDS if f["output"] and f["name"] != MATERIAL_COLUMN for c in f["columns"])
 
 
 class Interrupted(Exception):

@@ -27,7 +27,8 @@ CHECKPOINT_MAGIC = b"PFCK"
 def write_checkpoint(path: Path, header: dict, core) -> None:
     """Atomically (temporary file, flush, fsync, rename) writes a checkpoint: a JSON header
     (partflow version, time, ...) and the core's bytes (``core``: the bytes, or the core
-    simulation, which then streams them to the file without a copy in memory)."""
+    :class:`~partflow.simulation.Simulation`, which then streams them to the file without a copy
+    in memory)."""
     h = json.dumps(header).encode()
     prefix = CHECKPOINT_MAGIC + struct.pack("<I", len(h)) + h
     tmp = path.with_name(path.name + ".tmp")
@@ -38,7 +39,7 @@ def write_checkpoint(path: Path, header: dict, core) -> None:
             fh.flush()
             os.fsync(fh.fileno())
     else:
-        core.write_checkpoint_file(tmp, prefix)
+        core.write_checkpoint(tmp, prefix)
     os.replace(tmp, path)
 
 
@@ -113,7 +114,7 @@ class _Progress:
         eta = el * (1 - done) / done if done > 0 else float("nan")
         width = 24
         bar = "#" * int(width * done) + "." * (width - int(width * done))
-        dt = sim._sim.record()["dt"] if steps else 0.0
+        dt = sim.record()["dt"] if steps else 0.0
         sys.stdout.write(f"\r[{bar}] t = {sim.time:.4g}/{self.t_end:g}  dt = {dt:.2e}  {rate:.3g} particle-steps/s  ETA {eta:5.0f} s ")
         sys.stdout.flush()
 
@@ -192,11 +193,9 @@ class Runner:
             self.h5 = H5MDWriter(
                 out / "trajectory.h5",
                 sim.scenario["domain"],
-                sim.radius,
-                sim.mass,
+                sim.output_fields(),
                 append=self.append,
                 n_max=self.n_max,
-                material=sim.material,
                 names=sim.materials,
                 units=sim.scenario["run"].get("units"),
             )
@@ -214,7 +213,7 @@ class Runner:
             if sim.scenario.data.get("walls"):
                 from .writers import GeometryWriter
 
-                self.geometry = GeometryWriter(out, sim._sim.walls_moving, append=self.append)
+                self.geometry = GeometryWriter(out, sim.walls_moving, append=self.append)
                 if self.append:
                     self.geometry.truncate_after(t)
         if not self.append:
@@ -238,13 +237,13 @@ class Runner:
             csv.writer(fh).writerows(rows or [self.WALLS_COLUMNS])
         self.walls_fh = open(p, "a", newline="")
         self.walls_writer = csv.writer(self.walls_fh)
-        self.last_load = (t, self.sim._sim.wall_load)
+        self.last_load = (t, self.sim.wall_load)
 
     def _walls_row(self):
         """Appends one row per wall: the change of its cumulative impulse and angular impulse
         since the last record, over the time since."""
         t0, l0 = self.last_load
-        t, load = self.sim.time, self.sim._sim.wall_load
+        t, load = self.sim.time, self.sim.wall_load
         if t > t0:
             mean = (load - l0) / (t - t0)
             for k, row in enumerate(mean):
@@ -304,12 +303,13 @@ class Runner:
     def _frame(self):
         sim = self.sim
         step = sim.counters()["steps"]
+        fields = sim.output_fields() if self.h5 is not None or self.vtk is not None else {}
         if self.h5 is not None:
-            self.h5.frame(step, sim.time, sim.position, sim.velocity, sim.radius, sim.mass, sim.material, ids=sim._sim.id)
+            self.h5.frame(step, sim.time, fields)
         if self.vtk is not None:
-            self.vtk.frame(sim.time, sim.position, sim.velocity, sim.radius, sim.mass, sim._sim.contact_counts(), sim.material)
+            self.vtk.frame(sim.time, fields, sim.contact_counts())
         if self.geometry is not None:
-            self.geometry.frame(sim.time, sim._sim.wall_surfaces())
+            self.geometry.frame(sim.time, sim.wall_surfaces())
 
     def _close(self):
         self.fh.close()
@@ -332,7 +332,7 @@ class Runner:
             "scenario_digest": _digest(sim.scenario),
             "inserted": self.inserted,
         }
-        write_checkpoint(self.out / "checkpoint.bin", header, sim._sim)
+        write_checkpoint(self.out / "checkpoint.bin", header, sim)
 
     def _pour(self, k: int):
         """Inserts what source k owes by now, as many as fit without overlap (the rest waits
@@ -340,7 +340,7 @@ class Runner:
         import numpy as np
 
         from . import _core
-        from .scenario import _masses, _radius_range
+        from .particles import masses, radius_range
 
         sim, src = self.sim, self.sources[k]
         due = min(src["count"], int(math.floor(src["rate"] * (sim.time - src["start"]) * (1 + 1e-12)))) - self.inserted[k]
@@ -348,7 +348,7 @@ class Runner:
             return
         d = sim.scenario.data
         dom = d["domain"]
-        rmin, rmax = _radius_range(src["radius"])
+        rmin, rmax = radius_range(src["radius"])
         batch = sum(self.inserted) + 1000 * k
         while due > 0:
             try:
@@ -376,7 +376,7 @@ class Runner:
         if due <= 0:
             return
         material = np.full(len(r), sim.scenario.material_index(src), dtype=np.uint16)
-        sim._sim.add_particles(pos, np.ascontiguousarray(vel), r, _masses(src, r), material)
+        sim.add_particles(pos, vel, r, masses(src, r), material)
         sim.n = len(sim.radius)
         self.inserted[k] += due
 
@@ -453,7 +453,7 @@ class Runner:
                 while sim.time < target:
                     w0 = _time.perf_counter()
                     try:
-                        sim._sim.advance_steps(target, chunk)
+                        sim.advance_steps(target, chunk)
                     finally:
                         dt_wall = _time.perf_counter() - w0
                         sim.wall_time += dt_wall
@@ -487,7 +487,7 @@ class Runner:
                     # the walls as they end (the snapshot draws them), whatever the formats
                     from .writers import write_vtp
 
-                    write_vtp(self.out / "geometry.vtp", *sim._sim.wall_surfaces())
+                    write_vtp(self.out / "geometry.vtp", *sim.wall_surfaces())
                 self.checkpoint()
         finally:
             if bar:

@@ -274,7 +274,7 @@ class Scenario:
     # particles ----------------------------------------------------------------------
     def particle_materials(self):
         """Material index of each particle of the ``[[particles]]`` groups ``[n]`` (uint16), in
-        the order of :meth:`build_particles`."""
+        the order of :func:`partflow.particles.build`."""
         import numpy as np
 
         parts = [
@@ -291,73 +291,6 @@ class Scenario:
         """Index of the material of group or source ``g``."""
         names = material_names(self.data)
         return names.index(g.get("material", names[0]))
-
-    def build_particles(self):
-        """Positions ``[n, 3]``, velocities ``[n, 3]``, radii ``[n]``, masses ``[n]`` of all
-        groups in file order; generated groups are placed after (and around) every explicit
-        particle. Raises :class:`ScenarioError` on overlaps or impossible packings. The
-        material of each particle is :meth:`particle_materials`."""
-        import numpy as np
-
-        from . import _core
-
-        d = self.data
-        dom = d["domain"]
-        groups = d["particles"]
-        explicit = {}
-        for gi, g in enumerate(groups):
-            if "positions" in g:
-                pos = np.asarray(g["positions"], dtype=float)
-                n = len(pos)
-                vel = np.asarray(g.get("velocities", [[0.0, 0.0, 0.0]] * n), dtype=float)
-                rad = _per_particle(g["radius"], n)
-                mass = _masses(g, rad)
-                explicit[gi] = (pos, vel, rad, mass)
-        _check_explicit(explicit, groups, dom)
-        ex_pos = np.concatenate([e[0] for e in explicit.values()]) if explicit else np.zeros((0, 3))
-        ex_rad = np.concatenate([e[2] for e in explicit.values()]) if explicit else np.zeros(0)
-        parts = []
-        placed_pos, placed_rad = [ex_pos], [ex_rad]
-        for gi, g in enumerate(groups):
-            if gi in explicit:
-                parts.append(explicit[gi])
-                continue
-            rmin, rmax = _radius_range(g["radius"])
-            try:
-                pos, r, vel = _core.place_group(
-                    f"particles[{gi}]",
-                    d["run"]["seed"],
-                    gi,
-                    g["count"],
-                    g["region"]["lower"],
-                    g["region"]["upper"],
-                    rmin,
-                    rmax,
-                    g["velocity"],
-                    g["velocity_spread"],
-                    dom["lower"],
-                    dom["upper"],
-                    dom["periodic"],
-                    np.ascontiguousarray(np.concatenate(placed_pos)),
-                    np.concatenate(placed_rad),
-                    g["arrangement"] == "lattice",
-                    walls=self.wall_args(),
-                )
-            except ValueError as e:
-                raise ScenarioError(str(e)) from None
-            placed_pos.append(pos)
-            placed_rad.append(r)
-            parts.append((pos, vel, r, _masses(g, r)))
-        if not parts:
-            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0)
-        if len(parts) == 1:  # no copy of a million-particle group
-            pos, vel, rad, mass = parts[0]
-            return np.ascontiguousarray(pos), np.ascontiguousarray(vel), np.asarray(rad, dtype=float), np.asarray(mass, dtype=float)
-        pos = np.ascontiguousarray(np.concatenate([p[0] for p in parts]))
-        vel = np.ascontiguousarray(np.concatenate([p[1] for p in parts]))
-        rad = np.concatenate([p[2] for p in parts])
-        mass = np.concatenate([p[3] for p in parts])
-        return pos, vel, rad, mass
 
 
 #: Where a value that was not given comes from (key pattern → the keys it follows).
@@ -432,32 +365,12 @@ def _split(given: dict, data: dict):
     return pinned, derived
 
 
-def _radius_range(rad) -> tuple[float, float]:
+def radius_range(rad) -> tuple[float, float]:
     """(smallest, largest) radius of a group or source: ``radius`` is one value or a range."""
     return (rad, rad) if isinstance(rad, float) else (rad[0], rad[1])
 
 
-def _per_particle(value, n):
-    import numpy as np
-
-    if isinstance(value, list):
-        return np.asarray(value, dtype=float)
-    return np.full(n, float(value))
-
-
-def _masses(g, rad):
-    """Masses of the spheres of radii ``rad`` of group (or source) ``g``: its ``mass``, or
-    its ``density`` times the volume (the core's formula, as for generated groups)."""
-    import numpy as np
-
-    from . import _core
-
-    if "mass" in g:
-        return _per_particle(g["mass"], len(rad))
-    return _core.sphere_masses(float(g["density"]), np.ascontiguousarray(rad, dtype=float))
-
-
-def _check_explicit(explicit, groups, dom):
+def check_explicit(explicit, groups, dom):
     import numpy as np
 
     lower, upper = np.asarray(dom["lower"], float), np.asarray(dom["upper"], float)
@@ -1144,7 +1057,7 @@ def _group(g, i, dom, key=None):
     for k in ("density", "mass"):
         if k in g:
             out[k] = _number(g[k], f"{key}.{k}", positive=True)
-    rmin, rmax = _radius_range(out["radius"])
+    rmin, rmax = radius_range(out["radius"])
     for a in range(3):
         if hi[a] - lo[a] < 2 * rmax:
             raise ScenarioError(

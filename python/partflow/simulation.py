@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import _core
-from .records import FINAL_COLUMNS, MATERIAL_COLUMN, SERIES_COLUMNS, Interrupted, digest, format_summary, write_summary
-from .scenario import Scenario, _radius_range
+from .records import FIELDS, FINAL_COLUMNS, LEDGER, SERIES_COLUMNS, Interrupted, digest, format_summary, write_summary
+from .scenario import Scenario, radius_range
 
 __all__ = ["Simulation", "SimulationError", "SERIES_COLUMNS", "FINAL_COLUMNS", "Interrupted", "format_summary", "write_summary"]
 
@@ -22,8 +22,10 @@ SimulationError = _core.SimulationError
 class Simulation:
     """A simulation of one :class:`Scenario`.
 
-    State arrays are copies: ``position`` and ``velocity`` are ``[n, 3]`` (length, length/time),
-    ``radius`` and ``mass`` are ``[n]``. ``time`` is the simulated time.
+    State arrays are copies, one property per per-particle field the core exports (see
+    :data:`partflow.records.FIELDS`): ``id`` (uint64, the persistent id), ``position`` and
+    ``velocity`` ``[n, 3]`` [m, m/s], ``radius`` [m] and ``mass`` [kg] ``[n]``, ``material``
+    (uint16, into :attr:`materials`). ``time`` is the simulated time [s].
 
     Order of work per step (see ARCHITECTURE.md): neighbour search, smooth forces (gravity,
     near-field), contact impulses, φ-scheme fixed-point iteration, acceptance and Δt adaption.
@@ -47,7 +49,7 @@ class Simulation:
         try:
             if groups and all("positions" not in g and not isinstance(g.get("mass"), list) for g in groups):
                 # generated groups only: placed by the core, no arrays through Python (the
-                # same numbers as build_particles)
+                # same numbers as particles.build)
                 specs = [
                     {
                         "key": f"particles[{gi}]",
@@ -55,8 +57,8 @@ class Simulation:
                         "count": g["count"],
                         "lower": g["region"]["lower"],
                         "upper": g["region"]["upper"],
-                        "radius_min": _radius_range(g["radius"])[0],
-                        "radius_max": _radius_range(g["radius"])[1],
+                        "radius_min": radius_range(g["radius"])[0],
+                        "radius_max": radius_range(g["radius"])[1],
                         "velocity": g["velocity"],
                         "velocity_spread": g["velocity_spread"],
                         "lattice": g["arrangement"] == "lattice",
@@ -68,7 +70,9 @@ class Simulation:
                 ]
                 self._sim = _core.Simulation.generated(specs, d["run"]["seed"], **setup)
             else:
-                pos, vel, rad, mass = scenario.build_particles()
+                from .particles import build
+
+                pos, vel, rad, mass = build(scenario)
                 self._sim = _core.Simulation(pos, vel, rad, mass, scenario.particle_materials(), **setup)
         except ValueError as e:
             from .scenario import ScenarioError
@@ -117,46 +121,57 @@ class Simulation:
         return self._sim.time
 
     @property
-    def position(self) -> np.ndarray:
-        """Positions ``[n, 3]`` [length] (wrapped into the box on periodic axes)."""
-        return self._sim.position
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """Velocities ``[n, 3]`` [length/time]."""
-        return self._sim.velocity
-
-    @property
-    def radius(self) -> np.ndarray:
-        """Radii ``[n]`` [length]."""
-        return self._sim.radius
-
-    @property
-    def mass(self) -> np.ndarray:
-        """Masses ``[n]`` [mass]."""
-        return self._sim.mass
-
-    @property
-    def material(self) -> np.ndarray:
-        """Material index of each particle ``[n]`` (uint16), into :attr:`materials`."""
-        return self._sim.material
-
-    @property
     def materials(self) -> list[str]:
         """Material names by index (``["default"]`` without ``[[materials]]``)."""
         return self._sim.materials
-
-    @property
-    def id(self) -> np.ndarray:
-        """Persistent id of each particle ``[n]`` (uint64): its index when it joined the run;
-        an outlet removes particles and the others keep theirs (``final.csv``'s ``id``)."""
-        return self._sim.id
 
     @property
     def wall_load(self) -> np.ndarray:
         """Per ``[[walls]]`` entry: the cumulative impulse the particles gave it and its angular
         impulse about its centre ``[walls, 6]`` (``walls.csv`` holds their rates)."""
         return self._sim.wall_load
+
+    def output_fields(self) -> dict[str, np.ndarray]:
+        """Every per-particle field the core marks as an output, by name (copies)."""
+        return {f["name"]: self._sim.field(f["name"]) for f in FIELDS if f["output"] and f["exported"]}
+
+    def contact_counts(self) -> np.ndarray:
+        """Contacts that carried an impulse in the last step, per particle ``[n]`` (uint32)."""
+        return self._sim.contact_counts()
+
+    @property
+    def walls_moving(self) -> bool:
+        """Whether any wall's surface moves (a drum turning about its own axis does not)."""
+        return self._sim.walls_moving
+
+    def wall_surfaces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The walls' triangles now, for drawing: vertices ``[k, 3]`` [m], triangles ``[m, 3]``
+        (uint32), the wall of each triangle ``[m]``."""
+        return self._sim.wall_surfaces()
+
+    def add_particles(self, position, velocity, radius, mass, material) -> None:
+        """Appends particles (a pour): ``position``, ``velocity`` ``[k, 3]`` [m, m/s], ``radius``
+        [m], ``mass`` [kg] ``[k]``, ``material`` ``[k]`` (uint16). They must not overlap anything
+        (the caller places them); a bad value raises ValueError."""
+        import numpy as np
+
+        self._sim.add_particles(
+            np.ascontiguousarray(position, dtype=float),
+            np.ascontiguousarray(velocity, dtype=float),
+            np.ascontiguousarray(radius, dtype=float),
+            np.ascontiguousarray(mass, dtype=float),
+            np.ascontiguousarray(material, dtype=np.uint16),
+        )
+        self.n = self._sim.n
+
+    def advance_steps(self, t: float, max_steps: int) -> bool:
+        """Advance towards time ``t`` [s] by at most ``max_steps`` accepted steps (the GIL is
+        released); returns whether ``t`` was reached."""
+        return self._sim.advance_steps(t, max_steps)
+
+    def write_checkpoint(self, path, prefix: bytes) -> None:
+        """Writes ``prefix`` then the core's checkpoint to ``path``, streamed, synced to disk."""
+        self._sim.write_checkpoint_file(path, prefix)
 
     def record(self) -> dict:
         """Observables of the current state: a dict with every :data:`SERIES_COLUMNS` entry."""
@@ -201,8 +216,7 @@ class Simulation:
         """Writes the current state as ``final.csv`` (``id, x, y, z, vx, vy, vz, radius, mass``,
         and ``material``, by name, when the scenario has ``[[materials]]``)."""
         tmp = Path(str(path) + ".tmp")
-        named = "materials" in self.scenario.data
-        self._sim.write_state_csv(tmp, ",".join(FINAL_COLUMNS + ((MATERIAL_COLUMN,) if named else ())), named)
+        self._sim.write_state_csv(tmp, "materials" in self.scenario.data)
         os.replace(tmp, path)
 
     def summary(self) -> dict:
@@ -232,14 +246,13 @@ class Simulation:
                 "initial": e0,
                 "final": last["kinetic_energy"] + last["potential_energy"],
                 "dissipated": last["dissipated_energy"],
-                "dissipated_impact": last["dissipated_impact"],
-                "dissipated_friction": last["dissipated_friction"],
-                "overlap_correction": last["correction_energy"],
+                # each entry the contacts dissipate or supply, as the core's ledger lists them
+                **{e["summary"]: last[e["name"]] for e in LEDGER if e["summary"] and e["role"] in ("dissipated", "supplied")},
                 "imbalance": last["total_energy"] - e0,
             },
         }
         if self.scenario.data.get("walls") or self.scenario.data.get("outlets"):
-            s["energy"]["wall_work"] = last["wall_work"]
+            s["energy"].update({e["summary"]: last[e["name"]] for e in LEDGER if e["summary"] and e["role"] == "external"})
             s["energy"]["discharged"] = last["discharged_energy"]
             s["discharged"] = last["discharged"]
             s["discharged_mass"] = last["discharged_mass"]
@@ -253,6 +266,19 @@ class Simulation:
                 "alpha2/(m L^(beta2+1)) T^2": nf["alpha2"] / m * t**2 * length ** (-(nf["beta2"] + 1)),
             }
         return s
+
+
+def _field_property(f: dict) -> property:
+    shape = "[n, 3]" if f["width"] == 3 else "[n]"
+    unit = f" [{f['unit']}]" if f["unit"] != "1" else ""
+    name = f["name"]
+    return property(lambda self: self._sim.field(name), doc=f"{f['doc']} ``{shape}``{unit}, {f['kind']} (a copy).")
+
+
+# one property per exported per-particle field, from the core's declaration
+for _f in FIELDS:
+    if _f["exported"]:
+        setattr(Simulation, _f["name"], _field_property(_f))
 
 
 def _particle_key(message: str, groups: list) -> str:

@@ -13,47 +13,42 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .records import FIELDS, H5MD_OBSERVABLES, UNITS
 
-H5MD_OBSERVABLES = (
-    "kinetic_energy",
-    "bulk_kinetic_energy",
-    "relative_kinetic_energy",
-    "granular_temperature",
-    "potential_energy",
-    "dissipated_energy",
-    "dissipated_impact",
-    "dissipated_friction",
-    "correction_energy",
-    "total_energy",
-    "contacts",
-)
+#: The fields a frame holds as time series (``particles/all/<name>/{value, step, time}``):
+#: those the core declares as outputs that change with time; the other output fields are
+#: written once per particle (``radius``, ``mass``; ``material`` as H5MD's ``species``).
+VARYING = tuple(f["name"] for f in FIELDS if f["output"] and f["varies"])
+PER_PARTICLE = tuple(f["name"] for f in FIELDS if f["output"] and not f["varies"] and f["name"] not in ("id", "material"))
+#: Every field's unit, from its declaration.
+FIELD_UNITS = {f["name"]: f["unit"] for f in FIELDS}
+#: The units H5MD's attributes take, in UDUNITS form.
+_UDUNITS = {"J": "kg m2 s-2"}
 
 
 class H5MDWriter:
     """``trajectory.h5`` in the H5MD 1.1 layout: ``/h5md`` metadata, ``particles/all/``
-    ``position`` and ``velocity`` (``value [frames, n, 3]``, ``step``, ``time``), ``radius`` and
-    ``mass`` ``[n]``, ``species`` ``[n]`` (the material index, −1 for a particle not yet
+    the time-varying output fields (:data:`VARYING`: ``position`` and ``velocity``, ``value
+    [frames, n, 3]``, ``step``, ``time``), the others per particle (``radius`` and ``mass``
+    ``[n]``), ``species`` ``[n]`` (the material index, −1 for a particle not yet
     poured; the names in its ``names`` attribute), the ``box`` (``edges`` time-dependent,
     ``{value [frames, 3], step, time}``, as MDAnalysis's reader requires; ``offset``), and
     ``observables/<name>/{value, step, time}`` every record. With ``units`` ("si") every
     dataset carries its ``unit`` attribute. Chunked and resizable; opened in SWMR mode so
     readers can follow a running simulation."""
 
-    #: The ``unit`` attributes of a scenario in SI units (UDUNITS strings, as H5MD asks).
-    SI = {"length": "m", "velocity": "m s-1", "time": "s", "mass": "kg", "energy": "kg m2 s-2", "temperature": "kg m2 s-2"}
-
     def __init__(
         self,
         path: Path,
         domain: dict,
-        radius,
-        mass,
+        fields: dict,
         append: bool = False,
         n_max: int | None = None,
-        material=None,
         names=("default",),
         units: str | None = None,
     ):
+        """``fields``: the particles' output fields by name (at least ``radius`` and the
+        per-particle ones; ``material`` optional)."""
         import h5py
 
         self.path = Path(path)
@@ -85,18 +80,21 @@ class H5MDWriter:
             e.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
             box.create_dataset("offset", data=np.asarray(domain["lower"], dtype=float))
             # with a pour the particle count grows: rows of particles not yet inserted are NaN
-            n = max(n_max or 0, len(radius))
-            for name in ("position", "velocity"):
+            k = len(fields["radius"])
+            n = max(n_max or 0, k)
+            width = {f["name"]: f["width"] for f in FIELDS}
+            for name in VARYING:
+                w = width[name]
                 g = a.create_group(name)
-                g.create_dataset("value", shape=(0, n, 3), maxshape=(None, n, 3), dtype="f8", chunks=(1, n, 3))
+                g.create_dataset("value", shape=(0, n, w), maxshape=(None, n, w), dtype="f8", chunks=(1, n, w))
                 g.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
                 g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
-            for name, v in (("radius", radius), ("mass", mass)):
+            for name in PER_PARTICLE:
                 full = np.full(n, np.nan)
-                full[: len(v)] = v
+                full[:k] = fields[name]
                 a.create_dataset(name, data=full)
             species = np.full(n, -1, dtype=np.int32)
-            species[: len(radius)] = np.zeros(len(radius)) if material is None else material
+            species[:k] = fields["material"] if fields.get("material") is not None else np.zeros(k)
             a.create_dataset("species", data=species)
             a["species"].attrs["names"] = np.array([x.encode() for x in names], dtype=h5py.string_dtype())
             for name in H5MD_OBSERVABLES:
@@ -105,24 +103,21 @@ class H5MDWriter:
                 g.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
                 g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
             if units == "si":
-                u = self.SI
-                for path, kind in (
-                    ("particles/all/position/value", "length"),
-                    ("particles/all/velocity/value", "velocity"),
-                    ("particles/all/position/time", "time"),
-                    ("particles/all/velocity/time", "time"),
-                    ("particles/all/box/edges/value", "length"),
-                    ("particles/all/box/edges/time", "time"),
-                    ("particles/all/box/offset", "length"),
-                    ("particles/all/radius", "length"),
-                    ("particles/all/mass", "mass"),
+                # every unit from the core's declarations of the fields and columns
+                unit = lambda u: _UDUNITS.get(u, u)
+                for path, u in (
+                    *((f"particles/all/{name}/value", FIELD_UNITS[name]) for name in VARYING),
+                    *((f"particles/all/{name}/time", "s") for name in VARYING),
+                    ("particles/all/box/edges/value", "m"),
+                    ("particles/all/box/edges/time", "s"),
+                    ("particles/all/box/offset", "m"),
+                    *((f"particles/all/{name}", FIELD_UNITS[name]) for name in PER_PARTICLE),
                 ):
-                    f[path].attrs["unit"] = u[kind]
+                    f[path].attrs["unit"] = unit(u)
                 for name in H5MD_OBSERVABLES:
-                    kind = "temperature" if name == "granular_temperature" else None if name == "contacts" else "energy"
-                    if kind:
-                        f[f"observables/{name}/value"].attrs["unit"] = u[kind]
-                    f[f"observables/{name}/time"].attrs["unit"] = u["time"]
+                    if UNITS[name]:
+                        f[f"observables/{name}/value"].attrs["unit"] = unit(UNITS[name])
+                    f[f"observables/{name}/time"].attrs["unit"] = "s"
         self.f.swmr_mode = True
 
     def _append(self, path: str, step, time, value):
@@ -136,33 +131,35 @@ class H5MDWriter:
             ds[k] = v
             ds.flush()
 
-    def frame(self, step: int, time: float, position, velocity, radius, mass, material=None, ids=None):
-        """One frame; ``ids`` ``[k]`` (ascending) are the rows the particles go in (default
-        0..k): rows of particles not poured yet, or removed by an outlet, are NaN."""
+    def frame(self, step: int, time: float, fields: dict):
+        """One frame of the particles' output fields (by name; ``id`` ``[k]``, ascending, are
+        the rows the particles go in, default 0..k): rows of particles not poured yet, or
+        removed by an outlet, are NaN."""
         a = self.f["particles/all"]
         n = a["position/value"].shape[1]
-        k = len(radius)
-        ids = np.arange(k) if ids is None else np.asarray(ids, dtype=np.int64)
+        k = len(fields["radius"])
+        ids = np.arange(k) if fields.get("id") is None else np.asarray(fields["id"], dtype=np.int64)
         if k and ids[-1] >= n:
             raise ValueError(f"trajectory.h5 holds {n} particles, the run has particle {ids[-1]}")
 
         def rows(x):
             if k == n:
                 return x
-            full = np.full((n, 3), np.nan)
+            full = np.full((n,) + np.shape(x)[1:], np.nan)
             full[ids] = x
             return full
 
-        self._append("particles/all/position", step, time, rows(position))
-        self._append("particles/all/velocity", step, time, rows(velocity))
+        for name in VARYING:
+            if name in a:  # (a file of an older partflow, resumed, lacks a newer field)
+                self._append(f"particles/all/{name}", step, time, rows(fields[name]))
         if self._box_in_time():
             self._append("particles/all/box/edges", step, time, self.edges)
         if k and np.isnan(a["radius"][ids[-1]]):
             new = np.isnan(a["radius"][:][ids])
-            a["radius"][ids[new]] = np.asarray(radius)[new]
-            a["mass"][ids[new]] = np.asarray(mass)[new]
-            if material is not None and "species" in a:
-                a["species"][ids[new]] = np.asarray(material)[new]
+            for name in PER_PARTICLE:
+                a[name][ids[new]] = np.asarray(fields[name])[new]
+            if fields.get("material") is not None and "species" in a:
+                a["species"][ids[new]] = np.asarray(fields["material"])[new]
         self.f.flush()
 
     def _box_in_time(self) -> bool:
@@ -173,14 +170,15 @@ class H5MDWriter:
 
     def record(self, step: int, r: dict):
         for name in H5MD_OBSERVABLES:
+            if f"observables/{name}" not in self.f:
+                continue  # (a file of an older partflow, resumed)
             self._append(f"observables/{name}", step, r["time"], float(r[name]))
         self.f.flush()
 
     def truncate_after(self, t: float):
         groups = [
-            self.f["particles/all/position"],
-            self.f["particles/all/velocity"],
-            *[self.f[f"observables/{n}"] for n in H5MD_OBSERVABLES],
+            *[self.f[f"particles/all/{n}"] for n in VARYING if f"particles/all/{n}" in self.f],
+            *[self.f[f"observables/{n}"] for n in H5MD_OBSERVABLES if f"observables/{n}" in self.f],
         ]
         if self._box_in_time():
             groups.append(self.f["particles/all/box/edges"])
@@ -257,9 +255,11 @@ class _Series:
 
 
 class VTKWriter(_Series):
-    """A ParaView series: ``particles.pvd`` listing ``vtk/particles_NNNNNN.vtu`` (binary VTK XML
-    written by pyevtk) with point arrays ``velocity``, ``speed``, ``radius``, ``mass``,
-    ``contacts`` and ``material`` (the index into the scenario's materials); the domain as ``box.vtr`` (open it beside the series to see the walls)."""
+    """A ParaView series: ``particles.pvd`` listing ``vtk/particles_NNNNNN.vtu`` (binary VTK XML)
+    with a point array for every output field but ``id`` and ``position`` (the points), in the
+    core's order: ``velocity`` (then ``speed``, its norm), ``radius``, ``mass``, ``material`` (the
+    index into the scenario's materials); then ``contacts``; the domain as ``box.vtr`` (open it beside the
+    series to see the walls)."""
 
     def __init__(self, out: Path, domain: dict, append: bool = False):
         from pyevtk.hl import gridToVTK
@@ -273,27 +273,23 @@ class VTKWriter(_Series):
         lo, hi = domain["lower"], domain["upper"]
         gridToVTK(str(self.out / "box"), *(np.array([lo[a], hi[a]], dtype=float) for a in range(3)))
 
-    def frame(self, time: float, position, velocity, radius, mass, contacts, material=None):
-        if len(radius) == 0:  # a pour not yet started: VTK has no empty point set
+    def frame(self, time: float, fields: dict, contacts):
+        """One frame of the particles' output fields (by name) and their contact counts."""
+        if len(fields["radius"]) == 0:  # a pour not yet started: VTK has no empty point set
             return
         k = len(self.frames)
         name = f"vtk/particles_{k:06d}"
-        p = np.ascontiguousarray(position)
-        v = np.ascontiguousarray(velocity)
-        with np.errstate(all="ignore"):  # (a speed that overflows is inf in the file, not a warning)
-            speed = np.ascontiguousarray(np.linalg.norm(v, axis=1))
-        write_points_vtu(
-            self.out / (name + ".vtu"),
-            p,
-            {
-                "velocity": v,
-                "speed": speed,
-                "radius": np.ascontiguousarray(radius, dtype=float),
-                "mass": np.ascontiguousarray(mass, dtype=float),
-                "contacts": np.ascontiguousarray(contacts, dtype=np.int32),
-                "material": np.ascontiguousarray(np.zeros(len(radius)) if material is None else material, dtype=np.int32),
-            },
-        )
+        data = {}
+        for f in FIELDS:
+            if f["output"] and f["name"] not in ("id", "position"):
+                dtype = np.int32 if f["kind"] in ("u16", "u64") else float
+                data[f["name"]] = np.ascontiguousarray(fields[f["name"]], dtype=dtype)
+                if f["name"] == "velocity":
+                    # (the first scalar array: what ParaView colours by when it opens the series)
+                    with np.errstate(all="ignore"):  # (a speed that overflows is inf in the file, not a warning)
+                        data["speed"] = np.ascontiguousarray(np.linalg.norm(data["velocity"], axis=1))
+        data["contacts"] = np.ascontiguousarray(contacts, dtype=np.int32)
+        write_points_vtu(self.out / (name + ".vtu"), np.ascontiguousarray(fields["position"]), data)
         self.frames.append((time, name + ".vtu"))
         self._write_pvd()
 

@@ -26,7 +26,7 @@ fn gas(n: usize) -> (State, Domain) {
         lattice: false,
     };
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(1, 0), "p").unwrap();
-    (State { position, velocity, radius, mass: vec![1.0; n] }, dom)
+    (State::new(position, velocity, radius, vec![1.0; n]), dom)
 }
 
 fn params(scheme: Scheme, dt: f64) -> Params {
@@ -92,7 +92,7 @@ fn contact_pass(c: &mut Criterion) {
         let mass = radius.iter().map(|r| 2500.0 * 4.19 * r * r * r).collect();
         let mut p = params(Scheme::Explicit, 2e-5);
         p.gravity = [0.0, 0.0, -9.81];
-        let mut bed = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+        let mut bed = Simulation::new(State::new(position, velocity, radius, mass), dom, p).unwrap();
         bed.advance_to(0.3).unwrap();
         b.iter(|| bed.step(None).unwrap())
     });

@@ -68,7 +68,7 @@ fn main() {
         println!("pairs per particle with gap below 1e-9, 1e-6, 1e-4, 1e-3, 1e-2, 0.05: {:?}", h.map(|x| x as f64 / n as f64));
     }
     let t = Instant::now();
-    let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let mut sim = Simulation::new(State::new(position, velocity, radius, mass), dom, p).unwrap();
     let tn = t.elapsed().as_secs_f64();
     let t = Instant::now();
     let t_end = if adaptive.is_some() { 1.0 } else { f64::INFINITY };

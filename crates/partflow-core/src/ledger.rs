@@ -1,30 +1,159 @@
-//! The energy ledger (docs/model.md §3–4): what the contacts remove and add, and the change of the
-//! gravitational potential along the path. Each contact's share is [`contact_energy`], the one
-//! formula both schedules of the step book with.
+//! The energy ledger (docs/model.md §3–4): named entries, each booked by the force term or
+//! contact sub-model that moves the energy, and summed by role without knowing them.
+//!
+//! [`ledger_entries!`] below is the one list of entries: name (the series column), the
+//! summary's name, its role in the balance and what it means. `total_energy` and
+//! `dissipated_energy` ([`Ledger::dissipated`]) sum the entries by role; the checkpoint saves
+//! every entry; the series columns, the summary and the H5MD observables list them
+//! ([`crate::columns`]). A new entry (rolling resistance, heat) is one line there and one
+//! booking in its kernel. Each contact's share is [`contact_energy`], the one formula both
+//! schedules of the step book with, through [`book_contacts`].
 use crate::contact::Contact;
-use crate::{dot, Vec3};
+use crate::{dot, par, Vec3};
 
-/// Cumulative energy bookkeeping [energy].
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Ledger {
-    /// Kinetic energy removed by normal impacts (restitution), ≥ 0 up to round-off.
-    pub impact: f64,
-    /// Kinetic energy removed by friction, ≥ 0.
-    pub friction: f64,
-    /// Energy added by the overlap correction, ≥ 0.
-    pub correction: f64,
-    /// Change of the gravitational potential energy since t = 0 (−Σ m g·Δr over the path,
-    /// so periodic wrapping does not break it).
-    pub gravity_potential_change: f64,
-    /// Work of the moving walls on the particles, Σ P·v_wall over their contacts' impulses P.
-    pub wall_work: f64,
+/// How an entry enters the balance `total = kinetic + potential + dissipated`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// Energy removed from the particles (counts into `dissipated_energy`).
+    Dissipated,
+    /// Energy a sub-model gave the particles (subtracted from `dissipated_energy`).
+    Supplied,
+    /// The change of a potential energy (counts into `potential_energy`).
+    Potential,
+    /// Work done on the particles from outside the system (the moving walls): it joins the
+    /// balance's reference, not the total.
+    External,
 }
 
+/// The declaration of one ledger entry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EntrySpec {
+    /// Its name: the series.csv column and H5MD observable (none for a potential's change,
+    /// which is inside `potential_energy`).
+    pub name: &'static str,
+    /// Its key in summary.json's `energy` (None: not listed there).
+    pub summary: Option<&'static str>,
+    /// Its role in the balance.
+    pub role: Role,
+    /// What it is.
+    pub meaning: &'static str,
+}
+
+macro_rules! ledger_entries {
+    ($( $(#[doc = $doc:literal])* $var:ident => $name:literal, $summary:expr, $role:ident, $meaning:literal; )*) => {
+        /// A ledger entry (index into [`Ledger`] and [`ENTRIES`]).
+        #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+        #[repr(usize)]
+        pub enum Entry {
+            $( $(#[doc = $doc])* $var, )*
+        }
+
+        /// Every ledger entry, in [`Entry`] order.
+        pub const ENTRIES: &[EntrySpec] = &[
+            $( EntrySpec { name: $name, summary: $summary, role: Role::$role, meaning: $meaning }, )*
+        ];
+
+        impl Entry {
+            /// Every entry, in order.
+            pub const ALL: &[Entry] = &[$( Entry::$var ),*];
+        }
+    };
+}
+
+ledger_entries! {
+    /// Kinetic energy removed by normal impacts (restitution), ≥ 0 up to round-off.
+    Impact => "dissipated_impact", Some("dissipated_impact"), Dissipated,
+        "kinetic energy removed by impacts (restitution e < 1)";
+    /// Kinetic energy removed by friction, ≥ 0.
+    Friction => "dissipated_friction", Some("dissipated_friction"), Dissipated,
+        "kinetic energy removed by stick-slip friction";
+    /// Energy added by the overlap correction, ≥ 0.
+    Correction => "correction_energy", Some("overlap_correction"), Supplied,
+        "energy the overlap correction gave the particles";
+    /// Change of the gravitational potential energy since t = 0 (−Σ m g·Δr over the path,
+    /// so periodic wrapping does not break it).
+    GravityPotential => "gravity_potential_change", None, Potential,
+        "change of the gravitational potential energy along the particles' paths";
+    /// Work of the moving walls on the particles, Σ P·v_wall over their contacts' impulses P.
+    WallWork => "wall_work", Some("wall_work"), External,
+        "work of the moving walls on the particles";
+}
+
+/// Number of ledger entries.
+pub const N_ENTRIES: usize = ENTRIES.len();
+
+/// Cumulative energy bookkeeping [J], one value per [`Entry`].
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Ledger {
+    /// The entries' values, in [`Entry`] order.
+    pub values: [f64; N_ENTRIES],
+}
+
+impl std::ops::Index<Entry> for Ledger {
+    type Output = f64;
+    fn index(&self, e: Entry) -> &f64 {
+        &self.values[e as usize]
+    }
+}
+
+impl std::ops::IndexMut<Entry> for Ledger {
+    fn index_mut(&mut self, e: Entry) -> &mut f64 {
+        &mut self.values[e as usize]
+    }
+}
+
+impl Ledger {
+    /// Net energy the entries removed: Σ dissipated − Σ supplied, in declaration order.
+    pub fn dissipated(&self) -> f64 {
+        self.sum_of(|r| match r {
+            Role::Dissipated => Some(1.0),
+            Role::Supplied => Some(-1.0),
+            _ => None,
+        })
+    }
+
+    /// Σ of the potential entries' changes.
+    pub fn potential_change(&self) -> f64 {
+        self.sum_of(|r| (r == Role::Potential).then_some(1.0))
+    }
+
+    /// Σ of the external entries (work done on the particles from outside).
+    pub fn external(&self) -> f64 {
+        self.sum_of(|r| (r == Role::External).then_some(1.0))
+    }
+
+    /// Σ sign(role) × value over the entries whose role has a sign, in declaration order,
+    /// from the first such value (so that a single entry is returned exactly, −0 included).
+    fn sum_of(&self, sign: impl Fn(Role) -> Option<f64>) -> f64 {
+        let mut acc: Option<f64> = None;
+        for (spec, &v) in ENTRIES.iter().zip(&self.values) {
+            if let Some(s) = sign(spec.role) {
+                acc = Some(match acc {
+                    None => s * v,
+                    Some(a) if s < 0.0 => a - v,
+                    Some(a) => a + v,
+                });
+            }
+        }
+        acc.unwrap_or(0.0)
+    }
+
+    /// Books one step's contact shares (as [`contact_energy`] orders them).
+    pub fn book_contacts(&mut self, shares: [f64; CONTACT_ENTRIES.len()]) {
+        for (e, x) in CONTACT_ENTRIES.iter().zip(shares) {
+            self[*e] += x;
+        }
+    }
+}
+
+/// The entries a contact books, in the order of [`contact_energy`]'s shares.
+pub const CONTACT_ENTRIES: [Entry; 3] = [Entry::Impact, Entry::Correction, Entry::Friction];
+
 /// What contact `c` did to the energy over its step, given the pair's relative end velocity
-/// `d1` (v_i − v_j, or v_i against a wall): `[impact, correction, friction]`. The work of an
-/// impulse is the impulse times the mean of the start and end velocities:
-/// impact λ (w0 + w1 + bias)/2 (the bias is the correction's own share, booked apart as
-/// λ bias/2), friction −f_t·(dv0 + d1)/2.
+/// `d1` (v_i − v_j, or v_i against a wall), one share per [`CONTACT_ENTRIES`] entry:
+/// `[impact, correction, friction]`. The work of an impulse is the impulse times the mean of
+/// the start and end velocities: impact λ (w0 + w1 + bias)/2 (the bias is the correction's own
+/// share, booked apart as λ bias/2), friction −f_t·(dv0 + d1)/2.
 #[inline(always)]
 pub fn contact_energy(c: &Contact, d1: Vec3) -> [f64; 3] {
     [
@@ -32,4 +161,73 @@ pub fn contact_energy(c: &Contact, d1: Vec3) -> [f64; 3] {
         0.5 * c.lambda * c.bias,
         if c.ft != [0.0; 3] { -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, d1)) } else { 0.0 },
     ]
+}
+
+/// Particles per block of the step's sums (the same 4096 as `par::sum`'s blocks).
+const BLOCK: usize = 4096;
+
+/// Σ over a step's contacts of [`contact_energy`], grouped as every sum over particles is:
+/// per particle (its contacts as first particle, in order), then over the particles of a
+/// block of 4096 in order, then over the blocks in order; so the result does not depend on
+/// how many candidates the step held, nor on the schedule that solved it. `cs` is sorted by
+/// its first particle, whose index in the state `first(c)` gives (the fast path solves on a
+/// compact copy of its particles); `d1(c)` is the pair's relative end velocity; `n` the
+/// particles.
+pub(crate) fn book_contacts(
+    cs: &[Contact],
+    n: usize,
+    first: &(dyn Fn(&Contact) -> usize + Sync),
+    d1: &(dyn Fn(&Contact) -> Vec3 + Sync),
+) -> [f64; 3] {
+    let nb = n.div_ceil(BLOCK);
+    // each block's range of contacts (sorted by first particle)
+    let bounds: Vec<usize> = (0..=nb).map(|b| cs.partition_point(|c| first(c) < b * BLOCK)).collect();
+    let mut part = vec![[0.0; 3]; nb];
+    par::fill_heavy(&mut part, 1 + cs.len() / nb.max(1), |b| {
+        let mut s = [0.0; 3];
+        let (mut k, end) = (bounds[b], bounds[b + 1]);
+        while k < end {
+            let i = first(&cs[k]);
+            let mut si = [0.0; 3];
+            while k < end && first(&cs[k]) == i {
+                let x = contact_energy(&cs[k], d1(&cs[k]));
+                for q in 0..3 {
+                    si[q] += x[q];
+                }
+                k += 1;
+            }
+            for q in 0..3 {
+                s[q] += si[q];
+            }
+        }
+        s
+    });
+    std::array::from_fn(|q| part.iter().map(|p| p[q]).sum())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn roles_sum_without_naming_the_entries() {
+        let mut l = Ledger::default();
+        l[Entry::Impact] = 3.0;
+        l[Entry::Friction] = 2.0;
+        l[Entry::Correction] = 0.5;
+        l[Entry::GravityPotential] = -7.0;
+        l[Entry::WallWork] = 1.25;
+        assert_eq!(l.dissipated(), 4.5);
+        assert_eq!(l.potential_change(), -7.0);
+        assert_eq!(l.external(), 1.25);
+        // the order of the book's sum: (impact + friction) − correction
+        l[Entry::Impact] = 0.1;
+        l[Entry::Friction] = 0.2;
+        l[Entry::Correction] = 0.3;
+        assert_eq!(l.dissipated().to_bits(), ((0.1f64 + 0.2) - 0.3).to_bits());
+        assert_eq!(ENTRIES.len(), Entry::ALL.len());
+        for (k, e) in Entry::ALL.iter().enumerate() {
+            assert_eq!(*e as usize, k);
+        }
+    }
 }

@@ -12,11 +12,13 @@
 //! parallel runs give bit-identical results.
 #![warn(missing_docs)]
 
+pub mod columns;
 pub mod contact;
 pub mod domain;
 pub mod error;
 pub mod forces;
 pub mod generate;
+pub mod geometry;
 pub mod integrate;
 pub mod law;
 pub mod ledger;

@@ -17,7 +17,7 @@
 //!
 //! Both sides of every triangle act. A closed mesh (every edge shared by two triangles) also
 //! tells inside from outside (by ray parity) for placing particles.
-use crate::walls::{touch_point, Motion, Touch};
+use crate::geometry::{touch_point, Motion, Touch};
 use crate::{add, cross, dot, norm, scale, sub, Vec3};
 
 /// A triangle mesh and what contact needs of it (groups, features, a grid of triangles).

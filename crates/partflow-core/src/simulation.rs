@@ -16,20 +16,26 @@
 //! accept (or reject and shrink Δt), book the energy, adapt Δt
 //! ```
 //!
-//! Where the smooth forces do not change within a step (no term depends on positions or
-//! velocities), or the scheme is explicit, the step takes the fast path of
-//! `simulation/explicit.rs`: another schedule of the same kernels (`integrate`, `contact`,
-//! `ledger`, the solver), which gives the same numbers bit for bit.
+//! This file is the step controller (the step's size, acceptance, adaptation) and the public
+//! face of a run. The two schedules of one attempt: `simulation/general.rs` (the pipeline as
+//! above) and, where the smooth forces do not change within a step (no term depends on
+//! positions or velocities) or the scheme is explicit, the fast path of
+//! `simulation/explicit.rs`: another order of the same kernels (`integrate`, `contact`,
+//! `ledger`, the solver) that gives the same numbers bit for bit ([`Simulation::fast_steps`]
+//! counts the steps it took). What both call is written once in `simulation/shared.rs`;
+//! walls, outlets and wall loads are `simulation/outlets.rs`; checkpoints
+//! `simulation/checkpoint.rs`.
+pub use crate::columns::Record;
 use crate::contact::{warms, Contact};
 use crate::domain::Domain;
 use crate::error::Error;
 use crate::forces::{At, Forces, PairNearField};
 use crate::integrate;
 use crate::law::{ContactLaw, LawTable};
-use crate::ledger::contact_energy;
-pub use crate::ledger::Ledger;
+use crate::ledger::book_contacts;
+pub use crate::ledger::{Entry, Ledger};
 use crate::neighbor::{CellList, Neighbors};
-use crate::observables::{observe, Observables};
+use crate::observables::observe;
 use crate::params::{Materials, Params, Scheme};
 use crate::solver::{pair_of, Solver};
 use crate::state::State;
@@ -39,7 +45,11 @@ use std::time::Instant;
 
 mod checkpoint;
 mod explicit;
+mod general;
+mod outlets;
+mod shared;
 pub use checkpoint::VERSION as CHECKPOINT_VERSION;
+use outlets::{tri_row, wall_pending};
 
 /// What one accepted step did.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -65,44 +75,6 @@ pub struct StageTimes {
     pub integration: f64,
 }
 
-/// Everything the recorder writes for one time.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Record {
-    /// Simulated time [time].
-    pub time: f64,
-    /// Last step [time].
-    pub dt: f64,
-    /// Iterations of the last step.
-    pub iterations: u32,
-    /// Kinetic, bulk, relative energies, temperature, momentum.
-    pub obs: Observables,
-    /// Gravity + near-field potential energy (gravity relative to z-free origin: −Σ m g·r).
-    pub potential_energy: f64,
-    /// Near-field part of `potential_energy`.
-    pub nearfield_energy: f64,
-    /// Cumulative ledger.
-    pub ledger: Ledger,
-    /// Contacts that carried an impulse in the last step (particle pairs and walls).
-    pub contacts: usize,
-    /// Particles removed by the outlets so far.
-    pub discharged: u64,
-    /// Their mass [mass].
-    pub discharged_mass: f64,
-    /// Kinetic + gravitational energy they carried out [energy].
-    pub discharged_energy: f64,
-}
-
-impl Record {
-    /// Net energy removed by contacts: impact + friction − correction.
-    pub fn dissipated(&self) -> f64 {
-        self.ledger.impact + self.ledger.friction - self.ledger.correction
-    }
-    /// Kinetic + potential + dissipated.
-    pub fn total(&self) -> f64 {
-        self.obs.kinetic_energy + self.potential_energy + self.dissipated()
-    }
-}
-
 /// A running simulation: state, parameters, clock, ledger and the scratch buffers of the
 /// pipeline (rebuilt every step, never serialised).
 #[derive(Debug, Clone)]
@@ -116,12 +88,7 @@ pub struct Simulation {
     /// Laws and integrator settings (the laws as given at construction; with several
     /// materials, [`materials`](Self::materials) holds them).
     pub params: Params,
-    /// Material index of each particle `[n]`, into [`materials`](Self::materials).
-    pub material: Vec<u16>,
-    /// Persistent id of each particle `[n]`: its index when it joined the run (an outlet
-    /// removes particles; the others keep their ids and their order).
-    pub id: Vec<u64>,
-    /// The id the next added particle gets.
+    /// The id the next added particle gets (`state.id` holds each particle's).
     pub next_id: u64,
     /// The materials and every pair's laws.
     pub materials: Materials,
@@ -129,6 +96,9 @@ pub struct Simulation {
     pub time: f64,
     /// Accepted steps.
     pub steps: u64,
+    /// Of those, the steps the fast path took (`simulation/explicit.rs`); the others took the
+    /// general pipeline. Tests that compare the two schedules assert it.
+    pub fast_steps: u64,
     /// Rejected attempts.
     pub rejected: u64,
     /// Σ over accepted steps of the particles stepped (outlets and pours change the count).
@@ -279,9 +249,11 @@ impl Simulation {
     ) -> Result<Self, Error> {
         params.validate()?;
         materials.validate()?;
-        state.validate()?;
-        check_materials(&material, state.len(), materials.len())?;
+        state.material = material;
+        state.complete(0)?;
+        check_materials(&state.material, state.len(), materials.len())?;
         let n = state.len();
+        let next_id = state.id.iter().max().map_or(0, |&m| m + 1);
         let rmin = state.radius.iter().cloned().fold(f64::INFINITY, f64::min);
         let rmax = state.radius.iter().cloned().fold(0.0, f64::max);
         let len = domain.length();
@@ -324,9 +296,7 @@ impl Simulation {
             state,
             domain,
             params,
-            id: (0..n as u64).collect(),
-            next_id: n as u64,
-            material,
+            next_id,
             materials,
             laws,
             discharged: 0,
@@ -341,6 +311,7 @@ impl Simulation {
             forces,
             time: 0.0,
             steps: 0,
+            fast_steps: 0,
             rejected: 0,
             particle_steps: 0,
             iterations_total: 0,
@@ -411,7 +382,7 @@ impl Simulation {
         let reach = self.forces.reach();
         let nfe = if reach > 0.0 {
             self.cache.cells.build(&self.state.position, &self.state.radius, &self.domain, reach, 0.0, &mut self.cache.nb_obs);
-            self.forces.pair_energy(&At::of_state(&self.state, &self.material, &self.cache.nb_obs, &self.domain))
+            self.forces.pair_energy(&At::of_state(&self.state, &self.state.material, &self.cache.nb_obs, &self.domain))
         } else {
             0.0
         };
@@ -420,49 +391,15 @@ impl Simulation {
             dt: self.last.dt,
             iterations: self.last.iterations,
             obs,
-            potential_energy: self.gravity_potential0 + self.ledger.gravity_potential_change + nfe,
+            potential_energy: self.gravity_potential0 + self.ledger.potential_change() + nfe,
             nearfield_energy: nfe,
             ledger: self.ledger,
             contacts: self.active_contacts,
+            added_energy: self.added_energy(),
             discharged: self.discharged,
             discharged_mass: self.discharged_mass,
             discharged_energy: self.discharged_energy,
         }
-    }
-
-    /// Adds walls besides the box faces, and outlets (regions whose particles leave the run).
-    /// Every wall must lie in the box; every particle on the particles' side of every wall
-    /// (else an error naming the first such particle and wall, `walls[k]`). Before the first
-    /// step.
-    pub fn set_walls(&mut self, walls: Vec<Wall>, outlets: Vec<Outlet>) -> Result<(), Error> {
-        let w = Walls::new(walls, &self.domain)?;
-        for (k, o) in outlets.iter().enumerate() {
-            if !(0..3).all(|a| o.lower[a].is_finite() && o.upper[a].is_finite() && o.upper[a] > o.lower[a]) {
-                return Err(Error::input(format!("outlets[{k}].region"), "upper must exceed lower, all finite"));
-            }
-        }
-        for i in 0..self.len() {
-            if let Some(k) = w.outside(self.state.position[i], self.state.radius[i]) {
-                return Err(Error::input(format!("particles.position[{i}]"), format!("outside walls[{k}]")));
-            }
-        }
-        self.wall_load = vec![[0.0; 6]; w.list.len()];
-        self.walls = w;
-        self.outlets = outlets;
-        self.drop_caches();
-        Ok(())
-    }
-
-    /// The walls (besides the box faces).
-    pub fn walls(&self) -> &Walls {
-        &self.walls
-    }
-
-    /// The walls' surfaces at the current time, for drawing (see [`Walls::surfaces`]).
-    pub fn wall_surfaces(&mut self) -> (Vec<Vec3>, Vec<[u32; 3]>, Vec<u32>) {
-        // (the next step starts from this time too: nothing it computes changes)
-        self.walls.set_time(self.time);
-        self.walls.surfaces(&self.domain)
     }
 
     /// Advances until `time == t_end` exactly (the last step is shortened to land on it).
@@ -512,23 +449,29 @@ impl Simulation {
     /// anything (checked by the caller); their potential energy joins the ledger's reference
     /// so the balance stays closed.
     pub fn add_particles_of(&mut self, add: &State, material: &[u16]) -> Result<(), Error> {
-        add.validate()?;
-        check_materials(material, add.len(), self.materials.len())?;
-        self.material.extend_from_slice(material);
-        self.id.extend(self.next_id..self.next_id + add.len() as u64);
+        let mut add = add.clone();
+        add.material = material.to_vec();
+        add.id.clear();
+        add.complete(self.next_id)?;
+        check_materials(&add.material, add.len(), self.materials.len())?;
         self.next_id += add.len() as u64;
+        self.append(add);
+        Ok(())
+    }
+
+    /// Appends the particles of the complete state `add` (every field, by the declaration),
+    /// their positions wrapped into the box; their energy joins the ledger's reference.
+    fn append(&mut self, mut add: State) {
         let g = self.params.gravity;
         for i in 0..add.len() {
-            self.state.position.push(self.domain.wrap(add.position[i]));
-            self.state.velocity.push(add.velocity[i]);
-            self.state.radius.push(add.radius[i]);
-            self.state.mass.push(add.mass[i]);
-            self.gravity_potential0 -= add.mass[i] * dot(g, add.position[i]);
-            self.added_potential -= add.mass[i] * dot(g, add.position[i]);
-            self.added_kinetic += 0.5 * add.mass[i] * dot(add.velocity[i], add.velocity[i]);
+            let (r, v, m) = (add.position[i], add.velocity[i], add.mass[i]);
+            self.gravity_potential0 -= m * dot(g, r);
+            self.added_potential -= m * dot(g, r);
+            self.added_kinetic += 0.5 * m * dot(v, v);
+            add.position[i] = self.domain.wrap(r);
         }
+        self.state.extend(&add);
         self.state_changed();
-        Ok(())
     }
 
     /// Kinetic + gravitational energy brought in by added particles [energy]: the ledger's
@@ -639,6 +582,7 @@ impl Simulation {
                     let report = StepReport { dt, iterations, rejected };
                     self.last = report;
                     self.steps += 1;
+                    self.fast_steps += fast as u64;
                     self.particle_steps += self.len() as u64;
                     self.iterations_total += iterations as u64;
                     if adaptive {
@@ -714,490 +658,15 @@ impl Simulation {
         }
     }
 
-    /// Whether the scheme is explicit, the weight φ of the new smooth force in v_free, and the
-    /// weight θ of the end velocity in the position update (explicit: 0 and 1).
-    fn weights(&self) -> (bool, f64, f64) {
-        let explicit = self.params.integrator.scheme == Scheme::Explicit;
-        let phi = if explicit { 0.0 } else { self.params.integrator.phi };
-        (explicit, phi, if explicit { 1.0 } else { phi })
-    }
-
-    /// The widest skin the minimum image allows: half the shortest periodic axis less the
-    /// interaction reach (infinite without periodic axes) [length].
-    fn periodic_room(&self, base: f64) -> f64 {
-        let (len, reach) = (self.domain.length(), base.max(2.0 * self.rmax));
-        (0..3).filter(|&a| self.domain.periodic[a]).map(|a| 0.5 * len[a] - reach).fold(f64::INFINITY, f64::min)
-    }
-
     /// The contact sweeps' tolerance for a step of `dt` (see [`SWEEP_TOL`]).
     pub(crate) fn sweep_tol(&self, dt: f64) -> crate::solver::SweepTol {
         crate::solver::SweepTol { rel: SWEEP_TOL * self.params.integrator.tol, vel: SWEEP_VEL * crate::contact::SLOP * self.rmin / dt }
-    }
-
-    /// The floor of ε_K's denominator, 1e-6 N R_min (a bed at rest does not divide by zero).
-    fn eps_floor(&self) -> f64 {
-        1e-6 * self.len() as f64 * self.rmin
-    }
-
-    /// Periodic axes must be longer than twice the interaction reach plus the skin (for the
-    /// minimum image); an error otherwise.
-    fn check_periodic_reach(&self, skin: f64) -> Result<(), Error> {
-        let base = self.forces.reach();
-        for a in 0..3 {
-            if self.domain.periodic[a] && !self.is_empty() && self.domain.length()[a] < 2.0 * (base.max(2.0 * self.rmax) + skin) {
-                return Err(Error::Diverged {
-                    time: self.time,
-                    step: self.steps,
-                    reason: "particles move too far in one step for the periodic box".into(),
-                });
-            }
-        }
-        Ok(())
-    }
-
-    /// One attempt at a step of `dt` with neighbour skin `skin`; commits the state when
-    /// accepted.
-    fn attempt(&mut self, dt: f64, skin: f64) -> Result<Attempt, Error> {
-        let n = self.len();
-        let ip = self.params.integrator;
-        let (explicit, phi, theta) = self.weights();
-        let base = self.forces.reach();
-        for b in [
-            &mut self.cache.f0,
-            &mut self.cache.fit,
-            &mut self.cache.vf_prev,
-            &mut self.cache.v_new,
-            &mut self.cache.r_it,
-            &mut self.cache.r_prev,
-        ] {
-            b.resize(n, [0.0; 3]);
-        }
-        let t0 = Instant::now();
-        self.ensure_neighbors(base, skin);
-        if base > 0.0 && !self.cache.contact_rows_valid {
-            // (the fast path has a candidate list of its own: only this pipeline filters them)
-            let (st, c) = (&self.state, &mut self.cache);
-            crate::neighbor::contact_rows(&c.nb, &st.position, &st.radius, &self.domain, c.nb_skin, &mut c.contact_rows);
-            c.contact_rows_valid = true;
-        }
-        let t1 = Instant::now();
-        let vary = self.forces.vary_within_step();
-        self.forces_at_start();
-        let t2 = Instant::now();
-        self.build_contacts(dt, skin);
-        let t3 = Instant::now();
-        self.times.neighbor += (t1 - t0).as_secs_f64();
-        self.times.forces += (t2 - t1).as_secs_f64();
-        self.times.contacts += (t3 - t2).as_secs_f64();
-
-        let floor = self.eps_floor();
-        let kmax = if explicit { 1 } else { ip.target_iterations };
-        let mut eps = 0.0;
-        let mut eps0 = 0.0;
-        let mut converged = false;
-        let mut iterations = 0;
-        self.cache.sv.sum_impulses();
-        self.cache.r_it.copy_from_slice(&self.state.position);
-        for k in 1..=kmax {
-            iterations = k;
-            if k > 1 && !vary && !self.cache.sv.capped {
-                // forces that do not vary within the step give the same free velocities at
-                // every iterate, so the contact solve (converged by its sweeps) and the move
-                // are those of K − 1: ε_K = 0 without solving again (a solve that stopped at
-                // its cap goes on below)
-                eps = 0.0;
-                converged = true;
-                break;
-            }
-            let ta = Instant::now();
-            if k > 1 && vary {
-                // the forces at the last iterate (r^(K−1), v^(K−1))
-                let st = &self.state;
-                let at = At {
-                    position: &self.cache.r_it,
-                    velocity: &self.cache.v_new,
-                    mass: &st.mass,
-                    material: &self.material,
-                    nb: &self.cache.nb,
-                    domain: &self.domain,
-                };
-                self.forces.evaluate(&at, &mut self.cache.fit);
-            } else if k == 1 {
-                self.cache.fit.copy_from_slice(&self.cache.f0);
-            }
-            let tb = Instant::now();
-            std::mem::swap(&mut self.cache.vf_prev, &mut self.cache.sv.v_free);
-            {
-                let (v, m, f0, fit) = (&self.state.velocity, &self.state.mass, &self.cache.f0, &self.cache.fit);
-                par::fill(&mut self.cache.sv.v_free, |i| integrate::v_free(v[i], m[i], fit[i], f0[i], dt, phi));
-            }
-            // inner projected-Jacobi sweeps: the contact impulses converge for this iterate's
-            // smooth forces (their convergence rate does not improve with a smaller step)
-            // The first sweep visits every candidate; isolated contacts (no particle in two)
-            // are then solved exactly, and later sweeps visit only the coupled ones.
-            self.solve_contacts(dt, theta, k == 1, false);
-            let tc = Instant::now();
-            {
-                let (m, v_free, imp) = (&self.state.mass, &self.cache.sv.v_free, &self.cache.sv.imp);
-                par::fill(&mut self.cache.v_new, |i| integrate::v_end(v_free[i], imp[i], 1.0 / m[i]));
-            }
-            std::mem::swap(&mut self.cache.r_prev, &mut self.cache.r_it);
-            {
-                let (r, v, vn) = (&self.state.position, &self.state.velocity, &self.cache.v_new);
-                par::fill(&mut self.cache.r_it, |i| integrate::moved(r[i], vn[i], v[i], dt, theta));
-            }
-            let (r, ri, rp) = (&self.state.position, &self.cache.r_it, &self.cache.r_prev);
-            // K = 1: the whole first move; later: the change the smooth forces make (the
-            // contact impulses are converged by the sweeps above, which a smaller step does
-            // not speed up, so they do not drive the step size)
-            let num = if explicit {
-                0.0
-            } else if k == 1 {
-                par::sum(n, |i| norm(sub(ri[i], rp[i])))
-            } else {
-                let (vf, vp) = (&self.cache.sv.v_free, &self.cache.vf_prev);
-                dt * theta * par::sum(n, |i| norm(sub(vf[i], vp[i])))
-            };
-            let den = if explicit { 1.0 } else { par::sum(n, |i| norm(sub(ri[i], r[i]))) };
-            let td = Instant::now();
-            self.times.forces += (tb - ta).as_secs_f64();
-            self.times.contacts += (tc - tb).as_secs_f64();
-            self.times.integration += (td - tc).as_secs_f64();
-            if !(num.is_finite() && den.is_finite()) {
-                return Ok(Attempt::NonFinite);
-            }
-            eps = num / den.max(floor);
-            if k == 1 {
-                eps0 = eps;
-            }
-            if explicit || eps <= ip.tol {
-                converged = true;
-                break;
-            }
-        }
-        let te = Instant::now();
-        let vsum = par::sum(n, |i| self.cache.v_new[i][0] + self.cache.v_new[i][1] + self.cache.v_new[i][2]);
-        if !vsum.is_finite() {
-            return Ok(Attempt::NonFinite);
-        }
-        if !converged && ip.adaptive {
-            return Ok(Attempt::Unconverged { eps, eps0 });
-        }
-        let max_disp = {
-            let (r, ri) = (&self.state.position, &self.cache.r_it);
-            par::max(n, |i| norm(sub(ri[i], r[i])))
-        };
-        if max_disp >= 0.5 * skin {
-            return Ok(Attempt::MovedTooFar { max_disp });
-        }
-        if !converged {
-            self.unconverged += 1;
-        }
-        self.pending_work = wall_pending(&self.walls, &self.cache.sv.contacts, &self.state, &|i| i as usize, &mut self.pending_load);
-        self.commit(dt);
-        self.cache.drift += self.drift_step(max_disp);
-        self.times.integration += te.elapsed().as_secs_f64();
-        Ok(Attempt::Accepted { iterations, eps, eps0 })
-    }
-
-    /// Keeps the neighbour rows valid for this step: they were built with skin
-    /// `nb_skin`, so while 2 × (largest displacement since) + `skin` ≤ `nb_skin` they still hold
-    /// every pair this step can need; otherwise they are rebuilt with a wider skin (a Verlet
-    /// list). Rows are sorted, so results do not depend on when they were built.
-    fn ensure_neighbors(&mut self, base: f64, skin: f64) {
-        if self.cache.nb_valid && 2.0 * self.cache.drift + skin <= self.cache.nb_skin {
-            return;
-        }
-        // margin: at least 0.3 R_min, and twice the skin for large steps (rebuilds every few
-        // steps instead of every one)
-        let wide = (skin + (0.3 * self.rmin).max(2.0 * skin)).min(self.periodic_room(base)).max(skin);
-        if base > 0.0 {
-            // the force terms read every neighbour of a particle
-            self.cache.cells.build(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.cache.nb);
-        } else {
-            // only the contact scan reads the rows, and it visits each pair once
-            self.cache.cells.build_half(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.cache.nb);
-        }
-        if !self.walls.is_empty() {
-            self.wall_rows(wide);
-        }
-        self.cache.nb_skin = wide;
-        self.cache.nb_valid = true;
-        self.cache.drift = 0.0;
-        self.rebuilds += 1;
-        self.cache.contact_rows_valid = false;
-    }
-
-    /// Books the energy of the accepted step and makes r^K, v^K the new state.
-    fn commit(&mut self, dt: f64) {
-        let n = self.len();
-        let g = self.params.gravity;
-        let v1 = &self.cache.v_new;
-        let cs = &self.cache.sv.contacts;
-        let [impact, correction, friction] =
-            sum_by_first(cs, &self.cache.sv.pc_start, &self.cache.sv.pc_list, &|c: &Contact| contact_energy(c, pair_of(c, &|i| v1[i])));
-        let (m, r, ri) = (&self.state.mass, &self.state.position, &self.cache.r_it);
-        let dpg = -par::sum(n, |i| m[i] * dot(g, sub(ri[i], r[i])));
-        self.ledger.impact += impact;
-        self.ledger.friction += friction;
-        self.ledger.correction += correction;
-        self.ledger.gravity_potential_change += dpg;
-        // largest smooth acceleration, for the next step's displacement estimate
-        let (f0, mm) = (&self.cache.f0, &self.state.mass);
-        self.accel_max = par::max(n, |i| norm(f0[i]) / mm[i]);
-        let dom = self.domain;
-        std::mem::swap(&mut self.state.velocity, &mut self.cache.v_new);
-        {
-            let ri = &self.cache.r_it;
-            par::fill(&mut self.state.position, |i| dom.wrap(ri[i]));
-        }
-        self.time += dt;
-        self.keep_contacts(|i| i);
-        self.cache.vmax_cache = None;
-        self.prev_dt = dt;
-    }
-
-    /// Candidate contacts of this step: walls and particle pairs with a gap below `skin`,
-    /// sorted by (i, j); resting contacts of the last step are warm-started.
-    fn build_contacts(&mut self, dt: f64, skin: f64) {
-        let n = self.len();
-        let st = &self.state;
-        let dom = &self.domain;
-        // half rows of the pairs that can be in contact
-        let rows = if self.forces.reach() > 0.0 { &self.cache.contact_rows } else { &self.cache.nb };
-        let prev = &self.prev_contacts;
-        let (laws, mat) = (&self.laws, &self.material);
-        let faces: Vec<usize> = dom.wall_faces().collect();
-        let (walls, wall_rows, tri_start, tri_list) = (&self.walls, &self.cache.wall_rows, &self.cache.tri_start, &self.cache.tri_list);
-        let ratio = self.warm_ratio(dt);
-        let dtb = self.bias_dt;
-        let ch_len = par::chunk_len(n, 1024);
-        // (the fast path's chunk buffers: their capacity stays from step to step)
-        let mut chunks = std::mem::take(&mut self.cache.fast.chunks);
-        chunks.resize(n.div_ceil(ch_len), Vec::new());
-        chunks.truncate(n.div_ceil(ch_len));
-        par::update_blocks(&mut chunks, 4 * n, |ch, out| {
-            out.clear();
-            let mut cursor = prev.partition_point(|p| (p.i as usize) < ch * ch_len);
-            for i in ch * ch_len..((ch + 1) * ch_len).min(n) {
-                let (ri, vi, rad, mi) = (st.position[i], st.velocity[i], st.radius[i], st.mass[i]);
-                let start = out.len();
-                for &j in rows.of(i) {
-                    let ju = j as usize;
-                    let ids = (i as u32, j, laws.pair(mat, i, ju));
-                    out.extend(Contact::between(
-                        dom,
-                        ids,
-                        (ri, st.position[ju]),
-                        (rad, st.radius[ju]),
-                        (vi, st.velocity[ju]),
-                        (mi, st.mass[ju]),
-                        skin,
-                        dtb,
-                    ));
-                }
-                for &face in &faces {
-                    out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), ri, rad, vi, mi, skin, dtb));
-                }
-                if !walls.is_empty() {
-                    let tris = tri_row(tri_start, tri_list, i);
-                    for &j in wall_rows.of(i) {
-                        walls.contacts(dom, (i as u32, j), (laws, mat), (ri, rad, vi, mi), tris, skin, dtb, out);
-                    }
-                }
-                // warm start resting contacts from the last step
-                let from = cursor;
-                while cursor < prev.len() && prev[cursor].i as usize == i {
-                    cursor += 1;
-                }
-                let mine = &prev[from..cursor];
-                for c in &mut out[start..] {
-                    if let Ok(k) = mine.binary_search_by(|p| p.j.cmp(&c.j)) {
-                        if warms(&mine[k]) {
-                            c.warm_start(&mine[k], ratio);
-                        }
-                    }
-                }
-            }
-        });
-        self.cache.sv.contacts.clear();
-        for ch in &chunks {
-            self.cache.sv.contacts.extend_from_slice(ch);
-        }
-        self.cache.fast.chunks = chunks;
-        self.cache.sv.index(n);
-    }
-
-    /// The walls within `reach` of each particle, and their mesh triangles, into the rows
-    /// `wall_rows`, `tri_start`/`tri_list`.
-    fn wall_rows(&mut self, reach: f64) {
-        let n = self.len();
-        self.walls.prepare(&self.domain, reach + self.rmax);
-        let (st, walls) = (&self.state, &self.walls);
-        let ch_len = par::chunk_len(n, 1024);
-        // per chunk: row lengths, rows, triangle-row lengths, triangles
-        type Chunk = (Vec<u32>, Vec<u32>, Vec<u32>, Vec<(u32, u32)>);
-        let mut chunks: Vec<Chunk> = vec![Default::default(); n.div_ceil(ch_len)];
-        par::fill_blocks(&mut chunks, 8 * n * walls.list.len(), |ch| {
-            let (mut counts, mut rows, mut tcounts, mut tris) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-            for i in ch * ch_len..((ch + 1) * ch_len).min(n) {
-                let (r0, t0) = (rows.len(), tris.len());
-                walls.near(st.position[i], st.radius[i], reach, &mut rows, &mut tris);
-                counts.push((rows.len() - r0) as u32);
-                tcounts.push((tris.len() - t0) as u32);
-            }
-            (counts, rows, tcounts, tris)
-        });
-        let c = &mut self.cache;
-        for v in [&mut c.wall_rows.start, &mut c.tri_start] {
-            v.clear();
-            v.push(0);
-        }
-        c.wall_rows.list.clear();
-        c.tri_list.clear();
-        for (counts, rows, tcounts, tris) in chunks {
-            for (k, t) in counts.into_iter().zip(tcounts) {
-                c.wall_rows.start.push(c.wall_rows.start.last().unwrap() + k);
-                c.tri_start.push(c.tri_start.last().unwrap() + t);
-            }
-            c.wall_rows.list.extend(rows);
-            c.tri_list.extend(tris);
-        }
-    }
-
-    /// Books the accepted step's wall loads and wall work, and the walls' own motion in the
-    /// rows' displacement bound.
-    fn book_walls(&mut self, dt: f64) {
-        if self.walls.is_empty() {
-            return;
-        }
-        for (l, p) in self.wall_load.iter_mut().zip(&self.pending_load) {
-            for k in 0..6 {
-                l[k] += p[k];
-            }
-        }
-        self.ledger.wall_work += self.pending_work;
-        let d = self.walls.surface_speed() * dt;
-        self.cache.drift += d;
-        self.cache.fast.add_drift(d);
-    }
-
-    /// Removes the particles whose centre lies in an outlet (after an accepted step), booking
-    /// their number, mass and energy.
-    fn discharge(&mut self) {
-        let st = &self.state;
-        let inside = |r: Vec3| self.outlets.iter().any(|o| (0..3).all(|a| r[a] >= o.lower[a] && r[a] < o.upper[a]));
-        if !(0..st.len()).any(|i| inside(st.position[i])) {
-            return;
-        }
-        let g = self.params.gravity;
-        let n = st.len();
-        let mut map = vec![u32::MAX; n];
-        let mut keep = 0usize;
-        for i in 0..n {
-            let (r, v, m) = (self.state.position[i], self.state.velocity[i], self.state.mass[i]);
-            if inside(r) {
-                let potential = -m * dot(g, r);
-                self.discharged += 1;
-                self.discharged_mass += m;
-                self.discharged_energy += 0.5 * m * dot(v, v) + potential;
-                self.gravity_potential0 -= potential;
-                continue;
-            }
-            map[i] = keep as u32;
-            let st = &mut self.state;
-            st.position[keep] = st.position[i];
-            st.velocity[keep] = st.velocity[i];
-            st.radius[keep] = st.radius[i];
-            st.mass[keep] = st.mass[i];
-            self.material[keep] = self.material[i];
-            self.id[keep] = self.id[i];
-            keep += 1;
-        }
-        let st = &mut self.state;
-        st.position.truncate(keep);
-        st.velocity.truncate(keep);
-        st.radius.truncate(keep);
-        st.mass.truncate(keep);
-        self.material.truncate(keep);
-        self.id.truncate(keep);
-        self.prev_contacts.retain(|c| map[c.i as usize] != u32::MAX && (c.is_wall() || map[c.j as usize] != u32::MAX));
-        for c in &mut self.prev_contacts {
-            c.i = map[c.i as usize];
-            if !c.is_wall() {
-                c.j = map[c.j as usize];
-            }
-        }
-        self.active_contacts = self.prev_contacts.len();
-        self.state_changed();
-    }
-
-    /// F(t): the smooth forces at the start of the step, into `f0` (from the rows `nb`).
-    fn forces_at_start(&mut self) {
-        let n = self.len();
-        self.cache.f0.resize(n, [0.0; 3]);
-        let at = At::of_state(&self.state, &self.material, &self.cache.nb, &self.domain);
-        self.forces.evaluate(&at, &mut self.cache.f0);
-    }
-
-    /// The factor of last step's impulses that warm-starts this step's: Δt / Δt_prev (a resting
-    /// contact's impulse grows with the step), or 0, no warm start, after a step below 1 % of
-    /// this one (a step shortened to land on a time): the ratio then multiplied impulses
-    /// that are mostly the overlap correction's, which does not shrink with the step (2e-5 s
-    /// after a 5e-11 s landing: 4e5 times) and flung the spheres of a bed. (A cap at 2 instead
-    /// slowed the default scenario's fixed points: 189 rejected steps against none.)
-    fn warm_ratio(&self, dt: f64) -> f64 {
-        if self.prev_dt >= 1e-2 * dt {
-            dt / self.prev_dt
-        } else {
-            0.0
-        }
-    }
-
-    /// One contact solve of the step's contacts (`compact`: on the fast path's compact copy of
-    /// their particles, else on the whole state), booked in the counters.
-    fn solve_contacts(&mut self, dt: f64, theta: f64, first: bool, compact: bool) {
-        let tol = self.sweep_tol(dt);
-        let (m, pos) =
-            if compact { (&self.cache.fast.mass[..], &self.cache.fast.pos[..]) } else { (&self.state.mass[..], &self.state.position[..]) };
-        let sweeps = self.cache.sv.solve(m, pos, dt, theta, &self.laws, tol, MAX_SWEEPS, first);
-        self.sweeps_total += sweeps as u64;
-        self.solves_total += 1;
-        self.solves_capped += self.cache.sv.capped as u64;
     }
 
     /// Forgets every cache (a restored run rebuilds them; results never depend on them).
     fn drop_caches(&mut self) {
         self.cache = Caches::default();
         self.state_changed();
-    }
-
-    /// Keeps the contacts of the accepted step that carried an impulse, as the next step's
-    /// warm starts and for `last_contacts` (sorted by (i, j); `index` maps the solver's
-    /// particle numbering to the state's).
-    fn keep_contacts(&mut self, index: impl Fn(u32) -> u32) {
-        // the impulses a solve left unsettled at its cap are no start for the next: where they
-        // cannot settle (friction beyond μ = 1 in a wedge feeding its own normal impulse),
-        // each step's sweeps grew the last step's self-stress further (a drum's bed of 0.2 J
-        // booked 10⁵ J of impact and correction energy, which cancelled in the balance)
-        let mut cold = Vec::new();
-        if self.cache.sv.capped {
-            cold.resize(self.cache.sv.contacts.len(), false);
-            for &k in self.cache.sv.unsettled() {
-                cold[k as usize] = true;
-            }
-        }
-        self.prev_contacts.clear();
-        self.prev_contacts.extend(self.cache.sv.contacts.iter().enumerate().filter(|(_, c)| c.lambda > 0.0).map(|(k, c)| {
-            let mut c = *c;
-            c.resting &= !cold.get(k).copied().unwrap_or(false);
-            c.i = index(c.i);
-            if !c.is_wall() {
-                c.j = index(c.j);
-            }
-            c
-        }));
-        self.active_contacts = self.prev_contacts.len();
     }
 
     /// Call after changing `state` by hand between steps: drops what the last step cached
@@ -1210,13 +679,6 @@ impl Simulation {
         self.cache.nb_valid = false;
         let (g, m) = (self.params.gravity, &self.state.mass);
         self.cache.gravity_accel = par::max(self.state.len(), |i| norm([m[i] * g[0], m[i] * g[1], m[i] * g[2]]) / m[i]);
-    }
-
-    /// A bound on the displacement of a step whose largest displacement was computed as `d`
-    /// (round-off of the positions included).
-    fn drift_step(&self, d: f64) -> f64 {
-        let ext = (0..3).map(|a| self.domain.lower[a].abs().max(self.domain.upper[a].abs())).fold(0.0, f64::max);
-        d * (1.0 + 1e-9) + 1e-14 * ext
     }
 
     /// Bytes held on the heap by the state and every buffer of the pipeline (capacities), by
@@ -1271,64 +733,6 @@ impl Simulation {
     /// what the tests compare.
     pub fn set_general_pipeline(&mut self, on: bool) {
         self.general_pipeline = on;
-    }
-}
-
-/// Σ f(c) over the contacts, grouped by their first particle and summed over particles in
-/// fixed blocks: the result does not depend on how many candidates the step holds (which
-/// depends on the neighbour list's history), so restarts reproduce bit for bit.
-fn sum_by_first<const N: usize>(cs: &[Contact], start: &[u32], list: &[u32], f: &(dyn Fn(&Contact) -> [f64; N] + Sync)) -> [f64; N] {
-    let n = start.len().saturating_sub(1);
-    par::sums(n, |i| {
-        let mut s = [0.0; N];
-        for &e in &list[start[i] as usize..start[i + 1] as usize] {
-            if e & 1 == 0 {
-                let x = f(&cs[(e >> 1) as usize]);
-                for k in 0..N {
-                    s[k] += x[k];
-                }
-            }
-        }
-        s
-    })
-}
-
-/// The loads of an attempt's contacts on the walls (into `load`, one entry per wall) and the
-/// walls' work on the particles, Σ P·v_wall; `global` maps the contacts' particle numbers to
-/// the state's. Summed in contact order.
-fn wall_pending(walls: &Walls, cs: &[Contact], st: &State, global: &dyn Fn(u32) -> usize, load: &mut Vec<[f64; 6]>) -> f64 {
-    load.clear();
-    load.resize(walls.list.len(), [0.0; 6]);
-    if walls.is_empty() {
-        return 0.0;
-    }
-    let mut work = 0.0;
-    let t = walls.time();
-    for c in cs.iter().filter(|c| c.is_wall() && c.j - crate::contact::WALL >= BOX_FEATURES && c.lambda > 0.0) {
-        let w = walls.wall_of(c.j - crate::contact::WALL);
-        let i = global(c.i);
-        let p = c.impulse();
-        work += dot(p, c.vw);
-        let point = add(st.position[i], scale(c.n, st.radius[i] + c.gap0));
-        let m = &walls.list[w].motion;
-        let centre = add(m.center, scale(m.velocity, t));
-        let torque = cross(sub(point, centre), scale(p, -1.0));
-        let l = &mut load[w];
-        for k in 0..3 {
-            l[k] -= p[k];
-            l[3 + k] += torque[k];
-        }
-    }
-    work
-}
-
-/// Particle `i`'s mesh triangles `(wall, triangle)` in the rows `tri_start`/`tri_list` (none
-/// before the rows are built).
-#[inline]
-fn tri_row<'a>(tri_start: &[u32], tri_list: &'a [(u32, u32)], i: usize) -> &'a [(u32, u32)] {
-    match tri_start.get(i..i + 2) {
-        Some(&[a, b]) => &tri_list[a as usize..b as usize],
-        _ => &[],
     }
 }
 

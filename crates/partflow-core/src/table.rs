@@ -69,6 +69,41 @@ pub fn write_rows_by_id<'a, W: std::io::Write + Send>(
     crate::par::on_worker(|| write_batches(w, n, ncols, &id, &row, &label))
 }
 
+/// final.csv: a header line, then one row per particle of the fields [`crate::state::FIELDS`]
+/// marks as outputs, in their order: `id` first (the row's key), the float fields' columns,
+/// and `material` last, by name from `names` (left out without names).
+pub fn write_state<W: std::io::Write + Send>(w: &mut W, st: &crate::state::State, names: Option<&[String]>) -> std::io::Result<()> {
+    use crate::state::{Col, FIELDS, OUTPUT};
+    let out: Vec<_> = FIELDS.iter().filter(|f| f.has(OUTPUT)).collect();
+    let mut header: Vec<&str> = Vec::new();
+    let mut floats: Vec<(Col, usize)> = Vec::new();
+    for f in &out {
+        match f.name {
+            "id" => header.push("id"),
+            "material" => {}
+            _ => {
+                header.extend_from_slice(f.columns);
+                floats.push((st.column(f.name).expect("a declared field"), f.width));
+            }
+        }
+    }
+    if names.is_some() {
+        header.push("material");
+    }
+    writeln!(w, "{}", header.join(","))?;
+    let ncols = floats.iter().map(|c| c.1).sum();
+    let row = |i: usize, v: &mut [f64]| {
+        let mut at = 0;
+        for (c, width) in &floats {
+            c.floats(i, &mut v[at..at + width]);
+            at += width;
+        }
+    };
+    let (id, material) = (&st.id, &st.material);
+    let label = |i: usize| names.map_or("", |n| n[material[i] as usize].as_str());
+    write_rows_by_id(w, st.len(), ncols, |i| id[i], row, label)
+}
+
 fn write_batches<'a, W: std::io::Write>(
     w: &mut W,
     n: usize,

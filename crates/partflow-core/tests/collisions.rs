@@ -1,6 +1,7 @@
 //! Binary impacts, walls and friction against the closed-form laws of docs/model.md §3–4.
 mod common;
 use common::*;
+use partflow_core::ledger::Entry;
 use partflow_core::*;
 
 /// Head-on collision of unequal spheres: post-impact velocities of the restitution law.
@@ -18,7 +19,7 @@ fn head_on(scheme: Scheme, e: f64) {
     let mstar = m1 * m2 / (m1 + m2);
     let lost = 0.5 * mstar * (1.0 - e * e) * (v1 - v2) * (v1 - v2);
     let r = sim.record();
-    assert!((r.ledger.impact - lost).abs() < 1e-9 * (lost + 1.0), "{} vs {lost}", r.ledger.impact);
+    assert!((r.ledger[Entry::Impact] - lost).abs() < 1e-9 * (lost + 1.0), "{} vs {lost}", r.ledger[Entry::Impact]);
     assert!((r.total() - (0.5 * m1 * v1 * v1 + 0.5 * m2 * v2 * v2)).abs() < 1e-9);
 }
 
@@ -116,7 +117,7 @@ fn oblique_wall_friction() {
     assert!(rel_err(v[2], e * vn) < 1e-9);
     assert!(rel_err(v[0], vt - 0.2 * (1.0 + e) * vn) < 1e-9, "{}", v[0]);
     let lost = 0.5 * (vt * vt + vn * vn) - 0.5 * (v[0] * v[0] + v[2] * v[2]);
-    assert!((rec.ledger.impact + rec.ledger.friction - lost).abs() < 1e-9, "ledger {:?} vs {lost}", rec.ledger);
+    assert!((rec.ledger[Entry::Impact] + rec.ledger[Entry::Friction] - lost).abs() < 1e-9, "ledger {:?} vs {lost}", rec.ledger);
     // sticking: the sticking impulse m vt ≤ μ_s (1+e) m vn
     let (v, _) = run(2.0, 1.5);
     assert!(v[0].abs() < 1e-12, "stuck tangential velocity {}", v[0]);

@@ -3,6 +3,7 @@
 mod common;
 use common::*;
 use partflow_core::generate::{group_rng, place, Group};
+use partflow_core::ledger::Entry;
 use partflow_core::*;
 
 fn bits(v: &[[f64; 3]]) -> Vec<[u64; 3]> {
@@ -18,14 +19,24 @@ fn same_both_ways(sim: &Simulation, t: f64) -> Simulation {
     fast.advance_to(t).unwrap();
     dense.advance_to(t).unwrap();
     assert_eq!(fast.steps, dense.steps);
+    // each run took the schedule it was meant to, every step since `sim`
+    let (steps, fast_steps) = (fast.steps - sim.steps, fast.fast_steps - sim.fast_steps);
+    assert!(steps > 0 && fast_steps == steps && dense.fast_steps == sim.fast_steps, "schedules taken: {fast_steps} of {steps} fast");
     assert_eq!(fast.sweeps_total, dense.sweeps_total, "sweeps");
     assert!(bits(&fast.state.position) == bits(&dense.state.position), "positions differ");
     assert!(bits(&fast.state.velocity) == bits(&dense.state.velocity), "velocities differ");
     let (a, b) = (fast.record(), dense.record());
-    assert_eq!(a.ledger.impact.to_bits(), b.ledger.impact.to_bits(), "impact {} vs {}", a.ledger.impact, b.ledger.impact);
-    assert_eq!(a.ledger.friction.to_bits(), b.ledger.friction.to_bits());
-    assert_eq!(a.ledger.correction.to_bits(), b.ledger.correction.to_bits());
-    assert_eq!(a.ledger.gravity_potential_change.to_bits(), b.ledger.gravity_potential_change.to_bits());
+    // every ledger entry, bit for bit
+    for (k, e) in partflow_core::ledger::ENTRIES.iter().enumerate() {
+        assert_eq!(
+            a.ledger.values[k].to_bits(),
+            b.ledger.values[k].to_bits(),
+            "{} {} vs {}",
+            e.name,
+            a.ledger.values[k],
+            b.ledger.values[k]
+        );
+    }
     assert_eq!(fast.contact_counts(), dense.contact_counts());
     let key = |s: &Simulation| s.last_contacts().iter().map(|c| (c.i, c.j, c.lambda.to_bits(), c.resting)).collect::<Vec<_>>();
     assert_eq!(key(&fast), key(&dense));
@@ -55,7 +66,7 @@ fn settling_bed_matches_general_pipeline() {
     let mass = radius.iter().map(|r| 2500.0 * 4.19 * r * r * r).collect();
     let mut p = explicit(0.4, 2e-5);
     p.gravity = [0.0, 0.0, -9.81];
-    let sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let sim = Simulation::new(State::new(position, velocity, radius, mass), dom, p).unwrap();
     let done = same_both_ways(&sim, 0.15);
     assert!(done.last_contacts().iter().filter(|c| c.resting).count() > 100, "the bed must have resting contacts");
 }
@@ -73,7 +84,7 @@ fn adaptive_trapezoidal_matches_general_pipeline() {
     p.contact.friction_dynamic = 0.3;
     p.walls = p.contact;
     p.gravity = [0.0, 0.0, -9.81];
-    let sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let sim = Simulation::new(State::new(position, velocity, radius, mass), dom, p).unwrap();
     let done = same_both_ways(&sim, 0.25);
     assert!(done.last_contacts().iter().filter(|c| c.resting).count() > 100, "the bed must have resting contacts");
     assert!(done.rejected > 0 || done.steps > 100);
@@ -83,9 +94,9 @@ fn adaptive_trapezoidal_matches_general_pipeline() {
     let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
     let mut p = params(Scheme::Trapezoidal, 0.7);
     p.integrator.dt_max = 5e-3;
-    let sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let sim = Simulation::new(State::new(position, velocity, radius, mass), dom, p).unwrap();
     let mut done = same_both_ways(&sim, 0.2);
-    assert!(done.record().ledger.impact > 0.0);
+    assert!(done.record().ledger[Entry::Impact] > 0.0);
 }
 
 /// The benchmark's case: an explicit gas without any force in a periodic box, where the state
@@ -97,10 +108,10 @@ fn force_free_gas_matches_general_pipeline() {
     let (position, radius, velocity) =
         place(&group(1500, [1.0; 3], (0.02, 0.03), 1.0), (&[], &[]), &dom, &mut group_rng(12, 0), "p").unwrap();
     let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
-    let sim = Simulation::new(State { position, velocity, radius, mass }, dom, explicit(0.5, 1e-4)).unwrap();
+    let sim = Simulation::new(State::new(position, velocity, radius, mass), dom, explicit(0.5, 1e-4)).unwrap();
     let mid = same_both_ways(&sim, 0.01234);
     let mut done = same_both_ways(&mid, 0.04);
-    assert!(done.record().ledger.impact > 0.0 && done.steps > 390);
+    assert!(done.record().ledger[Entry::Impact] > 0.0 && done.steps > 390);
 }
 
 /// A periodic gas with a near-field (so the smooth forces come from the neighbour pass) and
@@ -115,9 +126,9 @@ fn nearfield_gas_matches_general_pipeline() {
     p.contact.restitution_velocity = 2.0;
     p.gravity = [0.0, -1.0, -3.0];
     p.nearfield = Some(NearField { alpha1: 1e-5, beta1: 1.0, alpha2: 1e-7, beta2: 2.0, cutoff: 0.07 });
-    let sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let sim = Simulation::new(State::new(position, velocity, radius, mass), dom, p).unwrap();
     let mut done = same_both_ways(&sim, 0.05);
-    assert!(done.record().ledger.impact > 0.0);
+    assert!(done.record().ledger[Entry::Impact] > 0.0);
 }
 
 /// The fast path with 1, 2 and 3 threads: bit-identical (its sums' blocks are fixed by the
@@ -133,7 +144,7 @@ fn fast_path_serial_and_parallel_agree_bitwise() {
             let (position, radius, velocity) =
                 place(&group(60000, [5.0; 3], (0.04, 0.06), 1.0), (&[], &[]), &dom, &mut group_rng(11, 0), "p").unwrap();
             let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
-            let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, explicit(0.7, 2e-4)).unwrap();
+            let mut sim = Simulation::new(State::new(position, velocity, radius, mass), dom, explicit(0.7, 2e-4)).unwrap();
             sim.advance_to(0.03).unwrap();
             (bits(&sim.state.position), bits(&sim.state.velocity), sim.steps, sim.record().ledger)
         })
@@ -145,5 +156,5 @@ fn fast_path_serial_and_parallel_agree_bitwise() {
         assert!(a.0 == x.0 && a.1 == x.1, "states differ");
         assert_eq!(a.3, x.3);
     }
-    assert!(a.3.impact > 0.0);
+    assert!(a.3[Entry::Impact] > 0.0);
 }

@@ -26,7 +26,7 @@ fn cooling_curve(seed: u64) -> (Vec<f64>, f64) {
         lattice: false,
     };
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(seed, 0), "p").unwrap();
-    let st = State { position, velocity, radius, mass: vec![m; n] };
+    let st = State::new(position, velocity, radius, vec![m; n]);
     let mut p = params(Scheme::Trapezoidal, e);
     // A collision is resolved when the gap closes within the step, so it happens up to one
     // step early, at a separation up to σ + w Δt: the cross-section grows by O(w Δt / σ).

@@ -2,6 +2,7 @@
 mod common;
 use common::*;
 use partflow_core::generate::{group_rng, place, Group};
+use partflow_core::ledger::Entry;
 use partflow_core::neighbor::{brute_force, contact_rows, CellList, Neighbors};
 use partflow_core::*;
 
@@ -41,7 +42,7 @@ fn nearfield_pair_oscillates_about_equilibrium() {
         assert!(rel_err(far, d0) < 1e-2, "d0={d0}: turning point {far}");
         let rec = sim.record();
         assert!((rec.total() - e0).abs() < 1e-3 * e0.abs(), "energy {} vs {e0}", rec.total());
-        assert!(rec.ledger.impact.abs() < 1e-15, "no contact expected");
+        assert!(rec.ledger[Entry::Impact].abs() < 1e-15, "no contact expected");
     }
 }
 
@@ -72,7 +73,7 @@ fn gas(n: usize, l: f64, spread: f64, seed: u64) -> State {
     };
     let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(seed, 0), "particles[0]").unwrap();
     let mass = radius.iter().map(|r| 1000.0 * r * r * r).collect();
-    State { position, velocity, radius, mass }
+    State::new(position, velocity, radius, mass)
 }
 
 /// An isolated periodic gas conserves momentum to round-off; an elastic one (e = 1, no
@@ -89,7 +90,7 @@ fn periodic_gas_conserves_momentum_and_elastic_energy() {
             let r0 = sim.record();
             sim.advance_to(0.3).unwrap();
             let r1 = sim.record();
-            assert!(r1.ledger.impact > 0.0 || e == 1.0);
+            assert!(r1.ledger[Entry::Impact] > 0.0 || e == 1.0);
             let scale: f64 = sim.state.mass.iter().sum::<f64>();
             for k in 0..3 {
                 assert!((r1.obs.momentum[k] - r0.obs.momentum[k]).abs() < 1e-12 * scale, "{scheme:?} e={e}: momentum drift");
@@ -128,7 +129,7 @@ fn dense_bed_comes_to_rest() {
     p.contact.friction_static = 0.5;
     p.contact.friction_dynamic = 0.4;
     p.walls = p.contact;
-    let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let mut sim = Simulation::new(State::new(position, velocity, radius, mass), dom, p).unwrap();
     let e0 = sim.record().total();
     sim.advance_to(1.5).unwrap();
     let overlap = |sim: &mut Simulation| {
@@ -281,7 +282,7 @@ fn checkpoint_restore_continues_bit_for_bit() {
         p.contact.friction_dynamic = 0.3;
         p.walls = p.contact;
         p.nearfield = Some(NearField { alpha1: 1e-6, beta1: 1.0, alpha2: 1.5e-8, beta2: 2.0, cutoff: 0.02 });
-        Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap()
+        Simulation::new(State::new(position, velocity, radius, mass), dom, p).unwrap()
     };
     let mut straight = make();
     straight.advance_to(0.3).unwrap();
@@ -481,7 +482,7 @@ fn settled_cohesive_bed_does_not_stall_the_fixed_point() {
     (p.contact.friction_static, p.contact.friction_dynamic) = (0.4, 0.3);
     p.walls = p.contact;
     p.nearfield = Some(NearField { alpha1: 1e-3, beta1: 1.0, alpha2: 1.1e-5, beta2: 2.0, cutoff: 0.02 });
-    let mut sim = Simulation::new(State { position, velocity, radius, mass }, dom, p).unwrap();
+    let mut sim = Simulation::new(State::new(position, velocity, radius, mass), dom, p).unwrap();
     sim.advance_to(0.3).unwrap();
     let (s0, k0, r0) = (sim.steps, sim.iterations_total, sim.rejected);
     sim.advance_to(0.4).unwrap();

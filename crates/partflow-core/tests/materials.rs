@@ -3,6 +3,7 @@
 //! checkpoints carry every particle's material.
 mod common;
 use common::*;
+use partflow_core::ledger::Entry;
 use partflow_core::*;
 
 /// Three materials whose pairs have distinct restitutions; the walls of each its own.
@@ -123,11 +124,12 @@ fn two_material_bed_both_schedules_and_checkpoint() {
     let bits = |s: &Simulation| {
         (
             s.state.position.iter().chain(&s.state.velocity).map(|v| v.map(f64::to_bits)).collect::<Vec<_>>(),
-            s.ledger.impact.to_bits(),
-            s.ledger.friction.to_bits(),
+            s.ledger[Entry::Impact].to_bits(),
+            s.ledger[Entry::Friction].to_bits(),
         )
     };
     assert!(bits(&fast) == bits(&general), "fast path and general pipeline differ");
+    assert_eq!((fast.fast_steps, general.fast_steps), (fast.steps, 0), "schedules taken");
     assert!(fast.last_contacts().iter().filter(|c| c.resting).count() > 50, "the bed must rest on contacts");
     // checkpoint midway, continue both
     let ck = fast.checkpoint();
@@ -135,7 +137,7 @@ fn two_material_bed_both_schedules_and_checkpoint() {
     straight.advance_to(0.3).unwrap();
     let mut restored = sim.clone();
     restored.restore(&ck).unwrap();
-    assert_eq!(restored.material, fast.material);
+    assert_eq!(restored.state.material, fast.state.material);
     restored.advance_to(0.3).unwrap();
     assert!(bits(&restored) == bits(&straight), "restored run differs");
     // a checkpoint whose materials the simulation does not have is refused, and changes nothing

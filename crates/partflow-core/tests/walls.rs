@@ -2,6 +2,7 @@
 //! closed-form laws and against the box faces.
 mod common;
 use common::*;
+use partflow_core::ledger::Entry;
 use partflow_core::*;
 
 fn plane(point: [f64; 3], normal: [f64; 3]) -> Wall {
@@ -40,7 +41,7 @@ fn rebound_on_an_inclined_plane_is_the_restitution_law_in_its_frame() {
                 assert!((t[k] - t0[k]).abs() < 1e-12, "{scheme:?} e={e}: tangential {t:?} vs {t0:?}");
             }
             let lost = 0.5 * (1.0 - e * e) * vn0 * vn0;
-            assert!((sim.ledger.impact - lost).abs() < 1e-9, "{} vs {lost}", sim.ledger.impact);
+            assert!((sim.ledger[Entry::Impact] - lost).abs() < 1e-9, "{} vs {lost}", sim.ledger[Entry::Impact]);
         }
     }
 }
@@ -92,7 +93,7 @@ fn mesh_box_rebounds_as_the_analytic_box() {
                 }
             }
         }
-        assert!((boxed.ledger.impact - meshed.ledger.impact).abs() < 1e-9 * boxed.ledger.impact.max(1.0));
+        assert!((boxed.ledger[Entry::Impact] - meshed.ledger[Entry::Impact]).abs() < 1e-9 * boxed.ledger[Entry::Impact].max(1.0));
     }
 }
 
@@ -146,10 +147,14 @@ fn turning_drum_drags_a_sphere_and_the_ledger_closes() {
     let v = sim.state.velocity[0];
     // the drum's bottom moves in +y at ω R = 0.6 m/s: the sphere is carried that way
     assert!(v[1] > 0.05, "sphere not dragged: {v:?}");
-    assert!(sim.ledger.wall_work > 0.0, "the drum did no work: {}", sim.ledger.wall_work);
+    assert!(sim.ledger[Entry::WallWork] > 0.0, "the drum did no work: {}", sim.ledger[Entry::WallWork]);
     let r = sim.record();
-    let imbalance = r.total() - e0 - r.ledger.wall_work;
-    assert!(imbalance.abs() < 1e-6 * r.ledger.wall_work.max(1e-3), "imbalance {imbalance:e}, wall work {}", r.ledger.wall_work);
+    let imbalance = r.total() - e0 - r.ledger[Entry::WallWork];
+    assert!(
+        imbalance.abs() < 1e-6 * r.ledger[Entry::WallWork].max(1e-3),
+        "imbalance {imbalance:e}, wall work {}",
+        r.ledger[Entry::WallWork]
+    );
     // the drum feels the sphere's weight, on average, and a torque against its turning
     let load = sim.wall_load[0];
     assert!(load[2] < 0.0 && load[3] < 0.0, "{load:?}");
@@ -174,7 +179,7 @@ fn outlet_below_a_hole_discharges() {
     sim.advance_to(1.0).unwrap();
     assert_eq!(sim.discharged, 2);
     assert_eq!(sim.discharged_mass, 3.0);
-    assert_eq!(sim.id, vec![2]);
+    assert_eq!(sim.state.id, vec![2]);
     assert!((sim.state.position[0][2] - (0.3 + r)).abs() < 1e-3, "{:?}", sim.state.position);
     let rec = sim.record();
     let imbalance = rec.total() + rec.discharged_energy - e0;
@@ -227,6 +232,7 @@ fn walls_fast_path_general_pipeline_and_resume_agree() {
     let ck = fast.checkpoint();
     fast.advance_to(0.4).unwrap();
     general.advance_to(0.4).unwrap();
+    assert_eq!((fast.fast_steps, general.fast_steps), (fast.steps, 0), "schedules taken");
     assert_eq!(fast.state, general.state);
     assert_eq!(fast.ledger, general.ledger);
     assert_eq!(fast.wall_load, general.wall_load);
@@ -236,7 +242,7 @@ fn walls_fast_path_general_pipeline_and_resume_agree() {
     resumed.restore(&ck).unwrap();
     resumed.advance_to(0.4).unwrap();
     assert_eq!(resumed.state, fast.state);
-    assert_eq!(resumed.id, fast.id);
+    assert_eq!(resumed.state.id, fast.state.id);
     assert_eq!(resumed.wall_load, fast.wall_load);
 }
 
@@ -277,11 +283,11 @@ fn moving_piston_throws_a_sphere_at_one_plus_e_times_its_speed() {
             let ke = 0.5 * 2.0 * vz * vz;
             let r = sim.record();
             assert!(
-                (r.ledger.wall_work - ke - r.ledger.impact).abs() < 1e-9,
+                (r.ledger[Entry::WallWork] - ke - r.ledger[Entry::Impact]).abs() < 1e-9,
                 "work {} vs {} + {}",
-                r.ledger.wall_work,
+                r.ledger[Entry::WallWork],
                 ke,
-                r.ledger.impact
+                r.ledger[Entry::Impact]
             );
             // the piston felt the impulse m (1 + e) V upwards (it pushes down)
             let p = sim.wall_load[0][2];
@@ -329,7 +335,7 @@ fn moving_mesh_matches_the_moving_plane() {
             let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
             sim.set_walls(vec![Wall { shape, motion, material: None }], vec![]).unwrap();
             sim.advance_to(t_end).unwrap();
-            (sim.state.velocity[0], sim.ledger.wall_work)
+            (sim.state.velocity[0], sim.ledger[Entry::WallWork])
         };
         let ((vm, wm), (vp, wp)) = (run(mesh), run(plane));
         for k in 0..3 {

@@ -265,12 +265,12 @@ impl PySimulation {
         outlets: Vec<OutletArgs>,
     ) -> PyResult<Self> {
         let (walls, outlets) = (walls_of(walls)?, outlets_of(outlets));
-        let state = core::State {
-            position: vec3s(&position, "position")?,
-            velocity: vec3s(&velocity, "velocity")?,
-            radius: radius.as_array().to_vec(),
-            mass: mass.as_array().to_vec(),
-        };
+        let state = core::State::new(
+            vec3s(&position, "position")?,
+            vec3s(&velocity, "velocity")?,
+            radius.as_array().to_vec(),
+            mass.as_array().to_vec(),
+        );
         let (domain, params, table) = setup(domain, integrator, gravity, materials)?;
         let mut inner = core::Simulation::with_materials(state, materials_of(&material), domain, params, table).map_err(map_err)?;
         inner.set_walls(walls, outlets).map_err(map_err)?;
@@ -389,24 +389,16 @@ impl PySimulation {
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
     }
 
-    /// Writes `header` and one CSV row `id,x,y,z,vx,vy,vz,radius,mass` (`,material` by name
-    /// with `material`) per particle to `path` (floats in their shortest round-trip form),
-    /// streamed.
-    #[pyo3(signature = (path, header, material=false))]
-    fn write_state_csv(&self, py: Python<'_>, path: std::path::PathBuf, header: &str, material: bool) -> PyResult<()> {
-        use std::io::Write;
-        let (st, with_names, material, names) = (&self.inner.state, material, &self.inner.material, &self.inner.materials.names);
-        let id = &self.inner.id;
+    /// Writes final.csv to `path`: the header, then one row per particle of the fields the
+    /// core marks as outputs (`material` by name with `material`, else left out), streamed.
+    #[pyo3(signature = (path, material=false))]
+    fn write_state_csv(&self, py: Python<'_>, path: std::path::PathBuf, material: bool) -> PyResult<()> {
+        let sim = &self.inner;
+        let names = material.then_some(&sim.materials.names[..]);
         py.detach(|| -> std::io::Result<()> {
             let mut w = std::io::BufWriter::new(std::fs::File::create(&path)?);
-            writeln!(w, "{header}")?;
-            let row = |i: usize, v: &mut [f64]| {
-                let (p, u) = (st.position[i], st.velocity[i]);
-                v.copy_from_slice(&[p[0], p[1], p[2], u[0], u[1], u[2], st.radius[i], st.mass[i]]);
-            };
-            let label = |i: usize| if with_names { names[material[i] as usize].as_str() } else { "" };
-            core::table::write_rows_by_id(&mut w, st.len(), 8, |i| id[i], row, label)?;
-            w.flush()
+            core::table::write_state(&mut w, &sim.state, names)?;
+            std::io::Write::flush(&mut w)
         })
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
     }
@@ -430,12 +422,12 @@ impl PySimulation {
         mass: PyReadonlyArray1<f64>,
         material: PyReadonlyArray1<u16>,
     ) -> PyResult<()> {
-        let st = core::State {
-            position: vec3s(&position, "position")?,
-            velocity: vec3s(&velocity, "velocity")?,
-            radius: radius.as_array().to_vec(),
-            mass: mass.as_array().to_vec(),
-        };
+        let st = core::State::new(
+            vec3s(&position, "position")?,
+            vec3s(&velocity, "velocity")?,
+            radius.as_array().to_vec(),
+            mass.as_array().to_vec(),
+        );
         self.inner.add_particles_of(&st, &materials_of(&material)).map_err(map_err)
     }
 
@@ -447,33 +439,16 @@ impl PySimulation {
         Ok((r.dt, r.iterations, r.rejected))
     }
 
-    /// Observables and ledger of the current state, as a dict of floats.
+    /// The current record: one entry per `series_columns()` name (floats, counts as ints).
     fn record<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let r = self.inner.record();
         let d = PyDict::new(py);
-        d.set_item("time", r.time)?;
-        d.set_item("dt", r.dt)?;
-        d.set_item("iterations", r.iterations)?;
-        d.set_item("kinetic_energy", r.obs.kinetic_energy)?;
-        d.set_item("bulk_kinetic_energy", r.obs.bulk_kinetic_energy)?;
-        d.set_item("relative_kinetic_energy", r.obs.relative_kinetic_energy)?;
-        d.set_item("granular_temperature", r.obs.granular_temperature)?;
-        d.set_item("potential_energy", r.potential_energy)?;
-        d.set_item("nearfield_energy", r.nearfield_energy)?;
-        d.set_item("dissipated_energy", r.dissipated())?;
-        d.set_item("dissipated_impact", r.ledger.impact)?;
-        d.set_item("dissipated_friction", r.ledger.friction)?;
-        d.set_item("correction_energy", r.ledger.correction)?;
-        d.set_item("total_energy", r.total())?;
-        d.set_item("added_energy", self.inner.added_energy())?;
-        d.set_item("momentum_x", r.obs.momentum[0])?;
-        d.set_item("momentum_y", r.obs.momentum[1])?;
-        d.set_item("momentum_z", r.obs.momentum[2])?;
-        d.set_item("contacts", r.contacts)?;
-        d.set_item("wall_work", r.ledger.wall_work)?;
-        d.set_item("discharged", r.discharged)?;
-        d.set_item("discharged_mass", r.discharged_mass)?;
-        d.set_item("discharged_energy", r.discharged_energy)?;
+        for c in core::columns::series_columns() {
+            match c.value(&r) {
+                core::columns::Value::F(x) => d.set_item(c.name, x)?,
+                core::columns::Value::I(x) => d.set_item(c.name, x)?,
+            }
+        }
         Ok(d)
     }
 
@@ -483,6 +458,7 @@ impl PySimulation {
         let d = PyDict::new(py);
         d.set_item("steps", s.steps)?;
         d.set_item("rejected", s.rejected)?;
+        d.set_item("fast_steps", s.fast_steps)?;
         d.set_item("particle_steps", s.particle_steps)?;
         d.set_item("iterations", s.iterations_total)?;
         d.set_item("sweeps", s.sweeps_total)?;
@@ -501,37 +477,23 @@ impl PySimulation {
     fn time(&self) -> f64 {
         self.inner.time
     }
-    #[getter]
-    fn position<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_array2(py, &self.inner.state.position)
-    }
-    #[getter]
-    fn velocity<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        to_array2(py, &self.inner.state.velocity)
-    }
-    #[getter]
-    fn radius<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.state.radius.clone().into_pyarray(py)
-    }
-    #[getter]
-    fn mass<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.state.mass.clone().into_pyarray(py)
-    }
-    /// Material index of each particle `[n]` (uint16).
-    #[getter]
-    fn material<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u16>> {
-        self.inner.material.clone().into_pyarray(py)
+    /// Per-particle field `name` (one of `fields()`'s exported names) as a new array: `[n]`
+    /// or `[n, 3]`, float64, uint16 or uint64 as its kind says.
+    fn field<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
+        let spec = core::State::spec(name).filter(|f| f.has(core::state::EXPORTED));
+        let col = spec.and_then(|_| self.inner.state.column(name));
+        Ok(match col {
+            Some(core::state::Col::F64(a)) => a.to_vec().into_pyarray(py).into_any(),
+            Some(core::state::Col::Vec3(a)) => to_array2(py, a).into_any(),
+            Some(core::state::Col::U16(a)) => a.to_vec().into_pyarray(py).into_any(),
+            Some(core::state::Col::U64(a)) => a.to_vec().into_pyarray(py).into_any(),
+            None => return Err(PyValueError::new_err(format!("no exported particle field {name:?}"))),
+        })
     }
     /// Material names, by index.
     #[getter]
     fn materials(&self) -> Vec<String> {
         self.inner.materials.names.clone()
-    }
-    /// Persistent id of each particle `[n]` (its index when it joined the run; outlets remove
-    /// particles, the others keep their ids).
-    #[getter]
-    fn id<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
-        self.inner.id.clone().into_pyarray(py)
     }
     /// Per wall: cumulative impulse on it and angular impulse about its centre `[walls, 6]`.
     #[getter]
@@ -611,6 +573,89 @@ fn place_group<'py>(
     Ok((to_array2(py, &p), r.into_pyarray(py), to_array2(py, &v)))
 }
 
+/// The per-particle fields as the core declares them: dicts of `name`, `kind` ("f64",
+/// "vec3", "u16", "u64"), `width`, `unit`, `columns`, `saved`, `output`, `exported`, `varies`,
+/// `doc`, in declaration order.
+#[pyfunction]
+fn fields(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    use core::state::{Kind, EXPORTED, OUTPUT, SAVED, VARIES};
+    core::state::FIELDS
+        .iter()
+        .map(|f| {
+            let d = PyDict::new(py);
+            d.set_item("name", f.name)?;
+            d.set_item(
+                "kind",
+                match f.kind {
+                    Kind::F64 => "f64",
+                    Kind::Vec3 => "vec3",
+                    Kind::U16 => "u16",
+                    Kind::U64 => "u64",
+                },
+            )?;
+            d.set_item("width", f.width)?;
+            d.set_item("unit", f.unit)?;
+            d.set_item("columns", f.columns.to_vec())?;
+            for (k, flag) in [("saved", SAVED), ("output", OUTPUT), ("exported", EXPORTED), ("varies", VARIES)] {
+                d.set_item(k, f.has(flag))?;
+            }
+            d.set_item("doc", f.doc.trim())?;
+            Ok(d)
+        })
+        .collect()
+}
+
+/// The recorded columns in series.csv's order: dicts of `name`, `unit`, `meaning`, `count`
+/// (values are ints), `h5md` (kept as an observable in trajectory.h5).
+#[pyfunction]
+fn series_columns(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    core::columns::series_columns()
+        .iter()
+        .map(|c| {
+            let d = PyDict::new(py);
+            d.set_item("name", c.name)?;
+            d.set_item("unit", c.unit)?;
+            d.set_item("meaning", c.meaning)?;
+            d.set_item("count", c.is_count())?;
+            d.set_item("h5md", c.h5md)?;
+            Ok(d)
+        })
+        .collect()
+}
+
+/// The energy ledger's entries: dicts of `name` (its column), `summary` (its key in the
+/// summary's energy, or None), `role` ("dissipated", "supplied", "potential", "external"),
+/// `meaning`.
+#[pyfunction]
+fn ledger_entries(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    use core::ledger::Role;
+    core::ledger::ENTRIES
+        .iter()
+        .map(|e| {
+            let d = PyDict::new(py);
+            d.set_item("name", e.name)?;
+            d.set_item("summary", e.summary)?;
+            d.set_item(
+                "role",
+                match e.role {
+                    Role::Dissipated => "dissipated",
+                    Role::Supplied => "supplied",
+                    Role::Potential => "potential",
+                    Role::External => "external",
+                },
+            )?;
+            d.set_item("meaning", e.meaning)?;
+            Ok(d)
+        })
+        .collect()
+}
+
+/// Heap bytes a particle's fields take (from their declaration).
+#[pyfunction]
+fn field_bytes() -> usize {
+    core::State::BYTES
+}
+
 /// Masses of spheres of density `density` and radii `radius` (the core's formula).
 #[pyfunction]
 fn sphere_masses<'py>(py: Python<'py>, density: f64, radius: PyReadonlyArray1<f64>) -> Bound<'py, PyArray1<f64>> {
@@ -622,6 +667,10 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySimulation>()?;
     m.add_function(wrap_pyfunction!(place_group, m)?)?;
     m.add_function(wrap_pyfunction!(sphere_masses, m)?)?;
+    m.add_function(wrap_pyfunction!(fields, m)?)?;
+    m.add_function(wrap_pyfunction!(series_columns, m)?)?;
+    m.add_function(wrap_pyfunction!(ledger_entries, m)?)?;
+    m.add_function(wrap_pyfunction!(field_bytes, m)?)?;
     m.add("SimulationError", m.py().get_type::<SimulationError>())?;
     Ok(())
 }

@@ -4,21 +4,31 @@
 //! and reading go through; the caches are not saved (a restored run rebuilds them, and results
 //! never depend on their history).
 //!
-//! Layout (little-endian, 8-byte words): magic, version, n, n × (position, velocity, radius,
-//! mass, material), the floats (the ledger's four sums among them), the integers, the number
-//! of warm contacts and each one's (i, j, λ, f_t), then an FNV-1a checksum of all that.
-use super::Simulation;
+//! Layout (little-endian, 8-byte words): magic, version, n, the number of per-particle fields,
+//! each field as its name (length, then the bytes padded to a word) and its n × width words
+//! (the fields [`crate::state::FIELDS`] marks saved, in their order), the floats (the ledger's
+//! sums among them), the integers, the wall loads, the number of warm contacts and each one's
+//! (i, j, λ, f_t), then an FNV-1a checksum of all that. A field the file does not hold takes
+//! its declared fill (a checkpoint written before the field existed still resumes); a field
+//! this build does not know is refused. Format 3 (the particles' fields interleaved) is read
+//! too.
+use super::{Entry, Simulation};
 use crate::contact::{warms, Contact};
 use crate::error::Error;
-use crate::state::State;
+use crate::state::{State, FIELDS, SAVED};
 use crate::Vec3;
 
 const MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
 /// Bumped whenever the layout changes (2: the material of each particle; 3: its id, the wall
-/// work, the outlets' counts and the wall loads).
-pub const VERSION: u64 = 3;
+/// work, the outlets' counts and the wall loads; 4: the particles' fields by name, from their
+/// declaration).
+pub const VERSION: u64 = 4;
+/// The oldest format this build still reads.
+const OLDEST: u64 = 3;
 
 type Field<T> = (fn(&Simulation) -> T, fn(&mut Simulation, T));
+/// A [`Field`] with the format that added it.
+type Since<T> = (fn(&Simulation) -> T, fn(&mut Simulation, T), u64);
 
 /// The floating-point scalars, in file order.
 const FLOATS: [Field<f64>; 15] = [
@@ -30,34 +40,41 @@ const FLOATS: [Field<f64>; 15] = [
     (|s| s.added_kinetic, |s, x| s.added_kinetic = x),
     (|s| s.last.dt, |s, x| s.last.dt = x),
     (|s| s.added_potential, |s, x| s.added_potential = x),
-    (|s| s.ledger.impact, |s, x| s.ledger.impact = x),
-    (|s| s.ledger.friction, |s, x| s.ledger.friction = x),
-    (|s| s.ledger.correction, |s, x| s.ledger.correction = x),
-    (|s| s.ledger.gravity_potential_change, |s, x| s.ledger.gravity_potential_change = x),
-    (|s| s.ledger.wall_work, |s, x| s.ledger.wall_work = x),
+    (|s| s.ledger[Entry::Impact], |s, x| s.ledger[Entry::Impact] = x),
+    (|s| s.ledger[Entry::Friction], |s, x| s.ledger[Entry::Friction] = x),
+    (|s| s.ledger[Entry::Correction], |s, x| s.ledger[Entry::Correction] = x),
+    (|s| s.ledger[Entry::GravityPotential], |s, x| s.ledger[Entry::GravityPotential] = x),
+    (|s| s.ledger[Entry::WallWork], |s, x| s.ledger[Entry::WallWork] = x),
     (|s| s.discharged_mass, |s, x| s.discharged_mass = x),
     (|s| s.discharged_energy, |s, x| s.discharged_energy = x),
 ];
 
-/// The integer scalars, in file order.
-const INTEGERS: [Field<u64>; 13] = [
-    (|s| s.steps, |s, x| s.steps = x),
-    (|s| s.rejected, |s, x| s.rejected = x),
-    (|s| s.iterations_total, |s, x| s.iterations_total = x),
-    (|s| s.unconverged, |s, x| s.unconverged = x),
-    (|s| s.sweeps_total, |s, x| s.sweeps_total = x),
-    (|s| s.last.iterations as u64, |s, x| s.last.iterations = x as u32),
-    (|s| s.last.rejected as u64, |s, x| s.last.rejected = x as u32),
-    (|s| s.active_contacts as u64, |s, x| s.active_contacts = x as usize),
-    (|s| s.solves_total, |s, x| s.solves_total = x),
-    (|s| s.solves_capped, |s, x| s.solves_capped = x),
-    (|s| s.discharged, |s, x| s.discharged = x),
-    (|s| s.next_id, |s, x| s.next_id = x),
-    (|s| s.particle_steps, |s, x| s.particle_steps = x),
+/// The integer scalars, in file order, each with the format that added it (older files do
+/// not hold it: it reads as 0).
+const INTEGERS: [Since<u64>; 14] = [
+    (|s| s.steps, |s, x| s.steps = x, 3),
+    (|s| s.rejected, |s, x| s.rejected = x, 3),
+    (|s| s.iterations_total, |s, x| s.iterations_total = x, 3),
+    (|s| s.unconverged, |s, x| s.unconverged = x, 3),
+    (|s| s.sweeps_total, |s, x| s.sweeps_total = x, 3),
+    (|s| s.last.iterations as u64, |s, x| s.last.iterations = x as u32, 3),
+    (|s| s.last.rejected as u64, |s, x| s.last.rejected = x as u32, 3),
+    (|s| s.active_contacts as u64, |s, x| s.active_contacts = x as usize, 3),
+    (|s| s.solves_total, |s, x| s.solves_total = x, 3),
+    (|s| s.solves_capped, |s, x| s.solves_capped = x, 3),
+    (|s| s.discharged, |s, x| s.discharged = x, 3),
+    (|s| s.next_id, |s, x| s.next_id = x, 3),
+    (|s| s.particle_steps, |s, x| s.particle_steps = x, 3),
+    (|s| s.fast_steps, |s, x| s.fast_steps = x, 4),
 ];
 
-/// Words per particle: position, velocity, radius, mass, material, id.
-const PARTICLE_WORDS: usize = 10;
+/// Words per particle in format 3: position, velocity, radius, mass, material, id.
+const V3_WORDS: usize = 10;
+
+/// Bytes of a field's name in the file: its length word, then the name padded to words.
+fn name_len(name: &str) -> usize {
+    8 + name.len().div_ceil(8) * 8
+}
 
 impl Simulation {
     /// Everything needed to continue bit for bit: state, clock, counters, step size, ledger,
@@ -72,8 +89,9 @@ impl Simulation {
     pub fn checkpoint_len(&self) -> usize {
         let warm = self.prev_contacts.iter().filter(|c| warms(c)).count();
         MAGIC.len()
-            + 16
-            + 8 * PARTICLE_WORDS * self.len()
+            + 24
+            + FIELDS.iter().filter(|f| f.has(SAVED)).map(|f| name_len(f.name)).sum::<usize>()
+            + 8 * State::SAVED_WORDS * self.len()
             + 8 * (FLOATS.len() + INTEGERS.len() + 2)
             + 48 * self.wall_load.len()
             + 48 * warm
@@ -88,18 +106,27 @@ impl Simulation {
         w.u64(VERSION);
         let st = &self.state;
         w.u64(st.len() as u64);
-        for i in 0..st.len() {
-            w.v3(st.position[i]);
-            w.v3(st.velocity[i]);
-            w.f(st.radius[i]);
-            w.f(st.mass[i]);
-            w.u64(self.material[i] as u64);
-            w.u64(self.id[i]);
-        }
+        w.u64(FIELDS.iter().filter(|f| f.has(SAVED)).count() as u64);
+        st.write_saved(&mut |name, words| {
+            w.u64(name.len() as u64);
+            let mut b = name.as_bytes().to_vec();
+            b.resize(name.len().div_ceil(8) * 8, 0);
+            w.bytes(&b);
+            // (words in batches: one sink call per word costs the streamed write its speed)
+            let mut buf: Vec<u8> = Vec::with_capacity(8192);
+            words(&mut |x| {
+                buf.extend_from_slice(&x.to_le_bytes());
+                if buf.len() == 8192 {
+                    w.bytes(&buf);
+                    buf.clear();
+                }
+            });
+            w.bytes(&buf);
+        });
         for (get, _) in FLOATS {
             w.f(get(self));
         }
-        for (get, _) in INTEGERS {
+        for (get, _, _) in INTEGERS {
             w.u64(get(self));
         }
         w.u64(self.wall_load.len() as u64);
@@ -134,30 +161,56 @@ impl Simulation {
         }
         let mut r = Reader { b: body, at: MAGIC.len() };
         let version = r.u64()?;
-        if version != VERSION {
-            return Err(bad(&format!("written by checkpoint format {version}, this partflow reads {VERSION}")));
+        if !(OLDEST..=VERSION).contains(&version) {
+            return Err(bad(&format!("written by checkpoint format {version}, this partflow reads formats {OLDEST} to {VERSION}")));
         }
         let n = r.u64()? as usize;
-        if n > (body.len() - r.at) / (8 * PARTICLE_WORDS) {
-            return Err(bad("corrupted (truncated)"));
-        }
         let mut st = State::default();
-        let mut material = Vec::with_capacity(n);
-        let mut id = Vec::with_capacity(n);
-        for _ in 0..n {
-            st.position.push(r.v3()?);
-            st.velocity.push(r.v3()?);
-            st.radius.push(r.f()?);
-            st.mass.push(r.f()?);
-            let m = r.u64()?;
-            if m >= self.materials.len() as u64 {
-                return Err(bad(&format!("material {m} of a particle is not among the scenario's {}", self.materials.len())));
+        if version == 3 {
+            if n > (body.len() - r.at) / (8 * V3_WORDS) {
+                return Err(bad("corrupted (truncated)"));
             }
-            material.push(m as u16);
-            id.push(r.u64()?);
+            for _ in 0..n {
+                st.position.push(r.v3()?);
+                st.velocity.push(r.v3()?);
+                st.radius.push(r.f()?);
+                st.mass.push(r.f()?);
+                st.material.push(r.u64()?.min(u16::MAX as u64) as u16);
+                st.id.push(r.u64()?);
+            }
+        } else {
+            let fields = r.u64()?;
+            if fields > 4096 {
+                return Err(bad("corrupted (field count)"));
+            }
+            for _ in 0..fields {
+                let len = r.u64()? as usize;
+                if len > 256 {
+                    return Err(bad("corrupted (field name)"));
+                }
+                let mut name = Vec::with_capacity(len.div_ceil(8) * 8);
+                for _ in 0..len.div_ceil(8) {
+                    name.extend_from_slice(&r.take()?);
+                }
+                name.truncate(len);
+                let name = String::from_utf8(name).map_err(|_| bad("corrupted (field name)"))?;
+                let width = State::spec(&name).filter(|f| f.has(SAVED)).map_or(1, |f| f.width);
+                if n > (body.len() - r.at) / (8 * width) {
+                    return Err(bad("corrupted (truncated)"));
+                }
+                if !st.read_saved(&name, n, &mut || r.u64())? {
+                    return Err(bad(&format!("holds the particle field {name:?}, which this partflow does not know")));
+                }
+            }
+        }
+        // fields the file does not hold take their declared fill
+        st.complete(0).map_err(|e| bad(&format!("corrupted ({e})")))?;
+        if let Some(&m) = st.material.iter().find(|&&m| m as usize >= self.materials.len()) {
+            return Err(bad(&format!("material {m} of a particle is not among the scenario's {}", self.materials.len())));
         }
         let floats: Vec<f64> = FLOATS.iter().map(|_| r.f()).collect::<Result<_, _>>()?;
-        let ints: Vec<u64> = INTEGERS.iter().map(|_| r.u64()).collect::<Result<_, _>>()?;
+        let ints: Vec<u64> =
+            INTEGERS.iter().map(|&(_, _, since)| if since <= version { r.u64() } else { Ok(0) }).collect::<Result<_, _>>()?;
         let nw = r.u64()? as usize;
         if nw != self.wall_load.len() {
             return Err(bad(&format!("holds loads of {nw} walls, the scenario has {}", self.wall_load.len())));
@@ -183,27 +236,22 @@ impl Simulation {
         if r.at != body.len() {
             return Err(bad("corrupted (trailing bytes)"));
         }
-        // add_particles checks the particles and resizes the scratch buffers; every scalar is
-        // overwritten below
-        let (old_state, old_material) = (std::mem::take(&mut self.state), std::mem::take(&mut self.material));
-        if let Err(e) = self.add_particles_of(&st, &material) {
-            (self.state, self.material) = (old_state, old_material);
-            return Err(e);
-        }
+        // every scalar is overwritten below (append books the particles' energy)
+        self.state = State::default();
+        self.append(st);
         for ((_, set), x) in FLOATS.iter().zip(floats) {
             set(self, x);
         }
-        for ((_, set), x) in INTEGERS.iter().zip(ints) {
+        for ((_, set, _), x) in INTEGERS.iter().zip(ints) {
             set(self, x);
         }
-        self.id = id;
         self.wall_load = wall_load;
         // restored law indices (the checkpoint does not store them: they follow the materials)
         for c in &mut prev {
             c.law = if c.is_wall() {
-                self.walls.law(&self.laws, &self.material, c.i as usize, c.j - crate::contact::WALL)
+                self.walls.law(&self.laws, &self.state.material, c.i as usize, c.j - crate::contact::WALL)
             } else {
-                self.laws.pair(&self.material, c.i as usize, c.j as usize)
+                self.laws.pair(&self.state.material, c.i as usize, c.j as usize)
             };
         }
         self.prev_contacts = prev;

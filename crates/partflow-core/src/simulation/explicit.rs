@@ -459,7 +459,7 @@ impl Simulation {
         let (st, dom, prev) = (&self.state, &self.domain, &self.prev_contacts);
         let (m, g) = (&st.mass, self.params.gravity);
         let f0 = if self.forces.gravity_only() { None } else { Some(&self.cache.f0[..]) };
-        let (laws, mat) = (&self.laws, &self.material);
+        let (laws, mat) = (&self.laws, &self.state.material);
         let (walls, tri_start, tri_list) = (&self.walls, &self.cache.tri_start, &self.cache.tri_list);
         let ratio = self.warm_ratio(dt);
         let dtb = self.bias_dt;
@@ -827,34 +827,11 @@ impl Simulation {
         let n = self.len();
         let fs = &self.cache.fast;
         let (cs, glob, v1) = (&self.cache.sv.contacts, &fs.glob, &fs.v_end);
-        // Σ over particles in blocks of 4096 of Σ over their first contacts: par::sum's
-        // grouping, without the particles that have none (they add exact zeros)
-        let nb = n.div_ceil(BLOCK);
-        let mut part = [vec![0.0; nb], vec![0.0; nb], vec![0.0; nb]];
-        let mut k = 0;
-        while k < cs.len() {
-            let li = cs[k].i;
-            let gi = glob[li as usize] as usize;
-            let (mut s_imp, mut s_cor, mut s_fr) = (0.0, 0.0, 0.0);
-            while k < cs.len() && cs[k].i == li {
-                let c = &cs[k];
-                let [imp, cor, fr] = contact_energy(c, pair_of(c, &|l| v1[l]));
-                s_imp += imp;
-                s_cor += cor;
-                s_fr += fr;
-                k += 1;
-            }
-            part[0][gi / BLOCK] += s_imp;
-            part[1][gi / BLOCK] += s_cor;
-            part[2][gi / BLOCK] += s_fr;
-        }
-        let [impact, correction, friction] = part.map(|p| p.iter().sum::<f64>());
+        let shares = crate::ledger::book_contacts(cs, n, &|c| glob[c.i as usize] as usize, &|c| pair_of(c, &|l| v1[l]));
         let b = &fs.blocks;
-        self.ledger.impact += impact;
-        self.ledger.friction += friction;
-        self.ledger.correction += correction;
+        self.ledger.book_contacts(shares);
         if self.params.gravity != [0.0; 3] {
-            self.ledger.gravity_potential_change += -b.iter().map(|o| o.gravity_work).sum::<f64>();
+            self.ledger[Entry::GravityPotential] += -b.iter().map(|o| o.gravity_work).sum::<f64>();
         }
         self.accel_max = amax;
         self.cache.vmax_cache = Some(b.iter().map(|o| o.vmax2).fold(0.0, f64::max).sqrt());

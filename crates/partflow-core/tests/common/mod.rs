@@ -11,7 +11,7 @@ pub fn params(scheme: Scheme, e: f64) -> Params {
 }
 
 pub fn state(pos: &[[f64; 3]], vel: &[[f64; 3]], radius: &[f64], mass: &[f64]) -> State {
-    State { position: pos.to_vec(), velocity: vel.to_vec(), radius: radius.to_vec(), mass: mass.to_vec() }
+    State::new(pos.to_vec(), vel.to_vec(), radius.to_vec(), mass.to_vec())
 }
 
 pub fn open_box(l: f64) -> Domain {
@@ -65,5 +65,5 @@ pub fn two_material_bed() -> Simulation {
     let mut p = params(Scheme::Explicit, 0.5);
     p.gravity = [0.0, 0.0, -9.81];
     p.integrator.dt = 2e-5;
-    Simulation::with_materials(State { position, velocity, radius, mass }, material, dom, p, table).unwrap()
+    Simulation::with_materials(State::new(position, velocity, radius, mass), material, dom, p, table).unwrap()
 }

@@ -1,0 +1,248 @@
+//! The general pipeline: one attempt at a step as docs/model.md states it (every iterate's
+//! smooth forces, the contact solve on the whole state, the φ-scheme's fixed point), its
+//! contact building and its commit. The reference the fast path (`explicit.rs`) is tested
+//! against; both call the bookkeeping of `shared.rs`.
+use super::*;
+
+impl Simulation {
+    /// One attempt at a step of `dt` with neighbour skin `skin`; commits the state when
+    /// accepted.
+    pub(super) fn attempt(&mut self, dt: f64, skin: f64) -> Result<Attempt, Error> {
+        let n = self.len();
+        let ip = self.params.integrator;
+        let (explicit, phi, theta) = self.weights();
+        let base = self.forces.reach();
+        for b in [
+            &mut self.cache.f0,
+            &mut self.cache.fit,
+            &mut self.cache.vf_prev,
+            &mut self.cache.v_new,
+            &mut self.cache.r_it,
+            &mut self.cache.r_prev,
+        ] {
+            b.resize(n, [0.0; 3]);
+        }
+        let t0 = Instant::now();
+        self.ensure_neighbors(base, skin);
+        if base > 0.0 && !self.cache.contact_rows_valid {
+            // (the fast path has a candidate list of its own: only this pipeline filters them)
+            let (st, c) = (&self.state, &mut self.cache);
+            crate::neighbor::contact_rows(&c.nb, &st.position, &st.radius, &self.domain, c.nb_skin, &mut c.contact_rows);
+            c.contact_rows_valid = true;
+        }
+        let t1 = Instant::now();
+        let vary = self.forces.vary_within_step();
+        self.forces_at_start();
+        let t2 = Instant::now();
+        self.build_contacts(dt, skin);
+        let t3 = Instant::now();
+        self.times.neighbor += (t1 - t0).as_secs_f64();
+        self.times.forces += (t2 - t1).as_secs_f64();
+        self.times.contacts += (t3 - t2).as_secs_f64();
+
+        let floor = self.eps_floor();
+        let kmax = if explicit { 1 } else { ip.target_iterations };
+        let mut eps = 0.0;
+        let mut eps0 = 0.0;
+        let mut converged = false;
+        let mut iterations = 0;
+        self.cache.sv.sum_impulses();
+        self.cache.r_it.copy_from_slice(&self.state.position);
+        for k in 1..=kmax {
+            iterations = k;
+            if k > 1 && !vary && !self.cache.sv.capped {
+                // forces that do not vary within the step give the same free velocities at
+                // every iterate, so the contact solve (converged by its sweeps) and the move
+                // are those of K − 1: ε_K = 0 without solving again (a solve that stopped at
+                // its cap goes on below)
+                eps = 0.0;
+                converged = true;
+                break;
+            }
+            let ta = Instant::now();
+            if k > 1 && vary {
+                // the forces at the last iterate (r^(K−1), v^(K−1))
+                let st = &self.state;
+                let at = At {
+                    position: &self.cache.r_it,
+                    velocity: &self.cache.v_new,
+                    mass: &st.mass,
+                    material: &self.state.material,
+                    nb: &self.cache.nb,
+                    domain: &self.domain,
+                };
+                self.forces.evaluate(&at, &mut self.cache.fit);
+            } else if k == 1 {
+                self.cache.fit.copy_from_slice(&self.cache.f0);
+            }
+            let tb = Instant::now();
+            std::mem::swap(&mut self.cache.vf_prev, &mut self.cache.sv.v_free);
+            {
+                let (v, m, f0, fit) = (&self.state.velocity, &self.state.mass, &self.cache.f0, &self.cache.fit);
+                par::fill(&mut self.cache.sv.v_free, |i| integrate::v_free(v[i], m[i], fit[i], f0[i], dt, phi));
+            }
+            // inner projected-Jacobi sweeps: the contact impulses converge for this iterate's
+            // smooth forces (their convergence rate does not improve with a smaller step)
+            // The first sweep visits every candidate; isolated contacts (no particle in two)
+            // are then solved exactly, and later sweeps visit only the coupled ones.
+            self.solve_contacts(dt, theta, k == 1, false);
+            let tc = Instant::now();
+            {
+                let (m, v_free, imp) = (&self.state.mass, &self.cache.sv.v_free, &self.cache.sv.imp);
+                par::fill(&mut self.cache.v_new, |i| integrate::v_end(v_free[i], imp[i], 1.0 / m[i]));
+            }
+            std::mem::swap(&mut self.cache.r_prev, &mut self.cache.r_it);
+            {
+                let (r, v, vn) = (&self.state.position, &self.state.velocity, &self.cache.v_new);
+                par::fill(&mut self.cache.r_it, |i| integrate::moved(r[i], vn[i], v[i], dt, theta));
+            }
+            let (r, ri, rp) = (&self.state.position, &self.cache.r_it, &self.cache.r_prev);
+            // K = 1: the whole first move; later: the change the smooth forces make (the
+            // contact impulses are converged by the sweeps above, which a smaller step does
+            // not speed up, so they do not drive the step size)
+            let num = if explicit {
+                0.0
+            } else if k == 1 {
+                par::sum(n, |i| norm(sub(ri[i], rp[i])))
+            } else {
+                let (vf, vp) = (&self.cache.sv.v_free, &self.cache.vf_prev);
+                dt * theta * par::sum(n, |i| norm(sub(vf[i], vp[i])))
+            };
+            let den = if explicit { 1.0 } else { par::sum(n, |i| norm(sub(ri[i], r[i]))) };
+            let td = Instant::now();
+            self.times.forces += (tb - ta).as_secs_f64();
+            self.times.contacts += (tc - tb).as_secs_f64();
+            self.times.integration += (td - tc).as_secs_f64();
+            if !(num.is_finite() && den.is_finite()) {
+                return Ok(Attempt::NonFinite);
+            }
+            eps = num / den.max(floor);
+            if k == 1 {
+                eps0 = eps;
+            }
+            if explicit || eps <= ip.tol {
+                converged = true;
+                break;
+            }
+        }
+        let te = Instant::now();
+        let vsum = par::sum(n, |i| self.cache.v_new[i][0] + self.cache.v_new[i][1] + self.cache.v_new[i][2]);
+        if !vsum.is_finite() {
+            return Ok(Attempt::NonFinite);
+        }
+        if !converged && ip.adaptive {
+            return Ok(Attempt::Unconverged { eps, eps0 });
+        }
+        let max_disp = {
+            let (r, ri) = (&self.state.position, &self.cache.r_it);
+            par::max(n, |i| norm(sub(ri[i], r[i])))
+        };
+        if max_disp >= 0.5 * skin {
+            return Ok(Attempt::MovedTooFar { max_disp });
+        }
+        if !converged {
+            self.unconverged += 1;
+        }
+        self.pending_work = wall_pending(&self.walls, &self.cache.sv.contacts, &self.state, &|i| i as usize, &mut self.pending_load);
+        self.commit(dt);
+        self.cache.drift += self.drift_step(max_disp);
+        self.times.integration += te.elapsed().as_secs_f64();
+        Ok(Attempt::Accepted { iterations, eps, eps0 })
+    }
+
+    /// Books the energy of the accepted step and makes r^K, v^K the new state.
+    pub(super) fn commit(&mut self, dt: f64) {
+        let n = self.len();
+        let g = self.params.gravity;
+        let v1 = &self.cache.v_new;
+        let shares = book_contacts(&self.cache.sv.contacts, n, &|c| c.i as usize, &|c| pair_of(c, &|i| v1[i]));
+        let (m, r, ri) = (&self.state.mass, &self.state.position, &self.cache.r_it);
+        let dpg = -par::sum(n, |i| m[i] * dot(g, sub(ri[i], r[i])));
+        self.ledger.book_contacts(shares);
+        self.ledger[Entry::GravityPotential] += dpg;
+        // largest smooth acceleration, for the next step's displacement estimate
+        let (f0, mm) = (&self.cache.f0, &self.state.mass);
+        self.accel_max = par::max(n, |i| norm(f0[i]) / mm[i]);
+        let dom = self.domain;
+        std::mem::swap(&mut self.state.velocity, &mut self.cache.v_new);
+        {
+            let ri = &self.cache.r_it;
+            par::fill(&mut self.state.position, |i| dom.wrap(ri[i]));
+        }
+        self.time += dt;
+        self.keep_contacts(|i| i);
+        self.cache.vmax_cache = None;
+        self.prev_dt = dt;
+    }
+
+    /// Candidate contacts of this step: walls and particle pairs with a gap below `skin`,
+    /// sorted by (i, j); resting contacts of the last step are warm-started.
+    pub(super) fn build_contacts(&mut self, dt: f64, skin: f64) {
+        let n = self.len();
+        let st = &self.state;
+        let dom = &self.domain;
+        // half rows of the pairs that can be in contact
+        let rows = if self.forces.reach() > 0.0 { &self.cache.contact_rows } else { &self.cache.nb };
+        let prev = &self.prev_contacts;
+        let (laws, mat) = (&self.laws, &self.state.material);
+        let faces: Vec<usize> = dom.wall_faces().collect();
+        let (walls, wall_rows, tri_start, tri_list) = (&self.walls, &self.cache.wall_rows, &self.cache.tri_start, &self.cache.tri_list);
+        let ratio = self.warm_ratio(dt);
+        let dtb = self.bias_dt;
+        let ch_len = par::chunk_len(n, 1024);
+        // (the fast path's chunk buffers: their capacity stays from step to step)
+        let mut chunks = std::mem::take(&mut self.cache.fast.chunks);
+        chunks.resize(n.div_ceil(ch_len), Vec::new());
+        chunks.truncate(n.div_ceil(ch_len));
+        par::update_blocks(&mut chunks, 4 * n, |ch, out| {
+            out.clear();
+            let mut cursor = prev.partition_point(|p| (p.i as usize) < ch * ch_len);
+            for i in ch * ch_len..((ch + 1) * ch_len).min(n) {
+                let (ri, vi, rad, mi) = (st.position[i], st.velocity[i], st.radius[i], st.mass[i]);
+                let start = out.len();
+                for &j in rows.of(i) {
+                    let ju = j as usize;
+                    let ids = (i as u32, j, laws.pair(mat, i, ju));
+                    out.extend(Contact::between(
+                        dom,
+                        ids,
+                        (ri, st.position[ju]),
+                        (rad, st.radius[ju]),
+                        (vi, st.velocity[ju]),
+                        (mi, st.mass[ju]),
+                        skin,
+                        dtb,
+                    ));
+                }
+                for &face in &faces {
+                    out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), ri, rad, vi, mi, skin, dtb));
+                }
+                if !walls.is_empty() {
+                    let tris = tri_row(tri_start, tri_list, i);
+                    for &j in wall_rows.of(i) {
+                        walls.contacts(dom, (i as u32, j), (laws, mat), (ri, rad, vi, mi), tris, skin, dtb, out);
+                    }
+                }
+                // warm start resting contacts from the last step
+                let from = cursor;
+                while cursor < prev.len() && prev[cursor].i as usize == i {
+                    cursor += 1;
+                }
+                let mine = &prev[from..cursor];
+                for c in &mut out[start..] {
+                    if let Ok(k) = mine.binary_search_by(|p| p.j.cmp(&c.j)) {
+                        if warms(&mine[k]) {
+                            c.warm_start(&mine[k], ratio);
+                        }
+                    }
+                }
+            }
+        });
+        self.cache.sv.contacts.clear();
+        for ch in &chunks {
+            self.cache.sv.contacts.extend_from_slice(ch);
+        }
+        self.cache.fast.chunks = chunks;
+        self.cache.sv.index(n);
+    }
+}

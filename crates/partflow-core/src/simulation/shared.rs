@@ -1,0 +1,178 @@
+//! What both schedules of the step share, written once: the neighbour rows and their Verlet
+//! validity, the walls' rows, the smooth forces at the start, warm starts, the contact
+//! solve's call and counters, the contacts kept for the next step, the displacement bound,
+//! the scheme's weights and ε's floor, the periodic checks. The schedules differ only in the
+//! order they call these and the data layout they solve on.
+use super::*;
+
+impl Simulation {
+    /// Keeps the neighbour rows valid for this step: they were built with skin
+    /// `nb_skin`, so while 2 × (largest displacement since) + `skin` ≤ `nb_skin` they still hold
+    /// every pair this step can need; otherwise they are rebuilt with a wider skin (a Verlet
+    /// list). Rows are sorted, so results do not depend on when they were built.
+    pub(super) fn ensure_neighbors(&mut self, base: f64, skin: f64) {
+        if self.cache.nb_valid && 2.0 * self.cache.drift + skin <= self.cache.nb_skin {
+            return;
+        }
+        // margin: at least 0.3 R_min, and twice the skin for large steps (rebuilds every few
+        // steps instead of every one)
+        let wide = (skin + (0.3 * self.rmin).max(2.0 * skin)).min(self.periodic_room(base)).max(skin);
+        if base > 0.0 {
+            // the force terms read every neighbour of a particle
+            self.cache.cells.build(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.cache.nb);
+        } else {
+            // only the contact scan reads the rows, and it visits each pair once
+            self.cache.cells.build_half(&self.state.position, &self.state.radius, &self.domain, base, wide, &mut self.cache.nb);
+        }
+        if !self.walls.is_empty() {
+            self.wall_rows(wide);
+        }
+        self.cache.nb_skin = wide;
+        self.cache.nb_valid = true;
+        self.cache.drift = 0.0;
+        self.rebuilds += 1;
+        self.cache.contact_rows_valid = false;
+    }
+
+    /// The walls within `reach` of each particle, and their mesh triangles, into the rows
+    /// `wall_rows`, `tri_start`/`tri_list`.
+    pub(super) fn wall_rows(&mut self, reach: f64) {
+        let n = self.len();
+        self.walls.prepare(&self.domain, reach + self.rmax);
+        let (st, walls) = (&self.state, &self.walls);
+        let ch_len = par::chunk_len(n, 1024);
+        // per chunk: row lengths, rows, triangle-row lengths, triangles
+        type Chunk = (Vec<u32>, Vec<u32>, Vec<u32>, Vec<(u32, u32)>);
+        let mut chunks: Vec<Chunk> = vec![Default::default(); n.div_ceil(ch_len)];
+        par::fill_blocks(&mut chunks, 8 * n * walls.list.len(), |ch| {
+            let (mut counts, mut rows, mut tcounts, mut tris) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            for i in ch * ch_len..((ch + 1) * ch_len).min(n) {
+                let (r0, t0) = (rows.len(), tris.len());
+                walls.near(st.position[i], st.radius[i], reach, &mut rows, &mut tris);
+                counts.push((rows.len() - r0) as u32);
+                tcounts.push((tris.len() - t0) as u32);
+            }
+            (counts, rows, tcounts, tris)
+        });
+        let c = &mut self.cache;
+        for v in [&mut c.wall_rows.start, &mut c.tri_start] {
+            v.clear();
+            v.push(0);
+        }
+        c.wall_rows.list.clear();
+        c.tri_list.clear();
+        for (counts, rows, tcounts, tris) in chunks {
+            for (k, t) in counts.into_iter().zip(tcounts) {
+                c.wall_rows.start.push(c.wall_rows.start.last().unwrap() + k);
+                c.tri_start.push(c.tri_start.last().unwrap() + t);
+            }
+            c.wall_rows.list.extend(rows);
+            c.tri_list.extend(tris);
+        }
+    }
+
+    /// F(t): the smooth forces at the start of the step, into `f0` (from the rows `nb`).
+    pub(super) fn forces_at_start(&mut self) {
+        let n = self.len();
+        self.cache.f0.resize(n, [0.0; 3]);
+        let at = At::of_state(&self.state, &self.state.material, &self.cache.nb, &self.domain);
+        self.forces.evaluate(&at, &mut self.cache.f0);
+    }
+
+    /// The factor of last step's impulses that warm-starts this step's: Δt / Δt_prev (a resting
+    /// contact's impulse grows with the step), or 0, no warm start, after a step below 1 % of
+    /// this one (a step shortened to land on a time): the ratio then multiplied impulses
+    /// that are mostly the overlap correction's, which does not shrink with the step (2e-5 s
+    /// after a 5e-11 s landing: 4e5 times) and flung the spheres of a bed. (A cap at 2 instead
+    /// slowed the default scenario's fixed points: 189 rejected steps against none.)
+    pub(super) fn warm_ratio(&self, dt: f64) -> f64 {
+        if self.prev_dt >= 1e-2 * dt {
+            dt / self.prev_dt
+        } else {
+            0.0
+        }
+    }
+
+    /// One contact solve of the step's contacts (`compact`: on the fast path's compact copy of
+    /// their particles, else on the whole state), booked in the counters.
+    pub(super) fn solve_contacts(&mut self, dt: f64, theta: f64, first: bool, compact: bool) {
+        let tol = self.sweep_tol(dt);
+        let (m, pos) =
+            if compact { (&self.cache.fast.mass[..], &self.cache.fast.pos[..]) } else { (&self.state.mass[..], &self.state.position[..]) };
+        let sweeps = self.cache.sv.solve(m, pos, dt, theta, &self.laws, tol, MAX_SWEEPS, first);
+        self.sweeps_total += sweeps as u64;
+        self.solves_total += 1;
+        self.solves_capped += self.cache.sv.capped as u64;
+    }
+
+    /// Keeps the contacts of the accepted step that carried an impulse, as the next step's
+    /// warm starts and for `last_contacts` (sorted by (i, j); `index` maps the solver's
+    /// particle numbering to the state's).
+    pub(super) fn keep_contacts(&mut self, index: impl Fn(u32) -> u32) {
+        // the impulses a solve left unsettled at its cap are no start for the next: where they
+        // cannot settle (friction beyond μ = 1 in a wedge feeding its own normal impulse),
+        // each step's sweeps grew the last step's self-stress further (a drum's bed of 0.2 J
+        // booked 10⁵ J of impact and correction energy, which cancelled in the balance)
+        let mut cold = Vec::new();
+        if self.cache.sv.capped {
+            cold.resize(self.cache.sv.contacts.len(), false);
+            for &k in self.cache.sv.unsettled() {
+                cold[k as usize] = true;
+            }
+        }
+        self.prev_contacts.clear();
+        self.prev_contacts.extend(self.cache.sv.contacts.iter().enumerate().filter(|(_, c)| c.lambda > 0.0).map(|(k, c)| {
+            let mut c = *c;
+            c.resting &= !cold.get(k).copied().unwrap_or(false);
+            c.i = index(c.i);
+            if !c.is_wall() {
+                c.j = index(c.j);
+            }
+            c
+        }));
+        self.active_contacts = self.prev_contacts.len();
+    }
+
+    /// A bound on the displacement of a step whose largest displacement was computed as `d`
+    /// (round-off of the positions included).
+    pub(super) fn drift_step(&self, d: f64) -> f64 {
+        let ext = (0..3).map(|a| self.domain.lower[a].abs().max(self.domain.upper[a].abs())).fold(0.0, f64::max);
+        d * (1.0 + 1e-9) + 1e-14 * ext
+    }
+
+    /// Whether the scheme is explicit, the weight φ of the new smooth force in v_free, and the
+    /// weight θ of the end velocity in the position update (explicit: 0 and 1).
+    pub(super) fn weights(&self) -> (bool, f64, f64) {
+        let explicit = self.params.integrator.scheme == Scheme::Explicit;
+        let phi = if explicit { 0.0 } else { self.params.integrator.phi };
+        (explicit, phi, if explicit { 1.0 } else { phi })
+    }
+
+    /// The widest skin the minimum image allows: half the shortest periodic axis less the
+    /// interaction reach (infinite without periodic axes) [length].
+    pub(super) fn periodic_room(&self, base: f64) -> f64 {
+        let (len, reach) = (self.domain.length(), base.max(2.0 * self.rmax));
+        (0..3).filter(|&a| self.domain.periodic[a]).map(|a| 0.5 * len[a] - reach).fold(f64::INFINITY, f64::min)
+    }
+
+    /// The floor of ε_K's denominator, 1e-6 N R_min (a bed at rest does not divide by zero).
+    pub(super) fn eps_floor(&self) -> f64 {
+        1e-6 * self.len() as f64 * self.rmin
+    }
+
+    /// Periodic axes must be longer than twice the interaction reach plus the skin (for the
+    /// minimum image); an error otherwise.
+    pub(super) fn check_periodic_reach(&self, skin: f64) -> Result<(), Error> {
+        let base = self.forces.reach();
+        for a in 0..3 {
+            if self.domain.periodic[a] && !self.is_empty() && self.domain.length()[a] < 2.0 * (base.max(2.0 * self.rmax) + skin) {
+                return Err(Error::Diverged {
+                    time: self.time,
+                    step: self.steps,
+                    reason: "particles move too far in one step for the periodic box".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
