@@ -101,6 +101,26 @@ def test_core_stub_names_what_the_binding_has():
     assert public <= set(declared), public - set(declared)
 
 
+def test_columns_reference_is_generated_from_the_core_declarations():
+    """docs/columns.md is what `python -m partflow.records` prints from the core's declared
+    columns, ledger entries and fields; series.csv's contract columns keep their order."""
+    from pathlib import Path
+
+    from partflow import records
+
+    doc = (Path(__file__).parent.parent / "docs" / "columns.md").read_text()
+    assert doc == records.reference() + "\n", "docs/columns.md is stale: python -m partflow.records > docs/columns.md"
+    contract = "time dt iterations kinetic_energy bulk_kinetic_energy relative_kinetic_energy granular_temperature potential_energy"
+    contract += " dissipated_energy momentum_x momentum_y momentum_z contacts dissipated_impact dissipated_friction correction_energy"
+    contract += " nearfield_energy total_energy added_energy wall_work discharged discharged_mass discharged_energy"
+    assert records.SERIES_COLUMNS[:23] == tuple(contract.split())
+    assert records.FINAL_COLUMNS == ("id", "x", "y", "z", "vx", "vy", "vz", "radius", "mass")
+    # every exported field is a property of Simulation, with its unit in the docstring
+    for f in records.FIELDS:
+        if f["exported"]:
+            assert f["unit"] in (getattr(Simulation, f["name"]).__doc__ or "") or f["unit"] == "1", f["name"]
+
+
 def test_scenario_reference_is_generated_from_the_schema():
     """docs/scenario.md is what `python -m partflow.schema` prints (regenerate it after a
     schema change), and every key the scenario accepts is in it."""

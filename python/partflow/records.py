@@ -94,3 +94,45 @@ def format_summary(s: dict) -> str:
 
 def write_summary(out: Path, s: dict) -> None:
     (Path(out) / "summary.json").write_text(json.dumps(s, indent=2))
+
+
+def reference() -> str:
+    """docs/columns.md: the recorded columns, the energy ledger and the per-particle fields as
+    the core declares them (``python -m partflow.records > docs/columns.md``)."""
+    out = [
+        "# Columns, ledger entries and particle fields",
+        "",
+        "Generated from the core's declarations (`python -m partflow.records > docs/columns.md`);",
+        "units are SI. A public contract: columns are only ever added, never renamed.",
+        "",
+        "## series.csv (and the H5MD observables marked)",
+        "",
+        "| column | unit | H5MD | meaning |",
+        "|---|---|---|---|",
+    ]
+    out += [f"| `{c['name']}` | {c['unit'] or 'count'} | {'yes' if c['h5md'] else ''} | {c['meaning']} |" for c in COLUMNS]
+    out += ["", "## The energy ledger", "", "| entry | summary.json `energy` key | role | meaning |", "|---|---|---|---|"]
+    out += [f"| `{e['name']}` | {('`' + e['summary'] + '`') if e['summary'] else ''} | {e['role']} | {e['meaning']} |" for e in LEDGER]
+    out += [
+        "",
+        "`dissipated_energy` is the sum of the dissipated entries less the supplied ones; the potential",
+        "entries are inside `potential_energy`; the external ones (work done from outside) join the",
+        "balance's reference: `total_energy + discharged_energy − added_energy − wall_work` stays",
+        "constant up to the integrator's error.",
+        "",
+        "## Per-particle fields",
+        "",
+        "| field | type | unit | final.csv columns | saved | output | numpy | per frame | meaning |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    yes = lambda b: "yes" if b else ""
+    out += [
+        f"| `{f['name']}` | {f['kind']} | {f['unit']} | {', '.join(f['columns'])} | {yes(f['saved'])} | {yes(f['output'])} | "
+        f"{yes(f['exported'])} | {yes(f['varies'])} | {f['doc']} |"
+        for f in FIELDS
+    ]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(reference())

@@ -78,7 +78,7 @@ SECTIONS: dict[str, tuple[str, tuple[Key, ...]]] = {
         ),
     ),
     "integrator": (
-        "The φ-scheme (docs/model.md §5) or the explicit fixed step.",
+        "The φ-scheme (docs/model.md §6) or the explicit fixed step.",
         (
             K(
                 "scheme",

@@ -105,13 +105,13 @@ const BASE: &[Column] = &[
     col("time", "s", false, "simulated time", |r| Value::F(r.time)),
     col("dt", "s", false, "the last accepted step", |r| Value::F(r.dt)),
     col("iterations", "", false, "fixed-point iterations of the last step", |r| Value::I(r.iterations as u64)),
-    col("kinetic_energy", "J", true, "translational kinetic energy, sum of m|v|^2/2", |r| Value::F(r.obs.kinetic_energy)),
-    col("bulk_kinetic_energy", "J", true, "kinetic energy of the centre of mass, M|v_cm|^2/2", |r| Value::F(r.obs.bulk_kinetic_energy)),
+    col("kinetic_energy", "J", true, "translational kinetic energy, Σ m v²/2", |r| Value::F(r.obs.kinetic_energy)),
+    col("bulk_kinetic_energy", "J", true, "kinetic energy of the centre of mass, M v_cm²/2", |r| Value::F(r.obs.bulk_kinetic_energy)),
     col("relative_kinetic_energy", "J", true, "kinetic energy relative to the centre of mass", |r| Value::F(r.obs.relative_kinetic_energy)),
-    col("granular_temperature", "J", true, "granular temperature, sum of m|v - v_cm|^2 / (3N) (an energy)", |r| {
+    col("granular_temperature", "J", true, "granular temperature, Σ m (v − v_cm)² / (3N) (an energy)", |r| {
         Value::F(r.obs.granular_temperature)
     }),
-    col("potential_energy", "J", true, "gravitational (-sum m g.r) plus near-field potential energy", |r| Value::F(r.potential_energy)),
+    col("potential_energy", "J", true, "gravitational (−Σ m g·r) plus near-field potential energy", |r| Value::F(r.potential_energy)),
     col("dissipated_energy", "J", true, "net energy the contacts removed (dissipated less supplied)", |r| Value::F(r.dissipated())),
     col("momentum_x", "kg m s-1", false, "total momentum, x", |r| Value::F(r.obs.momentum[0])),
     col("momentum_y", "kg m s-1", false, "total momentum, y", |r| Value::F(r.obs.momentum[1])),

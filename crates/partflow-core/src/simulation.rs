@@ -213,7 +213,7 @@ pub const MAX_SWEEPS: u32 = 200;
 /// tolerates ([`crate::contact::SLOP`] × R_min). The relative test alone is out of reach in
 /// a resting bed: an impact's impulse spreads through the bed's sticking and sliding contacts
 /// at a rate of ~0.95 per Gauss–Seidel sweep, and 40 % of the solves still had contacts
-/// changing by more than 1e-6 of themselves after 400 sweeps (docs/model.md §4).
+/// changing by more than 1e-6 of themselves after 400 sweeps (docs/model.md §6).
 pub const SWEEP_TOL: f64 = 1e-2;
 /// See [`SWEEP_TOL`].
 pub const SWEEP_VEL: f64 = 0.1;
