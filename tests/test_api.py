@@ -136,3 +136,54 @@ def test_scenario_reference_is_generated_from_the_schema():
             assert f"`{k}`" in doc, f"{section}.{k}"
     for k in GENERATED_KEYS | SOURCE_KEYS:
         assert f"`{k}`" in doc, k
+
+
+SMALL = ["run.t_end=0.004", "run.record_every=0.001", "particles[0].count=200", "output.formats=[]"]
+
+
+def test_state_can_be_set_between_steps_and_is_checked_like_input():
+    sim = Simulation(Scenario.default(SMALL))
+    sim.advance_to(0.001)
+    e0 = sim.record()
+    # lower every sphere by 1 cm and stop it: the ledger books both as energy brought in
+    pos, vel, m = sim.position, sim.velocity, sim.mass
+    sim.position = pos - [0.0, 0.0, 0.01]
+    sim.velocity = np.zeros_like(vel)
+    assert np.array_equal(sim.position, pos - [0.0, 0.0, 0.01]) and not sim.velocity.any()
+    r = sim.record()
+    g = 9.81
+    assert r["added_energy"] - e0["added_energy"] == pytest.approx(-m.sum() * g * 0.01 - 0.5 * (m * (vel**2).sum(axis=1)).sum(), rel=1e-9)
+    # the balance stays closed: total − added unchanged by the hand-made change
+    assert r["total_energy"] - r["added_energy"] == pytest.approx(e0["total_energy"] - e0["added_energy"], rel=1e-9, abs=1e-12)
+    sim.advance_to(0.002)  # and the run goes on from there
+    bad = sim.position
+    bad[3] = bad[4]
+    with pytest.raises(ScenarioError, match=r"position\[4\]: overlaps particle 3"):
+        sim.position = bad
+    with pytest.raises(ScenarioError, match=r"position\[0\]: outside the domain"):
+        sim.position = sim.position - [1.0, 0.0, 0.0]
+    with pytest.raises(ScenarioError, match=r"velocity\[7\]: must be finite"):
+        v = sim.velocity
+        v[7, 1] = np.nan
+        sim.velocity = v
+    with pytest.raises(ScenarioError, match=r"expected shape \(200, 3\)"):
+        sim.velocity = np.zeros((3, 3))
+    # a refused change changed nothing
+    assert np.isfinite(sim.velocity).all()
+
+
+def test_run_goes_on_from_where_stepping_left_it_and_time_never_goes_back():
+    sim = Simulation(Scenario.default(SMALL))
+    sim.advance_to(0.002)
+    with pytest.raises(ValueError, match="before the simulation's time"):
+        sim.advance_to(0.001)
+    series = sim.run()
+    assert list(series["time"]) == pytest.approx([0.002, 0.003, 0.004])
+
+
+def test_scenario_repr_and_version(cli):
+    import partflow
+
+    assert repr(Scenario.default(SMALL)) == "<Scenario: 200 particles; box 0.25 × 0.25 × 0.4 m; t_end 0.004 s; trapezoidal adaptive>"
+    r = cli("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"partflow {partflow.__version__}"

@@ -11,7 +11,10 @@ import sys
 
 
 def _parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     p = argparse.ArgumentParser(prog="partflow", description="Particulate flows after Zohdi (Rust core).")
+    p.add_argument("--version", action="version", version=f"partflow {__version__}")
     sub = p.add_subparsers(dest="verb", required=True)
     r = sub.add_parser("run", help="run a scenario (the built-in default without a file)")
     r.add_argument("scenario", nargs="?", help="scenario TOML file")

@@ -156,6 +156,8 @@ class Runner:
         self.sources = sc.data.get("sources", [])
         header = getattr(sim, "_resume_header", None) or {}
         self.inserted = list(header.get("inserted", [0] * len(self.sources)))
+        # the first row: the state the run starts from (t = 0, or where stepping by hand left it)
+        self.first = sim.initial if sim.time == 0.0 else sim.record()
         self.n_max = sim.n + sum(src["count"] - k for src, k in zip(self.sources, self.inserted)) if not append else None
 
     # -- outputs ------------------------------------------------------------------------
@@ -183,7 +185,7 @@ class Runner:
             self.fh = open(series, "w", newline="")
             self.writer = csv.writer(self.fh)
             self.writer.writerow(SERIES_COLUMNS)
-            _write_row(self.writer, self.fh, sim.initial)
+            _write_row(self.writer, self.fh, self.first)
         self.h5 = self.vtk = self.geometry = self.walls_fh = None
         if sim.scenario.data.get("walls"):
             self._open_walls(t, wall_rows)
@@ -219,7 +221,7 @@ class Runner:
         if not self.append:
             self._frame()
             if self.h5 is not None:
-                self.h5.record(0, sim.initial)
+                self.h5.record(sim.counters()["steps"], self.first)
 
     # -- walls.csv: per record and wall, the mean force and torque over the interval -------
     WALLS_COLUMNS = ("time", "wall", "fx", "fy", "fz", "tx", "ty", "tz")
@@ -421,7 +423,7 @@ class Runner:
         for t, ks in pours.items():
             near = min(targets, key=lambda x: abs(x - t))
             pour_at.setdefault(near, []).extend(ks)
-        rows = [] if self.append else [sim.initial]
+        rows = [] if self.append else [self.first]
         next_ck = (math.floor(sim.time / ck_every) + 1) * ck_every if math.isfinite(ck_every) else math.inf
         if self.out is not None:
             self._open()

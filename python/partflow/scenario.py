@@ -169,6 +169,25 @@ class Scenario:
         self.given = copy.deepcopy(data)
         self.data = _resolve(data)
 
+    def __repr__(self) -> str:
+        d = self.data
+        n = sum(len(g["positions"]) if "positions" in g else g["count"] for g in d["particles"])
+        sources = sum(s["count"] for s in d.get("sources", []))
+        lo, hi = d["domain"]["lower"], d["domain"]["upper"]
+        box = " × ".join(f"{h - l:g}" for l, h in zip(lo, hi))
+        parts = [f"{n} particles" + (f" + {sources} poured" if sources else "")]
+        parts.append(f"box {box} m")
+        parts.append(f"t_end {d['run']['t_end']:g} s")
+        parts.append(
+            d["integrator"]["scheme"] + (" adaptive" if d["integrator"]["adaptive"] and d["integrator"]["scheme"] == "trapezoidal" else "")
+        )
+        if "materials" in d:
+            parts.append("materials " + ", ".join(m["name"] for m in d["materials"]))
+        for key in ("walls", "outlets"):
+            if d.get(key):
+                parts.append(f"{len(d[key])} {key}")
+        return f"<Scenario: {'; '.join(parts)}>"
+
     # construction -------------------------------------------------------------------
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "Scenario":

@@ -187,7 +187,10 @@ class Simulation:
         return self._sim.step(t_limit)
 
     def advance_to(self, t: float) -> None:
-        """Advance to time ``t`` exactly (the GIL is released meanwhile)."""
+        """Advance to time ``t`` [s] exactly (the GIL is released meanwhile); a time before the
+        current one is a ValueError (the run cannot go back)."""
+        if not t >= self.time:
+            raise ValueError(f"advance_to: t = {t!r} s is before the simulation's time {self.time!r} s")
         t0 = _time.perf_counter()
         try:
             self._sim.advance_to(t)
@@ -268,11 +271,32 @@ class Simulation:
         return s
 
 
+#: The fields a caller may set between steps (``sim.position = ...``), checked by the core.
+SETTABLE = ("position", "velocity")
+
+
 def _field_property(f: dict) -> property:
     shape = "[n, 3]" if f["width"] == 3 else "[n]"
     unit = f" [{f['unit']}]" if f["unit"] != "1" else ""
     name = f["name"]
-    return property(lambda self: self._sim.field(name), doc=f"{f['doc']} ``{shape}``{unit}, {f['kind']} (a copy).")
+    doc = f"{f['doc']} ``{shape}``{unit}, {f['kind']} (a copy)."
+    if name not in SETTABLE:
+        return property(lambda self: self._sim.field(name), doc=doc)
+
+    def setter(self, value):
+        import numpy as np
+
+        from .scenario import ScenarioError
+
+        a = np.ascontiguousarray(value, dtype=float)
+        if a.shape != (self.n, 3):
+            raise ScenarioError(f"{name}: expected shape ({self.n}, 3), got {a.shape}")
+        try:
+            self._sim.set_field(name, a)
+        except ValueError as e:
+            raise ScenarioError(str(e)) from None
+
+    return property(lambda self: self._sim.field(name), setter, doc=doc + " Settable between steps, checked as scenario input.")
 
 
 # one property per exported per-particle field, from the core's declaration

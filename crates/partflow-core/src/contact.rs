@@ -28,7 +28,8 @@
 //! coupled contacts.
 use crate::domain::Domain;
 use crate::law::ContactLaw;
-use crate::{dot, norm, scale, sub, Vec3};
+use crate::state::State;
+use crate::{add, dot, norm, scale, sub, Vec3};
 
 /// Partner index of a wall contact: `WALL + feature`, features 0..6 the box faces
 /// (`face = 2 axis + side`, side 0 lower, 1 upper), then those of the walls
@@ -191,58 +192,123 @@ pub fn warms(p: &Contact) -> bool {
     p.resting && p.lambda > 0.0
 }
 
+/// One end of a contact as the law's sub-models see it when the contact is made.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct End {
+    /// The particle's index, or `WALL + feature` for a wall.
+    pub id: u32,
+    /// Radius [m] (∞ for a wall).
+    pub radius: f64,
+    /// Mass [kg] (∞ for a wall).
+    pub mass: f64,
+    /// From the end's centre to the contact point [m] (zero for a wall).
+    pub lever: Vec3,
+    /// The end's velocity at the contact point [m/s] (for a wall, its material's there).
+    pub velocity: Vec3,
+}
+
+impl End {
+    /// Particle `i` of `st` with lever arm `lever`: its velocity at the contact point is its
+    /// centre's (the spheres do not rotate).
+    #[inline(always)]
+    pub fn particle(st: &State, i: usize, lever: Vec3) -> End {
+        End { id: i as u32, radius: st.radius[i], mass: st.mass[i], lever, velocity: st.velocity[i] }
+    }
+    /// Wall feature `feature` whose material moves at `velocity` at the contact point.
+    #[inline(always)]
+    pub fn wall(feature: u32, velocity: Vec3) -> End {
+        End { id: WALL + feature, radius: f64::INFINITY, mass: f64::INFINITY, lever: [0.0; 3], velocity }
+    }
+    /// Whether the end is a wall.
+    #[inline(always)]
+    pub fn is_wall(&self) -> bool {
+        self.id >= WALL
+    }
+}
+
+/// What a contact's law sees when the contact is made: both ends (radii, masses, lever arms to
+/// one common contact point, velocities there), the unit normal from the first end to the
+/// second, the gap, the contact point, the pair's law, and read access to every per-particle
+/// field of the state (`state.column(name)`, by the ends' ids; materials are
+/// `state.material`). Every contact is made from one ([`Contact::new`]): a sub-model that
+/// needs a particle quantity reads it here, in one place, instead of at each construction
+/// site.
+#[derive(Debug, Clone, Copy)]
+pub struct Context<'a> {
+    /// The first end (a particle).
+    pub a: End,
+    /// The second end (a particle or a wall).
+    pub b: End,
+    /// Unit normal from `a` to `b`.
+    pub n: Vec3,
+    /// Gap d − R_a − R_b at the start of the step [m] (negative: overlap).
+    pub gap: f64,
+    /// The contact point [m] (unwrapped from `a`'s side).
+    pub point: Vec3,
+    /// Index of the pair's law in the run's [`crate::law::LawTable`].
+    pub law: u32,
+    /// The particles.
+    pub state: &'a State,
+}
+
+impl<'a> Context<'a> {
+    /// Particles `i` and `j` of `st`, `j` at `d` = r_j − r_i (minimum image, |d| = `dist`),
+    /// normal `n`: the contact point splits the gap in proportion to the radii, so that it is
+    /// the same point seen from both centres.
+    #[inline(always)]
+    pub fn pair(st: &'a State, (i, j, law): (usize, usize, u32), n: Vec3, dist: f64) -> Self {
+        let (ri, rj) = (st.radius[i], st.radius[j]);
+        let gap = dist - ri - rj;
+        let li = scale(n, ri + gap * ri / (ri + rj));
+        let lj = sub(li, scale(n, dist));
+        Context { a: End::particle(st, i, li), b: End::particle(st, j, lj), n, gap, point: add(st.position[i], li), law, state: st }
+    }
+    /// Particle `i` of `st` against wall feature `feature` at gap `gap`, normal `n`, the wall's
+    /// material moving at `vw` at the contact point.
+    #[inline(always)]
+    pub fn wall(st: &'a State, (i, feature, law): (usize, u32, u32), n: Vec3, gap: f64, vw: Vec3) -> Self {
+        let lever = scale(n, st.radius[i] + gap);
+        Context { a: End::particle(st, i, lever), b: End::wall(feature, vw), n, gap, point: add(st.position[i], lever), law, state: st }
+    }
+}
+
 impl Contact {
-    /// A candidate contact of a step of `dt` at gap `gap` (negative: overlap), normal `n`
-    /// from i to j, relative velocity `dv0`, reduced mass `m_eff`; `rsmall` is the smaller
-    /// radius (the overlap correction's slop scale).
-    #[allow(clippy::too_many_arguments)]
-    #[inline]
-    pub fn new(i: u32, j: u32, law: u32, n: Vec3, gap: f64, dv0: Vec3, m_eff: f64, rsmall: f64, dt: f64) -> Contact {
-        let over = -gap - SLOP * rsmall;
+    /// The candidate contact `ctx` describes, for a step of `dt`: its relative velocity is the
+    /// ends' velocities at the contact point, its reduced mass m_a m_b / (m_a + m_b) (m_a
+    /// against a wall), and its overlap correction scales with the smaller radius.
+    #[inline(always)]
+    pub fn new(ctx: &Context<'_>, dt: f64) -> Contact {
+        let (a, b) = (&ctx.a, &ctx.b);
+        let m_eff = if b.is_wall() { a.mass } else { a.mass * b.mass / (a.mass + b.mass) };
+        let dv0 = sub(a.velocity, b.velocity);
+        let over = -ctx.gap - SLOP * a.radius.min(b.radius);
         Contact {
-            i,
-            j,
-            law,
-            n,
-            gap0: gap,
+            i: a.id,
+            j: b.id,
+            law: ctx.law,
+            n: ctx.n,
+            gap0: ctx.gap,
             bias: if over > 0.0 { BETA * over / dt } else { 0.0 },
-            w0: dot(dv0, n),
+            w0: dot(dv0, ctx.n),
             dv0,
             m_eff,
+            vw: if b.is_wall() { b.velocity } else { [0.0; 3] },
             ..Default::default()
         }
     }
 
-    /// The contact of particles i and j (positions `ri`, `rj`, radii, velocities, masses) if
-    /// their gap is below `skin`.
-    #[allow(clippy::too_many_arguments)]
+    /// The contact of particles i and j of `st` if their gap is below `skin`.
     #[inline]
-    pub fn between(
-        dom: &Domain,
-        ids: (u32, u32, u32),
-        (ri, rj): (Vec3, Vec3),
-        radii: (f64, f64),
-        v: (Vec3, Vec3),
-        m: (f64, f64),
-        skin: f64,
-        dt: f64,
-    ) -> Option<Contact> {
-        Contact::at_delta(dom.delta(ri, rj), ids, radii, v, m, skin, dt)
+    pub fn between(dom: &Domain, ids: (u32, u32, u32), st: &State, skin: f64, dt: f64) -> Option<Contact> {
+        let d = dom.delta(st.position[ids.0 as usize], st.position[ids.1 as usize]);
+        Contact::at_delta(d, ids, st, skin, dt)
     }
 
     /// [`between`](Self::between) for a pair whose separation `d` = r_j − r_i (minimum image)
     /// is known.
-    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
-    pub fn at_delta(
-        d: Vec3,
-        (i, j, law): (u32, u32, u32),
-        (rad_i, rad_j): (f64, f64),
-        (vi, vj): (Vec3, Vec3),
-        (mi, mj): (f64, f64),
-        skin: f64,
-        dt: f64,
-    ) -> Option<Contact> {
+    pub fn at_delta(d: Vec3, (i, j, law): (u32, u32, u32), st: &State, skin: f64, dt: f64) -> Option<Contact> {
+        let (rad_i, rad_j) = (st.radius[i as usize], st.radius[j as usize]);
         // (most pairs of a row are farther: rule them out without the square root; the
         // margin keeps the test below exact)
         let far = (rad_i + rad_j + skin) * (1.0 + 1e-9);
@@ -255,29 +321,19 @@ impl Contact {
             return None;
         }
         let nrm = [d[0] / dist, d[1] / dist, d[2] / dist];
-        Some(Contact::new(i, j, law, nrm, gap, sub(vi, vj), mi * mj / (mi + mj), rad_i.min(rad_j), dt))
+        Some(Contact::new(&Context::pair(st, (i as usize, j as usize, law), nrm, dist), dt))
     }
 
-    /// The contact of particle i with wall face `face` if its gap is below `skin`.
-    #[allow(clippy::too_many_arguments)]
+    /// The contact of particle i of `st` with box face `face` if its gap is below `skin`.
     #[inline]
-    pub fn with_wall(
-        dom: &Domain,
-        (i, face, law): (u32, usize, u32),
-        ri: Vec3,
-        rad: f64,
-        vi: Vec3,
-        mi: f64,
-        skin: f64,
-        dt: f64,
-    ) -> Option<Contact> {
-        let (gap, sign) = dom.wall_gap(ri, rad, face);
+    pub fn with_wall(dom: &Domain, (i, face, law): (u32, usize, u32), st: &State, skin: f64, dt: f64) -> Option<Contact> {
+        let (gap, sign) = dom.wall_gap(st.position[i as usize], st.radius[i as usize], face);
         if !(gap < skin) {
             return None;
         }
         let mut nrm = [0.0; 3];
         nrm[face / 2] = sign;
-        Some(Contact::new(i, WALL + face as u32, law, nrm, gap, vi, mi, rad, dt))
+        Some(Contact::new(&Context::wall(st, (i as usize, face as u32, law), nrm, gap, [0.0; 3]), dt))
     }
 
     /// Starts from last step's resting contact `p`, its impulses scaled by Δt / Δt_prev.

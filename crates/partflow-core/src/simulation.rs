@@ -275,15 +275,8 @@ impl Simulation {
         }
         for i in 0..n {
             let (r, rad) = (state.position[i], state.radius[i]);
-            for a in 0..3 {
-                let inside = if domain.periodic[a] {
-                    r[a] >= domain.lower[a] && r[a] < domain.upper[a]
-                } else {
-                    r[a] - rad >= domain.lower[a] && r[a] + rad <= domain.upper[a]
-                };
-                if !inside {
-                    return Err(Error::input(format!("particles.position[{i}]"), "outside the domain"));
-                }
+            if !inside_domain(&domain, r, rad) {
+                return Err(Error::input(format!("particles.position[{i}]"), "outside the domain"));
             }
             state.position[i] = domain.wrap(r);
         }
@@ -472,6 +465,67 @@ impl Simulation {
         }
         self.state.extend(&add);
         self.state_changed();
+    }
+
+    /// Replaces the positions `[n, 3]` [m] between steps (a caller steering the run): each
+    /// finite, inside the box (wholly, on walled axes; wrapped on periodic ones) and on the
+    /// particles' side of every wall, no two overlapping; else an error naming the first
+    /// offending particle and nothing changes. The change of gravitational potential energy
+    /// joins [`added_energy`](Self::added_energy) (the balance stays closed), and the last
+    /// step's contacts no longer warm-start the next.
+    pub fn set_positions(&mut self, position: Vec<Vec3>) -> Result<(), Error> {
+        let n = self.len();
+        if position.len() != n {
+            return Err(Error::input("position", format!("{} positions for {n} particles", position.len())));
+        }
+        for (i, &r) in position.iter().enumerate() {
+            if !r.iter().all(|x| x.is_finite()) {
+                return Err(Error::input(format!("position[{i}]"), "must be finite"));
+            }
+            if !inside_domain(&self.domain, r, self.state.radius[i]) {
+                return Err(Error::input(format!("position[{i}]"), "outside the domain"));
+            }
+            if let Some(k) = self.walls.outside(r, self.state.radius[i]) {
+                return Err(Error::input(format!("position[{i}]"), format!("outside walls[{k}]")));
+            }
+        }
+        let wrapped: Vec<Vec3> = position.iter().map(|&r| self.domain.wrap(r)).collect();
+        let old = std::mem::replace(&mut self.state.position, wrapped);
+        if let Some((i, j)) = self.first_overlap() {
+            self.state.position = old;
+            self.state_changed();
+            return Err(Error::input(format!("position[{j}]"), format!("overlaps particle {i}")));
+        }
+        // potential energy of the new places, against the old (the reference moves with it)
+        let (g, m) = (self.params.gravity, &self.state.mass);
+        let (new, now) = (&self.state.position, &old);
+        let d = -par::sum(n, |i| m[i] * dot(g, sub(new[i], now[i])));
+        self.gravity_potential0 += d;
+        self.added_potential += d;
+        self.prev_contacts.clear();
+        self.active_contacts = 0;
+        self.state_changed();
+        Ok(())
+    }
+
+    /// Replaces the velocities `[n, 3]` [m/s] between steps: each finite, else an error naming
+    /// the first and nothing changes. The change of kinetic energy joins
+    /// [`added_energy`](Self::added_energy).
+    pub fn set_velocities(&mut self, velocity: Vec<Vec3>) -> Result<(), Error> {
+        let n = self.len();
+        if velocity.len() != n {
+            return Err(Error::input("velocity", format!("{} velocities for {n} particles", velocity.len())));
+        }
+        if let Some(i) = velocity.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
+            return Err(Error::input(format!("velocity[{i}]"), "must be finite"));
+        }
+        let m = &self.state.mass;
+        let ke = |v: &[Vec3]| par::sum(n, |i| 0.5 * m[i] * dot(v[i], v[i]));
+        let d = ke(&velocity) - ke(&self.state.velocity);
+        self.added_kinetic += d;
+        self.state.velocity = velocity;
+        self.state_changed();
+        Ok(())
     }
 
     /// Kinetic + gravitational energy brought in by added particles [energy]: the ledger's
@@ -734,6 +788,18 @@ impl Simulation {
     pub fn set_general_pipeline(&mut self, on: bool) {
         self.general_pipeline = on;
     }
+}
+
+/// Whether a sphere at `r` of radius `rad` lies in the box: wholly on walled axes, its centre on
+/// periodic ones.
+fn inside_domain(domain: &Domain, r: Vec3, rad: f64) -> bool {
+    (0..3).all(|a| {
+        if domain.periodic[a] {
+            r[a] >= domain.lower[a] && r[a] < domain.upper[a]
+        } else {
+            r[a] - rad >= domain.lower[a] && r[a] + rad <= domain.upper[a]
+        }
+    })
 }
 
 /// `material` must give each of `n` particles one of `nm` materials.

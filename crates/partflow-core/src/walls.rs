@@ -12,12 +12,13 @@
 //! ([`crate::domain::Domain::wall_faces`]), then each wall's features in order (one for an
 //! analytic wall; faces, edges and vertices for a mesh, see [`crate::mesh`]). Feature ids are
 //! stable from step to step, so a resting contact warm-starts its successor.
-use crate::contact::{Contact, WALL};
+use crate::contact::{Contact, Context, WALL};
 use crate::error::Error;
 pub(crate) use crate::geometry::touch_point;
 pub use crate::geometry::{Motion, Touch};
 use crate::law::LawTable;
 use crate::mesh::Mesh;
+use crate::state::State;
 use crate::{add, cross, dot, norm, scale, sub, Vec3};
 
 /// Features of the box: its six faces.
@@ -429,27 +430,27 @@ impl Walls {
         &self,
         dom: &crate::Domain,
         (i, j): (u32, u32),
-        (laws, mat): (&LawTable, &[u16]),
-        (ri, rad, vi, mi): (Vec3, f64, Vec3, f64),
+        laws: &LawTable,
+        st: &State,
         tris: &[(u32, u32)],
         skin: f64,
         dt: f64,
         out: &mut Vec<Contact>,
     ) {
         let f = j - WALL;
+        let mat = &st.material;
         if f < BOX_FEATURES {
-            out.extend(Contact::with_wall(dom, (i, f as usize, laws.wall(mat, i as usize)), ri, rad, vi, mi, skin, dt));
+            out.extend(Contact::with_wall(dom, (i, f as usize, laws.wall(mat, i as usize)), st, skin, dt));
             return;
         }
         let w = self.wall_of(f);
         let law = self.law(laws, mat, i as usize, f);
         let wall = &self.list[w];
+        let (ri, rad) = (st.position[i as usize], st.radius[i as usize]);
         let mut push = |feature: u32, t: Touch| {
             if t.gap < skin {
                 let vw = wall.motion.velocity_at(t.point, self.at_time);
-                let mut c = Contact::new(i, WALL + feature, law, t.n, t.gap, sub(vi, vw), mi, rad, dt);
-                c.vw = vw;
-                out.push(c);
+                out.push(Contact::new(&Context::wall(st, (i as usize, feature, law), t.n, t.gap, vw), dt));
             }
         };
         match &self.now[w] {

@@ -477,6 +477,18 @@ impl PySimulation {
     fn time(&self) -> f64 {
         self.inner.time
     }
+    /// Replaces per-particle field `name` between steps: "position" or "velocity" (`[n, 3]`),
+    /// checked by the core (a ValueError names the first bad particle; nothing changes then).
+    fn set_field(&mut self, name: &str, value: PyReadonlyArray2<f64>) -> PyResult<()> {
+        let v = vec3s(&value, name)?;
+        match name {
+            "position" => self.inner.set_positions(v),
+            "velocity" => self.inner.set_velocities(v),
+            _ => return Err(PyValueError::new_err(format!("{name}: not a field that can be set (position, velocity)"))),
+        }
+        .map_err(map_err)
+    }
+
     /// Per-particle field `name` (one of `fields()`'s exported names) as a new array: `[n]`
     /// or `[n, 3]`, float64, uint16 or uint64 as its kind says.
     fn field<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {

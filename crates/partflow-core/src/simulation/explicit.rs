@@ -525,7 +525,7 @@ impl Simulation {
                         // predecessor
                         let tris = tri_row(tri_start, tri_list, iu);
                         let from = out.len();
-                        walls.contacts(dom, (i, j), (laws, mat), (ri, rad, st.velocity[iu], m[iu]), tris, skin, dtb, out);
+                        walls.contacts(dom, (i, j), laws, st, tris, skin, dtb, out);
                         let mut keep = from;
                         for k in from..out.len() {
                             let mut c = out[k];
@@ -542,7 +542,7 @@ impl Simulation {
                         continue;
                     }
                     let face = (j - WALL) as usize;
-                    let Some(c) = Contact::with_wall(dom, (i, face, laws.wall(mat, iu)), ri, rad, st.velocity[iu], m[iu], skin, dtb) else {
+                    let Some(c) = Contact::with_wall(dom, (i, face, laws.wall(mat, iu)), st, skin, dtb) else {
                         continue;
                     };
                     (c, vfi)
@@ -556,9 +556,7 @@ impl Simulation {
                         continue;
                     }
                     let ids = (i, j, laws.pair(mat, iu, ju));
-                    let Some(c) =
-                        Contact::at_delta(d, ids, (rad, st.radius[ju]), (st.velocity[iu], st.velocity[ju]), (m[iu], m[ju]), skin, dtb)
-                    else {
+                    let Some(c) = Contact::at_delta(d, ids, st, skin, dtb) else {
                         continue;
                     };
                     (c, dv_free)

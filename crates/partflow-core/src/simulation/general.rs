@@ -198,29 +198,20 @@ impl Simulation {
             out.clear();
             let mut cursor = prev.partition_point(|p| (p.i as usize) < ch * ch_len);
             for i in ch * ch_len..((ch + 1) * ch_len).min(n) {
-                let (ri, vi, rad, mi) = (st.position[i], st.velocity[i], st.radius[i], st.mass[i]);
+                let ri = st.position[i];
                 let start = out.len();
                 for &j in rows.of(i) {
                     let ju = j as usize;
                     let ids = (i as u32, j, laws.pair(mat, i, ju));
-                    out.extend(Contact::between(
-                        dom,
-                        ids,
-                        (ri, st.position[ju]),
-                        (rad, st.radius[ju]),
-                        (vi, st.velocity[ju]),
-                        (mi, st.mass[ju]),
-                        skin,
-                        dtb,
-                    ));
+                    out.extend(Contact::at_delta(dom.delta(ri, st.position[ju]), ids, st, skin, dtb));
                 }
                 for &face in &faces {
-                    out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), ri, rad, vi, mi, skin, dtb));
+                    out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), st, skin, dtb));
                 }
                 if !walls.is_empty() {
                     let tris = tri_row(tri_start, tri_list, i);
                     for &j in wall_rows.of(i) {
-                        walls.contacts(dom, (i as u32, j), (laws, mat), (ri, rad, vi, mi), tris, skin, dtb, out);
+                        walls.contacts(dom, (i as u32, j), laws, st, tris, skin, dtb, out);
                     }
                 }
                 // warm start resting contacts from the last step
