@@ -174,7 +174,7 @@ class Scenario:
         n = sum(len(g["positions"]) if "positions" in g else g["count"] for g in d["particles"])
         sources = sum(s["count"] for s in d.get("sources", []))
         lo, hi = d["domain"]["lower"], d["domain"]["upper"]
-        box = " × ".join(f"{h - l:g}" for l, h in zip(lo, hi))
+        box = " × ".join(f"{b - a:g}" for a, b in zip(lo, hi))
         parts = [f"{n} particles" + (f" + {sources} poured" if sources else "")]
         parts.append(f"box {box} m")
         parts.append(f"t_end {d['run']['t_end']:g} s")
