@@ -19,12 +19,10 @@ def _pyplot():
 
 
 def warm_up() -> None:
-    """Imports pyplot and the 3D axes and draws one tiny figure (font loading), so a later
+    """Imports pyplot and draws one tiny figure (font loading), so a later
     plot starts at once; safe to run in a background thread while the core simulates."""
     try:
         plt = _pyplot()
-        from mpl_toolkits.mplot3d import Axes3D  # noqa: F401
-
         fig, ax = plt.subplots(figsize=(1, 1))
         ax.plot([0, 1], [0, 1], label="x")
         ax.legend()
@@ -55,8 +53,24 @@ def read_csv(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
+#: What the plots say of the colour scale of speeds: the 1st to 99th percentiles, so that one
+#: fast sphere does not wash the others out (faster and slower ones take the end colours).
+ROBUST = "colour scale: 1st–99th percentile"
+
+
+def robust_range(values) -> tuple[float, float]:
+    """(1st, 99th) percentile of the finite ``values``, widened to a non-empty range."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return 0.0, 1.0
+    lo, hi = (float(x) for x in np.percentile(v, [1.0, 99.0]))
+    return lo, hi if hi > lo else lo + max(abs(lo) * 1e-6, 1e-12)
+
+
 def energy_plot(series: dict, path: Path):
-    """The energy ledger over time."""
+    """The energy ledger over time [J against s]; with walls, outlets or pours also what came
+    in and went out, and the balance that stays constant when the ledger closes."""
     plt = _pyplot()
     t = series["time"]
     fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -67,8 +81,18 @@ def energy_plot(series: dict, path: Path):
     if np.any(series["correction_energy"] != 0):
         ax.plot(t, -series["correction_energy"], label="overlap correction (added, −)")
     ax.plot(t, series["total_energy"], "k--", label="total (kinetic + potential + dissipated)")
-    ax.set_xlabel("time")
-    ax.set_ylabel("energy")
+    outside = [series[k] for k in ("wall_work", "discharged_energy", "added_energy") if k in series]
+    if any(np.any(x != 0) for x in outside):
+        if np.any(series["wall_work"] != 0):
+            ax.plot(t, series["wall_work"], label="work of the moving walls")
+        if np.any(series["discharged_energy"] != 0):
+            ax.plot(t, series["discharged_energy"], label="carried out by the outlets")
+        if np.any(series["added_energy"] != 0):
+            ax.plot(t, series["added_energy"], label="brought in (pours, set by hand)")
+        balance = series["total_energy"] + series["discharged_energy"] - series["wall_work"] - series["added_energy"]
+        ax.plot(t, balance, "k:", label="total + carried out − wall work − brought in (constant)")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("energy [J]")
     ax.legend(fontsize=8)
     ax.set_title("energy ledger")
     fig.tight_layout()
@@ -77,35 +101,21 @@ def energy_plot(series: dict, path: Path):
 
 
 def temperature_plot(series: dict, path: Path):
-    """Granular temperature, and the bulk vs relative kinetic energy."""
+    """Granular temperature and the bulk vs relative kinetic energy [J against s]."""
     plt = _pyplot()
     t = series["time"]
     fig, (a, b) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
     a.plot(t, series["granular_temperature"])
-    a.set_ylabel("granular temperature")
+    a.set_ylabel("granular temperature [J]")
+    a.set_title("granular temperature Σ m |v − v_cm|² / (3N), an energy", fontsize=9)
     b.plot(t, series["bulk_kinetic_energy"], label="bulk (centre of mass)")
     b.plot(t, series["relative_kinetic_energy"], label="relative to the centre of mass")
-    b.set_xlabel("time")
-    b.set_ylabel("kinetic energy")
+    b.set_xlabel("time [s]")
+    b.set_ylabel("kinetic energy [J]")
     b.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
-
-
-def _scatter3d(ax, pos, speed, radius, vmax, domain=None):
-    s = 4000 * (radius / max(radius.max(), 1e-300)) ** 2 * (30 / max(len(radius), 30)) ** (2 / 3) + 1
-    sc = ax.scatter(pos[:, 0], pos[:, 1], pos[:, 2], c=speed, s=s, cmap="viridis", vmin=0, vmax=vmax, depthshade=True)
-    if domain is not None:
-        lo, hi = domain
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_zlim(lo[2], hi[2])
-        ax.set_box_aspect(np.subtract(hi, lo))
-    ax.set_xlabel("x")
-    ax.set_ylabel("y")
-    ax.set_zlabel("z")
-    return sc
 
 
 def snapshot_plot(final: dict, path: Path, domain=None, walls=None):
@@ -138,7 +148,7 @@ def snapshot_plot(final: dict, path: Path, domain=None, walls=None):
     order = keep[np.argsort(-y[keep])]  # farthest first: nearer spheres are drawn over them
     w, hgt = hi[0] - lo[0], hi[2] - lo[2]
     fig, ax = plt.subplots(figsize=(6.4, min(9.0, max(3.0, 5.6 * hgt / max(w, 1e-300)))))
-    vmax = max(float(np.nanmax(speed)) if n else 0.0, 1e-12)
+    vmin, vmax = robust_range(speed)
     if n:
         discs = EllipseCollection(
             2 * radius[order],
@@ -152,9 +162,9 @@ def snapshot_plot(final: dict, path: Path, domain=None, walls=None):
             linewidths=0.3,
         )
         discs.set_array(speed[order])
-        discs.set_clim(0.0, vmax)
+        discs.set_clim(vmin, vmax)
         ax.add_collection(discs)
-        fig.colorbar(discs, ax=ax, shrink=0.8, label="speed")
+        fig.colorbar(discs, ax=ax, shrink=0.8, extend="both", label=f"speed [m/s] ({ROBUST})")
     ax.add_patch(Rectangle((lo[0], lo[2]), w, hgt, fill=False, edgecolor="black", linewidth=1.2))
     if walls is not None and len(walls[1]):
         from matplotlib.collections import LineCollection
@@ -167,8 +177,8 @@ def snapshot_plot(final: dict, path: Path, domain=None, walls=None):
     ax.set_xlim(lo[0] - pad, hi[0] + pad)
     ax.set_ylim(lo[2] - pad, hi[2] + pad)
     ax.set_aspect("equal")
-    ax.set_xlabel("x")
-    ax.set_ylabel("z")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -214,9 +224,14 @@ def plot_dir(run_dir: str | Path) -> list[Path]:
 
 
 def movie(run_dir: str | Path, fps: int = 10) -> Path:
-    """``movie.gif`` from the frames of ``trajectory.h5`` (Pillow, shipped with matplotlib)."""
+    """``movie.gif`` from the frames of ``trajectory.h5`` (Pillow, shipped with matplotlib): the
+    spheres seen from the front (−y) as discs of their true radius, drawn back to front, inside
+    the box, coloured by speed on one scale for the whole movie (the 1st–99th percentile of
+    every frame's speeds) with its colour bar."""
     import h5py
     from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.collections import EllipseCollection
+    from matplotlib.patches import Rectangle
 
     run_dir = Path(run_dir)
     path = run_dir / "trajectory.h5"
@@ -230,19 +245,49 @@ def movie(run_dir: str | Path, fps: int = 10) -> Path:
         radius = f["particles/all/radius"][:]
     with np.errstate(all="ignore"):
         speed = np.linalg.norm(vel, axis=2)
-    vmax = max(float(speed.max()), 1e-12)
-    fig = plt.figure(figsize=(5, 5))
-    ax = fig.add_subplot(projection="3d")
+    vmin, vmax = robust_range(speed)
     dom = _domain(run_dir)
+    if dom is None:
+        ok = np.isfinite(pos[..., 0])
+        r = np.nanmax(radius) if np.isfinite(radius).any() else 0.0
+        lo = [float(np.nanmin(pos[..., a][ok])) - r for a in range(3)]
+        hi = [float(np.nanmax(pos[..., a][ok])) + r for a in range(3)]
+    else:
+        lo, hi = dom
+    w, hgt = hi[0] - lo[0], hi[2] - lo[2]
+    fig, ax = plt.subplots(figsize=(5.6, min(8.0, max(3.0, 5.0 * hgt / max(w, 1e-300)))))
+    ax.add_patch(Rectangle((lo[0], lo[2]), w, hgt, fill=False, edgecolor="black", linewidth=1.2))
+    pad = 0.02 * max(w, hgt)
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[2] - pad, hi[2] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
+    ax.locator_params(nbins=5)
+    discs = EllipseCollection([], [], [], units="xy", offsets=np.zeros((0, 2)), offset_transform=ax.transData, cmap="viridis")
+    discs.set_edgecolor("0.15")
+    discs.set_linewidth(0.2)
+    discs.set_clim(vmin, vmax)
+    ax.add_collection(discs)
+    fig.colorbar(discs, ax=ax, shrink=0.8, extend="both", label=f"speed [m/s] ({ROBUST})")
+    title = ax.set_title("", fontsize=9)
+    fig.tight_layout()
 
     def draw(k):
-        ax.clear()
-        _scatter3d(ax, pos[k], speed[k], radius, vmax, dom)
-        ax.set_title(f"t = {times[k]:.4g}")
+        have = np.nonzero(np.isfinite(pos[k, :, 0]) & np.isfinite(radius))[0]
+        order = have[np.argsort(-pos[k, have, 1])]  # farthest first
+        d = 2 * radius[order]
+        discs.set_widths(d)
+        discs.set_heights(d)
+        discs.set_angles(np.zeros(len(order)))
+        discs.set_offsets(pos[k][order][:, [0, 2]])
+        discs.set_array(speed[k, order])
+        title.set_text(f"t = {times[k]:.4g} s, {len(order):,} particles, seen from the front")
+        return (discs, title)
 
-    anim = FuncAnimation(fig, draw, frames=len(times))
+    anim = FuncAnimation(fig, draw, frames=len(times), blit=False)
     out = run_dir / "movie.gif"
-    anim.save(out, writer=PillowWriter(fps=fps))
+    anim.save(out, writer=PillowWriter(fps=fps), dpi=90)
     plt.close(fig)
     return out
 
@@ -255,8 +300,8 @@ import os
 import sys
 
 from paraview.simple import (
-    ColorBy, GetActiveViewOrCreate, Glyph, Outline, PVDReader, Render, ResetCamera, SaveScreenshot, Show,
-    XMLPolyDataReader, XMLRectilinearGridReader, GetAnimationScene,
+    ColorBy, GetActiveViewOrCreate, GetColorTransferFunction, GetScalarBar, Glyph, Outline, PVDReader, Render,
+    ResetCamera, SaveScreenshot, Show, XMLPolyDataReader, XMLRectilinearGridReader, GetAnimationScene,
 )
 
 here = os.path.dirname(os.path.abspath(__file__))
@@ -272,8 +317,19 @@ spheres.GlyphType.PhiResolution = 16
 view = GetActiveViewOrCreate("RenderView")
 shown = Show(spheres, view)
 ColorBy(shown, ("POINTS", "speed"))
-shown.RescaleTransferFunctionToDataRange(True, False)
+# the colour scale from the 1st to the 99th percentile of the speeds (one fast sphere would
+# wash the others out), stated on the colour bar
+from paraview import servermanager
+from vtk.util.numpy_support import vtk_to_numpy
+import numpy as np
+speeds = vtk_to_numpy(servermanager.Fetch(particles).GetPointData().GetArray("speed"))
+lo, hi = np.percentile(speeds, [1.0, 99.0]) if len(speeds) else (0.0, 1.0)
+lut = GetColorTransferFunction("speed")
+lut.RescaleTransferFunction(float(lo), float(max(hi, lo + 1e-12)))
 shown.SetScalarBarVisibility(view, True)
+bar = GetScalarBar(lut, view)
+bar.Title = "speed [m/s]"
+bar.ComponentTitle = "(1st-99th percentile)"
 box = Outline(Input=XMLRectilinearGridReader(FileName=[os.path.join(here, "box.vtr")]))
 Show(box, view).DiffuseColor = [0.0, 0.0, 0.0]
 # the walls, translucent, coloured by their index: a series when they move, else one surface
@@ -338,7 +394,8 @@ def render(run_dir: str | Path) -> Path:
     cloud = pv.read(run_dir / frames[-1])
     glyphs = cloud.glyph(geom=pv.Sphere(radius=1.0, theta_resolution=16, phi_resolution=16), scale="radius", orient=False)
     p = pv.Plotter(off_screen=True, window_size=(900, 900))
-    p.add_mesh(glyphs, scalars="speed", cmap="viridis", scalar_bar_args={"title": "speed"})
+    clim = robust_range(cloud["speed"])
+    p.add_mesh(glyphs, scalars="speed", cmap="viridis", clim=clim, scalar_bar_args={"title": f"speed [m/s] ({ROBUST})"})
     p.add_mesh(pv.read(run_dir / "box.vtr").outline(), color="black", line_width=2)
     p.camera_position = [(1.0, -2.5, 1.2), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)]
     p.reset_camera()

@@ -63,32 +63,32 @@ def write_row(writer, fh, r):
 
 
 def format_summary(s: dict) -> str:
-    """The run summary as the CLI prints it."""
+    """The run summary as the CLI prints it, every number with its unit (SI)."""
     e = s["energy"]
     lines = [
         f"particles            {s['particles']}",
-        f"simulated time       {s['time']:.6g}",
+        f"simulated time       {s['time']:.6g} s",
         f"steps                {s['steps']} ({s['rejected_steps']} rejected)",
-        f"mean iterations      {s['mean_iterations']:.3g} (contact sweeps per iteration {s['mean_contact_sweeps']:.3g})",
+        f"mean iterations      {s['mean_iterations']:.3g} per step (contact sweeps per iteration {s['mean_contact_sweeps']:.3g})",
         f"contact solves       {s.get('contact_solves', 0)} ({s.get('contact_solves_capped', 0)} stopped at the cap of "
         f"{s.get('contact_sweep_cap', 20)} sweeps, {s.get('contact_sweeps_per_solve', 0):.3g} sweeps per solve)",
         f"wall time            {s['wall_time_s']:.3f} s",
         f"particle-steps/s     {s['particle_steps_per_s']:.4g}",
         "stages (s)           " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items()),
-        f"energy initial       {e['initial']:.6e}",
-        f"energy final         {e['final']:.6e} (kinetic + potential)",
-        f"energy dissipated    {e['dissipated']:.6e} (impact {e['dissipated_impact']:.3e}, "
-        f"friction {e['dissipated_friction']:.3e}, overlap correction −{e['overlap_correction']:.3e})",
-        f"energy imbalance     {e['imbalance']:.3e}",
+        f"energy initial       {e['initial']:.6e} J",
+        f"energy final         {e['final']:.6e} J (kinetic + potential)",
+        f"energy dissipated    {e['dissipated']:.6e} J (impact {e['dissipated_impact']:.3e} J, "
+        f"friction {e['dissipated_friction']:.3e} J, overlap correction −{e['overlap_correction']:.3e} J)",
+        f"energy imbalance     {e['imbalance']:.3e} J",
     ]
     if "discharged" in s:
         lines.insert(
             -1,
-            f"walls and outlets    wall work {e['wall_work']:.6e}, discharged {s['discharged']} particles "
-            f"({s['discharged_mass']:.6g} mass, {e['discharged']:.6e} energy)",
+            f"walls and outlets    wall work {e['wall_work']:.6e} J, discharged {s['discharged']} particles "
+            f"({s['discharged_mass']:.6g} kg, {e['discharged']:.6e} J)",
         )
     for k, v in s.get("similitude", {}).items():
-        lines.append(f"similitude           {k} = {v:.4g}")
+        lines.append(f"similitude           {k} = {v:.4g} (dimensionless)")
     return "\n".join(lines)
 
 
