@@ -122,7 +122,8 @@ def test_si_units_put_unit_attributes_into_trajectory_h5(tmp_path):
 def test_export_reads_back_with_mdanalysis(fixed, tmp_path, fmt):
     mda = pytest.importorskip("MDAnalysis")
     pour = fixed
-    r = run("export", pour, "--format", fmt, "--out", tmp_path / f"t.{fmt}")
+    # (MDAnalysis 2.11 does not read ITEM: TIME: --no-time leaves it out)
+    r = run("export", pour, "--format", fmt, "--out", tmp_path / f"t.{fmt}", *(["--no-time"] if fmt == "lammps-dump" else []))
     assert r.returncode == 0, r.stderr
     with h5py.File(pour / "trajectory.h5", "r") as f:
         nframes = f["particles/all/position/value"].shape[0]
@@ -142,7 +143,52 @@ def test_export_reads_back_with_mdanalysis(fixed, tmp_path, fmt):
         assert list(u.dimensions[:3]) == pytest.approx([0.1, 0.1, 0.2])
     assert first == len(pos)
     r = run("export", pour, "--format", "pdb")
-    assert r.returncode == 2 and r.stderr.startswith("error: --format: 'pdb' is not one of xyz, lammps-dump")
+    assert r.returncode == 2 and r.stderr.startswith("error: --format: 'pdb' is not one of xyz, lammps-dump, lammps-data")
+
+
+def test_lammps_dump_carries_physical_time_and_a_name_mdanalysis_knows(fixed, tmp_path):
+    mda = pytest.importorskip("MDAnalysis")
+    r = run("export", fixed, "--format", "lammps-dump")
+    assert r.returncode == 0, r.stderr
+    path = fixed / "trajectory.lammpsdump"
+    with h5py.File(fixed / "trajectory.h5", "r") as f:
+        times = f["particles/all/position/time"][:]
+    text = path.read_text()
+    assert text.startswith("ITEM: TIME\n") and text.count("ITEM: TIME\n") == len(times)
+    got = [float(x.split("\n")[0]) for x in text.split("ITEM: TIME\n")[1:]]
+    assert got == list(times)  # exactly the frames' times [s]
+    warnings.simplefilter("ignore")
+    r = run("export", fixed, "--format", "lammps-dump", "--no-time")
+    assert r.returncode == 0 and "ITEM: TIME\n" not in path.read_text()
+    u = mda.Universe(str(path), lammps_coordinate_convention="unscaled")  # format from the name
+    assert u.trajectory.n_frames == len(times)
+
+
+def test_lammps_data_gives_each_sphere_its_mass_and_mdanalysis_loads_masses_radii_times(fixed, tmp_path):
+    import partflow
+
+    r = run("export", fixed, "--format", "lammps-data", "--out", tmp_path / "final.data")
+    assert r.returncode == 0, r.stderr
+    with open(fixed / "final.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    lines = (tmp_path / "final.data").read_text().splitlines()
+    assert f"{len(rows)} atoms" in lines
+    atoms = lines[lines.index("Atoms # sphere") + 2 : lines.index("Atoms # sphere") + 2 + len(rows)]
+    by_id = {int(a.split()[0]): a.split() for a in atoms}
+    for row in rows:
+        _, _, d, rho, x, y, z = by_id[int(row["id"]) + 1]
+        # what LAMMPS's atom_style sphere makes of diameter and density: the sphere's mass
+        assert float(rho) * np.pi / 6 * float(d) ** 3 == pytest.approx(float(row["mass"]), rel=1e-14)
+        assert float(d) == 2 * float(row["radius"]) and [float(x), float(y), float(z)] == [float(row[k]) for k in "xyz"]
+    pytest.importorskip("MDAnalysis")
+    u = partflow.mdanalysis_universe(fixed)
+    try:
+        with h5py.File(fixed / "trajectory.h5", "r") as f:
+            times, mass, radius = f["particles/all/position/time"][:], f["particles/all/mass"][:], f["particles/all/radius"][:]
+        assert [ts.time for ts in u.trajectory] == pytest.approx(list(times))
+        assert np.allclose(u.atoms.masses, mass) and np.allclose(u.atoms.radii, radius)
+    finally:
+        u.trajectory.close()
 
 
 def _not_blank(png):

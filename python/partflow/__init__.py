@@ -16,7 +16,7 @@ import sys as _sys
 if "numpy" not in _sys.modules:
     _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-__all__ = ["Scenario", "ScenarioError", "Simulation", "SimulationError", "SERIES_COLUMNS", "DEFAULT_SCENARIO"]
+__all__ = ["Scenario", "ScenarioError", "Simulation", "SimulationError", "SERIES_COLUMNS", "DEFAULT_SCENARIO", "mdanalysis_universe"]
 __version__ = "0.1.0"
 
 _WHERE = {
@@ -26,6 +26,7 @@ _WHERE = {
     "Simulation": "simulation",
     "SimulationError": "simulation",
     "SERIES_COLUMNS": "records",
+    "mdanalysis_universe": "export",
 }
 
 

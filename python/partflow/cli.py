@@ -38,10 +38,11 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("dir", help="run directory")
     pl.add_argument("--movie", action="store_true", help="also movie.gif from trajectory.h5")
     pl.add_argument("--render", action="store_true", help="also render.png: spheres at their radius in the box (pyvista or pvpython)")
-    ex = sub.add_parser("export", help="the run's frames as extended XYZ or a LAMMPS dump (OVITO, VMD, LAMMPS rerun)")
+    ex = sub.add_parser("export", help="the run's frames as extended XYZ, a LAMMPS dump or a LAMMPS data file (OVITO, VMD, LAMMPS)")
     ex.add_argument("dir", help="run directory")
-    ex.add_argument("--format", required=True, help="xyz or lammps-dump")
-    ex.add_argument("--out", help="file to write (default DIR/trajectory.xyz or DIR/trajectory.dump)")
+    ex.add_argument("--format", required=True, help="xyz, lammps-dump or lammps-data (the last frame, atom_style sphere)")
+    ex.add_argument("--out", help="file to write (default DIR/trajectory.xyz, DIR/trajectory.lammpsdump or DIR/final.data)")
+    ex.add_argument("--no-time", action="store_true", help="lammps-dump without ITEM: TIME (for MDAnalysis 2.11, which does not read it)")
     inf = sub.add_parser("info", help="what ran in DIR, how long, how far it got, the energy ledger")
     inf.add_argument("dir", help="run directory")
     i = sub.add_parser("identify", help="find scenario parameters that reproduce a target series (genetic algorithm on Dask)")
@@ -192,7 +193,7 @@ def _export(args) -> int:
     from .export import ExportError, export
 
     try:
-        path = export(args.dir, args.format, args.out)
+        path = export(args.dir, args.format, args.out, time=not args.no_time)
     except ExportError as e:
         return _fail(str(e))
     except OSError as e:

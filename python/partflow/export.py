@@ -1,5 +1,7 @@
-"""``partflow export DIR --format xyz|lammps-dump``: a run's frames for the tools that read
-those formats (OVITO, VMD, ASE, LAMMPS's own ``read_dump``/``rerun``, MDAnalysis).
+"""``partflow export DIR --format xyz|lammps-dump|lammps-data``: a run's frames for the tools
+that read those formats (OVITO, VMD, ASE, LAMMPS's own ``read_dump``/``rerun`` and
+``read_data``, MDAnalysis), and :func:`mdanalysis_universe`, the run as an MDAnalysis
+Universe with masses, radii and physical times in one call.
 
 The frames are those of ``trajectory.h5`` (every ``output.every``); without it, the final
 state of ``final.csv`` alone. Particles not yet poured at a frame (NaN rows) are left out of
@@ -13,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-FORMATS = {"xyz": "trajectory.xyz", "lammps-dump": "trajectory.dump"}
+#: Each format and the file it writes by default (``.lammpsdump`` is the name MDAnalysis and
+#: OVITO take for a LAMMPS dump without being told the format).
+FORMATS = {"xyz": "trajectory.xyz", "lammps-dump": "trajectory.lammpsdump", "lammps-data": "final.data"}
 
 
 class ExportError(ValueError):
@@ -85,10 +89,16 @@ def frames(run_dir: Path):
     return box, iter([one])
 
 
-def export(run_dir: str | Path, fmt: str, out: str | Path | None = None) -> Path:
-    """Writes the run's frames as ``fmt`` (``xyz``: extended XYZ; ``lammps-dump``: a LAMMPS
-    text dump with ``id type x y z vx vy vz radius mass``, type = material index + 1) to
-    ``out`` (default ``DIR/trajectory.xyz`` or ``DIR/trajectory.dump``); returns the path."""
+def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, time: bool = True) -> Path:
+    """Writes the run's frames as ``fmt`` to ``out`` (default :data:`FORMATS`' file in the run
+    directory); returns the path. ``xyz``: extended XYZ (``Time`` [s] and ``Step`` per frame);
+    ``lammps-dump``: a LAMMPS text dump, each frame with ``ITEM: TIME`` (the physical time [s])
+    and ``id type x y z vx vy vz radius mass``, type = material index + 1; ``lammps-data``: the
+    last frame as a LAMMPS data file of ``atom_style sphere`` (diameter and density, so that
+    ``read_data`` gives each sphere its mass; velocities, and zero angular velocities: the
+    spheres do not rotate). SI units: LAMMPS's ``units si``. ``time=False`` leaves ``ITEM:
+    TIME`` out of the dump, for readers that do not take it (MDAnalysis 2.11's LAMMPS reader;
+    :func:`mdanalysis_universe` gives MDAnalysis the physical times from trajectory.h5)."""
     if fmt not in FORMATS:
         raise ExportError(f"--format: {fmt!r} is not one of {', '.join(FORMATS)}")
     run_dir = Path(run_dir)
@@ -96,6 +106,13 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None) -> Path
     (lo, hi, periodic), gen = frames(run_dir)
     lo, hi = [float(x) for x in lo], [float(x) for x in hi]
     tmp = out.with_name(out.name + ".tmp")
+    if fmt == "lammps-data":
+        last = None
+        for last in gen:
+            pass
+        _write_data(tmp, last, lo, hi, run_dir)
+        os.replace(tmp, out)
+        return out
     with open(tmp, "w") as fh:
         for step, t, p, v, r, m, mat, ids in gen:
             if fmt == "xyz":
@@ -110,6 +127,8 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None) -> Path
                 for k in range(len(r)):
                     fh.write(f"M{int(mat[k])} " + " ".join(repr(float(x)) for x in rows[k]) + "\n")
             else:
+                if time:
+                    fh.write(f"ITEM: TIME\n{t!r}\n")
                 fh.write(f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{len(r)}\n")
                 fh.write("ITEM: BOX BOUNDS " + " ".join("pp" if x else "ff" for x in periodic) + "\n")
                 for a in range(3):
@@ -120,3 +139,65 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None) -> Path
                     fh.write(f"{int(ids[k]) + 1} {int(mat[k]) + 1} " + " ".join(repr(float(x)) for x in rows[k]) + "\n")
     os.replace(tmp, out)
     return out
+
+
+def _write_data(path: Path, frame, lo, hi, run_dir: Path) -> None:
+    """``frame`` (as :func:`frames` yields them) as a LAMMPS data file of atom_style sphere."""
+    from . import __version__
+
+    if frame is None:
+        raise ExportError(f"export: {run_dir} holds no frame")
+    step, t, p, v, r, m, mat, ids = frame
+    d = 2.0 * np.asarray(r, dtype=float)
+    density = np.asarray(m, dtype=float) / (np.pi / 6.0 * d**3)
+    ntypes = int(mat.max()) + 1 if len(mat) else 1
+    with open(path, "w") as fh:
+        fh.write(
+            f"LAMMPS data file (atom_style sphere, units si) by partflow {__version__}: {run_dir.name} at t = {t!r} s, step {step}\n\n"
+        )
+        fh.write(f"{len(r)} atoms\n{ntypes} atom types\n\n")
+        for a, name in enumerate("xyz"):
+            fh.write(f"{lo[a]!r} {hi[a]!r} {name}lo {name}hi\n")
+        fh.write("\nAtoms # sphere\n\n")
+        for k in range(len(r)):
+            x = p[k]
+            fh.write(
+                f"{int(ids[k]) + 1} {int(mat[k]) + 1} {float(d[k])!r} {float(density[k])!r} {float(x[0])!r} {float(x[1])!r} {float(x[2])!r}\n"
+            )
+        fh.write("\nVelocities\n\n")
+        for k in range(len(r)):
+            u = v[k]
+            fh.write(f"{int(ids[k]) + 1} {float(u[0])!r} {float(u[1])!r} {float(u[2])!r} 0.0 0.0 0.0\n")
+
+
+def mdanalysis_universe(run_dir: str | Path):
+    """The run's ``trajectory.h5`` as an MDAnalysis Universe in one call: masses [kg], radii [m]
+    and types (material names) as topology attributes, every frame at its physical time [s]
+    (no unit conversion: MDAnalysis's labels say Å and ps, the numbers are partflow's SI).
+    Needs MDAnalysis (``pip install MDAnalysis``) and the ``h5md`` output format."""
+    import warnings
+
+    import h5py
+
+    try:
+        import MDAnalysis as mda
+    except ImportError:
+        raise ExportError("mdanalysis_universe needs MDAnalysis (pip install MDAnalysis)") from None
+    path = Path(run_dir) / "trajectory.h5"
+    if not path.exists():
+        raise ExportError(f'{path}: missing (run with output.formats including "h5md")')
+    with h5py.File(path, "r", libver="latest", swmr=True) as f:
+        a = f["particles/all"]
+        n = a["position/value"].shape[1]
+        mass, radius = a["mass"][()], a["radius"][()]
+        species = a["species"][()] if "species" in a else np.zeros(n, dtype=np.int32)
+        names = [x.decode() if isinstance(x, bytes) else str(x) for x in a["species"].attrs.get("names", [])] if "species" in a else []
+    types = np.array([names[s] if 0 <= s < len(names) else str(s) for s in species], dtype=object)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # (MDAnalysis warns about the H5MD groups partflow does not write)
+        u = mda.Universe.empty(n, trajectory=True)
+        u.add_TopologyAttr("masses", np.nan_to_num(mass, nan=0.0))
+        u.add_TopologyAttr("radii", np.nan_to_num(radius, nan=0.0))
+        u.add_TopologyAttr("types", types)
+        u.load_new(str(path), format="H5MD", convert_units=False)
+    return u
