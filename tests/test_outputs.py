@@ -319,3 +319,44 @@ def test_pour_inserts_without_overlap_and_keeps_the_ledger(tmp_path):
     r = run("resume", tmp_path / "b", "-q")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a" / "final.csv").read_bytes() == (tmp_path / "b" / "final.csv").read_bytes()
+
+
+def test_contacts_as_data_read_back_and_resume(tmp_path):
+    """[output] contacts: every frame's contacts in trajectory.h5 and as VTK force-chain lines,
+    the mean coordination number as a series column; a resumed run's contacts are the
+    straight run's."""
+    import vtk
+
+    text = POUR.format(t_end=0.3, count=250).replace("[output]", '[output]\ncontacts = true\nformats = ["h5md", "vtk"]')
+    scene = write(tmp_path, text)
+    r = run("run", scene, "--out", tmp_path / "a", "-q")
+    assert r.returncode == 0, r.stderr
+    a = tmp_path / "a"
+    with h5py.File(a / "trajectory.h5", "r") as f:
+        g = f["contacts"]
+        count, times = g["count"][:], g["time"][:]
+        i, j, fn, ft = g["i"][:], g["j"][:], g["force_normal"][:], g["force_tangential"][:]
+        n = f["particles/all/position/value"].shape[1]
+        assert list(times) == list(f["particles/all/position/time"][:])  # one entry per frame
+        assert len(i) == count.sum() and count[-1] > 100  # the landed bed rests on its contacts
+        assert np.all(fn > 0) and np.all((j >= 0) | (j >= -6)) and np.all(i < n) and np.all(j < n)
+        assert np.all(np.linalg.norm(ft, axis=1) <= 0.4 * fn * (1 + 1e-9))  # within the friction cone, μ_s = 0.4
+        pairs_last = (j[-count[-1] :] >= 0).sum()
+        walls_last = count[-1] - pairs_last
+    series = np.genfromtxt(a / "series.csv", delimiter=",", names=True)
+    assert series.dtype.names[-1] == "coordination"
+    assert series["coordination"][-1] == pytest.approx((2 * pairs_last + walls_last) / 250)
+    reader = vtk.vtkXMLPolyDataReader()
+    reader.SetFileName(str(a / "vtk" / f"contacts_{len(count) - 1:06d}.vtp"))
+    reader.Update()
+    out = reader.GetOutput()
+    assert out.GetNumberOfLines() == count[-1]
+    assert out.GetCellData().GetArray("force_normal").GetValue(0) == pytest.approx(fn[-count[-1]])
+    # stopped at 0.16 s (a frame time) and resumed: the same contacts
+    r = run("run", write(tmp_path, text.replace("t_end = 0.3", "t_end = 0.16"), "b.toml"), "--out", tmp_path / "b", "-q")
+    assert r.returncode == 0, r.stderr
+    r = run("resume", tmp_path / "b", "--t-end", "0.3", "-q")
+    assert r.returncode == 0, r.stderr
+    with h5py.File(a / "trajectory.h5", "r") as fa, h5py.File(tmp_path / "b" / "trajectory.h5", "r") as fb:
+        for name in ("count", "time", "i", "j", "force_normal", "point"):
+            assert np.array_equal(fa["contacts"][name][:], fb["contacts"][name][:]), name

@@ -57,8 +57,8 @@ def digest(sc) -> str:
     return sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
-def write_row(writer, fh, r):
-    writer.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in SERIES_COLUMNS])
+def write_row(writer, fh, r, columns=SERIES_COLUMNS):
+    writer.writerow([repr(r[c]) if isinstance(r[c], float) else r[c] for c in columns])
     fh.flush()
 
 
@@ -111,6 +111,9 @@ def reference() -> str:
         "|---|---|---|---|",
     ]
     out += [f"| `{c['name']}` | {c['unit'] or 'count'} | {'yes' if c['h5md'] else ''} | {c['meaning']} |" for c in COLUMNS]
+    out += [
+        "| `coordination` | count |  | with `[output] contacts = true` only, the last column: mean contacts per particle (pairs at both ends) |"
+    ]
     out += ["", "## The energy ledger", "", "| entry | summary.json `energy` key | role | meaning |", "|---|---|---|---|"]
     out += [f"| `{e['name']}` | {('`' + e['summary'] + '`') if e['summary'] else ''} | {e['role']} | {e['meaning']} |" for e in LEDGER]
     out += [

@@ -156,13 +156,26 @@ class Runner:
         self.sources = sc.data.get("sources", [])
         header = getattr(sim, "_resume_header", None) or {}
         self.inserted = list(header.get("inserted", [0] * len(self.sources)))
+        # [output] contacts: the contacts of every frame, and the mean coordination number
+        # (contacts per particle, pairs counted at both ends) as a last series column
+        self.contacts = bool(self.output.get("contacts")) and self.out is not None
+        from .records import SERIES_COLUMNS
+
+        self.columns = SERIES_COLUMNS + (("coordination",) if self.contacts else ())
         # the first row: the state the run starts from (t = 0, or where stepping by hand left it)
-        self.first = sim.initial if sim.time == 0.0 else sim.record()
+        self.first = self._with_extras(sim.initial if sim.time == 0.0 else sim.record())
         self.n_max = sim.n + sum(src["count"] - k for src, k in zip(self.sources, self.inserted)) if not append else None
+
+    def _with_extras(self, r: dict) -> dict:
+        """Record ``r`` with the columns the scenario's outputs add (``coordination``)."""
+        if self.contacts:
+            counts = self.sim.contact_counts()
+            r = dict(r, coordination=float(counts.mean()) if len(counts) else 0.0)
+        return r
 
     # -- outputs ------------------------------------------------------------------------
     def _open(self):
-        from .records import SERIES_COLUMNS, write_row as _write_row
+        from .records import write_row as _write_row
 
         out, sim = self.out, self.sim
         out.mkdir(parents=True, exist_ok=True)
@@ -184,9 +197,9 @@ class Runner:
         else:
             self.fh = open(series, "w", newline="")
             self.writer = csv.writer(self.fh)
-            self.writer.writerow(SERIES_COLUMNS)
-            _write_row(self.writer, self.fh, self.first)
-        self.h5 = self.vtk = self.geometry = self.walls_fh = None
+            self.writer.writerow(self.columns)
+            _write_row(self.writer, self.fh, self.first, self.columns)
+        self.h5 = self.vtk = self.geometry = self.walls_fh = self.contacts_vtk = None
         if sim.scenario.data.get("walls"):
             self._open_walls(t, wall_rows)
         if "h5md" in self.formats:
@@ -200,6 +213,7 @@ class Runner:
                 n_max=self.n_max,
                 names=sim.materials,
                 units=sim.scenario["run"].get("units"),
+                contacts=self.contacts,
             )
             if self.append:
                 self.h5.truncate_after(t)
@@ -207,6 +221,12 @@ class Runner:
             from .writers import VTKWriter
 
             self.vtk = VTKWriter(out, sim.scenario["domain"], append=self.append)
+            if self.contacts:
+                from .writers import ContactsWriter
+
+                self.contacts_vtk = ContactsWriter(out, append=self.append)
+                if self.append:
+                    self.contacts_vtk.truncate_after(t)
             from .plots import write_view
 
             write_view(out)  # the ParaView state: pvpython view.py
@@ -257,11 +277,10 @@ class Runner:
         """Reads what a resume appends to (series.csv, the trajectory's files); raises
         ScenarioError, one line, when one is damaged or foreign, before anything is changed.
         Returns series.csv's rows up to ``t``."""
-        from .records import SERIES_COLUMNS
         from .scenario import ScenarioError
 
         out = self.out
-        kept = _rows_up_to(out / "series.csv", SERIES_COLUMNS, t)
+        kept = _rows_up_to(out / "series.csv", self.columns, t)
         if "vtk" in self.formats and (out / "particles.pvd").exists():
             import xml.etree.ElementTree as ET
 
@@ -291,6 +310,7 @@ class Runner:
         }
         gone = [name for fmt, names in stale.items() if fmt not in self.formats for name in names]
         gone += ["geometry.vtp", "geometry.pvd"]  # this run writes its own (or has no walls)
+        gone.append("contacts.pvd")  # this run writes its own (or none)
         if not self.sim.scenario.data.get("walls"):
             gone.append("walls.csv")
         if "vtk" in self.formats:
@@ -312,6 +332,15 @@ class Runner:
             self.vtk.frame(sim.time, fields, sim.contact_counts())
         if self.geometry is not None:
             self.geometry.frame(sim.time, sim.wall_surfaces())
+        if self.contacts and (self.h5 is not None or self.contacts_vtk is not None):
+            from .writers import contact_lines
+
+            c = sim.contacts()
+            lines = contact_lines(c, fields.get("position", sim.position), fields.get("id", sim.id), sim.scenario["domain"])
+            if self.h5 is not None:
+                self.h5.contacts(step, sim.time, c, lines)
+            if self.contacts_vtk is not None:
+                self.contacts_vtk.frame(sim.time, c, lines)
 
     def _close(self):
         self.fh.close()
@@ -469,10 +498,10 @@ class Runner:
                 # what belongs to this time is written before any checkpoint of it, so a
                 # resumed run (which keeps rows up to the checkpoint time) loses none
                 if target in rec_set:
-                    r = sim.record()
+                    r = self._with_extras(sim.record())
                     rows.append(r)
                     if self.out is not None:
-                        _write_row(self.writer, self.fh, r)
+                        _write_row(self.writer, self.fh, r, self.columns)
                         if self.walls_fh is not None:
                             self._walls_row()
                         if self.h5 is not None:

@@ -552,6 +552,8 @@ def _resolve(raw: dict) -> dict:
         ("output.checkpoint_every", o["checkpoint_every"]),
     ):
         _check_count(run["t_end"] / every, key, f"times (t_end / {key.split('.')[1]})")
+    if "contacts" in o:
+        o["contacts"] = schema.check("output", "contacts", o["contacts"])
     if not isinstance(o["formats"], list) or not all(isinstance(f, str) for f in o["formats"]):
         raise ScenarioError("output.formats: expected a list of names from " + ", ".join(FORMATS))
     for f in o["formats"]:

@@ -137,6 +137,12 @@ SECTIONS: dict[str, tuple[str, tuple[Key, ...]]] = {
             K("every", OPTIONAL, "number", "time between trajectory frames (default record_every)", "time", "> 0"),
             K("formats", ["h5md", "vtk", "plots"], "formats", "any of h5md (trajectory.h5), vtk (particles.pvd), plots"),
             K("checkpoint_every", OPTIONAL, "number", "time between checkpoints (default t_end/10)", "time", "> 0"),
+            K(
+                "contacts",
+                OPTIONAL,
+                "bool",
+                "true: every frame's contacts (trajectory.h5 contacts/, contacts.pvd force chains) and a coordination column",
+            ),
         ),
     ),
 }

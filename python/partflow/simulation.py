@@ -135,6 +135,13 @@ class Simulation:
         """Every per-particle field the core marks as an output, by name (copies)."""
         return {f["name"]: self._sim.field(f["name"]) for f in FIELDS if f["output"] and f["exported"]}
 
+    def contacts(self) -> dict[str, np.ndarray]:
+        """The contacts that carried an impulse in the last step: ``i`` ``[k]`` (indices),
+        ``j`` ``[k]`` (the partner's index, or −1 − feature for a wall feature), ``point``
+        [m] and ``normal`` ``[k, 3]``, ``force_normal`` [N] ``[k]`` and ``force_tangential``
+        [N] ``[k, 3]`` (the step's mean forces on i)."""
+        return self._sim.contacts()
+
     def contact_counts(self) -> np.ndarray:
         """Contacts that carried an impulse in the last step, per particle ``[n]`` (uint32)."""
         return self._sim.contact_counts()
@@ -212,8 +219,9 @@ class Simulation:
 
         from .runner import Runner
 
-        rows = Runner(self, out, on_record=on_record, progress=progress, append=append).run()
-        return {c: np.array([r[c] for r in rows]) for c in SERIES_COLUMNS}
+        runner = Runner(self, out, on_record=on_record, progress=progress, append=append)
+        rows = runner.run()
+        return {c: np.array([r[c] for r in rows]) for c in runner.columns}
 
     def write_final(self, path: str | Path) -> None:
         """Writes the current state as ``final.csv`` (``id, x, y, z, vx, vy, vz, radius, mass``,

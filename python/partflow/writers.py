@@ -46,9 +46,11 @@ class H5MDWriter:
         n_max: int | None = None,
         names=("default",),
         units: str | None = None,
+        contacts: bool = False,
     ):
         """``fields``: the particles' output fields by name (at least ``radius`` and the
-        per-particle ones; ``material`` optional)."""
+        per-particle ones; ``material`` optional). ``contacts``: keep a ``contacts`` group
+        (:func:`h5_contacts_open`)."""
         import h5py
 
         self.path = Path(path)
@@ -118,7 +120,15 @@ class H5MDWriter:
                     if UNITS[name]:
                         f[f"observables/{name}/value"].attrs["unit"] = unit(UNITS[name])
                     f[f"observables/{name}/time"].attrs["unit"] = "s"
+            if contacts:
+                h5_contacts_open(f, units)
+        if contacts and "contacts" not in self.f:
+            h5_contacts_open(self.f, units)  # (a resumed file written without contacts)
         self.f.swmr_mode = True
+
+    def contacts(self, step: int, time: float, c: dict, lines: dict) -> None:
+        """One frame's contacts (:func:`h5_contacts_append`)."""
+        h5_contacts_append(self.f, step, time, c, lines)
 
     def _append(self, path: str, step, time, value):
         # (the datasets' handles are kept: h5py's lookup by path costs more than the write)
@@ -182,6 +192,8 @@ class H5MDWriter:
         ]
         if self._box_in_time():
             groups.append(self.f["particles/all/box/edges"])
+        if "contacts" in self.f:
+            h5_contacts_truncate(self.f, t)
         for grp in groups:
             keep = int(np.searchsorted(grp["time"][:], t * (1 + 1e-12), side="right"))
             for name in ("value", "step", "time"):
@@ -390,3 +402,136 @@ class GeometryWriter(_Series):
         write_vtp(self.out / name, *surfaces)
         self.frames.append((time, name))
         self._write_pvd()
+
+
+def contact_lines(c: dict, position, ids, domain: dict) -> dict:
+    """The contacts ``c`` (as ``Simulation.contacts()`` gives them) as segments for drawing:
+    ``a``, ``b`` ``[k, 3]`` (a pair: centre to the partner's centre, its nearest image on
+    periodic axes; a wall: centre to the contact point), and the contacts' particle ids
+    (``i_id``, ``j_id``: the partner's id, −1 − feature for a wall)."""
+    pos = np.asarray(position, dtype=float)
+    i, j = np.asarray(c["i"], dtype=np.int64), np.asarray(c["j"], dtype=np.int64)
+    a = pos[i]
+    b = np.array(c["point"], dtype=float).reshape(-1, 3)
+    pair = j >= 0
+    if pair.any():
+        d = pos[j[pair]] - a[pair]
+        length = np.subtract(domain["upper"], domain["lower"])
+        for ax in range(3):
+            if domain["periodic"][ax]:
+                d[:, ax] -= length[ax] * np.round(d[:, ax] / length[ax])
+        b[pair] = a[pair] + d
+    ids = np.asarray(ids, dtype=np.int64)
+    j_id = np.where(pair, ids[np.where(pair, j, 0)], j)
+    return {"a": a, "b": b, "i_id": ids[i], "j_id": j_id}
+
+
+class ContactsWriter(_Series):
+    """Force chains for ParaView: ``contacts.pvd`` listing ``vtk/contacts_NNNNNN.vtp`` (VTK XML
+    PolyData, ASCII), one line per contact that carried an impulse in the frame's last step
+    (centre to centre for a pair, centre to the contact point for a wall), with cell arrays
+    ``force_normal`` [N], ``force_tangential`` [N] (magnitudes of the step's mean forces) and
+    ``wall`` (1 for a wall contact). Open it beside ``particles.pvd`` (the same times)."""
+
+    def __init__(self, out: Path, append: bool = False):
+        self.out = Path(out)
+        (self.out / "vtk").mkdir(parents=True, exist_ok=True)
+        self.pvd = self.out / "contacts.pvd"
+        self.frames: list[tuple[float, str]] = []
+        if append and self.pvd.exists():
+            self._read_pvd()
+
+    def frame(self, time: float, c: dict, lines: dict) -> None:
+        name = f"vtk/contacts_{len(self.frames):06d}.vtp"
+        k = len(c["i"])
+        pts = np.empty((2 * k, 3))
+        pts[0::2], pts[1::2] = lines["a"], lines["b"]
+        fmt = lambda a: " ".join(repr(float(x)) if a.dtype.kind == "f" else str(int(x)) for x in np.ravel(a))  # noqa: E731
+        fn = np.asarray(c["force_normal"], dtype=float)
+        ft = np.linalg.norm(np.asarray(c["force_tangential"], dtype=float).reshape(-1, 3), axis=1)
+        wall = (np.asarray(c["j"]) < 0).astype(np.int32)
+        text = (
+            '<?xml version="1.0"?>\n<VTKFile type="PolyData" version="0.1" byte_order="LittleEndian">\n<PolyData>\n'
+            f'<Piece NumberOfPoints="{2 * k}" NumberOfVerts="0" NumberOfLines="{k}" NumberOfStrips="0" NumberOfPolys="0">\n'
+            f'<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">{fmt(pts)}</DataArray></Points>\n'
+            f'<Lines><DataArray type="Int64" Name="connectivity" format="ascii">{fmt(np.arange(2 * k))}</DataArray>\n'
+            f'<DataArray type="Int64" Name="offsets" format="ascii">{fmt(np.arange(1, k + 1) * 2)}</DataArray></Lines>\n'
+            '<CellData Scalars="force_normal">'
+            f'<DataArray type="Float64" Name="force_normal" format="ascii">{fmt(fn)}</DataArray>\n'
+            f'<DataArray type="Float64" Name="force_tangential" format="ascii">{fmt(ft)}</DataArray>\n'
+            f'<DataArray type="Int32" Name="wall" format="ascii">{fmt(wall)}</DataArray></CellData>\n'
+            "</Piece>\n</PolyData>\n</VTKFile>\n"
+        )
+        tmp = self.out / (name + ".tmp")
+        tmp.write_text(text)
+        os.replace(tmp, self.out / name)
+        self.frames.append((time, name))
+        self._write_pvd()
+
+    def close(self) -> None:
+        pass
+
+
+#: The datasets of trajectory.h5's ``contacts`` group, concatenated over frames: name →
+#: (columns, dtype, unit).
+CONTACT_DATASETS = {
+    "i": (None, "i8", None),
+    "j": (None, "i8", None),
+    "point": (3, "f8", "m"),
+    "normal": (3, "f8", None),
+    "force_normal": (None, "f8", "kg m s-2"),
+    "force_tangential": (3, "f8", "kg m s-2"),
+}
+
+
+def h5_contacts_open(f, units: str | None) -> None:
+    """Creates trajectory.h5's ``contacts`` group: per frame ``step``, ``time``, ``count``; the
+    contacts of every frame concatenated in ``i``, ``j`` (particle ids; ``j`` = −1 − feature
+    for a wall), ``point``, ``normal``, ``force_normal``, ``force_tangential`` (frame k's rows
+    start at the sum of the counts before it)."""
+    g = f.create_group("contacts")
+    for name, dt in (("step", "i8"), ("time", "f8"), ("count", "i8")):
+        g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dt, chunks=(256,))
+    for name, (w, dt, unit) in CONTACT_DATASETS.items():
+        shape = (0,) if w is None else (0, w)
+        g.create_dataset(name, shape=shape, maxshape=(None,) + shape[1:], dtype=dt, chunks=(4096,) + shape[1:])
+        if units == "si" and unit:
+            g[name].attrs["unit"] = unit
+    if units == "si":
+        g["time"].attrs["unit"] = "s"
+
+
+def h5_contacts_append(f, step: int, time: float, c: dict, lines: dict) -> None:
+    """Appends one frame's contacts to trajectory.h5's ``contacts`` group."""
+    g = f["contacts"]
+    k = len(c["i"])
+    values = {
+        "i": lines["i_id"],
+        "j": lines["j_id"],
+        "point": c["point"],
+        "normal": c["normal"],
+        "force_normal": c["force_normal"],
+        "force_tangential": c["force_tangential"],
+    }
+    for name, v in (("step", step), ("time", time), ("count", k)):
+        ds = g[name]
+        ds.resize(ds.shape[0] + 1, axis=0)
+        ds[-1] = v
+    for name, v in values.items():
+        ds = g[name]
+        n0 = ds.shape[0]
+        ds.resize(n0 + k, axis=0)
+        if k:
+            ds[n0:] = v
+    f.flush()
+
+
+def h5_contacts_truncate(f, t: float) -> None:
+    """Drops the contact frames after time ``t`` (a resume)."""
+    g = f["contacts"]
+    keep = int(np.searchsorted(g["time"][:], t * (1 + 1e-12), side="right"))
+    total = int(g["count"][:keep].sum())
+    for name in ("step", "time", "count"):
+        g[name].resize(keep, axis=0)
+    for name in CONTACT_DATASETS:
+        g[name].resize(total, axis=0)

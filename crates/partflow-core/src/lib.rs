@@ -38,7 +38,7 @@ pub use error::Error;
 pub use forces::NearField;
 pub use mesh::Mesh;
 pub use params::{Integrator, Material, Materials, Params, Scheme};
-pub use simulation::{Simulation, StageTimes, StepReport};
+pub use simulation::{ContactRecords, Simulation, StageTimes, StepReport};
 pub use state::State;
 pub use walls::{Hole, Motion, Outlet, Shape, Wall};
 

@@ -62,6 +62,24 @@ pub struct StepReport {
     pub rejected: u32,
 }
 
+/// The contacts of the last accepted step that carried an impulse, one entry each (pairs
+/// once, i < j; walls with `j = WALL + feature`), in (i, j) order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ContactRecords {
+    /// First particle.
+    pub i: Vec<u32>,
+    /// Second particle, or `WALL + feature` ([`crate::contact::WALL`]).
+    pub j: Vec<u32>,
+    /// Contact point [m] (the gap split in proportion to the radii; on the wall).
+    pub point: Vec<Vec3>,
+    /// Unit normal from i to j (or to the wall).
+    pub normal: Vec<Vec3>,
+    /// Mean normal force over the step, λ/Δt ≥ 0 [N], pushing i along −normal.
+    pub force_normal: Vec<f64>,
+    /// Mean tangential (friction) force on i over the step [N].
+    pub force_tangential: Vec<Vec3>,
+}
+
 /// Wall-clock seconds spent in each stage.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StageTimes {
@@ -417,6 +435,36 @@ impl Simulation {
             }
             Ok(self.time >= t_end)
         })
+    }
+
+    /// The contacts that carried an impulse in the last accepted step, as data (force chains):
+    /// see [`ContactRecords`]. Geometry at the end of the step; forces are the step's mean,
+    /// impulse / Δt.
+    pub fn contact_records(&self) -> ContactRecords {
+        let st = &self.state;
+        let dt = if self.prev_dt > 0.0 { self.prev_dt } else { f64::NAN };
+        let mut out = ContactRecords::default();
+        for c in &self.prev_contacts {
+            let i = c.i as usize;
+            let (ri, rad_i) = (st.position[i], st.radius[i]);
+            let point = if c.is_wall() {
+                add(ri, scale(c.n, rad_i + c.gap0))
+            } else {
+                let j = c.j as usize;
+                let d = self.domain.delta(ri, st.position[j]);
+                let dist = norm(d);
+                let rad_j = st.radius[j];
+                // the gap split in proportion to the radii, as contact::Context::pair places it
+                add(ri, scale(c.n, rad_i + (dist - rad_i - rad_j) * rad_i / (rad_i + rad_j)))
+            };
+            out.i.push(c.i);
+            out.j.push(c.j);
+            out.point.push(point);
+            out.normal.push(c.n);
+            out.force_normal.push(c.lambda / dt);
+            out.force_tangential.push(scale(c.ft, 1.0 / dt));
+        }
+        out
     }
 
     /// Contacts that carried an impulse in the last step, per particle `[n]`.

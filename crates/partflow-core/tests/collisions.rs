@@ -154,3 +154,29 @@ fn oblique_pair_friction() {
     assert!((p1[0] - (m1 * 1.0 - m2 * 1.0)).abs() < 1e-12);
     assert!((p1[1] - (m1 * 1.0 - m2 * 0.5)).abs() < 1e-12);
 }
+
+/// The contact records of the step in which two spheres meet head on: one pair contact whose
+/// mean normal force × Δt is the impulse the restitution law gives, m* (1 + e) w0, at the
+/// point between the spheres that splits the gap in proportion to their radii.
+#[test]
+fn contact_records_of_a_head_on_impact() {
+    let (m1, m2, v1, v2, e) = (1.0, 3.0, 2.0, -0.5, 0.6);
+    let st = state(&[[0.3, 0.5, 0.5], [0.7, 0.5, 0.5]], &[[v1, 0.0, 0.0], [v2, 0.0, 0.0]], &[0.05, 0.08], &[m1, m2]);
+    let mut sim = Simulation::new(st, open_box(1.0), params(Scheme::Explicit, e)).unwrap();
+    while sim.last_contacts().is_empty() {
+        sim.step(None).unwrap();
+        assert!(sim.time < 0.3, "no impact");
+    }
+    let c = sim.contact_records();
+    assert_eq!((c.i.clone(), c.j.clone()), (vec![0], vec![1]));
+    let mstar = m1 * m2 / (m1 + m2);
+    let impulse = c.force_normal[0] * sim.last.dt;
+    assert!(rel_err(impulse, mstar * (1.0 + e) * (v1 - v2)) < 1e-9, "{impulse}");
+    assert!((c.normal[0][0] - 1.0).abs() < 1e-15 && c.force_tangential[0] == [0.0; 3]);
+    // between the centres, at R1 + gap R1/(R1 + R2) from the first
+    let (x1, x2) = (sim.state.position[0][0], sim.state.position[1][0]);
+    let gap = x2 - x1 - 0.13;
+    assert!((c.point[0][0] - (x1 + 0.05 + gap * 0.05 / 0.13)).abs() < 1e-12, "{:?}", c.point[0]);
+    // the pair's momentum change is the impulse
+    assert!((sim.state.velocity[0][0] * m1 - m1 * v1 + impulse).abs() < 1e-9);
+}

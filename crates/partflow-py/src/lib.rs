@@ -408,6 +408,24 @@ impl PySimulation {
         self.inner.restore(data).map_err(map_err)
     }
 
+    /// The contacts that carried an impulse in the last step, as arrays: `i` `[k]` (uint32),
+    /// `j` `[k]` (int64: the partner particle, or −1 − feature for a wall feature), `point`,
+    /// `normal` `[k, 3]`, `force_normal` `[k]` [N], `force_tangential` `[k, 3]` [N] (the
+    /// step's mean forces on i).
+    fn contacts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let c = self.inner.contact_records();
+        let d = PyDict::new(py);
+        let wall = partflow_core::contact::WALL;
+        let j: Vec<i64> = c.j.iter().map(|&j| if j >= wall { -1 - (j - wall) as i64 } else { j as i64 }).collect();
+        d.set_item("i", c.i.into_pyarray(py))?;
+        d.set_item("j", j.into_pyarray(py))?;
+        d.set_item("point", to_array2(py, &c.point))?;
+        d.set_item("normal", to_array2(py, &c.normal))?;
+        d.set_item("force_normal", c.force_normal.into_pyarray(py))?;
+        d.set_item("force_tangential", to_array2(py, &c.force_tangential))?;
+        Ok(d)
+    }
+
     /// Contacts that carried an impulse in the last step, per particle `[n]`.
     fn contact_counts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
         self.inner.contact_counts().into_pyarray(py)
