@@ -261,3 +261,34 @@ def test_snapshot_draws_spheres_at_their_true_size(tmp_path):
     finally:
         matplotlib.axes.Axes.set_title = orig
     assert titles and titles[0].startswith(f"{SNAPSHOT_MAX:,} of {n:,} particles: the slab"), titles
+
+
+def test_lammps_reads_the_data_file_and_the_dump(fixed, tmp_path):
+    """LAMMPS's own read_data gives every sphere its mass and radius from final.data, and its
+    read_dump takes the dump with ITEM: TIME (Debian's lammps; skipped where it is missing)."""
+    lmp = shutil.which("lmp") or shutil.which("lmp_serial")
+    if lmp is None:
+        pytest.skip("LAMMPS (apt-get install lammps) is not installed")
+    for fmt in ("lammps-data", "lammps-dump"):
+        r = run("export", fixed, "--format", fmt, "--out", tmp_path / ("final.data" if fmt == "lammps-data" else "t.lammpsdump"))
+        assert r.returncode == 0, r.stderr
+    steps = [int(x.split("\n")[1]) for x in (tmp_path / "t.lammpsdump").read_text().split("ITEM: TIMESTEP")[1:]]
+    (tmp_path / "in.check").write_text(
+        "units si\natom_style sphere\nboundary p f f\nread_data final.data\n"
+        "write_dump all custom check.dump id mass radius x y z vx vy vz modify sort id format float %.17g\n"
+        f"read_dump t.lammpsdump {steps[-1]} x y z vx vy vz box yes\n"
+    )
+    p = subprocess.run([lmp, "-in", "in.check", "-log", "none"], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and "ERROR" not in p.stdout, p.stdout[-2000:]
+    with open(fixed / "final.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    lines = (tmp_path / "check.dump").read_text().splitlines()
+    atoms = [x.split() for x in lines[lines.index("ITEM: ATOMS id mass radius x y z vx vy vz") + 1 :]]
+    assert len(atoms) == len(rows)
+    by_id = {int(a[0]): a for a in atoms}
+    for row in rows:
+        a = by_id[int(row["id"]) + 1]
+        assert float(a[1]) == pytest.approx(float(row["mass"]), rel=1e-12)
+        assert float(a[2]) == pytest.approx(float(row["radius"]), rel=1e-15)
+        assert [float(x) for x in a[3:6]] == pytest.approx([float(row[k]) for k in "xyz"], rel=1e-15)
+    assert f"{len(rows)} atoms replaced" in p.stdout
