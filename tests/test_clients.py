@@ -215,6 +215,9 @@ def test_plot_render_writes_render_png_or_says_what_is_missing(pour, tmp_path):
         r = run("plot", d, "--render")
         assert r.returncode == 0, r.stderr
         assert _not_blank(d / "render.png")
+        # it says which renderer drew it (headless: pvpython offscreen or under xvfb-run, or pyvista)
+        how = "ParaView pvpython" if shutil.which("pvpython") else "pyvista"
+        assert f"render.png drawn with {how}" in r.stdout, r.stdout
     # without either: one line, exit 2
     hide = tmp_path / "hide"
     hide.mkdir()

@@ -460,3 +460,6 @@ def test_drum_example_books_no_runaway_self_stress(tmp_path):
     assert 0.1 < bed < 0.3, e
     assert e["wall_work"] < 3 * bed and e["overlap_correction"] < 0.5 * bed, e
     assert abs(e["imbalance"]) < 1e-9, e
+    # the initial energy as it was (the series' total at t = 0), the walls' work its own entry
+    se = np.genfromtxt(tmp_path / "out" / "series.csv", delimiter=",", names=True)
+    assert e["initial"] == se["total_energy"][0] and e["wall_work"] == se["wall_work"][-1], e

@@ -180,12 +180,14 @@ def _plot(args) -> int:
         if args.movie:
             paths.append(movie(d))
         if args.render:
-            from .plots import render
+            from . import plots
 
-            paths.append(render(d))
+            paths.append(plots.render(d))
     except (OSError, ValueError, KeyError, RuntimeError) as e:
         return _fail(f"plot: {e}")
     print("wrote " + " ".join(str(p) for p in paths))
+    if args.render:
+        print(f"render.png drawn with {plots.RENDERED_WITH}")
     return 0
 
 

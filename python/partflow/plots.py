@@ -355,10 +355,16 @@ def write_view(run_dir: str | Path) -> Path:
     return path
 
 
+#: How the last :func:`render` drew its picture (the CLI says it).
+RENDERED_WITH = ""
+
+
 def render(run_dir: str | Path) -> Path:
     """``render.png``: the last frame's spheres at their true radius, coloured by speed, in the
-    box, headless: with ParaView's ``pvpython`` (running ``view.py``) when on the PATH, else
-    with pyvista (VTK's own readers). Raises RuntimeError when neither is installed."""
+    box, headless: with ParaView's ``pvpython`` (running ``view.py``, offscreen, else under a
+    virtual display with ``xvfb-run``) when on the PATH, else with pyvista (VTK's own readers,
+    offscreen). :data:`RENDERED_WITH` says which. Raises RuntimeError when neither works."""
+    global RENDERED_WITH
     import shutil
     import subprocess
 
@@ -372,13 +378,14 @@ def render(run_dir: str | Path) -> Path:
         view = write_view(run_dir)
         # ParaView builds with EGL or OSMesa render offscreen; Debian's (Qt, X) needs a
         # virtual display
-        commands = [[pvpython, "--force-offscreen-rendering", str(view), str(png)]]
+        commands = [("ParaView pvpython, offscreen", [pvpython, "--force-offscreen-rendering", str(view), str(png)])]
         if shutil.which("xvfb-run"):
-            commands.append(["xvfb-run", "-a", pvpython, str(view), str(png)])
-        for cmd in commands:
+            commands.append(("ParaView pvpython under xvfb-run", ["xvfb-run", "-a", pvpython, str(view), str(png)]))
+        for how, cmd in commands:
             png.unlink(missing_ok=True)
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
             if r.returncode == 0 and png.exists():
+                RENDERED_WITH = how
                 return png
             tried.append(f"{' '.join(cmd[:2])}: exit {r.returncode}")
     try:
@@ -401,4 +408,5 @@ def render(run_dir: str | Path) -> Path:
     p.reset_camera()
     p.screenshot(str(png))
     p.close()
+    RENDERED_WITH = "pyvista, offscreen" + (f" (pvpython did not: {'; '.join(tried)})" if tried else " (no pvpython on the PATH)")
     return png

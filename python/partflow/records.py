@@ -75,12 +75,14 @@ def format_summary(s: dict) -> str:
         f"wall time            {s['wall_time_s']:.3f} s",
         f"particle-steps/s     {s['particle_steps_per_s']:.4g}",
         "stages (s)           " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items()),
-        f"energy initial       {e['initial']:.6e} J",
+        f"energy initial       {e['initial']:.6e} J (kinetic + potential at the start)",
         f"energy final         {e['final']:.6e} J (kinetic + potential)",
         f"energy dissipated    {e['dissipated']:.6e} J (impact {e['dissipated_impact']:.3e} J, "
         f"friction {e['dissipated_friction']:.3e} J, overlap correction −{e['overlap_correction']:.3e} J)",
-        f"energy imbalance     {e['imbalance']:.3e} J",
+        f"energy imbalance     {e['imbalance']:.3e} J (final + dissipated − initial − brought in − wall work + carried out)",
     ]
+    if e.get("added"):
+        lines.insert(-1, f"energy brought in    {e['added']:.6e} J (pours, changes by hand)")
     if "discharged" in s:
         lines.insert(
             -1,

@@ -234,9 +234,10 @@ class Simulation:
         """Run summary: counts, rates, stage timers, the energy ledger, similitude numbers."""
         c = self.counters()
         last = self.record()
-        # the reference: what was there, what the pours brought, what the moving walls did,
-        # less what the outlets carried out
-        e0 = self.initial["total_energy"] + last["added_energy"] + last["wall_work"] - last["discharged_energy"]
+        # the balance: what was there, what came in (pours, changes by hand), what the moving
+        # walls did, less what the outlets carried out; each reported as it is
+        initial = self.initial["total_energy"]
+        e0 = initial + last["added_energy"] + last["wall_work"] - last["discharged_energy"]
         steps = max(c["steps"], 1)
         self.n = self._sim.n
         s = {
@@ -254,7 +255,8 @@ class Simulation:
             "particle_steps_per_s": c["particle_steps"] / self.wall_time if self.wall_time > 0 else float("nan"),
             "stage_s": {k[5:]: c[k] for k in ("time_neighbor", "time_forces", "time_contacts", "time_integration")},
             "energy": {
-                "initial": e0,
+                "initial": initial,
+                "added": last["added_energy"],
                 "final": last["kinetic_energy"] + last["potential_energy"],
                 "dissipated": last["dissipated_energy"],
                 # each entry the contacts dissipate or supply, as the core's ledger lists them
