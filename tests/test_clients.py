@@ -199,11 +199,14 @@ def _not_blank(png):
 
 
 def test_view_py_renders_with_pvpython(pour, tmp_path):
-    if not shutil.which("pvpython") or not shutil.which("xvfb-run"):
-        pytest.skip("ParaView's pvpython with xvfb-run is not installed (apt-get install paraview xvfb)")
+    if not shutil.which("pvpython") or not shutil.which("Xvfb"):
+        pytest.skip("ParaView's pvpython with Xvfb is not installed (apt-get install paraview xvfb)")
+    from partflow.plots import run_on_virtual_display
+
     assert (pour / "view.py").exists()
     png = tmp_path / "pv.png"
-    r = subprocess.run(["xvfb-run", "-a", "pvpython", str(pour / "view.py"), str(png)], capture_output=True, text=True, timeout=600)
+    # (Debian's ParaView needs an X server: a virtual one, waited for; see run_on_virtual_display)
+    r = run_on_virtual_display(["pvpython", str(pour / "view.py"), str(png)])
     assert r.returncode == 0 and png.exists(), r.stderr[-500:]
     assert _not_blank(png)
 

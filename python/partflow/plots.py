@@ -355,6 +355,43 @@ def write_view(run_dir: str | Path) -> Path:
     return path
 
 
+def run_on_virtual_display(cmd: list[str], timeout: float = 600, attempts: int = 3):
+    """Runs ``cmd`` with its own X server (Xvfb, 1280 × 1024 × 24) on a free display, started
+    and waited for before ``cmd`` and stopped after it; returns the CompletedProcess of the
+    first attempt that exits 0, else of the last. On this machine ``xvfb-run -a`` handed
+    pvpython a display whose server was not up yet ("bad X server connection", SIGABRT) in
+    about 1 run of 4: the socket is waited for here, and a failed start is retried."""
+    import os
+    import shutil
+    import subprocess
+    import time
+
+    xvfb = shutil.which("Xvfb")
+    if xvfb is None:
+        raise FileNotFoundError("Xvfb (apt-get install xvfb)")
+    r = None
+    for _ in range(attempts):
+        display = next(d for d in range(99, 400) if not os.path.exists(f"/tmp/.X11-unix/X{d}") and not os.path.exists(f"/tmp/.X{d}-lock"))
+        server = subprocess.Popen(
+            [xvfb, f":{display}", "-screen", "0", "1280x1024x24", "-nolisten", "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+        )
+        try:
+            deadline = time.monotonic() + 20
+            while not os.path.exists(f"/tmp/.X11-unix/X{display}") and server.poll() is None and time.monotonic() < deadline:
+                time.sleep(0.05)
+            time.sleep(0.2)  # (the socket exists a moment before the server answers)
+            r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=dict(os.environ, DISPLAY=f":{display}"))
+        finally:
+            server.terminate()
+            try:
+                server.wait(5)
+            except subprocess.TimeoutExpired:
+                server.kill()
+        if r.returncode == 0:
+            return r
+    return r
+
+
 #: How the last :func:`render` drew its picture (the CLI says it).
 RENDERED_WITH = ""
 
@@ -378,12 +415,12 @@ def render(run_dir: str | Path) -> Path:
         view = write_view(run_dir)
         # ParaView builds with EGL or OSMesa render offscreen; Debian's (Qt, X) needs a
         # virtual display
-        commands = [("ParaView pvpython, offscreen", [pvpython, "--force-offscreen-rendering", str(view), str(png)])]
-        if shutil.which("xvfb-run"):
-            commands.append(("ParaView pvpython under xvfb-run", ["xvfb-run", "-a", pvpython, str(view), str(png)]))
-        for how, cmd in commands:
+        commands = [("ParaView pvpython, offscreen", [pvpython, "--force-offscreen-rendering", str(view), str(png)], False)]
+        if shutil.which("Xvfb"):
+            commands.append(("ParaView pvpython on a virtual display (Xvfb)", [pvpython, str(view), str(png)], True))
+        for how, cmd, virtual in commands:
             png.unlink(missing_ok=True)
-            r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+            r = run_on_virtual_display(cmd) if virtual else subprocess.run(cmd, capture_output=True, text=True, timeout=600)
             if r.returncode == 0 and png.exists():
                 RENDERED_WITH = how
                 return png
