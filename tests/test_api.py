@@ -65,14 +65,14 @@ GENERATED = {
 }
 
 
-def test_generated_groups_are_placed_by_the_core_as_particles_build_places_them():
+def test_generated_groups_are_placed_by_the_core_as_assemble_places_them():
     # Simulation places generated-only scenarios in the core without arrays through Python;
-    # partflow.particles.build is the same placement through numpy: the same numbers
-    from partflow.particles import build
+    # partflow.assemble.particles is the same placement through numpy: the same numbers
+    from partflow.assemble import particles
 
     sc = Scenario.from_dict(GENERATED)
     sim = Simulation(sc)
-    pos, vel, rad, mass = build(sc)
+    pos, vel, rad, mass = particles(sc)
     assert sim.n == 500
     assert np.array_equal(sim.position, pos) and np.array_equal(sim.velocity, vel)
     assert np.array_equal(sim.radius, rad) and np.array_equal(sim.mass, mass)

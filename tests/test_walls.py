@@ -6,7 +6,6 @@ import csv
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import h5py
@@ -388,23 +387,19 @@ def test_paraview_view_shows_the_walls(tmp_path):
     from the same view with the walls' file taken away."""
     import shutil
 
-    if not shutil.which("pvpython") or not shutil.which("xvfb-run"):
-        pytest.skip("ParaView's pvpython with xvfb-run is not installed (apt-get install paraview xvfb)")
+    if not shutil.which("pvpython") or not shutil.which("Xvfb"):
+        pytest.skip("ParaView's pvpython with Xvfb is not installed (apt-get install paraview xvfb)")
     import matplotlib.image as mpimg
+
+    from partflow.plots import run_on_virtual_display
 
     s = write(tmp_path, HOPPER.format(formats='["vtk"]').replace("t_end = 0.35", "t_end = 0.02").replace("count = 300", "count = 60"))
     out = tmp_path / "out"
     assert run("run", s, "--out", out, "-q").returncode == 0
     shots = []
     for name in ("with.png", "without.png"):
-        # (xvfb-run -a started right after another one can fail to open its display: retried)
-        for _ in range(3):
-            r = subprocess.run(
-                ["xvfb-run", "-a", "pvpython", str(out / "view.py"), str(tmp_path / name)], capture_output=True, text=True, timeout=600
-            )
-            if r.returncode == 0:
-                break
-            time.sleep(1.0)
+        # (a virtual display waited for, its start retried: see run_on_virtual_display)
+        r = run_on_virtual_display(["pvpython", str(out / "view.py"), str(tmp_path / name)])
         assert r.returncode == 0, r.stderr[-500:]
         shots.append(mpimg.imread(tmp_path / name))
         if name == "with.png":

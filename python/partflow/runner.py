@@ -371,7 +371,8 @@ class Runner:
         import numpy as np
 
         from . import _core
-        from .particles import masses, radius_range
+        from . import assemble
+        from .assemble import masses, radius_range
 
         sim, src = self.sim, self.sources[k]
         due = min(src["count"], int(math.floor(src["rate"] * (sim.time - src["start"]) * (1 + 1e-12)))) - self.inserted[k]
@@ -399,14 +400,14 @@ class Runner:
                     dom["periodic"],
                     np.ascontiguousarray(sim.position),
                     sim.radius,
-                    walls=sim.scenario.wall_args(),
+                    walls=assemble.walls(sim.scenario),
                 )
                 break
             except ValueError:
                 due //= 2
         if due <= 0:
             return
-        material = np.full(len(r), sim.scenario.material_index(src), dtype=np.uint16)
+        material = np.full(len(r), assemble.material_index(sim.scenario, src), dtype=np.uint16)
         sim.add_particles(pos, vel, r, masses(src, r), material)
         sim.n = len(sim.radius)
         self.inserted[k] += due

@@ -232,7 +232,7 @@ class Scenario:
             text += "".join(f"# {k} = {_toml_value(v)}  ({why})\n" for k, v, why in derived)
         if "materials" not in self.data:
             return text
-        t = self.laws()
+        t = law_table(self.data)
         names, nm = t["names"], len(t["names"])
         fmt = lambda law: ", ".join(f"{k} {law[k]:.6g}" for k in LAW_KEYS)  # noqa: E731
         nf = lambda x: "none" if x is None else ", ".join(f"{k} {x[k]:.6g}" for k in NEARFIELD_KEYS)  # noqa: E731
@@ -250,66 +250,6 @@ class Scenario:
 
     def __getitem__(self, section: str):
         return self.data[section]
-
-    # walls --------------------------------------------------------------------------
-    def wall_args(self) -> list[dict]:
-        """The ``[[walls]]`` as the core takes them (every key present; meshes read from their
-        files, once)."""
-        cached = getattr(self, "_wall_args", None)
-        if cached is not None:
-            return cached
-        names = material_names(self.data)
-        out = []
-        for k, w in enumerate(self.data.get("walls", [])):
-            t = w["type"]
-            a = {x: None for x in ("point", "normal", "hole", "axis", "radii", "extent", "vertices", "triangles", "material")}
-            a.update(type=t, inside=w.get("inside", True), velocity=w["velocity"])
-            for x in ("point", "normal", "hole", "axis", "extent"):
-                if x in w:
-                    a[x] = w[x]
-            if t == "cylinder":
-                a["radii"] = [w["radius"], w["radius"]]
-            elif t == "cone":
-                a["radii"] = w["radii"]
-            if t in ("cylinder", "cone"):
-                n = math.hypot(*w["axis"])
-                a["angular_velocity"] = [w["angular_velocity"] * x / n for x in w["axis"]]
-            else:
-                a["angular_velocity"] = w["angular_velocity"]
-            a["center"] = w.get("center", w.get("point", [0.0, 0.0, 0.0]))
-            if t == "mesh":
-                v, tri = load_mesh(w["file"], w["scale"], w["translate"], f"walls[{k}]")
-                a["vertices"], a["triangles"] = v.tolist(), tri.tolist()
-            if "material" in w:
-                a["material"] = names.index(w["material"])
-            out.append(a)
-        self._wall_args = out
-        return out
-
-    def outlet_args(self) -> list[dict]:
-        """The ``[[outlets]]`` as the core takes them."""
-        return [o["region"] for o in self.data.get("outlets", [])]
-
-    # particles ----------------------------------------------------------------------
-    def particle_materials(self):
-        """Material index of each particle of the ``[[particles]]`` groups ``[n]`` (uint16), in
-        the order of :func:`partflow.particles.build`."""
-        import numpy as np
-
-        parts = [
-            np.full(len(g["positions"]) if "positions" in g else g["count"], self.material_index(g), dtype=np.uint16)
-            for g in self.data["particles"]
-        ]
-        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.uint16)
-
-    def laws(self) -> dict:
-        """The per-pair laws the core runs with (:func:`law_table`)."""
-        return law_table(self.data)
-
-    def material_index(self, g: dict) -> int:
-        """Index of the material of group or source ``g``."""
-        names = material_names(self.data)
-        return names.index(g.get("material", names[0]))
 
 
 #: Where a value that was not given comes from (key pattern → the keys it follows).

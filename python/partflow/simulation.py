@@ -7,7 +7,7 @@ import time as _time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from . import _core
+from . import _core, assemble
 from .records import FIELDS, FINAL_COLUMNS, LEDGER, SERIES_COLUMNS, Interrupted, digest, format_summary, write_summary
 from .scenario import Scenario, radius_range
 
@@ -41,15 +41,15 @@ class Simulation:
             "domain": {k: dom[k] for k in ("lower", "upper", "periodic")},
             "integrator": d["integrator"],
             "gravity": d["forces"]["gravity"],
-            "materials": scenario.laws(),
-            "walls": scenario.wall_args(),
-            "outlets": scenario.outlet_args(),
+            "materials": assemble.laws(scenario),
+            "walls": assemble.walls(scenario),
+            "outlets": assemble.outlets(scenario),
         }
         groups = d["particles"]
         try:
             if groups and all("positions" not in g and not isinstance(g.get("mass"), list) for g in groups):
                 # generated groups only: placed by the core, no arrays through Python (the
-                # same numbers as particles.build)
+                # same numbers as assemble.particles)
                 specs = [
                     {
                         "key": f"particles[{gi}]",
@@ -64,16 +64,14 @@ class Simulation:
                         "lattice": g["arrangement"] == "lattice",
                         "mass": g.get("mass"),
                         "density": float(g.get("density", 0.0)),
-                        "material": scenario.material_index(g),
+                        "material": assemble.material_index(scenario, g),
                     }
                     for gi, g in enumerate(groups)
                 ]
                 self._sim = _core.Simulation.generated(specs, d["run"]["seed"], **setup)
             else:
-                from .particles import build
-
-                pos, vel, rad, mass = build(scenario)
-                self._sim = _core.Simulation(pos, vel, rad, mass, scenario.particle_materials(), **setup)
+                pos, vel, rad, mass = assemble.particles(scenario)
+                self._sim = _core.Simulation(pos, vel, rad, mass, assemble.particle_materials(scenario), **setup)
         except ValueError as e:
             from .scenario import ScenarioError
 

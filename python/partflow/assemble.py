@@ -1,0 +1,160 @@
+"""What the core takes from a checked :class:`~partflow.scenario.Scenario`: its particles
+(groups placed through the core's placement, their masses and materials), its walls (meshes
+read from their files), outlets and per-pair laws, in the binding's argument forms.
+:mod:`partflow.scenario` itself only reads and checks files, and calls no ``_core``;
+:mod:`partflow.simulation` and :mod:`partflow.runner` assemble the core's input here."""
+
+from __future__ import annotations
+
+import math
+import weakref
+
+import numpy as np
+
+from . import _core
+from .scenario import Scenario, ScenarioError, check_explicit, law_table, load_mesh, material_names, radius_range
+
+__all__ = ["particles", "particle_materials", "material_index", "walls", "outlets", "laws", "masses", "per_particle", "radius_range"]
+
+#: Each scenario's walls as the core takes them (a mesh is read from its file once).
+_WALLS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def laws(sc: Scenario) -> dict:
+    """The per-pair laws the core runs with (:func:`partflow.scenario.law_table`)."""
+    return law_table(sc.data)
+
+
+def material_index(sc: Scenario, g: dict) -> int:
+    """Index of the material of group or source ``g``."""
+    names = material_names(sc.data)
+    return names.index(g.get("material", names[0]))
+
+
+def particle_materials(sc: Scenario) -> np.ndarray:
+    """Material index of each particle of the ``[[particles]]`` groups ``[n]`` (uint16), in
+    the order of :func:`particles`."""
+    parts = [
+        np.full(len(g["positions"]) if "positions" in g else g["count"], material_index(sc, g), dtype=np.uint16)
+        for g in sc.data["particles"]
+    ]
+    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.uint16)
+
+
+def outlets(sc: Scenario) -> list[dict]:
+    """The ``[[outlets]]`` as the core takes them."""
+    return [o["region"] for o in sc.data.get("outlets", [])]
+
+
+def walls(sc: Scenario) -> list[dict]:
+    """The ``[[walls]]`` as the core takes them (every key present; meshes read from their
+    files, once per scenario)."""
+    cached = _WALLS.get(sc)
+    if cached is not None:
+        return cached
+    names = material_names(sc.data)
+    out = []
+    for k, w in enumerate(sc.data.get("walls", [])):
+        t = w["type"]
+        a = {x: None for x in ("point", "normal", "hole", "axis", "radii", "extent", "vertices", "triangles", "material")}
+        a.update(type=t, inside=w.get("inside", True), velocity=w["velocity"])
+        for x in ("point", "normal", "hole", "axis", "extent"):
+            if x in w:
+                a[x] = w[x]
+        if t == "cylinder":
+            a["radii"] = [w["radius"], w["radius"]]
+        elif t == "cone":
+            a["radii"] = w["radii"]
+        if t in ("cylinder", "cone"):
+            n = math.hypot(*w["axis"])
+            a["angular_velocity"] = [w["angular_velocity"] * x / n for x in w["axis"]]
+        else:
+            a["angular_velocity"] = w["angular_velocity"]
+        a["center"] = w.get("center", w.get("point", [0.0, 0.0, 0.0]))
+        if t == "mesh":
+            v, tri = load_mesh(w["file"], w["scale"], w["translate"], f"walls[{k}]")
+            a["vertices"], a["triangles"] = v.tolist(), tri.tolist()
+        if "material" in w:
+            a["material"] = names.index(w["material"])
+        out.append(a)
+    _WALLS[sc] = out
+    return out
+
+
+def particles(sc: Scenario):
+    """Positions ``[n, 3]``, velocities ``[n, 3]``, radii ``[n]``, masses ``[n]`` of all
+    groups in file order; generated groups are placed after (and around) every explicit
+    particle. Raises :class:`ScenarioError` on overlaps or impossible packings. The
+    material of each particle is :func:`particle_materials`."""
+    d = sc.data
+    dom = d["domain"]
+    groups = d["particles"]
+    explicit = {}
+    for gi, g in enumerate(groups):
+        if "positions" in g:
+            pos = np.asarray(g["positions"], dtype=float)
+            n = len(pos)
+            vel = np.asarray(g.get("velocities", [[0.0, 0.0, 0.0]] * n), dtype=float)
+            rad = per_particle(g["radius"], n)
+            mass = masses(g, rad)
+            explicit[gi] = (pos, vel, rad, mass)
+    check_explicit(explicit, groups, dom)
+    ex_pos = np.concatenate([e[0] for e in explicit.values()]) if explicit else np.zeros((0, 3))
+    ex_rad = np.concatenate([e[2] for e in explicit.values()]) if explicit else np.zeros(0)
+    parts = []
+    placed_pos, placed_rad = [ex_pos], [ex_rad]
+    for gi, g in enumerate(groups):
+        if gi in explicit:
+            parts.append(explicit[gi])
+            continue
+        rmin, rmax = radius_range(g["radius"])
+        try:
+            pos, r, vel = _core.place_group(
+                f"particles[{gi}]",
+                d["run"]["seed"],
+                gi,
+                g["count"],
+                g["region"]["lower"],
+                g["region"]["upper"],
+                rmin,
+                rmax,
+                g["velocity"],
+                g["velocity_spread"],
+                dom["lower"],
+                dom["upper"],
+                dom["periodic"],
+                np.ascontiguousarray(np.concatenate(placed_pos)),
+                np.concatenate(placed_rad),
+                g["arrangement"] == "lattice",
+                walls=walls(sc),
+            )
+        except ValueError as e:
+            raise ScenarioError(str(e)) from None
+        placed_pos.append(pos)
+        placed_rad.append(r)
+        parts.append((pos, vel, r, masses(g, r)))
+    if not parts:
+        return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+    if len(parts) == 1:  # no copy of a million-particle group
+        pos, vel, rad, mass = parts[0]
+        return np.ascontiguousarray(pos), np.ascontiguousarray(vel), np.asarray(rad, dtype=float), np.asarray(mass, dtype=float)
+    pos = np.ascontiguousarray(np.concatenate([p[0] for p in parts]))
+    vel = np.ascontiguousarray(np.concatenate([p[1] for p in parts]))
+    rad = np.concatenate([p[2] for p in parts])
+    mass = np.concatenate([p[3] for p in parts])
+    return pos, vel, rad, mass
+
+
+def per_particle(value, n):
+    """``value`` (one number or one per particle) as ``n`` floats."""
+    if isinstance(value, list):
+        return np.asarray(value, dtype=float)
+    return np.full(n, float(value))
+
+
+def masses(g, rad):
+    """Masses of the spheres of radii ``rad`` of group (or source) ``g``: its ``mass``, or
+    its ``density`` times the volume (the core's formula, as for generated groups)."""
+    if "mass" in g:
+        return per_particle(g["mass"], len(rad))
+    return _core.sphere_masses(float(g["density"]), np.ascontiguousarray(rad, dtype=float))
