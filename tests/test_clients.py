@@ -218,9 +218,12 @@ def test_plot_render_writes_render_png_or_says_what_is_missing(pour, tmp_path):
         r = run("plot", d, "--render")
         assert r.returncode == 0, r.stderr
         assert _not_blank(d / "render.png")
-        # it says which renderer drew it (headless: pvpython offscreen or under xvfb-run, or pyvista)
-        how = "ParaView pvpython" if shutil.which("pvpython") else "pyvista"
-        assert f"render.png drawn with {how}" in r.stdout, r.stdout
+        # it says which renderer drew it (headless: pvpython offscreen or on a virtual display,
+        # else pyvista, naming why pvpython did not: view.py's own test checks pvpython draws)
+        line = next((x for x in r.stdout.splitlines() if x.startswith("render.png drawn with ")), "")
+        assert "ParaView pvpython" in line or ("pyvista" in line and ("pvpython did not" in line) == bool(shutil.which("pvpython"))), (
+            r.stdout
+        )
     # without either: one line, exit 2
     hide = tmp_path / "hide"
     hide.mkdir()

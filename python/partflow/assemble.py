@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import math
 import weakref
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from . import _core
 from .scenario import Scenario, ScenarioError, check_explicit, law_table, load_mesh, material_names, radius_range
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["particles", "particle_materials", "material_index", "walls", "outlets", "laws", "masses", "per_particle", "radius_range"]
 
@@ -34,6 +36,8 @@ def material_index(sc: Scenario, g: dict) -> int:
 def particle_materials(sc: Scenario) -> np.ndarray:
     """Material index of each particle of the ``[[particles]]`` groups ``[n]`` (uint16), in
     the order of :func:`particles`."""
+    import numpy as np
+
     parts = [
         np.full(len(g["positions"]) if "positions" in g else g["count"], material_index(sc, g), dtype=np.uint16)
         for g in sc.data["particles"]
@@ -86,6 +90,8 @@ def particles(sc: Scenario):
     groups in file order; generated groups are placed after (and around) every explicit
     particle. Raises :class:`ScenarioError` on overlaps or impossible packings. The
     material of each particle is :func:`particle_materials`."""
+    import numpy as np
+
     d = sc.data
     dom = d["domain"]
     groups = d["particles"]
@@ -147,6 +153,8 @@ def particles(sc: Scenario):
 
 def per_particle(value, n):
     """``value`` (one number or one per particle) as ``n`` floats."""
+    import numpy as np
+
     if isinstance(value, list):
         return np.asarray(value, dtype=float)
     return np.full(n, float(value))
@@ -155,6 +163,8 @@ def per_particle(value, n):
 def masses(g, rad):
     """Masses of the spheres of radii ``rad`` of group (or source) ``g``: its ``mass``, or
     its ``density`` times the volume (the core's formula, as for generated groups)."""
+    import numpy as np
+
     if "mass" in g:
         return per_particle(g["mass"], len(rad))
     return _core.sphere_masses(float(g["density"]), np.ascontiguousarray(rad, dtype=float))

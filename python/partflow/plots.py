@@ -355,16 +355,27 @@ def write_view(run_dir: str | Path) -> Path:
     return path
 
 
-def run_on_virtual_display(cmd: list[str], timeout: float = 600, attempts: int = 3):
+def run_on_virtual_display(cmd: list[str], timeout: float = 600, attempts: int = 4):
     """Runs ``cmd`` with its own X server (Xvfb, 1280 × 1024 × 24) on a free display, started
     and waited for before ``cmd`` and stopped after it; returns the CompletedProcess of the
     first attempt that exits 0, else of the last. On this machine ``xvfb-run -a`` handed
-    pvpython a display whose server was not up yet ("bad X server connection", SIGABRT) in
-    about 1 run of 4: the socket is waited for here, and a failed start is retried."""
+    pvpython a display that refused it ("bad X server connection", SIGABRT) in about 1 run of
+    4, more under load: an X server resets when its last client leaves, and a connection
+    during the reset fails. Here the server runs with ``-noreset`` and is waited for until its
+    socket answers (8 of 8 first attempts then drew); a failed start is still retried."""
     import os
     import shutil
+    import socket
     import subprocess
     import time
+
+    def answers(path: str) -> bool:
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as so:
+            try:
+                so.connect(path)
+                return True
+            except OSError:
+                return False
 
     xvfb = shutil.which("Xvfb")
     if xvfb is None:
@@ -373,13 +384,16 @@ def run_on_virtual_display(cmd: list[str], timeout: float = 600, attempts: int =
     for _ in range(attempts):
         display = next(d for d in range(99, 400) if not os.path.exists(f"/tmp/.X11-unix/X{d}") and not os.path.exists(f"/tmp/.X{d}-lock"))
         server = subprocess.Popen(
-            [xvfb, f":{display}", "-screen", "0", "1280x1024x24", "-nolisten", "tcp"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+            [xvfb, f":{display}", "-screen", "0", "1280x1024x24", "-nolisten", "tcp", "-noreset"],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
         )
         try:
-            deadline = time.monotonic() + 20
-            while not os.path.exists(f"/tmp/.X11-unix/X{display}") and server.poll() is None and time.monotonic() < deadline:
+            # the server answers on its socket once it is up (the file exists a moment before)
+            sock, deadline = f"/tmp/.X11-unix/X{display}", time.monotonic() + 30
+            while server.poll() is None and time.monotonic() < deadline and not (os.path.exists(sock) and answers(sock)):
                 time.sleep(0.05)
-            time.sleep(0.2)  # (the socket exists a moment before the server answers)
+            time.sleep(0.5)
             r = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=dict(os.environ, DISPLAY=f":{display}"))
         finally:
             server.terminate()
