@@ -88,7 +88,7 @@ velocity_spread = 1.0
 
 def test_generated_gas_is_seeded_and_elastic(tmp_path, cli):
     for name, seed in (("a", 1), ("b", 1), ("c", 2)):
-        r = cli("run", write(tmp_path, GAS.format(seed=seed)), "--out", tmp_path / name, "-q")
+        r = cli("run", write(tmp_path, GAS.format(seed=seed)), "--out", tmp_path / name, "-q", "--set", "output.formats=[]")
         assert r.returncode == 0, r.stderr
     a, b, c = ((tmp_path / k / "final.csv").read_text() for k in "abc")
     assert a == b and a != c

@@ -10,6 +10,8 @@ from conftest import write
 WALL = """
 [run]
 t_end = 0.5
+[output]
+formats = []
 [domain]
 upper = [1, 1, 1]
 [contact]

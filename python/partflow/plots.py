@@ -429,9 +429,11 @@ def render(run_dir: str | Path) -> Path:
         view = write_view(run_dir)
         # ParaView builds with EGL or OSMesa render offscreen; Debian's (Qt, X) needs a
         # virtual display
+        # a virtual display first where Xvfb is installed (Debian's ParaView, built for X,
+        # crashes with --force-offscreen-rendering; an EGL or OSMesa build draws either way)
         commands = [("ParaView pvpython, offscreen", [pvpython, "--force-offscreen-rendering", str(view), str(png)], False)]
         if shutil.which("Xvfb"):
-            commands.append(("ParaView pvpython on a virtual display (Xvfb)", [pvpython, str(view), str(png)], True))
+            commands.insert(0, ("ParaView pvpython on a virtual display (Xvfb)", [pvpython, str(view), str(png)], True))
         for how, cmd, virtual in commands:
             png.unlink(missing_ok=True)
             r = run_on_virtual_display(cmd) if virtual else subprocess.run(cmd, capture_output=True, text=True, timeout=600)
