@@ -360,3 +360,9 @@ def test_contacts_as_data_read_back_and_resume(tmp_path):
     with h5py.File(a / "trajectory.h5", "r") as fa, h5py.File(tmp_path / "b" / "trajectory.h5", "r") as fb:
         for name in ("count", "time", "i", "j", "force_normal", "point"):
             assert np.array_equal(fa["contacts"][name][:], fb["contacts"][name][:]), name
+    # a damaged force-chain series is refused in one line, before anything changes
+    (tmp_path / "b" / "contacts.pvd").write_text("<VTKFile")
+    before = (tmp_path / "b" / "series.csv").read_bytes()
+    r = run("resume", tmp_path / "b", "--t-end", "0.4", "-q")
+    assert r.returncode == 2 and r.stderr.strip().endswith("contacts.pvd is damaged (not XML)"), r.stderr
+    assert (tmp_path / "b" / "series.csv").read_bytes() == before

@@ -281,13 +281,15 @@ class Runner:
 
         out = self.out
         kept = _rows_up_to(out / "series.csv", self.columns, t)
-        if "vtk" in self.formats and (out / "particles.pvd").exists():
+        if "vtk" in self.formats:
             import xml.etree.ElementTree as ET
 
-            try:
-                ET.parse(out / "particles.pvd")
-            except ET.ParseError:
-                raise ScenarioError(f"resume: {out}/particles.pvd is damaged (not XML)") from None
+            for name in ("particles.pvd", "contacts.pvd", "geometry.pvd"):
+                if (out / name).exists():
+                    try:
+                        ET.parse(out / name)
+                    except ET.ParseError:
+                        raise ScenarioError(f"resume: {out}/{name} is damaged (not XML)") from None
         if "h5md" in self.formats and (out / "trajectory.h5").exists():
             from .writers import check_readable
 
@@ -340,7 +342,7 @@ class Runner:
             if self.h5 is not None:
                 self.h5.contacts(step, sim.time, c, lines)
             if self.contacts_vtk is not None:
-                self.contacts_vtk.frame(sim.time, c, lines)
+                self.contacts_vtk.frame(sim.time, c, lines, particles=len(fields["radius"]))
 
     def _close(self):
         self.fh.close()

@@ -131,7 +131,7 @@ class Simulation:
 
     def output_fields(self) -> dict[str, np.ndarray]:
         """Every per-particle field the core marks as an output, by name (copies)."""
-        return {f["name"]: self._sim.field(f["name"]) for f in FIELDS if f["output"] and f["exported"]}
+        return {f["name"]: self._sim.field(f["name"]) for f in FIELDS if f["output"]}
 
     def contacts(self) -> dict[str, np.ndarray]:
         """The contacts that carried an impulse in the last step: ``i`` ``[k]`` (indices),

@@ -441,7 +441,11 @@ class ContactsWriter(_Series):
         if append and self.pvd.exists():
             self._read_pvd()
 
-    def frame(self, time: float, c: dict, lines: dict) -> None:
+    def frame(self, time: float, c: dict, lines: dict, particles: int = 1) -> None:
+        """One frame's contacts; none written with no ``particles`` (as :class:`VTKWriter`
+        writes no particle frame then: both series keep the same times)."""
+        if particles == 0:
+            return
         name = f"vtk/contacts_{len(self.frames):06d}.vtp"
         k = len(c["i"])
         pts = np.empty((2 * k, 3))

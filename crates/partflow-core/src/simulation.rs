@@ -267,6 +267,7 @@ impl Simulation {
     ) -> Result<Self, Error> {
         params.validate()?;
         materials.validate()?;
+        check_materials(&material, state.len(), materials.len())?;
         state.material = material;
         state.complete(0)?;
         check_materials(&state.material, state.len(), materials.len())?;
@@ -439,12 +440,15 @@ impl Simulation {
 
     /// The contacts that carried an impulse in the last accepted step, as data (force chains):
     /// see [`ContactRecords`]. Geometry at the end of the step; forces are the step's mean,
-    /// impulse / Δt.
+    /// impulse / Δt. Empty right after a restore (a checkpoint keeps the resting contacts'
+    /// impulses, not their geometry) until the next step.
     pub fn contact_records(&self) -> ContactRecords {
         let st = &self.state;
         let dt = if self.prev_dt > 0.0 { self.prev_dt } else { f64::NAN };
         let mut out = ContactRecords::default();
-        for c in &self.prev_contacts {
+        // (a restored run's contacts carry their impulses, not their geometry, until the next
+        // step: they are left out)
+        for c in self.prev_contacts.iter().filter(|c| c.n != [0.0; 3]) {
             let i = c.i as usize;
             let (ri, rad_i) = (st.position[i], st.radius[i]);
             let point = if c.is_wall() {
@@ -490,6 +494,7 @@ impl Simulation {
     /// anything (checked by the caller); their potential energy joins the ledger's reference
     /// so the balance stays closed.
     pub fn add_particles_of(&mut self, add: &State, material: &[u16]) -> Result<(), Error> {
+        check_materials(material, add.len(), self.materials.len())?;
         let mut add = add.clone();
         add.material = material.to_vec();
         add.id.clear();

@@ -287,6 +287,12 @@ impl Walls {
         self.first.partition_point(|&x| x <= f - BOX_FEATURES) - 1
     }
 
+    /// Features in all: the box faces and every wall's.
+    #[inline]
+    pub fn features(&self) -> u32 {
+        BOX_FEATURES + self.first.last().copied().unwrap_or(0)
+    }
+
     /// The feature id of wall `w`'s first feature.
     #[inline]
     pub fn first_feature(&self, w: usize) -> u32 {

@@ -158,6 +158,15 @@ fn material_input_is_checked() {
         .unwrap_err()
         .to_string()
         .starts_with("particles.material[0]"));
+    // one material index per particle, neither fewer nor more (none is not "all the first")
+    for wrong in [vec![], vec![0, 0]] {
+        let e = Simulation::with_materials(st.clone(), wrong, open_box(1.0), p.clone(), t.clone()).unwrap_err().to_string();
+        assert!(e.contains("material indices for 1 particles"), "{e}");
+    }
+    let mut sim = Simulation::with_materials(st.clone(), vec![0], open_box(1.0), p.clone(), t.clone()).unwrap();
+    let more = state(&[[0.2; 3]], &[[0.0; 3]], &[0.1], &[1.0]);
+    assert!(sim.add_particles_of(&more, &[]).unwrap_err().to_string().contains("0 material indices for 1 particles"));
+    assert_eq!(sim.len(), 1);
     t.pair[1].restitution = 0.55; // (a, b) no longer (b, a)
     assert!(Simulation::with_materials(st.clone(), vec![0], open_box(1.0), p.clone(), t)
         .unwrap_err()

@@ -507,17 +507,17 @@ impl PySimulation {
         .map_err(map_err)
     }
 
-    /// Per-particle field `name` (one of `fields()`'s exported names) as a new array: `[n]`
+    /// Per-particle field `name` (any of `fields()`' names; `exported` marks those
+    /// `partflow.Simulation` shows as properties) as a new array: `[n]`
     /// or `[n, 3]`, float64, uint16 or uint64 as its kind says.
     fn field<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
-        let spec = core::State::spec(name).filter(|f| f.has(core::state::EXPORTED));
-        let col = spec.and_then(|_| self.inner.state.column(name));
+        let col = self.inner.state.column(name);
         Ok(match col {
             Some(core::state::Col::F64(a)) => a.to_vec().into_pyarray(py).into_any(),
             Some(core::state::Col::Vec3(a)) => to_array2(py, a).into_any(),
             Some(core::state::Col::U16(a)) => a.to_vec().into_pyarray(py).into_any(),
             Some(core::state::Col::U64(a)) => a.to_vec().into_pyarray(py).into_any(),
-            None => return Err(PyValueError::new_err(format!("no exported particle field {name:?}"))),
+            None => return Err(PyValueError::new_err(format!("no particle field {name:?}"))),
         })
     }
     /// Material names, by index.

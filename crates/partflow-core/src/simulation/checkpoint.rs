@@ -236,6 +236,15 @@ impl Simulation {
         if r.at != body.len() {
             return Err(bad("corrupted (trailing bytes)"));
         }
+        if st.len() != n {
+            return Err(bad(&format!("corrupted (holds {} particles, says {n})", st.len())));
+        }
+        let features = self.walls.features();
+        let valid =
+            |c: &Contact| (c.i as usize) < n && if c.is_wall() { c.j - crate::contact::WALL < features } else { (c.j as usize) < n };
+        if !prev.iter().all(valid) {
+            return Err(bad("corrupted (a contact names a particle or wall that is not there)"));
+        }
         // every scalar is overwritten below (append books the particles' energy)
         self.state = State::default();
         self.append(st);
