@@ -118,6 +118,21 @@ def temperature_plot(series: dict, path: Path):
     plt.close(fig)
 
 
+def _front_view(ax, lo, hi) -> None:
+    """The box seen from the front (−y) on ``ax``: its outline, limits with a margin, equal
+    aspect, axes in metres."""
+    from matplotlib.patches import Rectangle
+
+    w, hgt = hi[0] - lo[0], hi[2] - lo[2]
+    ax.add_patch(Rectangle((lo[0], lo[2]), w, hgt, fill=False, edgecolor="black", linewidth=1.2))
+    pad = 0.02 * max(w, hgt)
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[2] - pad, hi[2] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
+
+
 def snapshot_plot(final: dict, path: Path, domain=None, walls=None):
     """The final state seen from the front (−y), every sphere a disc of its true radius,
     coloured by speed and drawn back to front, inside the box; above :data:`SNAPSHOT_MAX`
@@ -126,7 +141,6 @@ def snapshot_plot(final: dict, path: Path, domain=None, walls=None):
     behind the spheres."""
     plt = _pyplot()
     from matplotlib.collections import EllipseCollection
-    from matplotlib.patches import Rectangle
 
     x, y, z, radius = final["x"], final["y"], final["z"], final["radius"]
     with np.errstate(all="ignore"):
@@ -165,7 +179,7 @@ def snapshot_plot(final: dict, path: Path, domain=None, walls=None):
         discs.set_clim(vmin, vmax)
         ax.add_collection(discs)
         fig.colorbar(discs, ax=ax, shrink=0.8, extend="both", label=f"speed [m/s] ({ROBUST})")
-    ax.add_patch(Rectangle((lo[0], lo[2]), w, hgt, fill=False, edgecolor="black", linewidth=1.2))
+    _front_view(ax, lo, hi)
     if walls is not None and len(walls[1]):
         from matplotlib.collections import LineCollection
 
@@ -173,12 +187,6 @@ def snapshot_plot(final: dict, path: Path, domain=None, walls=None):
         edges = np.unique(np.sort(np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), axis=1), axis=0)
         seg = v[edges][:, :, [0, 2]]
         ax.add_collection(LineCollection(seg, colors="0.45", linewidths=0.4, alpha=0.35, zorder=0))
-    pad = 0.02 * max(w, hgt)
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[2] - pad, hi[2] + pad)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m]")
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -231,7 +239,6 @@ def movie(run_dir: str | Path, fps: int = 10) -> Path:
     import h5py
     from matplotlib.animation import FuncAnimation, PillowWriter
     from matplotlib.collections import EllipseCollection
-    from matplotlib.patches import Rectangle
 
     run_dir = Path(run_dir)
     path = run_dir / "trajectory.h5"
@@ -256,13 +263,7 @@ def movie(run_dir: str | Path, fps: int = 10) -> Path:
         lo, hi = dom
     w, hgt = hi[0] - lo[0], hi[2] - lo[2]
     fig, ax = plt.subplots(figsize=(5.6, min(8.0, max(3.0, 5.0 * hgt / max(w, 1e-300)))))
-    ax.add_patch(Rectangle((lo[0], lo[2]), w, hgt, fill=False, edgecolor="black", linewidth=1.2))
-    pad = 0.02 * max(w, hgt)
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[2] - pad, hi[2] + pad)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m]")
+    _front_view(ax, lo, hi)
     ax.locator_params(nbins=5)
     discs = EllipseCollection([], [], [], units="xy", offsets=np.zeros((0, 2)), offset_transform=ax.transData, cmap="viridis")
     discs.set_edgecolor("0.15")

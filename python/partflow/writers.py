@@ -244,6 +244,16 @@ class _Series:
     out: Path
     pvd: Path
 
+    def _start(self, out: Path, pvd: str, append: bool) -> None:
+        """The series ``pvd`` in ``out`` with its frames in ``vtk/``: continued from the file
+        when ``append`` (a resume), else empty."""
+        self.out = Path(out)
+        (self.out / "vtk").mkdir(parents=True, exist_ok=True)
+        self.pvd = self.out / pvd
+        self.frames = []
+        if append and self.pvd.exists():
+            self._read_pvd()
+
     def _read_pvd(self) -> None:
         root = ET.parse(self.pvd).getroot()
         self.frames = [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
@@ -276,12 +286,7 @@ class VTKWriter(_Series):
     def __init__(self, out: Path, domain: dict, append: bool = False):
         from pyevtk.hl import gridToVTK
 
-        self.out = Path(out)
-        (self.out / "vtk").mkdir(parents=True, exist_ok=True)
-        self.pvd = self.out / "particles.pvd"
-        self.frames: list[tuple[float, str]] = []
-        if append and self.pvd.exists():
-            self._read_pvd()
+        self._start(out, "particles.pvd", append)
         lo, hi = domain["lower"], domain["upper"]
         gridToVTK(str(self.out / "box"), *(np.array([lo[a], hi[a]], dtype=float) for a in range(3)))
 
@@ -356,20 +361,25 @@ def write_points_vtu(path: Path, points, data: dict) -> None:
         fh.write(b"\n</AppendedData>\n</VTKFile>")
 
 
+def _ascii(a) -> str:
+    """An array's numbers for an ASCII VTK DataArray: floats in their shortest round-trip form."""
+    a = np.asarray(a)
+    return " ".join(repr(float(x)) if a.dtype.kind == "f" else str(int(x)) for x in a.ravel())
+
+
 def write_vtp(path: Path, vertices, triangles, wall) -> None:
     """The walls' surfaces as a VTK XML PolyData file (ASCII): triangles with a cell array
     ``wall`` (the index into ``[[walls]]``). Written to a temporary name, then renamed."""
     v = np.asarray(vertices, dtype=float).reshape(-1, 3)
     t = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
     w = np.asarray(wall, dtype=np.int64)
-    fmt = lambda a: " ".join(repr(float(x)) if a.dtype.kind == "f" else str(int(x)) for x in a.ravel())  # noqa: E731
     text = (
         '<?xml version="1.0"?>\n<VTKFile type="PolyData" version="0.1" byte_order="LittleEndian">\n<PolyData>\n'
         f'<Piece NumberOfPoints="{len(v)}" NumberOfVerts="0" NumberOfLines="0" NumberOfStrips="0" NumberOfPolys="{len(t)}">\n'
-        f'<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">{fmt(v)}</DataArray></Points>\n'
-        f'<Polys><DataArray type="Int64" Name="connectivity" format="ascii">{fmt(t)}</DataArray>\n'
-        f'<DataArray type="Int64" Name="offsets" format="ascii">{fmt(np.arange(1, len(t) + 1) * 3)}</DataArray></Polys>\n'
-        f'<CellData Scalars="wall"><DataArray type="Int32" Name="wall" format="ascii">{fmt(w)}</DataArray></CellData>\n'
+        f'<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">{_ascii(v)}</DataArray></Points>\n'
+        f'<Polys><DataArray type="Int64" Name="connectivity" format="ascii">{_ascii(t)}</DataArray>\n'
+        f'<DataArray type="Int64" Name="offsets" format="ascii">{_ascii(np.arange(1, len(t) + 1) * 3)}</DataArray></Polys>\n'
+        f'<CellData Scalars="wall"><DataArray type="Int32" Name="wall" format="ascii">{_ascii(w)}</DataArray></CellData>\n'
         "</Piece>\n</PolyData>\n</VTKFile>\n"
     )
     tmp = Path(str(path) + ".tmp")
@@ -434,12 +444,7 @@ class ContactsWriter(_Series):
     ``wall`` (1 for a wall contact). Open it beside ``particles.pvd`` (the same times)."""
 
     def __init__(self, out: Path, append: bool = False):
-        self.out = Path(out)
-        (self.out / "vtk").mkdir(parents=True, exist_ok=True)
-        self.pvd = self.out / "contacts.pvd"
-        self.frames: list[tuple[float, str]] = []
-        if append and self.pvd.exists():
-            self._read_pvd()
+        self._start(out, "contacts.pvd", append)
 
     def frame(self, time: float, c: dict, lines: dict, particles: int = 1) -> None:
         """One frame's contacts; none written with no ``particles`` (as :class:`VTKWriter`
@@ -450,20 +455,19 @@ class ContactsWriter(_Series):
         k = len(c["i"])
         pts = np.empty((2 * k, 3))
         pts[0::2], pts[1::2] = lines["a"], lines["b"]
-        fmt = lambda a: " ".join(repr(float(x)) if a.dtype.kind == "f" else str(int(x)) for x in np.ravel(a))  # noqa: E731
         fn = np.asarray(c["force_normal"], dtype=float)
         ft = np.linalg.norm(np.asarray(c["force_tangential"], dtype=float).reshape(-1, 3), axis=1)
         wall = (np.asarray(c["j"]) < 0).astype(np.int32)
         text = (
             '<?xml version="1.0"?>\n<VTKFile type="PolyData" version="0.1" byte_order="LittleEndian">\n<PolyData>\n'
             f'<Piece NumberOfPoints="{2 * k}" NumberOfVerts="0" NumberOfLines="{k}" NumberOfStrips="0" NumberOfPolys="0">\n'
-            f'<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">{fmt(pts)}</DataArray></Points>\n'
-            f'<Lines><DataArray type="Int64" Name="connectivity" format="ascii">{fmt(np.arange(2 * k))}</DataArray>\n'
-            f'<DataArray type="Int64" Name="offsets" format="ascii">{fmt(np.arange(1, k + 1) * 2)}</DataArray></Lines>\n'
+            f'<Points><DataArray type="Float64" NumberOfComponents="3" format="ascii">{_ascii(pts)}</DataArray></Points>\n'
+            f'<Lines><DataArray type="Int64" Name="connectivity" format="ascii">{_ascii(np.arange(2 * k))}</DataArray>\n'
+            f'<DataArray type="Int64" Name="offsets" format="ascii">{_ascii(np.arange(1, k + 1) * 2)}</DataArray></Lines>\n'
             '<CellData Scalars="force_normal">'
-            f'<DataArray type="Float64" Name="force_normal" format="ascii">{fmt(fn)}</DataArray>\n'
-            f'<DataArray type="Float64" Name="force_tangential" format="ascii">{fmt(ft)}</DataArray>\n'
-            f'<DataArray type="Int32" Name="wall" format="ascii">{fmt(wall)}</DataArray></CellData>\n'
+            f'<DataArray type="Float64" Name="force_normal" format="ascii">{_ascii(fn)}</DataArray>\n'
+            f'<DataArray type="Float64" Name="force_tangential" format="ascii">{_ascii(ft)}</DataArray>\n'
+            f'<DataArray type="Int32" Name="wall" format="ascii">{_ascii(wall)}</DataArray></CellData>\n'
             "</Piece>\n</PolyData>\n</VTKFile>\n"
         )
         tmp = self.out / (name + ".tmp")

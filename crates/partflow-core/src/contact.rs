@@ -251,6 +251,15 @@ pub struct Context<'a> {
     pub state: &'a State,
 }
 
+/// The lever arm from particle i's centre to the contact point of a pair at distance `dist`
+/// along the unit normal `n` (radii `ri`, `rj`): the gap split in proportion to the radii, so
+/// that the point is the same seen from both centres.
+#[inline(always)]
+pub fn pair_lever(n: Vec3, ri: f64, rj: f64, dist: f64) -> Vec3 {
+    let gap = dist - ri - rj;
+    scale(n, ri + gap * ri / (ri + rj))
+}
+
 impl<'a> Context<'a> {
     /// Particles `i` and `j` of `st`, `j` at `d` = r_j − r_i (minimum image, |d| = `dist`),
     /// normal `n`: the contact point splits the gap in proportion to the radii, so that it is
@@ -259,7 +268,7 @@ impl<'a> Context<'a> {
     pub fn pair(st: &'a State, (i, j, law): (usize, usize, u32), n: Vec3, dist: f64) -> Self {
         let (ri, rj) = (st.radius[i], st.radius[j]);
         let gap = dist - ri - rj;
-        let li = scale(n, ri + gap * ri / (ri + rj));
+        let li = pair_lever(n, ri, rj, dist);
         let lj = sub(li, scale(n, dist));
         Context { a: End::particle(st, i, li), b: End::particle(st, j, lj), n, gap, point: add(st.position[i], li), law, state: st }
     }

@@ -455,11 +455,8 @@ impl Simulation {
                 add(ri, scale(c.n, rad_i + c.gap0))
             } else {
                 let j = c.j as usize;
-                let d = self.domain.delta(ri, st.position[j]);
-                let dist = norm(d);
-                let rad_j = st.radius[j];
-                // the gap split in proportion to the radii, as contact::Context::pair places it
-                add(ri, scale(c.n, rad_i + (dist - rad_i - rad_j) * rad_i / (rad_i + rad_j)))
+                let dist = norm(self.domain.delta(ri, st.position[j]));
+                add(ri, crate::contact::pair_lever(c.n, rad_i, st.radius[j], dist))
             };
             out.i.push(c.i);
             out.j.push(c.j);
