@@ -16,7 +16,13 @@ BALL = {
 def test_dict_scenario_fills_defaults_and_walls_follow_contact():
     sc = Scenario.from_dict(BALL)
     assert sc["integrator"]["scheme"] == "trapezoidal" and sc["integrator"]["dt_max"] == 1e-3
-    assert sc["domain"]["walls"] == {"restitution": 0.9, "friction_static": 0.0, "friction_dynamic": 0.0}
+    assert sc["domain"]["walls"] == {
+        "restitution": 0.9,
+        "friction_static": 0.0,
+        "friction_dynamic": 0.0,
+        "rolling_friction": 0.0,
+        "twisting_friction": 0.0,
+    }
     assert sc["run"]["seed"] == 0
     with pytest.raises(ScenarioError, match=r"^run\.t_end: missing \(required\)$"):
         Scenario.from_dict({k: v for k, v in BALL.items() if k != "run"} | {"run": {}})

@@ -29,6 +29,7 @@ class Integrator(TypedDict):
     target_iterations: int
     order: float
     gamma: float
+    rotation: bool  # the spheres rotate
 
 class Law(TypedDict):
     restitution: float
@@ -36,6 +37,8 @@ class Law(TypedDict):
     restitution_min: float
     friction_static: float
     friction_dynamic: float
+    rolling_friction: float  # μ_r (with rotation)
+    twisting_friction: float  # μ_tw (with rotation)
 
 class NearField(TypedDict):
     alpha1: float
@@ -64,6 +67,8 @@ class Group(TypedDict):
     mass: float | None
     density: float
     material: int
+    angular_velocity: list[float]  # [rad/s], every sphere's (with rotation)
+    inertia_factor: float  # k of I = k m R²
 
 class Hole(TypedDict):
     center: list[float]
@@ -99,6 +104,7 @@ class Field(TypedDict):
     output: bool
     exported: bool
     varies: bool
+    rotation: bool  # held only with rotation on
     doc: str
 
 class Column(TypedDict):
@@ -107,6 +113,7 @@ class Column(TypedDict):
     meaning: str
     count: bool
     h5md: bool
+    rotation: bool  # only with rotation on
 
 class LedgerEntry(TypedDict):
     name: str  # its series column
@@ -129,6 +136,8 @@ class Simulation:
         materials: Materials,
         walls: list[Wall] = [],
         outlets: list[Outlet] = [],
+        angular_velocity: F64 | None = None,  # [n, 3] [rad/s] (with rotation)
+        inertia_factor: F64 | None = None,  # [n], k of I = k m R² (default 0.4)
     ) -> None: ...
     @staticmethod
     def generated(
@@ -153,6 +162,8 @@ class Simulation:
     @property
     def wall_load(self) -> F64: ...  # [walls, 6] cumulative impulse, angular impulse
     @property
+    def rotation(self) -> bool: ...  # whether the spheres rotate
+    @property
     def walls_moving(self) -> bool: ...
     def wall_surfaces(self) -> tuple[F64, npt.NDArray[np.uint32], npt.NDArray[np.uint32]]: ...
     def advance_to(self, t_end: float) -> None: ...
@@ -168,7 +179,16 @@ class Simulation:
     def contacts(
         self,
     ) -> dict[str, npt.NDArray[np.generic]]: ...  # i, j (−1 − feature: a wall), point, normal, force_normal, force_tangential
-    def add_particles(self, position: F64, velocity: F64, radius: F64, mass: F64, material: U16) -> None: ...
+    def add_particles(
+        self,
+        position: F64,
+        velocity: F64,
+        radius: F64,
+        mass: F64,
+        material: U16,
+        angular_velocity: F64 | None = None,  # [k, 3] [rad/s]
+        inertia_factor: F64 | None = None,  # [k]
+    ) -> None: ...
 
 def place_group(
     key: str,
@@ -191,6 +211,6 @@ def place_group(
 ) -> tuple[F64, F64, F64]: ...
 def sphere_masses(density: float, radius: F64) -> F64: ...
 def fields() -> list[Field]: ...
-def series_columns() -> list[Column]: ...
+def series_columns(rotation: bool = False) -> list[Column]: ...  # those of a run that rotates or not
 def ledger_entries() -> list[LedgerEntry]: ...
 def field_bytes() -> int: ...

@@ -16,7 +16,18 @@ from .scenario import Scenario, ScenarioError, check_explicit, law_table, load_m
 if TYPE_CHECKING:
     import numpy as np
 
-__all__ = ["particles", "particle_materials", "material_index", "walls", "outlets", "laws", "masses", "per_particle", "radius_range"]
+__all__ = [
+    "particles",
+    "spins",
+    "particle_materials",
+    "material_index",
+    "walls",
+    "outlets",
+    "laws",
+    "masses",
+    "per_particle",
+    "radius_range",
+]
 
 #: Each scenario's walls as the core takes them (a mesh is read from its file once).
 _WALLS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -85,9 +96,28 @@ def walls(sc: Scenario) -> list[dict]:
     return out
 
 
+def spins(sc: Scenario) -> tuple:
+    """Angular velocities ``[n, 3]`` [rad/s] and inertia factors ``[n]`` of the particles of
+    the ``[[particles]]`` groups, in the order of :func:`particles`."""
+    import numpy as np
+
+    w, k = [], []
+    for g in sc.data["particles"]:
+        n = len(g["positions"]) if "positions" in g else g["count"]
+        w.append(
+            np.asarray(g["angular_velocities"], dtype=float)
+            if "angular_velocities" in g
+            else np.tile(g.get("angular_velocity", [0.0] * 3), (n, 1))
+        )
+        k.append(np.full(n, float(g.get("inertia_factor", 0.4))))
+    if not w:
+        return np.zeros((0, 3)), np.zeros(0)
+    return np.ascontiguousarray(np.concatenate(w).reshape(-1, 3)), np.concatenate(k)
+
+
 def particles(sc: Scenario):
     """Positions ``[n, 3]``, velocities ``[n, 3]``, radii ``[n]``, masses ``[n]`` of all
-    groups in file order; generated groups are placed after (and around) every explicit
+    groups in file order (their spins: :func:`spins`); generated groups are placed after (and around) every explicit
     particle. Raises :class:`ScenarioError` on overlaps or impossible packings. The
     material of each particle is :func:`particle_materials`."""
     import numpy as np

@@ -26,7 +26,8 @@ class ExportError(ValueError):
 
 def frames(run_dir: Path):
     """Yields ``(step, time, position [k, 3], velocity [k, 3], radius [k], mass [k], material
-    [k], ids [k])`` per frame, and returns the box ``(lower, upper, periodic)`` first."""
+    [k], ids [k], angular velocity [k, 3] or None without rotation)`` per frame, and returns
+    the box ``(lower, upper, periodic)`` first."""
     import tomllib
 
     run_dir = Path(run_dir)
@@ -45,6 +46,7 @@ def frames(run_dir: Path):
             pos, vel, step, time = a["position/value"], a["velocity/value"], a["position/step"][()], a["position/time"][()]
             radius, mass = a["radius"][()], a["mass"][()]
             material = a["species"][()] if "species" in a else np.zeros(len(radius), dtype=np.int32)
+            spin = a["angular_velocity/value"] if "angular_velocity" in a else None
         except (OSError, KeyError) as e:
             raise ExportError(f"export: {h5} is damaged ({str(e).splitlines()[0][:100]})") from None
 
@@ -54,7 +56,8 @@ def frames(run_dir: Path):
                     p, v = pos[k], vel[k]
                     have = np.isfinite(p[:, 0]) & np.isfinite(radius)
                     ids = np.nonzero(have)[0]
-                    yield int(step[k]), float(time[k]), p[have], v[have], radius[have], mass[have], material[have], ids
+                    w = spin[k][have] if spin is not None else None
+                    yield int(step[k]), float(time[k]), p[have], v[have], radius[have], mass[have], material[have], ids, w
 
         return box, gen()
     final = run_dir / "final.csv"
@@ -85,6 +88,7 @@ def frames(run_dir: Path):
         c["mass"],
         material,
         c["id"].astype(int),
+        np.column_stack([c["wx"], c["wy"], c["wz"]]) if "wx" in c else None,
     )
     return box, iter([one])
 
@@ -114,16 +118,16 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, time: b
         os.replace(tmp, out)
         return out
     with open(tmp, "w") as fh:
-        for step, t, p, v, r, m, mat, ids in gen:
+        for step, t, p, v, r, m, mat, ids, w in gen:
             if fmt == "xyz":
                 L = [h - lw for lw, h in zip(lo, hi)]
                 fh.write(f"{len(r)}\n")
                 fh.write(
                     f'Lattice="{L[0]!r} 0 0 0 {L[1]!r} 0 0 0 {L[2]!r}" Origin="{lo[0]!r} {lo[1]!r} {lo[2]!r}" '
                     f'pbc="{" ".join("T" if x else "F" for x in periodic)}" '
-                    f"Properties=species:S:1:pos:R:3:velo:R:3:radius:R:1:mass:R:1 Time={t!r} Step={step}\n"
+                    f"Properties=species:S:1:pos:R:3:velo:R:3:radius:R:1:mass:R:1{':omega:R:3' if w is not None else ''} Time={t!r} Step={step}\n"
                 )
-                rows = np.column_stack([p, v, r, m])
+                rows = np.column_stack([p, v, r, m] + ([w] if w is not None else []))
                 for k in range(len(r)):
                     fh.write(f"M{int(mat[k])} " + " ".join(repr(float(x)) for x in rows[k]) + "\n")
             else:
@@ -133,8 +137,8 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, time: b
                 fh.write("ITEM: BOX BOUNDS " + " ".join("pp" if x else "ff" for x in periodic) + "\n")
                 for a in range(3):
                     fh.write(f"{lo[a]!r} {hi[a]!r}\n")
-                fh.write("ITEM: ATOMS id type x y z vx vy vz radius mass\n")
-                rows = np.column_stack([p, v, r, m])
+                fh.write("ITEM: ATOMS id type x y z vx vy vz radius mass" + (" omegax omegay omegaz" if w is not None else "") + "\n")
+                rows = np.column_stack([p, v, r, m] + ([w] if w is not None else []))
                 for k in range(len(r)):
                     fh.write(f"{int(ids[k]) + 1} {int(mat[k]) + 1} " + " ".join(repr(float(x)) for x in rows[k]) + "\n")
     os.replace(tmp, out)
@@ -147,7 +151,7 @@ def _write_data(path: Path, frame, lo, hi, run_dir: Path) -> None:
 
     if frame is None:
         raise ExportError(f"export: {run_dir} holds no frame")
-    step, t, p, v, r, m, mat, ids = frame
+    step, t, p, v, r, m, mat, ids, w = frame
     d = 2.0 * np.asarray(r, dtype=float)
     density = np.asarray(m, dtype=float) / (np.pi / 6.0 * d**3)
     ntypes = int(mat.max()) + 1 if len(mat) else 1
@@ -167,7 +171,8 @@ def _write_data(path: Path, frame, lo, hi, run_dir: Path) -> None:
         fh.write("\nVelocities\n\n")
         for k in range(len(r)):
             u = v[k]
-            fh.write(f"{int(ids[k]) + 1} {float(u[0])!r} {float(u[1])!r} {float(u[2])!r} 0.0 0.0 0.0\n")
+            o = w[k] if w is not None else (0.0, 0.0, 0.0)
+            fh.write(f"{int(ids[k]) + 1} {float(u[0])!r} {float(u[1])!r} {float(u[2])!r} {float(o[0])!r} {float(o[1])!r} {float(o[2])!r}\n")
 
 
 def mdanalysis_universe(run_dir: str | Path):

@@ -14,12 +14,26 @@ from . import _core
 #: ``series.csv``'s order: the one list series.csv, the record dict, the H5MD observables and
 #: the docs derive from (a public contract: extend, never rename).
 COLUMNS: tuple[dict, ...] = tuple(_core.series_columns())
-#: Columns of ``series.csv``, in order.
+#: ... and those of a run whose spheres rotate (``[integrator] rotation``: two more at the end).
+ROTATING_COLUMNS: tuple[dict, ...] = tuple(_core.series_columns(True))
+#: Columns of ``series.csv``, in order (without rotation).
 SERIES_COLUMNS: tuple[str, ...] = tuple(c["name"] for c in COLUMNS)
 #: The unit of each column ("" for a count).
-UNITS: dict[str, str] = {c["name"]: c["unit"] for c in COLUMNS}
-#: The columns trajectory.h5 keeps as observables.
+UNITS: dict[str, str] = {c["name"]: c["unit"] for c in ROTATING_COLUMNS}
+#: The columns trajectory.h5 keeps as observables (without rotation; :func:`h5md_observables`).
 H5MD_OBSERVABLES: tuple[str, ...] = tuple(c["name"] for c in COLUMNS if c["h5md"])
+
+
+def series_columns(rotation: bool) -> tuple[str, ...]:
+    """The series.csv columns of a run that rotates or not."""
+    return tuple(c["name"] for c in (ROTATING_COLUMNS if rotation else COLUMNS))
+
+
+def h5md_observables(rotation: bool) -> tuple[str, ...]:
+    """The observables trajectory.h5 keeps for a run that rotates or not."""
+    return tuple(c["name"] for c in (ROTATING_COLUMNS if rotation else COLUMNS) if c["h5md"])
+
+
 #: The energy ledger's entries (name, summary, role, meaning), in the core's order.
 LEDGER: tuple[dict, ...] = tuple(_core.ledger_entries())
 #: The per-particle fields (name, kind, width, unit, columns, saved, output, exported, varies,
@@ -29,7 +43,9 @@ FIELDS: tuple[dict, ...] = tuple(_core.fields())
 MATERIAL_COLUMN = "material"
 #: Columns of ``final.csv`` without ``[[materials]]``: the output fields' columns (``id``
 #: first; ``material`` only by name, with materials).
-FINAL_COLUMNS: tuple[str, ...] = tuple(c for f in FIELDS if f["output"] and f["name"] != MATERIAL_COLUMN for c in f["columns"])
+FINAL_COLUMNS: tuple[str, ...] = tuple(
+    c for f in FIELDS if f["output"] and not f["rotation"] and f["name"] != MATERIAL_COLUMN for c in f["columns"]
+)
 
 
 class Interrupted(Exception):
@@ -54,7 +70,24 @@ def digest(sc) -> str:
 
     d = copy.deepcopy(sc.data)
     d["run"].pop("t_end", None)
+    _drop_later_defaults(d)
     return sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
+
+
+def _drop_later_defaults(d: dict) -> None:
+    """Removes from resolved scenario data ``d`` the keys of rotation (added after the first
+    checkpoints) where they hold their defaults, so a checkpoint written before them still
+    matches its scenario."""
+    if d.get("integrator", {}).get("rotation") is False:
+        del d["integrator"]["rotation"]
+    laws = [d.get("contact", {}), d.get("domain", {}).get("walls", {}), *d.get("materials", []), *d.get("interactions", [])]
+    for law in laws:
+        for k in ("rolling_friction", "twisting_friction"):
+            if law.get(k) == 0.0:
+                del law[k]
+    for g in [*d.get("particles", []), *d.get("sources", [])]:
+        if g.get("angular_velocity") == [0.0, 0.0, 0.0]:
+            del g["angular_velocity"]
 
 
 def write_row(writer, fh, r, columns=SERIES_COLUMNS):
@@ -78,7 +111,9 @@ def format_summary(s: dict) -> str:
         f"energy initial       {e['initial']:.6e} J (kinetic + potential at the start)",
         f"energy final         {e['final']:.6e} J (kinetic + potential)",
         f"energy dissipated    {e['dissipated']:.6e} J (impact {e['dissipated_impact']:.3e} J, "
-        f"friction {e['dissipated_friction']:.3e} J, overlap correction −{e['overlap_correction']:.3e} J)",
+        f"friction {e['dissipated_friction']:.3e} J, "
+        + (f"rolling {e['dissipated_rolling']:.3e} J, " if "dissipated_rolling" in e else "")
+        + f"overlap correction −{e['overlap_correction']:.3e} J)",
         f"energy imbalance     {e['imbalance']:.3e} J (final + dissipated − initial − brought in − wall work + carried out)",
     ]
     if e.get("added"):

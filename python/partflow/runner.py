@@ -159,9 +159,9 @@ class Runner:
         # [output] contacts: the contacts of every frame, and the mean coordination number
         # (contacts per particle, pairs counted at both ends) as a last series column
         self.contacts = bool(self.output.get("contacts")) and self.out is not None
-        from .records import SERIES_COLUMNS
+        from .records import series_columns
 
-        self.columns = SERIES_COLUMNS + (("coordination",) if self.contacts else ())
+        self.columns = series_columns(sim.rotation) + (("coordination",) if self.contacts else ())
         # the first row: the state the run starts from (t = 0, or where stepping by hand left it)
         self.first = self._with_extras(sim.initial if sim.time == 0.0 else sim.record())
         self.n_max = sim.n + sum(src["count"] - k for src, k in zip(self.sources, self.inserted)) if not append else None
@@ -410,7 +410,11 @@ class Runner:
         if due <= 0:
             return
         material = np.full(len(r), assemble.material_index(sim.scenario, src), dtype=np.uint16)
-        sim.add_particles(pos, vel, r, masses(src, r), material)
+        if sim.rotation:
+            spin = (np.tile(src["angular_velocity"], (len(r), 1)), np.full(len(r), float(src.get("inertia_factor", 0.4))))
+        else:
+            spin = (None, None)
+        sim.add_particles(pos, vel, r, masses(src, r), material, *spin)
         sim.n = len(sim.radius)
         self.inserted[k] += due
 

@@ -32,7 +32,7 @@ class ScenarioError(ValueError):
 # ranges and the docs of every key)
 SCHEMA: dict[str, dict[str, Any]] = {name: schema.defaults(name) for name in schema.SECTIONS if "." not in name}
 FORMATS = ("h5md", "vtk", "plots")
-WALL_KEYS = ("restitution", "friction_static", "friction_dynamic")
+WALL_KEYS = ("restitution", "friction_static", "friction_dynamic", "rolling_friction", "twisting_friction")
 #: The keys of a contact law (``[contact]``, ``[[materials]]``, ``[[interactions]]``).
 LAW_KEYS = tuple(k.name for k in schema.LAW)
 NEARFIELD_KEYS = tuple(k.name for k in schema.NEARFIELD)
@@ -503,7 +503,7 @@ def _resolve(raw: dict) -> dict:
     it = out["integrator"]
     if it["scheme"] not in ("trapezoidal", "explicit"):
         raise ScenarioError(f'integrator.scheme: {it["scheme"]!r} is not "trapezoidal" or "explicit"')
-    for k in ("adaptive", "dt", "dt_min", "dt_max", "tol", "order", "phi", "gamma", "target_iterations"):
+    for k in ("adaptive", "dt", "dt_min", "dt_max", "tol", "order", "phi", "gamma", "target_iterations", "rotation"):
         it[k] = schema.check("integrator", k, it[k])
     if it["dt_min"] > it["dt_max"]:
         raise ScenarioError(f"integrator.dt_min: {it['dt_min']} exceeds dt_max = {it['dt_max']}")
@@ -780,6 +780,7 @@ def _materials(given, contact, out) -> list[str]:
         r = _law(dict(m), key, contact)
         if "density" in r:
             r["density"] = _number(r["density"], f"{key}.density", positive=True)
+        _inertia(r, r, key)
         names.append(name)
         mats.append(r)
     out["materials"] = mats
@@ -850,6 +851,8 @@ def _own_law(d, names, a) -> dict:
         "restitution_min": m.get("restitution_min", 0.0),
         "friction_static": m["friction_static"],
         "friction_dynamic": m["friction_dynamic"],
+        "rolling_friction": m.get("rolling_friction", 0.0),
+        "twisting_friction": m.get("twisting_friction", 0.0),
     }
 
 
@@ -876,6 +879,8 @@ def _with_material(g, d, names, key):
     g["material"] = name
     if "density" not in g and "mass" not in g and "materials" in d and "density" in d["materials"][a]:
         g["density"] = d["materials"][a]["density"]
+    if "inertia_factor" not in g and "materials" in d and "inertia_factor" in d["materials"][a]:
+        g["inertia_factor"] = d["materials"][a]["inertia_factor"]
     return g
 
 
@@ -948,6 +953,17 @@ def _material(m, key):
     m["friction_dynamic"] = _number(m["friction_dynamic"], f"{key}.friction_dynamic", nonneg=True)
     if m["friction_dynamic"] > m["friction_static"]:
         raise ScenarioError(f"{key}.friction_dynamic: {m['friction_dynamic']} exceeds friction_static = {m['friction_static']}")
+    for k in ("rolling_friction", "twisting_friction"):
+        m[k] = _number(m.get(k, 0.0), f"{key}.{k}", nonneg=True)
+
+
+def _inertia(g, out, key):
+    """``inertia_factor`` of group ``g`` (given, or its material's, into ``out``) checked."""
+    if "inertia_factor" in g:
+        k = _number(g["inertia_factor"], f"{key}.inertia_factor", positive=True)
+        if k > 1:
+            raise ScenarioError(f"{key}.inertia_factor: {k} is not in (0, 1]")
+        out["inertia_factor"] = k
 
 
 def _group(g, i, dom, key=None):
@@ -975,6 +991,11 @@ def _group(g, i, dom, key=None):
                 raise ScenarioError(f"{key}.velocities: {len(out['velocities'])} entries for {n} positions")
         else:
             out["velocities"] = [[0.0, 0.0, 0.0] for _ in range(n)]
+        if "angular_velocities" in g:
+            out["angular_velocities"] = _points(g["angular_velocities"], f"{key}.angular_velocities")
+            if len(out["angular_velocities"]) != n:
+                raise ScenarioError(f"{key}.angular_velocities: {len(out['angular_velocities'])} entries for {n} positions")
+        _inertia(g, out, key)
         r = g["radius"]
         if isinstance(r, list):
             if len(r) != n:
@@ -1034,6 +1055,8 @@ def _group(g, i, dom, key=None):
         raise ScenarioError(f"{key}.density: {_show(out['density'])} gives masses beyond the largest float")
     out["velocity"] = _vec3(g.get("velocity", [0.0, 0.0, 0.0]), f"{key}.velocity")
     out["velocity_spread"] = _number(g.get("velocity_spread", 0.0), f"{key}.velocity_spread", nonneg=True)
+    out["angular_velocity"] = _vec3(g.get("angular_velocity", [0.0, 0.0, 0.0]), f"{key}.angular_velocity")
+    _inertia(g, out, key)
     out["arrangement"] = g.get("arrangement", "random")
     if out["arrangement"] not in ("random", "lattice"):
         raise ScenarioError(f'{key}.arrangement: {out["arrangement"]!r} is not "random" or "lattice"')

@@ -50,6 +50,8 @@ LAW = (
     ),
     K("friction_static", 0.0, "number", "μ_s, static friction", range="≥ 0"),
     K("friction_dynamic", 0.0, "number", "μ_d, dynamic friction", range="[0, friction_static]"),
+    K("rolling_friction", 0.0, "number", "μ_r, rolling resistance: a resisting torque up to μ_r R_eff λ (with rotation)", range="≥ 0"),
+    K("twisting_friction", 0.0, "number", "μ_tw, twisting resistance, up to μ_tw R_eff λ (with rotation)", range="≥ 0"),
 )
 NEARFIELD = (
     K("alpha1", 1e-7, "number", "α1 of the force α1 d^−β1 − α2 d^−β2 along the line of centres (attraction)", "force·length^β1", "≥ 0"),
@@ -102,6 +104,13 @@ SECTIONS: dict[str, tuple[str, tuple[Key, ...]]] = {
             ),
             K("order", 2, "number", "p, the order of the contraction in Φ_K", range="> 0"),
             K("gamma", 0.01, "number", "γ = δt / Δt, the contact time as a fraction of the step", range="(0, 1]"),
+            K(
+                "rotation",
+                False,
+                "bool",
+                "the spheres rotate: angular velocities, friction torques, rolling and twisting resistance "
+                "(false: the book's point masses)",
+            ),
         ),
     ),
     "domain": (
@@ -122,6 +131,8 @@ SECTIONS: dict[str, tuple[str, tuple[Key, ...]]] = {
             K("restitution", OPTIONAL, "number", "e against the walls", range="[0, 1]"),
             K("friction_static", OPTIONAL, "number", "μ_s against the walls", range="≥ 0"),
             K("friction_dynamic", OPTIONAL, "number", "μ_d against the walls", range="[0, friction_static]"),
+            K("rolling_friction", OPTIONAL, "number", "μ_r against the walls (with rotation)", range="≥ 0"),
+            K("twisting_friction", OPTIONAL, "number", "μ_tw against the walls (with rotation)", range="≥ 0"),
         ),
     ),
     "forces": ("External fields.", (K("gravity", [0.0, 0.0, 0.0], "vec3", "g; no [forces] means no gravity", "length/time²"),)),
@@ -152,12 +163,20 @@ _GROUP_COMMON = (
     K("density", OPTIONAL, "number", "give density or mass (or neither, with a material that has a density)", "mass/length³", "> 0"),
     K("mass", OPTIONAL, "number", "a number, or one per particle (explicit)", "mass", "> 0"),
     K("material", OPTIONAL, "name", "one of [[materials]] (default the first)"),
+    K(
+        "inertia_factor",
+        OPTIONAL,
+        "number",
+        "k of I = k m R² (default the material's, else 0.4: a solid sphere; 2/3 a thin shell)",
+        range="(0, 1]",
+    ),
 )
 _GENERATED = (
     K("count", REQUIRED, "integer", "how many spheres", range="> 0"),
     K("region", OPTIONAL, "table", "{ lower = [x, y, z], upper = [x, y, z] } inside the domain (default the domain)", "length"),
     K("velocity", [0.0, 0.0, 0.0], "vec3", "mean velocity", "length/time"),
     K("velocity_spread", 0.0, "number", "standard deviation of each Gaussian velocity component", "length/time", "≥ 0"),
+    K("angular_velocity", [0.0, 0.0, 0.0], "vec3", "initial spin of every sphere (with rotation)", "1/time"),
 )
 
 #: The arrays of tables: name → (doc, keys).
@@ -168,6 +187,7 @@ ARRAYS: dict[str, tuple[str, tuple[Key, ...]]] = {
         (
             K("name", REQUIRED, "name", "unique; no commas, quotes or line breaks"),
             K("density", OPTIONAL, "number", "used by its groups and sources that give no density or mass", "mass/length³", "> 0"),
+            K("inertia_factor", OPTIONAL, "number", "k of I = k m R² of its spheres (default 0.4, a solid sphere)", range="(0, 1]"),
         )
         + tuple(Key(k.name, OPTIONAL, k.kind, k.doc + " (default [contact]'s)", k.unit, k.range) for k in LAW),
     ),
@@ -189,6 +209,7 @@ ARRAYS: dict[str, tuple[str, tuple[Key, ...]]] = {
         (
             K("positions", REQUIRED, "points", "[[x, y, z], ...]", "length"),
             K("velocities", OPTIONAL, "points", "one per position (default zero)", "length/time"),
+            K("angular_velocities", OPTIONAL, "points", "one per position (default zero; with rotation)", "1/time"),
         )
         + _GROUP_COMMON,
     ),

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import _core, assemble
-from .records import FIELDS, FINAL_COLUMNS, LEDGER, SERIES_COLUMNS, Interrupted, digest, format_summary, write_summary
+from .records import FIELDS, FINAL_COLUMNS, LEDGER, SERIES_COLUMNS, Interrupted, digest, format_summary, series_columns, write_summary
 from .scenario import Scenario, radius_range
 
 __all__ = ["Simulation", "SimulationError", "SERIES_COLUMNS", "FINAL_COLUMNS", "Interrupted", "format_summary", "write_summary"]
@@ -65,13 +65,18 @@ class Simulation:
                         "mass": g.get("mass"),
                         "density": float(g.get("density", 0.0)),
                         "material": assemble.material_index(scenario, g),
+                        "angular_velocity": g["angular_velocity"],
+                        "inertia_factor": float(g.get("inertia_factor", 0.4)),
                     }
                     for gi, g in enumerate(groups)
                 ]
                 self._sim = _core.Simulation.generated(specs, d["run"]["seed"], **setup)
             else:
                 pos, vel, rad, mass = assemble.particles(scenario)
-                self._sim = _core.Simulation(pos, vel, rad, mass, assemble.particle_materials(scenario), **setup)
+                w, k = assemble.spins(scenario) if d["integrator"]["rotation"] else (None, None)
+                self._sim = _core.Simulation(
+                    pos, vel, rad, mass, assemble.particle_materials(scenario), **setup, angular_velocity=w, inertia_factor=k
+                )
         except ValueError as e:
             from .scenario import ScenarioError
 
@@ -131,7 +136,17 @@ class Simulation:
 
     def output_fields(self) -> dict[str, np.ndarray]:
         """Every per-particle field the core marks as an output, by name (copies)."""
-        return {f["name"]: self._sim.field(f["name"]) for f in FIELDS if f["output"]}
+        return {f["name"]: self._sim.field(f["name"]) for f in FIELDS if f["output"] and (self.rotation or not f["rotation"])}
+
+    @property
+    def rotation(self) -> bool:
+        """Whether the spheres rotate (``[integrator] rotation``)."""
+        return self._sim.rotation
+
+    def series_columns(self) -> tuple[str, ...]:
+        """The series.csv columns of this run (:data:`SERIES_COLUMNS`, then with rotation
+        ``rotational_energy`` and ``dissipated_rolling``)."""
+        return series_columns(self.rotation)
 
     def contacts(self) -> dict[str, np.ndarray]:
         """The contacts that carried an impulse in the last step: ``i`` ``[k]`` (indices),
@@ -154,10 +169,11 @@ class Simulation:
         (uint32), the wall of each triangle ``[m]``."""
         return self._sim.wall_surfaces()
 
-    def add_particles(self, position, velocity, radius, mass, material) -> None:
+    def add_particles(self, position, velocity, radius, mass, material, angular_velocity=None, inertia_factor=None) -> None:
         """Appends particles (a pour): ``position``, ``velocity`` ``[k, 3]`` [m, m/s], ``radius``
-        [m], ``mass`` [kg] ``[k]``, ``material`` ``[k]`` (uint16). They must not overlap anything
-        (the caller places them); a bad value raises ValueError."""
+        [m], ``mass`` [kg] ``[k]``, ``material`` ``[k]`` (uint16); with rotation optionally
+        ``angular_velocity`` ``[k, 3]`` [rad/s] and ``inertia_factor`` ``[k]`` (default 0, 0.4).
+        They must not overlap anything (the caller places them); a bad value raises ValueError."""
         import numpy as np
 
         self._sim.add_particles(
@@ -166,6 +182,8 @@ class Simulation:
             np.ascontiguousarray(radius, dtype=float),
             np.ascontiguousarray(mass, dtype=float),
             np.ascontiguousarray(material, dtype=np.uint16),
+            None if angular_velocity is None else np.ascontiguousarray(angular_velocity, dtype=float).reshape(-1, 3),
+            None if inertia_factor is None else np.ascontiguousarray(inertia_factor, dtype=float),
         )
         self.n = self._sim.n
 
@@ -255,10 +273,14 @@ class Simulation:
             "energy": {
                 "initial": initial,
                 "added": last["added_energy"],
-                "final": last["kinetic_energy"] + last["potential_energy"],
+                "final": last["kinetic_energy"] + last["potential_energy"] + (last["rotational_energy"] if self.rotation else 0.0),
                 "dissipated": last["dissipated_energy"],
                 # each entry the contacts dissipate or supply, as the core's ledger lists them
-                **{e["summary"]: last[e["name"]] for e in LEDGER if e["summary"] and e["role"] in ("dissipated", "supplied")},
+                **{
+                    e["summary"]: last[e["name"]]
+                    for e in LEDGER
+                    if e["summary"] and e["name"] in last and e["role"] in ("dissipated", "supplied")
+                },
                 "imbalance": last["total_energy"] - e0,
             },
         }

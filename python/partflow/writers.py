@@ -13,13 +13,19 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .records import FIELDS, H5MD_OBSERVABLES, UNITS
+from .records import FIELDS, UNITS, h5md_observables
 
 #: The fields a frame holds as time series (``particles/all/<name>/{value, step, time}``):
 #: those the core declares as outputs that change with time; the other output fields are
-#: written once per particle (``radius``, ``mass``; ``material`` as H5MD's ``species``).
-VARYING = tuple(f["name"] for f in FIELDS if f["output"] and f["varies"])
-PER_PARTICLE = tuple(f["name"] for f in FIELDS if f["output"] and not f["varies"] and f["name"] not in ("id", "material"))
+#: written once per particle (``radius``, ``mass``; ``material`` as H5MD's ``species``); a
+#: run holds those of rotation (``angular_velocity``, ``inertia_factor``) only with it on.
+VARYING_ALL = tuple(f["name"] for f in FIELDS if f["output"] and f["varies"])
+PER_PARTICLE_ALL = tuple(f["name"] for f in FIELDS if f["output"] and not f["varies"] and f["name"] not in ("id", "material"))
+#: ... of a run without rotation.
+VARYING = tuple(f["name"] for f in FIELDS if f["output"] and f["varies"] and not f["rotation"])
+PER_PARTICLE = tuple(
+    f["name"] for f in FIELDS if f["output"] and not f["varies"] and not f["rotation"] and f["name"] not in ("id", "material")
+)
 #: Every field's unit, from its declaration.
 FIELD_UNITS = {f["name"]: f["unit"] for f in FIELDS}
 #: The units H5MD's attributes take, in UDUNITS form.
@@ -49,9 +55,15 @@ class H5MDWriter:
         contacts: bool = False,
     ):
         """``fields``: the particles' output fields by name (at least ``radius`` and the
-        per-particle ones; ``material`` optional). ``contacts``: keep a ``contacts`` group
+        per-particle ones; ``material`` optional; ``angular_velocity`` with rotation, which
+        also adds its observables). ``contacts``: keep a ``contacts`` group
         (:func:`h5_contacts_open`)."""
         import h5py
+
+        self.observables = h5md_observables("angular_velocity" in fields)
+        varying = tuple(x for x in VARYING_ALL if x in fields)
+        per_particle = tuple(x for x in PER_PARTICLE_ALL if x in fields)
+        observables = self.observables
 
         self.path = Path(path)
         self.edges = np.subtract(domain["upper"], domain["lower"]).astype(float)
@@ -85,13 +97,13 @@ class H5MDWriter:
             k = len(fields["radius"])
             n = max(n_max or 0, k)
             width = {f["name"]: f["width"] for f in FIELDS}
-            for name in VARYING:
+            for name in varying:
                 w = width[name]
                 g = a.create_group(name)
                 g.create_dataset("value", shape=(0, n, w), maxshape=(None, n, w), dtype="f8", chunks=(1, n, w))
                 g.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
                 g.create_dataset("time", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
-            for name in PER_PARTICLE:
+            for name in per_particle:
                 full = np.full(n, np.nan)
                 full[:k] = fields[name]
                 a.create_dataset(name, data=full)
@@ -99,7 +111,7 @@ class H5MDWriter:
             species[:k] = fields["material"] if fields.get("material") is not None else np.zeros(k)
             a.create_dataset("species", data=species)
             a["species"].attrs["names"] = np.array([x.encode() for x in names], dtype=h5py.string_dtype())
-            for name in H5MD_OBSERVABLES:
+            for name in observables:
                 g = f.create_group(f"observables/{name}")
                 g.create_dataset("value", shape=(0,), maxshape=(None,), dtype="f8", chunks=(256,))
                 g.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(256,))
@@ -108,15 +120,15 @@ class H5MDWriter:
                 # every unit from the core's declarations of the fields and columns
                 unit = lambda u: _UDUNITS.get(u, u)
                 for path, u in (
-                    *((f"particles/all/{name}/value", FIELD_UNITS[name]) for name in VARYING),
-                    *((f"particles/all/{name}/time", "s") for name in VARYING),
+                    *((f"particles/all/{name}/value", FIELD_UNITS[name]) for name in varying),
+                    *((f"particles/all/{name}/time", "s") for name in varying),
                     ("particles/all/box/edges/value", "m"),
                     ("particles/all/box/edges/time", "s"),
                     ("particles/all/box/offset", "m"),
-                    *((f"particles/all/{name}", FIELD_UNITS[name]) for name in PER_PARTICLE),
+                    *((f"particles/all/{name}", FIELD_UNITS[name]) for name in per_particle),
                 ):
                     f[path].attrs["unit"] = unit(u)
-                for name in H5MD_OBSERVABLES:
+                for name in observables:
                     if UNITS[name]:
                         f[f"observables/{name}/value"].attrs["unit"] = unit(UNITS[name])
                     f[f"observables/{name}/time"].attrs["unit"] = "s"
@@ -159,15 +171,16 @@ class H5MDWriter:
             full[ids] = x
             return full
 
-        for name in VARYING:
-            if name in a:  # (a file of an older partflow, resumed, lacks a newer field)
+        for name in VARYING_ALL:
+            if name in a and name in fields:  # (a file of an older partflow, resumed, lacks a newer field)
                 self._append(f"particles/all/{name}", step, time, rows(fields[name]))
         if self._box_in_time():
             self._append("particles/all/box/edges", step, time, self.edges)
         if k and np.isnan(a["radius"][ids[-1]]):
             new = np.isnan(a["radius"][:][ids])
-            for name in PER_PARTICLE:
-                a[name][ids[new]] = np.asarray(fields[name])[new]
+            for name in PER_PARTICLE_ALL:
+                if name in a and name in fields:
+                    a[name][ids[new]] = np.asarray(fields[name])[new]
             if fields.get("material") is not None and "species" in a:
                 a["species"][ids[new]] = np.asarray(fields["material"])[new]
         self.f.flush()
@@ -179,7 +192,7 @@ class H5MDWriter:
         return isinstance(self.f["particles/all/box/edges"], h5py.Group)
 
     def record(self, step: int, r: dict):
-        for name in H5MD_OBSERVABLES:
+        for name in h5md_observables(True):
             if f"observables/{name}" not in self.f:
                 continue  # (a file of an older partflow, resumed)
             self._append(f"observables/{name}", step, r["time"], float(r[name]))
@@ -187,8 +200,8 @@ class H5MDWriter:
 
     def truncate_after(self, t: float):
         groups = [
-            *[self.f[f"particles/all/{n}"] for n in VARYING if f"particles/all/{n}" in self.f],
-            *[self.f[f"observables/{n}"] for n in H5MD_OBSERVABLES if f"observables/{n}" in self.f],
+            *[self.f[f"particles/all/{n}"] for n in VARYING_ALL if f"particles/all/{n}" in self.f],
+            *[self.f[f"observables/{n}"] for n in h5md_observables(True) if f"observables/{n}" in self.f],
         ]
         if self._box_in_time():
             groups.append(self.f["particles/all/box/edges"])
@@ -298,7 +311,7 @@ class VTKWriter(_Series):
         name = f"vtk/particles_{k:06d}"
         data = {}
         for f in FIELDS:
-            if f["output"] and f["name"] not in ("id", "position"):
+            if f["output"] and f["name"] in fields and f["name"] not in ("id", "position"):
                 dtype = np.int32 if f["kind"] in ("u16", "u64") else float
                 data[f["name"]] = np.ascontiguousarray(fields[f["name"]], dtype=dtype)
                 if f["name"] == "velocity":

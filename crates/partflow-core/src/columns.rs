@@ -18,6 +18,8 @@ pub struct Record {
     pub iterations: u32,
     /// Kinetic, bulk, relative energies, temperature, momentum.
     pub obs: Observables,
+    /// Σ ½ I |ω|² (0 without rotation) [J].
+    pub rotational_energy: f64,
     /// Gravity + near-field potential energy (gravity relative to z-free origin: −Σ m g·r) [J].
     pub potential_energy: f64,
     /// Near-field part of `potential_energy` [J].
@@ -41,9 +43,9 @@ impl Record {
     pub fn dissipated(&self) -> f64 {
         self.ledger.dissipated()
     }
-    /// Kinetic + potential + dissipated [J].
+    /// Kinetic (translational + rotational) + potential + dissipated [J].
     pub fn total(&self) -> f64 {
-        self.obs.kinetic_energy + self.potential_energy + self.dissipated()
+        self.obs.kinetic_energy + self.rotational_energy + self.potential_energy + self.dissipated()
     }
 }
 
@@ -74,6 +76,8 @@ pub struct Column {
     pub meaning: &'static str,
     /// Whether trajectory.h5 keeps it as an observable.
     pub h5md: bool,
+    /// Whether the column exists only while the spheres rotate.
+    pub rotation: bool,
     source: Source,
 }
 
@@ -92,13 +96,19 @@ impl Column {
 }
 
 const fn col(name: &'static str, unit: &'static str, h5md: bool, meaning: &'static str, get: fn(&Record) -> Value) -> Column {
-    Column { name, unit, meaning, h5md, source: Source::Get(get) }
+    Column { name, unit, meaning, h5md, rotation: false, source: Source::Get(get) }
 }
 
 const fn entry(e: Entry, h5md: bool) -> Column {
     let s = &ENTRIES[e as usize];
-    Column { name: s.name, unit: "J", meaning: s.meaning, h5md, source: Source::Entry(e) }
+    Column { name: s.name, unit: "J", meaning: s.meaning, h5md, rotation: s.rotation, source: Source::Entry(e) }
 }
+
+/// Columns after the contract's, before the ledger entries not placed among them.
+const EXTRA: &[Column] = &[Column {
+    rotation: true,
+    ..col("rotational_energy", "J", true, "rotational kinetic energy, Σ I ω²/2 (with rotation on)", |r| Value::F(r.rotational_energy))
+}];
 
 /// The columns in their contract order (series.csv's first 23).
 const BASE: &[Column] = &[
@@ -129,16 +139,20 @@ const BASE: &[Column] = &[
     col("discharged_energy", "J", false, "kinetic + gravitational energy they carried out", |r| Value::F(r.discharged_energy)),
 ];
 
-/// Every recorded column, in series.csv's order: the contract's columns, then each ledger
-/// entry not among them (a potential's change excepted: it is inside `potential_energy`).
-pub fn series_columns() -> Vec<Column> {
+/// Every column a run that rotates or not (`rotation`) records, in series.csv's order: the
+/// contract's columns, the later ones, then each ledger entry not among them (a potential's
+/// change excepted: it is inside `potential_energy`). A column of rotation is left out of a
+/// run without it.
+pub fn series_columns(rotation: bool) -> Vec<Column> {
     let mut cols = BASE.to_vec();
+    cols.extend_from_slice(EXTRA);
     for &e in Entry::ALL {
         let spec = &ENTRIES[e as usize];
         if spec.role != Role::Potential && !cols.iter().any(|c| c.name == spec.name) {
             cols.push(entry(e, true));
         }
     }
+    cols.retain(|c| rotation || !c.rotation);
     cols
 }
 
@@ -148,7 +162,7 @@ mod tests {
 
     #[test]
     fn the_contract_columns_keep_their_order_and_every_entry_is_a_column() {
-        let names: Vec<&str> = series_columns().iter().map(|c| c.name).collect();
+        let names: Vec<&str> = series_columns(true).iter().map(|c| c.name).collect();
         assert_eq!(names[..5], ["time", "dt", "iterations", "kinetic_energy", "bulk_kinetic_energy"]);
         assert_eq!(names[13..16], ["dissipated_impact", "dissipated_friction", "correction_energy"]);
         assert_eq!(names[22], "discharged_energy");
@@ -158,7 +172,9 @@ mod tests {
         let mut r = Record::default();
         r.ledger[Entry::Friction] = 2.5;
         r.contacts = 7;
-        let c = series_columns();
+        let c = series_columns(false);
+        assert!(c.iter().all(|c| !c.rotation) && c.len() == 23);
+        assert_eq!(names[23..], ["rotational_energy", "dissipated_rolling"]);
         let get = |n: &str| c.iter().find(|c| c.name == n).unwrap().value(&r);
         assert_eq!(get("dissipated_friction"), Value::F(2.5));
         assert_eq!(get("contacts"), Value::I(7));

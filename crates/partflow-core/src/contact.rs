@@ -29,7 +29,7 @@
 use crate::domain::Domain;
 use crate::law::ContactLaw;
 use crate::state::State;
-use crate::{add, dot, norm, scale, sub, Vec3};
+use crate::{add, cross, dot, norm, scale, sub, Vec3};
 
 /// Partner index of a wall contact: `WALL + feature`, features 0..6 the box faces
 /// (`face = 2 axis + side`, side 0 lower, 1 upper), then those of the walls
@@ -81,6 +81,27 @@ pub struct Contact {
     /// Velocity of the wall's material at the contact point (zero for a pair and for the box
     /// faces) [length/time]: the relative velocity is v_i − vw.
     pub vw: Vec3,
+    /// ρ_i, ρ_j: the lever arms r_i = ρ_i n and r_j = −ρ_j n from the centres to the contact
+    /// point (ρ_j = 0 for a wall) [m]. Read only when the spheres rotate.
+    pub rho: [f64; 2],
+    /// Tangential effective mass m_t, 1/m_t = 1/m_eff + ρ_i²/I_i + ρ_j²/I_j (m_eff without
+    /// rotation) [kg].
+    pub m_t: f64,
+    /// R_eff = R_i R_j / (R_i + R_j) (R_i against a wall) [m]: the lever of the rolling and
+    /// twisting bounds.
+    pub r_eff: f64,
+    /// Resisting angular impulse (rolling + twisting) on i, its opposite on j [N m s].
+    pub mr: Vec3,
+}
+
+/// What a contact's update sees of the rotation of its ends: ω_i − ω_j at the end of the step
+/// with the current impulses [rad/s], and 1/I_i, 1/I_j (0 for a wall) [1/(kg m²)].
+#[derive(Debug, Clone, Copy)]
+pub struct Spin {
+    /// ω_i − ω_j (ω_i against a wall).
+    pub dw: Vec3,
+    /// 1/I of each end.
+    pub inv_i: [f64; 2],
 }
 
 impl Contact {
@@ -94,6 +115,24 @@ impl Contact {
     #[inline]
     pub fn impulse(&self) -> Vec3 {
         [self.ft[0] - self.lambda * self.n[0], self.ft[1] - self.lambda * self.n[1], self.ft[2] - self.lambda * self.n[2]]
+    }
+
+    /// Angular impulses on i and on j [N m s]: r × P of the friction impulse at the contact
+    /// point (ρ n × f_t on both: r_i = ρ_i n carries P, r_j = −ρ_j n carries −P) and the
+    /// resisting impulse (+ on i, − on j), so that the pair's angular momentum about any point
+    /// is kept (x_i + r_i = x_j + r_j).
+    #[inline]
+    pub fn angular(&self) -> [Vec3; 2] {
+        let t = cross(self.n, self.ft);
+        [add(scale(t, self.rho[0]), self.mr), sub(scale(t, self.rho[1]), self.mr)]
+    }
+
+    /// The contact-point velocity of the rotation, (ρ_i ω_i + ρ_j ω_j) × n, from the ends'
+    /// angular velocities (ω_j zero for a wall).
+    #[inline(always)]
+    pub fn spin_velocity(&self, wi: Vec3, wj: Vec3) -> Vec3 {
+        let w = add(scale(wi, self.rho[0]), scale(wj, self.rho[1]));
+        cross(w, self.n)
     }
 
     /// Does the gap close within the step under smooth forces alone (`dv_free`: v_i − v_j at
@@ -131,12 +170,34 @@ impl Contact {
     /// (the floor under a stack) do count for the resting test: a rebound that they push back
     /// within the step cannot leave the contact.
     #[inline]
-    pub fn update(&mut self, dv: Vec3, dv_rest: impl FnOnce() -> Vec3, t: &Target, after_stick: [f64; 2], law: &ContactLaw, omega: f64) {
+    #[allow(clippy::too_many_arguments)]
+    pub fn update(
+        &mut self,
+        dv: Vec3,
+        dv_rest: impl FnOnce() -> Vec3,
+        t: &Target,
+        after_stick: [f64; 2],
+        law: &ContactLaw,
+        omega: f64,
+        spin: Option<Spin>,
+    ) {
+        let n = self.n;
         let p_old = self.impulse();
-        let own = scale(p_old, t.inv_m_eff);
+        // this contact's own share of the relative velocity at the contact point (and, when
+        // the spheres rotate, of their relative angular velocity): K · (its impulses)
+        let (own, dw_wo, coupling) = match spin {
+            None => (scale(p_old, t.inv_m_eff), [0.0; 3], [0.0; 2]),
+            Some(sp) => {
+                let [ai, aj] = sp.inv_i;
+                let b = ai + aj;
+                let c = self.rho[0] * ai - self.rho[1] * aj;
+                let own = add(sub(scale(self.ft, 1.0 / self.m_t), scale(n, self.lambda * t.inv_m_eff)), scale(cross(n, self.mr), -c));
+                let own_w = add(scale(cross(n, self.ft), c), scale(self.mr, b));
+                (own, sub(sp.dw, own_w), [b, c])
+            }
+        };
         // relative end velocity without this contact's own impulse
         let dv_wo = sub(dv, own);
-        let n = self.n;
         let w_wo = dot(dv_wo, n);
         if !self.frozen {
             let dv_rest = dv_rest();
@@ -148,16 +209,62 @@ impl Contact {
         let lam_j = (self.m_eff * (w_wo - w_target)).max(0.0);
         let lam = self.lambda + omega * (lam_j - self.lambda);
         let mut ft_j = [0.0; 3];
+        let [b, c] = coupling;
+        let res = &law.resistance;
+        let resist = spin.is_some() && res.acts() && b > 0.0;
+        // the rolling (tangential) and twisting (normal) parts of ω_i − ω_j without this
+        // contact's own impulses
+        let (roll_wo, twist_wo) = if resist {
+            let wn = dot(dw_wo, n);
+            (sub(dw_wo, scale(n, wn)), scale(n, wn))
+        } else {
+            ([0.0; 3], [0.0; 3])
+        };
+        let roll_bound = res.rolling * self.r_eff * lam;
+        // the resisting impulse that stops the rolling given the friction impulse f
+        let roll_of = |f: Vec3| crate::law::Resistance::limit(scale(add(roll_wo, scale(cross(n, f), c)), -1.0 / b), roll_bound);
+        let mut mr_j = [0.0; 3];
         if law.friction.acts(lam) {
             let u_wo = sub(dv_wo, scale(n, w_wo));
             // smooth forces keep acting on the tangential motion after the sticking instant
             let u_target = scale(t.du_free, after_stick[self.resting as usize]);
-            let js = scale(sub(u_wo, u_target), self.m_eff);
-            ft_j = law.friction.impulse(js, lam, &mut self.slipping);
+            let slip = sub(u_wo, u_target);
+            if resist && res.rolling > 0.0 {
+                // both stick: f_t and the rolling impulse M solve u + f/m_t − c n×M = u_target,
+                // ρ + c n×f + B M = 0 together (the pair rolls on as one body)
+                let mut slipping = self.slipping;
+                let js = scale(add(slip, scale(cross(n, roll_wo), c / b)), 1.0 / (1.0 / self.m_t - c * c / b));
+                ft_j = law.friction.impulse(js, lam, &mut slipping);
+                let stuck = scale(add(roll_wo, scale(cross(n, ft_j), c)), -1.0 / b);
+                if norm(stuck) <= roll_bound {
+                    self.slipping = slipping;
+                    mr_j = stuck;
+                } else {
+                    // the rolling slides at its bound: friction for that impulse, then the
+                    // impulse for that friction
+                    let m_b = crate::law::Resistance::limit(stuck, roll_bound);
+                    let js = scale(sub(slip, scale(cross(n, m_b), c)), self.m_t);
+                    ft_j = law.friction.impulse(js, lam, &mut self.slipping);
+                    mr_j = roll_of(ft_j);
+                }
+            } else {
+                let js = scale(slip, self.m_t);
+                ft_j = law.friction.impulse(js, lam, &mut self.slipping);
+            }
+        } else if resist {
+            mr_j = roll_of([0.0; 3]);
+        }
+        if resist && res.twisting > 0.0 {
+            mr_j = add(mr_j, crate::law::Resistance::limit(scale(twist_wo, -1.0 / b), res.twisting * self.r_eff * lam));
         }
         self.lambda = lam;
         for k in 0..3 {
             self.ft[k] += omega * (ft_j[k] - self.ft[k]);
+        }
+        if spin.is_some() {
+            for k in 0..3 {
+                self.mr[k] += omega * (mr_j[k] - self.mr[k]);
+            }
         }
     }
 }
@@ -201,23 +308,32 @@ pub struct End {
     pub radius: f64,
     /// Mass [kg] (∞ for a wall).
     pub mass: f64,
+    /// 1/I, the inverse moment of inertia [1/(kg m²)] (0 for a wall, and when the spheres do
+    /// not rotate).
+    pub inv_inertia: f64,
     /// From the end's centre to the contact point [m] (zero for a wall).
     pub lever: Vec3,
-    /// The end's velocity at the contact point [m/s] (for a wall, its material's there).
+    /// The end's velocity at the contact point [m/s]: v + ω × lever (for a wall, its
+    /// material's there).
     pub velocity: Vec3,
 }
 
 impl End {
     /// Particle `i` of `st` with lever arm `lever`: its velocity at the contact point is its
-    /// centre's (the spheres do not rotate).
+    /// centre's, plus ω × lever when the spheres rotate.
     #[inline(always)]
     pub fn particle(st: &State, i: usize, lever: Vec3) -> End {
-        End { id: i as u32, radius: st.radius[i], mass: st.mass[i], lever, velocity: st.velocity[i] }
+        let (velocity, inv_inertia) = if st.angular_velocity.is_empty() {
+            (st.velocity[i], 0.0)
+        } else {
+            (add(st.velocity[i], cross(st.angular_velocity[i], lever)), 1.0 / st.inertia(i))
+        };
+        End { id: i as u32, radius: st.radius[i], mass: st.mass[i], inv_inertia, lever, velocity }
     }
     /// Wall feature `feature` whose material moves at `velocity` at the contact point.
     #[inline(always)]
     pub fn wall(feature: u32, velocity: Vec3) -> End {
-        End { id: WALL + feature, radius: f64::INFINITY, mass: f64::INFINITY, lever: [0.0; 3], velocity }
+        End { id: WALL + feature, radius: f64::INFINITY, mass: f64::INFINITY, inv_inertia: 0.0, lever: [0.0; 3], velocity }
     }
     /// Whether the end is a wall.
     #[inline(always)]
@@ -273,24 +389,40 @@ impl<'a> Context<'a> {
         Context { a: End::particle(st, i, li), b: End::particle(st, j, lj), n, gap, point: add(st.position[i], li), law, state: st }
     }
     /// Particle `i` of `st` against wall feature `feature` at gap `gap`, normal `n`, the wall's
-    /// material moving at `vw` at the contact point.
+    /// material moving at `vw` at the contact point (on the wall). The sphere's lever arm is
+    /// R n, to the material point of its surface that meets the wall: a wall takes any angular
+    /// impulse, so nothing asks for the pair's common point, and an impact that starts apart
+    /// turns the sphere as rigid-body impulse theory says.
     #[inline(always)]
     pub fn wall(st: &'a State, (i, feature, law): (usize, u32, u32), n: Vec3, gap: f64, vw: Vec3) -> Self {
-        let lever = scale(n, st.radius[i] + gap);
-        Context { a: End::particle(st, i, lever), b: End::wall(feature, vw), n, gap, point: add(st.position[i], lever), law, state: st }
+        let (r, rad) = (st.position[i], st.radius[i]);
+        Context {
+            a: End::particle(st, i, scale(n, rad)),
+            b: End::wall(feature, vw),
+            n,
+            gap,
+            point: add(r, scale(n, rad + gap)),
+            law,
+            state: st,
+        }
     }
 }
 
 impl Contact {
     /// The candidate contact `ctx` describes, for a step of `dt`: its relative velocity is the
     /// ends' velocities at the contact point, its reduced mass m_a m_b / (m_a + m_b) (m_a
-    /// against a wall), and its overlap correction scales with the smaller radius.
+    /// against a wall), its tangential effective mass with the ends' rotation, and its overlap
+    /// correction scales with the smaller radius.
     #[inline(always)]
     pub fn new(ctx: &Context<'_>, dt: f64) -> Contact {
         let (a, b) = (&ctx.a, &ctx.b);
         let m_eff = if b.is_wall() { a.mass } else { a.mass * b.mass / (a.mass + b.mass) };
         let dv0 = sub(a.velocity, b.velocity);
         let over = -ctx.gap - SLOP * a.radius.min(b.radius);
+        let rho = [norm(a.lever), norm(b.lever)];
+        let rotates = a.inv_inertia > 0.0;
+        let m_t = if rotates { 1.0 / (1.0 / m_eff + rho[0] * rho[0] * a.inv_inertia + rho[1] * rho[1] * b.inv_inertia) } else { m_eff };
+        let r_eff = if b.is_wall() { a.radius } else { a.radius * b.radius / (a.radius + b.radius) };
         Contact {
             i: a.id,
             j: b.id,
@@ -302,6 +434,9 @@ impl Contact {
             dv0,
             m_eff,
             vw: if b.is_wall() { b.velocity } else { [0.0; 3] },
+            rho,
+            m_t,
+            r_eff,
             ..Default::default()
         }
     }
@@ -350,6 +485,7 @@ impl Contact {
     pub fn warm_start(&mut self, p: &Contact, ratio: f64) {
         self.lambda = p.lambda * ratio;
         self.ft = [p.ft[0] * ratio, p.ft[1] * ratio, p.ft[2] * ratio];
+        self.mr = scale(p.mr, ratio);
         self.active = true;
         self.resting = true;
     }

@@ -1,9 +1,9 @@
 //! The contact law of a pair, composed of sub-models as LAMMPS's `granular` pair style
 //! composes normal, damping, tangential, rolling and heat models: a [`NormalLaw`] (what end
-//! velocity an impact aims at) and a [`FrictionLaw`] (how much tangential impulse the normal
-//! impulse allows). [`crate::contact::Contact::update`] is the one place that calls them; a
-//! new sub-model (rolling resistance, heat from dissipation) is one more field here and one
-//! more call there. Dispatch is static (enums), so the solver's inner loop still inlines.
+//! velocity an impact aims at), a [`FrictionLaw`] (how much tangential impulse the normal
+//! impulse allows) and a [`Resistance`] (rolling and twisting, for rotating spheres).
+//! [`crate::contact::Contact::update`] is the one place that calls them; a new sub-model
+//! (heat from dissipation) is one more field here and one more call there. Dispatch is static (enums), so the solver's inner loop still inlines.
 //!
 //! Laws are looked up per contact in a [`LawTable`]: one entry per ordered pair of materials
 //! and one per material against the walls (docs/model.md §3–5; the scenario layer resolves
@@ -103,6 +103,39 @@ impl FrictionLaw {
     }
 }
 
+/// The rolling and twisting sub-model (read only when the spheres rotate): a resisting
+/// angular impulse that stops the relative rolling (tangential part of ω_i − ω_j) and
+/// twisting (normal part) when it can within μ_r R_eff λ and μ_tw R_eff λ, else acts at
+/// the bound (the constant-torque model of Ai et al. 2011 as an impulse with stick: no creep
+/// and no oscillation at rest).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Resistance {
+    /// μ_r ≥ 0.
+    pub rolling: f64,
+    /// μ_tw ≥ 0.
+    pub twisting: f64,
+}
+
+impl Resistance {
+    /// Whether the sub-model can give an angular impulse.
+    #[inline]
+    pub fn acts(&self) -> bool {
+        self.rolling > 0.0 || self.twisting > 0.0
+    }
+
+    /// The angular impulse that stops `stick` (the one that gives a common angular velocity)
+    /// within `bound` (μ R_eff λ), else `bound` along it.
+    #[inline]
+    pub fn limit(stick: Vec3, bound: f64) -> Vec3 {
+        let s = crate::norm(stick);
+        if s <= bound {
+            stick
+        } else {
+            scale(stick, bound / s)
+        }
+    }
+}
+
 /// The law of one pair of materials (or of a material against the walls).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ContactLaw {
@@ -110,6 +143,8 @@ pub struct ContactLaw {
     pub normal: NormalLaw,
     /// Tangential sub-model.
     pub friction: FrictionLaw,
+    /// Rolling and twisting resistance (with rotation on).
+    pub resistance: Resistance,
 }
 
 impl From<&Material> for ContactLaw {
@@ -121,6 +156,7 @@ impl From<&Material> for ContactLaw {
             } else {
                 FrictionLaw::Frictionless
             },
+            resistance: Resistance { rolling: m.rolling_friction, twisting: m.twisting_friction },
         }
     }
 }

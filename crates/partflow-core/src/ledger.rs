@@ -37,10 +37,12 @@ pub struct EntrySpec {
     pub role: Role,
     /// What it is.
     pub meaning: &'static str,
+    /// Whether the entry exists only while the spheres rotate.
+    pub rotation: bool,
 }
 
 macro_rules! ledger_entries {
-    ($( $(#[doc = $doc:literal])* $var:ident => $name:literal, $summary:expr, $role:ident, $meaning:literal; )*) => {
+    ($( $(#[doc = $doc:literal])* $var:ident => $name:literal, $summary:expr, $role:ident, $meaning:literal $(, $rot:ident)?; )*) => {
         /// A ledger entry (index into [`Ledger`] and [`ENTRIES`]).
         #[derive(Debug, Clone, Copy, PartialEq, Eq)]
         #[repr(usize)]
@@ -50,7 +52,7 @@ macro_rules! ledger_entries {
 
         /// Every ledger entry, in [`Entry`] order.
         pub const ENTRIES: &[EntrySpec] = &[
-            $( EntrySpec { name: $name, summary: $summary, role: Role::$role, meaning: $meaning }, )*
+            $( EntrySpec { name: $name, summary: $summary, role: Role::$role, meaning: $meaning, rotation: false $(|| stringify!($rot).len() > 0)? }, )*
         ];
 
         impl Entry {
@@ -77,6 +79,9 @@ ledger_entries! {
     /// Work of the moving walls on the particles, Σ P·v_wall over their contacts' impulses P.
     WallWork => "wall_work", Some("wall_work"), External,
         "work of the moving walls on the particles";
+    /// Kinetic energy removed by rolling and twisting resistance, ≥ 0 (with rotation on).
+    Rolling => "dissipated_rolling", Some("dissipated_rolling"), Dissipated,
+        "kinetic energy removed by rolling and twisting resistance", rotation;
 }
 
 /// Number of ledger entries.
@@ -127,6 +132,10 @@ impl Ledger {
     fn sum_of(&self, sign: impl Fn(Role) -> Option<f64>) -> f64 {
         let mut acc: Option<f64> = None;
         for (spec, &v) in ENTRIES.iter().zip(&self.values) {
+            // (an entry of rotation in a run without it changes no bit of the sum)
+            if spec.rotation && v == 0.0 {
+                continue;
+            }
             if let Some(s) = sign(spec.role) {
                 acc = Some(match acc {
                     None => s * v,
@@ -139,7 +148,7 @@ impl Ledger {
     }
 
     /// Books one step's contact shares (as [`contact_energy`] orders them).
-    pub fn book_contacts(&mut self, shares: [f64; CONTACT_ENTRIES.len()]) {
+    pub fn book_contacts(&mut self, shares: [f64; NS]) {
         for (e, x) in CONTACT_ENTRIES.iter().zip(shares) {
             self[*e] += x;
         }
@@ -147,19 +156,26 @@ impl Ledger {
 }
 
 /// The entries a contact books, in the order of [`contact_energy`]'s shares.
-pub const CONTACT_ENTRIES: [Entry; 3] = [Entry::Impact, Entry::Correction, Entry::Friction];
+pub const CONTACT_ENTRIES: [Entry; 4] = [Entry::Impact, Entry::Correction, Entry::Friction, Entry::Rolling];
+
+/// Shares per contact ([`CONTACT_ENTRIES`]).
+const NS: usize = CONTACT_ENTRIES.len();
 
 /// What contact `c` did to the energy over its step, given the pair's relative end velocity
-/// `d1` (v_i − v_j, or v_i against a wall), one share per [`CONTACT_ENTRIES`] entry:
-/// `[impact, correction, friction]`. The work of an impulse is the impulse times the mean of
-/// the start and end velocities: impact λ (w0 + w1 + bias)/2 (the bias is the correction's own
-/// share, booked apart as λ bias/2), friction −f_t·(dv0 + d1)/2.
+/// at the contact point `d1` (v_i − v_j, or v_i against a wall; with rotation, of the
+/// material points at the contact) and, rotating, `dw` = the sum of its relative angular
+/// velocities ω_i − ω_j at the start and the end; one share per [`CONTACT_ENTRIES`] entry:
+/// `[impact, correction, friction, rolling]`. The work of an impulse is the impulse times the
+/// mean of the start and end velocities: impact λ (w0 + w1 + bias)/2 (the bias is the
+/// correction's own share, booked apart as λ bias/2), friction −f_t·(dv0 + d1)/2, rolling
+/// and twisting −M·dw/2.
 #[inline(always)]
-pub fn contact_energy(c: &Contact, d1: Vec3) -> [f64; 3] {
+pub fn contact_energy(c: &Contact, d1: Vec3, dw: Vec3) -> [f64; NS] {
     [
         if c.lambda > 0.0 { c.lambda * (c.w0 + dot(d1, c.n) + c.bias) * 0.5 } else { 0.0 },
         0.5 * c.lambda * c.bias,
         if c.ft != [0.0; 3] { -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, d1)) } else { 0.0 },
+        if c.mr != [0.0; 3] { -0.5 * dot(c.mr, dw) } else { 0.0 },
     ]
 }
 
@@ -171,32 +187,34 @@ const BLOCK: usize = 4096;
 /// block of 4096 in order, then over the blocks in order; so the result does not depend on
 /// how many candidates the step held, nor on the schedule that solved it. `cs` is sorted by
 /// its first particle, whose index in the state `first(c)` gives (the fast path solves on a
-/// compact copy of its particles); `d1(c)` is the pair's relative end velocity; `n` the
-/// particles.
+/// compact copy of its particles); `d1(c)` is the pair's relative end velocity at the contact
+/// point and the sum of its start and end relative angular velocities ([`contact_energy`]);
+/// `n` the particles.
 pub(crate) fn book_contacts(
     cs: &[Contact],
     n: usize,
     first: &(dyn Fn(&Contact) -> usize + Sync),
-    d1: &(dyn Fn(&Contact) -> Vec3 + Sync),
-) -> [f64; 3] {
+    d1: &(dyn Fn(&Contact) -> (Vec3, Vec3) + Sync),
+) -> [f64; NS] {
     let nb = n.div_ceil(BLOCK);
     // each block's range of contacts (sorted by first particle)
     let bounds: Vec<usize> = (0..=nb).map(|b| cs.partition_point(|c| first(c) < b * BLOCK)).collect();
-    let mut part = vec![[0.0; 3]; nb];
+    let mut part = vec![[0.0; NS]; nb];
     par::fill_heavy(&mut part, 1 + cs.len() / nb.max(1), |b| {
-        let mut s = [0.0; 3];
+        let mut s = [0.0; NS];
         let (mut k, end) = (bounds[b], bounds[b + 1]);
         while k < end {
             let i = first(&cs[k]);
-            let mut si = [0.0; 3];
+            let mut si = [0.0; NS];
             while k < end && first(&cs[k]) == i {
-                let x = contact_energy(&cs[k], d1(&cs[k]));
-                for q in 0..3 {
+                let (v, w) = d1(&cs[k]);
+                let x = contact_energy(&cs[k], v, w);
+                for q in 0..NS {
                     si[q] += x[q];
                 }
                 k += 1;
             }
-            for q in 0..3 {
+            for q in 0..NS {
                 s[q] += si[q];
             }
         }

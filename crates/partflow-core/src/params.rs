@@ -27,12 +27,25 @@ pub struct Material {
     pub friction_static: f64,
     /// μ_d ≤ μ_s, dynamic friction coefficient (default 0).
     pub friction_dynamic: f64,
+    /// μ_r ≥ 0, rolling resistance: the resisting angular impulse is at most μ_r R_eff λ
+    /// (default 0; read only with rotation on).
+    pub rolling_friction: f64,
+    /// μ_tw ≥ 0, twisting resistance, at most μ_tw R_eff λ (default 0; with rotation on).
+    pub twisting_friction: f64,
 }
 
 impl Material {
     /// A constant-e, frictionless law.
     pub fn elastic(e: f64) -> Self {
-        Material { restitution: e, restitution_velocity: f64::INFINITY, restitution_min: 0.0, friction_static: 0.0, friction_dynamic: 0.0 }
+        Material {
+            restitution: e,
+            restitution_velocity: f64::INFINITY,
+            restitution_min: 0.0,
+            friction_static: 0.0,
+            friction_dynamic: 0.0,
+            rolling_friction: 0.0,
+            twisting_friction: 0.0,
+        }
     }
 
     /// Checks ranges; `key` is the scenario table the values came from.
@@ -58,6 +71,11 @@ impl Material {
                 format!("{key}.friction_dynamic"),
                 format!("{} must lie in [0, friction_static = {}]", self.friction_dynamic, self.friction_static),
             ));
+        }
+        for (name, v) in [("rolling_friction", self.rolling_friction), ("twisting_friction", self.twisting_friction)] {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(Error::input(format!("{key}.{name}"), format!("{v} must be a finite number ≥ 0")));
+            }
         }
         Ok(())
     }
@@ -86,6 +104,9 @@ pub struct Integrator {
     pub order: f64,
     /// γ = δt / Δt, the contact time as a fraction of the step, in (0, 1] (default 0.01).
     pub gamma: f64,
+    /// Whether the spheres rotate (angular velocities, torques from friction, rolling and
+    /// twisting resistance; default false: the book's point masses).
+    pub rotation: bool,
 }
 
 impl Default for Integrator {
@@ -101,6 +122,7 @@ impl Default for Integrator {
             target_iterations: 10,
             order: 2.0,
             gamma: 0.01,
+            rotation: false,
         }
     }
 }

@@ -37,8 +37,8 @@ pub use crate::ledger::{Entry, Ledger};
 use crate::neighbor::{CellList, Neighbors};
 use crate::observables::observe;
 use crate::params::{Materials, Params, Scheme};
-use crate::solver::{pair_of, Solver};
-use crate::state::State;
+use crate::solver::Solver;
+use crate::state::{FieldSpec, State, FIELDS, ROTATION};
 use crate::walls::{Outlet, Wall, Walls, BOX_FEATURES};
 use crate::{add, cross, dot, norm, par, scale, sub, Vec3};
 use std::time::Instant;
@@ -270,6 +270,7 @@ impl Simulation {
         check_materials(&material, state.len(), materials.len())?;
         state.material = material;
         state.complete(0)?;
+        state.hold(ROTATION, params.integrator.rotation);
         check_materials(&state.material, state.len(), materials.len())?;
         let n = state.len();
         let next_id = state.id.iter().max().map_or(0, |&m| m + 1);
@@ -387,6 +388,18 @@ impl Simulation {
         &self.prev_contacts
     }
 
+    /// Whether the spheres rotate (`[integrator] rotation`).
+    pub fn rotates(&self) -> bool {
+        self.params.integrator.rotation
+    }
+
+    /// The per-particle fields this run holds, in declaration order (the fields of rotation
+    /// only while it is on).
+    pub fn fields(&self) -> impl Iterator<Item = &'static FieldSpec> {
+        let rotation = self.rotates();
+        FIELDS.iter().filter(move |f| f.held(rotation))
+    }
+
     /// Current observables, potential energies and ledger. Builds a neighbour list for the
     /// near-field energy when there is a near-field.
     pub fn record(&mut self) -> Record {
@@ -403,6 +416,12 @@ impl Simulation {
             dt: self.last.dt,
             iterations: self.last.iterations,
             obs,
+            rotational_energy: if self.rotates() {
+                let st = &self.state;
+                par::sum(st.len(), |i| st.rotational_energy(i))
+            } else {
+                0.0
+            },
             potential_energy: self.gravity_potential0 + self.ledger.potential_change() + nfe,
             nearfield_energy: nfe,
             ledger: self.ledger,
@@ -512,6 +531,10 @@ impl Simulation {
             self.added_potential -= m * dot(g, r);
             self.added_kinetic += 0.5 * m * dot(v, v);
             add.position[i] = self.domain.wrap(r);
+        }
+        add.hold(ROTATION, self.rotates());
+        for i in 0..add.len() {
+            self.added_kinetic += add.rotational_energy(i);
         }
         self.state.extend(&add);
         self.state_changed();

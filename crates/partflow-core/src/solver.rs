@@ -7,7 +7,7 @@
 //! pipeline passes the whole state, the explicit fast path a compact copy of only the
 //! particles that are in a contact this step. The results do not depend on the numbering:
 //! every sum runs over a particle's contacts in contact order.
-use crate::contact::{after_stick, Contact, Target};
+use crate::contact::{after_stick, Contact, Spin, Target};
 use crate::integrate::v_end;
 use crate::law::LawTable;
 use crate::par::{self, Shared};
@@ -93,6 +93,17 @@ pub(crate) struct Solver {
     pub imp: Vec<Vec3>,
     /// Σ of the resting contacts' impulses on each particle.
     pub imp_rest: Vec<Vec3>,
+    /// Whether the spheres rotate: then `w_free`, `inv_i` and `aimp` hold one entry per
+    /// particle (else they are empty).
+    pub rotation: bool,
+    /// Angular velocity at the end of the step without impulses (the start's: no smooth
+    /// force has a torque), per particle [rad/s].
+    pub w_free: Vec<Vec3>,
+    /// 1/I per particle [1/(kg m²)].
+    pub inv_i: Vec<f64>,
+    /// Σ of the contact angular impulses on each particle [N m s].
+    pub aimp: Vec<Vec3>,
+    sub_ang: Vec<Vec3>,
     /// Whether the last solve stopped at its sweep cap with impulses still changing.
     pub capped: bool,
     /// The free velocities of the last solve [length/time].
@@ -122,6 +133,17 @@ impl Solver {
         for b in [&mut self.v_free, &mut self.imp, &mut self.imp_rest] {
             b.resize(n, [0.0; 3]);
         }
+        let nr = if self.rotation { n } else { 0 };
+        for b in [&mut self.w_free, &mut self.aimp] {
+            b.resize(nr, [0.0; 3]);
+        }
+        self.inv_i.resize(nr, 0.0);
+    }
+
+    /// ω at the end of the step of particle `i` with the current angular impulse sums.
+    #[inline(always)]
+    pub fn w_end(&self, i: usize) -> Vec3 {
+        v_end(self.w_free[i], self.aimp[i], self.inv_i[i])
     }
 
     /// The contacts still changing when the last solve stopped at its cap (empty otherwise).
@@ -149,6 +171,7 @@ impl Solver {
             + self.queued.capacity()
             + 8 * self.inv_m.capacity()
             + 24 * self.v_last.capacity()
+            + 24 * self.sub_ang.capacity()
     }
 
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
@@ -159,6 +182,9 @@ impl Solver {
         par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |i| impulse_sums(cs, st, list, i));
         for i in 0..n {
             (self.imp[i], self.imp_rest[i]) = self.sub_imp[i];
+        }
+        if self.rotation {
+            par::fill_heavy(&mut self.aimp, SUM_WEIGHT, |i| angular_sums(cs, st, list, i));
         }
     }
 
@@ -296,6 +322,8 @@ impl Solver {
         }
         let (v_free, imp, imp_rest, inv_m) = (&self.v_free, &self.imp, &self.imp_rest, &self.inv_m);
         let (kc, dirty, stale) = (&self.kcount, &self.next_dirty, &self.stale);
+        let rot = self.rotation.then_some((&self.w_free[..], &self.inv_i[..]));
+        let aimp = &self.aimp;
         let after = after_stick(dt, law.gamma);
         self.targets.resize(self.contacts.len(), Target::default());
         let targets = Shared(self.targets.as_mut_ptr());
@@ -303,12 +331,18 @@ impl Solver {
             if c.active {
                 // SAFETY: one task per contact k, and k < contacts.len() = targets.len()
                 let t = unsafe { &mut *targets.at(k) };
-                *t = c.target(pair_of(c, &|i| v_free[i]), dt, law.gamma, &law.laws[c.law as usize]);
+                let mut free = pair_of(c, &|i| v_free[i]);
+                if let Some((w_free, _)) = rot {
+                    // (no smooth torque: the free angular velocity is the start's)
+                    free =
+                        crate::add(free, c.spin_velocity(w_free[c.i as usize], if c.is_wall() { [0.0; 3] } else { w_free[c.j as usize] }));
+                }
+                *t = c.target(free, dt, law.gamma, &law.laws[c.law as usize]);
                 let n = if c.is_wall() { kc[c.i as usize] } else { kc[c.i as usize].max(kc[c.j as usize]) };
                 if only_marked && n > 1 && !dirty[c.i as usize] && (c.is_wall() || !dirty[c.j as usize]) {
                     c.change = 0.0;
                 } else {
-                    update_one(c, t, inv_m, v_free, |i| imp[i], |i| imp_rest[i], 1.0 / n.max(1) as f64, after, law);
+                    update_one(c, t, (inv_m, v_free), |i| imp[i], |i| imp_rest[i], (rot, |i| aimp[i]), 1.0 / n.max(1) as f64, after, law);
                     mark_stale(stale, c);
                 }
             } else {
@@ -421,13 +455,15 @@ impl Solver {
     /// has not converged ([`SweepTol`]) marks its particles for the next sweep; returns
     /// whether any did.
     fn sweep_coupled(&mut self, dt: f64, tol: SweepTol, law: &Law) -> bool {
-        let (contacts, imp, imp_rest, next_dirty) = (
+        let (contacts, imp, imp_rest, next_dirty, aimp) = (
             Shared(self.contacts.as_mut_ptr()),
             Shared(self.imp.as_mut_ptr()),
             Shared(self.imp_rest.as_mut_ptr()),
             Shared(self.next_dirty.as_mut_ptr()),
+            Shared(self.aimp.as_mut_ptr()),
         );
         let (v_free, targets, inv_m, stale) = (&self.v_free, &self.targets, &self.inv_m, &self.stale);
+        let rot = self.rotation.then_some((&self.w_free[..], &self.inv_i[..]));
         let unfrozen = self.unfrozen;
         let after = after_stick(dt, law.gamma);
         let (nc, np) = (self.contacts.len(), self.imp.len());
@@ -440,8 +476,19 @@ impl Solver {
             let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
             debug_assert!(i < np && (wall || j < np));
             let (p_old, rest_old) = (c.impulse(), c.resting);
+            let a_old = if rot.is_some() { c.angular() } else { [[0.0; 3]; 2] };
             // (read element by element: other tasks write other particles' sums meanwhile)
-            update_one(c, &targets[k], inv_m, v_free, |p| unsafe { *imp.at(p) }, |p| unsafe { *imp_rest.at(p) }, 1.0, after, law);
+            update_one(
+                c,
+                &targets[k],
+                (inv_m, v_free),
+                |p| unsafe { *imp.at(p) },
+                |p| unsafe { *imp_rest.at(p) },
+                (rot, |p| unsafe { *aimp.at(p) }),
+                1.0,
+                after,
+                law,
+            );
             let (p_new, rest_new) = (c.impulse(), c.resting);
             mark_stale(stale, c);
             // (squared: |Δp| > rel |p| and |Δp| > vel m_eff)
@@ -468,6 +515,16 @@ impl Solver {
                 }
             };
             apply(&imp, sub(p_new, p_old));
+            if rot.is_some() {
+                // (the angular impulses of a pair point the same way on both: see `angular`)
+                let a_new = c.angular();
+                for (e, p) in [i, j].into_iter().enumerate().take(if wall { 1 } else { 2 }) {
+                    let s = unsafe { &mut *aimp.at(p) };
+                    for a in 0..3 {
+                        s[a] += a_new[e][a] - a_old[e][a];
+                    }
+                }
+            }
             // (only a contact whose resting is not frozen reads the resting sums; they are
             // summed exactly after the sweeps)
             if unfrozen {
@@ -583,6 +640,29 @@ impl Solver {
             self.imp[i as usize] = self.sub_imp[t].0;
             self.imp_rest[i as usize] = self.sub_imp[t].1;
         }
+        if self.rotation {
+            self.sub_ang.resize(stale.len(), [0.0; 3]);
+            par::fill_heavy(&mut self.sub_ang, SUM_WEIGHT, |t| angular_sums(cs, st, list, stale[t] as usize));
+            for (t, &i) in self.stale_list.iter().enumerate() {
+                self.aimp[i as usize] = self.sub_ang[t];
+            }
+        }
+    }
+}
+
+impl Solver {
+    /// What the ledger books contact `c` with ([`crate::ledger::contact_energy`]): its relative
+    /// end velocity at the contact point from the end velocities `v1` (with the rotation's
+    /// share when the spheres rotate), and the sum of its start and end ω_i − ω_j.
+    pub(crate) fn end_velocities(&self, c: &Contact, v1: &dyn Fn(usize) -> Vec3) -> (Vec3, Vec3) {
+        let d1 = pair_of(c, v1);
+        if !self.rotation {
+            return (d1, [0.0; 3]);
+        }
+        let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
+        let (wi, wj) = (self.w_end(i), if wall { [0.0; 3] } else { self.w_end(j) });
+        let (w0i, w0j) = (self.w_free[i], if wall { [0.0; 3] } else { self.w_free[j] });
+        (crate::add(d1, c.spin_velocity(wi, wj)), crate::add(sub(wi, wj), sub(w0i, w0j)))
     }
 }
 
@@ -645,18 +725,32 @@ fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3,
     (s, r)
 }
 
-/// The update of one active contact from the impulse sums `imp`/`imp_rest` of its particles
-/// (the previous sweep's in the Jacobi sweep, the current ones in Gauss–Seidel sweeps), with
-/// relaxation `omega`.
+/// Σ of the angular impulses on particle i ([`Contact::angular`]), in contact order.
+#[inline]
+fn angular_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> Vec3 {
+    let mut s = [0.0; 3];
+    for &e in &list[start[i] as usize..start[i + 1] as usize] {
+        let a = cs[(e >> 1) as usize].angular()[(e & 1) as usize];
+        s = [s[0] + a[0], s[1] + a[1], s[2] + a[2]];
+    }
+    s
+}
+
+/// The free angular velocities and inverse inertias of a rotating solve.
+type Rot<'a> = Option<(&'a [Vec3], &'a [f64])>;
+
+/// The update of one active contact from the impulse sums `imp`/`imp_rest` (and, rotating,
+/// the angular sums `rot.1`) of its particles (the previous sweep's in the Jacobi sweep, the
+/// current ones in Gauss–Seidel sweeps), with relaxation `omega`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn update_one(
+fn update_one<A: Fn(usize) -> Vec3>(
     c: &mut Contact,
     t: &Target,
-    inv_m: &[f64],
-    v_free: &[Vec3],
+    (inv_m, v_free): (&[f64], &[Vec3]),
     imp: impl Fn(usize) -> Vec3,
     imp_rest: impl Fn(usize) -> Vec3,
+    rot: (Rot<'_>, A),
     omega: f64,
     after_stick: [f64; 2],
     law: &Law,
@@ -665,7 +759,21 @@ fn update_one(
     let vrest = |i: usize| v_end(v_free[i], imp_rest(i), inv_m[i]);
     let pair = ends(c);
     let old = c.impulse();
-    c.update(pair(&vpre), || pair(&vrest), t, after_stick, &law.laws[c.law as usize], omega);
+    let mut dv = pair(&vpre);
+    let spin = rot.0.map(|(w_free, inv_i)| {
+        let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
+        let wi = v_end(w_free[i], (rot.1)(i), inv_i[i]);
+        let wj = if wall { [0.0; 3] } else { v_end(w_free[j], (rot.1)(j), inv_i[j]) };
+        dv = crate::add(dv, c.spin_velocity(wi, wj));
+        Spin { dw: sub(wi, wj), inv_i: [inv_i[i], if wall { 0.0 } else { inv_i[j] }] }
+    });
+    let mr_old = c.mr;
+    c.update(dv, || pair(&vrest), t, after_stick, &law.laws[c.law as usize], omega, spin);
     let d = sub(c.impulse(), old);
     c.change = dot(d, d);
+    if spin.is_some() && c.r_eff > 0.0 {
+        // (the resisting impulse's change as a force at the lever R_eff)
+        let dm = sub(c.mr, mr_old);
+        c.change += dot(dm, dm) / (c.r_eff * c.r_eff);
+    }
 }

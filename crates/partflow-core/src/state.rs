@@ -26,7 +26,7 @@ pub enum Kind {
 }
 
 /// What a particle gets for a field its creator does not give (an empty array).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Fill {
     /// The field must be given.
     Required,
@@ -34,6 +34,8 @@ pub enum Fill {
     Zero,
     /// The particle's persistent id, assigned as it joins the run.
     Id,
+    /// This value (every number of the element).
+    Value(f64),
 }
 
 /// A field is saved in checkpoints.
@@ -44,6 +46,9 @@ pub const OUTPUT: u8 = 2;
 pub const EXPORTED: u8 = 4;
 /// A field changes with time (H5MD writes it per frame; else once per particle).
 pub const VARIES: u8 = 8;
+/// A field exists only while the spheres rotate (`[integrator] rotation`): otherwise its
+/// array is empty, costs nothing, and no output, export or checkpoint lists it.
+pub const ROTATION: u8 = 16;
 
 /// The declaration of one per-particle field.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,7 +65,7 @@ pub struct FieldSpec {
     pub columns: &'static [&'static str],
     /// What a particle gets when the field is not given.
     pub fill: Fill,
-    /// [`SAVED`] | [`OUTPUT`] | [`EXPORTED`] | [`VARIES`].
+    /// [`SAVED`] | [`OUTPUT`] | [`EXPORTED`] | [`VARIES`] | [`ROTATION`].
     pub flags: u8,
     /// What the field is.
     pub doc: &'static str,
@@ -70,6 +75,10 @@ impl FieldSpec {
     /// Whether the field has all of `flags`.
     pub fn has(&self, flags: u8) -> bool {
         self.flags & flags == flags
+    }
+    /// Whether a run whose spheres rotate or not (`rotation`) holds the field.
+    pub fn held(&self, rotation: bool) -> bool {
+        rotation || !self.has(ROTATION)
     }
 }
 
@@ -110,6 +119,8 @@ pub trait Elem: Copy + Default + PartialEq + Send + Sync + std::fmt::Debug + 'st
     fn from_words(next: &mut dyn FnMut() -> Result<u64, Error>) -> Result<Self, Error>;
     /// The element for a new particle of persistent id `id` ([`Fill::Id`]).
     fn from_id(id: u64) -> Self;
+    /// The element whose every number is `x` ([`Fill::Value`]).
+    fn from_value(x: f64) -> Self;
     /// Whether every number is finite.
     fn finite(&self) -> bool;
     /// The array borrowed as a [`Col`].
@@ -127,6 +138,9 @@ impl Elem for f64 {
     }
     fn from_id(_: u64) -> Self {
         0.0
+    }
+    fn from_value(x: f64) -> Self {
+        x
     }
     fn finite(&self) -> bool {
         self.is_finite()
@@ -150,6 +164,9 @@ impl Elem for Vec3 {
     fn from_id(_: u64) -> Self {
         [0.0; 3]
     }
+    fn from_value(x: f64) -> Self {
+        [x; 3]
+    }
     fn finite(&self) -> bool {
         self.iter().all(|x| x.is_finite())
     }
@@ -171,6 +188,9 @@ impl Elem for u16 {
     fn from_id(_: u64) -> Self {
         0
     }
+    fn from_value(x: f64) -> Self {
+        x as u16
+    }
     fn finite(&self) -> bool {
         true
     }
@@ -190,6 +210,9 @@ impl Elem for u64 {
     }
     fn from_id(id: u64) -> Self {
         id
+    }
+    fn from_value(x: f64) -> Self {
+        x as u64
     }
     fn finite(&self) -> bool {
         true
@@ -214,7 +237,7 @@ fn compact_vec<T: Copy>(a: &mut Vec<T>, keep: &[bool]) {
 /// Declares the per-particle fields: the `State` struct, [`FIELDS`] and every operation that
 /// goes over all fields. Each entry: doc comment, `name: Type`, unit, columns, fill, flags.
 macro_rules! particle_fields {
-    ($( $(#[doc = $doc:literal])* $name:ident : $ty:ty, $unit:literal, [$($col:literal),*], $fill:ident, $flags:expr; )*) => {
+    ($( $(#[doc = $doc:literal])* $name:ident : $ty:ty, $unit:literal, [$($col:literal),*], $fill:expr, $flags:expr; )*) => {
         /// The particles: one array per declared field, each of length `n` (see [`FIELDS`]).
         #[derive(Debug, Clone, Default, PartialEq)]
         pub struct State {
@@ -230,7 +253,7 @@ macro_rules! particle_fields {
                 width: <$ty as Elem>::WIDTH,
                 unit: $unit,
                 columns: &[$($col),*],
-                fill: Fill::$fill,
+                fill: $fill,
                 flags: $flags,
                 doc: concat!($($doc),*),
             }, )*
@@ -253,6 +276,25 @@ macro_rules! particle_fields {
                 vec![$( self.$name.len() ),*]
             }
 
+            /// Gives the fields marked `flag` their [`Fill`] for every particle where they are
+            /// empty (`on`), or empties them (not `on`).
+            pub fn hold(&mut self, flag: u8, on: bool) {
+                let n = self.len();
+                $(
+                    if ($flags) & flag != 0 {
+                        if !on {
+                            self.$name = Vec::new();
+                        } else if self.$name.is_empty() {
+                            if let Fill::Value(x) = $fill {
+                                self.$name.resize(n, <$ty as Elem>::from_value(x));
+                            } else {
+                                self.$name.resize(n, <$ty>::default());
+                            }
+                        }
+                    }
+                )*
+            }
+
             /// Appends `other`'s particles (every field; `other` complete).
             pub fn extend(&mut self, other: &State) {
                 $( self.$name.extend_from_slice(&other.$name); )*
@@ -267,13 +309,14 @@ macro_rules! particle_fields {
             /// first of persistent id `first_id`; an error names a required field left empty.
             fn fill(&mut self, n: usize, first_id: u64) -> Result<(), Error> {
                 $(
-                    if self.$name.is_empty() && n > 0 {
-                        match Fill::$fill {
+                    if self.$name.is_empty() && n > 0 && ($flags) & ROTATION == 0 {
+                        match $fill {
                             Fill::Required => {
                                 return Err(Error::input("particles", concat!("field ", stringify!($name), " is missing")));
                             }
                             Fill::Zero => self.$name.resize(n, <$ty>::default()),
                             Fill::Id => self.$name.extend((first_id..first_id + n as u64).map(<$ty as Elem>::from_id)),
+                            Fill::Value(x) => self.$name.resize(n, <$ty as Elem>::from_value(x)),
                         }
                     }
                 )*
@@ -293,10 +336,11 @@ macro_rules! particle_fields {
                 best
             }
 
-            /// Streams the [`SAVED`] fields, each as its name then its words, into `field`.
-            pub(crate) fn write_saved(&self, field: &mut dyn FnMut(&'static str, &mut dyn FnMut(&mut dyn FnMut(u64)))) {
+            /// Streams the [`SAVED`] fields a run that rotates or not holds, each as its name
+            /// then its words, into `field`.
+            pub(crate) fn write_saved(&self, rotation: bool, field: &mut dyn FnMut(&'static str, &mut dyn FnMut(&mut dyn FnMut(u64)))) {
                 $(
-                    if ($flags) & SAVED != 0 {
+                    if ($flags) & SAVED != 0 && (rotation || ($flags) & ROTATION == 0) {
                         field(stringify!($name), &mut |out| {
                             for x in &self.$name {
                                 x.words(out);
@@ -324,8 +368,11 @@ macro_rules! particle_fields {
                 }
             }
 
-            /// Words per particle of the [`SAVED`] fields.
-            pub(crate) const SAVED_WORDS: usize = 0 $( + if ($flags) & SAVED != 0 { <$ty as Elem>::WIDTH } else { 0 } )*;
+
+            /// Heap bytes one particle's fields take in a run that rotates or not.
+            pub fn bytes(rotation: bool) -> usize {
+                0 $( + if rotation || ($flags) & ROTATION == 0 { std::mem::size_of::<$ty>() } else { 0 } )*
+            }
         }
     };
 }
@@ -333,17 +380,22 @@ macro_rules! particle_fields {
 particle_fields! {
     /// Persistent id: the particle's index when it joined the run (an outlet removes
     /// particles; the others keep their ids and their order).
-    id: u64, "1", ["id"], Id, SAVED | OUTPUT | EXPORTED;
+    id: u64, "1", ["id"], Fill::Id, SAVED | OUTPUT | EXPORTED;
     /// Centre positions r_i, wrapped into the box on periodic axes `[n, 3]`.
-    position: Vec3, "m", ["x", "y", "z"], Required, SAVED | OUTPUT | EXPORTED | VARIES;
+    position: Vec3, "m", ["x", "y", "z"], Fill::Required, SAVED | OUTPUT | EXPORTED | VARIES;
     /// Velocities v_i `[n, 3]`.
-    velocity: Vec3, "m s-1", ["vx", "vy", "vz"], Required, SAVED | OUTPUT | EXPORTED | VARIES;
+    velocity: Vec3, "m s-1", ["vx", "vy", "vz"], Fill::Required, SAVED | OUTPUT | EXPORTED | VARIES;
     /// Radii R_i `[n]`.
-    radius: f64, "m", ["radius"], Required, SAVED | OUTPUT | EXPORTED;
+    radius: f64, "m", ["radius"], Fill::Required, SAVED | OUTPUT | EXPORTED;
     /// Masses m_i `[n]`.
-    mass: f64, "kg", ["mass"], Required, SAVED | OUTPUT | EXPORTED;
+    mass: f64, "kg", ["mass"], Fill::Required, SAVED | OUTPUT | EXPORTED;
     /// Material index of each particle `[n]`, into the run's materials.
-    material: u16, "1", ["material"], Zero, SAVED | OUTPUT | EXPORTED;
+    material: u16, "1", ["material"], Fill::Zero, SAVED | OUTPUT | EXPORTED;
+    /// Angular velocities ω_i `[n, 3]` (with rotation on).
+    angular_velocity: Vec3, "rad s-1", ["wx", "wy", "wz"], Fill::Zero, SAVED | OUTPUT | EXPORTED | VARIES | ROTATION;
+    /// k_i of the moment of inertia I_i = k_i m_i R_i² `[n]` (with rotation on; 0.4: a solid
+    /// sphere, 2/3 a thin shell).
+    inertia_factor: f64, "1", ["inertia_factor"], Fill::Value(0.4), SAVED | OUTPUT | EXPORTED | ROTATION;
 }
 
 impl State {
@@ -359,6 +411,24 @@ impl State {
     pub fn is_empty(&self) -> bool {
         self.position.is_empty()
     }
+    /// Whether the state holds the fields of rotation ([`ROTATION`]; an empty state does).
+    #[inline(always)]
+    pub fn rotates(&self) -> bool {
+        !self.angular_velocity.is_empty() || self.position.is_empty()
+    }
+    /// Moment of inertia of particle `i`, I = k m R² [kg m²] (with rotation on).
+    #[inline(always)]
+    pub fn inertia(&self, i: usize) -> f64 {
+        self.inertia_factor[i] * self.mass[i] * self.radius[i] * self.radius[i]
+    }
+    /// ½ I_i |ω_i|² of particle `i` [J] (0 without rotation).
+    #[inline(always)]
+    pub fn rotational_energy(&self, i: usize) -> f64 {
+        match self.angular_velocity.get(i) {
+            Some(&w) => 0.5 * self.inertia(i) * (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]),
+            None => 0.0,
+        }
+    }
     /// The declaration of field `name`.
     pub fn spec(name: &str) -> Option<&'static FieldSpec> {
         FIELDS.iter().find(|f| f.name == name)
@@ -369,9 +439,12 @@ impl State {
     pub fn complete(&mut self, first_id: u64) -> Result<(), Error> {
         let n = self.len();
         self.fill(n, first_id)?;
-        if self.lengths().iter().any(|&l| l != n) {
+        if self.lengths().iter().zip(FIELDS).any(|(&l, f)| l != n && !(l == 0 && f.has(ROTATION))) {
             let names: Vec<&str> = FIELDS.iter().map(|f| f.name).collect();
             return Err(Error::input("particles", format!("the fields {} differ in length", names.join(", "))));
+        }
+        if let Some(i) = self.inertia_factor.iter().position(|&k| !(k > 0.0 && k <= 1.0)) {
+            return Err(Error::input(format!("particles.inertia_factor[{i}]"), "must lie in (0, 1]"));
         }
         for i in 0..n {
             if !(self.radius[i] > 0.0 && self.radius[i].is_finite()) {
@@ -417,8 +490,31 @@ mod tests {
         assert_eq!(s.radius, vec![0.1, 0.2]);
         assert_eq!(s.material, vec![0, 1]);
         assert_eq!(s.position, vec![[0.0; 3], [1.0, 0.0, 0.0]]);
-        // every field has the same length after each operation
-        assert!(s.lengths().iter().all(|&l| l == 2));
+        // every field has the same length after each operation (those of rotation are not
+        // held here)
+        assert!(s.lengths().iter().zip(FIELDS).all(|(&l, f)| l == 2 || (l == 0 && f.has(ROTATION))));
+        s.hold(ROTATION, true);
+        s.compact(&[false, true]);
+        assert!(s.lengths().iter().all(|&l| l == 1));
+    }
+
+    #[test]
+    fn the_fields_of_rotation_are_held_only_while_it_is_on() {
+        let mut s = two();
+        s.complete(0).unwrap();
+        assert!(s.angular_velocity.is_empty() && s.inertia_factor.is_empty());
+        s.hold(ROTATION, true);
+        assert_eq!(s.angular_velocity, vec![[0.0; 3]; 2]);
+        assert_eq!(s.inertia_factor, vec![0.4; 2]);
+        assert!((s.inertia(1) - 0.4 * 2.0 * 0.04).abs() < 1e-15);
+        s.inertia_factor[0] = 2.0 / 3.0;
+        s.hold(ROTATION, true);
+        assert_eq!(s.inertia_factor[0], 2.0 / 3.0, "a given value stays");
+        s.inertia_factor[1] = 1.5;
+        assert!(s.validate().unwrap_err().to_string().contains("inertia_factor[1]"));
+        s.hold(ROTATION, false);
+        assert!(s.angular_velocity.is_empty());
+        s.validate().unwrap();
     }
 
     #[test]
@@ -448,7 +544,7 @@ mod tests {
             assert_eq!(kind, f.kind, "{}", f.name);
             assert_eq!(f.columns.len(), f.width, "{}", f.name);
         }
-        assert_eq!(State::BYTES, 8 + 24 + 24 + 8 + 8 + 2);
-        assert_eq!(State::SAVED_WORDS, 1 + 3 + 3 + 1 + 1 + 1);
+        assert_eq!(State::BYTES, 8 + 24 + 24 + 8 + 8 + 2 + 24 + 8);
+        assert_eq!(State::bytes(false), 8 + 24 + 24 + 8 + 8 + 2);
     }
 }

@@ -79,7 +79,15 @@ fn ball_bounces_on_floor() {
 /// e = max(e_o (1 − Δv/v*), e⁻) at several impact speeds against a wall.
 #[test]
 fn velocity_dependent_restitution() {
-    let mat = Material { restitution: 0.9, restitution_velocity: 5.0, restitution_min: 0.3, friction_static: 0.0, friction_dynamic: 0.0 };
+    let mat = Material {
+        restitution: 0.9,
+        restitution_velocity: 5.0,
+        restitution_min: 0.3,
+        friction_static: 0.0,
+        friction_dynamic: 0.0,
+        rolling_friction: 0.0,
+        twisting_friction: 0.0,
+    };
     for v in [0.5, 1.0, 2.0, 3.0, 4.0] {
         let mut p = params(Scheme::Trapezoidal, 0.9);
         p.contact = mat;
@@ -106,6 +114,8 @@ fn oblique_wall_friction() {
             restitution_min: 0.0,
             friction_static: mus,
             friction_dynamic: mud,
+            rolling_friction: 0.0,
+            twisting_friction: 0.0,
         };
         let st = state(&[[0.5, 0.5, 0.2]], &[[vt, 0.0, -vn]], &[0.05], &[1.0]);
         let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
@@ -133,8 +143,15 @@ fn oblique_wall_friction() {
 fn oblique_pair_friction() {
     let e = 0.7;
     let mut p = params(Scheme::Trapezoidal, e);
-    p.contact =
-        Material { restitution: e, restitution_velocity: f64::INFINITY, restitution_min: 0.0, friction_static: 0.2, friction_dynamic: 0.1 };
+    p.contact = Material {
+        restitution: e,
+        restitution_velocity: f64::INFINITY,
+        restitution_min: 0.0,
+        friction_static: 0.2,
+        friction_dynamic: 0.1,
+        rolling_friction: 0.0,
+        twisting_friction: 0.0,
+    };
     let (m1, m2) = (1.0, 2.0);
     // pair just touching along x (so n = x at impact), tangential relative motion along y
     let st = state(&[[0.45, 0.5, 0.5], [0.55 + 1e-12, 0.5, 0.5]], &[[1.0, 1.0, 0.0], [-1.0, -0.5, 0.0]], &[0.05, 0.05], &[m1, m2]);

@@ -52,10 +52,11 @@ struct IntegratorArgs {
     target_iterations: u32,
     order: f64,
     gamma: f64,
+    rotation: bool,
 }
 
 /// One contact law: `{"restitution", "restitution_velocity" (inf: constant), "restitution_min",
-/// "friction_static", "friction_dynamic"}`.
+/// "friction_static", "friction_dynamic", "rolling_friction", "twisting_friction"}`.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 struct LawArgs {
@@ -64,6 +65,8 @@ struct LawArgs {
     restitution_min: f64,
     friction_static: f64,
     friction_dynamic: f64,
+    rolling_friction: f64,
+    twisting_friction: f64,
 }
 
 /// One near-field law: `{"alpha1", "beta1", "alpha2", "beta2", "cutoff"}`.
@@ -89,7 +92,8 @@ struct MaterialsArgs {
 }
 
 /// A generated group: `{"key", "index", "count", "lower", "upper", "radius_min", "radius_max",
-/// "velocity", "velocity_spread", "lattice", "mass" (or None), "density", "material"}`.
+/// "velocity", "velocity_spread", "lattice", "mass" (or None), "density", "material",
+/// "angular_velocity" [rad/s], "inertia_factor"}`.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 struct GroupArgs {
@@ -106,6 +110,8 @@ struct GroupArgs {
     mass: Option<f64>,
     density: f64,
     material: u16,
+    angular_velocity: [f64; 3],
+    inertia_factor: f64,
 }
 
 /// One wall, every key present (`None` where the type has no such key): `{"type": "plane" |
@@ -187,6 +193,8 @@ fn law(t: &LawArgs) -> core::Material {
         restitution_min: t.restitution_min,
         friction_static: t.friction_static,
         friction_dynamic: t.friction_dynamic,
+        rolling_friction: t.rolling_friction,
+        twisting_friction: t.twisting_friction,
     }
 }
 
@@ -213,6 +221,7 @@ fn setup(
         target_iterations: it.target_iterations,
         order: it.order,
         gamma: it.gamma,
+        rotation: it.rotation,
     };
     let m = materials;
     let table = core::Materials {
@@ -233,6 +242,17 @@ fn setup(
     Ok((core::Domain::new(domain.lower, domain.upper, domain.periodic).map_err(map_err)?, params, table))
 }
 
+/// The optional fields of rotation into `st`.
+fn spins(st: &mut core::State, w: Option<PyReadonlyArray2<f64>>, k: Option<PyReadonlyArray1<f64>>) -> PyResult<()> {
+    if let Some(w) = w {
+        st.angular_velocity = vec3s(&w, "angular_velocity")?;
+    }
+    if let Some(k) = k {
+        st.inertia_factor = k.as_array().to_vec();
+    }
+    Ok(())
+}
+
 fn materials_of(a: &PyReadonlyArray1<u16>) -> Vec<u16> {
     a.as_array().to_vec()
 }
@@ -249,7 +269,7 @@ impl PySimulation {
     /// (uint16, into `materials["names"]`); keywords as the types above say (`domain`,
     /// `integrator`: the scenario's tables; `gravity`; `materials`).
     #[new]
-    #[pyo3(signature = (position, velocity, radius, mass, material, *, domain, integrator, gravity, materials, walls=vec![], outlets=vec![]))]
+    #[pyo3(signature = (position, velocity, radius, mass, material, *, domain, integrator, gravity, materials, walls=vec![], outlets=vec![], angular_velocity=None, inertia_factor=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         position: PyReadonlyArray2<f64>,
@@ -263,14 +283,17 @@ impl PySimulation {
         materials: MaterialsArgs,
         walls: Vec<WallArgs>,
         outlets: Vec<OutletArgs>,
+        angular_velocity: Option<PyReadonlyArray2<f64>>,
+        inertia_factor: Option<PyReadonlyArray1<f64>>,
     ) -> PyResult<Self> {
         let (walls, outlets) = (walls_of(walls)?, outlets_of(outlets));
-        let state = core::State::new(
+        let mut state = core::State::new(
             vec3s(&position, "position")?,
             vec3s(&velocity, "velocity")?,
             radius.as_array().to_vec(),
             mass.as_array().to_vec(),
         );
+        spins(&mut state, angular_velocity, inertia_factor)?;
         let (domain, params, table) = setup(domain, integrator, gravity, materials)?;
         let mut inner = core::Simulation::with_materials(state, materials_of(&material), domain, params, table).map_err(map_err)?;
         inner.set_walls(walls, outlets).map_err(map_err)?;
@@ -319,6 +342,8 @@ impl PySimulation {
                         let (mass, density) = (g.mass, g.density);
                         st.mass.extend(r.iter().map(|&r| mass.unwrap_or_else(|| core::generate::sphere_mass(density, r))));
                         material.resize(material.len() + r.len(), g.material);
+                        st.angular_velocity.resize(st.angular_velocity.len() + r.len(), g.angular_velocity);
+                        st.inertia_factor.resize(st.inertia_factor.len() + r.len(), g.inertia_factor);
                         if st.position.is_empty() {
                             // (one group: no copy)
                             (st.position, st.velocity, st.radius) = (p, v, r);
@@ -397,7 +422,7 @@ impl PySimulation {
         let names = material.then_some(&sim.materials.names[..]);
         py.detach(|| -> std::io::Result<()> {
             let mut w = std::io::BufWriter::new(std::fs::File::create(&path)?);
-            core::table::write_state(&mut w, &sim.state, names)?;
+            core::table::write_state(&mut w, &sim.state, sim.rotates(), names)?;
             std::io::Write::flush(&mut w)
         })
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
@@ -431,7 +456,10 @@ impl PySimulation {
         self.inner.contact_counts().into_pyarray(py)
     }
 
-    /// Appends particles (arrays `[k, 3]`, `[k, 3]`, `[k]`, `[k]`, material `[k]` uint16).
+    /// Appends particles (arrays `[k, 3]`, `[k, 3]`, `[k]`, `[k]`, material `[k]` uint16;
+    /// optionally angular velocities `[k, 3]` [rad/s] and inertia factors `[k]`).
+    #[pyo3(signature = (position, velocity, radius, mass, material, angular_velocity=None, inertia_factor=None))]
+    #[allow(clippy::too_many_arguments)]
     fn add_particles(
         &mut self,
         position: PyReadonlyArray2<f64>,
@@ -439,13 +467,16 @@ impl PySimulation {
         radius: PyReadonlyArray1<f64>,
         mass: PyReadonlyArray1<f64>,
         material: PyReadonlyArray1<u16>,
+        angular_velocity: Option<PyReadonlyArray2<f64>>,
+        inertia_factor: Option<PyReadonlyArray1<f64>>,
     ) -> PyResult<()> {
-        let st = core::State::new(
+        let mut st = core::State::new(
             vec3s(&position, "position")?,
             vec3s(&velocity, "velocity")?,
             radius.as_array().to_vec(),
             mass.as_array().to_vec(),
         );
+        spins(&mut st, angular_velocity, inertia_factor)?;
         self.inner.add_particles_of(&st, &materials_of(&material)).map_err(map_err)
     }
 
@@ -461,7 +492,7 @@ impl PySimulation {
     fn record<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let r = self.inner.record();
         let d = PyDict::new(py);
-        for c in core::columns::series_columns() {
+        for c in core::columns::series_columns(self.inner.rotates()) {
             match c.value(&r) {
                 core::columns::Value::F(x) => d.set_item(c.name, x)?,
                 core::columns::Value::I(x) => d.set_item(c.name, x)?,
@@ -530,6 +561,11 @@ impl PySimulation {
     fn wall_load<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         let flat: Vec<f64> = self.inner.wall_load.iter().flatten().copied().collect();
         numpy::ndarray::Array2::from_shape_vec((self.inner.wall_load.len(), 6), flat).unwrap().into_pyarray(py)
+    }
+    /// Whether the spheres rotate (`[integrator] rotation`).
+    #[getter]
+    fn rotation(&self) -> bool {
+        self.inner.rotates()
     }
     /// Whether any wall's surface moves (a drum turning about its own axis does not).
     #[getter]
@@ -608,7 +644,7 @@ fn place_group<'py>(
 /// `doc`, in declaration order.
 #[pyfunction]
 fn fields(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
-    use core::state::{Kind, EXPORTED, OUTPUT, SAVED, VARIES};
+    use core::state::{Kind, EXPORTED, OUTPUT, ROTATION, SAVED, VARIES};
     core::state::FIELDS
         .iter()
         .map(|f| {
@@ -626,7 +662,7 @@ fn fields(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
             d.set_item("width", f.width)?;
             d.set_item("unit", f.unit)?;
             d.set_item("columns", f.columns.to_vec())?;
-            for (k, flag) in [("saved", SAVED), ("output", OUTPUT), ("exported", EXPORTED), ("varies", VARIES)] {
+            for (k, flag) in [("saved", SAVED), ("output", OUTPUT), ("exported", EXPORTED), ("varies", VARIES), ("rotation", ROTATION)] {
                 d.set_item(k, f.has(flag))?;
             }
             d.set_item("doc", f.doc.trim())?;
@@ -636,10 +672,12 @@ fn fields(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
 }
 
 /// The recorded columns in series.csv's order: dicts of `name`, `unit`, `meaning`, `count`
-/// (values are ints), `h5md` (kept as an observable in trajectory.h5).
+/// (values are ints), `h5md` (kept as an observable in trajectory.h5), `rotation` (only with
+/// rotation on); `rotation`: those of a run that rotates.
 #[pyfunction]
-fn series_columns(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
-    core::columns::series_columns()
+#[pyo3(signature = (rotation=false))]
+fn series_columns(py: Python<'_>, rotation: bool) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    core::columns::series_columns(rotation)
         .iter()
         .map(|c| {
             let d = PyDict::new(py);
@@ -648,6 +686,7 @@ fn series_columns(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
             d.set_item("meaning", c.meaning)?;
             d.set_item("count", c.is_count())?;
             d.set_item("h5md", c.h5md)?;
+            d.set_item("rotation", c.rotation)?;
             Ok(d)
         })
         .collect()

@@ -7,8 +7,8 @@
 //! Layout (little-endian, 8-byte words): magic, version, n, the number of per-particle fields,
 //! each field as its name (length, then the bytes padded to a word) and its n × width words
 //! (the fields [`crate::state::FIELDS`] marks saved, in their order), the floats (the ledger's
-//! sums among them), the integers, the wall loads, the number of warm contacts and each one's
-//! (i, j, λ, f_t), then an FNV-1a checksum of all that. A field the file does not hold takes
+//! sums among them; with rotation on, then the entries of rotation), the integers, the wall loads, the number of warm contacts and each one's
+//! (i, j, λ, f_t, and with rotation the resisting impulse), then an FNV-1a checksum of all that. A field the file does not hold takes
 //! its declared fill (a checkpoint written before the field existed still resumes); a field
 //! this build does not know is refused. Format 3 (the particles' fields interleaved) is read
 //! too.
@@ -71,6 +71,14 @@ const INTEGERS: [Since<u64>; 14] = [
 /// Words per particle in format 3: position, velocity, radius, mass, material, id.
 const V3_WORDS: usize = 10;
 
+impl Simulation {
+    /// The ledger entries of rotation, saved after [`FLOATS`] when the spheres rotate.
+    fn rotation_entries(&self) -> impl Iterator<Item = Entry> + 'static {
+        let rot = self.rotates();
+        Entry::ALL.iter().copied().filter(move |&e| rot && crate::ledger::ENTRIES[e as usize].rotation)
+    }
+}
+
 /// Bytes of a field's name in the file: its length word, then the name padded to words.
 fn name_len(name: &str) -> usize {
     8 + name.len().div_ceil(8) * 8
@@ -88,13 +96,14 @@ impl Simulation {
     /// Length of [`checkpoint`](Self::checkpoint)'s bytes.
     pub fn checkpoint_len(&self) -> usize {
         let warm = self.prev_contacts.iter().filter(|c| warms(c)).count();
+        let saved = || FIELDS.iter().filter(|f| f.has(SAVED) && f.held(self.rotates()));
         MAGIC.len()
             + 24
-            + FIELDS.iter().filter(|f| f.has(SAVED)).map(|f| name_len(f.name)).sum::<usize>()
-            + 8 * State::SAVED_WORDS * self.len()
-            + 8 * (FLOATS.len() + INTEGERS.len() + 2)
+            + saved().map(|f| name_len(f.name)).sum::<usize>()
+            + 8 * saved().map(|f| f.width).sum::<usize>() * self.len()
+            + 8 * (FLOATS.len() + self.rotation_entries().count() + INTEGERS.len() + 2)
             + 48 * self.wall_load.len()
-            + 48 * warm
+            + (48 + 24 * self.rotates() as usize) * warm
             + 8
     }
 
@@ -106,8 +115,8 @@ impl Simulation {
         w.u64(VERSION);
         let st = &self.state;
         w.u64(st.len() as u64);
-        w.u64(FIELDS.iter().filter(|f| f.has(SAVED)).count() as u64);
-        st.write_saved(&mut |name, words| {
+        w.u64(FIELDS.iter().filter(|f| f.has(SAVED) && f.held(self.rotates())).count() as u64);
+        st.write_saved(self.rotates(), &mut |name, words| {
             w.u64(name.len() as u64);
             let mut b = name.as_bytes().to_vec();
             b.resize(name.len().div_ceil(8) * 8, 0);
@@ -126,6 +135,9 @@ impl Simulation {
         for (get, _) in FLOATS {
             w.f(get(self));
         }
+        for e in self.rotation_entries() {
+            w.f(self.ledger[e]);
+        }
         for (get, _, _) in INTEGERS {
             w.u64(get(self));
         }
@@ -142,6 +154,9 @@ impl Simulation {
             w.u64(c.j as u64);
             w.f(c.lambda);
             w.v3(c.ft);
+            if self.rotates() {
+                w.v3(c.mr);
+            }
         }
         let sum = w.hash;
         (w.sink)(&sum.to_le_bytes());
@@ -166,6 +181,7 @@ impl Simulation {
         }
         let n = r.u64()? as usize;
         let mut st = State::default();
+        let mut rotating = false;
         if version == 3 {
             if n > (body.len() - r.at) / (8 * V3_WORDS) {
                 return Err(bad("corrupted (truncated)"));
@@ -201,7 +217,16 @@ impl Simulation {
                 if !st.read_saved(&name, n, &mut || r.u64())? {
                     return Err(bad(&format!("holds the particle field {name:?}, which this partflow does not know")));
                 }
+                rotating |= State::spec(&name).is_some_and(|f| f.has(crate::state::ROTATION));
             }
+        }
+        if rotating != self.rotates() {
+            let on = |b: bool| if b { "on" } else { "off" };
+            return Err(bad(&format!(
+                "written by a run with rotation {}; this scenario has [integrator] rotation {}",
+                on(rotating),
+                on(self.rotates())
+            )));
         }
         // fields the file does not hold take their declared fill
         st.complete(0).map_err(|e| bad(&format!("corrupted ({e})")))?;
@@ -209,6 +234,7 @@ impl Simulation {
             return Err(bad(&format!("material {m} of a particle is not among the scenario's {}", self.materials.len())));
         }
         let floats: Vec<f64> = FLOATS.iter().map(|_| r.f()).collect::<Result<_, _>>()?;
+        let rot_entries: Vec<(Entry, f64)> = self.rotation_entries().map(|e| Ok((e, r.f()?))).collect::<Result<_, Error>>()?;
         let ints: Vec<u64> =
             INTEGERS.iter().map(|&(_, _, since)| if since <= version { r.u64() } else { Ok(0) }).collect::<Result<_, _>>()?;
         let nw = r.u64()? as usize;
@@ -222,7 +248,8 @@ impl Simulation {
             }
         }
         let m = r.u64()? as usize;
-        if m > (body.len() - r.at) / 48 {
+        let rot = self.rotates();
+        if m > (body.len() - r.at) / (48 + 24 * rot as usize) {
             return Err(bad("corrupted (truncated)"));
         }
         let mut prev = Vec::with_capacity(m);
@@ -231,7 +258,8 @@ impl Simulation {
             let j = r.u64()? as u32;
             let lambda = r.f()?;
             let ft = r.v3()?;
-            prev.push(Contact { i, j, lambda, ft, resting: true, ..Default::default() });
+            let mr = if rot { r.v3()? } else { [0.0; 3] };
+            prev.push(Contact { i, j, lambda, ft, mr, resting: true, ..Default::default() });
         }
         if r.at != body.len() {
             return Err(bad("corrupted (trailing bytes)"));
@@ -250,6 +278,9 @@ impl Simulation {
         self.append(st);
         for ((_, set), x) in FLOATS.iter().zip(floats) {
             set(self, x);
+        }
+        for (e, x) in rot_entries {
+            self.ledger[e] = x;
         }
         for ((_, set, _), x) in INTEGERS.iter().zip(ints) {
             set(self, x);

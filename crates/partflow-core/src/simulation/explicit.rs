@@ -606,10 +606,18 @@ impl Simulation {
         fs.mass.extend(fs.glob.iter().map(|&p| st.mass[p as usize]));
         fs.pos.clear();
         fs.pos.extend(fs.glob.iter().map(|&p| st.position[p as usize]));
+        self.cache.sv.rotation = self.params.integrator.rotation;
         self.cache.sv.index(fs.glob.len());
         for (l, &p) in fs.glob.iter().enumerate() {
             let p = p as usize;
             self.cache.sv.v_free[l] = v_free(st.velocity[p], st.mass[p], force(f0, &st.mass, g, p), dt, phi);
+        }
+        if self.cache.sv.rotation {
+            for (l, &p) in fs.glob.iter().enumerate() {
+                let p = p as usize;
+                self.cache.sv.w_free[l] = st.angular_velocity[p];
+                self.cache.sv.inv_i[l] = 1.0 / st.inertia(p);
+            }
         }
     }
 
@@ -825,7 +833,13 @@ impl Simulation {
         let n = self.len();
         let fs = &self.cache.fast;
         let (cs, glob, v1) = (&self.cache.sv.contacts, &fs.glob, &fs.v_end);
-        let shares = crate::ledger::book_contacts(cs, n, &|c| glob[c.i as usize] as usize, &|c| pair_of(c, &|l| v1[l]));
+        let sv = &self.cache.sv;
+        let shares = crate::ledger::book_contacts(cs, n, &|c| glob[c.i as usize] as usize, &|c| sv.end_velocities(c, &|l| v1[l]));
+        if sv.rotation {
+            for (l, &p) in glob.iter().enumerate() {
+                self.state.angular_velocity[p as usize] = sv.w_end(l);
+            }
+        }
         let b = &fs.blocks;
         self.ledger.book_contacts(shares);
         if self.params.gravity != [0.0; 3] {

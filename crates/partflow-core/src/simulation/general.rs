@@ -155,7 +155,8 @@ impl Simulation {
         let n = self.len();
         let g = self.params.gravity;
         let v1 = &self.cache.v_new;
-        let shares = book_contacts(&self.cache.sv.contacts, n, &|c| c.i as usize, &|c| pair_of(c, &|i| v1[i]));
+        let sv = &self.cache.sv;
+        let shares = book_contacts(&sv.contacts, n, &|c| c.i as usize, &|c| sv.end_velocities(c, &|i| v1[i]));
         let (m, r, ri) = (&self.state.mass, &self.state.position, &self.cache.r_it);
         let dpg = -par::sum(n, |i| m[i] * dot(g, sub(ri[i], r[i])));
         self.ledger.book_contacts(shares);
@@ -165,6 +166,10 @@ impl Simulation {
         self.accel_max = par::max(n, |i| norm(f0[i]) / mm[i]);
         let dom = self.domain;
         std::mem::swap(&mut self.state.velocity, &mut self.cache.v_new);
+        if self.cache.sv.rotation {
+            let sv = &self.cache.sv;
+            par::fill(&mut self.state.angular_velocity, |i| sv.w_end(i));
+        }
         {
             let ri = &self.cache.r_it;
             par::fill(&mut self.state.position, |i| dom.wrap(ri[i]));
@@ -234,6 +239,12 @@ impl Simulation {
             self.cache.sv.contacts.extend_from_slice(ch);
         }
         self.cache.fast.chunks = chunks;
+        self.cache.sv.rotation = self.rotates();
         self.cache.sv.index(n);
+        if self.rotates() {
+            let st = &self.state;
+            self.cache.sv.w_free.copy_from_slice(&st.angular_velocity);
+            par::fill(&mut self.cache.sv.inv_i, |i| 1.0 / st.inertia(i));
+        }
     }
 }

@@ -75,7 +75,7 @@ impl Simulation {
                 let potential = -m * dot(g, r);
                 self.discharged += 1;
                 self.discharged_mass += m;
-                self.discharged_energy += 0.5 * m * dot(v, v) + potential;
+                self.discharged_energy += 0.5 * m * dot(v, v) + st.rotational_energy(i) + potential;
                 self.gravity_potential0 -= potential;
                 keep[i] = false;
             } else {

@@ -55,6 +55,8 @@ pub fn two_material_bed() -> Simulation {
         restitution_min: 0.0,
         friction_static: 0.6,
         friction_dynamic: 0.45,
+        rolling_friction: 0.0,
+        twisting_friction: 0.0,
     };
     let table = Materials {
         names: vec!["glass".into(), "rubber".into()],
