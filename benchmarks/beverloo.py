@@ -1,6 +1,6 @@
 """A flat-bottomed silo's discharge rate against Beverloo's law, over several orifice sizes.
 
-    python benchmarks/beverloo.py [--n 6000] [--out benchmarks/RESULTS.md]
+    python benchmarks/beverloo.py [--n 6000] [--rotation] [--out benchmarks/RESULTS.md]
 
 A cylindrical silo (diameter 70 mm) on a plate at z = 0 holds N glass beads (diameter
 2.7–3.3 mm, mean d = 3 mm, density 2500, e = 0.5, μ = 0.3). The bed is settled once on the
@@ -10,8 +10,9 @@ plate with a hole; an outlet below removes the beads) from that same settled bed
 The rate W (mass/time) is the slope of the discharged mass between 20 % and 60 % of what left
 in the run. Beverloo's law W = C ρ_b √g (D − k d)^(5/2) says W^(2/5) is linear in D: the fit
 gives k and C (with the settled bed's bulk density ρ_b), and R² says how straight the line is
-(typical experiments: C ≈ 0.55–0.65, k ≈ 1.3–2.9). Appends a section to ``--out`` (default:
-print it).
+(typical experiments: C ≈ 0.55–0.65, k ≈ 1.3–2.9). ``--rotation``: the beads rotate
+(``[integrator] rotation = true``), settled and discharged so. Appends a section to ``--out``
+(default: print it).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import numpy as np
 RS = 0.035  # silo radius
 RHO = 2500.0
 D_MEAN = 0.003
-COMMON = """[forces]
+COMMON = """{integrator}[forces]
 gravity = [0, 0, -9.81]
 [contact]
 restitution = 0.5
@@ -44,6 +45,10 @@ extent = [0.0, 0.2]
 """
 
 
+#: ``[integrator]`` of every run (``--rotation`` fills it).
+INTEGRATOR = [""]
+
+
 def settle(n: int, tmp: Path) -> Path:
     text = f"""[run]
 t_end = 0.4
@@ -52,7 +57,7 @@ seed = 11
 [domain]
 lower = [0, 0, -0.05]
 upper = [0.08, 0.08, 0.2]
-{COMMON.format(rs=RS)}
+{COMMON.format(rs=RS, integrator=INTEGRATOR[0])}
 [[walls]]
 type = "plane"
 point = [0.04, 0.04, 0.0]
@@ -84,7 +89,7 @@ record_every = 0.005
 [domain]
 lower = [0, 0, -0.05]
 upper = [0.08, 0.08, 0.2]
-{COMMON.format(rs=RS)}
+{COMMON.format(rs=RS, integrator=INTEGRATOR[0])}
 [[walls]]
 type = "plane"
 point = [0.04, 0.04, 0.0]
@@ -115,7 +120,10 @@ def main():
     p = argparse.ArgumentParser()
     p.add_argument("--n", type=int, default=6000)
     p.add_argument("--out")
+    p.add_argument("--rotation", action="store_true")
     a = p.parse_args()
+    if a.rotation:
+        INTEGRATOR[0] = "[integrator]\nrotation = true\n"
     tmp = Path(tempfile.mkdtemp(prefix="partflow-beverloo-"))
     final = settle(a.n, tmp)
     with open(final) as fh:
@@ -138,7 +146,8 @@ def main():
     c = slope**2.5 / (rho_b * math.sqrt(9.81))
     lines = [
         "",
-        f"## Silo discharge against Beverloo (benchmarks/beverloo.py, {a.n:,} beads of d = 3 mm, silo 70 mm)",
+        f"## Silo discharge against Beverloo (benchmarks/beverloo.py{' --rotation' if a.rotation else ''}, {a.n:,} beads of d = 3 mm, silo 70 mm"
+        + (", rotating)" if a.rotation else ")"),
         "",
         f"Settled bed: {height * 1000:.0f} mm high, bulk density {rho_b:.0f} kg/m³ (packing {rho_b / RHO:.2f}).",
         "",

@@ -50,7 +50,13 @@ def run(work: Path, name: str, text: str) -> dict:
     s = json.loads((d / "out" / "summary.json").read_text())
     with open(d / "out" / "final.csv") as fh:
         z = [float(r["z"]) for r in csv.DictReader(fh)]
-    return {"loop": s["wall_time_s"], "sweeps": s.get("contact_sweeps_per_solve"), "steps": s["steps"], "heights": dense.heights(z)}
+    return {
+        "loop": s["wall_time_s"],
+        "sweeps": s.get("contact_sweeps_per_solve"),
+        "updates": s.get("contact_updates_per_solve", float("nan")),
+        "steps": s["steps"],
+        "heights": dense.heights(z),
+    }
 
 
 def main():
@@ -74,14 +80,14 @@ def main():
     lines = [
         f"## Rotation: cost and effect (`python benchmarks/rotation.py`, {args.rounds} rounds, 1 thread)",
         "",
-        "| scene | loop, off [s] | loop, on [s] | on / off | steps off / on | sweeps per solve off / on | heights off: median / 95 % [m] | on |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scene | loop, off [s] | loop, on [s] | on / off | steps off / on | sweeps per solve off / on | contact updates per solve off / on | heights off: median / 95 % [m] | on |",  # noqa: E501
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for scene in ("gas", "bed"):
         off, on = res[f"{scene} off"][-1], res[f"{scene} on"][-1]
         lines.append(
             f"| {scene} | {med(scene + ' off'):.3f} | {med(scene + ' on'):.3f} | {med(scene + ' on') / med(scene + ' off'):.2f}× | "
-            f"{off['steps']:,} / {on['steps']:,} | {off['sweeps']:.2f} / {on['sweeps']:.2f} | "
+            f"{off['steps']:,} / {on['steps']:,} | {off['sweeps']:.2f} / {on['sweeps']:.2f} | {off['updates']:.0f} / {on['updates']:.0f} | "
             f"{off['heights'][0]:.4f} / {off['heights'][1]:.4f} | {on['heights'][0]:.4f} / {on['heights'][1]:.4f} |"
         )
     if args.lammps and shutil.which("lmp"):

@@ -40,9 +40,25 @@ def scenes(full: bool) -> dict[str, tuple[str | None, list[str]]]:
         "built-in": (None, no_files),
         "gas": (GAS.format(t_end=0.05, L=round((4000 / 0.3 * 4 / 3 * 3.141592653589793 * 0.125) ** (1 / 3), 6), n=4000), no_files),
         "dense bed": (DENSE, no_files),
-        "hopper": ((ROOT / "examples/hopper/hopper.toml").read_text(), no_files + cut),
-        "drum": ((ROOT / "examples/drum/drum.toml").read_text(), no_files + (["--set", "run.t_end=0.05"] if not full else [])),
+        "hopper": (point_masses((ROOT / "examples/hopper/hopper.toml").read_text()), no_files + cut),
+        "drum": (
+            lined(point_masses((ROOT / "examples/drum/drum.toml").read_text())),
+            no_files + (["--set", "run.t_end=0.05"] if not full else []),
+        ),
+        # (builds that know rotation; a scene A does not know is reported, not failed)
+        "dense bed, rotating": (DENSE.replace("[domain]", "[integrator]\nrotation = true\n[domain]"), no_files),
+        "drum, rotating": ((ROOT / "examples/drum/drum.toml").read_text(), no_files + (["--set", "run.t_end=0.05"] if not full else [])),
     }
+
+
+def point_masses(text: str) -> str:
+    """An example as it was before rotation (the scenes builds before it also run)."""
+    return text.replace("[integrator]\nrotation = true\n", "").replace("rolling_friction = 0.05\n", "")
+
+
+def lined(text: str) -> str:
+    """The drum with the rough lining its point masses need (the example before rotation)."""
+    return text + "\n[domain.walls]\nfriction_static = 2.5\nfriction_dynamic = 2.0\n"
 
 
 def run(pkg: Path, work: Path, text: str | None, extra: list[str], verb="run") -> tuple[Path, float]:
@@ -73,7 +89,13 @@ def main() -> int:
     ok = True
     try:
         for name, (text, extra) in scenes(args.full).items():
-            oa, ta = run(args.a, work, text, extra)
+            try:
+                oa, ta = run(args.a, work, text, extra)
+            except RuntimeError as e:
+                if "rotation" in name and "rotation" in str(e):
+                    rows.append(f"| {name} | (A does not know rotation) | | | |")
+                    continue
+                raise
             ob, tb = run(args.b, work, text, extra)
             same = [(oa / f).read_bytes() == (ob / f).read_bytes() for f in ("final.csv", "series.csv")]
             ok &= all(same)

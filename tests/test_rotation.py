@@ -102,7 +102,15 @@ def test_the_api_shows_rotation_and_checks_its_keys(tmp_path):
     assert sim.rotation and sim.angular_velocity.shape == (61, 3)
     assert sim.angular_velocity[-1].tolist() == [0.0, 0.0, -15.0]
     assert sim.series_columns()[-2:] == ("rotational_energy", "dissipated_rolling")
+    # set between steps: the change of rotational energy is booked as brought in
+    before = sim.record()
+    sim.angular_velocity = np.zeros((61, 3))
+    after = sim.record()
+    assert after["rotational_energy"] == 0.0 and before["rotational_energy"] > 0
+    assert abs(after["added_energy"] - before["added_energy"] + before["rotational_energy"]) < 1e-15
     plain = partflow.Simulation(partflow.DEFAULT_SCENARIO)
+    with pytest.raises(partflow.ScenarioError, match="do not rotate"):
+        plain.angular_velocity = np.zeros((plain.n, 3))
     assert not plain.rotation and "wx" not in partflow.records.FINAL_COLUMNS and "angular_velocity" not in plain.output_fields()
     for key, value, msg in [
         ("contact.rolling_friction", "-1", "contact.rolling_friction"),

@@ -440,7 +440,7 @@ def test_bad_wall_keys_are_one_line(tmp_path, wall, message):
 
 
 def test_drum_example_books_no_runaway_self_stress(tmp_path):
-    """The drum example's rough lining (μ 2.5 > 1) makes wedges whose friction feeds the normal
+    """The drum example without rotation, on a rough lining (μ 2.5 > 1), makes wedges whose friction feeds the normal
     impulse that allows it: the sweeps cannot settle them. Warm-started from one step to the
     next, the unsettled impulses grew into a self-stress that the turning wall worked against:
     by t = 0.25 s it had done 4.8 J of work on a bed holding 0.18 J, booked as 5.9 J of
@@ -448,7 +448,15 @@ def test_drum_example_books_no_runaway_self_stress(tmp_path):
     balance). A solve's unsettled contacts now start the next step cold: 0.27 J of wall
     work, 0.02 J of correction."""
     drum = Path(__file__).resolve().parents[1] / "examples" / "drum" / "drum.toml"
-    r = run("run", drum, "--out", tmp_path / "out", "-q", "--set", "run.t_end=0.25", "--set", "output.formats=[]")
+    lining = [
+        "--set",
+        "integrator.rotation=false",
+        "--set",
+        "domain.walls.friction_static=2.5",
+        "--set",
+        "domain.walls.friction_dynamic=2.0",
+    ]
+    r = run("run", drum, "--out", tmp_path / "out", "-q", "--set", "run.t_end=0.25", "--set", "output.formats=[]", *lining)
     assert r.returncode == 0, r.stderr
     e = json.loads((tmp_path / "out" / "summary.json").read_text())["energy"]
     bed = e["final"]  # the bed's kinetic + potential energy, as the summary books it

@@ -104,7 +104,8 @@ def format_summary(s: dict) -> str:
         f"steps                {s['steps']} ({s['rejected_steps']} rejected)",
         f"mean iterations      {s['mean_iterations']:.3g} per step (contact sweeps per iteration {s['mean_contact_sweeps']:.3g})",
         f"contact solves       {s.get('contact_solves', 0)} ({s.get('contact_solves_capped', 0)} stopped at the cap of "
-        f"{s.get('contact_sweep_cap', 20)} sweeps, {s.get('contact_sweeps_per_solve', 0):.3g} sweeps per solve)",
+        f"{s.get('contact_sweep_cap', 20)} sweeps, {s.get('contact_sweeps_per_solve', 0):.3g} sweeps and "
+        f"{s.get('contact_updates_per_solve', 0):.4g} contact updates per solve)",
         f"wall time            {s['wall_time_s']:.3f} s",
         f"particle-steps/s     {s['particle_steps_per_s']:.4g}",
         "stages (s)           " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items()),

@@ -267,6 +267,7 @@ class Simulation:
             "contact_solves_capped": c["solves_capped"],
             "contact_sweep_cap": c["sweep_cap"],
             "contact_sweeps_per_solve": c["sweeps"] / max(c["solves"], 1),
+            "contact_updates_per_solve": c["updates"] / max(c["solves"], 1),
             "wall_time_s": self.wall_time,
             "particle_steps_per_s": c["particle_steps"] / self.wall_time if self.wall_time > 0 else float("nan"),
             "stage_s": {k[5:]: c[k] for k in ("time_neighbor", "time_forces", "time_contacts", "time_integration")},
@@ -302,7 +303,7 @@ class Simulation:
 
 
 #: The fields a caller may set between steps (``sim.position = ...``), checked by the core.
-SETTABLE = ("position", "velocity")
+SETTABLE = ("position", "velocity", "angular_velocity")
 
 
 def _field_property(f: dict) -> property:

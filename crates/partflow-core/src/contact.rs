@@ -92,6 +92,9 @@ pub struct Contact {
     pub r_eff: f64,
     /// Resisting angular impulse (rolling + twisting) on i, its opposite on j [N m s].
     pub mr: Vec3,
+    /// Angular velocity of the wall (zero for a pair and the box faces) [rad/s]: rolling and
+    /// twisting are relative to it.
+    pub ww: Vec3,
 }
 
 /// What a contact's update sees of the rotation of its ends: ω_i − ω_j at the end of the step
@@ -155,7 +158,13 @@ impl Contact {
         let a = (w_free - self.w0) / dt;
         let u0 = sub(self.dv0, scale(n, self.w0));
         let u_free = sub(dv_free, scale(n, w_free));
-        Target { w_free, w_bounce: law.normal.bounce(self.w0, a, dt, gamma), du_free: sub(u_free, u0), inv_m_eff: 1.0 / self.m_eff }
+        Target {
+            w_free,
+            w_bounce: law.normal.bounce(self.w0, a, dt, gamma),
+            du_free: sub(u_free, u0),
+            inv_m_eff: 1.0 / self.m_eff,
+            inv_m_t: 1.0 / self.m_t,
+        }
     }
 
     /// One update of an active contact. `dv` is v_i − v_j at the end of the step with the
@@ -191,8 +200,12 @@ impl Contact {
                 let [ai, aj] = sp.inv_i;
                 let b = ai + aj;
                 let c = self.rho[0] * ai - self.rho[1] * aj;
-                let own = add(sub(scale(self.ft, 1.0 / self.m_t), scale(n, self.lambda * t.inv_m_eff)), scale(cross(n, self.mr), -c));
-                let own_w = add(scale(cross(n, self.ft), c), scale(self.mr, b));
+                let mut own = sub(scale(self.ft, t.inv_m_t), scale(n, self.lambda * t.inv_m_eff));
+                let mut own_w = scale(cross(n, self.ft), c);
+                if self.mr != [0.0; 3] {
+                    own = add(own, scale(cross(n, self.mr), -c));
+                    own_w = add(own_w, scale(self.mr, b));
+                }
                 (own, sub(sp.dw, own_w), [b, c])
             }
         };
@@ -282,6 +295,8 @@ pub struct Target {
     pub du_free: Vec3,
     /// 1/m_eff [1/mass].
     pub inv_m_eff: f64,
+    /// 1/m_t [1/mass].
+    pub inv_m_t: f64,
 }
 
 /// (Δt − t_stick)/Δt of an impact (t_stick = γΔt) and of a resting contact (t_stick = Δt,
@@ -316,6 +331,8 @@ pub struct End {
     /// The end's velocity at the contact point [m/s]: v + ω × lever (for a wall, its
     /// material's there).
     pub velocity: Vec3,
+    /// Its angular velocity [rad/s] (a wall's rotation; zero when the spheres do not rotate).
+    pub spin: Vec3,
 }
 
 impl End {
@@ -323,17 +340,19 @@ impl End {
     /// centre's, plus ω × lever when the spheres rotate.
     #[inline(always)]
     pub fn particle(st: &State, i: usize, lever: Vec3) -> End {
-        let (velocity, inv_inertia) = if st.angular_velocity.is_empty() {
-            (st.velocity[i], 0.0)
+        let (velocity, inv_inertia, spin) = if st.angular_velocity.is_empty() {
+            (st.velocity[i], 0.0, [0.0; 3])
         } else {
-            (add(st.velocity[i], cross(st.angular_velocity[i], lever)), 1.0 / st.inertia(i))
+            let w = st.angular_velocity[i];
+            (add(st.velocity[i], cross(w, lever)), 1.0 / st.inertia(i), w)
         };
-        End { id: i as u32, radius: st.radius[i], mass: st.mass[i], inv_inertia, lever, velocity }
+        End { id: i as u32, radius: st.radius[i], mass: st.mass[i], inv_inertia, lever, velocity, spin }
     }
-    /// Wall feature `feature` whose material moves at `velocity` at the contact point.
+    /// Wall feature `feature` whose material moves at `velocity` at the contact point and
+    /// turns at `spin`.
     #[inline(always)]
-    pub fn wall(feature: u32, velocity: Vec3) -> End {
-        End { id: WALL + feature, radius: f64::INFINITY, mass: f64::INFINITY, inv_inertia: 0.0, lever: [0.0; 3], velocity }
+    pub fn wall(feature: u32, velocity: Vec3, spin: Vec3) -> End {
+        End { id: WALL + feature, radius: f64::INFINITY, mass: f64::INFINITY, inv_inertia: 0.0, lever: [0.0; 3], velocity, spin }
     }
     /// Whether the end is a wall.
     #[inline(always)]
@@ -389,16 +408,16 @@ impl<'a> Context<'a> {
         Context { a: End::particle(st, i, li), b: End::particle(st, j, lj), n, gap, point: add(st.position[i], li), law, state: st }
     }
     /// Particle `i` of `st` against wall feature `feature` at gap `gap`, normal `n`, the wall's
-    /// material moving at `vw` at the contact point (on the wall). The sphere's lever arm is
+    /// material moving at `vw` at the contact point (on the wall), the wall turning at `ww`. The sphere's lever arm is
     /// R n, to the material point of its surface that meets the wall: a wall takes any angular
     /// impulse, so nothing asks for the pair's common point, and an impact that starts apart
     /// turns the sphere as rigid-body impulse theory says.
     #[inline(always)]
-    pub fn wall(st: &'a State, (i, feature, law): (usize, u32, u32), n: Vec3, gap: f64, vw: Vec3) -> Self {
+    pub fn wall(st: &'a State, (i, feature, law): (usize, u32, u32), n: Vec3, gap: f64, (vw, ww): (Vec3, Vec3)) -> Self {
         let (r, rad) = (st.position[i], st.radius[i]);
         Context {
             a: End::particle(st, i, scale(n, rad)),
-            b: End::wall(feature, vw),
+            b: End::wall(feature, vw, ww),
             n,
             gap,
             point: add(r, scale(n, rad + gap)),
@@ -434,6 +453,7 @@ impl Contact {
             dv0,
             m_eff,
             vw: if b.is_wall() { b.velocity } else { [0.0; 3] },
+            ww: if b.is_wall() && rotates { b.spin } else { [0.0; 3] },
             rho,
             m_t,
             r_eff,
@@ -477,7 +497,7 @@ impl Contact {
         }
         let mut nrm = [0.0; 3];
         nrm[face / 2] = sign;
-        Some(Contact::new(&Context::wall(st, (i as usize, face as u32, law), nrm, gap, [0.0; 3]), dt))
+        Some(Contact::new(&Context::wall(st, (i as usize, face as u32, law), nrm, gap, ([0.0; 3], [0.0; 3])), dt))
     }
 
     /// Starts from last step's resting contact `p`, its impulses scaled by Δt / Δt_prev.

@@ -127,6 +127,8 @@ pub struct Simulation {
     pub sweeps_total: u64,
     /// Contact solves (one per fixed-point iteration with contacts) over all attempts.
     pub solves_total: u64,
+    /// Contact updates of their Gauss–Seidel sweeps.
+    pub updates_total: u64,
     /// Of those, the solves that stopped at `MAX_SWEEPS` with impulses still changing.
     pub solves_capped: u64,
     /// Neighbour-list builds.
@@ -330,6 +332,7 @@ impl Simulation {
             iterations_total: 0,
             unconverged: 0,
             sweeps_total: 0,
+            updates_total: 0,
             solves_total: 0,
             solves_capped: 0,
             rebuilds: 0,
@@ -597,6 +600,28 @@ impl Simulation {
         let d = ke(&velocity) - ke(&self.state.velocity);
         self.added_kinetic += d;
         self.state.velocity = velocity;
+        self.state_changed();
+        Ok(())
+    }
+
+    /// Replaces the angular velocities `[n, 3]` [rad/s] between steps (rotation on): each
+    /// finite, else an error naming the first and nothing changes. The change of rotational
+    /// energy joins [`added_energy`](Self::added_energy).
+    pub fn set_angular_velocities(&mut self, w: Vec<Vec3>) -> Result<(), Error> {
+        let n = self.len();
+        if !self.rotates() {
+            return Err(Error::input("angular_velocity", "the spheres do not rotate ([integrator] rotation = false)"));
+        }
+        if w.len() != n {
+            return Err(Error::input("angular_velocity", format!("{} angular velocities for {n} particles", w.len())));
+        }
+        if let Some(i) = w.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
+            return Err(Error::input(format!("angular_velocity[{i}]"), "must be finite"));
+        }
+        let before = par::sum(n, |i| self.state.rotational_energy(i));
+        self.state.angular_velocity = w;
+        let after = par::sum(n, |i| self.state.rotational_energy(i));
+        self.added_kinetic += after - before;
         self.state_changed();
         Ok(())
     }

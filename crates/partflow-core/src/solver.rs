@@ -106,6 +106,8 @@ pub(crate) struct Solver {
     sub_ang: Vec<Vec3>,
     /// Whether the last solve stopped at its sweep cap with impulses still changing.
     pub capped: bool,
+    /// Contact updates of the Gauss–Seidel sweeps so far (their work: what a sweep costs).
+    pub updates: u64,
     /// The free velocities of the last solve [length/time].
     v_last: Vec<Vec3>,
     /// Whether an active contact of this solve decides resting at each update (one that
@@ -455,6 +457,7 @@ impl Solver {
     /// has not converged ([`SweepTol`]) marks its particles for the next sweep; returns
     /// whether any did.
     fn sweep_coupled(&mut self, dt: f64, tol: SweepTol, law: &Law) -> bool {
+        self.updates += self.work.len() as u64;
         let (contacts, imp, imp_rest, next_dirty, aimp) = (
             Shared(self.contacts.as_mut_ptr()),
             Shared(self.imp.as_mut_ptr()),
@@ -660,8 +663,8 @@ impl Solver {
             return (d1, [0.0; 3]);
         }
         let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
-        let (wi, wj) = (self.w_end(i), if wall { [0.0; 3] } else { self.w_end(j) });
-        let (w0i, w0j) = (self.w_free[i], if wall { [0.0; 3] } else { self.w_free[j] });
+        let (wi, wj) = (self.w_end(i), if wall { c.ww } else { self.w_end(j) });
+        let (w0i, w0j) = (self.w_free[i], if wall { c.ww } else { self.w_free[j] });
         (crate::add(d1, c.spin_velocity(wi, wj)), crate::add(sub(wi, wj), sub(w0i, w0j)))
     }
 }
@@ -763,7 +766,7 @@ fn update_one<A: Fn(usize) -> Vec3>(
     let spin = rot.0.map(|(w_free, inv_i)| {
         let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
         let wi = v_end(w_free[i], (rot.1)(i), inv_i[i]);
-        let wj = if wall { [0.0; 3] } else { v_end(w_free[j], (rot.1)(j), inv_i[j]) };
+        let wj = if wall { c.ww } else { v_end(w_free[j], (rot.1)(j), inv_i[j]) };
         dv = crate::add(dv, c.spin_velocity(wi, wj));
         Spin { dw: sub(wi, wj), inv_i: [inv_i[i], if wall { 0.0 } else { inv_i[j] }] }
     });

@@ -456,7 +456,7 @@ impl Walls {
         let mut push = |feature: u32, t: Touch| {
             if t.gap < skin {
                 let vw = wall.motion.velocity_at(t.point, self.at_time);
-                out.push(Contact::new(&Context::wall(st, (i as usize, feature, law), t.n, t.gap, vw), dt));
+                out.push(Contact::new(&Context::wall(st, (i as usize, feature, law), t.n, t.gap, (vw, wall.motion.angular_velocity)), dt));
             }
         };
         match &self.now[w] {

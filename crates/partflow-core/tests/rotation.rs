@@ -248,3 +248,50 @@ fn a_frictional_cluster_keeps_its_momenta_and_closes_its_ledger() {
     assert!(dl2 < 0.2 * dl, "first order in the step: {dl2:e} against {dl:e}");
     assert!(rel_err(r1.total(), r0.total()) < 1e-9, "the ledger closes: {} against {}", r1.total(), r0.total());
 }
+
+/// A sphere carried round a turning drum in rigid co-rotation (gravity off: the wall gives the
+/// centripetal impulses) keeps co-rotating: its spin equals the drum's, so neither friction
+/// nor rolling resistance (relative to the wall's own rotation) acts, and the ledger closes
+/// with the wall's work. Without the wall's spin in the rolling term, the resistance would
+/// brake the sphere's ω = Ω.
+#[test]
+fn a_sphere_co_rotating_with_a_drum_stays_so() {
+    let omega = 2.0;
+    let c = [0.11, 0.03, 0.11];
+    let drum = Wall {
+        shape: Shape::Tube { point: [0.11, 0.0, 0.11], axis: [0.0, 1.0, 0.0], radii: [0.1, 0.1], extent: Some([0.0, 0.06]), inside: true },
+        motion: Motion { angular_velocity: [0.0, omega, 0.0], center: [0.11, 0.0, 0.11], ..Motion::default() },
+        material: None,
+    };
+    for general in [false, true] {
+        let mut p = params(Scheme::Trapezoidal, 0.5);
+        p.integrator.rotation = true;
+        (p.walls.friction_static, p.walls.friction_dynamic, p.walls.rolling_friction) = (0.8, 0.8, 0.5);
+        let x = [c[0], c[1], c[2] - 0.09];
+        // ω × (x − c) with ω along y: (ω (x_z − c_z), 0, −ω (x_x − c_x))
+        let v = [omega * (x[2] - c[2]), 0.0, -omega * (x[0] - c[0])];
+        let mut st = state(&[x], &[v], &[0.01], &[0.01]);
+        st.angular_velocity = vec![[0.0, omega, 0.0]];
+        let dom = Domain::new([0.0; 3], [0.22, 0.06, 0.22], [false; 3]).unwrap();
+        let mut sim = Simulation::new(st, dom, p).unwrap();
+        sim.set_walls(vec![drum.clone()], vec![]).unwrap();
+        sim.set_general_pipeline(general);
+        let r0 = sim.record();
+        run_to(&mut sim, 1.0, general);
+        let (x1, w1) = (sim.state.position[0], sim.state.angular_velocity[0]);
+        let rad = ((x1[0] - c[0]).powi(2) + (x1[2] - c[2]).powi(2)).sqrt();
+        // (each step's start normal lags the circle: the pair closes at v²Δt/r and meets the
+        // wall as a small impact, which the overlap correction does not act on; measured
+        // 0.24 mm, 2.4 % of R, at Δt = 1e-3 s; the normal law's, not rotation's)
+        assert!((rad - 0.09).abs() < 0.05 * 0.01, "it stays on the wall: {rad}");
+        // a turn of 2 rad: the angle it travelled
+        let angle = (-(x1[0] - c[0])).atan2(-(x1[2] - c[2]));
+        // (on that slightly wider circle at the drum's speed: 0.13 % behind)
+        assert!((angle.abs() - 2.0).abs() < 5e-3, "carried round by 2 rad: {angle}");
+        assert!((w1[1] - omega).abs() < 1e-9 && w1[0].abs() < 1e-12 && w1[2].abs() < 1e-12, "spin kept: {w1:?}");
+        let r1 = sim.record();
+        assert!(r1.ledger[Entry::Rolling].abs() < 1e-12 && r1.ledger[Entry::Friction].abs() < 1e-9, "{:?}", r1.ledger);
+        let drift = r1.total() - r0.total() - r1.ledger[Entry::WallWork];
+        assert!(drift.abs() < 1e-9 * r0.total(), "the ledger closes: {drift:e} of {}", r0.total());
+    }
+}

@@ -511,6 +511,7 @@ impl PySimulation {
         d.set_item("particle_steps", s.particle_steps)?;
         d.set_item("iterations", s.iterations_total)?;
         d.set_item("sweeps", s.sweeps_total)?;
+        d.set_item("updates", s.updates_total)?;
         d.set_item("solves", s.solves_total)?;
         d.set_item("solves_capped", s.solves_capped)?;
         d.set_item("sweep_cap", partflow_core::simulation::MAX_SWEEPS)?;
@@ -533,7 +534,8 @@ impl PySimulation {
         match name {
             "position" => self.inner.set_positions(v),
             "velocity" => self.inner.set_velocities(v),
-            _ => return Err(PyValueError::new_err(format!("{name}: not a field that can be set (position, velocity)"))),
+            "angular_velocity" => self.inner.set_angular_velocities(v),
+            _ => return Err(PyValueError::new_err(format!("{name}: not a field that can be set (position, velocity, angular_velocity)"))),
         }
         .map_err(map_err)
     }

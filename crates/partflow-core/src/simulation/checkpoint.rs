@@ -21,8 +21,8 @@ use crate::Vec3;
 const MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
 /// Bumped whenever the layout changes (2: the material of each particle; 3: its id, the wall
 /// work, the outlets' counts and the wall loads; 4: the particles' fields by name, from their
-/// declaration).
-pub const VERSION: u64 = 4;
+/// declaration; 5: the contact updates counter).
+pub const VERSION: u64 = 5;
 /// The oldest format this build still reads.
 const OLDEST: u64 = 3;
 
@@ -51,7 +51,7 @@ const FLOATS: [Field<f64>; 15] = [
 
 /// The integer scalars, in file order, each with the format that added it (older files do
 /// not hold it: it reads as 0).
-const INTEGERS: [Since<u64>; 14] = [
+const INTEGERS: [Since<u64>; 15] = [
     (|s| s.steps, |s, x| s.steps = x, 3),
     (|s| s.rejected, |s, x| s.rejected = x, 3),
     (|s| s.iterations_total, |s, x| s.iterations_total = x, 3),
@@ -66,6 +66,7 @@ const INTEGERS: [Since<u64>; 14] = [
     (|s| s.next_id, |s, x| s.next_id = x, 3),
     (|s| s.particle_steps, |s, x| s.particle_steps = x, 3),
     (|s| s.fast_steps, |s, x| s.fast_steps = x, 4),
+    (|s| s.updates_total, |s, x| s.updates_total = x, 5),
 ];
 
 /// Words per particle in format 3: position, velocity, radius, mass, material, id.

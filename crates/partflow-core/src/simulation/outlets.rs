@@ -111,11 +111,12 @@ pub(super) fn wall_pending(walls: &Walls, cs: &[Contact], st: &State, global: &d
         let w = walls.wall_of(c.j - crate::contact::WALL);
         let i = global(c.i);
         let p = c.impulse();
-        work += dot(p, c.vw);
+        // (a turning wall's resisting angular impulse −M works at its rotation too)
+        work += dot(p, c.vw) + dot(c.mr, c.ww);
         let point = add(st.position[i], scale(c.n, st.radius[i] + c.gap0));
         let m = &walls.list[w].motion;
         let centre = add(m.center, scale(m.velocity, t));
-        let torque = cross(sub(point, centre), scale(p, -1.0));
+        let torque = sub(cross(sub(point, centre), scale(p, -1.0)), c.mr);
         let l = &mut load[w];
         for k in 0..3 {
             l[k] -= p[k];

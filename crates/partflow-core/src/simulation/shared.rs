@@ -99,7 +99,9 @@ impl Simulation {
         let tol = self.sweep_tol(dt);
         let (m, pos) =
             if compact { (&self.cache.fast.mass[..], &self.cache.fast.pos[..]) } else { (&self.state.mass[..], &self.state.position[..]) };
+        let before = self.cache.sv.updates;
         let sweeps = self.cache.sv.solve(m, pos, dt, theta, &self.laws, tol, MAX_SWEEPS, first);
+        self.updates_total += self.cache.sv.updates - before;
         self.sweeps_total += sweeps as u64;
         self.solves_total += 1;
         self.solves_capped += self.cache.sv.capped as u64;
