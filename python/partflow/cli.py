@@ -95,11 +95,22 @@ def _fail(msg: str, code: int = 2) -> int:
 
 
 def _run(args, resume: bool = False) -> int:
+    most = max(256, 4 * (os.cpu_count() or 1))
     if args.threads is not None:
-        most = max(256, 4 * (os.cpu_count() or 1))
         if not 1 <= args.threads <= most:
             return _fail(f"--threads: must be in [1, {most}] (this machine has {os.cpu_count()} cores)")
         os.environ["RAYON_NUM_THREADS"] = str(args.threads)
+    env = os.environ.get("RAYON_NUM_THREADS")
+    if env is not None and env.strip() != "":
+        # (the same bounds as --threads; rayon would take 10^6 and spawn them, or ignore junk)
+        try:
+            ok = 0 <= int(env) <= most  # (0: rayon's own choice, the cores)
+        except ValueError:
+            ok = False
+        if not ok:
+            return _fail(
+                f"RAYON_NUM_THREADS={env[:20]!r}: must be a whole number in [0, {most}] (0: one per core; this machine has {os.cpu_count()})"
+            )
     # the core (and its thread pool) loads only after RAYON_NUM_THREADS is final
     from .scenario import Scenario, ScenarioError
     from .simulation import Interrupted, Simulation, SimulationError, format_summary, write_summary
@@ -247,8 +258,10 @@ def _info(args) -> int:
 def _identify(args) -> int:
     from .inverse import Problem, ProblemError, identify
 
-    if args.workers is not None and args.workers < 1:
-        return _fail("--workers: must be ≥ 1")
+    most = max(64, 2 * (os.cpu_count() or 1))
+    if args.workers is not None and not 1 <= args.workers <= most:
+        # (each worker is a process running a whole simulation: more than the cores only queue)
+        return _fail(f"--workers: must be in [1, {most}] (this machine has {os.cpu_count()} cores)")
     try:
         problem = Problem.from_toml(args.problem)
         res = identify(

@@ -36,11 +36,14 @@ def warm_up() -> None:
 SNAPSHOT_MAX = 3000
 
 
-def read_csv(path: Path) -> dict[str, np.ndarray]:
-    """A CSV with a header row as a dict of float arrays."""
+def read_csv(path: Path, empty: bool = False) -> dict[str, np.ndarray]:
+    """A CSV with a header row as a dict of float arrays (with ``empty``, a file of a header
+    alone gives empty arrays; else it is an error)."""
     with open(path, newline="") as fh:
         header = next(csv.reader(fh), None)
         body = fh.read()
+    if header and empty and not body.strip():
+        return {k: np.zeros(0) for k in header}
     if not header or not body.strip():
         raise ValueError(f"{path.name} has no rows")
     # (text columns, such as final.csv's `material`, come back as string arrays)
@@ -225,8 +228,10 @@ def plot_dir(run_dir: str | Path) -> list[Path]:
     out = [run_dir / "energy.png", run_dir / "temperature.png"]
     energy_plot(series, out[0])
     temperature_plot(series, out[1])
-    if (run_dir / "final.csv").exists():
-        snapshot_plot(read_csv(run_dir / "final.csv"), run_dir / "snapshot.png", _domain(run_dir), read_vtp(run_dir / "geometry.vtp"))
+    final = read_csv(run_dir / "final.csv", empty=True) if (run_dir / "final.csv").exists() else {}
+    if len(final.get("radius", ())):
+        # (a run that ends without particles, all gone through the outlets, has no snapshot)
+        snapshot_plot(final, run_dir / "snapshot.png", _domain(run_dir), read_vtp(run_dir / "geometry.vtp"))
         out.append(run_dir / "snapshot.png")
     return out
 

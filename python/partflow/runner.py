@@ -8,6 +8,7 @@ run ends.
 
 from __future__ import annotations
 
+import bisect
 import csv
 import json
 import math
@@ -64,6 +65,10 @@ def read_checkpoint(path: Path) -> tuple[dict, bytes]:
     if "time" not in header or any(k in header and not isinstance(header[k], t) for k, t in fields.items()):
         raise ScenarioError(f"resume: {path} is corrupted (its header is not a partflow checkpoint header)")
     return header, data[8 + n :]
+
+
+#: The files `partflow export` writes by default (and the dump's earlier name).
+EXPORTED = ("trajectory.xyz", "trajectory.lammpsdump", "final.data", "trajectory.dump")
 
 
 def _times(every: float, t_end: float, start: float = 0.0) -> list[float]:
@@ -313,6 +318,9 @@ class Runner:
         gone = [name for fmt, names in stale.items() if fmt not in self.formats for name in names]
         gone += ["geometry.vtp", "geometry.pvd"]  # this run writes its own (or has no walls)
         gone.append("contacts.pvd")  # this run writes its own (or none)
+        # `partflow export`'s files, made from the earlier run's outputs (export.FORMATS' names,
+        # tested; not imported: it loads numpy, which a run without arrays does not)
+        gone += list(EXPORTED)
         if not self.sim.scenario.data.get("walls"):
             gone.append("walls.csv")
         if "vtk" in self.formats:
@@ -457,7 +465,9 @@ class Runner:
         targets, _, pour_set = _merge(targets, list(pours), 1e-12 * t_end)
         pour_at = {}
         for t, ks in pours.items():
-            near = min(targets, key=lambda x: abs(x - t))
+            # the nearest target (sorted): a bisection, not a scan per pour time
+            k = bisect.bisect_left(targets, t)
+            near = min(targets[max(k - 1, 0) : k + 1], key=lambda x: abs(x - t))
             pour_at.setdefault(near, []).extend(ks)
         rows = [] if self.append else [self.first]
         next_ck = (math.floor(sim.time / ck_every) + 1) * ck_every if math.isfinite(ck_every) else math.inf

@@ -121,8 +121,9 @@ def machine_memory() -> int:
 BYTES_PER_PARTICLE = 256
 #: The most steps a run may need at its largest step (t_end / dt_max, or / dt when fixed).
 MAX_STEPS = 10**12
-#: Bytes a record, frame or checkpoint time costs the run loop's lists.
-BYTES_PER_TIME = 128
+#: Bytes a record, frame, checkpoint or pour time costs the run loop (measured: a run of one
+#: particle with 10^5 records peaks 320 MB above one with 100, 3.2 kB each; the record rows).
+BYTES_PER_TIME = 3300
 
 
 def _check_count(n, key, what="particles"):
@@ -941,6 +942,7 @@ def _source(g, i, dom, run):
     if out["stop"] <= out["start"]:
         raise ScenarioError(f"{key}.stop: {out['stop']} is not after start = {out['start']}")
     out["interval"] = _number(g.get("interval", run["record_every"]), f"{key}.interval", positive=True)
+    _check_count((out["stop"] - out["start"]) / out["interval"], f"{key}.interval", "insertion times ((stop − start) / interval)")
     default_count = max(1, int(math.floor(out["rate"] * (out["stop"] - out["start"]) + 1e-9)))
     out["count"] = _number(g.get("count", default_count), f"{key}.count", positive=True, integer=True)
     _check_count(out["count"], f"{key}.count" if "count" in g else f"{key}.rate")

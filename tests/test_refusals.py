@@ -1,0 +1,79 @@
+"""Inputs refused promptly in one line, and runs that end in odd states finishing cleanly
+(issue 29: items 5, 6, 7, 14, 15)."""
+
+import os
+import time
+
+from conftest import run_cli, write
+
+from partflow import export, runner
+
+DRAIN = """[run]
+t_end = 0.2
+[domain]
+upper = [0.1, 0.1, 0.2]
+[forces]
+gravity = [0, 0, -9.81]
+[contact]
+restitution = 0.5
+[[outlets]]
+region = { lower = [0, 0, 0], upper = [0.1, 0.1, 0.2] }
+[[particles]]
+count = 10
+radius = 0.005
+density = 2500
+[output]
+formats = ["plots"]
+"""
+
+
+def one_line_error(p):
+    return p.returncode == 2 and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_a_run_the_outlets_empty_ends_with_its_summary_and_plots(tmp_path):
+    p = run_cli("run", write(tmp_path, DRAIN), "--out", tmp_path / "o", "-q")
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    assert (tmp_path / "o" / "summary.json").exists() and (tmp_path / "o" / "energy.png").exists()
+    assert not (tmp_path / "o" / "snapshot.png").exists()  # no particles left to draw
+
+
+def test_pour_times_and_record_times_are_bounded_by_what_they_cost(tmp_path):
+    text = DRAIN.replace("[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.1, 0.2] }\n", "")
+    for interval in ("1e-9", "1e-300"):
+        pour = (
+            text
+            + f"[[sources]]\nrate = 10\ninterval = {interval}\nregion = {{ lower = [0, 0, 0.1], upper = [0.1, 0.1, 0.2] }}\nradius = 0.004\ndensity = 2500\n"
+        )
+        t0 = time.perf_counter()
+        p = run_cli("run", write(tmp_path, pour), "--out", tmp_path / "o", "-q")
+        assert one_line_error(p) and "sources[0].interval" in p.stderr and time.perf_counter() - t0 < 20, p.stderr
+    # 3.2 kB a record time (measured): 10^8 of them are more than this machine holds
+    p = run_cli("run", write(tmp_path, text), "--set", "run.record_every=1e-9", "--out", tmp_path / "o", "-q")
+    assert one_line_error(p) and "run.record_every" in p.stderr, p.stderr
+
+
+def test_thread_and_worker_counts_are_bounded_however_they_are_given(tmp_path):
+    sc = write(tmp_path, DRAIN.replace('formats = ["plots"]', "formats = []"))
+    env = dict(os.environ)
+    for bad in ("1000000", "abc", "-3"):
+        os.environ["RAYON_NUM_THREADS"] = bad
+        try:
+            p = run_cli("run", sc, "--out", tmp_path / "o", "-q")
+        finally:
+            os.environ.clear()
+            os.environ.update(env)
+        assert one_line_error(p) and "RAYON_NUM_THREADS" in p.stderr, p.stderr
+    p = run_cli("identify", "problem.toml", "--workers", "100000", "--out", tmp_path / "g")
+    assert one_line_error(p) and "--workers" in p.stderr, p.stderr
+
+
+def test_a_fresh_run_removes_an_earlier_runs_exports(tmp_path):
+    assert set(export.FORMATS.values()) <= set(runner.EXPORTED)
+    out = tmp_path / "o"
+    out.mkdir()
+    for name in runner.EXPORTED:
+        (out / name).write_text("from an earlier run\n")
+    p = run_cli("run", write(tmp_path, DRAIN.replace('formats = ["plots"]', "formats = []")), "--out", out, "-q")
+    assert p.returncode == 0, p.stderr
+    assert not any((out / name).exists() for name in runner.EXPORTED)
