@@ -77,3 +77,35 @@ def test_a_fresh_run_removes_an_earlier_runs_exports(tmp_path):
     p = run_cli("run", write(tmp_path, DRAIN.replace('formats = ["plots"]', "formats = []")), "--out", out, "-q")
     assert p.returncode == 0, p.stderr
     assert not any((out / name).exists() for name in runner.EXPORTED)
+
+
+GRAZE = """[run]
+t_end = 0.01
+[domain]
+upper = [0.22, 0.06, 0.22]
+[contact]
+restitution = 0.9
+[[walls]]
+type = "cylinder"
+point = [0.11, 0.0, 0.11]
+axis = [0, 1, 0]
+radius = 0.1
+extent = [0.0, 0.06]
+[[particles]]
+positions = [[0.11, 0.03, 0.0205]]
+velocities = [[1000.0, 0, 0]]
+radius = 0.01
+density = 2500
+[output]
+formats = []
+"""
+
+
+def test_a_correction_that_outgrows_every_real_source_stops_the_run(tmp_path):
+    """A sphere grazing the inside of a still cylinder at 1,000 m/s: each step's start normal
+    lags the curve, the overlaps grow, and their correction pumped 2.3 MJ into a 5.2 kJ
+    sphere (193 kJ of kinetic energy at the end, exit 0). Now the run stops, in one line, once
+    the correction has given more than every real source, keeping its outputs."""
+    p = run_cli("run", write(tmp_path, GRAZE), "--out", tmp_path / "o", "-q")
+    assert p.returncode == 1 and "overlap correction" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1 and (tmp_path / "o" / "series.csv").exists()

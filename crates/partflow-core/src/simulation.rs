@@ -170,6 +170,8 @@ pub struct Simulation {
     /// The smooth force terms.
     forces: Forces,
     gravity_potential0: f64,
+    /// Kinetic energy (with the rotational) at the start of the run [J].
+    kinetic0: f64,
     added_kinetic: f64,
     added_potential: f64,
     accel_max: f64,
@@ -305,6 +307,7 @@ impl Simulation {
         let mut sim = Simulation {
             dt_next: params.integrator.dt,
             gravity_potential0: 0.0,
+            kinetic0: 0.0,
             added_kinetic: 0.0,
             added_potential: 0.0,
             accel_max: norm(params.gravity),
@@ -353,6 +356,8 @@ impl Simulation {
         }
         let g = sim.params.gravity;
         sim.gravity_potential0 = -par::sum(n, |i| sim.state.mass[i] * dot(g, sim.state.position[i]));
+        let st = &sim.state;
+        sim.kinetic0 = par::sum(n, |i| 0.5 * st.mass[i] * dot(st.velocity[i], st.velocity[i]) + st.rotational_energy(i));
         Ok(sim)
     }
 
@@ -604,6 +609,32 @@ impl Simulation {
         Ok(())
     }
 
+    /// Stops the run when the overlap correction has given the particles more energy than every
+    /// real source together (their kinetic energy at the start, what pours and changes by
+    /// hand brought in, the walls' work, the potential energy released): its energy is then
+    /// no longer a small repair of round-off overlaps but the run's main source (a sphere
+    /// grazing a curved wall at 1,000 m/s went from 5.2 kJ to 193 kJ, paid by 2.3 MJ of
+    /// correction), and the physics is wrong.
+    fn check_correction(&self) -> Result<(), Error> {
+        let corr = self.ledger[Entry::Correction];
+        if corr <= 0.0 {
+            return Ok(());
+        }
+        let released = (-self.ledger.potential_change()).max(0.0);
+        let sources = self.kinetic0 + self.added_kinetic.max(0.0) + self.ledger[Entry::WallWork].max(0.0) + released;
+        if corr > sources.max(f64::MIN_POSITIVE) {
+            return Err(Error::Diverged {
+                time: self.time,
+                step: self.steps,
+                reason: format!(
+                    "the overlap correction has given the particles {corr:.4e} J, more than all real sources ({sources:.4e} J): \
+                     overlaps grow faster than the steps resolve them (a sphere too fast for a curved wall?)"
+                ),
+            });
+        }
+        Ok(())
+    }
+
     /// Replaces the angular velocities `[n, 3]` [rad/s] between steps (rotation on): each
     /// finite, else an error naming the first and nothing changes. The change of rotational
     /// energy joins [`added_energy`](Self::added_energy).
@@ -624,6 +655,11 @@ impl Simulation {
         self.added_kinetic += after - before;
         self.state_changed();
         Ok(())
+    }
+
+    /// Kinetic (translational and rotational) energy of the particles the run started with [J].
+    pub fn initial_kinetic(&self) -> f64 {
+        self.kinetic0
     }
 
     /// Kinetic + gravitational energy brought in by added particles [energy]: the ledger's
@@ -734,6 +770,7 @@ impl Simulation {
                     let report = StepReport { dt, iterations, rejected };
                     self.last = report;
                     self.steps += 1;
+                    self.check_correction()?;
                     self.fast_steps += fast as u64;
                     self.particle_steps += self.len() as u64;
                     self.iterations_total += iterations as u64;

@@ -71,9 +71,12 @@ fn landing_step_does_not_scale_the_overlap_correction() {
         let mut p = params(scheme, 0.5);
         p.gravity = [0.0, 0.0, -9.81];
         let r = 0.01;
-        let st = state(&[[0.5, 0.5, r + 0.01]], &[[0.0; 3]], &[r], &[1.0]);
+        // (dropped from 0.8 m: the overlap written into the state below is outside the ledger,
+        // and the explicit scheme's correction of it, 7.2 J, would otherwise exceed every real
+        // source, 0.1 J from a 1 cm drop, and stop the run)
+        let st = state(&[[0.5, 0.5, r + 0.8]], &[[0.0; 3]], &[r], &[1.0]);
         let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
-        sim.advance_to(0.2).unwrap();
+        sim.advance_to(2.0).unwrap();
         sim.state.position[0][2] = 0.98 * r;
         sim.state_changed();
         let t = sim.time;

@@ -21,8 +21,8 @@ use crate::Vec3;
 const MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
 /// Bumped whenever the layout changes (2: the material of each particle; 3: its id, the wall
 /// work, the outlets' counts and the wall loads; 4: the particles' fields by name, from their
-/// declaration; 5: the contact updates counter).
-pub const VERSION: u64 = 5;
+/// declaration; 5: the contact updates counter; 6: the initial kinetic energy).
+pub const VERSION: u64 = 6;
 /// The oldest format this build still reads.
 const OLDEST: u64 = 3;
 
@@ -47,6 +47,16 @@ const FLOATS: [Field<f64>; 15] = [
     (|s| s.ledger[Entry::WallWork], |s, x| s.ledger[Entry::WallWork] = x),
     (|s| s.discharged_mass, |s, x| s.discharged_mass = x),
     (|s| s.discharged_energy, |s, x| s.discharged_energy = x),
+];
+
+/// A float added in a later format: getter, setter, the format, its value for older files.
+type Later = (fn(&Simulation) -> f64, fn(&mut Simulation, f64), u64, f64);
+
+/// Floating-point scalars added after format 4, in file order (after [`FLOATS`] and the
+/// entries of rotation), each with the format that added it and its value for an older file.
+const LATER_FLOATS: [Later; 1] = [
+    // (unknown in an older file: the correction's guard is off for such a resumed run)
+    (|s| s.kinetic0, |s, x| s.kinetic0 = x, 6, f64::INFINITY),
 ];
 
 /// The integer scalars, in file order, each with the format that added it (older files do
@@ -102,7 +112,7 @@ impl Simulation {
             + 24
             + saved().map(|f| name_len(f.name)).sum::<usize>()
             + 8 * saved().map(|f| f.width).sum::<usize>() * self.len()
-            + 8 * (FLOATS.len() + self.rotation_entries().count() + INTEGERS.len() + 2)
+            + 8 * (FLOATS.len() + self.rotation_entries().count() + LATER_FLOATS.len() + INTEGERS.len() + 2)
             + 48 * self.wall_load.len()
             + (48 + 24 * self.rotates() as usize) * warm
             + 8
@@ -138,6 +148,9 @@ impl Simulation {
         }
         for e in self.rotation_entries() {
             w.f(self.ledger[e]);
+        }
+        for (get, _, _, _) in LATER_FLOATS {
+            w.f(get(self));
         }
         for (get, _, _) in INTEGERS {
             w.u64(get(self));
@@ -236,6 +249,8 @@ impl Simulation {
         }
         let floats: Vec<f64> = FLOATS.iter().map(|_| r.f()).collect::<Result<_, _>>()?;
         let rot_entries: Vec<(Entry, f64)> = self.rotation_entries().map(|e| Ok((e, r.f()?))).collect::<Result<_, Error>>()?;
+        let later: Vec<f64> =
+            LATER_FLOATS.iter().map(|&(_, _, since, old)| if since <= version { r.f() } else { Ok(old) }).collect::<Result<_, _>>()?;
         let ints: Vec<u64> =
             INTEGERS.iter().map(|&(_, _, since)| if since <= version { r.u64() } else { Ok(0) }).collect::<Result<_, _>>()?;
         let nw = r.u64()? as usize;
@@ -282,6 +297,9 @@ impl Simulation {
         }
         for (e, x) in rot_entries {
             self.ledger[e] = x;
+        }
+        for ((_, set, _, _), x) in LATER_FLOATS.iter().zip(later) {
+            set(self, x);
         }
         for ((_, set, _), x) in INTEGERS.iter().zip(ints) {
             set(self, x);
