@@ -114,7 +114,10 @@ def test_the_api_shows_rotation_and_checks_its_keys(tmp_path):
     assert not plain.rotation and "wx" not in partflow.records.FINAL_COLUMNS and "angular_velocity" not in plain.output_fields()
     for key, value, msg in [
         ("contact.rolling_friction", "-1", "contact.rolling_friction"),
-        ("particles.0.inertia_factor", "1.5", "inertia_factor"),
+        ("particles[0].inertia_factor", "1.5", "is not in (0, 1]"),
+        ("particles[0].inertia_factor", "1e-320", "too small for a float"),
+        ("particles[1].angular_velocities", "[[1e200, 0, 0]]", "rotational energy beyond the largest float"),
+        ("particles[0].angular_velocity", "[0, 1e200, 0]", "rotational energy beyond the largest float"),
         ("integrator.rotation", "3", "integrator.rotation"),
     ]:
         p = run_cli("run", write(tmp_path, SCENE.format(t_end=0.01)), "--set", f"{key}={value}", "--out", tmp_path / "x")

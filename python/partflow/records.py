@@ -109,8 +109,8 @@ def format_summary(s: dict) -> str:
         f"wall time            {s['wall_time_s']:.3f} s",
         f"particle-steps/s     {s['particle_steps_per_s']:.4g}",
         "stages (s)           " + ", ".join(f"{k} {v:.3f}" for k, v in s["stage_s"].items()),
-        f"energy initial       {e['initial']:.6e} J (kinetic + potential at the start)",
-        f"energy final         {e['final']:.6e} J (kinetic + potential)",
+        f"energy initial       {e['initial']:.6e} J ({'kinetic, rotational' if 'dissipated_rolling' in e else 'kinetic'} + potential at the start)",
+        f"energy final         {e['final']:.6e} J ({'kinetic, rotational' if 'dissipated_rolling' in e else 'kinetic'} + potential)",
         f"energy dissipated    {e['dissipated']:.6e} J (impact {e['dissipated_impact']:.3e} J, "
         f"friction {e['dissipated_friction']:.3e} J, "
         + (f"rolling {e['dissipated_rolling']:.3e} J, " if "dissipated_rolling" in e else "")

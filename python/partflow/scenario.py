@@ -1059,6 +1059,14 @@ def _group(g, i, dom, key=None):
     out["velocity_spread"] = _number(g.get("velocity_spread", 0.0), f"{key}.velocity_spread", nonneg=True)
     out["angular_velocity"] = _vec3(g.get("angular_velocity", [0.0, 0.0, 0.0]), f"{key}.angular_velocity")
     _inertia(g, out, key)
+    # (a pour's spheres join later: their spin must hold as floats before any step)
+    for r in (rmin, rmax):
+        m = out["mass"] if "mass" in out else out.get("density", 1.0) * 4 / 3 * math.pi * r**3
+        inertia = out.get("inertia_factor", 0.4) * m * r * r
+        if not (inertia >= 2.3e-308 and math.isfinite(1 / inertia)):
+            raise ScenarioError(f"{key}.inertia_factor: gives a moment of inertia k m R² = {inertia:.3g} kg m², too small for a float")
+        if not math.isfinite(0.5 * inertia * sum(w * w for w in out["angular_velocity"])):
+            raise ScenarioError(f"{key}.angular_velocity: gives a rotational energy beyond the largest float")
     out["arrangement"] = g.get("arrangement", "random")
     if out["arrangement"] not in ("random", "lattice"):
         raise ScenarioError(f'{key}.arrangement: {out["arrangement"]!r} is not "random" or "lattice"')

@@ -176,6 +176,8 @@ class Simulation:
         They must not overlap anything (the caller places them); a bad value raises ValueError."""
         import numpy as np
 
+        if angular_velocity is not None and not self.rotation:
+            raise ValueError("angular_velocity: the spheres do not rotate ([integrator] rotation = false)")
         self._sim.add_particles(
             np.ascontiguousarray(position, dtype=float),
             np.ascontiguousarray(velocity, dtype=float),
@@ -319,7 +321,10 @@ def _field_property(f: dict) -> property:
 
         from .scenario import ScenarioError
 
-        a = np.ascontiguousarray(value, dtype=float)
+        try:
+            a = np.ascontiguousarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ScenarioError(f"{name}: expected numbers, shape ({self.n}, 3)") from None
         if a.shape != (self.n, 3):
             raise ScenarioError(f"{name}: expected shape ({self.n}, 3), got {a.shape}")
         try:

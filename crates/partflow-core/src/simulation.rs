@@ -241,10 +241,24 @@ pub const SWEEP_TOL: f64 = 1e-2;
 pub const SWEEP_VEL: f64 = 0.1;
 
 enum Attempt {
-    Accepted { iterations: u32, eps: f64, eps0: f64 },
-    Unconverged { eps: f64, eps0: f64 },
+    Accepted {
+        iterations: u32,
+        eps: f64,
+        eps0: f64,
+    },
+    Unconverged {
+        eps: f64,
+        eps0: f64,
+    },
     NonFinite,
-    MovedTooFar { max_disp: f64 },
+    MovedTooFar {
+        max_disp: f64,
+    },
+    /// A particle in contact with a wall would end the step on its far side.
+    CrossedWall {
+        particle: usize,
+        feature: u32,
+    },
 }
 
 impl Simulation {
@@ -424,7 +438,7 @@ impl Simulation {
             dt: self.last.dt,
             iterations: self.last.iterations,
             obs,
-            rotational_energy: if self.rotates() {
+            rotational_energy: if self.rotates() && !self.is_empty() {
                 let st = &self.state;
                 par::sum(st.len(), |i| st.rotational_energy(i))
             } else {
@@ -649,6 +663,14 @@ impl Simulation {
         if let Some(i) = w.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
             return Err(Error::input(format!("angular_velocity[{i}]"), "must be finite"));
         }
+        let mut trial = std::mem::take(&mut self.state);
+        let old = std::mem::replace(&mut trial.angular_velocity, w);
+        let checked = trial.validate();
+        let w = std::mem::replace(&mut trial.angular_velocity, old);
+        self.state = trial;
+        if let Err(e) = checked {
+            return Err(Error::input("angular_velocity", e.to_string()));
+        }
         let before = par::sum(n, |i| self.state.rotational_energy(i));
         self.state.angular_velocity = w;
         let after = par::sum(n, |i| self.state.rotational_energy(i));
@@ -797,6 +819,24 @@ impl Simulation {
                         return Err(Error::Diverged { time: self.time, step: self.steps, reason: "non-finite state".into() });
                     }
                     self.dt_next = dt / 10.0;
+                }
+                Attempt::CrossedWall { particle, feature } => {
+                    rejected += 1;
+                    self.rejected += 1;
+                    if !adaptive {
+                        let what = if feature < BOX_FEATURES {
+                            format!("box face {feature}")
+                        } else {
+                            format!("walls[{}]", self.walls.wall_of(feature))
+                        };
+                        return Err(Error::Diverged {
+                            time: self.time,
+                            step: self.steps,
+                            reason: format!("particle {particle} would cross {what} in one step: the fixed step is too long for its speed"),
+                        });
+                    }
+                    // a curved wall turns away from the start's contact normal: a shorter step
+                    self.dt_next = 0.5 * dt;
                 }
                 Attempt::MovedTooFar { max_disp } => {
                     rejected += 1;

@@ -446,6 +446,23 @@ impl State {
         if let Some(i) = self.inertia_factor.iter().position(|&k| !(k > 0.0 && k <= 1.0)) {
             return Err(Error::input(format!("particles.inertia_factor[{i}]"), "must lie in (0, 1]"));
         }
+        if !self.inertia_factor.is_empty() && self.mass.len() == n && self.radius.len() == n {
+            // I = k m R² and 1/I must be ordinary numbers (k = 1e-320 made I zero: 1/I = inf)
+            if let Some(i) = (0..n).position(|i| !(self.inertia(i).is_normal() && (1.0 / self.inertia(i)).is_finite())) {
+                return Err(Error::input(
+                    format!("particles.inertia_factor[{i}]"),
+                    format!("gives a moment of inertia k m R² = {:e} kg m², too small for a float", self.inertia(i)),
+                ));
+            }
+            if self.angular_velocity.len() == n {
+                if let Some(i) = (0..n).position(|i| !self.rotational_energy(i).is_finite()) {
+                    return Err(Error::input(
+                        format!("particles.angular_velocity[{i}]"),
+                        "gives a rotational energy beyond the largest float",
+                    ));
+                }
+            }
+        }
         for i in 0..n {
             if !(self.radius[i] > 0.0 && self.radius[i].is_finite()) {
                 return Err(Error::input(format!("particles.radius[{i}]"), "must be a finite number > 0"));

@@ -468,6 +468,24 @@ impl Walls {
         }
     }
 
+    /// Whether the centre `r` of a sphere of radius `rad` in contact with feature `f` (a box
+    /// face, or a wall's) has crossed to the far side of it at time `t` (the step's end): a
+    /// box face behind the centre, an analytic wall's surface between the centre and the
+    /// particles' side. Meshes are not checked here.
+    pub fn crossed(&self, dom: &crate::Domain, f: u32, r: Vec3, rad: f64, t: f64) -> bool {
+        if f < BOX_FEATURES {
+            return dom.wall_gap(r, rad, f as usize).0 < -rad;
+        }
+        let w = self.wall_of(f);
+        let wall = &self.list[w];
+        let at = |s: &Shape| !s.touch(r, rad).allowed;
+        match &self.now[w] {
+            Shape::Mesh(_) => false,
+            s if wall.motion.is_still() => at(s),
+            _ => at(&wall.shape.moved(&wall.motion, t)),
+        }
+    }
+
     /// Whether a sphere (`r`, `rad`) lies wholly on the particles' side of every wall; the
     /// first wall it does not, otherwise.
     pub fn outside(&self, r: Vec3, rad: f64) -> Option<usize> {

@@ -345,3 +345,30 @@ fn moving_mesh_matches_the_moving_plane() {
         assert!((wm - wp).abs() < 1e-9 * wp.abs().max(1e-3), "{wm} vs {wp}");
     }
 }
+
+/// The end-of-step guard's predicate: a centre on the far side of a box face, a plane or a
+/// tube (still, or where its motion has taken it by the step's end) has crossed it; one on the
+/// particles' side, even overlapping, has not.
+#[test]
+fn a_centre_beyond_a_wall_has_crossed_it() {
+    use partflow_core::walls::Walls;
+    let dom = open_box(1.0);
+    let tube = Wall {
+        shape: Shape::Tube { point: [0.5, 0.5, 0.0], axis: [0.0, 0.0, 1.0], radii: [0.3, 0.3], extent: Some([0.0, 1.0]), inside: true },
+        motion: Motion::default(),
+        material: None,
+    };
+    let mut piston = plane([0.5, 0.5, 0.2], [0.0, 0.0, 1.0]);
+    piston.motion.velocity = [0.0, 0.0, 1.0];
+    let walls = Walls::new(vec![tube, piston], &dom).unwrap();
+    let (tube_f, piston_f) = (walls.first_feature(0), walls.first_feature(1));
+    let r = 0.01;
+    // box face 4 (z lower): overlapping is not crossing, a centre below it is
+    assert!(!walls.crossed(&dom, 4, [0.5, 0.5, 0.005], r, 0.0) && walls.crossed(&dom, 4, [0.5, 0.5, -0.015], r, 0.0));
+    // the tube of radius 0.3: inside (even touching) is fine, outside has crossed
+    assert!(!walls.crossed(&dom, tube_f, [0.5 + 0.295, 0.5, 0.5], r, 0.0));
+    assert!(walls.crossed(&dom, tube_f, [0.5 + 0.305, 0.5, 0.5], r, 0.0));
+    // the piston rises at 1 m/s: above it at t = 0, below it by t = 0.1
+    let x = [0.5, 0.5, 0.25];
+    assert!(!walls.crossed(&dom, piston_f, x, r, 0.0) && walls.crossed(&dom, piston_f, x, r, 0.1));
+}

@@ -323,8 +323,16 @@ impl Simulation {
         self.times.contacts += (t3 - t2).as_secs_f64();
         // how far a particle without a contact can move: |Δt v'| ≤ Δt (v_max + Δt a_max)
         let others = self.drift_step(dt * vmax + dt * dt * amax);
+        let crossed = if finite {
+            let (glob, r_end) = (&self.cache.fast.glob, &self.cache.fast.r_end);
+            self.crossing(&|l| glob[l as usize] as usize, &|c| r_end[c.i as usize], dt)
+        } else {
+            None
+        };
         let outcome = if !finite {
             Attempt::NonFinite
+        } else if let Some((particle, feature)) = crossed {
+            Attempt::CrossedWall { particle, feature }
         } else if !converged {
             // (one iteration allowed and not enough: the general pipeline's verdict)
             if ip.adaptive {

@@ -140,6 +140,9 @@ impl Simulation {
         if max_disp >= 0.5 * skin {
             return Ok(Attempt::MovedTooFar { max_disp });
         }
+        if let Some((particle, feature)) = self.crossing(&|i| i as usize, &|c| self.cache.r_it[c.i as usize], dt) {
+            return Ok(Attempt::CrossedWall { particle, feature });
+        }
         if !converged {
             self.unconverged += 1;
         }

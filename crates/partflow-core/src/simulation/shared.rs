@@ -135,6 +135,18 @@ impl Simulation {
         self.active_contacts = self.prev_contacts.len();
     }
 
+    /// The first wall contact of this step's `contacts` whose particle would end the step (at
+    /// `end(c)`, unwrapped) on the far side of its wall ([`Walls::crossed`](crate::walls::Walls::crossed)),
+    /// as (particle in the state's numbering from `index`, feature).
+    pub(super) fn crossing(&self, index: &dyn Fn(u32) -> usize, end: &dyn Fn(&Contact) -> Vec3, dt: f64) -> Option<(usize, u32)> {
+        let t = self.time + dt;
+        self.cache.sv.contacts.iter().filter(|c| c.is_wall()).find_map(|c| {
+            let i = index(c.i);
+            let f = c.j - crate::contact::WALL;
+            self.walls.crossed(&self.domain, f, end(c), self.state.radius[i], t).then_some((i, f))
+        })
+    }
+
     /// A bound on the displacement of a step whose largest displacement was computed as `d`
     /// (round-off of the positions included).
     pub(super) fn drift_step(&self, d: f64) -> f64 {
