@@ -109,3 +109,36 @@ def test_a_correction_that_outgrows_every_real_source_stops_the_run(tmp_path):
     p = run_cli("run", write(tmp_path, GRAZE), "--out", tmp_path / "o", "-q")
     assert p.returncode == 1 and "overlap correction" in p.stderr and "Traceback" not in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and (tmp_path / "o" / "series.csv").exists()
+
+
+def test_values_python_cannot_take_are_refused_in_one_line(tmp_path):
+    big = "1" + "0" * 5000  # an integer Python will not read without raising its digit limit
+    sc = write(tmp_path, DRAIN.replace("[run]\n", f"[run]\nseed = {big}\n"))
+    assert one_line_error(run_cli("run", sc, "--out", tmp_path / "o", "-q"))
+    p = run_cli("run", write(tmp_path, DRAIN, "b.toml"), "--set", f"run.seed={big}", "--out", tmp_path / "o", "-q")
+    assert one_line_error(p) and "4,300 digits" in p.stderr, p.stderr
+    walled = DRAIN + '[[walls]]\ntype = "plane"\npoint = [0.05, 0.05, 0.1]\nnormal = [0, 0, 1]\n'
+    p = run_cli("run", write(tmp_path, walled, "w.toml"), "--set", "walls[0].type=[1, 2]", "--out", tmp_path / "o", "-q")
+    assert one_line_error(p) and "walls[0].type" in p.stderr, p.stderr
+
+
+def test_a_trajectory_cut_short_is_refused_at_once(tmp_path):
+    """HDF5's SWMR reader retried the reads of a trajectory.h5 cut to 10 % for minutes
+    (export, plot --movie and resume hung); now each says so in one line, changing nothing."""
+    sc = write(
+        tmp_path,
+        DRAIN.replace('formats = ["plots"]', 'formats = ["h5md"]').replace(
+            "[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.1, 0.2] }\n", ""
+        ),
+    )
+    out = tmp_path / "o"
+    assert run_cli("run", sc, "--out", out, "-q").returncode == 0
+    h5 = out / "trajectory.h5"
+    with open(h5, "r+b") as fh:
+        fh.truncate(h5.stat().st_size // 10)
+    before = h5.read_bytes()
+    for args in (["export", out, "--format", "xyz"], ["plot", out, "--movie"], ["resume", out, "--t-end", "0.4", "-q"]):
+        t0 = time.perf_counter()
+        p = run_cli(*args)
+        assert p.returncode == 2 and "cut short" in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)
+        assert time.perf_counter() - t0 < 30 and h5.read_bytes() == before, args

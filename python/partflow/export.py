@@ -40,7 +40,10 @@ def frames(run_dir: Path):
     if h5.exists():
         import h5py
 
+        from .writers import check_length
+
         try:
+            check_length(h5)
             f = h5py.File(h5, "r", libver="latest", swmr=True)
             a = f["particles/all"]
             pos, vel, step, time = a["position/value"], a["velocity/value"], a["position/step"][()], a["position/time"][()]
@@ -191,6 +194,12 @@ def mdanalysis_universe(run_dir: str | Path):
     path = Path(run_dir) / "trajectory.h5"
     if not path.exists():
         raise ExportError(f'{path}: missing (run with output.formats including "h5md")')
+    from .writers import check_length
+
+    try:
+        check_length(path)
+    except OSError as e:
+        raise ExportError(str(e)) from None
     with h5py.File(path, "r", libver="latest", swmr=True) as f:
         a = f["particles/all"]
         n = a["position/value"].shape[1]

@@ -249,6 +249,9 @@ def movie(run_dir: str | Path, fps: int = 10) -> Path:
     path = run_dir / "trajectory.h5"
     if not path.exists():
         raise FileNotFoundError('trajectory.h5 (run with output.formats including "h5md")')
+    from .writers import check_length
+
+    check_length(path)  # (OSError, one line: a file cut short would hang HDF5's reader)
     plt = _pyplot()
     with h5py.File(path, "r", libver="latest", swmr=True) as f:
         pos = f["particles/all/position/value"][:]

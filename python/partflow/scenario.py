@@ -398,14 +398,21 @@ def _read_toml(path) -> dict:
         return tomllib.loads(text)
     except RecursionError:
         raise ScenarioError("scenario: not valid TOML (nested too deep)") from None
-    except tomllib.TOMLDecodeError as e:
-        line = getattr(e, "lineno", None)
-        if line is None:
-            import re
+    except ValueError as e:
+        if isinstance(e, tomllib.TOMLDecodeError) or "digits" not in str(e):
+            _toml_error(e)
+        raise ScenarioError("scenario: an integer longer than 4,300 digits (no key takes one)") from None
 
-            m = re.search(r"line (\d+)", str(e))
-            line = m.group(1) if m else "?"
-        raise ScenarioError(f"scenario: not valid TOML (line {line})") from None
+
+def _toml_error(e: Exception):
+    """A TOML decoding error as one line, with its line number."""
+    line = getattr(e, "lineno", None)
+    if line is None:
+        import re
+
+        m = re.search(r"line (\d+)", str(e))
+        line = m.group(1) if m else "?"
+    raise ScenarioError(f"scenario: not valid TOML (line {line})") from None
 
 
 def _parse_value(text: str):
@@ -415,6 +422,8 @@ def _parse_value(text: str):
         raise ScenarioError(f"--set {text[:40]}...: nested too deep") from None
     except tomllib.TOMLDecodeError:
         return text
+    except ValueError:
+        raise ScenarioError(f"--set {text[:20]}...: an integer longer than 4,300 digits (no key takes one)") from None
 
 
 def _apply_overrides(data: dict, overrides: list[str]) -> dict:
@@ -591,7 +600,7 @@ def _walls(walls, names) -> list[dict]:
         t = w.get("type")
         if t is None:
             raise ScenarioError(f"{key}.type: missing (required)")
-        if t not in WALL_TYPE_KEYS:
+        if not isinstance(t, str) or t not in WALL_TYPE_KEYS:
             raise ScenarioError(
                 f"{key}.type: {t!r} is not one of " + ", ".join(f'"{x}"' for x in WALL_TYPE_KEYS) + _suggest(str(t), WALL_TYPE_KEYS)
             )

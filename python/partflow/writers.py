@@ -218,6 +218,27 @@ class H5MDWriter:
         self.f.close()
 
 
+def check_length(path: Path) -> None:
+    """Raises OSError (one line) when the HDF5 file ``path`` is shorter than its superblock's
+    end-of-file address says (a copy or a disk cut it short): HDF5's SWMR reader retries such
+    reads for minutes instead of failing. Files that are not HDF5 pass (h5py reports them)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(64)
+        size = os.path.getsize(path)
+    except OSError:
+        return
+    if len(head) < 12 or head[:8] != b"\x89HDF\r\n\x1a\n" or head[8] not in (2, 3):
+        return  # (superblocks 0 and 1 lay out differently; partflow writes 3)
+    o = head[9]
+    if o not in (4, 8) or len(head) < 12 + 3 * o:
+        return
+    eof = int.from_bytes(head[12 + 2 * o : 12 + 3 * o], "little")
+    if eof > size:
+        raise OSError(f"{path} is cut short ({size:,} of its {eof:,} bytes): damaged")
+
+
 def repair(path: Path) -> None:
     """Rewrites an H5MD file that a killed run left marked as open for writing: reads it as a
     SWMR reader may, copies every group, dataset and attribute into a new file and renames it
@@ -225,6 +246,7 @@ def repair(path: Path) -> None:
     import h5py
 
     path = Path(path)
+    check_length(path)
     tmp = path.with_name(path.name + ".repair")
     try:
         with h5py.File(path, "r", libver="latest", swmr=True) as src, h5py.File(tmp, "w", libver="latest") as dst:
@@ -242,6 +264,7 @@ def check_readable(path: Path) -> None:
     """Raises OSError (one line) unless ``path`` opens as an HDF5 file (as a SWMR reader)."""
     import h5py
 
+    check_length(path)
     try:
         with h5py.File(path, "r", libver="latest", swmr=True) as f:
             f["particles/all/position/time"][()]
