@@ -142,3 +142,33 @@ def test_a_trajectory_cut_short_is_refused_at_once(tmp_path):
         p = run_cli(*args)
         assert p.returncode == 2 and "cut short" in p.stderr and "Traceback" not in p.stderr, (args, p.stderr)
         assert time.perf_counter() - t0 < 30 and h5.read_bytes() == before, args
+
+
+def test_a_resume_notices_a_mesh_changed_since_its_checkpoint(tmp_path):
+    import shutil
+    from pathlib import Path
+
+    box = Path(__file__).resolve().parents[1] / "examples" / "stl_box"
+    shutil.copy(box / "box.stl", tmp_path / "box.stl")
+    text = (box / "box.toml").read_text().replace("count = 400", "count = 40")
+    sc = write(tmp_path, text.replace('formats = ["h5md", "vtk", "plots"]', "formats = []"), "box.toml")
+    out = tmp_path / "o"
+    assert run_cli("run", sc, "--out", out, "-q", "--set", "run.t_end=0.05").returncode == 0
+    with open(tmp_path / "box.stl", "a") as fh:
+        fh.write("\n")  # (the same mesh, other bytes: still a change the resume must see)
+    p = run_cli("resume", out, "--t-end", "0.1", "-q")
+    assert one_line_error(p) and "walls[0].file" in p.stderr and "changed" in p.stderr, p.stderr
+    shutil.copy(box / "box.stl", tmp_path / "box.stl")
+    assert run_cli("resume", out, "--t-end", "0.1", "-q").returncode == 0
+
+
+def test_a_wall_whose_motion_leaves_the_box_is_refused_at_the_start(tmp_path):
+    """A piston plane driven down through the floor crushed the spheres below it (exit 0,
+    15.9 J of wall work); its motion is known at the start, so the run is refused there."""
+    piston = DRAIN.replace("[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.1, 0.2] }\n", "")
+    piston += '[[walls]]\ntype = "plane"\npoint = [0.05, 0.05, 0.15]\nnormal = [0, 0, -1]\nvelocity = [0, 0, -0.5]\n'
+    sc = write(tmp_path, piston.replace("t_end = 0.2", "t_end = 0.5"))
+    p = run_cli("run", sc, "--out", tmp_path / "o", "-q")
+    assert one_line_error(p) and "walls[0].velocity" in p.stderr and "outside the domain box" in p.stderr, p.stderr
+    # the same piston for a run that ends before it gets there
+    assert run_cli("run", sc, "--out", tmp_path / "o", "-q", "--set", "run.t_end=0.1").returncode == 0

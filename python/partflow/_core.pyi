@@ -161,6 +161,7 @@ class Simulation:
     def materials(self) -> list[str]: ...
     @property
     def wall_load(self) -> F64: ...  # [walls, 6] cumulative impulse, angular impulse
+    def check_walls_until(self, t_end: float) -> None: ...  # the moving walls stay in the box [s]
     @property
     def rotation(self) -> bool: ...  # whether the spheres rotate
     @property

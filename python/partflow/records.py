@@ -74,6 +74,23 @@ def digest(sc) -> str:
     return sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
+def file_digests(sc) -> dict[str, str]:
+    """SHA-256 of every file scenario ``sc`` reads (its walls' STL meshes), by key: a resume
+    compares them with the checkpoint's, so a mesh changed since is noticed."""
+    try:
+        from _sha256 import sha256
+    except ImportError:
+        from hashlib import sha256
+    out = {}
+    for k, w in enumerate(sc.data.get("walls", [])):
+        if isinstance(w.get("file"), str):
+            try:
+                out[f"walls[{k}].file"] = sha256(Path(w["file"]).read_bytes()).hexdigest()
+            except OSError:
+                out[f"walls[{k}].file"] = "unreadable"
+    return out
+
+
 def _drop_later_defaults(d: dict) -> None:
     """Removes from resolved scenario data ``d`` the keys of rotation (added after the first
     checkpoints) where they hold their defaults, so a checkpoint written before them still

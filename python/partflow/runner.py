@@ -167,6 +167,10 @@ class Runner:
         from .records import series_columns
 
         self.columns = series_columns(sim.rotation) + (("coordination",) if self.contacts else ())
+        from .records import file_digests
+
+        # (the files the scenario reads, as the run started: checkpoints carry them)
+        self.files = file_digests(sim.scenario)
         # the first row: the state the run starts from (t = 0, or where stepping by hand left it)
         self.first = self._with_extras(sim.initial if sim.time == 0.0 else sim.record())
         self.n_max = sim.n + sum(src["count"] - k for src, k in zip(self.sources, self.inserted)) if not append else None
@@ -372,6 +376,7 @@ class Runner:
             "wall_time": sim.wall_time,
             "scenario_digest": _digest(sim.scenario),
             "inserted": self.inserted,
+            "files": self.files,
         }
         write_checkpoint(self.out / "checkpoint.bin", header, sim)
 

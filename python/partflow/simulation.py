@@ -81,6 +81,12 @@ class Simulation:
             from .scenario import ScenarioError
 
             raise ScenarioError(_particle_key(str(e), groups)) from None
+        try:
+            self._sim.check_walls_until(d["run"]["t_end"])
+        except ValueError as e:
+            from .scenario import ScenarioError
+
+            raise ScenarioError(str(e)) from None
         self.n = self._sim.n
         self.initial = self.record()
         self.wall_time = 0.0
@@ -100,6 +106,14 @@ class Simulation:
         sc = Scenario.from_toml(run_dir / "scenario.toml")
         if header.get("scenario_digest") != digest(sc):
             raise ScenarioError(f"resume: {run_dir}/checkpoint.bin belongs to another scenario than {run_dir}/scenario.toml")
+        from .records import file_digests
+
+        # (a checkpoint of an earlier partflow holds no file digests: nothing to compare)
+        for key, h in file_digests(sc).items():
+            if isinstance(header.get("files"), dict) and header["files"].get(key, h) != h:
+                raise ScenarioError(
+                    f"resume: {key} ({sc.data['walls'][int(key[6:].split(']')[0])]['file']}) changed since the checkpoint; restore it or start a new run"
+                )
         if t_end is not None:
             if not t_end > header["time"]:
                 raise ScenarioError(f"--t-end: {t_end} is not after the checkpoint time {header['time']:.6g}")

@@ -252,6 +252,31 @@ impl Walls {
         Ok(Walls { list, now, at_time: 0.0, first, moving, surface_speed, grid: WallGrid::default() })
     }
 
+    /// Checks that every moving wall stays in the box `dom` until `t_end`, where its motion
+    /// takes it (a translation's path is its ends, the box being convex; a rotation is sampled
+    /// 64 times): a piston driven out of the box crushed the spheres below the floor.
+    pub fn check_until(&self, dom: &crate::Domain, t_end: f64) -> Result<(), Error> {
+        for (k, w) in self.list.iter().enumerate() {
+            if !self.moving[k] || !(t_end > 0.0) {
+                continue;
+            }
+            let samples = if w.motion.angular_velocity == [0.0; 3] { 1 } else { 64 };
+            for s in 1..=samples {
+                let t = t_end * s as f64 / samples as f64;
+                let moved = Wall { shape: w.shape.moved(&w.motion, t), motion: w.motion, material: w.material };
+                if let Err(e) = check_wall(&moved, k, dom) {
+                    let why = e.to_string();
+                    let why = why.split_once(": ").map_or(why.as_str(), |x| x.1).to_string();
+                    return Err(Error::input(
+                        format!("walls[{k}].velocity"),
+                        format!("its motion takes it outside the domain box by t = {t:.6e} s ({why})"),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Whether there are walls besides the box faces.
     #[inline]
     pub fn is_empty(&self) -> bool {

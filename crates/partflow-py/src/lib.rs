@@ -564,6 +564,11 @@ impl PySimulation {
         let flat: Vec<f64> = self.inner.wall_load.iter().flatten().copied().collect();
         numpy::ndarray::Array2::from_shape_vec((self.inner.wall_load.len(), 6), flat).unwrap().into_pyarray(py)
     }
+    /// Checks that the moving walls stay in the domain box until `t_end` [s] (ValueError, one
+    /// line, otherwise).
+    fn check_walls_until(&self, t_end: f64) -> PyResult<()> {
+        self.inner.check_walls_until(t_end).map_err(map_err)
+    }
     /// Whether the spheres rotate (`[integrator] rotation`).
     #[getter]
     fn rotation(&self) -> bool {

@@ -27,6 +27,11 @@ impl Simulation {
         Ok(())
     }
 
+    /// Checks that the moving walls stay in the box until `t_end` ([`Walls::check_until`]).
+    pub fn check_walls_until(&self, t_end: f64) -> Result<(), Error> {
+        self.walls.check_until(&self.domain, t_end)
+    }
+
     /// The walls (besides the box faces).
     pub fn walls(&self) -> &Walls {
         &self.walls
