@@ -172,3 +172,36 @@ def test_a_wall_whose_motion_leaves_the_box_is_refused_at_the_start(tmp_path):
     assert one_line_error(p) and "walls[0].velocity" in p.stderr and "outside the domain box" in p.stderr, p.stderr
     # the same piston for a run that ends before it gets there
     assert run_cli("run", sc, "--out", tmp_path / "o", "-q", "--set", "run.t_end=0.1").returncode == 0
+
+
+def test_every_writing_verb_takes_the_lock_and_odd_lock_files_are_one_line(tmp_path):
+    import fcntl
+
+    sc = write(
+        tmp_path,
+        DRAIN.replace('formats = ["plots"]', 'formats = ["h5md"]').replace(
+            "[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.1, 0.2] }\n", ""
+        ),
+    )
+    out = tmp_path / "o"
+    assert run_cli("run", sc, "--out", out, "-q").returncode == 0
+    lock = out / ".partflow.lock"
+    with open(lock, "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another command at work in it
+        for args in (["plot", out], ["export", out, "--format", "xyz"], ["resume", out, "--t-end", "0.3", "-q"]):
+            p = run_cli(*args)
+            assert one_line_error(p) and "another partflow command" in p.stderr, (args, p.stderr)
+    lock.unlink()
+    os.mkfifo(lock)  # a FIFO where the lock goes: one line, never a wait for a writer
+    t0 = time.perf_counter()
+    p = run_cli("plot", out)
+    assert one_line_error(p) and "FIFO" in p.stderr and time.perf_counter() - t0 < 30, p.stderr
+    lock.unlink()
+    lock.symlink_to(tmp_path / "nowhere")  # a dangling link: not followed
+    p = run_cli("export", out, "--format", "xyz")
+    assert one_line_error(p) and "link" in p.stderr and not (tmp_path / "nowhere").exists(), p.stderr
+    lock.unlink()
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    p = run_cli("export", out, "--format", "xyz", "--out", fifo)
+    assert one_line_error(p) and "never replaced" in p.stderr and fifo.is_fifo(), p.stderr

@@ -133,9 +133,9 @@ def _run(args, resume: bool = False) -> int:
         os.remove(probe)
     except OSError as e:
         return _fail(f"--out {out}: cannot write there ({e.strerror})")
-    lock = _lock(out)
+    lock, why = _lock(out)
     if lock is None:
-        return _fail(f"--out {out}: another partflow command is running in it (its lock is {out}/.partflow.lock)")
+        return _fail(f"--out {out}: {why}")
     if not args.quiet:
         what = f"resuming at t = {sim.time:.6g}" if resume else f"{sim.n} particles"
         print(f"partflow: {what}, t_end = {sc['run']['t_end']:g}, output in {out}")
@@ -168,16 +168,42 @@ def _run(args, resume: bool = False) -> int:
 
 def _lock(out):
     """An exclusive lock on ``out`` for this process (released when it ends, even by kill -9),
-    or None when another partflow command holds it."""
+    as (file, None); (None, why) when another partflow command holds it or the lock file is
+    not a regular file (a directory, a FIFO, a link: never followed, never waited on)."""
     import fcntl
+    import stat
 
-    fh = open(os.path.join(out, ".partflow.lock"), "a+")
+    path = os.path.join(out, ".partflow.lock")
+    try:
+        st = os.lstat(path)
+        if not stat.S_ISREG(st.st_mode):
+            kind = "directory" if stat.S_ISDIR(st.st_mode) else "link" if stat.S_ISLNK(st.st_mode) else "FIFO or device"
+            return None, f"its lock {path} is a {kind}, not a file; remove it"
+    except FileNotFoundError:
+        pass
+    except OSError as e:
+        return None, f"cannot read its lock {path} ({e.strerror})"
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+    except OSError as e:
+        return None, f"cannot open its lock {path} ({e.strerror})"
+    fh = os.fdopen(fd, "a+")
     try:
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         fh.close()
-        return None
-    return fh
+        return None, f"another partflow command is running in it (its lock is {path})"
+    return fh, None
+
+
+def _locked(d, verb):
+    """The lock of run directory ``d`` for ``verb``, or the one-line failure (exit 2)."""
+    if not os.path.isdir(d):
+        return None, _fail(f"{verb}: {d} is not a directory")
+    lock, why = _lock(d)
+    if lock is None:
+        return None, _fail(f"{verb}: {d}: {why}")
+    return lock, None
 
 
 def _plot(args) -> int:
@@ -186,6 +212,9 @@ def _plot(args) -> int:
     d = args.dir
     if not os.path.exists(os.path.join(d, "series.csv")):
         return _fail(f"plot: {d} holds no partflow run (no series.csv)")
+    lock, code = _locked(d, "plot")
+    if lock is None:
+        return code
     try:
         paths = plot_dir(d)
         if args.movie:
@@ -205,6 +234,9 @@ def _plot(args) -> int:
 def _export(args) -> int:
     from .export import ExportError, export
 
+    lock, code = _locked(args.dir, "export")
+    if lock is None:
+        return code
     try:
         path = export(args.dir, args.format, args.out, time=not args.no_time)
     except ExportError as e:
@@ -262,6 +294,15 @@ def _identify(args) -> int:
     if args.workers is not None and not 1 <= args.workers <= most:
         # (each worker is a process running a whole simulation: more than the cores only queue)
         return _fail(f"--workers: must be in [1, {most}] (this machine has {os.cpu_count()} cores)")
+    lock = None
+    if args.out is not None:
+        try:
+            os.makedirs(args.out, exist_ok=True)
+        except OSError as e:
+            return _fail(f"--out {args.out}: cannot write there ({e.strerror})")
+        lock, code = _locked(args.out, "identify --out")
+        if lock is None:
+            return code
     try:
         problem = Problem.from_toml(args.problem)
         res = identify(

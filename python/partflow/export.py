@@ -110,6 +110,8 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, time: b
         raise ExportError(f"--format: {fmt!r} is not one of {', '.join(FORMATS)}")
     run_dir = Path(run_dir)
     out = Path(out) if out is not None else run_dir / FORMATS[fmt]
+    if out.is_symlink() or (out.exists() and not out.is_file()):
+        raise ExportError(f"--out {out}: exists and is not a regular file (a device, FIFO, directory or link is never replaced)")
     (lo, hi, periodic), gen = frames(run_dir)
     lo, hi = [float(x) for x in lo], [float(x) for x in hi]
     tmp = out.with_name(out.name + ".tmp")
