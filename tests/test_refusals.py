@@ -4,6 +4,7 @@
 import os
 import time
 
+import pytest
 from conftest import run_cli, write
 
 from partflow import export, runner
@@ -205,3 +206,22 @@ def test_every_writing_verb_takes_the_lock_and_odd_lock_files_are_one_line(tmp_p
     os.mkfifo(fifo)
     p = run_cli("export", out, "--format", "xyz", "--out", fifo)
     assert one_line_error(p) and "never replaced" in p.stderr and fifo.is_fifo(), p.stderr
+
+
+@pytest.mark.parametrize("signal_like", [KeyboardInterrupt, "terminate"])
+def test_a_signal_before_the_run_loop_says_only_what_is_true(tmp_path, monkeypatch, capsys, signal_like):
+    """SIGINT or SIGTERM in the first half second (set-up, before the loop's own handlers)
+    said that the checkpoint and final.csv were written when neither existed, or (SIGTERM)
+    killed the process without a word."""
+    from partflow import cli
+
+    def early(self):
+        if signal_like is KeyboardInterrupt:
+            raise KeyboardInterrupt
+        cli._terminate(15, None)
+
+    monkeypatch.setattr(runner.Runner, "run", early)
+    code = cli.main(["run", str(write(tmp_path, DRAIN)), "--out", str(tmp_path / "o"), "-q"])
+    err = capsys.readouterr().err
+    assert code == (130 if signal_like is KeyboardInterrupt else 143), err
+    assert "no checkpoint or final.csv yet" in err and len(err.strip().splitlines()) == 1, err

@@ -55,7 +55,26 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+#: The run-directory locks this command holds (released when it ends).
+_HELD: list = []
+
+
+class _Terminated(BaseException):
+    """SIGTERM outside the run loop (which handles it itself)."""
+
+
+def _terminate(signum, frame):
+    raise _Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+
+    # (before anything else: SIGTERM's default would end the process without a word)
+    try:
+        old = signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # (not the main thread: leave signals alone)
+        old = None
     try:
         return _main(argv)
     except BrokenPipeError:  # output piped into `head` and the like
@@ -64,8 +83,16 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         # Ctrl-C outside the run loop (start-up, set-up, plotting): no traceback; what was
         # written stays (the loop itself checkpoints and exits 130 on its own)
-        print("partflow: interrupted", file=sys.stderr)
+        print("partflow: interrupted (before or after the run loop: nothing of the run is lost)", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("partflow: terminated (before or after the run loop: nothing of the run is lost)", file=sys.stderr)
+        return 143
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
+        while _HELD:  # (a command's locks end with it)
+            _HELD.pop().close()
 
 
 def _main(argv: list[str] | None = None) -> int:
@@ -153,8 +180,12 @@ def _run(args, resume: bool = False) -> int:
         code = _fail(f"{e}; checkpoint written, continue with: partflow resume {out}", 128 + e.signum)
     except OSError as e:
         code = _fail(f"--out {out}: {e.strerror or e} (outputs written so far are kept)", 2)
-    except KeyboardInterrupt:  # after the loop (writing, plotting): what was written stays
-        code = _fail(f"interrupted after the run; final.csv and the checkpoint are written in {out}", 130)
+    except (KeyboardInterrupt, _Terminated) as e:  # outside the loop's own handlers: say what exists
+        have = [n for n in ("final.csv", "checkpoint.bin") if os.path.exists(os.path.join(out, n))]
+        done = f"{' and '.join(have)} written in {out}" if have else f"no checkpoint or final.csv yet in {out}"
+        kind, code = ("interrupted", 130) if isinstance(e, KeyboardInterrupt) else ("terminated", 143)
+        # (and nothing more: the signal may have cut an import short, numpy's among them)
+        return _fail(f"{kind} outside the run loop; {done}", code)
     s = sim.summary()
     s["status"] = "finished" if code == 0 else ("interrupted" if code >= 128 else "failed")
     try:
@@ -193,6 +224,7 @@ def _lock(out):
     except OSError:
         fh.close()
         return None, f"another partflow command is running in it (its lock is {path})"
+    _HELD.append(fh)
     return fh, None
 
 
