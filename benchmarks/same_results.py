@@ -92,7 +92,7 @@ def main() -> int:
             try:
                 oa, ta = run(args.a, work, text, extra)
             except RuntimeError as e:
-                if "rotation" in name and "rotation" in str(e):
+                if "rotating" in name and "rotation" in str(e):
                     rows.append(f"| {name} | (A does not know rotation) | | | |")
                     continue
                 raise

@@ -45,6 +45,9 @@ pub const SLOP: f64 = 1e-3;
 /// One candidate contact of a step: particle `i` with particle `j`, or with wall feature
 /// `j − WALL`.
 #[derive(Debug, Clone, Copy, Default)]
+// (C layout, hot fields first: a contact of a run without rotation is read and written in
+// its first 168 bytes, as before rotation's fields joined it)
+#[repr(C)]
 pub struct Contact {
     /// First particle.
     pub i: u32,
@@ -52,22 +55,6 @@ pub struct Contact {
     pub j: u32,
     /// Index of the pair's law in the run's [`crate::law::LawTable`].
     pub law: u32,
-    /// Unit normal from i to j at the start of the step.
-    pub n: Vec3,
-    /// Gap d − R_i − R_j at the start of the step [length] (negative: overlap).
-    pub gap0: f64,
-    /// Correction velocity for an overlap [length/time] (≥ 0).
-    pub bias: f64,
-    /// Closing velocity at the start of the step [length/time].
-    pub w0: f64,
-    /// Relative velocity v_i − v_j at the start of the step [length/time].
-    pub dv0: Vec3,
-    /// Reduced mass m_i m_j / (m_i + m_j) (m_i for a wall) [mass].
-    pub m_eff: f64,
-    /// Normal impulse magnitude λ ≥ 0 [mass·length/time], pushing i away from j.
-    pub lambda: f64,
-    /// Friction impulse on i [mass·length/time] (tangential).
-    pub ft: Vec3,
     /// Whether the gap closes within this step (once true, stays true for the step).
     pub active: bool,
     /// Whether the contact is resting (rather than an impact) at the last update.
@@ -76,17 +63,33 @@ pub struct Contact {
     pub slipping: bool,
     /// Whether `resting` is fixed for the rest of the step (after the first iteration).
     pub frozen: bool,
+    /// Unit normal from i to j at the start of the step.
+    pub n: Vec3,
+    /// Normal impulse magnitude λ ≥ 0 [mass·length/time], pushing i away from j.
+    pub lambda: f64,
+    /// Closing velocity at the start of the step [length/time].
+    pub w0: f64,
+    /// Correction velocity for an overlap [length/time] (≥ 0).
+    pub bias: f64,
+    /// Reduced mass m_i m_j / (m_i + m_j) (m_i for a wall) [mass].
+    pub m_eff: f64,
+    /// Tangential effective mass m_t, 1/m_t = 1/m_eff + ρ_i²/I_i + ρ_j²/I_j (m_eff without
+    /// rotation) [kg].
+    pub m_t: f64,
+    /// Friction impulse on i [mass·length/time] (tangential).
+    pub ft: Vec3,
+    /// Relative velocity v_i − v_j at the start of the step [length/time].
+    pub dv0: Vec3,
     /// |impulse change|² of the last update [(mass·length/time)²].
     pub change: f64,
+    /// Gap d − R_i − R_j at the start of the step [length] (negative: overlap).
+    pub gap0: f64,
     /// Velocity of the wall's material at the contact point (zero for a pair and for the box
     /// faces) [length/time]: the relative velocity is v_i − vw.
     pub vw: Vec3,
     /// ρ_i, ρ_j: the lever arms r_i = ρ_i n and r_j = −ρ_j n from the centres to the contact
     /// point (ρ_j = 0 for a wall) [m]. Read only when the spheres rotate.
     pub rho: [f64; 2],
-    /// Tangential effective mass m_t, 1/m_t = 1/m_eff + ρ_i²/I_i + ρ_j²/I_j (m_eff without
-    /// rotation) [kg].
-    pub m_t: f64,
     /// R_eff = R_i R_j / (R_i + R_j) (R_i against a wall) [m]: the lever of the rolling and
     /// twisting bounds.
     pub r_eff: f64,
