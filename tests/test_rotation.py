@@ -136,3 +136,15 @@ def test_a_checkpoint_of_the_other_setting_is_refused_in_one_line(tmp_path, rota
     (tmp_path / "a" / "scenario.toml").write_text(flipped)
     p = run_cli("resume", tmp_path / "a", "--t-end", 0.1, "-q")
     assert p.returncode != 0 and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+def test_spins_given_to_a_run_without_rotation_are_noted(tmp_path):
+    sc = write(tmp_path, SCENE.format(t_end=0.01).replace("rotation = true", "rotation = false"))
+    p = run_cli("run", sc, "--out", tmp_path / "o")
+    assert p.returncode == 0, p.stderr
+    notes = [line for line in p.stderr.splitlines() if line.startswith("note: ")]
+    assert any("particles[0].angular_velocity has no effect" in n for n in notes), p.stderr
+    assert any("particles[1].angular_velocities has no effect" in n for n in notes), p.stderr
+    assert "wx" not in (tmp_path / "o" / "final.csv").read_text().splitlines()[0]
+    quiet = run_cli("run", sc, "--out", tmp_path / "q", "-q")
+    assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr

@@ -170,6 +170,22 @@ class Scenario:
         self.given = copy.deepcopy(data)
         self.data = _resolve(data)
 
+    @property
+    def notes(self) -> list[str]:
+        """What the scenario gives that this run will not use, one line each (the CLI prints
+        them before the run): spins and inertia factors while ``[integrator] rotation`` is off."""
+        if self.data["integrator"]["rotation"]:
+            return []
+        out = []
+        for kind in ("particles", "sources"):
+            for k, g in enumerate(self.given.get(kind) or []):
+                if not isinstance(g, dict):
+                    continue
+                for key in ("angular_velocity", "angular_velocities", "inertia_factor"):
+                    if key in g:
+                        out.append(f"{kind}[{k}].{key} has no effect: [integrator] rotation is off (the spheres do not rotate)")
+        return out
+
     def __repr__(self) -> str:
         d = self.data
         n = sum(len(g["positions"]) if "positions" in g else g["count"] for g in d["particles"])
