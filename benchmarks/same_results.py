@@ -53,7 +53,8 @@ def scenes(full: bool) -> dict[str, tuple[str | None, list[str]]]:
 
 def point_masses(text: str) -> str:
     """An example as it was before rotation (the scenes builds before it also run)."""
-    return text.replace("[integrator]\nrotation = true\n", "").replace("rolling_friction = 0.05\n", "")
+    text = text.replace("[integrator]\nrotation = true\n", "[integrator]\n").replace("rolling_friction = 0.05\n", "")
+    return text.replace("dt_max = 1e-4\n", "")
 
 
 def lined(text: str) -> str:

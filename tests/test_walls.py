@@ -455,6 +455,8 @@ def test_drum_example_books_no_runaway_self_stress(tmp_path):
         "domain.walls.friction_static=2.5",
         "--set",
         "domain.walls.friction_dynamic=2.0",
+        "--set",
+        "integrator.dt_max=1e-3",  # (the example's step before it rotated)
     ]
     r = run("run", drum, "--out", tmp_path / "out", "-q", "--set", "run.t_end=0.25", "--set", "output.formats=[]", *lining)
     assert r.returncode == 0, r.stderr
@@ -466,3 +468,15 @@ def test_drum_example_books_no_runaway_self_stress(tmp_path):
     # the initial energy as it was (the series' total at t = 0), the walls' work its own entry
     se = np.genfromtxt(tmp_path / "out" / "series.csv", delimiter=",", names=True)
     assert e["initial"] == se["total_energy"][0] and e["wall_work"] == se["wall_work"][-1], e
+
+
+def test_a_run_whose_solves_stop_at_their_cap_says_what_to_change(tmp_path):
+    """The rotating drum at the default dt_max = 1e-3 s: 22 % of its solves by 0.15 s stop at
+    the sweep cap with impulses still changing (55 % over 2 s); one warning line names the
+    remedy, a shorter dt_max (the example's 1e-4 s: none at the cap, 2.4 times faster)."""
+    drum = Path(__file__).resolve().parents[1] / "examples" / "drum" / "drum.toml"
+    args = ["--set", "run.t_end=0.15", "--set", "output.formats=[]", "--set", "integrator.dt_max=1e-3"]
+    r = run("run", drum, "--out", tmp_path / "out", *args)
+    assert r.returncode == 0, r.stderr
+    warn = [line for line in r.stderr.splitlines() if line.startswith("warning: ")]
+    assert len(warn) == 1 and "integrator.dt_max" in warn[0] and "stopped at the cap" in warn[0], r.stderr

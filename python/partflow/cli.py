@@ -196,6 +196,17 @@ def _run(args, resume: bool = False) -> int:
         pass
     if not args.quiet:
         print(format_summary(s))
+    capped, solves = s.get("contact_solves_capped", 0), s.get("contact_solves", 0)
+    if solves and capped > 0.05 * solves:
+        # (measured on the rotating drum example: 55 % of its solves at the cap with dt_max
+        # 1e-3 s, none at 1e-4 s, which also ran 2.4 times faster: shorter steps start the
+        # sweeps from warm starts closer to the answer)
+        dt_max = sc["integrator"]["dt_max"]
+        print(
+            f"warning: {capped / solves:.0%} of the contact solves stopped at the cap of {s.get('contact_sweep_cap')} sweeps "
+            f"with impulses still changing; a smaller integrator.dt_max (now {dt_max:g} s; try {dt_max / 10:g}) converges them",
+            file=sys.stderr,
+        )
     return code
 
 
