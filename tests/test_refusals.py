@@ -26,6 +26,10 @@ density = 2500
 [output]
 formats = ["plots"]
 """
+#: The same spheres in a closed box (no outlet), writing trajectory.h5.
+BED = DRAIN.replace("[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.1, 0.2] }\n", "").replace(
+    'formats = ["plots"]', 'formats = ["h5md"]'
+)
 
 
 def one_line_error(p):
@@ -40,7 +44,7 @@ def test_a_run_the_outlets_empty_ends_with_its_summary_and_plots(tmp_path):
 
 
 def test_pour_times_and_record_times_are_bounded_by_what_they_cost(tmp_path):
-    text = DRAIN.replace("[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.1, 0.2] }\n", "")
+    text = BED.replace('formats = ["h5md"]', 'formats = ["plots"]')
     for interval in ("1e-9", "1e-300"):
         pour = (
             text
@@ -126,12 +130,7 @@ def test_values_python_cannot_take_are_refused_in_one_line(tmp_path):
 def test_a_trajectory_cut_short_is_refused_at_once(tmp_path):
     """HDF5's SWMR reader retried the reads of a trajectory.h5 cut to 10 % for minutes
     (export, plot --movie and resume hung); now each says so in one line, changing nothing."""
-    sc = write(
-        tmp_path,
-        DRAIN.replace('formats = ["plots"]', 'formats = ["h5md"]').replace(
-            "[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.1, 0.2] }\n", ""
-        ),
-    )
+    sc = write(tmp_path, BED)
     out = tmp_path / "o"
     assert run_cli("run", sc, "--out", out, "-q").returncode == 0
     h5 = out / "trajectory.h5"
@@ -166,7 +165,7 @@ def test_a_resume_notices_a_mesh_changed_since_its_checkpoint(tmp_path):
 def test_a_wall_whose_motion_leaves_the_box_is_refused_at_the_start(tmp_path):
     """A piston plane driven down through the floor crushed the spheres below it (exit 0,
     15.9 J of wall work); its motion is known at the start, so the run is refused there."""
-    piston = DRAIN.replace("[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.1, 0.2] }\n", "")
+    piston = BED.replace('formats = ["h5md"]', 'formats = ["plots"]')
     piston += '[[walls]]\ntype = "plane"\npoint = [0.05, 0.05, 0.15]\nnormal = [0, 0, -1]\nvelocity = [0, 0, -0.5]\n'
     sc = write(tmp_path, piston.replace("t_end = 0.2", "t_end = 0.5"))
     p = run_cli("run", sc, "--out", tmp_path / "o", "-q")
@@ -178,12 +177,7 @@ def test_a_wall_whose_motion_leaves_the_box_is_refused_at_the_start(tmp_path):
 def test_every_writing_verb_takes_the_lock_and_odd_lock_files_are_one_line(tmp_path):
     import fcntl
 
-    sc = write(
-        tmp_path,
-        DRAIN.replace('formats = ["plots"]', 'formats = ["h5md"]').replace(
-            "[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.1, 0.2] }\n", ""
-        ),
-    )
+    sc = write(tmp_path, BED)
     out = tmp_path / "o"
     assert run_cli("run", sc, "--out", out, "-q").returncode == 0
     lock = out / ".partflow.lock"

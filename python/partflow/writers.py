@@ -19,13 +19,8 @@ from .records import FIELDS, UNITS, h5md_observables
 #: those the core declares as outputs that change with time; the other output fields are
 #: written once per particle (``radius``, ``mass``; ``material`` as H5MD's ``species``); a
 #: run holds those of rotation (``angular_velocity``, ``inertia_factor``) only with it on.
-VARYING_ALL = tuple(f["name"] for f in FIELDS if f["output"] and f["varies"])
-PER_PARTICLE_ALL = tuple(f["name"] for f in FIELDS if f["output"] and not f["varies"] and f["name"] not in ("id", "material"))
-#: ... of a run without rotation.
-VARYING = tuple(f["name"] for f in FIELDS if f["output"] and f["varies"] and not f["rotation"])
-PER_PARTICLE = tuple(
-    f["name"] for f in FIELDS if f["output"] and not f["varies"] and not f["rotation"] and f["name"] not in ("id", "material")
-)
+VARYING = tuple(f["name"] for f in FIELDS if f["output"] and f["varies"])
+PER_PARTICLE = tuple(f["name"] for f in FIELDS if f["output"] and not f["varies"] and f["name"] not in ("id", "material"))
 #: Every field's unit, from its declaration.
 FIELD_UNITS = {f["name"]: f["unit"] for f in FIELDS}
 #: The units H5MD's attributes take, in UDUNITS form.
@@ -34,7 +29,8 @@ _UDUNITS = {"J": "kg m2 s-2"}
 
 class H5MDWriter:
     """``trajectory.h5`` in the H5MD 1.1 layout: ``/h5md`` metadata, ``particles/all/``
-    the time-varying output fields (:data:`VARYING`: ``position`` and ``velocity``, ``value
+    the time-varying output fields (:data:`VARYING` the run holds: ``position``, ``velocity``
+    and, with rotation, ``angular_velocity``, ``value
     [frames, n, 3]``, ``step``, ``time``), the others per particle (``radius`` and ``mass``
     ``[n]``), ``species`` ``[n]`` (the material index, −1 for a particle not yet
     poured; the names in its ``names`` attribute), the ``box`` (``edges`` time-dependent,
@@ -61,8 +57,8 @@ class H5MDWriter:
         import h5py
 
         self.observables = h5md_observables("angular_velocity" in fields)
-        varying = tuple(x for x in VARYING_ALL if x in fields)
-        per_particle = tuple(x for x in PER_PARTICLE_ALL if x in fields)
+        varying = tuple(x for x in VARYING if x in fields)
+        per_particle = tuple(x for x in PER_PARTICLE if x in fields)
         observables = self.observables
 
         self.path = Path(path)
@@ -171,14 +167,14 @@ class H5MDWriter:
             full[ids] = x
             return full
 
-        for name in VARYING_ALL:
+        for name in VARYING:
             if name in a and name in fields:  # (a file of an older partflow, resumed, lacks a newer field)
                 self._append(f"particles/all/{name}", step, time, rows(fields[name]))
         if self._box_in_time():
             self._append("particles/all/box/edges", step, time, self.edges)
         if k and np.isnan(a["radius"][ids[-1]]):
             new = np.isnan(a["radius"][:][ids])
-            for name in PER_PARTICLE_ALL:
+            for name in PER_PARTICLE:
                 if name in a and name in fields:
                     a[name][ids[new]] = np.asarray(fields[name])[new]
             if fields.get("material") is not None and "species" in a:
@@ -200,7 +196,7 @@ class H5MDWriter:
 
     def truncate_after(self, t: float):
         groups = [
-            *[self.f[f"particles/all/{n}"] for n in VARYING_ALL if f"particles/all/{n}" in self.f],
+            *[self.f[f"particles/all/{n}"] for n in VARYING if f"particles/all/{n}" in self.f],
             *[self.f[f"observables/{n}"] for n in h5md_observables(True) if f"observables/{n}" in self.f],
         ]
         if self._box_in_time():

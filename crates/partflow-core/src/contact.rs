@@ -237,8 +237,10 @@ impl Contact {
             ([0.0; 3], [0.0; 3])
         };
         let roll_bound = res.rolling * self.r_eff * lam;
-        // the resisting impulse that stops the rolling given the friction impulse f
-        let roll_of = |f: Vec3| crate::law::Resistance::limit(scale(add(roll_wo, scale(cross(n, f), c)), -1.0 / b), roll_bound);
+        // the resisting impulse that stops the rolling given the friction impulse f, and that
+        // impulse within its bound
+        let roll_stick = |f: Vec3| scale(add(roll_wo, scale(cross(n, f), c)), -1.0 / b);
+        let roll_of = |f: Vec3| crate::law::Resistance::limit(roll_stick(f), roll_bound);
         let mut mr_j = [0.0; 3];
         if law.friction.acts(lam) {
             let u_wo = sub(dv_wo, scale(n, w_wo));
@@ -251,7 +253,7 @@ impl Contact {
                 let mut slipping = self.slipping;
                 let js = scale(add(slip, scale(cross(n, roll_wo), c / b)), 1.0 / (1.0 / self.m_t - c * c / b));
                 ft_j = law.friction.impulse(js, lam, &mut slipping);
-                let stuck = scale(add(roll_wo, scale(cross(n, ft_j), c)), -1.0 / b);
+                let stuck = roll_stick(ft_j);
                 if norm(stuck) <= roll_bound {
                     self.slipping = slipping;
                     mr_j = stuck;
@@ -411,10 +413,10 @@ impl<'a> Context<'a> {
         Context { a: End::particle(st, i, li), b: End::particle(st, j, lj), n, gap, point: add(st.position[i], li), law, state: st }
     }
     /// Particle `i` of `st` against wall feature `feature` at gap `gap`, normal `n`, the wall's
-    /// material moving at `vw` at the contact point (on the wall), the wall turning at `ww`. The sphere's lever arm is
-    /// R n, to the material point of its surface that meets the wall: a wall takes any angular
-    /// impulse, so nothing asks for the pair's common point, and an impact that starts apart
-    /// turns the sphere as rigid-body impulse theory says.
+    /// material moving at `vw` at the contact point (on the wall), the wall turning at `ww`.
+    /// The sphere's lever arm is R n, to the material point of its surface that meets the
+    /// wall: a wall takes any angular impulse, so nothing asks for the pair's common point,
+    /// and an impact that starts apart turns the sphere as rigid-body impulse theory says.
     #[inline(always)]
     pub fn wall(st: &'a State, (i, feature, law): (usize, u32, u32), n: Vec3, gap: f64, (vw, ww): (Vec3, Vec3)) -> Self {
         let (r, rad) = (st.position[i], st.radius[i]);

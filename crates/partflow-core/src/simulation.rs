@@ -679,11 +679,6 @@ impl Simulation {
         Ok(())
     }
 
-    /// Kinetic (translational and rotational) energy of the particles the run started with [J].
-    pub fn initial_kinetic(&self) -> f64 {
-        self.kinetic0
-    }
-
     /// Kinetic + gravitational energy brought in by added particles [energy]: the ledger's
     /// reference grows by it.
     pub fn added_energy(&self) -> f64 {

@@ -142,6 +142,16 @@ impl Solver {
         self.inv_i.resize(nr, 0.0);
     }
 
+    /// With rotation on, takes each solver particle `l`'s start angular velocity and 1/I from
+    /// particle `particle(l)` of `st` (both schedules: the whole state, or the fast path's
+    /// compact copy).
+    pub(crate) fn load_spins(&mut self, st: &crate::state::State, particle: impl Fn(usize) -> usize + Sync) {
+        if self.rotation {
+            par::fill(&mut self.w_free, |l| st.angular_velocity[particle(l)]);
+            par::fill(&mut self.inv_i, |l| 1.0 / st.inertia(particle(l)));
+        }
+    }
+
     /// ω at the end of the step of particle `i` with the current angular impulse sums.
     #[inline(always)]
     pub fn w_end(&self, i: usize) -> Vec3 {

@@ -15,7 +15,7 @@
 use super::{Entry, Simulation};
 use crate::contact::{warms, Contact};
 use crate::error::Error;
-use crate::state::{State, FIELDS, SAVED};
+use crate::state::{State, SAVED};
 use crate::Vec3;
 
 const MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
@@ -107,7 +107,7 @@ impl Simulation {
     /// Length of [`checkpoint`](Self::checkpoint)'s bytes.
     pub fn checkpoint_len(&self) -> usize {
         let warm = self.prev_contacts.iter().filter(|c| warms(c)).count();
-        let saved = || FIELDS.iter().filter(|f| f.has(SAVED) && f.held(self.rotates()));
+        let saved = || self.fields().filter(|f| f.has(SAVED));
         MAGIC.len()
             + 24
             + saved().map(|f| name_len(f.name)).sum::<usize>()
@@ -126,7 +126,7 @@ impl Simulation {
         w.u64(VERSION);
         let st = &self.state;
         w.u64(st.len() as u64);
-        w.u64(FIELDS.iter().filter(|f| f.has(SAVED) && f.held(self.rotates())).count() as u64);
+        w.u64(self.fields().filter(|f| f.has(SAVED)).count() as u64);
         st.write_saved(self.rotates(), &mut |name, words| {
             w.u64(name.len() as u64);
             let mut b = name.as_bytes().to_vec();

@@ -620,13 +620,8 @@ impl Simulation {
             let p = p as usize;
             self.cache.sv.v_free[l] = v_free(st.velocity[p], st.mass[p], force(f0, &st.mass, g, p), dt, phi);
         }
-        if self.cache.sv.rotation {
-            for (l, &p) in fs.glob.iter().enumerate() {
-                let p = p as usize;
-                self.cache.sv.w_free[l] = st.angular_velocity[p];
-                self.cache.sv.inv_i[l] = 1.0 / st.inertia(p);
-            }
-        }
+        let glob = &fs.glob;
+        self.cache.sv.load_spins(st, |l| glob[l] as usize);
     }
 
     /// End velocity and position of the contact particles; returns whether all are finite and

@@ -244,10 +244,6 @@ impl Simulation {
         self.cache.fast.chunks = chunks;
         self.cache.sv.rotation = self.rotates();
         self.cache.sv.index(n);
-        if self.rotates() {
-            let st = &self.state;
-            self.cache.sv.w_free.copy_from_slice(&st.angular_velocity);
-            par::fill(&mut self.cache.sv.inv_i, |i| 1.0 / st.inertia(i));
-        }
+        self.cache.sv.load_spins(&self.state, |i| i);
     }
 }
