@@ -104,7 +104,9 @@ def test_core_stub_names_what_the_binding_has():
         have = {m for m in dir(_core.Simulation) if not m.startswith("_")}
         assert methods == have, methods ^ have
     public = {m for m in dir(_core) if not m.startswith("_")}
-    assert public <= set(declared), public - set(declared)
+    constants = {n.target.id for n in tree.body if isinstance(n, ast.AnnAssign)}
+    assert constants <= public, constants - public
+    assert public <= set(declared) | constants, public - set(declared) - constants
 
 
 def test_columns_reference_is_generated_from_the_core_declarations():

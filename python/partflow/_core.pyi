@@ -69,6 +69,7 @@ class Group(TypedDict):
     material: int
     angular_velocity: list[float]  # [rad/s], every sphere's (with rotation)
     inertia_factor: float  # k of I = k m R²
+    charge: float  # [C], every sphere's
 
 class Hole(TypedDict):
     center: list[float]
@@ -90,6 +91,38 @@ class Wall(TypedDict):
     center: list[float]
     material: int | None
 
+class Flow(TypedDict, total=False):
+    type: str  # "uniform", "shear", "vortex" or "grid"
+    uniform: list[float]  # uniform: u [m/s]
+    rate: float  # shear: γ̇ [1/s]; vortex: Ω [rad/s]
+    flow_axis: int  # shear: the axis u runs along (0-2)
+    gradient: int  # shear: the axis it varies along
+    offset: float  # shear: where u = 0 [m]
+    center: list[float]  # vortex [m]
+    axis: list[float]  # vortex: unit axis
+    origin: list[float]  # grid [m]
+    spacing: list[float]  # grid [m]
+    shape: list[int]  # grid: [nx, ny, nz]
+    velocity: F64  # grid: [nx·ny·nz, 3] [m/s], C order
+
+class Fluid(TypedDict):
+    density: float  # [kg/m³]
+    viscosity: float  # [Pa s]
+    flow: Flow
+    drag: str  # "zohdi", "stokes" or "schiller-naumann"
+    buoyancy: bool
+
+class Coulomb(TypedDict):
+    cutoff: float  # [m]
+    permittivity: float  # [F/m]
+
+class Environment(TypedDict):
+    fluid: Fluid | None
+    electric_field: list[float]  # [V/m]
+    magnetic_field: list[float]  # [T]
+    coulomb: Coulomb | None
+    charged: bool  # hold charges even before any particle has one (pours)
+
 class Outlet(TypedDict):
     lower: list[float]
     upper: list[float]
@@ -104,7 +137,7 @@ class Field(TypedDict):
     output: bool
     exported: bool
     varies: bool
-    rotation: bool  # held only with rotation on
+    physics: list[str]  # held only with these on ("rotation", "charge", "fluid")
     doc: str
 
 class Column(TypedDict):
@@ -113,13 +146,14 @@ class Column(TypedDict):
     meaning: str
     count: bool
     h5md: bool
-    rotation: bool  # only with rotation on
+    physics: list[str]  # only with these on
 
 class LedgerEntry(TypedDict):
     name: str  # its series column
     summary: str | None  # its key in summary.json's energy
     role: str  # "dissipated", "supplied", "potential" or "external"
     meaning: str
+    physics: list[str]  # only with these on
 
 class Simulation:
     def __init__(
@@ -136,8 +170,8 @@ class Simulation:
         materials: Materials,
         walls: list[Wall] = [],
         outlets: list[Outlet] = [],
-        angular_velocity: F64 | None = None,  # [n, 3] [rad/s] (with rotation)
-        inertia_factor: F64 | None = None,  # [n], k of I = k m R² (default 0.4)
+        environment: Environment | None = None,
+        fields: dict[str, F64] | None = None,  # exported fields by name: angular_velocity [n, 3], inertia_factor, charge [n]
     ) -> None: ...
     @staticmethod
     def generated(
@@ -150,6 +184,7 @@ class Simulation:
         materials: Materials,
         walls: list[Wall] = [],
         outlets: list[Outlet] = [],
+        environment: Environment | None = None,
     ) -> Simulation: ...
     @property
     def n(self) -> int: ...
@@ -164,6 +199,10 @@ class Simulation:
     def check_walls_until(self, t_end: float) -> None: ...  # the moving walls stay in the box [s]
     @property
     def rotation(self) -> bool: ...  # whether the spheres rotate
+    @property
+    def physics(self) -> list[str]: ...  # the physics on: "rotation", "charge", "fluid"
+    def flow_at(self, points: F64) -> F64 | None: ...  # u [m/s] at points [k, 3]; None without [fluid]
+    def fluid_numbers(self) -> tuple[F64, F64] | None: ...  # per particle: Re, Stokes time [s]
     @property
     def walls_moving(self) -> bool: ...
     def wall_surfaces(self) -> tuple[F64, npt.NDArray[np.uint32], npt.NDArray[np.uint32]]: ...
@@ -187,8 +226,7 @@ class Simulation:
         radius: F64,
         mass: F64,
         material: U16,
-        angular_velocity: F64 | None = None,  # [k, 3] [rad/s]
-        inertia_factor: F64 | None = None,  # [k]
+        fields: dict[str, F64] | None = None,  # angular_velocity [k, 3] [rad/s], inertia_factor, charge [k] [C]
     ) -> None: ...
 
 def place_group(
@@ -212,6 +250,9 @@ def place_group(
 ) -> tuple[F64, F64, F64]: ...
 def sphere_masses(density: float, radius: F64) -> F64: ...
 def fields() -> list[Field]: ...
-def series_columns(rotation: bool = False) -> list[Column]: ...  # those of a run that rotates or not
+def series_columns(physics: list[str] = []) -> list[Column]: ...  # those of a run with these physics on
+
+PHYSICS: list[str]  # "rotation", "charge", "fluid"
+
 def ledger_entries() -> list[LedgerEntry]: ...
 def field_bytes() -> int: ...

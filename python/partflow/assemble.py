@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import math
 import weakref
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import _core
-from .scenario import Scenario, ScenarioError, check_explicit, law_table, load_mesh, material_names, radius_range
+from .scenario import AXES, Scenario, ScenarioError, charged, check_explicit, law_table, load_mesh, material_names, radius_range
 
 if TYPE_CHECKING:
     import numpy as np
@@ -19,6 +20,9 @@ if TYPE_CHECKING:
 __all__ = [
     "particles",
     "spins",
+    "charges",
+    "environment",
+    "flow_grid",
     "particle_materials",
     "material_index",
     "walls",
@@ -113,6 +117,100 @@ def spins(sc: Scenario) -> tuple:
     if not w:
         return np.zeros((0, 3)), np.zeros(0)
     return np.ascontiguousarray(np.concatenate(w).reshape(-1, 3)), np.concatenate(k)
+
+
+def charges(sc: Scenario):
+    """Charges ``[n]`` [C] of the particles of the ``[[particles]]`` groups, in the order of
+    :func:`particles`."""
+    import numpy as np
+
+    q = [per_particle(g.get("charge", 0.0), len(g["positions"]) if "positions" in g else g["count"]) for g in sc.data["particles"]]
+    return np.concatenate(q) if q else np.zeros(0)
+
+
+#: Each scenario's flow grid as the core takes it (read from its file once).
+_GRIDS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def flow_grid(path: str) -> dict:
+    """A velocity grid from a ``.npz`` (arrays ``origin`` [3], ``spacing`` [3] [m],
+    ``velocity`` [nx, ny, nz, 3] [m/s]) or a ``.vti`` file (VTK image data: origin, spacing
+    and the point array ``velocity``, or the first 3-component one; read with the ``vtk``
+    package): ``{"origin", "spacing", "shape", "velocity"}`` with velocity ``[nx·ny·nz, 3]``
+    in C order (z fastest). An unreadable or malformed file is a :class:`ScenarioError`."""
+    import numpy as np
+
+    key = "fluid.field.file"
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(f"{key}: {path}: no such file")
+    try:
+        if path.endswith(".npz"):
+            with np.load(p) as z:
+                missing = [k for k in ("origin", "spacing", "velocity") if k not in z]
+                if missing:
+                    raise ScenarioError(f"{key}: {path}: no array {missing[0]!r} (needs origin, spacing, velocity)")
+                origin, spacing, v = (np.asarray(z[k], dtype=float) for k in ("origin", "spacing", "velocity"))
+        else:
+            try:
+                from vtkmodules.util.numpy_support import vtk_to_numpy
+                from vtkmodules.vtkIOXML import vtkXMLImageDataReader
+            except ImportError:
+                raise ScenarioError(f"{key}: reading {p.name} needs the vtk package (pip install vtk), or give the grid as .npz") from None
+            r = vtkXMLImageDataReader()
+            r.SetFileName(str(p))
+            r.Update()
+            img = r.GetOutput()
+            dims = img.GetDimensions() if img is not None else (0, 0, 0)
+            pd = img.GetPointData() if img is not None else None
+            arr = pd.GetArray("velocity") if pd is not None else None
+            if arr is None and pd is not None:
+                arr = next((pd.GetArray(i) for i in range(pd.GetNumberOfArrays()) if pd.GetArray(i).GetNumberOfComponents() == 3), None)
+            if arr is None or min(dims) < 1:
+                raise ScenarioError(f"{key}: {path}: not VTK image data with a 3-component point array")
+            # VTK orders points x fastest
+            v = vtk_to_numpy(arr).astype(float).reshape(dims[2], dims[1], dims[0], 3).transpose(2, 1, 0, 3)
+            origin, spacing = np.asarray(img.GetOrigin(), dtype=float), np.asarray(img.GetSpacing(), dtype=float)
+    except ScenarioError:
+        raise
+    except Exception as e:  # a damaged file raises many kinds
+        raise ScenarioError(f"{key}: {path}: not a readable grid ({str(e).splitlines()[0] if str(e) else type(e).__name__})") from None
+    if origin.shape != (3,) or spacing.shape != (3,) or v.ndim != 4 or v.shape[3] != 3:
+        raise ScenarioError(f"{key}: {path}: expected origin [3], spacing [3] and velocity [nx, ny, nz, 3]")
+    return {
+        "origin": origin.tolist(),
+        "spacing": spacing.tolist(),
+        "shape": list(v.shape[:3]),
+        "velocity": np.ascontiguousarray(v.reshape(-1, 3)),
+    }
+
+
+def environment(sc: Scenario) -> dict:
+    """The fluid, the external fields and the Coulomb force as the core takes them."""
+    d = sc.data
+    fl = None
+    if "fluid" in d:
+        f = d["fluid"]
+        field = f.get("field")
+        if field is None:
+            flow = {"type": "uniform", "uniform": f.get("velocity", [0.0, 0.0, 0.0])}
+        elif field["type"] == "shear":
+            flow = {"type": "shear", "rate": field["rate"], "flow_axis": AXES[field["axis"]], "gradient": AXES[field["gradient_axis"]]}
+            flow["offset"] = field["offset"]
+        elif field["type"] == "vortex":
+            flow = {"type": "vortex", "center": field["center"], "axis": field["axis"], "rate": field["angular_velocity"]}
+        else:
+            if sc not in _GRIDS:
+                _GRIDS[sc] = flow_grid(field["file"])
+            flow = {"type": "grid", **_GRIDS[sc]}
+        fl = {"density": f["density"], "viscosity": f["viscosity"], "flow": flow, "drag": f["drag"], "buoyancy": f["buoyancy"]}
+    return {
+        "fluid": fl,
+        "electric_field": d["forces"]["electric_field"],
+        "magnetic_field": d["forces"]["magnetic_field"],
+        "coulomb": d.get("coulomb"),
+        "charged": charged(d),
+    }
 
 
 def particles(sc: Scenario):

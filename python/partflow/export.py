@@ -26,8 +26,8 @@ class ExportError(ValueError):
 
 def frames(run_dir: Path):
     """Yields ``(step, time, position [k, 3], velocity [k, 3], radius [k], mass [k], material
-    [k], ids [k], angular velocity [k, 3] or None without rotation)`` per frame, and returns
-    the box ``(lower, upper, periodic)`` first."""
+    [k], ids [k], angular velocity [k, 3] or None without rotation, charge [k] or None without
+    charges)`` per frame, and returns the box ``(lower, upper, periodic)`` first."""
     import tomllib
 
     run_dir = Path(run_dir)
@@ -50,6 +50,7 @@ def frames(run_dir: Path):
             radius, mass = a["radius"][()], a["mass"][()]
             material = a["species"][()] if "species" in a else np.zeros(len(radius), dtype=np.int32)
             spin = a["angular_velocity/value"] if "angular_velocity" in a else None
+            charge = a["charge"][()] if "charge" in a else None
         except (OSError, KeyError) as e:
             raise ExportError(f"export: {h5} is damaged ({str(e).splitlines()[0][:100]})") from None
 
@@ -60,7 +61,8 @@ def frames(run_dir: Path):
                     have = np.isfinite(p[:, 0]) & np.isfinite(radius)
                     ids = np.nonzero(have)[0]
                     w = spin[k][have] if spin is not None else None
-                    yield int(step[k]), float(time[k]), p[have], v[have], radius[have], mass[have], material[have], ids, w
+                    q = charge[have] if charge is not None else None
+                    yield int(step[k]), float(time[k]), p[have], v[have], radius[have], mass[have], material[have], ids, w, q
 
         return box, gen()
     final = run_dir / "final.csv"
@@ -92,6 +94,7 @@ def frames(run_dir: Path):
         material,
         c["id"].astype(int),
         np.column_stack([c["wx"], c["wy"], c["wz"]]) if "wx" in c else None,
+        c["charge"] if "charge" in c else None,
     )
     return box, iter([one])
 
@@ -123,16 +126,18 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, time: b
         os.replace(tmp, out)
         return out
     with open(tmp, "w") as fh:
-        for step, t, p, v, r, m, mat, ids, w in gen:
+        for step, t, p, v, r, m, mat, ids, w, q in gen:
+            extra = ([w] if w is not None else []) + ([q] if q is not None else [])
             if fmt == "xyz":
                 L = [h - lw for lw, h in zip(lo, hi)]
                 fh.write(f"{len(r)}\n")
                 fh.write(
                     f'Lattice="{L[0]!r} 0 0 0 {L[1]!r} 0 0 0 {L[2]!r}" Origin="{lo[0]!r} {lo[1]!r} {lo[2]!r}" '
                     f'pbc="{" ".join("T" if x else "F" for x in periodic)}" '
-                    f"Properties=species:S:1:pos:R:3:velo:R:3:radius:R:1:mass:R:1{':omega:R:3' if w is not None else ''} Time={t!r} Step={step}\n"
+                    f"Properties=species:S:1:pos:R:3:velo:R:3:radius:R:1:mass:R:1{':omega:R:3' if w is not None else ''}"
+                    f"{':charge:R:1' if q is not None else ''} Time={t!r} Step={step}\n"
                 )
-                rows = np.column_stack([p, v, r, m] + ([w] if w is not None else []))
+                rows = np.column_stack([p, v, r, m] + extra)
                 for k in range(len(r)):
                     fh.write(f"M{int(mat[k])} " + " ".join(repr(float(x)) for x in rows[k]) + "\n")
             else:
@@ -142,8 +147,13 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, time: b
                 fh.write("ITEM: BOX BOUNDS " + " ".join("pp" if x else "ff" for x in periodic) + "\n")
                 for a in range(3):
                     fh.write(f"{lo[a]!r} {hi[a]!r}\n")
-                fh.write("ITEM: ATOMS id type x y z vx vy vz radius mass" + (" omegax omegay omegaz" if w is not None else "") + "\n")
-                rows = np.column_stack([p, v, r, m] + ([w] if w is not None else []))
+                fh.write(
+                    "ITEM: ATOMS id type x y z vx vy vz radius mass"
+                    + (" omegax omegay omegaz" if w is not None else "")
+                    + (" q" if q is not None else "")
+                    + "\n"
+                )
+                rows = np.column_stack([p, v, r, m] + extra)
                 for k in range(len(r)):
                     fh.write(f"{int(ids[k]) + 1} {int(mat[k]) + 1} " + " ".join(repr(float(x)) for x in rows[k]) + "\n")
     os.replace(tmp, out)
@@ -156,7 +166,7 @@ def _write_data(path: Path, frame, lo, hi, run_dir: Path) -> None:
 
     if frame is None:
         raise ExportError(f"export: {run_dir} holds no frame")
-    step, t, p, v, r, m, mat, ids, w = frame
+    step, t, p, v, r, m, mat, ids, w, _ = frame
     d = 2.0 * np.asarray(r, dtype=float)
     density = np.asarray(m, dtype=float) / (np.pi / 6.0 * d**3)
     ntypes = int(mat.max()) + 1 if len(mat) else 1

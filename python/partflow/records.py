@@ -14,24 +14,39 @@ from . import _core
 #: ``series.csv``'s order: the one list series.csv, the record dict, the H5MD observables and
 #: the docs derive from (a public contract: extend, never rename).
 COLUMNS: tuple[dict, ...] = tuple(_core.series_columns())
-#: ... and those of a run whose spheres rotate (``[integrator] rotation``: two more at the end).
-ROTATING_COLUMNS: tuple[dict, ...] = tuple(_core.series_columns(True))
-#: Columns of ``series.csv``, in order (without rotation).
+#: The physics a run may have on, by name (``rotation``, ``charge``, ``fluid``): each adds its
+#: columns at the end (``physics`` of a column names what it needs).
+PHYSICS: tuple[str, ...] = tuple(_core.PHYSICS)
+#: The columns of a run with every physics on.
+ALL_COLUMNS: tuple[dict, ...] = tuple(_core.series_columns(list(PHYSICS)))
+#: Columns of ``series.csv``, in order (no physics on).
 SERIES_COLUMNS: tuple[str, ...] = tuple(c["name"] for c in COLUMNS)
 #: The unit of each column ("" for a count).
-UNITS: dict[str, str] = {c["name"]: c["unit"] for c in ROTATING_COLUMNS}
-#: The columns trajectory.h5 keeps as observables (without rotation; :func:`h5md_observables`).
+UNITS: dict[str, str] = {c["name"]: c["unit"] for c in ALL_COLUMNS}
+#: The columns trajectory.h5 keeps as observables (no physics on; :func:`h5md_observables`).
 H5MD_OBSERVABLES: tuple[str, ...] = tuple(c["name"] for c in COLUMNS if c["h5md"])
 
 
-def series_columns(rotation: bool) -> tuple[str, ...]:
-    """The series.csv columns of a run that rotates or not."""
-    return tuple(c["name"] for c in (ROTATING_COLUMNS if rotation else COLUMNS))
+def _physics(physics) -> tuple[str, ...]:
+    # (True / False: rotation on or off, as before the other physics)
+    if isinstance(physics, bool):
+        return ("rotation",) if physics else ()
+    return tuple(physics)
 
 
-def h5md_observables(rotation: bool) -> tuple[str, ...]:
-    """The observables trajectory.h5 keeps for a run that rotates or not."""
-    return tuple(c["name"] for c in (ROTATING_COLUMNS if rotation else COLUMNS) if c["h5md"])
+def _columns(physics) -> tuple[dict, ...]:
+    on = _physics(physics)
+    return tuple(c for c in ALL_COLUMNS if all(p in on for p in c["physics"]))
+
+
+def series_columns(physics=()) -> tuple[str, ...]:
+    """The series.csv columns of a run with the physics ``physics`` on (names)."""
+    return tuple(c["name"] for c in _columns(physics))
+
+
+def h5md_observables(physics=()) -> tuple[str, ...]:
+    """The observables trajectory.h5 keeps for a run with the physics ``physics`` on."""
+    return tuple(c["name"] for c in _columns(physics) if c["h5md"])
 
 
 #: The energy ledger's entries (name, summary, role, meaning), in the core's order.
@@ -44,7 +59,7 @@ MATERIAL_COLUMN = "material"
 #: Columns of ``final.csv`` without ``[[materials]]``: the output fields' columns (``id``
 #: first; ``material`` only by name, with materials).
 FINAL_COLUMNS: tuple[str, ...] = tuple(
-    c for f in FIELDS if f["output"] and not f["rotation"] and f["name"] != MATERIAL_COLUMN for c in f["columns"]
+    c for f in FIELDS if f["output"] and not f["physics"] and f["name"] != MATERIAL_COLUMN for c in f["columns"]
 )
 
 
@@ -92,9 +107,12 @@ def file_digests(sc) -> dict[str, str]:
 
 
 def _drop_later_defaults(d: dict) -> None:
-    """Removes from resolved scenario data ``d`` the keys of rotation (added after the first
-    checkpoints) where they hold their defaults, so a checkpoint written before them still
-    matches its scenario."""
+    """Removes from resolved scenario data ``d`` the keys of rotation and of the fields (added
+    after the first checkpoints) where they hold their defaults, so a checkpoint written before
+    them still matches its scenario."""
+    for k in ("electric_field", "magnetic_field"):
+        if d.get("forces", {}).get(k) == [0.0, 0.0, 0.0]:
+            del d["forces"][k]
     if d.get("integrator", {}).get("rotation") is False:
         del d["integrator"]["rotation"]
     laws = [d.get("contact", {}), d.get("domain", {}).get("walls", {}), *d.get("materials", []), *d.get("interactions", [])]
@@ -132,7 +150,7 @@ def format_summary(s: dict) -> str:
         f"friction {e['dissipated_friction']:.3e} J, "
         + (f"rolling {e['dissipated_rolling']:.3e} J, " if "dissipated_rolling" in e else "")
         + f"overlap correction −{e['overlap_correction']:.3e} J)",
-        f"energy imbalance     {e['imbalance']:.3e} J (final + dissipated − initial − brought in − wall work + carried out)",
+        f"energy imbalance     {e['imbalance']:.3e} J (final + dissipated − initial − brought in − work from outside + carried out)",
     ]
     if e.get("added"):
         lines.insert(-1, f"energy brought in    {e['added']:.6e} J (pours, changes by hand)")
@@ -142,6 +160,9 @@ def format_summary(s: dict) -> str:
             f"walls and outlets    wall work {e['wall_work']:.6e} J, discharged {s['discharged']} particles "
             f"({s['discharged_mass']:.6g} kg, {e['discharged']:.6e} J)",
         )
+    if "drag_work" in e or "field_work" in e:
+        parts = [f"{name} {e[key]:.6e} J" for key, name in (("drag_work", "fluid"), ("field_work", "fields")) if key in e]
+        lines.insert(-1, "work on particles    " + ", ".join(parts) + " (done from outside, in the balance)")
     for k, v in s.get("similitude", {}).items():
         lines.append(f"similitude           {k} = {v:.4g} (dimensionless)")
     return "\n".join(lines)
@@ -165,7 +186,12 @@ def reference() -> str:
         "| column | unit | H5MD | meaning |",
         "|---|---|---|---|",
     ]
-    out += [f"| `{c['name']}` | {c['unit'] or 'count'} | {'yes' if c['h5md'] else ''} | {c['meaning']} |" for c in COLUMNS]
+    out += [
+        f"| `{c['name']}` | {c['unit'] or 'count'} | {'yes' if c['h5md'] else ''} | "
+        + (f"with {' and '.join(c['physics'])} only: " if c["physics"] else "")
+        + f"{c['meaning']} |"
+        for c in ALL_COLUMNS
+    ]
     out += [
         "| `coordination` | count |  | with `[output] contacts = true` only, the last column: mean contacts per particle (pairs at both ends) |"
     ]
@@ -175,8 +201,10 @@ def reference() -> str:
         "",
         "`dissipated_energy` is the sum of the dissipated entries less the supplied ones; the potential",
         "entries are inside `potential_energy`; the external ones (work done from outside) join the",
-        "balance's reference: `total_energy + discharged_energy − added_energy − wall_work` stays",
-        "constant up to the integrator's error.",
+        "balance's reference: `total_energy + discharged_energy − added_energy − wall_work − drag_work",
+        "− field_work` stays constant up to the integrator's error. The columns of a physics (rotation:",
+        "`[integrator] rotation`; charge: any charge, `[coulomb]` or a field; fluid: `[fluid]`) appear",
+        "only in runs with it on, after the others.",
         "",
         "## Per-particle fields",
         "",
@@ -186,7 +214,9 @@ def reference() -> str:
     yes = lambda b: "yes" if b else ""
     out += [
         f"| `{f['name']}` | {f['kind']} | {f['unit']} | {', '.join(f['columns'])} | {yes(f['saved'])} | {yes(f['output'])} | "
-        f"{yes(f['exported'])} | {yes(f['varies'])} | {f['doc']} |"
+        f"{yes(f['exported'])} | {yes(f['varies'])} | "
+        + (f"with {' and '.join(f['physics'])} only: " if f["physics"] else "")
+        + f"{f['doc']} |"
         for f in FIELDS
     ]
     return "\n".join(out)

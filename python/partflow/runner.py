@@ -166,7 +166,7 @@ class Runner:
         self.contacts = bool(self.output.get("contacts")) and self.out is not None
         from .records import series_columns
 
-        self.columns = series_columns(sim.rotation) + (("coordination",) if self.contacts else ())
+        self.columns = series_columns(sim.physics) + (("coordination",) if self.contacts else ())
         from .records import file_digests
 
         # (the files the scenario reads, as the run started: checkpoints carry them)
@@ -223,6 +223,7 @@ class Runner:
                 names=sim.materials,
                 units=sim.scenario["run"].get("units"),
                 contacts=self.contacts,
+                physics=sim.physics,
             )
             if self.append:
                 self.h5.truncate_after(t)
@@ -230,6 +231,10 @@ class Runner:
             from .writers import VTKWriter
 
             self.vtk = VTKWriter(out, sim.scenario["domain"], append=self.append)
+            if "fluid" in sim.scenario.data:
+                from .writers import write_flow
+
+                write_flow(out / "flow", sim.scenario["domain"], sim.flow_at)
             if self.contacts:
                 from .writers import ContactsWriter
 
@@ -316,7 +321,7 @@ class Runner:
         out = self.out
         stale = {
             "h5md": ["trajectory.h5"],
-            "vtk": ["particles.pvd", "box.vtr", "vtk", "view.py", "render.png"],
+            "vtk": ["particles.pvd", "box.vtr", "flow.vti", "vtk", "view.py", "render.png"],
             "plots": ["energy.png", "temperature.png", "snapshot.png", "movie.gif"],
         }
         gone = [name for fmt, names in stale.items() if fmt not in self.formats for name in names]
@@ -427,7 +432,8 @@ class Runner:
             spin = (np.tile(src["angular_velocity"], (len(r), 1)), np.full(len(r), float(src.get("inertia_factor", 0.4))))
         else:
             spin = (None, None)
-        sim.add_particles(pos, vel, r, masses(src, r), material, *spin)
+        charge = np.full(len(r), float(src.get("charge", 0.0))) if "charge" in sim.physics else None
+        sim.add_particles(pos, vel, r, masses(src, r), material, *spin, charge=charge)
         sim.n = len(sim.radius)
         self.inserted[k] += due
 

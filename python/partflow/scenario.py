@@ -49,6 +49,16 @@ WALL_TYPE_KEYS = {
 }
 #: Keys every wall type takes.
 WALL_COMMON_KEYS = {"type", "velocity", "angular_velocity", "center", "material"}
+#: Sections that are absent unless given (absent: no such force).
+OPTIONAL_SECTIONS = ("nearfield", "fluid", "coulomb")
+#: The axes by name, for the shear flow's keys.
+AXES = {"x": 0, "y": 1, "z": 2}
+#: The keys of each type of ``[fluid] field``.
+FLOW_KEYS = {
+    "shear": {"type", "rate", "axis", "gradient_axis", "offset"},
+    "vortex": {"type", "center", "axis", "angular_velocity"},
+    "grid": {"type", "file"},
+}
 #: The material of a scenario without ``[[materials]]`` (its laws are ``[contact]``'s).
 DEFAULT_MATERIAL = "default"
 
@@ -173,10 +183,14 @@ class Scenario:
     @property
     def notes(self) -> list[str]:
         """What the scenario gives that this run will not use, one line each (the CLI prints
-        them before the run): spins and inertia factors while ``[integrator] rotation`` is off."""
-        if self.data["integrator"]["rotation"]:
-            return []
+        them before the run): spins and inertia factors while ``[integrator] rotation`` is off,
+        charges that no field or ``[coulomb]`` acts on."""
         out = []
+        d = self.data
+        if charged(d) and "coulomb" not in d and not any(d["forces"][k] != [0.0, 0.0, 0.0] for k in ("electric_field", "magnetic_field")):
+            out.append("the particles' charges have no effect: no [coulomb] and no electric or magnetic field")
+        if self.data["integrator"]["rotation"]:
+            return out
         for kind in ("particles", "sources"):
             for k, g in enumerate(self.given.get(kind) or []):
                 if not isinstance(g, dict):
@@ -220,6 +234,9 @@ class Scenario:
         for w in raw.get("walls", []) if isinstance(raw.get("walls"), list) else []:
             if isinstance(w, dict) and isinstance(w.get("file"), str) and w["file"] and not Path(w["file"]).is_absolute():
                 w["file"] = str((Path(path).resolve().parent / w["file"]).resolve())
+        fl = raw.get("fluid", {}).get("field") if isinstance(raw.get("fluid"), dict) else None
+        if isinstance(fl, dict) and isinstance(fl.get("file"), str) and fl["file"] and not Path(fl["file"]).is_absolute():
+            fl["file"] = str((Path(path).resolve().parent / fl["file"]).resolve())
         return cls(raw)
 
     @classmethod
@@ -484,7 +501,7 @@ def _resolve(raw: dict) -> dict:
             raise ScenarioError(f"{k}: unknown section{_suggest(k, list(SCHEMA) + list(arrays))}")
     out: dict[str, Any] = {}
     for section, keys in SCHEMA.items():
-        if section == "nearfield" and section not in raw:
+        if section in OPTIONAL_SECTIONS and section not in raw:
             continue
         given = raw.get(section, {})
         if not isinstance(given, dict):
@@ -552,7 +569,12 @@ def _resolve(raw: dict) -> dict:
         if not dom["upper"][a] > dom["lower"][a]:
             raise ScenarioError(f"domain.upper[{a}]: {dom['upper'][a]} is not above lower[{a}] = {dom['lower'][a]} (inverted domain)")
 
-    out["forces"]["gravity"] = _vec3(out["forces"]["gravity"], "forces.gravity")
+    for k in ("gravity", "electric_field", "magnetic_field"):
+        out["forces"][k] = _vec3(out["forces"][k], f"forces.{k}")
+    if "fluid" in out:
+        _fluid(out["fluid"])
+    if "coulomb" in out:
+        _coulomb(out["coulomb"], dom)
 
     c = out["contact"]
     _law(c, "contact", {})
@@ -601,6 +623,63 @@ def _resolve(raw: dict) -> dict:
     if sources:
         out["sources"] = [_source(_with_material(g, out, names, f"sources[{i}]"), i, dom, run) for i, g in enumerate(sources)]
     return out
+
+
+def _fluid(f):
+    """``[fluid]`` checked in place (a grid's file is read when the run is assembled)."""
+    for k in ("density", "viscosity", "buoyancy"):
+        f[k] = schema.check("fluid", k, f[k])
+    if f["drag"] not in ("zohdi", "stokes", "schiller-naumann"):
+        raise ScenarioError(f'fluid.drag: {f["drag"]!r} is not "zohdi", "stokes" or "schiller-naumann"')
+    if "velocity" in f and "field" in f:
+        raise ScenarioError("fluid.velocity: give a uniform velocity or a field, not both")
+    if "velocity" in f:
+        f["velocity"] = _vec3(f["velocity"], "fluid.velocity")
+    if "field" not in f:
+        return
+    fl = f["field"]
+    if not isinstance(fl, dict) or fl.get("type") not in FLOW_KEYS:
+        raise ScenarioError('fluid.field: expected a table with type = "shear", "vortex" or "grid"')
+    t = fl["type"]
+    for k in fl:
+        if k not in FLOW_KEYS[t]:
+            raise ScenarioError(f"fluid.field.{k}: unknown key for a {t} flow{_suggest(k, sorted(FLOW_KEYS[t]))}")
+
+    def need(k):
+        if k not in fl:
+            raise ScenarioError(f"fluid.field.{k}: missing (required for a {t} flow)")
+        return fl[k]
+
+    out = {"type": t}
+    if t == "shear":
+        out["rate"] = _number(need("rate"), "fluid.field.rate")
+        for k in ("axis", "gradient_axis"):
+            a = need(k)
+            if a not in AXES:
+                raise ScenarioError(f'fluid.field.{k}: {a!r} is not "x", "y" or "z"')
+            out[k] = a
+        if out["axis"] == out["gradient_axis"]:
+            raise ScenarioError("fluid.field.gradient_axis: must differ from axis")
+        out["offset"] = _number(fl.get("offset", 0.0), "fluid.field.offset")
+    elif t == "vortex":
+        out["center"] = _vec3(need("center"), "fluid.field.center")
+        out["axis"] = _direction(fl.get("axis", [0.0, 0.0, 1.0]), "fluid.field.axis")
+        out["angular_velocity"] = _number(need("angular_velocity"), "fluid.field.angular_velocity")
+    else:
+        path = need("file")
+        if not isinstance(path, str) or not path.endswith((".vti", ".npz")):
+            raise ScenarioError(f"fluid.field.file: expected a .vti or .npz file name, got {path!r}")
+        out["file"] = path
+    f["field"] = out
+
+
+def _coulomb(c, dom):
+    for k in ("cutoff", "permittivity"):
+        c[k] = schema.check("coulomb", k, c[k])
+    for a in range(3):
+        half = 0.5 * (dom["upper"][a] - dom["lower"][a])
+        if dom["periodic"][a] and not c["cutoff"] < half:
+            raise ScenarioError(f"coulomb.cutoff: {_show(c['cutoff'])} m is not below half the periodic box along {'xyz'[a]} ({half:g} m)")
 
 
 def _walls(walls, names) -> list[dict]:
@@ -807,6 +886,8 @@ def _materials(given, contact, out) -> list[str]:
         if "density" in r:
             r["density"] = _number(r["density"], f"{key}.density", positive=True)
         _inertia(r, r, key)
+        if "charge" in r:
+            r["charge"] = _number(r["charge"], f"{key}.charge")
         names.append(name)
         mats.append(r)
     out["materials"] = mats
@@ -905,9 +986,16 @@ def _with_material(g, d, names, key):
     g["material"] = name
     if "density" not in g and "mass" not in g and "materials" in d and "density" in d["materials"][a]:
         g["density"] = d["materials"][a]["density"]
-    if "inertia_factor" not in g and "materials" in d and "inertia_factor" in d["materials"][a]:
-        g["inertia_factor"] = d["materials"][a]["inertia_factor"]
+    for k in ("inertia_factor", "charge"):
+        if k not in g and "materials" in d and k in d["materials"][a]:
+            g[k] = d["materials"][a][k]
     return g
+
+
+def charged(d: dict) -> bool:
+    """Whether resolved scenario data ``d`` gives any particle, source or material a charge."""
+    groups = [*d["particles"], *d.get("sources", []), *d.get("materials", [])]
+    return any(any(x != 0 for x in (g["charge"] if isinstance(g["charge"], list) else [g["charge"]])) for g in groups if "charge" in g)
 
 
 def material_names(d: dict) -> list[str]:
@@ -1023,6 +1111,14 @@ def _group(g, i, dom, key=None):
             if len(out["angular_velocities"]) != n:
                 raise ScenarioError(f"{key}.angular_velocities: {len(out['angular_velocities'])} entries for {n} positions")
         _inertia(g, out, key)
+        if "charge" in g:
+            q = g["charge"]
+            if isinstance(q, list):
+                if len(q) != n:
+                    raise ScenarioError(f"{key}.charge: {len(q)} entries for {n} positions")
+                out["charge"] = [_number(x, f"{key}.charge[{j}]") for j, x in enumerate(q)]
+            else:
+                out["charge"] = _number(q, f"{key}.charge")
         r = g["radius"]
         if isinstance(r, list):
             if len(r) != n:
@@ -1084,6 +1180,8 @@ def _group(g, i, dom, key=None):
     out["velocity_spread"] = _number(g.get("velocity_spread", 0.0), f"{key}.velocity_spread", nonneg=True)
     out["angular_velocity"] = _vec3(g.get("angular_velocity", [0.0, 0.0, 0.0]), f"{key}.angular_velocity")
     _inertia(g, out, key)
+    if "charge" in g:
+        out["charge"] = _number(g["charge"], f"{key}.charge")
     # (a pour's spheres join later: their spin must hold as floats before any step)
     for r in (rmin, rmax):
         m = out["mass"] if "mass" in out else out.get("density", 1.0) * 4 / 3 * math.pi * r**3

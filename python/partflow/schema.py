@@ -135,7 +135,48 @@ SECTIONS: dict[str, tuple[str, tuple[Key, ...]]] = {
             K("twisting_friction", OPTIONAL, "number", "μ_tw against the walls (with rotation)", range="≥ 0"),
         ),
     ),
-    "forces": ("External fields.", (K("gravity", [0.0, 0.0, 0.0], "vec3", "g; no [forces] means no gravity", "length/time²"),)),
+    "forces": (
+        "External fields.",
+        (
+            K("gravity", [0.0, 0.0, 0.0], "vec3", "g; no [forces] means no gravity", "length/time²"),
+            K("electric_field", [0.0, 0.0, 0.0], "vec3", "E: a charge q feels q E", "V/m"),
+            K("magnetic_field", [0.0, 0.0, 0.0], "vec3", "B: a charge q moving at v feels q v × B (no work)", "T"),
+        ),
+    ),
+    "fluid": (
+        "A surrounding fluid (optional: absent means none): drag on every sphere, and buoyancy, from a flow that "
+        "the particles do not change (one-way coupling; docs/model.md §9).",
+        (
+            K("density", REQUIRED, "number", "ρ_f", "kg/m³", "≥ 0"),
+            K("viscosity", REQUIRED, "number", "μ_f, the dynamic viscosity", "Pa s", "> 0"),
+            K("velocity", OPTIONAL, "vec3", "a uniform flow u (default zero; not with `field`)", "m/s"),
+            K(
+                "field",
+                OPTIONAL,
+                "table",
+                '{ type = "shear", rate, axis, gradient_axis, offset } (u = rate (r[gradient_axis] − offset) along axis), '
+                '{ type = "vortex", center, axis, angular_velocity } (solid-body rotation), or '
+                '{ type = "grid", file = "flow.vti" | "flow.npz" } (a velocity grid covering the box, trilinear; npz: '
+                "origin [3], spacing [3], velocity [nx, ny, nz, 3])",
+            ),
+            K(
+                "drag",
+                "zohdi",
+                "choice",
+                "C_D(Re): the book's piecewise law, Stokes' 24/Re, or Schiller–Naumann",
+                choices=("zohdi", "stokes", "schiller-naumann"),
+            ),
+            K("buoyancy", True, "bool", "−ρ_f V g on every sphere"),
+        ),
+    ),
+    "coulomb": (
+        "The Coulomb force between charged spheres closer than a cutoff (optional: absent means none), its "
+        "potential shifted to zero there; with periodic axes the cutoff must be below half the box.",
+        (
+            K("cutoff", REQUIRED, "number", "r_c, centre-to-centre", "m", "> 0"),
+            K("permittivity", 8.8541878128e-12, "number", "ε of the medium (default the vacuum's)", "F/m", "> 0"),
+        ),
+    ),
     "contact": ("The impact and friction law (of every pair without [[materials]]; their default with them).", LAW),
     "nearfield": (
         "Near-field attraction–repulsion between every pair closer than the cutoff (optional: absent means none; "
@@ -170,6 +211,7 @@ _GROUP_COMMON = (
         "k of I = k m R² (default the material's, else 0.4: a solid sphere; 2/3 a thin shell)",
         range="(0, 1]",
     ),
+    K("charge", OPTIONAL, "number", "q of each sphere (explicit: a number or one per particle; default the material's, else 0)", "C"),
 )
 _GENERATED = (
     K("count", REQUIRED, "integer", "how many spheres", range="> 0"),
@@ -188,6 +230,7 @@ ARRAYS: dict[str, tuple[str, tuple[Key, ...]]] = {
             K("name", REQUIRED, "name", "unique; no commas, quotes or line breaks"),
             K("density", OPTIONAL, "number", "used by its groups and sources that give no density or mass", "mass/length³", "> 0"),
             K("inertia_factor", OPTIONAL, "number", "k of I = k m R² of its spheres (default 0.4, a solid sphere)", range="(0, 1]"),
+            K("charge", OPTIONAL, "number", "q of each of its spheres, for its groups and sources that give none", "C"),
         )
         + tuple(Key(k.name, OPTIONAL, k.kind, k.doc + " (default [contact]'s)", k.unit, k.range) for k in LAW),
     ),

@@ -44,6 +44,7 @@ class Simulation:
             "materials": assemble.laws(scenario),
             "walls": assemble.walls(scenario),
             "outlets": assemble.outlets(scenario),
+            "environment": assemble.environment(scenario),
         }
         groups = d["particles"]
         try:
@@ -67,16 +68,19 @@ class Simulation:
                         "material": assemble.material_index(scenario, g),
                         "angular_velocity": g["angular_velocity"],
                         "inertia_factor": float(g.get("inertia_factor", 0.4)),
+                        "charge": float(g.get("charge", 0.0)),
                     }
                     for gi, g in enumerate(groups)
                 ]
                 self._sim = _core.Simulation.generated(specs, d["run"]["seed"], **setup)
             else:
                 pos, vel, rad, mass = assemble.particles(scenario)
-                w, k = assemble.spins(scenario) if d["integrator"]["rotation"] else (None, None)
-                self._sim = _core.Simulation(
-                    pos, vel, rad, mass, assemble.particle_materials(scenario), **setup, angular_velocity=w, inertia_factor=k
-                )
+                fields = {}
+                if d["integrator"]["rotation"]:
+                    fields["angular_velocity"], fields["inertia_factor"] = assemble.spins(scenario)
+                if setup["environment"]["charged"]:
+                    fields["charge"] = assemble.charges(scenario)
+                self._sim = _core.Simulation(pos, vel, rad, mass, assemble.particle_materials(scenario), **setup, fields=fields)
         except ValueError as e:
             from .scenario import ScenarioError
 
@@ -150,17 +154,54 @@ class Simulation:
 
     def output_fields(self) -> dict[str, np.ndarray]:
         """Every per-particle field the core marks as an output, by name (copies)."""
-        return {f["name"]: self._sim.field(f["name"]) for f in FIELDS if f["output"] and (self.rotation or not f["rotation"])}
+        on = self.physics
+        return {f["name"]: self._sim.field(f["name"]) for f in FIELDS if f["output"] and all(p in on for p in f["physics"])}
 
     @property
     def rotation(self) -> bool:
         """Whether the spheres rotate (``[integrator] rotation``)."""
         return self._sim.rotation
 
+    @property
+    def physics(self) -> tuple[str, ...]:
+        """The physics on in this run, by name: ``rotation``, ``charge`` (any charge,
+        ``[coulomb]`` or an electric or magnetic field), ``fluid`` (``[fluid]``)."""
+        return tuple(self._sim.physics)
+
+    def flow_at(self, points) -> np.ndarray:
+        """The fluid's velocity u [m/s] at ``points`` ``[k, 3]`` [m] (``[fluid]`` only)."""
+        import numpy as np
+
+        u = self._sim.flow_at(np.ascontiguousarray(points, dtype=float).reshape(-1, 3))
+        if u is None:
+            raise ValueError("flow_at: the scenario has no [fluid]")
+        return u
+
+    def fluid_numbers(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Per particle ``[n]``: its Reynolds number 2 R ρ_f |u − v| / μ_f now and its Stokes
+        relaxation time m / (6π μ_f R) [s]; None without ``[fluid]``."""
+        return self._sim.fluid_numbers()
+
+    def flow_time(self) -> float:
+        """The flow's time scale [s]: 1/rate of a shear, 1/Ω of a vortex, else the box's
+        diagonal over the largest flow speed in it (t_end in a still fluid)."""
+        import numpy as np
+
+        d = self.scenario.data
+        field = d["fluid"].get("field") or {}
+        rate = abs(field.get("rate", field.get("angular_velocity", 0.0)))
+        if rate > 0:
+            return 1.0 / rate
+        lo, hi = np.asarray(d["domain"]["lower"]), np.asarray(d["domain"]["upper"])
+        pts = lo + (hi - lo) * np.stack(np.meshgrid(*[np.linspace(0, 1, 9)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+        vmax = float(np.linalg.norm(self.flow_at(pts), axis=1).max())
+        return float(np.linalg.norm(hi - lo)) / vmax if vmax > 0 else d["run"]["t_end"]
+
     def series_columns(self) -> tuple[str, ...]:
-        """The series.csv columns of this run (:data:`SERIES_COLUMNS`, then with rotation
-        ``rotational_energy`` and ``dissipated_rolling``)."""
-        return series_columns(self.rotation)
+        """The series.csv columns of this run (:data:`SERIES_COLUMNS`, then those of its
+        physics: ``rotational_energy``, ``electric_energy``, ``dissipated_rolling``,
+        ``drag_work``, ``field_work``)."""
+        return series_columns(self.physics)
 
     def contacts(self) -> dict[str, np.ndarray]:
         """The contacts that carried an impulse in the last step: ``i`` ``[k]`` (indices),
@@ -183,23 +224,30 @@ class Simulation:
         (uint32), the wall of each triangle ``[m]``."""
         return self._sim.wall_surfaces()
 
-    def add_particles(self, position, velocity, radius, mass, material, angular_velocity=None, inertia_factor=None) -> None:
+    def add_particles(self, position, velocity, radius, mass, material, angular_velocity=None, inertia_factor=None, charge=None) -> None:
         """Appends particles (a pour): ``position``, ``velocity`` ``[k, 3]`` [m, m/s], ``radius``
         [m], ``mass`` [kg] ``[k]``, ``material`` ``[k]`` (uint16); with rotation optionally
-        ``angular_velocity`` ``[k, 3]`` [rad/s] and ``inertia_factor`` ``[k]`` (default 0, 0.4).
-        They must not overlap anything (the caller places them); a bad value raises ValueError."""
+        ``angular_velocity`` ``[k, 3]`` [rad/s] and ``inertia_factor`` ``[k]`` (default 0, 0.4);
+        with charges ``charge`` ``[k]`` [C] (default 0). They must not overlap anything (the
+        caller places them); a bad value raises ValueError."""
         import numpy as np
 
         if angular_velocity is not None and not self.rotation:
             raise ValueError("angular_velocity: the spheres do not rotate ([integrator] rotation = false)")
+        fields = {}
+        if angular_velocity is not None:
+            fields["angular_velocity"] = np.ascontiguousarray(angular_velocity, dtype=float).reshape(-1, 3)
+        if inertia_factor is not None:
+            fields["inertia_factor"] = np.ascontiguousarray(inertia_factor, dtype=float)
+        if charge is not None:
+            fields["charge"] = np.ascontiguousarray(charge, dtype=float)
         self._sim.add_particles(
             np.ascontiguousarray(position, dtype=float),
             np.ascontiguousarray(velocity, dtype=float),
             np.ascontiguousarray(radius, dtype=float),
             np.ascontiguousarray(mass, dtype=float),
             np.ascontiguousarray(material, dtype=np.uint16),
-            None if angular_velocity is None else np.ascontiguousarray(angular_velocity, dtype=float).reshape(-1, 3),
-            None if inertia_factor is None else np.ascontiguousarray(inertia_factor, dtype=float),
+            fields,
         )
         self.n = self._sim.n
 
@@ -269,7 +317,8 @@ class Simulation:
         # the balance: what was there, what came in (pours, changes by hand), what the moving
         # walls did, less what the outlets carried out; each reported as it is
         initial = self.initial["total_energy"]
-        e0 = initial + last["added_energy"] + last["wall_work"] - last["discharged_energy"]
+        external = [e for e in LEDGER if e["role"] == "external" and e["name"] in last]
+        e0 = initial + last["added_energy"] + sum(last[e["name"]] for e in external) - last["discharged_energy"]
         steps = max(c["steps"], 1)
         self.n = self._sim.n
         s = {
@@ -301,8 +350,9 @@ class Simulation:
                 "imbalance": last["total_energy"] - e0,
             },
         }
+        s["energy"].update({e["summary"]: last[e["name"]] for e in external if e["name"] != "wall_work"})
         if self.scenario.data.get("walls") or self.scenario.data.get("outlets"):
-            s["energy"].update({e["summary"]: last[e["name"]] for e in LEDGER if e["summary"] and e["role"] == "external"})
+            s["energy"].update({e["summary"]: last[e["name"]] for e in external})
             s["energy"]["discharged"] = last["discharged_energy"]
             s["discharged"] = last["discharged"]
             s["discharged_mass"] = last["discharged_mass"]
@@ -315,6 +365,16 @@ class Simulation:
                 "alpha1/(m L^(beta1+1)) T^2": nf["alpha1"] / m * t**2 * length ** (-(nf["beta1"] + 1)),
                 "alpha2/(m L^(beta2+1)) T^2": nf["alpha2"] / m * t**2 * length ** (-(nf["beta2"] + 1)),
             }
+        nums = self.fluid_numbers()
+        if nums is not None and self.n:
+            re, tau = nums
+            s.setdefault("similitude", {}).update(
+                {
+                    "Stokes number St = tau_p / tau_flow": float(tau.mean()) / self.flow_time(),
+                    "particle Reynolds number Re_p, min": float(re.min()),
+                    "particle Reynolds number Re_p, max": float(re.max()),
+                }
+            )
         return s
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .records import FIELDS, UNITS, h5md_observables
+from .records import FIELDS, PHYSICS, UNITS, h5md_observables
 
 #: The fields a frame holds as time series (``particles/all/<name>/{value, step, time}``):
 #: those the core declares as outputs that change with time; the other output fields are
@@ -49,6 +49,7 @@ class H5MDWriter:
         names=("default",),
         units: str | None = None,
         contacts: bool = False,
+        physics: tuple[str, ...] | None = None,
     ):
         """``fields``: the particles' output fields by name (at least ``radius`` and the
         per-particle ones; ``material`` optional; ``angular_velocity`` with rotation, which
@@ -56,7 +57,7 @@ class H5MDWriter:
         (:func:`h5_contacts_open`)."""
         import h5py
 
-        self.observables = h5md_observables("angular_velocity" in fields)
+        self.observables = h5md_observables(physics if physics is not None else ("rotation",) if "angular_velocity" in fields else ())
         varying = tuple(x for x in VARYING if x in fields)
         per_particle = tuple(x for x in PER_PARTICLE if x in fields)
         observables = self.observables
@@ -188,7 +189,7 @@ class H5MDWriter:
         return isinstance(self.f["particles/all/box/edges"], h5py.Group)
 
     def record(self, step: int, r: dict):
-        for name in h5md_observables(True):
+        for name in h5md_observables(PHYSICS):
             if f"observables/{name}" not in self.f:
                 continue  # (a file of an older partflow, resumed)
             self._append(f"observables/{name}", step, r["time"], float(r[name]))
@@ -197,7 +198,7 @@ class H5MDWriter:
     def truncate_after(self, t: float):
         groups = [
             *[self.f[f"particles/all/{n}"] for n in VARYING if f"particles/all/{n}" in self.f],
-            *[self.f[f"observables/{n}"] for n in h5md_observables(True) if f"observables/{n}" in self.f],
+            *[self.f[f"observables/{n}"] for n in h5md_observables(PHYSICS) if f"observables/{n}" in self.f],
         ]
         if self._box_in_time():
             groups.append(self.f["particles/all/box/edges"])
@@ -344,6 +345,28 @@ class VTKWriter(_Series):
 
     def close(self):
         pass
+
+
+def write_flow(path: Path, domain: dict, flow_at, nodes: int = 24) -> None:
+    """``path``.vti: the fluid's velocity [m/s] sampled on a grid of about ``nodes`` per axis
+    over the box (``flow_at(points [k, 3]) -> [k, 3]``, the core's u(r)), for ParaView: the
+    point array ``velocity`` and its magnitude ``speed``."""
+    from pyevtk.hl import imageToVTK
+
+    lo, hi = np.asarray(domain["lower"], dtype=float), np.asarray(domain["upper"], dtype=float)
+    size = hi - lo
+    counts = np.maximum(2, np.round(nodes * size / size.max()).astype(int))
+    spacing = size / (counts - 1)
+    axes = [lo[a] + spacing[a] * np.arange(counts[a]) for a in range(3)]
+    # VTK orders points x fastest: Fortran order of an (nx, ny, nz) grid
+    x, y, z = np.meshgrid(*axes, indexing="ij")
+    pts = np.ascontiguousarray(np.stack([x.ravel(order="F"), y.ravel(order="F"), z.ravel(order="F")], axis=1))
+    u = np.asarray(flow_at(pts), dtype=float)
+    comp = [np.asfortranarray(u[:, c].reshape(tuple(counts), order="F")) for c in range(3)]
+    speed = np.asfortranarray(np.linalg.norm(u, axis=1).reshape(tuple(counts), order="F"))
+    imageToVTK(
+        str(path), origin=tuple(map(float, lo)), spacing=tuple(map(float, spacing)), pointData={"velocity": tuple(comp), "speed": speed}
+    )
 
 
 _VTK_TYPES = {"float64": "Float64", "int32": "Int32", "uint8": "UInt8"}

@@ -39,6 +39,7 @@ fn params(scheme: Scheme, dt: f64) -> Params {
         contact,
         walls: contact,
         nearfield: None,
+        environment: Default::default(),
     }
 }
 
@@ -63,7 +64,7 @@ fn nearfield_pass(c: &mut Criterion) {
         let (mut cl, mut nb) = (CellList::default(), Neighbors::default());
         cl.build(&st.position, &st.radius, &dom, nf.cutoff, 0.1, &mut nb);
         let mut f = vec![[0.0; 3]; n];
-        let forces = Forces::new([0.0, 0.0, -1.0], PairNearField { nm: 1, table: vec![Some(nf)] });
+        let forces = Forces::new([0.0, 0.0, -1.0], PairNearField { nm: 1, table: vec![Some(nf)] }, &Default::default());
         let material = vec![0u16; n];
         let at = At::of_state(&st, &material, &nb, &dom);
         grp.throughput(Throughput::Elements(n as u64));

@@ -32,6 +32,7 @@ fn main() {
         contact: Material::elastic(0.5),
         walls: Material::elastic(0.5),
         nearfield: None,
+        environment: Default::default(),
     };
     // ADAPTIVE=dt_max: the adaptive trapezoidal scheme instead, STEPS then counts to t = 1
     let adaptive: Option<f64> = std::env::var("ADAPTIVE").ok().map(|s| s.parse().unwrap());

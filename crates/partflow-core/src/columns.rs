@@ -24,6 +24,8 @@ pub struct Record {
     pub potential_energy: f64,
     /// Near-field part of `potential_energy` [J].
     pub nearfield_energy: f64,
+    /// Coulomb part of `potential_energy` (shifted pair potential) [J].
+    pub electric_energy: f64,
     /// Cumulative ledger.
     pub ledger: Ledger,
     /// Contacts that carried an impulse in the last step (particle pairs and walls).
@@ -76,8 +78,8 @@ pub struct Column {
     pub meaning: &'static str,
     /// Whether trajectory.h5 keeps it as an observable.
     pub h5md: bool,
-    /// Whether the column exists only while the spheres rotate.
-    pub rotation: bool,
+    /// The physics flags the column needs (`state::ROTATION`, `CHARGE`, `FLUID`; 0: always).
+    pub needs: u8,
     source: Source,
 }
 
@@ -96,19 +98,29 @@ impl Column {
 }
 
 const fn col(name: &'static str, unit: &'static str, h5md: bool, meaning: &'static str, get: fn(&Record) -> Value) -> Column {
-    Column { name, unit, meaning, h5md, rotation: false, source: Source::Get(get) }
+    Column { name, unit, meaning, h5md, needs: 0, source: Source::Get(get) }
 }
 
 const fn entry(e: Entry, h5md: bool) -> Column {
     let s = &ENTRIES[e as usize];
-    Column { name: s.name, unit: "J", meaning: s.meaning, h5md, rotation: s.rotation, source: Source::Entry(e) }
+    Column { name: s.name, unit: "J", meaning: s.meaning, h5md, needs: s.needs, source: Source::Entry(e) }
 }
 
 /// Columns after the contract's, before the ledger entries not placed among them.
-const EXTRA: &[Column] = &[Column {
-    rotation: true,
-    ..col("rotational_energy", "J", true, "rotational kinetic energy, Σ I ω²/2 (with rotation on)", |r| Value::F(r.rotational_energy))
-}];
+const EXTRA: &[Column] = &[
+    Column {
+        needs: crate::state::ROTATION,
+        ..col("rotational_energy", "J", true, "rotational kinetic energy, Σ I ω²/2 (with rotation on)", |r| {
+            Value::F(r.rotational_energy)
+        })
+    },
+    Column {
+        needs: crate::state::CHARGE,
+        ..col("electric_energy", "J", true, "Coulomb pair potential energy, shifted to 0 at the cutoff (part of potential_energy)", |r| {
+            Value::F(r.electric_energy)
+        })
+    },
+];
 
 /// The columns in their contract order (series.csv's first 23).
 const BASE: &[Column] = &[
@@ -121,7 +133,9 @@ const BASE: &[Column] = &[
     col("granular_temperature", "J", true, "granular temperature, Σ m (v − v_cm)² / (3N) (an energy)", |r| {
         Value::F(r.obs.granular_temperature)
     }),
-    col("potential_energy", "J", true, "gravitational (−Σ m g·r) plus near-field potential energy", |r| Value::F(r.potential_energy)),
+    col("potential_energy", "J", true, "gravitational (−Σ m g·r) plus near-field and Coulomb potential energy", |r| {
+        Value::F(r.potential_energy)
+    }),
     col("dissipated_energy", "J", true, "net energy the contacts removed (dissipated less supplied)", |r| Value::F(r.dissipated())),
     col("momentum_x", "kg m s-1", false, "total momentum, x", |r| Value::F(r.obs.momentum[0])),
     col("momentum_y", "kg m s-1", false, "total momentum, y", |r| Value::F(r.obs.momentum[1])),
@@ -139,11 +153,11 @@ const BASE: &[Column] = &[
     col("discharged_energy", "J", false, "kinetic + gravitational energy they carried out", |r| Value::F(r.discharged_energy)),
 ];
 
-/// Every column a run that rotates or not (`rotation`) records, in series.csv's order: the
+/// Every column a run with the physics flags `physics` records, in series.csv's order: the
 /// contract's columns, the later ones, then each ledger entry not among them (a potential's
-/// change excepted: it is inside `potential_energy`). A column of rotation is left out of a
+/// change excepted: it is inside `potential_energy`). A column of a physics is left out of a
 /// run without it.
-pub fn series_columns(rotation: bool) -> Vec<Column> {
+pub fn series_columns(physics: u8) -> Vec<Column> {
     let mut cols = BASE.to_vec();
     cols.extend_from_slice(EXTRA);
     for &e in Entry::ALL {
@@ -152,7 +166,7 @@ pub fn series_columns(rotation: bool) -> Vec<Column> {
             cols.push(entry(e, true));
         }
     }
-    cols.retain(|c| rotation || !c.rotation);
+    cols.retain(|c| c.needs & !physics == 0);
     cols
 }
 
@@ -162,7 +176,7 @@ mod tests {
 
     #[test]
     fn the_contract_columns_keep_their_order_and_every_entry_is_a_column() {
-        let names: Vec<&str> = series_columns(true).iter().map(|c| c.name).collect();
+        let names: Vec<&str> = series_columns(crate::state::PHYSICS).iter().map(|c| c.name).collect();
         assert_eq!(names[..5], ["time", "dt", "iterations", "kinetic_energy", "bulk_kinetic_energy"]);
         assert_eq!(names[13..16], ["dissipated_impact", "dissipated_friction", "correction_energy"]);
         assert_eq!(names[22], "discharged_energy");
@@ -172,9 +186,12 @@ mod tests {
         let mut r = Record::default();
         r.ledger[Entry::Friction] = 2.5;
         r.contacts = 7;
-        let c = series_columns(false);
-        assert!(c.iter().all(|c| !c.rotation) && c.len() == 23);
-        assert_eq!(names[23..], ["rotational_energy", "dissipated_rolling"]);
+        let c = series_columns(0);
+        assert!(c.iter().all(|c| c.needs == 0) && c.len() == 23);
+        let all: Vec<&str> = series_columns(crate::state::PHYSICS).iter().map(|c| c.name).collect();
+        assert_eq!(all[23..], ["rotational_energy", "electric_energy", "dissipated_rolling", "drag_work", "field_work"]);
+        let rot: Vec<&str> = series_columns(crate::state::ROTATION).iter().map(|c| c.name).collect();
+        assert_eq!(rot[23..], ["rotational_energy", "dissipated_rolling"]);
         let get = |n: &str| c.iter().find(|c| c.name == n).unwrap().value(&r);
         assert_eq!(get("dissipated_friction"), Value::F(2.5));
         assert_eq!(get("contacts"), Value::I(7));

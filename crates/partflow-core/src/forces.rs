@@ -6,8 +6,50 @@
 //! propulsion) is one more variant of [`Term`], with its `add` and its two flags.
 use crate::domain::Domain;
 use crate::error::Error;
+use crate::fluid::Fluid;
+use crate::ledger::Entry;
 use crate::neighbor::Neighbors;
-use crate::{par, Vec3};
+use crate::params::Environment;
+use crate::{cross, par, Vec3};
+
+/// The vacuum permittivity ε₀ [F/m] (CODATA 2018).
+pub const VACUUM_PERMITTIVITY: f64 = 8.8541878128e-12;
+
+/// The Coulomb force between charges closer than a cutoff: F_i = k q_i q_j (r_i − r_j)/d³
+/// with k = 1/(4π ε), from the potential k q_i q_j (1/d − 1/r_c), shifted to zero at the
+/// cutoff so that a pair crossing it keeps the energy (the force itself jumps there).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coulomb {
+    /// r_c [m], the centre-to-centre cutoff.
+    pub cutoff: f64,
+    /// ε [F/m] (default [`VACUUM_PERMITTIVITY`]).
+    pub permittivity: f64,
+}
+
+impl Coulomb {
+    /// k = 1/(4π ε) [N m²/C²].
+    #[inline]
+    pub fn k(&self) -> f64 {
+        1.0 / (4.0 * std::f64::consts::PI * self.permittivity)
+    }
+
+    /// The pair potential of charges `qq` = q_i q_j at distance `d` < r_c [J].
+    #[inline]
+    pub fn potential(&self, qq: f64, d: f64) -> f64 {
+        self.k() * qq * (1.0 / d - 1.0 / self.cutoff)
+    }
+
+    /// Checks ranges.
+    pub fn validate(&self) -> Result<(), Error> {
+        if !(self.cutoff > 0.0 && self.cutoff.is_finite()) {
+            return Err(Error::input("coulomb.cutoff", format!("{} must be a finite number > 0 (m)", self.cutoff)));
+        }
+        if !(self.permittivity > 0.0 && self.permittivity.is_finite() && self.k().is_finite()) {
+            return Err(Error::input("coulomb.permittivity", format!("{} must be a finite number > 0 (F/m)", self.permittivity)));
+        }
+        Ok(())
+    }
+}
 
 /// Near-field pair law: f(d) = α1 d^(−β1) − α2 d^(−β2) along n_ij (positive attracts),
 /// acting for centre distance d < `cutoff`.
@@ -191,6 +233,19 @@ pub enum Term {
     Gravity(Vec3),
     /// The near-field attraction–repulsion of every pair within its cutoff (2.4).
     NearField(PairNearField),
+    /// The fluid's drag on each sphere (docs/model.md §9).
+    Drag(Fluid),
+    /// Buoyancy −ρ_f V g = `c` R³ with c = −(4π/3) ρ_f g.
+    Buoyancy(Vec3),
+    /// q E + q v × B of the external fields (`[forces]`).
+    Field {
+        /// E [V/m].
+        e: Vec3,
+        /// B [T].
+        b: Vec3,
+    },
+    /// The Coulomb force between charges within the cutoff.
+    Coulomb(Coulomb),
 }
 
 /// What a term may read of particle `i`.
@@ -202,6 +257,10 @@ pub struct At<'a> {
     pub velocity: &'a [Vec3],
     /// Masses.
     pub mass: &'a [f64],
+    /// Radii.
+    pub radius: &'a [f64],
+    /// Charges (empty without charges).
+    pub charge: &'a [f64],
     /// Material indices.
     pub material: &'a [u16],
     /// Neighbour rows (within [`Forces::reach`] + skin).
@@ -213,26 +272,58 @@ pub struct At<'a> {
 impl<'a> At<'a> {
     /// The state's own positions, velocities and masses (the start of a step, or a record).
     pub fn of_state(st: &'a crate::state::State, material: &'a [u16], nb: &'a Neighbors, domain: &'a Domain) -> Self {
-        At { position: &st.position, velocity: &st.velocity, mass: &st.mass, material, nb, domain }
+        At::iterate(st, &st.position, &st.velocity, material, nb, domain)
+    }
+
+    /// The state's masses, radii and charges at the positions and velocities of an iterate.
+    pub fn iterate(
+        st: &'a crate::state::State,
+        position: &'a [Vec3],
+        velocity: &'a [Vec3],
+        material: &'a [u16],
+        nb: &'a Neighbors,
+        domain: &'a Domain,
+    ) -> Self {
+        At { position, velocity, mass: &st.mass, radius: &st.radius, charge: &st.charge, material, nb, domain }
     }
 }
 
 impl Term {
     /// Whether the force changes with the positions within a step.
     pub fn depends_on_position(&self) -> bool {
-        matches!(self, Term::NearField(_))
+        match self {
+            Term::NearField(_) | Term::Coulomb(_) => true,
+            Term::Drag(f) => f.flow.varies_in_space(),
+            _ => false,
+        }
     }
 
     /// Whether the force changes with the velocities within a step.
     pub fn depends_on_velocity(&self) -> bool {
-        false
+        match self {
+            Term::Drag(_) => true,
+            Term::Field { b, .. } => *b != [0.0; 3],
+            _ => false,
+        }
     }
 
     /// The neighbour range the term needs [length] (0: none).
     pub fn reach(&self) -> f64 {
         match self {
-            Term::Gravity(_) => 0.0,
             Term::NearField(nf) => nf.reach(),
+            Term::Coulomb(c) => c.cutoff,
+            _ => 0.0,
+        }
+    }
+
+    /// The ledger entry the term's work goes to, step by step (None: gravity's work is its
+    /// potential's change, booked along the path; a pair term's energy is its potential, a
+    /// function of the state).
+    pub fn entry(&self) -> Option<Entry> {
+        match self {
+            Term::Drag(_) | Term::Buoyancy(_) => Some(Entry::DragWork),
+            Term::Field { .. } => Some(Entry::FieldWork),
+            _ => None,
         }
     }
 
@@ -266,6 +357,43 @@ impl Term {
                     }
                 }
             }
+            Term::Drag(fluid) => {
+                let d = fluid.drag(at.radius[i], at.position[i], at.velocity[i]);
+                *f = [f[0] + d[0], f[1] + d[1], f[2] + d[2]];
+            }
+            Term::Buoyancy(c) => {
+                let r3 = at.radius[i] * at.radius[i] * at.radius[i];
+                *f = [f[0] + c[0] * r3, f[1] + c[1] * r3, f[2] + c[2] * r3];
+            }
+            Term::Field { e, b } => {
+                let q = at.charge[i];
+                if q != 0.0 {
+                    let vb = cross(at.velocity[i], *b);
+                    *f = std::array::from_fn(|c| f[c] + q * (e[c] + vb[c]));
+                }
+            }
+            Term::Coulomb(cl) => {
+                let qi = at.charge[i];
+                if qi == 0.0 {
+                    return;
+                }
+                let (ri, c2, k) = (at.position[i], cl.cutoff * cl.cutoff, cl.k());
+                for &j in at.nb.of(i) {
+                    let qj = at.charge[j as usize];
+                    if qj == 0.0 {
+                        continue;
+                    }
+                    let d = at.domain.delta(ri, at.position[j as usize]);
+                    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    if d2 < c2 && d2 > 0.0 {
+                        // F_i = k q_i q_j (r_i − r_j)/d³ and d = r_j − r_i
+                        let s = -k * qi * qj / (d2 * d2.sqrt());
+                        f[0] += s * d[0];
+                        f[1] += s * d[1];
+                        f[2] += s * d[2];
+                    }
+                }
+            }
         }
     }
 
@@ -273,7 +401,21 @@ impl Term {
     /// along the path (gravity's is booked step by step): Σ_{i<j} V(d_ij) for the near-field.
     pub fn pair_energy(&self, at: &At) -> f64 {
         match self {
-            Term::Gravity(_) => 0.0,
+            Term::Coulomb(cl) => par::sum(at.position.len(), |i| {
+                let mut e = 0.0;
+                let qi = at.charge[i];
+                for &j in at.nb.of(i) {
+                    let qj = at.charge[j as usize];
+                    if (j as usize) > i && qi != 0.0 && qj != 0.0 {
+                        let d = at.domain.delta(at.position[i], at.position[j as usize]);
+                        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                        if d2 < cl.cutoff * cl.cutoff && d2 > 0.0 {
+                            e += cl.potential(qi * qj, d2.sqrt());
+                        }
+                    }
+                }
+                e
+            }),
             Term::NearField(table) => par::sum(at.position.len(), |i| {
                 let mut e = 0.0;
                 for &j in at.nb.of(i) {
@@ -288,6 +430,7 @@ impl Term {
                 }
                 e
             }),
+            _ => 0.0,
         }
     }
 }
@@ -300,19 +443,57 @@ pub struct Forces {
     vary: bool,
     gravity_only: bool,
     reach: f64,
+    booked: Vec<Entry>,
 }
 
 impl Forces {
-    /// Gravity `g`, and the near-field `table` where any pair has one.
-    pub fn new(g: Vec3, nearfield: PairNearField) -> Self {
+    /// Gravity `g`, the near-field `table` where any pair has one, and what `env` holds
+    /// (drag, buoyancy, the external fields, the Coulomb force).
+    pub fn new(g: Vec3, nearfield: PairNearField, env: &Environment) -> Self {
         let mut terms = vec![Term::Gravity(g)];
         if nearfield.table.iter().any(|x| x.is_some()) {
             terms.push(Term::NearField(nearfield));
         }
+        if let Some(fluid) = &env.fluid {
+            terms.push(Term::Drag(fluid.clone()));
+            if fluid.buoyancy && fluid.density > 0.0 && g != [0.0; 3] {
+                let c = -4.0 / 3.0 * std::f64::consts::PI * fluid.density;
+                terms.push(Term::Buoyancy([c * g[0], c * g[1], c * g[2]]));
+            }
+        }
+        if env.electric_field != [0.0; 3] || env.magnetic_field != [0.0; 3] {
+            terms.push(Term::Field { e: env.electric_field, b: env.magnetic_field });
+        }
+        if let Some(c) = env.coulomb {
+            terms.push(Term::Coulomb(c));
+        }
         let vary = terms.iter().any(|t| t.depends_on_position() || t.depends_on_velocity());
         let gravity_only = terms.iter().all(|t| matches!(t, Term::Gravity(_)));
         let reach = terms.iter().map(Term::reach).fold(0.0, f64::max);
-        Forces { terms, vary, gravity_only, reach }
+        let mut booked: Vec<Entry> = Vec::new();
+        for e in terms.iter().filter_map(Term::entry) {
+            if !booked.contains(&e) {
+                booked.push(e);
+            }
+        }
+        Forces { terms, vary, gravity_only, reach, booked }
+    }
+
+    /// The ledger entries the terms book their work into, each once, in term order.
+    pub fn booked(&self) -> &[Entry] {
+        &self.booked
+    }
+
+    /// `out[i]` = Σ of the terms booking into `entry` on particle i (their share of the
+    /// smooth force, for the ledger).
+    pub fn evaluate_entry(&self, at: &At, entry: Entry, out: &mut [Vec3]) {
+        par::fill(out, |i| {
+            let mut f = [0.0; 3];
+            for t in self.terms.iter().filter(|t| t.entry() == Some(entry)) {
+                t.add(i, at, &mut f);
+            }
+            f
+        });
     }
 
     /// The terms, in summation order.
@@ -336,9 +517,22 @@ impl Forces {
         self.reach
     }
 
-    /// The potential energy of the pair terms [energy].
-    pub fn pair_energy(&self, at: &At) -> f64 {
-        self.terms.iter().map(|t| t.pair_energy(at)).sum()
+    /// The potential energies of the pair terms [energy]: (near-field, Coulomb).
+    pub fn pair_energies(&self, at: &At) -> (f64, f64) {
+        let mut e = (0.0, 0.0);
+        for t in &self.terms {
+            match t {
+                Term::NearField(_) => e.0 += t.pair_energy(at),
+                Term::Coulomb(_) => e.1 += t.pair_energy(at),
+                _ => {}
+            }
+        }
+        e
+    }
+
+    /// Whether a term acts between charges (`[coulomb]`).
+    pub fn coulomb(&self) -> bool {
+        self.terms.iter().any(|t| matches!(t, Term::Coulomb(_)))
     }
 
     /// `force[i]` = Σ of the terms on particle i, for every particle (deterministic: each

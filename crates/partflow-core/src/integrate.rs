@@ -22,3 +22,12 @@ pub fn v_end(v_free: Vec3, imp: Vec3, inv_m: f64) -> Vec3 {
 pub fn moved(r: Vec3, v_end: Vec3, v: Vec3, dt: f64, theta: f64) -> Vec3 {
     std::array::from_fn(|c| r[c] + dt * (theta * v_end[c] + (1.0 - theta) * v[c]))
 }
+
+/// The work of a smooth force over a step [J]: its impulse Δt [φ F_new + (1 − φ) F_start]
+/// (the share it has in v_free) times the mean of the start and end velocities, which is
+/// its share of the kinetic energy's change ½ m (v'² − v²) = Σ impulses · (v + v')/2.
+#[inline(always)]
+pub fn work(f_new: Vec3, f_start: Vec3, dt: f64, phi: f64, v: Vec3, v_end: Vec3) -> f64 {
+    let j: Vec3 = std::array::from_fn(|c| dt * (phi * f_new[c] + (1.0 - phi) * f_start[c]));
+    0.5 * (j[0] * (v[0] + v_end[0]) + j[1] * (v[1] + v_end[1]) + j[2] * (v[2] + v_end[2]))
+}

@@ -37,12 +37,12 @@ pub struct EntrySpec {
     pub role: Role,
     /// What it is.
     pub meaning: &'static str,
-    /// Whether the entry exists only while the spheres rotate.
-    pub rotation: bool,
+    /// The physics flags the entry needs (`state::ROTATION`, `CHARGE`, `FLUID`; 0: always).
+    pub needs: u8,
 }
 
 macro_rules! ledger_entries {
-    ($( $(#[doc = $doc:literal])* $var:ident => $name:literal, $summary:expr, $role:ident, $meaning:literal $(, $rot:ident)?; )*) => {
+    ($( $(#[doc = $doc:literal])* $var:ident => $name:literal, $summary:expr, $role:ident, $meaning:literal $(, $phys:ident)?; )*) => {
         /// A ledger entry (index into [`Ledger`] and [`ENTRIES`]).
         #[derive(Debug, Clone, Copy, PartialEq, Eq)]
         #[repr(usize)]
@@ -52,7 +52,7 @@ macro_rules! ledger_entries {
 
         /// Every ledger entry, in [`Entry`] order.
         pub const ENTRIES: &[EntrySpec] = &[
-            $( EntrySpec { name: $name, summary: $summary, role: Role::$role, meaning: $meaning, rotation: false $(|| stringify!($rot).len() > 0)? }, )*
+            $( EntrySpec { name: $name, summary: $summary, role: Role::$role, meaning: $meaning, needs: 0 $(| crate::state::$phys)? }, )*
         ];
 
         impl Entry {
@@ -81,7 +81,15 @@ ledger_entries! {
         "work of the moving walls on the particles";
     /// Kinetic energy removed by rolling and twisting resistance, ≥ 0 (with rotation on).
     Rolling => "dissipated_rolling", Some("dissipated_rolling"), Dissipated,
-        "kinetic energy removed by rolling and twisting resistance", rotation;
+        "kinetic energy removed by rolling and twisting resistance", ROTATION;
+    /// Work of the fluid on the particles (drag and buoyancy), Σ J·(v0 + v1)/2 over the
+    /// steps' impulses J (with `[fluid]`; negative while the fluid slows them).
+    DragWork => "drag_work", Some("drag_work"), External,
+        "work of the fluid (drag and buoyancy) on the particles", FLUID;
+    /// Work of the external electric and magnetic fields on the particles, Σ J·(v0 + v1)/2
+    /// (with charges; the magnetic share is zero but for the fixed point's tolerance).
+    FieldWork => "field_work", Some("field_work"), External,
+        "work of the external electric and magnetic fields on the particles", CHARGE;
 }
 
 /// Number of ledger entries.
@@ -132,8 +140,8 @@ impl Ledger {
     fn sum_of(&self, sign: impl Fn(Role) -> Option<f64>) -> f64 {
         let mut acc: Option<f64> = None;
         for (spec, &v) in ENTRIES.iter().zip(&self.values) {
-            // (an entry of rotation in a run without it changes no bit of the sum)
-            if spec.rotation && v == 0.0 {
+            // (an entry of a physics in a run without it changes no bit of the sum)
+            if spec.needs != 0 && v == 0.0 {
                 continue;
             }
             if let Some(s) = sign(spec.role) {

@@ -16,6 +16,7 @@ pub mod columns;
 pub mod contact;
 pub mod domain;
 pub mod error;
+pub mod fluid;
 pub mod forces;
 pub mod generate;
 pub mod geometry;

@@ -38,7 +38,7 @@ use crate::neighbor::{CellList, Neighbors};
 use crate::observables::observe;
 use crate::params::{Materials, Params, Scheme};
 use crate::solver::Solver;
-use crate::state::{FieldSpec, State, FIELDS, ROTATION};
+use crate::state::{FieldSpec, State, CHARGE, FIELDS, FLUID, ROTATION};
 use crate::walls::{Outlet, Wall, Walls, BOX_FEATURES};
 use crate::{add, cross, dot, norm, par, scale, sub, Vec3};
 use std::time::Instant;
@@ -172,6 +172,9 @@ pub struct Simulation {
     gravity_potential0: f64,
     /// Kinetic energy (with the rotational) at the start of the run [J].
     kinetic0: f64,
+    /// The pair terms' potential energy at t = 0 (near-field and Coulomb) [J], for the same
+    /// guard (+∞ when unknown: a checkpoint older than format 7).
+    pair_potential0: f64,
     added_kinetic: f64,
     added_potential: f64,
     accel_max: f64,
@@ -184,6 +187,9 @@ pub struct Simulation {
     /// Run every step through the general pipeline (the reference the fast path is tested
     /// against).
     general_pipeline: bool,
+    /// The physics flags of the run (`state::ROTATION`, `CHARGE`, `FLUID`), from its
+    /// parameters and its first particles.
+    physics: u8,
 }
 
 /// What a step rebuilds from the state when it needs it (cell list, neighbour rows, contact
@@ -213,6 +219,9 @@ struct Caches {
     // general pipeline only (allocated on its first use)
     f0: Vec<Vec3>,
     fit: Vec<Vec3>,
+    /// Per entry of `Forces::booked`: its terms' force at the start and at the last iterate.
+    booked0: Vec<Vec<Vec3>>,
+    booked_it: Vec<Vec<Vec3>>,
     vf_prev: Vec<Vec3>,
     v_new: Vec<Vec3>,
     r_it: Vec<Vec3>,
@@ -284,11 +293,16 @@ impl Simulation {
         materials: Materials,
     ) -> Result<Self, Error> {
         params.validate()?;
+        params.environment.validate(domain.lower, domain.upper)?;
         materials.validate()?;
         check_materials(&material, state.len(), materials.len())?;
         state.material = material;
         state.complete(0)?;
-        state.hold(ROTATION, params.integrator.rotation);
+        let charged = params.environment.charges() || state.charge.iter().any(|&q| q != 0.0);
+        let physics = if params.integrator.rotation { ROTATION } else { 0 }
+            | if charged { CHARGE } else { 0 }
+            | if params.environment.fluid.is_some() { FLUID } else { 0 };
+        state.hold_physics(physics);
         check_materials(&state.material, state.len(), materials.len())?;
         let n = state.len();
         let next_id = state.id.iter().max().map_or(0, |&m| m + 1);
@@ -301,7 +315,7 @@ impl Simulation {
             gamma: params.integrator.gamma,
             laws: materials.pair.iter().chain(&materials.wall).map(ContactLaw::from).collect(),
         };
-        let forces = Forces::new(params.gravity, PairNearField { nm, table: materials.nearfield.clone() });
+        let forces = Forces::new(params.gravity, PairNearField { nm, table: materials.nearfield.clone() }, &params.environment);
         let base = forces.reach();
         for a in 0..3 {
             if domain.periodic[a] && n > 0 && len[a] < 2.0 * (base.max(2.0 * rmax) + 0.5 * rmin) {
@@ -322,6 +336,7 @@ impl Simulation {
             dt_next: params.integrator.dt,
             gravity_potential0: 0.0,
             kinetic0: 0.0,
+            pair_potential0: 0.0,
             added_kinetic: 0.0,
             added_potential: 0.0,
             accel_max: norm(params.gravity),
@@ -363,6 +378,7 @@ impl Simulation {
             prev_contacts: Vec::new(),
             prev_dt: 0.0,
             general_pipeline: false,
+            physics,
         };
         sim.state_changed();
         if let Some((i, j)) = sim.first_overlap() {
@@ -372,6 +388,7 @@ impl Simulation {
         sim.gravity_potential0 = -par::sum(n, |i| sim.state.mass[i] * dot(g, sim.state.position[i]));
         let st = &sim.state;
         sim.kinetic0 = par::sum(n, |i| 0.5 * st.mass[i] * dot(st.velocity[i], st.velocity[i]) + st.rotational_energy(i));
+        sim.pair_potential0 = sim.pair_energies().iter().sum();
         Ok(sim)
     }
 
@@ -415,24 +432,59 @@ impl Simulation {
         self.params.integrator.rotation
     }
 
-    /// The per-particle fields this run holds, in declaration order (the fields of rotation
-    /// only while it is on).
+    /// The physics flags of the run: `state::ROTATION`, `CHARGE` (any charge, `[coulomb]`, an
+    /// electric or magnetic field), `FLUID` (`[fluid]`).
+    pub fn physics(&self) -> u8 {
+        self.physics
+    }
+
+    /// The fluid's velocity u [m/s] at each of `points` [m] (None without `[fluid]`).
+    pub fn flow_at(&self, points: &[Vec3]) -> Option<Vec<Vec3>> {
+        let f = self.params.environment.fluid.as_ref()?;
+        Some(points.iter().map(|&r| f.flow.at(r)).collect())
+    }
+
+    /// Per particle, its Reynolds number Re = 2 R ρ_f |u − v| / μ_f now and its Stokes
+    /// relaxation time τ = m / (6π μ_f R) [s] (None without `[fluid]`).
+    pub fn fluid_numbers(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        let f = self.params.environment.fluid.as_ref()?;
+        let st = &self.state;
+        let re = (0..st.len())
+            .map(|i| {
+                let u = f.flow.at(st.position[i]);
+                f.reynolds(st.radius[i], norm(sub(u, st.velocity[i])))
+            })
+            .collect();
+        let tau = (0..st.len()).map(|i| st.mass[i] / (6.0 * std::f64::consts::PI * f.viscosity * st.radius[i])).collect();
+        Some((re, tau))
+    }
+
+    /// The per-particle fields this run holds, in declaration order (those of a physics only
+    /// while it is on).
     pub fn fields(&self) -> impl Iterator<Item = &'static FieldSpec> {
-        let rotation = self.rotates();
-        FIELDS.iter().filter(move |f| f.held(rotation))
+        let physics = self.physics;
+        FIELDS.iter().filter(move |f| f.held(physics))
+    }
+
+    /// The pair terms' potential energies now [J]: near-field, Coulomb (a neighbour list of
+    /// their reach is built for them).
+    fn pair_energies(&mut self) -> [f64; 2] {
+        let reach = self.forces.reach();
+        if reach > 0.0 && !self.is_empty() {
+            self.cache.cells.build(&self.state.position, &self.state.radius, &self.domain, reach, 0.0, &mut self.cache.nb_obs);
+            let (a, b) = self.forces.pair_energies(&At::of_state(&self.state, &self.state.material, &self.cache.nb_obs, &self.domain));
+            [a, b]
+        } else {
+            [0.0, 0.0]
+        }
     }
 
     /// Current observables, potential energies and ledger. Builds a neighbour list for the
     /// near-field energy when there is a near-field.
     pub fn record(&mut self) -> Record {
         let obs = observe(&self.state.velocity, &self.state.mass);
-        let reach = self.forces.reach();
-        let nfe = if reach > 0.0 {
-            self.cache.cells.build(&self.state.position, &self.state.radius, &self.domain, reach, 0.0, &mut self.cache.nb_obs);
-            self.forces.pair_energy(&At::of_state(&self.state, &self.state.material, &self.cache.nb_obs, &self.domain))
-        } else {
-            0.0
-        };
+        let [nfe, ee] = self.pair_energies();
+        let potential = self.gravity_potential0 + self.ledger.potential_change() + nfe;
         Record {
             time: self.time,
             dt: self.last.dt,
@@ -444,8 +496,10 @@ impl Simulation {
             } else {
                 0.0
             },
-            potential_energy: self.gravity_potential0 + self.ledger.potential_change() + nfe,
+            // (a run without charges adds nothing: not even the sign of a zero changes)
+            potential_energy: if self.forces.coulomb() { potential + ee } else { potential },
             nearfield_energy: nfe,
+            electric_energy: ee,
             ledger: self.ledger,
             contacts: self.active_contacts,
             added_energy: self.added_energy(),
@@ -538,6 +592,11 @@ impl Simulation {
         add.id.clear();
         add.complete(self.next_id)?;
         check_materials(&add.material, add.len(), self.materials.len())?;
+        if self.physics & CHARGE == 0 {
+            if let Some(i) = add.charge.iter().position(|&q| q != 0.0) {
+                return Err(Error::input(format!("particles.charge[{i}]"), "a run without charges cannot take charged particles"));
+            }
+        }
         self.next_id += add.len() as u64;
         self.append(add);
         Ok(())
@@ -554,7 +613,7 @@ impl Simulation {
             self.added_kinetic += 0.5 * m * dot(v, v);
             add.position[i] = self.domain.wrap(r);
         }
-        add.hold(ROTATION, self.rotates());
+        add.hold_physics(self.physics);
         for i in 0..add.len() {
             self.added_kinetic += add.rotational_energy(i);
         }
@@ -629,13 +688,23 @@ impl Simulation {
     /// no longer a small repair of round-off overlaps but the run's main source (a sphere
     /// grazing a curved wall at 1,000 m/s went from 5.2 kJ to 193 kJ, paid by 2.3 MJ of
     /// correction), and the physics is wrong.
-    fn check_correction(&self) -> Result<(), Error> {
+    fn check_correction(&mut self) -> Result<(), Error> {
         let corr = self.ledger[Entry::Correction];
         if corr <= 0.0 {
             return Ok(());
         }
         let released = (-self.ledger.potential_change()).max(0.0);
-        let sources = self.kinetic0 + self.added_kinetic.max(0.0) + self.ledger[Entry::WallWork].max(0.0) + released;
+        let external: f64 = Entry::ALL
+            .iter()
+            .filter(|&&e| crate::ledger::ENTRIES[e as usize].role == crate::ledger::Role::External)
+            .map(|&e| self.ledger[e].max(0.0))
+            .sum();
+        let mut sources = self.kinetic0 + self.added_kinetic.max(0.0) + external + released;
+        if corr > sources && self.forces.reach() > 0.0 {
+            // (only then: what the pair terms released takes a neighbour pass)
+            let now: f64 = self.pair_energies().iter().sum();
+            sources += (self.pair_potential0 - now).max(0.0);
+        }
         if corr > sources.max(f64::MIN_POSITIVE) {
             return Err(Error::Diverged {
                 time: self.time,
@@ -777,7 +846,10 @@ impl Simulation {
             self.bias_dt = dt.max(nominal.min(cap));
             // the fast path: explicit (one force evaluation per step), or smooth forces that do
             // not change within the step (the fixed point then needs no force evaluation)
-            let fast = (ip.scheme == Scheme::Explicit || !self.forces.vary_within_step()) && !self.general_pipeline;
+            // (terms whose work has an entry of its own are booked by the general pipeline)
+            let fast = (ip.scheme == Scheme::Explicit || !self.forces.vary_within_step())
+                && self.forces.booked().is_empty()
+                && !self.general_pipeline;
             match if fast { self.attempt_fast(dt, skin, vmax)? } else { self.attempt(dt, skin)? } {
                 Attempt::Accepted { iterations, eps, eps0 } => {
                     self.book_walls(dt);

@@ -46,9 +46,26 @@ pub const OUTPUT: u8 = 2;
 pub const EXPORTED: u8 = 4;
 /// A field changes with time (H5MD writes it per frame; else once per particle).
 pub const VARIES: u8 = 8;
-/// A field exists only while the spheres rotate (`[integrator] rotation`): otherwise its
-/// array is empty, costs nothing, and no output, export or checkpoint lists it.
+/// Physics flag: the spheres rotate (`[integrator] rotation`). A field, ledger entry or
+/// column marked with a physics flag exists only while that physics is on: otherwise its array
+/// is empty, costs nothing, and no output, export or checkpoint lists it.
 pub const ROTATION: u8 = 16;
+/// Physics flag: the particles carry charges (any charge, `[coulomb]` or an electric or
+/// magnetic field).
+pub const CHARGE: u8 = 32;
+/// Physics flag: the particles move in a fluid (`[fluid]`).
+pub const FLUID: u8 = 64;
+/// Every physics flag.
+pub const PHYSICS: u8 = ROTATION | CHARGE | FLUID;
+/// The physics flags by name (the names Python uses).
+pub const PHYSICS_NAMES: [(u8, &str); 3] = [(ROTATION, "rotation"), (CHARGE, "charge"), (FLUID, "fluid")];
+
+/// Whether a field (entry, column) of `flags` is held by a run with the physics `physics` on:
+/// every physics it needs is on.
+#[inline]
+pub const fn held_by(flags: u8, physics: u8) -> bool {
+    flags & PHYSICS & !physics == 0
+}
 
 /// The declaration of one per-particle field.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,7 +82,8 @@ pub struct FieldSpec {
     pub columns: &'static [&'static str],
     /// What a particle gets when the field is not given.
     pub fill: Fill,
-    /// [`SAVED`] | [`OUTPUT`] | [`EXPORTED`] | [`VARIES`] | [`ROTATION`].
+    /// [`SAVED`] | [`OUTPUT`] | [`EXPORTED`] | [`VARIES`], and the physics it needs
+    /// ([`ROTATION`], [`CHARGE`], [`FLUID`]).
     pub flags: u8,
     /// What the field is.
     pub doc: &'static str,
@@ -76,9 +94,13 @@ impl FieldSpec {
     pub fn has(&self, flags: u8) -> bool {
         self.flags & flags == flags
     }
-    /// Whether a run whose spheres rotate or not (`rotation`) holds the field.
-    pub fn held(&self, rotation: bool) -> bool {
-        rotation || !self.has(ROTATION)
+    /// Whether a run with the physics flags `physics` on holds the field.
+    pub fn held(&self, physics: u8) -> bool {
+        held_by(self.flags, physics)
+    }
+    /// The physics flags the field needs (0: always held).
+    pub fn physics(&self) -> u8 {
+        self.flags & PHYSICS
     }
 }
 
@@ -121,6 +143,8 @@ pub trait Elem: Copy + Default + PartialEq + Send + Sync + std::fmt::Debug + 'st
     fn from_id(id: u64) -> Self;
     /// The element whose every number is `x` ([`Fill::Value`]).
     fn from_value(x: f64) -> Self;
+    /// The element from its `WIDTH` numbers.
+    fn from_floats(x: &[f64]) -> Self;
     /// Whether every number is finite.
     fn finite(&self) -> bool;
     /// The array borrowed as a [`Col`].
@@ -141,6 +165,9 @@ impl Elem for f64 {
     }
     fn from_value(x: f64) -> Self {
         x
+    }
+    fn from_floats(x: &[f64]) -> Self {
+        x[0]
     }
     fn finite(&self) -> bool {
         self.is_finite()
@@ -167,6 +194,9 @@ impl Elem for Vec3 {
     fn from_value(x: f64) -> Self {
         [x; 3]
     }
+    fn from_floats(x: &[f64]) -> Self {
+        [x[0], x[1], x[2]]
+    }
     fn finite(&self) -> bool {
         self.iter().all(|x| x.is_finite())
     }
@@ -191,6 +221,9 @@ impl Elem for u16 {
     fn from_value(x: f64) -> Self {
         x as u16
     }
+    fn from_floats(x: &[f64]) -> Self {
+        x[0] as u16
+    }
     fn finite(&self) -> bool {
         true
     }
@@ -213,6 +246,9 @@ impl Elem for u64 {
     }
     fn from_value(x: f64) -> Self {
         x as u64
+    }
+    fn from_floats(x: &[f64]) -> Self {
+        x[0] as u64
     }
     fn finite(&self) -> bool {
         true
@@ -276,6 +312,14 @@ macro_rules! particle_fields {
                 vec![$( self.$name.len() ),*]
             }
 
+            /// Holds the fields of the physics in `physics` (given their [`Fill`] where empty)
+            /// and empties those of the other physics.
+            pub fn hold_physics(&mut self, physics: u8) {
+                for (flag, _) in PHYSICS_NAMES {
+                    self.hold(flag, physics & flag != 0);
+                }
+            }
+
             /// Gives the fields marked `flag` their [`Fill`] for every particle where they are
             /// empty (`on`), or empties them (not `on`).
             pub fn hold(&mut self, flag: u8, on: bool) {
@@ -309,7 +353,7 @@ macro_rules! particle_fields {
             /// first of persistent id `first_id`; an error names a required field left empty.
             fn fill(&mut self, n: usize, first_id: u64) -> Result<(), Error> {
                 $(
-                    if self.$name.is_empty() && n > 0 && ($flags) & ROTATION == 0 {
+                    if self.$name.is_empty() && n > 0 && ($flags) & PHYSICS == 0 {
                         match $fill {
                             Fill::Required => {
                                 return Err(Error::input("particles", concat!("field ", stringify!($name), " is missing")));
@@ -336,11 +380,11 @@ macro_rules! particle_fields {
                 best
             }
 
-            /// Streams the [`SAVED`] fields a run that rotates or not holds, each as its name
-            /// then its words, into `field`.
-            pub(crate) fn write_saved(&self, rotation: bool, field: &mut dyn FnMut(&'static str, &mut dyn FnMut(&mut dyn FnMut(u64)))) {
+            /// Streams the [`SAVED`] fields a run with the physics `physics` holds, each as its
+            /// name then its words, into `field`.
+            pub(crate) fn write_saved(&self, physics: u8, field: &mut dyn FnMut(&'static str, &mut dyn FnMut(&mut dyn FnMut(u64)))) {
                 $(
-                    if ($flags) & SAVED != 0 && (rotation || ($flags) & ROTATION == 0) {
+                    if ($flags) & SAVED != 0 && held_by($flags, physics) {
                         field(stringify!($name), &mut |out| {
                             for x in &self.$name {
                                 x.words(out);
@@ -369,9 +413,28 @@ macro_rules! particle_fields {
             }
 
 
-            /// Heap bytes one particle's fields take in a run that rotates or not.
-            pub fn bytes(rotation: bool) -> usize {
-                0 $( + if rotation || ($flags) & ROTATION == 0 { std::mem::size_of::<$ty>() } else { 0 } )*
+            /// Heap bytes one particle's fields take in a run with the physics `physics`.
+            pub fn bytes(physics: u8) -> usize {
+                0 $( + if held_by($flags, physics) { std::mem::size_of::<$ty>() } else { 0 } )*
+            }
+
+            /// Sets field `name` from `floats` (width numbers per particle, as
+            /// [`Col::floats`] gives them); an error for a field not [`EXPORTED`] or a length
+            /// that is not a multiple of its width.
+            pub fn set_floats(&mut self, name: &str, floats: &[f64]) -> Result<(), Error> {
+                match name {
+                    $(
+                        stringify!($name) if ($flags) & EXPORTED != 0 => {
+                            let w = <$ty as Elem>::WIDTH;
+                            if floats.len() % w != 0 {
+                                return Err(Error::input(concat!("particles.", stringify!($name)), format!("expected {w} numbers per particle")));
+                            }
+                            self.$name = floats.chunks(w).map(<$ty as Elem>::from_floats).collect();
+                            Ok(())
+                        }
+                    )*
+                    _ => Err(Error::input("particles", format!("no settable field {name:?}"))),
+                }
             }
         }
     };
@@ -396,6 +459,8 @@ particle_fields! {
     /// k_i of the moment of inertia I_i = k_i m_i R_i² `[n]` (with rotation on; 0.4: a solid
     /// sphere, 2/3 a thin shell).
     inertia_factor: f64, "1", ["inertia_factor"], Fill::Value(0.4), SAVED | OUTPUT | EXPORTED | ROTATION;
+    /// Charges q_i `[n]` (with charges on).
+    charge: f64, "C", ["charge"], Fill::Zero, SAVED | OUTPUT | EXPORTED | CHARGE;
 }
 
 impl State {
@@ -415,6 +480,11 @@ impl State {
     #[inline(always)]
     pub fn rotates(&self) -> bool {
         !self.angular_velocity.is_empty() || self.position.is_empty()
+    }
+    /// Whether the state holds the fields of charges ([`CHARGE`]; an empty state does).
+    #[inline(always)]
+    pub fn charged(&self) -> bool {
+        !self.charge.is_empty() || self.position.is_empty()
     }
     /// Moment of inertia of particle `i`, I = k m R² [kg m²] (with rotation on).
     #[inline(always)]
@@ -439,7 +509,7 @@ impl State {
     pub fn complete(&mut self, first_id: u64) -> Result<(), Error> {
         let n = self.len();
         self.fill(n, first_id)?;
-        if self.lengths().iter().zip(FIELDS).any(|(&l, f)| l != n && !(l == 0 && f.has(ROTATION))) {
+        if self.lengths().iter().zip(FIELDS).any(|(&l, f)| l != n && !(l == 0 && f.physics() != 0)) {
             let names: Vec<&str> = FIELDS.iter().map(|f| f.name).collect();
             return Err(Error::input("particles", format!("the fields {} differ in length", names.join(", "))));
         }
@@ -509,8 +579,8 @@ mod tests {
         assert_eq!(s.position, vec![[0.0; 3], [1.0, 0.0, 0.0]]);
         // every field has the same length after each operation (those of rotation are not
         // held here)
-        assert!(s.lengths().iter().zip(FIELDS).all(|(&l, f)| l == 2 || (l == 0 && f.has(ROTATION))));
-        s.hold(ROTATION, true);
+        assert!(s.lengths().iter().zip(FIELDS).all(|(&l, f)| l == 2 || (l == 0 && f.physics() != 0)));
+        s.hold_physics(PHYSICS);
         s.compact(&[false, true]);
         assert!(s.lengths().iter().all(|&l| l == 1));
     }
@@ -561,7 +631,8 @@ mod tests {
             assert_eq!(kind, f.kind, "{}", f.name);
             assert_eq!(f.columns.len(), f.width, "{}", f.name);
         }
-        assert_eq!(State::BYTES, 8 + 24 + 24 + 8 + 8 + 2 + 24 + 8);
-        assert_eq!(State::bytes(false), 8 + 24 + 24 + 8 + 8 + 2);
+        assert_eq!(State::BYTES, 8 + 24 + 24 + 8 + 8 + 2 + 24 + 8 + 8);
+        assert_eq!(State::bytes(0), 8 + 24 + 24 + 8 + 8 + 2);
+        assert_eq!(State::bytes(CHARGE), 8 + 24 + 24 + 8 + 8 + 2 + 8);
     }
 }

@@ -70,16 +70,16 @@ pub fn write_rows_by_id<'a, W: std::io::Write + Send>(
 }
 
 /// final.csv: a header line, then one row per particle of the fields [`crate::state::FIELDS`]
-/// marks as outputs (those of rotation with `rotation`), in their order: `id` first (the row's key), the float fields' columns,
+/// marks as outputs (those of a physics when `physics` has it on), in their order: `id` first (the row's key), the float fields' columns,
 /// and `material` last, by name from `names` (left out without names).
 pub fn write_state<W: std::io::Write + Send>(
     w: &mut W,
     st: &crate::state::State,
-    rotation: bool,
+    physics: u8,
     names: Option<&[String]>,
 ) -> std::io::Result<()> {
     use crate::state::{Col, FIELDS, OUTPUT};
-    let out: Vec<_> = FIELDS.iter().filter(|f| f.has(OUTPUT) && f.held(rotation)).collect();
+    let out: Vec<_> = FIELDS.iter().filter(|f| f.has(OUTPUT) && f.held(physics)).collect();
     let mut header: Vec<&str> = Vec::new();
     let mut floats: Vec<(Col, usize)> = Vec::new();
     for f in &out {

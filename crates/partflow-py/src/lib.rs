@@ -1,11 +1,12 @@
 //! Thin PyO3 binding of partflow-core: extract arguments, release the GIL around the core
 //! call, map errors. Exposed to Python as `partflow._core`.
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn};
 use partflow_core as core;
 use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use std::collections::HashMap;
 
 create_exception!(_core, SimulationError, PyException, "The run went non-finite or its step fell below dt_min.");
 
@@ -91,6 +92,108 @@ struct MaterialsArgs {
     nearfield: Vec<Vec<Option<NearFieldArgs>>>,
 }
 
+/// The fluid's flow: `{"type": "uniform", "velocity"}`, `{"type": "shear", "rate", "axis",
+/// "gradient", "offset"}` (axes 0–2), `{"type": "vortex", "center", "axis", "rate"}`,
+/// `{"type": "grid", "origin", "spacing", "shape", "velocity"}` (velocity `[nx·ny·nz, 3]`, C
+/// order); the keys a type does not use may be absent.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct FlowArgs<'py> {
+    r#type: String,
+    #[pyo3(default)]
+    velocity: Option<PyReadonlyArray2<'py, f64>>,
+    #[pyo3(default)]
+    uniform: Option<[f64; 3]>,
+    #[pyo3(default)]
+    rate: f64,
+    #[pyo3(default)]
+    axis: Option<[f64; 3]>,
+    #[pyo3(default)]
+    flow_axis: usize,
+    #[pyo3(default)]
+    gradient: usize,
+    #[pyo3(default)]
+    offset: f64,
+    #[pyo3(default)]
+    center: [f64; 3],
+    #[pyo3(default)]
+    origin: [f64; 3],
+    #[pyo3(default)]
+    spacing: [f64; 3],
+    #[pyo3(default)]
+    shape: [usize; 3],
+}
+
+/// `[fluid]`: `{"density", "viscosity", "flow": FlowArgs, "drag": "zohdi" | "stokes" |
+/// "schiller-naumann", "buoyancy"}`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct FluidArgs<'py> {
+    density: f64,
+    viscosity: f64,
+    flow: FlowArgs<'py>,
+    drag: String,
+    buoyancy: bool,
+}
+
+/// `[coulomb]`: `{"cutoff", "permittivity"}`.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct CoulombArgs {
+    cutoff: f64,
+    permittivity: f64,
+}
+
+/// What surrounds the particles: `{"fluid": FluidArgs | None, "electric_field",
+/// "magnetic_field", "coulomb": CoulombArgs | None, "charged"}`.
+#[derive(FromPyObject, Default)]
+#[pyo3(from_item_all)]
+struct EnvironmentArgs<'py> {
+    fluid: Option<FluidArgs<'py>>,
+    electric_field: [f64; 3],
+    magnetic_field: [f64; 3],
+    coulomb: Option<CoulombArgs>,
+    charged: bool,
+}
+
+fn environment_of(e: EnvironmentArgs<'_>) -> PyResult<core::params::Environment> {
+    use core::fluid::{DragLaw, Flow, Fluid, Grid};
+    let fluid = match e.fluid {
+        None => None,
+        Some(f) => {
+            let flow = match f.flow.r#type.as_str() {
+                "uniform" => Flow::Uniform(f.flow.uniform.unwrap_or_default()),
+                "shear" => Flow::Shear { rate: f.flow.rate, axis: f.flow.flow_axis, gradient: f.flow.gradient, offset: f.flow.offset },
+                "vortex" => Flow::Vortex { center: f.flow.center, axis: f.flow.axis.unwrap_or([0.0, 0.0, 1.0]), rate: f.flow.rate },
+                "grid" => {
+                    let v = f.flow.velocity.as_ref().ok_or_else(|| PyValueError::new_err("fluid.field.file: no velocities"))?;
+                    Flow::Grid(Box::new(Grid {
+                        origin: f.flow.origin,
+                        spacing: f.flow.spacing,
+                        shape: f.flow.shape,
+                        velocity: vec3s(v, "fluid.field.file")?,
+                    }))
+                }
+                t => return Err(PyValueError::new_err(format!("fluid.field.type: unknown flow {t:?}"))),
+            };
+            let drag = match f.drag.as_str() {
+                "zohdi" => DragLaw::Zohdi,
+                "stokes" => DragLaw::Stokes,
+                "schiller-naumann" => DragLaw::SchillerNaumann,
+                d => return Err(PyValueError::new_err(format!("fluid.drag: unknown drag law {d:?}"))),
+            };
+            Some(Fluid { density: f.density, viscosity: f.viscosity, flow, drag, buoyancy: f.buoyancy })
+        }
+    };
+    Ok(core::params::Environment {
+        fluid,
+        electric_field: e.electric_field,
+        magnetic_field: e.magnetic_field,
+        coulomb: e.coulomb.map(|c| core::forces::Coulomb { cutoff: c.cutoff, permittivity: c.permittivity }),
+        charged: e.charged,
+    })
+}
+
 /// A generated group: `{"key", "index", "count", "lower", "upper", "radius_min", "radius_max",
 /// "velocity", "velocity_spread", "lattice", "mass" (or None), "density", "material",
 /// "angular_velocity" [rad/s], "inertia_factor"}`.
@@ -112,6 +215,7 @@ struct GroupArgs {
     material: u16,
     angular_velocity: [f64; 3],
     inertia_factor: f64,
+    charge: f64,
 }
 
 /// One wall, every key present (`None` where the type has no such key): `{"type": "plane" |
@@ -203,6 +307,7 @@ fn setup(
     integrator: IntegratorArgs,
     gravity: [f64; 3],
     materials: MaterialsArgs,
+    environment: EnvironmentArgs<'_>,
 ) -> PyResult<(core::Domain, core::Params, core::Materials)> {
     let it = integrator;
     let scheme = match it.scheme.as_str() {
@@ -238,17 +343,28 @@ fn setup(
         names: m.names,
     };
     // (the first material's laws, for `Params`' one-material fields; the table decides)
-    let params = core::Params { integrator, gravity, contact: table.pair[0], walls: table.wall[0], nearfield: table.nearfield[0] };
+    let params = core::Params {
+        integrator,
+        gravity,
+        contact: table.pair[0],
+        walls: table.wall[0],
+        nearfield: table.nearfield[0],
+        environment: environment_of(environment)?,
+    };
     Ok((core::Domain::new(domain.lower, domain.upper, domain.periodic).map_err(map_err)?, params, table))
 }
 
-/// The optional fields of rotation into `st`.
-fn spins(st: &mut core::State, w: Option<PyReadonlyArray2<f64>>, k: Option<PyReadonlyArray1<f64>>) -> PyResult<()> {
-    if let Some(w) = w {
-        st.angular_velocity = vec3s(&w, "angular_velocity")?;
-    }
-    if let Some(k) = k {
-        st.inertia_factor = k.as_array().to_vec();
+/// The optional fields (any exported field by name: `angular_velocity` `[n, 3]`,
+/// `inertia_factor`, `charge` `[n]`…) into `st`, as the declaration's widths say.
+fn optional_fields(st: &mut core::State, fields: Option<HashMap<String, PyReadonlyArrayDyn<f64>>>) -> PyResult<()> {
+    for (name, a) in fields.unwrap_or_default() {
+        let a = a.as_array();
+        let flat: Vec<f64> = a.iter().copied().collect();
+        let width = core::State::spec(&name).map_or(1, |f| f.width);
+        if (width == 3 && (a.ndim() != 2 || a.shape()[1] != 3)) || (width == 1 && a.ndim() != 1) {
+            return Err(PyValueError::new_err(format!("{name}: expected shape [n{}]", if width == 3 { ", 3" } else { "" })));
+        }
+        st.set_floats(&name, &flat).map_err(map_err)?;
     }
     Ok(())
 }
@@ -269,7 +385,7 @@ impl PySimulation {
     /// (uint16, into `materials["names"]`); keywords as the types above say (`domain`,
     /// `integrator`: the scenario's tables; `gravity`; `materials`).
     #[new]
-    #[pyo3(signature = (position, velocity, radius, mass, material, *, domain, integrator, gravity, materials, walls=vec![], outlets=vec![], angular_velocity=None, inertia_factor=None))]
+    #[pyo3(signature = (position, velocity, radius, mass, material, *, domain, integrator, gravity, materials, walls=vec![], outlets=vec![], environment=None, fields=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         position: PyReadonlyArray2<f64>,
@@ -283,8 +399,8 @@ impl PySimulation {
         materials: MaterialsArgs,
         walls: Vec<WallArgs>,
         outlets: Vec<OutletArgs>,
-        angular_velocity: Option<PyReadonlyArray2<f64>>,
-        inertia_factor: Option<PyReadonlyArray1<f64>>,
+        environment: Option<EnvironmentArgs>,
+        fields: Option<HashMap<String, PyReadonlyArrayDyn<f64>>>,
     ) -> PyResult<Self> {
         let (walls, outlets) = (walls_of(walls)?, outlets_of(outlets));
         let mut state = core::State::new(
@@ -293,8 +409,8 @@ impl PySimulation {
             radius.as_array().to_vec(),
             mass.as_array().to_vec(),
         );
-        spins(&mut state, angular_velocity, inertia_factor)?;
-        let (domain, params, table) = setup(domain, integrator, gravity, materials)?;
+        optional_fields(&mut state, fields)?;
+        let (domain, params, table) = setup(domain, integrator, gravity, materials, environment.unwrap_or_default())?;
         let mut inner = core::Simulation::with_materials(state, materials_of(&material), domain, params, table).map_err(map_err)?;
         inner.set_walls(walls, outlets).map_err(map_err)?;
         Ok(PySimulation { inner })
@@ -304,7 +420,7 @@ impl PySimulation {
     /// ones before (as `place_group` would place them; no arrays pass through Python).
     /// `groups`: dicts as `GroupArgs` says; the keywords as for the constructor.
     #[staticmethod]
-    #[pyo3(signature = (groups, seed, *, domain, integrator, gravity, materials, walls=vec![], outlets=vec![]))]
+    #[pyo3(signature = (groups, seed, *, domain, integrator, gravity, materials, walls=vec![], outlets=vec![], environment=None))]
     #[allow(clippy::too_many_arguments)]
     fn generated(
         py: Python<'_>,
@@ -316,8 +432,9 @@ impl PySimulation {
         materials: MaterialsArgs,
         walls: Vec<WallArgs>,
         outlets: Vec<OutletArgs>,
+        environment: Option<EnvironmentArgs>,
     ) -> PyResult<Self> {
-        let (domain, params, table) = setup(domain, integrator, gravity, materials)?;
+        let (domain, params, table) = setup(domain, integrator, gravity, materials, environment.unwrap_or_default())?;
         let (walls, outlets) = (walls_of(walls)?, outlets_of(outlets));
         let placing = core::walls::Walls::new(walls.clone(), &domain).map_err(map_err)?;
         let inner = py
@@ -344,6 +461,7 @@ impl PySimulation {
                         material.resize(material.len() + r.len(), g.material);
                         st.angular_velocity.resize(st.angular_velocity.len() + r.len(), g.angular_velocity);
                         st.inertia_factor.resize(st.inertia_factor.len() + r.len(), g.inertia_factor);
+                        st.charge.resize(st.charge.len() + r.len(), g.charge);
                         if st.position.is_empty() {
                             // (one group: no copy)
                             (st.position, st.velocity, st.radius) = (p, v, r);
@@ -422,7 +540,7 @@ impl PySimulation {
         let names = material.then_some(&sim.materials.names[..]);
         py.detach(|| -> std::io::Result<()> {
             let mut w = std::io::BufWriter::new(std::fs::File::create(&path)?);
-            core::table::write_state(&mut w, &sim.state, sim.rotates(), names)?;
+            core::table::write_state(&mut w, &sim.state, sim.physics(), names)?;
             std::io::Write::flush(&mut w)
         })
         .map_err(|e| pyo3::exceptions::PyOSError::new_err(format!("{}: {e}", path.display())))
@@ -457,8 +575,9 @@ impl PySimulation {
     }
 
     /// Appends particles (arrays `[k, 3]`, `[k, 3]`, `[k]`, `[k]`, material `[k]` uint16;
-    /// optionally angular velocities `[k, 3]` [rad/s] and inertia factors `[k]`).
-    #[pyo3(signature = (position, velocity, radius, mass, material, angular_velocity=None, inertia_factor=None))]
+    /// optionally `fields`, other exported fields by name: `angular_velocity` `[k, 3]`
+    /// [rad/s], `inertia_factor` `[k]`, `charge` `[k]` [C]).
+    #[pyo3(signature = (position, velocity, radius, mass, material, fields=None))]
     #[allow(clippy::too_many_arguments)]
     fn add_particles(
         &mut self,
@@ -467,8 +586,7 @@ impl PySimulation {
         radius: PyReadonlyArray1<f64>,
         mass: PyReadonlyArray1<f64>,
         material: PyReadonlyArray1<u16>,
-        angular_velocity: Option<PyReadonlyArray2<f64>>,
-        inertia_factor: Option<PyReadonlyArray1<f64>>,
+        fields: Option<HashMap<String, PyReadonlyArrayDyn<f64>>>,
     ) -> PyResult<()> {
         let mut st = core::State::new(
             vec3s(&position, "position")?,
@@ -476,7 +594,7 @@ impl PySimulation {
             radius.as_array().to_vec(),
             mass.as_array().to_vec(),
         );
-        spins(&mut st, angular_velocity, inertia_factor)?;
+        optional_fields(&mut st, fields)?;
         self.inner.add_particles_of(&st, &materials_of(&material)).map_err(map_err)
     }
 
@@ -492,7 +610,7 @@ impl PySimulation {
     fn record<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let r = self.inner.record();
         let d = PyDict::new(py);
-        for c in core::columns::series_columns(self.inner.rotates()) {
+        for c in core::columns::series_columns(self.inner.physics()) {
             match c.value(&r) {
                 core::columns::Value::F(x) => d.set_item(c.name, x)?,
                 core::columns::Value::I(x) => d.set_item(c.name, x)?,
@@ -574,6 +692,21 @@ impl PySimulation {
     fn rotation(&self) -> bool {
         self.inner.rotates()
     }
+    /// The fluid's velocity [m/s] at `points` `[k, 3]` [m], or None without `[fluid]`.
+    fn flow_at<'py>(&self, py: Python<'py>, points: PyReadonlyArray2<f64>) -> PyResult<Option<Bound<'py, PyArray2<f64>>>> {
+        let p = vec3s(&points, "points")?;
+        Ok(self.inner.flow_at(&p).map(|u| to_array2(py, &u)))
+    }
+    /// Per particle `[n]`: the Reynolds number now and the Stokes relaxation time [s], or None
+    /// without `[fluid]`.
+    fn fluid_numbers<'py>(&self, py: Python<'py>) -> Option<TwoArrays<'py>> {
+        self.inner.fluid_numbers().map(|(re, tau)| (re.into_pyarray(py), tau.into_pyarray(py)))
+    }
+    /// The physics on in this run, by name ("rotation", "charge", "fluid").
+    #[getter]
+    fn physics(&self) -> Vec<&'static str> {
+        physics_names(self.inner.physics())
+    }
     /// Whether any wall's surface moves (a drum turning about its own axis does not).
     #[getter]
     fn walls_moving(&self) -> bool {
@@ -588,6 +721,9 @@ impl PySimulation {
         (to_array2(py, &v), tri, w.into_pyarray(py))
     }
 }
+
+/// Two per-particle arrays.
+type TwoArrays<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
 /// Vertices, triangles and the wall of each triangle.
 type Placed3<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<u32>>, Bound<'py, PyArray1<u32>>);
@@ -651,7 +787,7 @@ fn place_group<'py>(
 /// `doc`, in declaration order.
 #[pyfunction]
 fn fields(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
-    use core::state::{Kind, EXPORTED, OUTPUT, ROTATION, SAVED, VARIES};
+    use core::state::{Kind, EXPORTED, OUTPUT, SAVED, VARIES};
     core::state::FIELDS
         .iter()
         .map(|f| {
@@ -669,22 +805,41 @@ fn fields(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
             d.set_item("width", f.width)?;
             d.set_item("unit", f.unit)?;
             d.set_item("columns", f.columns.to_vec())?;
-            for (k, flag) in [("saved", SAVED), ("output", OUTPUT), ("exported", EXPORTED), ("varies", VARIES), ("rotation", ROTATION)] {
+            for (k, flag) in [("saved", SAVED), ("output", OUTPUT), ("exported", EXPORTED), ("varies", VARIES)] {
                 d.set_item(k, f.has(flag))?;
             }
+            d.set_item("physics", physics_names(f.physics()))?;
             d.set_item("doc", f.doc.trim())?;
             Ok(d)
         })
         .collect()
 }
 
+/// The physics flags named in `names` ("rotation", "charge", "fluid").
+fn physics_of(names: &[String]) -> PyResult<u8> {
+    let mut p = 0;
+    for n in names {
+        match core::state::PHYSICS_NAMES.iter().find(|(_, name)| name == n) {
+            Some((flag, _)) => p |= flag,
+            None => return Err(PyValueError::new_err(format!("unknown physics {n:?}"))),
+        }
+    }
+    Ok(p)
+}
+
+/// The names of the physics flags in `p`.
+fn physics_names(p: u8) -> Vec<&'static str> {
+    core::state::PHYSICS_NAMES.iter().filter(|(f, _)| p & f != 0).map(|(_, n)| *n).collect()
+}
+
 /// The recorded columns in series.csv's order: dicts of `name`, `unit`, `meaning`, `count`
-/// (values are ints), `h5md` (kept as an observable in trajectory.h5), `rotation` (only with
-/// rotation on); `rotation`: those of a run that rotates.
+/// (values are ints), `h5md` (kept as an observable in trajectory.h5), `physics` (the physics
+/// it needs, by name; empty: always); `physics`: the physics on ("rotation", "charge",
+/// "fluid").
 #[pyfunction]
-#[pyo3(signature = (rotation=false))]
-fn series_columns(py: Python<'_>, rotation: bool) -> PyResult<Vec<Bound<'_, PyDict>>> {
-    core::columns::series_columns(rotation)
+#[pyo3(signature = (physics=vec![]))]
+fn series_columns(py: Python<'_>, physics: Vec<String>) -> PyResult<Vec<Bound<'_, PyDict>>> {
+    core::columns::series_columns(physics_of(&physics)?)
         .iter()
         .map(|c| {
             let d = PyDict::new(py);
@@ -693,7 +848,7 @@ fn series_columns(py: Python<'_>, rotation: bool) -> PyResult<Vec<Bound<'_, PyDi
             d.set_item("meaning", c.meaning)?;
             d.set_item("count", c.is_count())?;
             d.set_item("h5md", c.h5md)?;
-            d.set_item("rotation", c.rotation)?;
+            d.set_item("physics", physics_names(c.needs))?;
             Ok(d)
         })
         .collect()
@@ -721,6 +876,7 @@ fn ledger_entries(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
                 },
             )?;
             d.set_item("meaning", e.meaning)?;
+            d.set_item("physics", physics_names(e.needs))?;
             Ok(d)
         })
         .collect()
@@ -748,5 +904,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ledger_entries, m)?)?;
     m.add_function(wrap_pyfunction!(field_bytes, m)?)?;
     m.add("SimulationError", m.py().get_type::<SimulationError>())?;
+    m.add("PHYSICS", core::state::PHYSICS_NAMES.iter().map(|(_, n)| *n).collect::<Vec<_>>())?;
     Ok(())
 }

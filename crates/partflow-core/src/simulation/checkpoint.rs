@@ -21,8 +21,9 @@ use crate::Vec3;
 const MAGIC: &[u8] = b"PARTFLOW-CHECKPOINT\0";
 /// Bumped whenever the layout changes (2: the material of each particle; 3: its id, the wall
 /// work, the outlets' counts and the wall loads; 4: the particles' fields by name, from their
-/// declaration; 5: the contact updates counter; 6: the initial kinetic energy).
-pub const VERSION: u64 = 6;
+/// declaration; 5: the contact updates counter; 6: the initial kinetic energy; 7: the run's
+/// physics flags after n, and the entries of every physics on after the floats).
+pub const VERSION: u64 = 7;
 /// The oldest format this build still reads.
 const OLDEST: u64 = 3;
 
@@ -54,9 +55,10 @@ type Later = (fn(&Simulation) -> f64, fn(&mut Simulation, f64), u64, f64);
 
 /// Floating-point scalars added after format 4, in file order (after [`FLOATS`] and the
 /// entries of rotation), each with the format that added it and its value for an older file.
-const LATER_FLOATS: [Later; 1] = [
+const LATER_FLOATS: [Later; 2] = [
     // (unknown in an older file: the correction's guard is off for such a resumed run)
     (|s| s.kinetic0, |s, x| s.kinetic0 = x, 6, f64::INFINITY),
+    (|s| s.pair_potential0, |s, x| s.pair_potential0 = x, 7, f64::INFINITY),
 ];
 
 /// The integer scalars, in file order, each with the format that added it (older files do
@@ -83,10 +85,14 @@ const INTEGERS: [Since<u64>; 15] = [
 const V3_WORDS: usize = 10;
 
 impl Simulation {
-    /// The ledger entries of rotation, saved after [`FLOATS`] when the spheres rotate.
-    fn rotation_entries(&self) -> impl Iterator<Item = Entry> + 'static {
-        let rot = self.rotates();
-        Entry::ALL.iter().copied().filter(move |&e| rot && crate::ledger::ENTRIES[e as usize].rotation)
+    /// The ledger entries of the physics on (rotation, charges, a fluid), saved after
+    /// [`FLOATS`] in entry order (format 6 held only rotation's: the same words).
+    fn physics_entries(&self) -> impl Iterator<Item = Entry> + 'static {
+        let physics = self.physics();
+        Entry::ALL.iter().copied().filter(move |&e| {
+            let needs = crate::ledger::ENTRIES[e as usize].needs;
+            needs != 0 && needs & !physics == 0
+        })
     }
 }
 
@@ -109,10 +115,10 @@ impl Simulation {
         let warm = self.prev_contacts.iter().filter(|c| warms(c)).count();
         let saved = || self.fields().filter(|f| f.has(SAVED));
         MAGIC.len()
-            + 24
+            + 32
             + saved().map(|f| name_len(f.name)).sum::<usize>()
             + 8 * saved().map(|f| f.width).sum::<usize>() * self.len()
-            + 8 * (FLOATS.len() + self.rotation_entries().count() + LATER_FLOATS.len() + INTEGERS.len() + 2)
+            + 8 * (FLOATS.len() + self.physics_entries().count() + LATER_FLOATS.len() + INTEGERS.len() + 2)
             + 48 * self.wall_load.len()
             + (48 + 24 * self.rotates() as usize) * warm
             + 8
@@ -126,8 +132,9 @@ impl Simulation {
         w.u64(VERSION);
         let st = &self.state;
         w.u64(st.len() as u64);
+        w.u64(self.physics() as u64);
         w.u64(self.fields().filter(|f| f.has(SAVED)).count() as u64);
-        st.write_saved(self.rotates(), &mut |name, words| {
+        st.write_saved(self.physics(), &mut |name, words| {
             w.u64(name.len() as u64);
             let mut b = name.as_bytes().to_vec();
             b.resize(name.len().div_ceil(8) * 8, 0);
@@ -146,7 +153,7 @@ impl Simulation {
         for (get, _) in FLOATS {
             w.f(get(self));
         }
-        for e in self.rotation_entries() {
+        for e in self.physics_entries() {
             w.f(self.ledger[e]);
         }
         for (get, _, _, _) in LATER_FLOATS {
@@ -195,6 +202,8 @@ impl Simulation {
         }
         let n = r.u64()? as usize;
         let mut st = State::default();
+        // (before format 7: the physics of the fields the file holds, rotation's)
+        let mut physics = if version >= 7 { Some(r.u64()?) } else { None };
         let mut rotating = false;
         if version == 3 {
             if n > (body.len() - r.at) / (8 * V3_WORDS) {
@@ -234,13 +243,18 @@ impl Simulation {
                 rotating |= State::spec(&name).is_some_and(|f| f.has(crate::state::ROTATION));
             }
         }
-        if rotating != self.rotates() {
-            let on = |b: bool| if b { "on" } else { "off" };
-            return Err(bad(&format!(
-                "written by a run with rotation {}; this scenario has [integrator] rotation {}",
-                on(rotating),
-                on(self.rotates())
-            )));
+        let file = *physics.get_or_insert(if rotating { crate::state::ROTATION as u64 } else { 0 });
+        for (flag, name) in crate::state::PHYSICS_NAMES {
+            let (a, b) = (file & flag as u64 != 0, self.physics() & flag != 0);
+            if a != b {
+                let on = |b: bool| if b { "on" } else { "off" };
+                let key = match name {
+                    "rotation" => "[integrator] rotation",
+                    "charge" => "charges",
+                    _ => "[fluid]",
+                };
+                return Err(bad(&format!("written by a run with {name} {}; this scenario has {key} {}", on(a), on(b))));
+            }
         }
         // fields the file does not hold take their declared fill
         st.complete(0).map_err(|e| bad(&format!("corrupted ({e})")))?;
@@ -248,7 +262,7 @@ impl Simulation {
             return Err(bad(&format!("material {m} of a particle is not among the scenario's {}", self.materials.len())));
         }
         let floats: Vec<f64> = FLOATS.iter().map(|_| r.f()).collect::<Result<_, _>>()?;
-        let rot_entries: Vec<(Entry, f64)> = self.rotation_entries().map(|e| Ok((e, r.f()?))).collect::<Result<_, Error>>()?;
+        let rot_entries: Vec<(Entry, f64)> = self.physics_entries().map(|e| Ok((e, r.f()?))).collect::<Result<_, Error>>()?;
         let later: Vec<f64> =
             LATER_FLOATS.iter().map(|&(_, _, since, old)| if since <= version { r.f() } else { Ok(old) }).collect::<Result<_, _>>()?;
         let ints: Vec<u64> =

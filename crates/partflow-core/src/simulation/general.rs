@@ -63,17 +63,16 @@ impl Simulation {
             if k > 1 && vary {
                 // the forces at the last iterate (r^(K−1), v^(K−1))
                 let st = &self.state;
-                let at = At {
-                    position: &self.cache.r_it,
-                    velocity: &self.cache.v_new,
-                    mass: &st.mass,
-                    material: &self.state.material,
-                    nb: &self.cache.nb,
-                    domain: &self.domain,
-                };
+                let at = At::iterate(st, &self.cache.r_it, &self.cache.v_new, &st.material, &self.cache.nb, &self.domain);
                 self.forces.evaluate(&at, &mut self.cache.fit);
+                for (q, &e) in self.forces.booked().iter().enumerate() {
+                    self.forces.evaluate_entry(&at, e, &mut self.cache.booked_it[q]);
+                }
             } else if k == 1 {
                 self.cache.fit.copy_from_slice(&self.cache.f0);
+                for q in 0..self.forces.booked().len() {
+                    self.cache.booked_it[q].copy_from_slice(&self.cache.booked0[q]);
+                }
             }
             let tb = Instant::now();
             std::mem::swap(&mut self.cache.vf_prev, &mut self.cache.sv.v_free);
@@ -164,6 +163,13 @@ impl Simulation {
         let dpg = -par::sum(n, |i| m[i] * dot(g, sub(ri[i], r[i])));
         self.ledger.book_contacts(shares);
         self.ledger[Entry::GravityPotential] += dpg;
+        // the work of the terms with entries of their own: impulse × mean velocity
+        let (_, phi, _) = self.weights();
+        let v0 = &self.state.velocity;
+        for (q, &e) in self.forces.booked().iter().enumerate() {
+            let (b0, bit) = (&self.cache.booked0[q], &self.cache.booked_it[q]);
+            self.ledger[e] += par::sum(n, |i| integrate::work(bit[i], b0[i], dt, phi, v0[i], v1[i]));
+        }
         // largest smooth acceleration, for the next step's displacement estimate
         let (f0, mm) = (&self.cache.f0, &self.state.mass);
         self.accel_max = par::max(n, |i| norm(f0[i]) / mm[i]);

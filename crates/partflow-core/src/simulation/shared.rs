@@ -77,6 +77,16 @@ impl Simulation {
         self.cache.f0.resize(n, [0.0; 3]);
         let at = At::of_state(&self.state, &self.state.material, &self.cache.nb, &self.domain);
         self.forces.evaluate(&at, &mut self.cache.f0);
+        let nb = self.forces.booked().len();
+        for list in [&mut self.cache.booked0, &mut self.cache.booked_it] {
+            list.resize(nb, Vec::new());
+            for a in list.iter_mut() {
+                a.resize(n, [0.0; 3]);
+            }
+        }
+        for (q, &e) in self.forces.booked().iter().enumerate() {
+            self.forces.evaluate_entry(&at, e, &mut self.cache.booked0[q]);
+        }
     }
 
     /// The factor of last step's impulses that warm-starts this step's: Δt / Δt_prev (a resting

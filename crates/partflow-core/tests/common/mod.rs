@@ -7,7 +7,14 @@ pub fn params(scheme: Scheme, e: f64) -> Params {
         integrator.adaptive = false;
         integrator.dt = 1e-5;
     }
-    Params { integrator, gravity: [0.0; 3], contact: Material::elastic(e), walls: Material::elastic(e), nearfield: None }
+    Params {
+        integrator,
+        gravity: [0.0; 3],
+        contact: Material::elastic(e),
+        walls: Material::elastic(e),
+        nearfield: None,
+        environment: Default::default(),
+    }
 }
 
 pub fn state(pos: &[[f64; 3]], vel: &[[f64; 3]], radius: &[f64], mass: &[f64]) -> State {
