@@ -242,3 +242,31 @@ def test_the_api_shows_charges_and_notes_charges_nothing_acts_on(tmp_path):
     text = ONE.format(flow="").replace("density = 2500\n", "density = 2500\ncharge = 1e-9\n")
     p = run_cli("run", write(tmp_path, text, "n.toml"), "--out", tmp_path / "n")
     assert p.returncode == 0 and "charges have no effect" in p.stderr + p.stdout, p.stderr
+
+
+def test_paraview_reads_the_flow_field(tmp_path):
+    import shutil
+
+    if not shutil.which("pvpython") or not shutil.which("Xvfb"):
+        pytest.skip("ParaView's pvpython with Xvfb is not installed (apt-get install paraview xvfb)")
+    from partflow.plots import run_on_virtual_display
+
+    text = ONE.format(flow='field = { type = "vortex", center = [0.05, 0.05, 0.0], angular_velocity = 4.0 }').replace(
+        "formats = []", 'formats = ["vtk"]'
+    )
+    p = run_cli("run", write(tmp_path, text), "--out", tmp_path / "o", "-q")
+    assert p.returncode == 0, p.stderr
+    script = tmp_path / "read.py"
+    script.write_text(
+        "import sys\nfrom paraview.simple import XMLImageDataReader\n"
+        "r = XMLImageDataReader(FileName=[sys.argv[1]])\nr.UpdatePipeline()\n"
+        "print('RANGE', *r.PointData['velocity'].GetRange(0), *r.PointData['speed'].GetRange(0))\n"
+    )
+    r = run_on_virtual_display(["pvpython", str(script), str(tmp_path / "o" / "flow.vti")])
+    line = next((x for x in r.stdout.splitlines() if x.startswith("RANGE")), None)
+    assert r.returncode == 0 and line, r.stderr[-500:]
+    ux_lo, ux_hi, s_lo, s_hi = map(float, line.split()[1:])
+    # u_x = −Ω (y − 0.05) over y ∈ [0, 0.1]: ±0.2 m/s; the speed from Ω × the distance of the
+    # nodes nearest the axis (24 nodes a side, 0.1/23 m apart) to Ω × the corner's
+    assert abs(ux_lo + 0.2) < 1e-12 and abs(ux_hi - 0.2) < 1e-12
+    assert abs(s_lo - 4.0 * 2**0.5 * (0.05 - 11 * 0.1 / 23)) < 1e-12 and abs(s_hi - 4.0 * 0.05 * 2**0.5) < 1e-12

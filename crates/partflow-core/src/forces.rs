@@ -444,6 +444,8 @@ pub struct Forces {
     gravity_only: bool,
     reach: f64,
     booked: Vec<Entry>,
+    /// Per term: the index in `booked` of its entry.
+    slots: Vec<Option<usize>>,
 }
 
 impl Forces {
@@ -476,24 +478,13 @@ impl Forces {
                 booked.push(e);
             }
         }
-        Forces { terms, vary, gravity_only, reach, booked }
+        let slots = terms.iter().map(|t| t.entry().and_then(|e| booked.iter().position(|&b| b == e))).collect();
+        Forces { terms, vary, gravity_only, reach, booked, slots }
     }
 
     /// The ledger entries the terms book their work into, each once, in term order.
     pub fn booked(&self) -> &[Entry] {
         &self.booked
-    }
-
-    /// `out[i]` = Σ of the terms booking into `entry` on particle i (their share of the
-    /// smooth force, for the ledger).
-    pub fn evaluate_entry(&self, at: &At, entry: Entry, out: &mut [Vec3]) {
-        par::fill(out, |i| {
-            let mut f = [0.0; 3];
-            for t in self.terms.iter().filter(|t| t.entry() == Some(entry)) {
-                t.add(i, at, &mut f);
-            }
-            f
-        });
     }
 
     /// The terms, in summation order.
@@ -538,26 +529,45 @@ impl Forces {
     /// `force[i]` = Σ of the terms on particle i, for every particle (deterministic: each
     /// particle's sum in term and neighbour order).
     pub fn evaluate(&self, at: &At, force: &mut [Vec3]) {
+        self.evaluate_parts(at, force, &mut []);
+    }
+
+    /// [`evaluate`](Self::evaluate), and `parts[q][i]` = the share of the terms that book into
+    /// `booked()[q]` (one evaluation of each term: its increment goes to both).
+    pub fn evaluate_parts(&self, at: &At, force: &mut [Vec3], parts: &mut [Vec<Vec3>]) {
         // (each particle reads its row: a few ns per neighbour, split from ~8192 / (1 + row)
         // particles; the default scenario's 2,500 spheres ran serially before)
         let weight = if self.reach() > 0.0 { 1 + at.nb.list.len() / force.len().max(1) } else { 1 };
-        par::fill_heavy(force, weight, |i| {
-            let mut it = self.terms.iter();
+        let np = parts.len().min(self.booked.len());
+        let parts = &mut parts[..np];
+        let (slot, split) = (&self.slots, !parts.is_empty());
+        par::fill_with_parts::<Vec3, 2, _>(force, parts, weight, |i, ps| {
+            let mut it = self.terms.iter().zip(slot);
             // the first term's force as it is (not 0 + it: the sign of a zero is kept)
             let mut f = match it.next() {
-                Some(Term::Gravity(g)) => {
+                Some((Term::Gravity(g), _)) => {
                     let m = at.mass[i];
                     [m * g[0], m * g[1], m * g[2]]
                 }
-                Some(t) => {
+                Some((t, _)) => {
                     let mut f = [0.0; 3];
                     t.add(i, at, &mut f);
                     f
                 }
                 None => [0.0; 3],
             };
-            for t in it {
-                t.add(i, at, &mut f);
+            for (t, q) in it {
+                match q {
+                    Some(q) if split => {
+                        // a per-particle term: its increment, added to the sum and its part
+                        let mut d = [0.0; 3];
+                        t.add(i, at, &mut d);
+                        f = [f[0] + d[0], f[1] + d[1], f[2] + d[2]];
+                        let p = &mut ps[*q];
+                        *p = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
+                    }
+                    _ => t.add(i, at, &mut f),
+                }
             }
             f
         });

@@ -174,6 +174,26 @@ pub(crate) fn threads() -> usize {
     }
 }
 
+/// `out[i] = f(i, parts_i)` for every `i` as [`fill_heavy`] does, where `f` also fills
+/// `parts_i[q]`, which goes to `parts[q][i]` (each of `parts` as long as `out`; at most `K`).
+pub(crate) fn fill_with_parts<T: Send + Copy + Default, const K: usize, F>(out: &mut [T], parts: &mut [Vec<T>], weight: usize, f: F)
+where
+    F: Fn(usize, &mut [T; K]) -> T + Sync + Send,
+{
+    assert!(parts.len() <= K && parts.iter().all(|p| p.len() == out.len()));
+    let np = parts.len();
+    let ptrs: Vec<Shared<T>> = parts.iter_mut().map(|p| Shared(p.as_mut_ptr())).collect();
+    update_heavy(out, weight, |i, o| {
+        let mut ps = [T::default(); K];
+        *o = f(i, &mut ps);
+        for q in 0..np {
+            // SAFETY: task i alone writes element i of each part (update_heavy hands each i
+            // to one task), and i < its length (asserted above)
+            unsafe { *ptrs[q].at(i) = ps[q] };
+        }
+    });
+}
+
 /// `f(k, &mut out[k])` for every block `k`, one task per block, in parallel when the blocks
 /// hold `work` elements in all and that is [`worth`] it.
 pub(crate) fn update_blocks<T: Send, F>(out: &mut [T], work: usize, f: F)

@@ -298,6 +298,7 @@ impl Simulation {
         check_materials(&material, state.len(), materials.len())?;
         state.material = material;
         state.complete(0)?;
+        check_drag_step(&params, &state)?;
         let charged = params.environment.charges() || state.charge.iter().any(|&q| q != 0.0);
         let physics = if params.integrator.rotation { ROTATION } else { 0 }
             | if charged { CHARGE } else { 0 }
@@ -846,10 +847,7 @@ impl Simulation {
             self.bias_dt = dt.max(nominal.min(cap));
             // the fast path: explicit (one force evaluation per step), or smooth forces that do
             // not change within the step (the fixed point then needs no force evaluation)
-            // (terms whose work has an entry of its own are booked by the general pipeline)
-            let fast = (ip.scheme == Scheme::Explicit || !self.forces.vary_within_step())
-                && self.forces.booked().is_empty()
-                && !self.general_pipeline;
+            let fast = (ip.scheme == Scheme::Explicit || !self.forces.vary_within_step()) && !self.general_pipeline;
             match if fast { self.attempt_fast(dt, skin, vmax)? } else { self.attempt(dt, skin)? } {
                 Attempt::Accepted { iterations, eps, eps0 } => {
                     self.book_walls(dt);
@@ -1030,6 +1028,34 @@ impl Simulation {
     pub fn set_general_pipeline(&mut self, on: bool) {
         self.general_pipeline = on;
     }
+}
+
+/// A fixed step must resolve the fluid's drag: the explicit scheme is unstable beyond
+/// Δt = 2τ, the φ-scheme's fixed point does not converge beyond Δt = τ/φ, with τ = m/(6π μ_f
+/// R) the Stokes relaxation time of the quickest sphere (a higher Re shortens it further).
+/// The adaptive step finds its own.
+fn check_drag_step(params: &Params, state: &State) -> Result<(), Error> {
+    let (Some(f), ip) = (&params.environment.fluid, &params.integrator) else { return Ok(()) };
+    let explicit = ip.scheme == Scheme::Explicit;
+    if ip.adaptive && !explicit {
+        return Ok(());
+    }
+    let tau = (0..state.len())
+        .map(|i| state.mass[i] / (6.0 * std::f64::consts::PI * f.viscosity * state.radius[i]))
+        .fold(f64::INFINITY, f64::min);
+    let most = if explicit { 2.0 * tau } else { tau / ip.phi.max(1e-300) };
+    if ip.dt >= most {
+        return Err(Error::input(
+            "integrator.dt",
+            format!(
+                "the fixed step {:e} s is beyond {} the fluid's Stokes relaxation time τ = m/(6π μ R) = {tau:e} s of the quickest sphere: the drag would {}; take dt below {most:e} s (or adaptive = true)",
+                ip.dt,
+                if explicit { "twice" } else { "1/φ times" },
+                if explicit { "blow up" } else { "not converge" },
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Whether a sphere at `r` of radius `rad` lies in the box: wholly on walled axes, its centre on

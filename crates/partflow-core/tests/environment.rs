@@ -344,3 +344,53 @@ fn bad_environments_are_refused_in_one_line() {
     let e = Simulation::new(state(&[[0.5; 3]], &[[0.0; 3]], &[R], &[mass()]), periodic_box(1.0), p).err().unwrap().to_string();
     assert!(e.contains("periodic"), "{e}");
 }
+
+/// The fast path books the fluid's and the fields' work as the general pipeline does, bit for
+/// bit: the explicit scheme with drag, buoyancy and both fields, and the trapezoidal one with
+/// forces constant within a step (gravity and a uniform E: drag and B vary with v).
+#[test]
+fn both_schedules_book_the_fluid_and_the_fields_alike() {
+    let cases: [(Scheme, bool); 2] = [(Scheme::Explicit, true), (Scheme::Trapezoidal, false)];
+    for (scheme, drag) in cases {
+        let mut p = params(scheme, 0.7);
+        (p.contact.friction_static, p.contact.friction_dynamic) = (0.4, 0.3);
+        p.walls = p.contact;
+        p.gravity = [0.0, 0.0, -9.81];
+        p.environment.electric_field = [300.0, 0.0, 100.0];
+        if drag {
+            p.environment.magnetic_field = [0.0, 0.2, 0.1];
+            p.environment.fluid = Some(fluid(Flow::Shear { rate: 2.0, axis: 0, gradient: 2, offset: 0.0 }, DragLaw::Zohdi, 1.2));
+        }
+        let pos: Vec<[f64; 3]> =
+            (0..64).map(|k| [0.01 + 0.012 * (k % 4) as f64, 0.01 + 0.012 * (k / 4 % 4) as f64, 0.004 + 0.012 * (k / 16) as f64]).collect();
+        let vel: Vec<[f64; 3]> = (0..64).map(|k| [0.2 * ((k * 7 % 5) as f64 - 2.0), 0.1 * ((k % 4) as f64 - 1.5), -0.3]).collect();
+        let mut st = state(&pos, &vel, &[0.004; 64], &[mass(); 64]);
+        st.charge = (0..64).map(|k| if k % 3 == 0 { 2e-8 } else { -1e-8 }).collect();
+        let make = || Simulation::new(st.clone(), open_box(0.06), p.clone()).unwrap();
+        let (mut fast, mut general) = (make(), make());
+        general.set_general_pipeline(true);
+        for s in [&mut fast, &mut general] {
+            s.advance_to(0.05).unwrap();
+        }
+        assert!(fast.fast_steps == fast.steps && fast.steps > 20, "{scheme:?}: {} of {} fast", fast.fast_steps, fast.steps);
+        assert_eq!(general.fast_steps, 0);
+        assert_eq!(fast.state, general.state, "{scheme:?}");
+        let (a, b) = (fast.record(), general.record());
+        assert_eq!(a.ledger, b.ledger, "{scheme:?}");
+        assert!(a.ledger[Entry::FieldWork] != 0.0 && a.ledger[Entry::Impact] > 0.0);
+        assert_eq!(a.ledger[Entry::DragWork] != 0.0, drag);
+    }
+}
+
+#[test]
+fn a_fixed_step_beyond_the_drags_relaxation_time_is_refused() {
+    for scheme in [Scheme::Explicit, Scheme::Trapezoidal] {
+        let mut p = fixed(3.0 * tau(), 1e-8);
+        p.integrator.scheme = scheme;
+        p.environment.fluid = Some(fluid(Flow::Uniform([0.0; 3]), DragLaw::Zohdi, 1000.0));
+        let e = Simulation::new(state(&[[0.5; 3]], &[[0.0; 3]], &[R], &[mass()]), open_box(1.0), p.clone()).err().unwrap().to_string();
+        assert!(e.contains("integrator.dt") && e.contains("relaxation time"), "{e}");
+        p.integrator.dt = 0.5 * tau();
+        assert!(Simulation::new(state(&[[0.5; 3]], &[[0.0; 3]], &[R], &[mass()]), open_box(1.0), p).is_ok());
+    }
+}

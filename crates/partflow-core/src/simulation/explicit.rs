@@ -126,11 +126,17 @@ impl Scratch {
     }
 }
 
+/// Ledger entries whose work the state pass books at most (`Forces::booked`: the fluid's,
+/// the fields').
+const BOOKED: usize = 2;
+
 /// What one block of the state pass found.
 #[derive(Debug, Clone, Copy, Default)]
 struct BlockOut {
     gravity_work: f64,
     vmax2: f64,
+    /// The work of each of `Forces::booked`'s entries' terms (impulse × mean velocity).
+    booked: [f64; BOOKED],
 }
 
 /// The general pipeline's v_free when the smooth force `f` does not change within the step
@@ -684,6 +690,10 @@ impl Simulation {
         // without forces v_free = v + Δt/m (0·0 + 1·0) = v + 0 exactly (for g = +0 bits)
         let free = f0.is_none() && g.iter().all(|x| x.to_bits() == 0);
         let gravity = g != [0.0; 3];
+        // the terms booked apart: their force is the same at every iterate (the general
+        // pipeline's work with F_new = F_start)
+        let booked: Vec<&[Vec3]> = self.cache.booked0.iter().take(self.forces.booked().len()).map(|b| &b[..]).collect();
+        assert!(booked.len() <= BOOKED);
         let update = |k: usize, rs: &mut [Vec3], vs: &mut [Vec3]| -> BlockOut {
             // (a copy in registers: through the reference the box was loaded anew for every
             // particle, as the writes through `rs` might alias it)
@@ -709,6 +719,9 @@ impl Simulation {
                 };
                 if gravity {
                     o.gravity_work += m[i] * dot(g, sub(ri, r));
+                }
+                for (q, b) in booked.iter().enumerate() {
+                    o.booked[q] += crate::integrate::work(b[i], b[i], dt, phi, v, vn);
                 }
                 // (NaN cannot reach here: contact particles were checked, the others stay finite)
                 let q = dot(vn, vn);
@@ -847,6 +860,9 @@ impl Simulation {
         self.ledger.book_contacts(shares);
         if self.params.gravity != [0.0; 3] {
             self.ledger[Entry::GravityPotential] += -b.iter().map(|o| o.gravity_work).sum::<f64>();
+        }
+        for (q, &e) in self.forces.booked().iter().enumerate() {
+            self.ledger[e] += b.iter().map(|o| o.booked[q]).sum::<f64>();
         }
         self.accel_max = amax;
         self.cache.vmax_cache = Some(b.iter().map(|o| o.vmax2).fold(0.0, f64::max).sqrt());

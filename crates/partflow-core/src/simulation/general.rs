@@ -64,10 +64,7 @@ impl Simulation {
                 // the forces at the last iterate (r^(K−1), v^(K−1))
                 let st = &self.state;
                 let at = At::iterate(st, &self.cache.r_it, &self.cache.v_new, &st.material, &self.cache.nb, &self.domain);
-                self.forces.evaluate(&at, &mut self.cache.fit);
-                for (q, &e) in self.forces.booked().iter().enumerate() {
-                    self.forces.evaluate_entry(&at, e, &mut self.cache.booked_it[q]);
-                }
+                self.forces.evaluate_parts(&at, &mut self.cache.fit, &mut self.cache.booked_it);
             } else if k == 1 {
                 self.cache.fit.copy_from_slice(&self.cache.f0);
                 for q in 0..self.forces.booked().len() {

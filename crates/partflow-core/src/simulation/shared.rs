@@ -75,8 +75,6 @@ impl Simulation {
     pub(super) fn forces_at_start(&mut self) {
         let n = self.len();
         self.cache.f0.resize(n, [0.0; 3]);
-        let at = At::of_state(&self.state, &self.state.material, &self.cache.nb, &self.domain);
-        self.forces.evaluate(&at, &mut self.cache.f0);
         let nb = self.forces.booked().len();
         for list in [&mut self.cache.booked0, &mut self.cache.booked_it] {
             list.resize(nb, Vec::new());
@@ -84,9 +82,8 @@ impl Simulation {
                 a.resize(n, [0.0; 3]);
             }
         }
-        for (q, &e) in self.forces.booked().iter().enumerate() {
-            self.forces.evaluate_entry(&at, e, &mut self.cache.booked0[q]);
-        }
+        let at = At::of_state(&self.state, &self.state.material, &self.cache.nb, &self.domain);
+        self.forces.evaluate_parts(&at, &mut self.cache.f0, &mut self.cache.booked0);
     }
 
     /// The factor of last step's impulses that warm-starts this step's: Δt / Δt_prev (a resting
