@@ -242,6 +242,9 @@ def test_the_api_shows_charges_and_notes_charges_nothing_acts_on(tmp_path):
     text = ONE.format(flow="").replace("density = 2500\n", "density = 2500\ncharge = 1e-9\n")
     p = run_cli("run", write(tmp_path, text, "n.toml"), "--out", tmp_path / "n")
     assert p.returncode == 0 and "charges have no effect" in p.stderr + p.stdout, p.stderr
+    # and fields with no charge to act on
+    notes = partflow.Scenario.from_toml(write(tmp_path, ONE.format(flow="") + "[coulomb]\ncutoff = 0.01\n", "m.toml")).notes
+    assert notes == ["[coulomb] has no effect: no particle, source or material has a charge"], notes
 
 
 def test_paraview_reads_the_flow_field(tmp_path):

@@ -187,8 +187,14 @@ class Scenario:
         charges that no field or ``[coulomb]`` acts on."""
         out = []
         d = self.data
-        if charged(d) and "coulomb" not in d and not any(d["forces"][k] != [0.0, 0.0, 0.0] for k in ("electric_field", "magnetic_field")):
+        fields = [k for k in ("electric_field", "magnetic_field") if d["forces"][k] != [0.0, 0.0, 0.0]]
+        if charged(d) and "coulomb" not in d and not fields:
             out.append("the particles' charges have no effect: no [coulomb] and no electric or magnetic field")
+        elif not charged(d):
+            for k in fields + (["coulomb"] if "coulomb" in d else []):
+                out.append(
+                    f"{'[coulomb]' if k == 'coulomb' else 'forces.' + k} has no effect: no particle, source or material has a charge"
+                )
         if self.data["integrator"]["rotation"]:
             return out
         for kind in ("particles", "sources"):

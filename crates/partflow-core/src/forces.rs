@@ -226,6 +226,40 @@ fn nearfield_row(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
     }
 }
 
+/// Adds to `f` the Coulomb force on particle `i` from its whole neighbour row, in row order
+/// and in chunks as [`nearfield_row`] does (branch-free: a pair beyond the cutoff, or an
+/// uncharged partner, adds 0). F_i = k q_i q_j (r_i − r_j)/d³, and d = r_j − r_i here.
+#[inline(always)]
+fn coulomb_row(cl: &Coulomb, i: usize, at: &At, f: &mut Vec3) {
+    let qi = at.charge[i];
+    if qi == 0.0 {
+        return;
+    }
+    let (ri, c2, kq) = (at.position[i], cl.cutoff * cl.cutoff, -cl.k() * qi);
+    let (mut d, mut s) = ([[0.0; 3]; ROW_CHUNK], [0.0; ROW_CHUNK]);
+    let mut q = [0.0; ROW_CHUNK];
+    for row in at.nb.of(i).chunks(ROW_CHUNK) {
+        let n = row.len();
+        for (k, &j) in row.iter().enumerate() {
+            d[k] = at.domain.delta(ri, at.position[j as usize]);
+            s[k] = d[k][0] * d[k][0] + d[k][1] * d[k][1] + d[k][2] * d[k][2];
+            q[k] = at.charge[j as usize];
+        }
+        for k in 0..n {
+            let x = s[k];
+            let inside = x < c2 && x > 0.0;
+            let y = if inside { x } else { 1.0 };
+            let v = kq * q[k] / (y * y.sqrt());
+            s[k] = if inside { v } else { 0.0 };
+        }
+        for k in 0..n {
+            f[0] += s[k] * d[k][0];
+            f[1] += s[k] * d[k][1];
+            f[2] += s[k] * d[k][2];
+        }
+    }
+}
+
 /// One smooth force.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Term {
@@ -372,28 +406,7 @@ impl Term {
                     *f = std::array::from_fn(|c| f[c] + q * (e[c] + vb[c]));
                 }
             }
-            Term::Coulomb(cl) => {
-                let qi = at.charge[i];
-                if qi == 0.0 {
-                    return;
-                }
-                let (ri, c2, k) = (at.position[i], cl.cutoff * cl.cutoff, cl.k());
-                for &j in at.nb.of(i) {
-                    let qj = at.charge[j as usize];
-                    if qj == 0.0 {
-                        continue;
-                    }
-                    let d = at.domain.delta(ri, at.position[j as usize]);
-                    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                    if d2 < c2 && d2 > 0.0 {
-                        // F_i = k q_i q_j (r_i − r_j)/d³ and d = r_j − r_i
-                        let s = -k * qi * qj / (d2 * d2.sqrt());
-                        f[0] += s * d[0];
-                        f[1] += s * d[1];
-                        f[2] += s * d[2];
-                    }
-                }
-            }
+            Term::Coulomb(cl) => coulomb_row(cl, i, at, f),
         }
     }
 
