@@ -219,3 +219,31 @@ def test_a_signal_before_the_run_loop_says_only_what_is_true(tmp_path, monkeypat
     err = capsys.readouterr().err
     assert code == (130 if signal_like is KeyboardInterrupt else 143), err
     assert "no checkpoint or final.csv yet" in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_full_disk_is_one_line_and_the_run_resumes_to_the_same_end(tmp_path):
+    """A file that can grow no further (a file size limit: the same OSError path as a full
+    disk) during trajectory.h5's writes: exit 2 with one line, no h5py noise and no crash
+    (HDF5 crashed at exit on a failed SWMR file: a segmentation fault), the last checkpoint
+    kept whole; with room again, `resume` ends where a straight run ends."""
+    import resource
+    import signal
+    import subprocess
+    import sys
+
+    def limit():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (250_000, 250_000))
+
+    args = ["run", "--out", str(tmp_path / "a"), "-q", "--set", "particles[0].count=300", "--set", "run.t_end=0.1"]
+    p = subprocess.run([sys.executable, "-m", "partflow", *args], capture_output=True, text=True, preexec_fn=limit, timeout=300)
+    assert p.returncode == 2, (p.returncode, p.stderr[-800:])
+    assert p.stderr.strip().splitlines() == [
+        f"error: --out {tmp_path / 'a'}: trajectory.h5: write failed (File too large) (outputs written so far are kept)"
+    ], p.stderr[-800:]
+    assert (tmp_path / "a" / "checkpoint.bin").exists() and not (tmp_path / "a" / "checkpoint.bin.tmp").exists()
+    r = run_cli("resume", tmp_path / "a", "-q")
+    assert r.returncode == 0, r.stderr
+    b = ["run", "--out", str(tmp_path / "b"), "-q", "--set", "particles[0].count=300", "--set", "run.t_end=0.1"]
+    assert run_cli(*b).returncode == 0
+    assert (tmp_path / "a" / "final.csv").read_bytes() == (tmp_path / "b" / "final.csv").read_bytes()

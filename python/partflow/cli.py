@@ -76,7 +76,15 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:  # (not the main thread: leave signals alone)
         old = None
     try:
-        return _main(argv)
+        code = _main(argv)
+        w = sys.modules.get("partflow.writers")
+        if w is not None and w.FAILED_H5 and argv is None:
+            # HDF5 crashes while exiting once a write to a file in SWMR mode has failed (a full
+            # disk; h5py 3, HDF5 1.14): every other file is closed, so leave without its exit
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(code)
+        return code
     except BrokenPipeError:  # output piped into `head` and the like
         sys.stdout = open(os.devnull, "w")
         return 0

@@ -169,7 +169,18 @@ def format_summary(s: dict) -> str:
 
 
 def write_summary(out: Path, s: dict) -> None:
-    (Path(out) / "summary.json").write_text(json.dumps(s, indent=2))
+    """summary.json, atomically: a disk that fills leaves the last one whole (or none), never
+    a truncated file."""
+    import os
+
+    path = Path(out) / "summary.json"
+    tmp = path.with_name("summary.json.tmp")
+    try:
+        tmp.write_text(json.dumps(s, indent=2))
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def reference() -> str:

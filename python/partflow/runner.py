@@ -33,14 +33,19 @@ def write_checkpoint(path: Path, header: dict, core) -> None:
     h = json.dumps(header).encode()
     prefix = CHECKPOINT_MAGIC + struct.pack("<I", len(h)) + h
     tmp = path.with_name(path.name + ".tmp")
-    if isinstance(core, (bytes, bytearray)):
-        with open(tmp, "wb") as fh:
-            fh.write(prefix)
-            fh.write(core)
-            fh.flush()
-            os.fsync(fh.fileno())
-    else:
-        core.write_checkpoint(tmp, prefix)
+    try:
+        if isinstance(core, (bytes, bytearray)):
+            with open(tmp, "wb") as fh:
+                fh.write(prefix)
+                fh.write(core)
+                fh.flush()
+                os.fsync(fh.fileno())
+        else:
+            core.write_checkpoint(tmp, prefix)
+    except OSError:
+        # (a full disk: the last good checkpoint stays, and no partial file beside it)
+        tmp.unlink(missing_ok=True)
+        raise
     os.replace(tmp, path)
 
 

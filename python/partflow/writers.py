@@ -27,6 +27,36 @@ FIELD_UNITS = {f["name"]: f["unit"] for f in FIELDS}
 _UDUNITS = {"J": "kg m2 s-2"}
 
 
+#: The HDF5 writers whose writes failed in this process, each with the error (and so the
+#: h5py objects of the failed write): kept alive, as freeing any of them makes h5py print
+#: HDF5's flush errors and HDF5 crash at exit (a file in SWMR mode; h5py 3, HDF5 1.14). The
+#: CLI then exits without the interpreter's clean-up.
+FAILED_H5: list = []
+
+
+def _h5_guarded(method):
+    """A write of :class:`H5MDWriter` that fails (a full disk, a file size limit) raises one
+    OSError naming the file and the reason instead of h5py's errors; the writer then refuses
+    every later write and is not closed (see :data:`FAILED_H5`)."""
+    import functools
+    import re
+
+    @functools.wraps(method)
+    def guarded(self, *args, **kwargs):
+        if self.failed:
+            raise OSError(0, f"{self.path.name}: an earlier write failed")
+        try:
+            return method(self, *args, **kwargs)
+        except (RuntimeError, OSError) as e:
+            m = re.search(r"error message = '([^']*)'", str(e))
+            why = m.group(1) if m else (str(e).splitlines()[0][:120] if str(e) else type(e).__name__)
+            self.failed = True
+            FAILED_H5.append((self, e))
+            raise OSError(getattr(e, "errno", 0) or 0, f"{self.path.name}: write failed ({why})") from None
+
+    return guarded
+
+
 class H5MDWriter:
     """``trajectory.h5`` in the H5MD 1.1 layout: ``/h5md`` metadata, ``particles/all/``
     the time-varying output fields (:data:`VARYING` the run holds: ``position``, ``velocity``
@@ -135,6 +165,9 @@ class H5MDWriter:
             h5_contacts_open(self.f, units)  # (a resumed file written without contacts)
         self.f.swmr_mode = True
 
+    failed = False
+
+    @_h5_guarded
     def contacts(self, step: int, time: float, c: dict, lines: dict) -> None:
         """One frame's contacts (:func:`h5_contacts_append`)."""
         h5_contacts_append(self.f, step, time, c, lines)
@@ -150,6 +183,7 @@ class H5MDWriter:
             ds[k] = v
             ds.flush()
 
+    @_h5_guarded
     def frame(self, step: int, time: float, fields: dict):
         """One frame of the particles' output fields (by name; ``id`` ``[k]``, ascending, are
         the rows the particles go in, default 0..k): rows of particles not poured yet, or
@@ -188,6 +222,7 @@ class H5MDWriter:
 
         return isinstance(self.f["particles/all/box/edges"], h5py.Group)
 
+    @_h5_guarded
     def record(self, step: int, r: dict):
         for name in h5md_observables(PHYSICS):
             if f"observables/{name}" not in self.f:
@@ -195,6 +230,7 @@ class H5MDWriter:
             self._append(f"observables/{name}", step, r["time"], float(r[name]))
         self.f.flush()
 
+    @_h5_guarded
     def truncate_after(self, t: float):
         groups = [
             *[self.f[f"particles/all/{n}"] for n in VARYING if f"particles/all/{n}" in self.f],
@@ -211,8 +247,9 @@ class H5MDWriter:
         self.f.flush()
 
     def close(self):
-        self._handles.clear()
-        self.f.close()
+        if not self.failed:
+            self._handles.clear()
+            self.f.close()
 
 
 def check_length(path: Path) -> None:
