@@ -206,13 +206,19 @@ def test_a_grid_flow_from_npz_or_vti_interpolates_as_the_analytic_field(tmp_path
         (("coulomb.cutoff", "-1.0"), "coulomb.cutoff"),
         (("forces.electric_field", '"strong"'), "forces.electric_field"),
         (("particles[0].charge", '"lots"'), "particles[0].charge"),
+        (("fluid.field", '{ type = "shear", rate = 1.0, axis = ["x"], gradient_axis = "z" }'), "fluid.field.axis: ['x'] is not"),
+        (("fluid.field", '{ type = ["shear"] }'), 'type = "shear", "vortex" or "grid"'),
+        (("fluid.field", '{ type = "grid", file = "complex.npz" }'), "the arrays must be real numbers"),
+        (("domain.periodic", "[false, false, true]"), "gradient_axis z needs that axis walled"),
     ],
 )
 def test_bad_fluids_and_charges_are_refused_in_one_line(tmp_path, change, message):
     np.savez(tmp_path / "small.npz", origin=[0.0] * 3, spacing=[0.01] * 3, velocity=np.zeros((3, 3, 3, 3)))
-    text = ONE.format(flow="") + "[coulomb]\ncutoff = 0.01\n"
-    sc = write(tmp_path, text)
+    np.savez(tmp_path / "complex.npz", origin=[0.0] * 3, spacing=[0.1] * 3, velocity=np.zeros((3, 3, 3, 3)) + 1j)
     key, value = change
+    shear = 'field = { type = "shear", rate = 1.0, axis = "x", gradient_axis = "z" }' if key == "domain.periodic" else ""
+    text = ONE.format(flow=shear) + "[coulomb]\ncutoff = 0.01\n"
+    sc = write(tmp_path, text)
     p = run_cli("run", sc, "--out", tmp_path / "o", "-q", "--set", f"{key}={value}", cwd=tmp_path)
     assert p.returncode == 2, (p.stdout, p.stderr)
     assert message in p.stderr and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
@@ -234,6 +240,9 @@ def test_the_api_shows_charges_and_notes_charges_nothing_acts_on(tmp_path):
     assert "charge" in sim.output_fields()
     u = sim.flow_at([[0.06, 0.05, 0.0]])
     assert np.allclose(u, [[0.0, 0.08, 0.0]])
+    # a vortex's axis of any length, normalised as the walls' are
+    tilted = sc.with_overrides(['fluid.field={ type = "vortex", center = [0.05, 0.05, 0.05], axis = [0, 0, 2], angular_velocity = 8.0 }'])
+    assert tilted.data["fluid"]["field"]["axis"] == [0.0, 0.0, 1.0]
     plain = partflow.Simulation(partflow.Scenario.default(["particles[0].count=10", "run.t_end=0.01"]))
     assert plain.physics == () and "charge" not in plain.output_fields()
     with pytest.raises(ValueError, match="no \\[fluid\\]"):

@@ -148,3 +148,12 @@ def test_spins_given_to_a_run_without_rotation_are_noted(tmp_path):
     assert "wx" not in (tmp_path / "o" / "final.csv").read_text().splitlines()[0]
     quiet = run_cli("run", sc, "--out", tmp_path / "q", "-q")
     assert quiet.returncode == 0 and quiet.stderr == "", quiet.stderr
+
+
+def test_a_resume_notes_no_spin_the_scenario_never_gave(tmp_path):
+    """The resolved scenario.toml a run writes holds every default, angular_velocity =
+    [0, 0, 0] among them: resuming it must not note that spin as given (it did)."""
+    p = run_cli("run", "--out", tmp_path / "o", "-q", "--set", "particles[0].count=50", "--set", "run.t_end=0.02")
+    assert p.returncode == 0, p.stderr
+    r = run_cli("resume", tmp_path / "o", "--t-end", 0.03)
+    assert r.returncode == 0 and "note:" not in r.stderr, r.stderr

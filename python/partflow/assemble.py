@@ -150,11 +150,16 @@ def flow_grid(path: str) -> dict:
                 missing = [k for k in ("origin", "spacing", "velocity") if k not in z]
                 if missing:
                     raise ScenarioError(f"{key}: {path}: no array {missing[0]!r} (needs origin, spacing, velocity)")
+                if any(np.iscomplexobj(z[k]) for k in ("origin", "spacing", "velocity")):
+                    raise ScenarioError(f"{key}: {path}: the arrays must be real numbers")
                 origin, spacing, v = (np.asarray(z[k], dtype=float) for k in ("origin", "spacing", "velocity"))
         else:
             try:
                 from vtkmodules.util.numpy_support import vtk_to_numpy
+                from vtkmodules.vtkCommonCore import vtkObject
                 from vtkmodules.vtkIOXML import vtkXMLImageDataReader
+
+                vtkObject.GlobalWarningDisplayOff()  # (a bad file is our one line, not VTK's dump)
             except ImportError:
                 raise ScenarioError(f"{key}: reading {p.name} needs the vtk package (pip install vtk), or give the grid as .npz") from None
             r = vtkXMLImageDataReader()

@@ -166,7 +166,12 @@ def _write_data(path: Path, frame, lo, hi, run_dir: Path) -> None:
 
     if frame is None:
         raise ExportError(f"export: {run_dir} holds no frame")
-    step, t, p, v, r, m, mat, ids, w, _ = frame
+    step, t, p, v, r, m, mat, ids, w, q = frame
+    if q is not None and np.any(np.asarray(q) != 0):
+        import sys
+
+        # (atom_style sphere has no charge; the dump's q column has them)
+        print(f"note: {path.name} holds no charges (atom_style sphere); lammps-dump writes them (q)", file=sys.stderr)
     d = 2.0 * np.asarray(r, dtype=float)
     density = np.asarray(m, dtype=float) / (np.pi / 6.0 * d**3)
     ntypes = int(mat.max()) + 1 if len(mat) else 1

@@ -97,12 +97,15 @@ def file_digests(sc) -> dict[str, str]:
     except ImportError:
         from hashlib import sha256
     out = {}
-    for k, w in enumerate(sc.data.get("walls", [])):
-        if isinstance(w.get("file"), str):
-            try:
-                out[f"walls[{k}].file"] = sha256(Path(w["file"]).read_bytes()).hexdigest()
-            except OSError:
-                out[f"walls[{k}].file"] = "unreadable"
+    files = {f"walls[{k}].file": w["file"] for k, w in enumerate(sc.data.get("walls", [])) if isinstance(w.get("file"), str)}
+    grid = (sc.data.get("fluid") or {}).get("field") or {}
+    if isinstance(grid.get("file"), str):
+        files["fluid.field.file"] = grid["file"]
+    for key, path in files.items():
+        try:
+            out[key] = sha256(Path(path).read_bytes()).hexdigest()
+        except OSError:
+            out[key] = "unreadable"
     return out
 
 

@@ -202,7 +202,8 @@ class Scenario:
                 if not isinstance(g, dict):
                     continue
                 for key in ("angular_velocity", "angular_velocities", "inertia_factor"):
-                    if key in g:
+                    # (a zero spin is the default a resolved scenario.toml writes out)
+                    if key in g and g[key] != [0.0, 0.0, 0.0]:
                         out.append(f"{kind}[{k}].{key} has no effect: [integrator] rotation is off (the spheres do not rotate)")
         return out
 
@@ -578,7 +579,7 @@ def _resolve(raw: dict) -> dict:
     for k in ("gravity", "electric_field", "magnetic_field"):
         out["forces"][k] = _vec3(out["forces"][k], f"forces.{k}")
     if "fluid" in out:
-        _fluid(out["fluid"])
+        _fluid(out["fluid"], dom)
     if "coulomb" in out:
         _coulomb(out["coulomb"], dom)
 
@@ -631,7 +632,7 @@ def _resolve(raw: dict) -> dict:
     return out
 
 
-def _fluid(f):
+def _fluid(f, dom):
     """``[fluid]`` checked in place (a grid's file is read when the run is assembled)."""
     for k in ("density", "viscosity", "buoyancy"):
         f[k] = schema.check("fluid", k, f[k])
@@ -644,7 +645,7 @@ def _fluid(f):
     if "field" not in f:
         return
     fl = f["field"]
-    if not isinstance(fl, dict) or fl.get("type") not in FLOW_KEYS:
+    if not isinstance(fl, dict) or not isinstance(fl.get("type"), str) or fl["type"] not in FLOW_KEYS:
         raise ScenarioError('fluid.field: expected a table with type = "shear", "vortex" or "grid"')
     t = fl["type"]
     for k in fl:
@@ -661,7 +662,7 @@ def _fluid(f):
         out["rate"] = _number(need("rate"), "fluid.field.rate")
         for k in ("axis", "gradient_axis"):
             a = need(k)
-            if a not in AXES:
+            if not isinstance(a, str) or a not in AXES:
                 raise ScenarioError(f'fluid.field.{k}: {a!r} is not "x", "y" or "z"')
             out[k] = a
         if out["axis"] == out["gradient_axis"]:
@@ -669,13 +670,24 @@ def _fluid(f):
         out["offset"] = _number(fl.get("offset", 0.0), "fluid.field.offset")
     elif t == "vortex":
         out["center"] = _vec3(need("center"), "fluid.field.center")
-        out["axis"] = _direction(fl.get("axis", [0.0, 0.0, 1.0]), "fluid.field.axis")
+        a = _direction(fl.get("axis", [0.0, 0.0, 1.0]), "fluid.field.axis")
+        out["axis"] = [x / math.sqrt(sum(y * y for y in a)) for x in a]  # (normalised for you, as the walls' axes)
         out["angular_velocity"] = _number(need("angular_velocity"), "fluid.field.angular_velocity")
     else:
         path = need("file")
         if not isinstance(path, str) or not path.endswith((".vti", ".npz")):
             raise ScenarioError(f"fluid.field.file: expected a .vti or .npz file name, got {path!r}")
         out["file"] = path
+    # a flow that changes along a periodic axis would jump at its faces (no Lees–Edwards images)
+    for a in range(3):
+        if not dom["periodic"][a]:
+            continue
+        if t == "shear" and AXES[out["gradient_axis"]] == a:
+            raise ScenarioError(
+                f"fluid.field: a shear along gradient_axis {'xyz'[a]} needs that axis walled, not periodic (no Lees–Edwards images)"
+            )
+        if t == "vortex" and math.hypot(*[out["axis"][b] for b in range(3) if b != a]) > 1e-12:
+            raise ScenarioError(f"fluid.field: a vortex whose axis is not along the periodic axis {'xyz'[a]} would jump at its faces")
     f["field"] = out
 
 

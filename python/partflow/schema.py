@@ -154,8 +154,10 @@ SECTIONS: dict[str, tuple[str, tuple[Key, ...]]] = {
                 "field",
                 OPTIONAL,
                 "table",
-                '{ type = "shear", rate, axis, gradient_axis, offset } (u = rate (r[gradient_axis] − offset) along axis), '
-                '{ type = "vortex", center, axis, angular_velocity } (solid-body rotation), or '
+                '{ type = "shear", rate, axis, gradient_axis, offset } (u = rate (r[gradient_axis] − offset) along axis, '
+                '"x", "y" or "z"; gradient_axis not periodic), '
+                '{ type = "vortex", center, axis, angular_velocity } (solid-body rotation; axis normalised for you, default z; '
+                "periodic only along it), or "
                 '{ type = "grid", file = "flow.vti" | "flow.npz" } (a velocity grid covering the box, trilinear; npz: '
                 "origin [3], spacing [3], velocity [nx, ny, nz, 3])",
             ),

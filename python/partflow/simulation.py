@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import time as _time
 from pathlib import Path
@@ -194,8 +195,10 @@ class Simulation:
             return 1.0 / rate
         lo, hi = np.asarray(d["domain"]["lower"]), np.asarray(d["domain"]["upper"])
         pts = lo + (hi - lo) * np.stack(np.meshgrid(*[np.linspace(0, 1, 9)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
-        vmax = float(np.linalg.norm(self.flow_at(pts), axis=1).max())
-        return float(np.linalg.norm(hi - lo)) / vmax if vmax > 0 else d["run"]["t_end"]
+        with np.errstate(all="ignore"):
+            vmax = float(np.linalg.norm(self.flow_at(pts), axis=1).max())
+            t = float(np.linalg.norm(hi - lo)) / vmax if vmax > 0 else d["run"]["t_end"]
+        return t if t > 0 and math.isfinite(t) else d["run"]["t_end"]
 
     def series_columns(self) -> tuple[str, ...]:
         """The series.csv columns of this run (:data:`SERIES_COLUMNS`, then those of its
@@ -368,13 +371,13 @@ class Simulation:
         nums = self.fluid_numbers()
         if nums is not None and self.n:
             re, tau = nums
-            s.setdefault("similitude", {}).update(
-                {
-                    "Stokes number St = tau_p / tau_flow": float(tau.mean()) / self.flow_time(),
-                    "particle Reynolds number Re_p, min": float(re.min()),
-                    "particle Reynolds number Re_p, max": float(re.max()),
-                }
-            )
+            numbers = {
+                "Stokes number St = tau_p / tau_flow": float(tau.mean()) / self.flow_time(),
+                "particle Reynolds number Re_p, min": float(re.min()),
+                "particle Reynolds number Re_p, max": float(re.max()),
+            }
+            # (a flow beyond the floats' range: no number, rather than inf in summary.json)
+            s.setdefault("similitude", {}).update({k: v for k, v in numbers.items() if math.isfinite(v)})
         return s
 
 

@@ -260,6 +260,18 @@ fn coulomb_row(cl: &Coulomb, i: usize, at: &At, f: &mut Vec3) {
     }
 }
 
+/// The free velocity of a charge q (mass m) under the φ-scheme's magnetic force taken
+/// implicitly: the x with x = y + x × b, b = φ Δt q B / m, where y holds everything else
+/// (its exact solution, the Cayley map: x = (y + y × b + (y·b) b) / (1 + |b|²)). With the
+/// trapezoidal rule a lone charge's speed is kept to round-off: the field does no work.
+#[inline(always)]
+pub fn magnetic_turn(y: Vec3, b: Vec3) -> Vec3 {
+    let yb = cross(y, b);
+    let (d, bb) = (y[0] * b[0] + y[1] * b[1] + y[2] * b[2], b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+    let s = 1.0 / (1.0 + bb);
+    std::array::from_fn(|c| (y[c] + yb[c] + d * b[c]) * s)
+}
+
 /// One smooth force.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Term {
@@ -364,6 +376,13 @@ impl Term {
     /// Adds the term's force on particle `i` to `f`, neighbours in row order.
     #[inline(always)]
     pub fn add(&self, i: usize, at: &At, f: &mut Vec3) {
+        self.add_opt(i, at, f, false)
+    }
+
+    /// [`add`](Self::add), leaving out the magnetic force q v × B when `no_b` (the general
+    /// pipeline takes it implicitly: [`magnetic_turn`]).
+    #[inline(always)]
+    fn add_opt(&self, i: usize, at: &At, f: &mut Vec3, no_b: bool) {
         match self {
             Term::Gravity(g) => {
                 let m = at.mass[i];
@@ -402,7 +421,7 @@ impl Term {
             Term::Field { e, b } => {
                 let q = at.charge[i];
                 if q != 0.0 {
-                    let vb = cross(at.velocity[i], *b);
+                    let vb = if no_b { [0.0; 3] } else { cross(at.velocity[i], *b) };
                     *f = std::array::from_fn(|c| f[c] + q * (e[c] + vb[c]));
                 }
             }
@@ -511,6 +530,12 @@ impl Forces {
         self.vary
     }
 
+    /// Whether some term changes with the velocities (drag, a magnetic field): the fixed
+    /// point then also converges on the free velocities.
+    pub fn velocity_dependent(&self) -> bool {
+        self.terms.iter().any(Term::depends_on_velocity)
+    }
+
     /// Whether the forces are m g alone (computed where they are used, no array).
     pub fn gravity_only(&self) -> bool {
         self.gravity_only
@@ -548,6 +573,24 @@ impl Forces {
     /// [`evaluate`](Self::evaluate), and `parts[q][i]` = the share of the terms that book into
     /// `booked()[q]` (one evaluation of each term: its increment goes to both).
     pub fn evaluate_parts(&self, at: &At, force: &mut [Vec3], parts: &mut [Vec<Vec3>]) {
+        self.evaluate_opt(at, force, parts, false)
+    }
+
+    /// [`evaluate_parts`](Self::evaluate_parts) without the magnetic force q v × B, which the
+    /// general pipeline solves for implicitly ([`magnetic_turn`]).
+    pub fn evaluate_parts_without_b(&self, at: &At, force: &mut [Vec3], parts: &mut [Vec<Vec3>]) {
+        self.evaluate_opt(at, force, parts, true)
+    }
+
+    /// The magnetic field B of the terms [T] (None without one).
+    pub fn magnetic_field(&self) -> Option<Vec3> {
+        self.terms.iter().find_map(|t| match t {
+            Term::Field { b, .. } if *b != [0.0; 3] => Some(*b),
+            _ => None,
+        })
+    }
+
+    fn evaluate_opt(&self, at: &At, force: &mut [Vec3], parts: &mut [Vec<Vec3>], no_b: bool) {
         // (each particle reads its row: a few ns per neighbour, split from ~8192 / (1 + row)
         // particles; the default scenario's 2,500 spheres ran serially before)
         let weight = if self.reach() > 0.0 { 1 + at.nb.list.len() / force.len().max(1) } else { 1 };
@@ -564,7 +607,7 @@ impl Forces {
                 }
                 Some((t, _)) => {
                     let mut f = [0.0; 3];
-                    t.add(i, at, &mut f);
+                    t.add_opt(i, at, &mut f, no_b);
                     f
                 }
                 None => [0.0; 3],
@@ -574,12 +617,12 @@ impl Forces {
                     Some(q) if split => {
                         // a per-particle term: its increment, added to the sum and its part
                         let mut d = [0.0; 3];
-                        t.add(i, at, &mut d);
+                        t.add_opt(i, at, &mut d, no_b);
                         f = [f[0] + d[0], f[1] + d[1], f[2] + d[2]];
                         let p = &mut ps[*q];
                         *p = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
                     }
-                    _ => t.add(i, at, &mut f),
+                    _ => t.add_opt(i, at, &mut f, no_b),
                 }
             }
             f

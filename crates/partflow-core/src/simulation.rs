@@ -469,7 +469,7 @@ impl Simulation {
 
     /// The pair terms' potential energies now [J]: near-field, Coulomb (a neighbour list of
     /// their reach is built for them).
-    fn pair_energies(&mut self) -> [f64; 2] {
+    pub(super) fn pair_energies(&mut self) -> [f64; 2] {
         let reach = self.forces.reach();
         if reach > 0.0 && !self.is_empty() {
             self.cache.cells.build(&self.state.position, &self.state.radius, &self.domain, reach, 0.0, &mut self.cache.nb_obs);
@@ -618,8 +618,16 @@ impl Simulation {
         for i in 0..add.len() {
             self.added_kinetic += add.rotational_energy(i);
         }
+        // the pair terms' energy the new particles bring (near-field, Coulomb)
+        let pairs = self.forces.reach() > 0.0;
+        let before: f64 = if pairs { self.pair_energies().iter().sum() } else { 0.0 };
         self.state.extend(&add);
         self.state_changed();
+        if pairs {
+            let brought = self.pair_energies().iter().sum::<f64>() - before;
+            self.added_potential += brought;
+            self.pair_potential0 += brought;
+        }
     }
 
     /// Replaces the positions `[n, 3]` [m] between steps (a caller steering the run): each

@@ -206,9 +206,9 @@ fn a_charge_circles_in_a_magnetic_field_at_constant_speed() {
         worst_speed = worst_speed.max((((u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt()) - v).abs() / v);
         worst_r = worst_r.max(((((r[0] - centre[0]).powi(2) + (r[1] - centre[1]).powi(2)).sqrt()) - radius).abs() / radius);
     }
-    // the trapezoidal rule keeps |v| (a rotation by the Cayley map) but for the fixed point's
+    // the trapezoidal rule keeps |v| (a rotation by the Cayley map, solved per particle) to
     // tolerance; the radius to the rule's (ω Δt)² / 12 = 8e-7
-    assert!(worst_speed < 1e-11, "speed drifts by {worst_speed:e}");
+    assert!(worst_speed < 1e-12, "speed drifts by {worst_speed:e}"); // (2000 steps of a few ulps)
     assert!(worst_r < 2e-6, "radius off by {worst_r:e}");
     // after one period it is back where it started, to the rule's phase error (ω Δt)² / 12 per
     // radian: 2π × 8e-7
@@ -393,4 +393,36 @@ fn a_fixed_step_beyond_the_drags_relaxation_time_is_refused() {
         p.integrator.dt = 0.5 * tau();
         assert!(Simulation::new(state(&[[0.5; 3]], &[[0.0; 3]], &[R], &[mass()]), open_box(1.0), p).is_ok());
     }
+}
+
+/// Charges poured in bring their Coulomb energy (booked in `added_energy`), and charges an
+/// outlet removes take theirs (in `discharged_energy`): the balance stays closed.
+#[test]
+fn poured_and_discharged_charges_keep_the_balance() {
+    let q = 2e-8;
+    let mut p = params(Scheme::Trapezoidal, 1.0);
+    p.integrator.tol = 1e-8;
+    (p.integrator.dt_max, p.integrator.dt) = (1e-6, 1e-6);
+    p.environment.coulomb = Some(Coulomb { cutoff: 0.09, permittivity: VACUUM_PERMITTIVITY });
+    let mut st = state(&[[0.5, 0.5, 0.5]], &[[0.0; 3]], &[R], &[mass()]);
+    st.charge = vec![q];
+    let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+    sim.set_walls(vec![], vec![Outlet { lower: [0.53, 0.0, 0.0], upper: [1.0, 1.0, 1.0] }]).unwrap();
+    let e0 = sim.record().total();
+    let mut add = state(&[[0.51, 0.5, 0.5]], &[[0.0; 3]], &[R], &[mass()]);
+    add.charge = vec![q];
+    sim.add_particles_of(&add, &[0]).unwrap();
+    let k = 1.0 / (4.0 * PI * VACUUM_PERMITTIVITY);
+    let pair = k * q * q * (1.0 / 0.01 - 1.0 / 0.09);
+    let r = sim.record();
+    assert!(rel_err(r.added_energy, pair) < 1e-12, "{} vs {pair}", r.added_energy);
+    // the pair flies apart; the outlet takes the second sphere while it still feels the first
+    let balance = |r: &partflow_core::columns::Record| r.total() + r.discharged_energy - r.added_energy - r.ledger.external() - e0;
+    while sim.record().discharged == 0 {
+        let t = sim.time + 1e-3;
+        sim.advance_to(t).unwrap();
+    }
+    let r = sim.record();
+    assert_eq!(sim.len(), 1);
+    assert!(balance(&r).abs() < 1e-4 * pair, "imbalance {} of {pair}", balance(&r));
 }

@@ -32,6 +32,9 @@ impl Simulation {
         }
         let t1 = Instant::now();
         let vary = self.forces.vary_within_step();
+        let velocity = self.forces.velocity_dependent();
+        // (the φ-scheme's magnetic force, solved for per particle; the explicit one has φ = 0)
+        let bfield = if explicit || phi == 0.0 { None } else { self.forces.magnetic_field() };
         self.forces_at_start();
         let t2 = Instant::now();
         self.build_contacts(dt, skin);
@@ -61,10 +64,18 @@ impl Simulation {
             }
             let ta = Instant::now();
             if k > 1 && vary {
-                // the forces at the last iterate (r^(K−1), v^(K−1))
+                // the forces at the last iterate (r^(K−1), v^(K−1)); the magnetic one apart
                 let st = &self.state;
                 let at = At::iterate(st, &self.cache.r_it, &self.cache.v_new, &st.material, &self.cache.nb, &self.domain);
-                self.forces.evaluate_parts(&at, &mut self.cache.fit, &mut self.cache.booked_it);
+                if bfield.is_some() {
+                    self.forces.evaluate_parts_without_b(&at, &mut self.cache.fit, &mut self.cache.booked_it);
+                } else {
+                    self.forces.evaluate_parts(&at, &mut self.cache.fit, &mut self.cache.booked_it);
+                }
+            } else if k == 1 && bfield.is_some() {
+                let st = &self.state;
+                let at = At::of_state(st, &st.material, &self.cache.nb, &self.domain);
+                self.forces.evaluate_parts_without_b(&at, &mut self.cache.fit, &mut self.cache.booked_it);
             } else if k == 1 {
                 self.cache.fit.copy_from_slice(&self.cache.f0);
                 for q in 0..self.forces.booked().len() {
@@ -76,6 +87,33 @@ impl Simulation {
             {
                 let (v, m, f0, fit) = (&self.state.velocity, &self.state.mass, &self.cache.f0, &self.cache.fit);
                 par::fill(&mut self.cache.sv.v_free, |i| integrate::v_free(v[i], m[i], fit[i], f0[i], dt, phi));
+            }
+            if let Some(b) = bfield {
+                // q v × B at the new velocity, implicitly: v_free = y + v_free × b with
+                // b = φ Δt q B / m, the last iterate's contact impulses P lagged (y gains
+                // P/m × b); its share joins the fields' booked force of this iterate
+                let (st, imp) = (&self.state, &self.cache.sv.imp);
+                par::update(&mut self.cache.sv.v_free, |i, vf| {
+                    let q = st.charge[i];
+                    if q != 0.0 {
+                        let s = phi * dt * q / st.mass[i];
+                        let bi = [s * b[0], s * b[1], s * b[2]];
+                        let pm = [imp[i][0] / st.mass[i], imp[i][1] / st.mass[i], imp[i][2] / st.mass[i]];
+                        let y = add(*vf, cross(pm, bi));
+                        *vf = crate::forces::magnetic_turn(y, bi);
+                    }
+                });
+                if let Some(qf) = self.forces.booked().iter().position(|&e| e == Entry::FieldWork) {
+                    let (vf, part) = (&self.cache.sv.v_free, &mut self.cache.booked_it[qf]);
+                    par::update(part, |i, p| {
+                        let q = st.charge[i];
+                        if q != 0.0 {
+                            let u = add(vf[i], [imp[i][0] / st.mass[i], imp[i][1] / st.mass[i], imp[i][2] / st.mass[i]]);
+                            let f = cross(u, b);
+                            *p = [p[0] + q * f[0], p[1] + q * f[1], p[2] + q * f[2]];
+                        }
+                    });
+                }
             }
             // inner projected-Jacobi sweeps: the contact impulses converge for this iterate's
             // smooth forces (their convergence rate does not improve with a smaller step)
@@ -116,7 +154,26 @@ impl Simulation {
             if k == 1 {
                 eps0 = eps;
             }
-            if explicit || eps <= ip.tol {
+            // a force that depends on v (drag, q v × B) converges on the free velocities too,
+            // relative to their size (the positions' measure misses a drag that decides a
+            // speed far below the step's moves, and a field's turn of v): K = 1 is no fixed
+            // point of it
+            let v_open = if velocity && !explicit {
+                if k == 1 {
+                    true
+                } else {
+                    let (vf, vp) = (&self.cache.sv.v_free, &self.cache.vf_prev);
+                    let d = par::sum(n, |i| norm(sub(vf[i], vp[i])));
+                    // (relative alone: a settling speed far below any absolute floor is what
+                    // the drag decides; d = 0 when nothing moves)
+                    let ev = if d > 0.0 { d / par::sum(n, |i| norm(vf[i])) } else { 0.0 };
+                    eps = eps.max(ev);
+                    false
+                }
+            } else {
+                false
+            };
+            if explicit || (eps <= ip.tol && !v_open) {
                 converged = true;
                 break;
             }

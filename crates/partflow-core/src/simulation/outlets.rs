@@ -64,13 +64,18 @@ impl Simulation {
     /// Removes the particles whose centre lies in an outlet (after an accepted step), booking
     /// their number, mass and energy.
     pub(super) fn discharge(&mut self) {
+        let outlets = std::mem::take(&mut self.outlets);
+        let inside = |r: Vec3| outlets.iter().any(|o| (0..3).all(|a| r[a] >= o.lower[a] && r[a] < o.upper[a]));
         let st = &self.state;
-        let inside = |r: Vec3| self.outlets.iter().any(|o| (0..3).all(|a| r[a] >= o.lower[a] && r[a] < o.upper[a]));
         if !(0..st.len()).any(|i| inside(st.position[i])) {
+            self.outlets = outlets;
             return;
         }
         let g = self.params.gravity;
         let n = st.len();
+        // the pair terms' energy the leaving particles take with them (near-field, Coulomb)
+        let pair_before: f64 = if self.forces.reach() > 0.0 { self.pair_energies().iter().sum() } else { 0.0 };
+        let st = &self.state;
         let mut map = vec![u32::MAX; n];
         let mut keep = vec![true; n];
         let mut kept = 0u32;
@@ -88,7 +93,13 @@ impl Simulation {
                 kept += 1;
             }
         }
+        self.outlets = outlets;
         self.state.compact(&keep);
+        if self.forces.reach() > 0.0 {
+            let gone = pair_before - self.pair_energies().iter().sum::<f64>();
+            self.discharged_energy += gone;
+            self.pair_potential0 -= gone;
+        }
         self.prev_contacts.retain(|c| map[c.i as usize] != u32::MAX && (c.is_wall() || map[c.j as usize] != u32::MAX));
         for c in &mut self.prev_contacts {
             c.i = map[c.i as usize];
