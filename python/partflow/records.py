@@ -176,10 +176,22 @@ def write_summary(out: Path, s: dict) -> None:
     a truncated file."""
     import os
 
+    import math
+
+    def finite(x):
+        # (JSON has no inf or NaN: a run that diverged reports them as null)
+        if isinstance(x, float) and not math.isfinite(x):
+            return None
+        if isinstance(x, dict):
+            return {k: finite(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [finite(v) for v in x]
+        return x
+
     path = Path(out) / "summary.json"
     tmp = path.with_name("summary.json.tmp")
     try:
-        tmp.write_text(json.dumps(s, indent=2))
+        tmp.write_text(json.dumps(finite(s), indent=2, allow_nan=False))
         os.replace(tmp, path)
     except OSError:
         tmp.unlink(missing_ok=True)

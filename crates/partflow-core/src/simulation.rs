@@ -320,9 +320,20 @@ impl Simulation {
         let base = forces.reach();
         for a in 0..3 {
             if domain.periodic[a] && n > 0 && len[a] < 2.0 * (base.max(2.0 * rmax) + 0.5 * rmin) {
+                let what = if base <= 2.0 * rmax {
+                    "the largest diameter"
+                } else if params.environment.coulomb.is_some_and(|c| c.cutoff == base) {
+                    "the [coulomb] cutoff"
+                } else {
+                    "the near-field cutoff"
+                };
                 return Err(Error::input(
                     format!("domain.upper[{a}]"),
-                    format!("periodic box length {} is below twice the interaction range {}", len[a], base.max(2.0 * rmax) + 0.5 * rmin),
+                    format!(
+                        "periodic box length {} is below twice the interaction range {} ({what} plus a quarter of the smallest diameter)",
+                        len[a],
+                        base.max(2.0 * rmax) + 0.5 * rmin
+                    ),
                 ));
             }
         }
