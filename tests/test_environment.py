@@ -282,3 +282,20 @@ def test_paraview_reads_the_flow_field(tmp_path):
     # nodes nearest the axis (24 nodes a side, 0.1/23 m apart) to Ω × the corner's
     assert abs(ux_lo + 0.2) < 1e-12 and abs(ux_hi - 0.2) < 1e-12
     assert abs(s_lo - 4.0 * 2**0.5 * (0.05 - 11 * 0.1 / 23)) < 1e-12 and abs(s_hi - 4.0 * 0.05 * 2**0.5) < 1e-12
+
+
+def test_a_drag_too_stiff_for_the_steps_says_so(tmp_path):
+    """A 10 nm sphere in air has a Stokes time of 1.2 ns, about dt_min: the run notes the steps
+    it needs, and the step that cannot go lower names the drag as the cause."""
+    text = (
+        ONE.format(flow="")
+        .replace("radius = 0.001", "radius = 1e-8")
+        .replace("density = 1000", "density = 1.2")
+        .replace("viscosity = 1e-3", "viscosity = 1.8e-5")
+    )
+    text = text.replace("density = 2500", "density = 1000").replace("[fluid]", "[forces]\ngravity = [0, 0, -9.81]\n[fluid]")
+    p = run_cli("run", write(tmp_path, text), "--out", tmp_path / "o")
+    assert p.returncode == 1, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert lines[0].startswith("note: the drag's Stokes time") and "1.23e-09 s" in lines[0], p.stderr
+    assert lines[-1].startswith("error: run: step fell below dt_min") and "Stokes time" in lines[-1], p.stderr

@@ -172,7 +172,7 @@ def _run(args, resume: bool = False) -> int:
     if lock is None:
         return _fail(f"--out {out}: {why}")
     if not args.quiet:
-        for note in sc.notes:
+        for note in sc.notes + sim.notes():
             print(f"note: {note}", file=sys.stderr)
         what = f"resuming at t = {sim.time:.6g}" if resume else f"{sim.n} particles"
         print(f"partflow: {what}, t_end = {sc['run']['t_end']:g}, output in {out}")

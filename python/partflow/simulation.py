@@ -183,6 +183,22 @@ class Simulation:
         relaxation time m / (6π μ_f R) [s]; None without ``[fluid]``."""
         return self._sim.fluid_numbers()
 
+    def notes(self) -> list[str]:
+        """What the particles as placed make of the scenario, one line each (the CLI prints
+        them before the run): a drag whose Stokes time the steps must resolve is far shorter
+        than the run."""
+        nums = self.fluid_numbers()
+        if nums is None or not self.n:
+            return []
+        tau = float(nums[1].min())
+        steps = (self.scenario["run"]["t_end"] - self.time) / tau
+        if steps > 1e6:
+            return [
+                f"the drag's Stokes time m/(6π μ R) of the quickest sphere is {tau:.3g} s: the steps must resolve it, "
+                f"about {steps:.2g} of them to t_end"
+            ]
+        return []
+
     def flow_time(self) -> float:
         """The flow's time scale [s]: 1/rate of a shear, 1/Ω of a vortex, else the box's
         diagonal over the largest flow speed in it (t_end in a still fluid)."""

@@ -944,7 +944,15 @@ impl Simulation {
                 return Err(Error::Diverged {
                     time: self.time,
                     step: self.steps,
-                    reason: format!("step fell below dt_min = {:e}", ip.dt_min),
+                    reason: match self.fluid_numbers().and_then(|(_, tau)| tau.into_iter().reduce(f64::min)) {
+                        // (a drag stiffer than the steps allowed: the fixed point needs Δt ≲ τ)
+                        Some(tau) if tau < 100.0 * ip.dt_min => format!(
+                            "step fell below dt_min = {:e}: the fluid's Stokes time m/(6π μ R) of the quickest sphere is {tau:.3e} s, \
+                             which the steps must resolve (lower integrator.dt_min, or take larger or denser spheres)",
+                            ip.dt_min
+                        ),
+                        _ => format!("step fell below dt_min = {:e}", ip.dt_min),
+                    },
                 });
             }
         }
