@@ -426,3 +426,46 @@ fn poured_and_discharged_charges_keep_the_balance() {
     assert_eq!(sim.len(), 1);
     assert!(balance(&r).abs() < 1e-4 * pair, "imbalance {} of {pair}", balance(&r));
 }
+
+/// A charged gas in a vortex with a magnetic field, large enough for every loop to split
+/// (10,000 spheres): 1, 2 and 3 threads give the same bits, ledger included.
+#[cfg(feature = "parallel")]
+#[test]
+fn a_charged_gas_in_a_fluid_runs_the_same_on_any_number_of_threads() {
+    use partflow_core::generate::{group_rng, place, sphere_mass, Group};
+    let dom = Domain::new([0.0; 3], [0.3, 0.3, 0.3], [false, false, true]).unwrap();
+    let g = Group {
+        count: 10_000,
+        lower: [0.0; 3],
+        upper: [0.3, 0.3, 0.3],
+        radius_min: 0.002,
+        radius_max: 0.003,
+        velocity: [0.0; 3],
+        velocity_spread: 0.2,
+        lattice: false,
+    };
+    let (position, radius, velocity) = place(&g, (&[], &[]), &dom, &mut group_rng(7, 0), "p").unwrap();
+    let mass: Vec<f64> = radius.iter().map(|&r| sphere_mass(2500.0, r)).collect();
+    let mut st = State::new(position, velocity, radius, mass);
+    st.charge = (0..10_000).map(|k| if k % 2 == 0 { 1e-9 } else { -1e-9 }).collect();
+    let mut p = params(Scheme::Trapezoidal, 0.7);
+    p.gravity = [0.0, 0.0, -9.81];
+    p.environment.fluid = Some(fluid(Flow::Vortex { center: [0.15, 0.15, 0.0], axis: [0.0, 0.0, 1.0], rate: 5.0 }, DragLaw::Zohdi, 1.2));
+    p.environment.magnetic_field = [0.0, 0.0, 0.5];
+    p.environment.coulomb = Some(Coulomb { cutoff: 0.012, permittivity: VACUUM_PERMITTIVITY });
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut sim = Simulation::new(st.clone(), dom, p.clone()).unwrap();
+            sim.advance_to(0.01).unwrap();
+            let r = sim.record();
+            (sim.state, r.ledger, sim.steps)
+        })
+    };
+    let one = run(1);
+    assert!(one.2 > 5 && one.1[Entry::DragWork] != 0.0);
+    for threads in [2, 3] {
+        let other = run(threads);
+        assert!(other.0 == one.0 && other.1 == one.1 && other.2 == one.2, "{threads} threads differ from 1");
+    }
+}
