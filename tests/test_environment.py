@@ -299,3 +299,15 @@ def test_a_drag_too_stiff_for_the_steps_says_so(tmp_path):
     lines = p.stderr.strip().splitlines()
     assert lines[0].startswith("note: the drag's Stokes time") and "1.23e-09 s" in lines[0], p.stderr
     assert lines[-1].startswith("error: run: step fell below dt_min") and "Stokes time" in lines[-1], p.stderr
+
+
+def test_a_resume_refuses_a_flow_grid_changed_since_the_checkpoint(tmp_path):
+    axes = [np.linspace(-0.025, 0.125, 7)] * 3
+    x, y, z = np.meshgrid(*axes, indexing="ij")
+    np.savez(tmp_path / "flow.npz", origin=[-0.025] * 3, spacing=[0.025] * 3, velocity=np.stack([0.1 + 0 * x, 0 * x, 0 * x], axis=-1))
+    sc = write(tmp_path, ONE.format(flow='field = { type = "grid", file = "flow.npz" }'))
+    assert run_cli("run", sc, "--out", tmp_path / "o", "-q").returncode == 0
+    np.savez(tmp_path / "flow.npz", origin=[-0.025] * 3, spacing=[0.025] * 3, velocity=np.stack([0 * x, 0.1 + 0 * x, 0 * x], axis=-1))
+    r = run_cli("resume", tmp_path / "o", "--t-end", 0.1)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "fluid.field.file" in r.stderr and "flow.npz) changed since the checkpoint" in r.stderr, r.stderr

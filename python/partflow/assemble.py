@@ -173,9 +173,14 @@ def flow_grid(path: str) -> dict:
                 arr = next((pd.GetArray(i) for i in range(pd.GetNumberOfArrays()) if pd.GetArray(i).GetNumberOfComponents() == 3), None)
             if arr is None or min(dims) < 1:
                 raise ScenarioError(f"{key}: {path}: not VTK image data with a 3-component point array")
-            # VTK orders points x fastest
+            # VTK orders points x fastest; the first point is at origin + extent start × spacing
             v = vtk_to_numpy(arr).astype(float).reshape(dims[2], dims[1], dims[0], 3).transpose(2, 1, 0, 3)
-            origin, spacing = np.asarray(img.GetOrigin(), dtype=float), np.asarray(img.GetSpacing(), dtype=float)
+            spacing = np.asarray(img.GetSpacing(), dtype=float)
+            origin = np.asarray(img.GetOrigin(), dtype=float) + spacing * np.asarray(img.GetExtent()[::2], dtype=float)
+            if hasattr(img, "GetDirectionMatrix"):
+                d = img.GetDirectionMatrix()
+                if any(d.GetElement(i, j) != float(i == j) for i in range(3) for j in range(3)):
+                    raise ScenarioError(f"{key}: {path}: a rotated image (Direction not the identity) is not supported")
     except ScenarioError:
         raise
     except Exception as e:  # a damaged file raises many kinds

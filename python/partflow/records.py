@@ -89,6 +89,15 @@ def digest(sc) -> str:
     return sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 
 
+def files_read(sc) -> dict[str, str]:
+    """The files scenario ``sc`` reads, by key: its walls' STL meshes, its flow grid."""
+    files = {f"walls[{k}].file": w["file"] for k, w in enumerate(sc.data.get("walls", [])) if isinstance(w.get("file"), str)}
+    grid = (sc.data.get("fluid") or {}).get("field") or {}
+    if isinstance(grid.get("file"), str):
+        files["fluid.field.file"] = grid["file"]
+    return files
+
+
 def file_digests(sc) -> dict[str, str]:
     """SHA-256 of every file scenario ``sc`` reads (its walls' STL meshes), by key: a resume
     compares them with the checkpoint's, so a mesh changed since is noticed."""
@@ -97,11 +106,7 @@ def file_digests(sc) -> dict[str, str]:
     except ImportError:
         from hashlib import sha256
     out = {}
-    files = {f"walls[{k}].file": w["file"] for k, w in enumerate(sc.data.get("walls", [])) if isinstance(w.get("file"), str)}
-    grid = (sc.data.get("fluid") or {}).get("field") or {}
-    if isinstance(grid.get("file"), str):
-        files["fluid.field.file"] = grid["file"]
-    for key, path in files.items():
+    for key, path in files_read(sc).items():
         try:
             out[key] = sha256(Path(path).read_bytes()).hexdigest()
         except OSError:

@@ -111,14 +111,13 @@ class Simulation:
         sc = Scenario.from_toml(run_dir / "scenario.toml")
         if header.get("scenario_digest") != digest(sc):
             raise ScenarioError(f"resume: {run_dir}/checkpoint.bin belongs to another scenario than {run_dir}/scenario.toml")
-        from .records import file_digests
+        from .records import file_digests, files_read
 
         # (a checkpoint of an earlier partflow holds no file digests: nothing to compare)
+        paths = files_read(sc)
         for key, h in file_digests(sc).items():
             if isinstance(header.get("files"), dict) and header["files"].get(key, h) != h:
-                raise ScenarioError(
-                    f"resume: {key} ({sc.data['walls'][int(key[6:].split(']')[0])]['file']}) changed since the checkpoint; restore it or start a new run"
-                )
+                raise ScenarioError(f"resume: {key} ({paths[key]}) changed since the checkpoint; restore it or start a new run")
         if t_end is not None:
             if not t_end > header["time"]:
                 raise ScenarioError(f"--t-end: {t_end} is not after the checkpoint time {header['time']:.6g}")

@@ -604,6 +604,7 @@ impl Simulation {
         add.id.clear();
         add.complete(self.next_id)?;
         check_materials(&add.material, add.len(), self.materials.len())?;
+        check_drag_step(&self.params, &add)?;
         if self.physics & CHARGE == 0 {
             if let Some(i) = add.charge.iter().position(|&q| q != 0.0) {
                 return Err(Error::input(format!("particles.charge[{i}]"), "a run without charges cannot take charged particles"));
@@ -664,6 +665,9 @@ impl Simulation {
             }
         }
         let wrapped: Vec<Vec3> = position.iter().map(|&r| self.domain.wrap(r)).collect();
+        // (the pair terms' energy changes with the places too: booked as brought in)
+        let pairs = self.forces.reach() > 0.0;
+        let pair_before: f64 = if pairs { self.pair_energies().iter().sum() } else { 0.0 };
         let old = std::mem::replace(&mut self.state.position, wrapped);
         if let Some((i, j)) = self.first_overlap() {
             self.state.position = old;
@@ -679,6 +683,11 @@ impl Simulation {
         self.prev_contacts.clear();
         self.active_contacts = 0;
         self.state_changed();
+        if pairs {
+            let brought = self.pair_energies().iter().sum::<f64>() - pair_before;
+            self.added_potential += brought;
+            self.pair_potential0 += brought;
+        }
         Ok(())
     }
 
@@ -1062,8 +1071,18 @@ impl Simulation {
 /// R) the Stokes relaxation time of the quickest sphere (a higher Re shortens it further).
 /// The adaptive step finds its own.
 fn check_drag_step(params: &Params, state: &State) -> Result<(), Error> {
-    let (Some(f), ip) = (&params.environment.fluid, &params.integrator) else { return Ok(()) };
+    let ip = &params.integrator;
     let explicit = ip.scheme == Scheme::Explicit;
+    let velocity = params.environment.fluid.is_some() || params.environment.magnetic_field != [0.0; 3];
+    if velocity && !explicit && ip.target_iterations < 2 {
+        // (K = 1 is no fixed point of a force that depends on v: the first iterate is checked
+        // by the second)
+        return Err(Error::input(
+            "integrator.target_iterations",
+            "a force that depends on the velocities (drag, a magnetic field) needs at least 2 iterations",
+        ));
+    }
+    let Some(f) = &params.environment.fluid else { return Ok(()) };
     if ip.adaptive && !explicit {
         return Ok(());
     }

@@ -469,3 +469,25 @@ fn a_charged_gas_in_a_fluid_runs_the_same_on_any_number_of_threads() {
         assert!(other.0 == one.0 && other.1 == one.1 && other.2 == one.2, "{threads} threads differ from 1");
     }
 }
+
+/// Moving charges by hand books their pair energy as brought in; a drag with
+/// `target_iterations = 1` is refused: its fixed point needs a second iterate.
+#[test]
+fn moved_charges_are_booked_and_a_velocity_force_needs_two_iterations() {
+    let q = 2e-8;
+    let mut p = params(Scheme::Trapezoidal, 1.0);
+    p.environment.coulomb = Some(Coulomb { cutoff: 0.09, permittivity: VACUUM_PERMITTIVITY });
+    let mut st = state(&[[0.5, 0.5, 0.5], [0.52, 0.5, 0.5]], &[[0.0; 3]; 2], &[R, R], &[mass(), mass()]);
+    st.charge = vec![q, q];
+    let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+    let e0 = sim.record().total();
+    sim.set_positions(vec![[0.5, 0.5, 0.5], [0.505, 0.5, 0.5]]).unwrap();
+    let r = sim.record();
+    assert!((r.total() - r.added_energy - e0).abs() < 1e-12 * r.electric_energy, "{} {} {e0}", r.total(), r.added_energy);
+
+    let mut p = params(Scheme::Trapezoidal, 1.0);
+    p.integrator.target_iterations = 1;
+    p.environment.fluid = Some(fluid(Flow::Uniform([0.01, 0.0, 0.0]), DragLaw::Stokes, 1000.0));
+    let e = Simulation::new(state(&[[0.5; 3]], &[[0.0; 3]], &[R], &[mass()]), open_box(1.0), p).err().unwrap().to_string();
+    assert!(e.contains("integrator.target_iterations") && e.contains("at least 2"), "{e}");
+}

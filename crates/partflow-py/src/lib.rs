@@ -357,10 +357,18 @@ fn setup(
 /// The optional fields (any exported field by name: `angular_velocity` `[n, 3]`,
 /// `inertia_factor`, `charge` `[n]`…) into `st`, as the declaration's widths say.
 fn optional_fields(st: &mut core::State, fields: Option<HashMap<String, PyReadonlyArrayDyn<f64>>>) -> PyResult<()> {
+    let n = st.len();
     for (name, a) in fields.unwrap_or_default() {
         let a = a.as_array();
         let flat: Vec<f64> = a.iter().copied().collect();
-        let width = core::State::spec(&name).map_or(1, |f| f.width);
+        // (the fields of a physics only: the others are the positional arguments, or assigned)
+        let Some(spec) = core::State::spec(&name).filter(|f| f.physics() != 0) else {
+            return Err(PyValueError::new_err(format!("{name}: not an optional field (those of rotation and charges)")));
+        };
+        let width = spec.width;
+        if flat.len() != n * width {
+            return Err(PyValueError::new_err(format!("{name}: {} numbers for {n} particles of {width} each", flat.len())));
+        }
         if (width == 3 && (a.ndim() != 2 || a.shape()[1] != 3)) || (width == 1 && a.ndim() != 1) {
             return Err(PyValueError::new_err(format!("{name}: expected shape [n{}]", if width == 3 { ", 3" } else { "" })));
         }

@@ -33,6 +33,7 @@ impl Simulation {
         let t1 = Instant::now();
         let vary = self.forces.vary_within_step();
         let velocity = self.forces.velocity_dependent();
+        let kmax = if explicit { 1 } else { ip.target_iterations };
         // (the φ-scheme's magnetic force, solved for per particle; the explicit one has φ = 0)
         let bfield = if explicit || phi == 0.0 { None } else { self.forces.magnetic_field() };
         self.forces_at_start();
@@ -44,7 +45,6 @@ impl Simulation {
         self.times.contacts += (t3 - t2).as_secs_f64();
 
         let floor = self.eps_floor();
-        let kmax = if explicit { 1 } else { ip.target_iterations };
         let mut eps = 0.0;
         let mut eps0 = 0.0;
         let mut converged = false;
@@ -166,7 +166,14 @@ impl Simulation {
                     let d = par::sum(n, |i| norm(sub(vf[i], vp[i])));
                     // (relative alone: a settling speed far below any absolute floor is what
                     // the drag decides; d = 0 when nothing moves)
-                    let ev = if d > 0.0 { d / par::sum(n, |i| norm(vf[i])) } else { 0.0 };
+                    let size = par::sum(n, |i| norm(vf[i]));
+                    let ev = if d > 0.0 && size > 0.0 {
+                        d / size
+                    } else if d > 0.0 {
+                        f64::INFINITY
+                    } else {
+                        0.0
+                    };
                     eps = eps.max(ev);
                     false
                 }
