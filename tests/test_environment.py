@@ -311,3 +311,15 @@ def test_a_resume_refuses_a_flow_grid_changed_since_the_checkpoint(tmp_path):
     r = run_cli("resume", tmp_path / "o", "--t-end", 0.1)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "fluid.field.file" in r.stderr and "flow.npz) changed since the checkpoint" in r.stderr, r.stderr
+
+
+def test_a_grid_flow_that_jumps_across_a_periodic_face_is_noted(tmp_path):
+    axes = [np.linspace(-0.025, 0.125, 7)] * 3
+    x, y, z = np.meshgrid(*axes, indexing="ij")
+    # u_y = 2 x: different at x = 0 and x = 0.1 (a jump of 0.2 m/s across a periodic x)
+    np.savez(tmp_path / "flow.npz", origin=[-0.025] * 3, spacing=[0.025] * 3, velocity=np.stack([0 * x, 2.0 * x, 0 * x], axis=-1))
+    text = ONE.format(flow='field = { type = "grid", file = "flow.npz" }')
+    periodic = text.replace("upper = [0.1, 0.1, 0.1]", "upper = [0.1, 0.1, 0.1]\nperiodic = [true, true, false]")
+    notes = partflow.Simulation(partflow.Scenario.from_toml(write(tmp_path, periodic))).notes()
+    assert len(notes) == 1 and "periodic faces along x by up to 0.2 m/s" in notes[0], notes
+    assert partflow.Simulation(partflow.Scenario.from_toml(write(tmp_path, text, "w.toml"))).notes() == []

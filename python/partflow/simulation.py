@@ -186,17 +186,37 @@ class Simulation:
         """What the particles as placed make of the scenario, one line each (the CLI prints
         them before the run): a drag whose Stokes time the steps must resolve is far shorter
         than the run."""
+        import numpy as np
+
         nums = self.fluid_numbers()
         if nums is None or not self.n:
             return []
+        out = []
         tau = float(nums[1].min())
         steps = (self.scenario["run"]["t_end"] - self.time) / tau
         if steps > 1e6:
-            return [
+            out.append(
                 f"the drag's Stokes time m/(6π μ R) of the quickest sphere is {tau:.3g} s: the steps must resolve it, "
                 f"about {steps:.2g} of them to t_end"
-            ]
-        return []
+            )
+        d = self.scenario.data
+        if (d["fluid"].get("field") or {}).get("type") == "grid":
+            # a grid flow across a periodic face: its two faces should carry the same flow
+            lo, hi = np.asarray(d["domain"]["lower"], dtype=float), np.asarray(d["domain"]["upper"], dtype=float)
+            g = np.stack(np.meshgrid(*[np.linspace(0, 1, 9)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+            for a in (a for a in range(3) if d["domain"]["periodic"][a]):
+                p0 = lo + (hi - lo) * g
+                p0[:, a] = lo[a]
+                p1 = p0.copy()
+                p1[:, a] = hi[a]
+                u0, u1 = self.flow_at(p0), self.flow_at(p1)
+                scale = max(float(np.abs(u0).max()), float(np.abs(u1).max()), 1e-300)
+                jump = float(np.abs(u1 - u0).max())
+                if jump > 1e-9 * scale:
+                    out.append(
+                        f"the flow grid differs across the periodic faces along {'xyz'[a]} by up to {jump:.3g} m/s: particles crossing them see it jump"
+                    )
+        return out
 
     def flow_time(self) -> float:
         """The flow's time scale [s]: 1/rate of a shear, 1/Ω of a vortex, else the box's
