@@ -323,3 +323,11 @@ def test_a_grid_flow_that_jumps_across_a_periodic_face_is_noted(tmp_path):
     notes = partflow.Simulation(partflow.Scenario.from_toml(write(tmp_path, periodic))).notes()
     assert len(notes) == 1 and "periodic faces along x by up to 0.2 m/s" in notes[0], notes
     assert partflow.Simulation(partflow.Scenario.from_toml(write(tmp_path, text, "w.toml"))).notes() == []
+
+
+def test_forces_out_of_all_proportion_are_named_when_the_step_gives_up(tmp_path):
+    text = ONE.format(flow="").replace("density = 2500\n", "density = 2500\ncharge = 1e-3\n")
+    for e, says in (("1e100", "an acceleration of 9.5"), ("1e300", "a force beyond the floats")):
+        p = run_cli("run", write(tmp_path, text), "--out", tmp_path / "o", "-q", "--set", f"forces.electric_field=[{e}, 0, 0]")
+        assert p.returncode == 1 and len(p.stderr.strip().splitlines()) == 1, p.stderr
+        assert f"the smooth forces give particle 0 {says}" in p.stderr, p.stderr

@@ -960,7 +960,26 @@ impl Simulation {
                              which the steps must resolve (lower integrator.dt_min, or take larger or denser spheres)",
                             ip.dt_min
                         ),
-                        _ => format!("step fell below dt_min = {:e}", ip.dt_min),
+                        _ => {
+                            // (what drove it, when the smooth forces are out of all proportion)
+                            let (f0, st) = (&self.cache.f0, &self.state);
+                            let worst = (0..f0.len().min(st.len()))
+                                .map(|i| (i, norm(f0[i]) / st.mass[i]))
+                                .fold(None, |b: Option<(usize, f64)>, x| if b.is_none_or(|b| !(x.1 <= b.1)) { Some(x) } else { b });
+                            match worst {
+                                Some((i, a)) if !(a < 1e12) => format!(
+                                    "step fell below dt_min = {:e}: the smooth forces give particle {i} {} \
+                                     (check the fields, charges and fluid for their units)",
+                                    ip.dt_min,
+                                    if a.is_finite() {
+                                        format!("an acceleration of {a:.3e} m/s²")
+                                    } else {
+                                        "a force beyond the floats".into()
+                                    }
+                                ),
+                                _ => format!("step fell below dt_min = {:e}", ip.dt_min),
+                            }
+                        }
                     },
                 });
             }
