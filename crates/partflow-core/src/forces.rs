@@ -12,6 +12,10 @@ use crate::neighbor::Neighbors;
 use crate::params::Environment;
 use crate::{cross, par, Vec3};
 
+/// The most ledger entries the terms book their work into ([`Forces::booked`]: the fluid's
+/// and the fields'); the schedules' per-step buffers are arrays of this size.
+pub const MAX_BOOKED: usize = 2;
+
 /// The vacuum permittivity ε₀ [F/m] (CODATA 2018).
 pub const VACUUM_PERMITTIVITY: f64 = 8.8541878128e-12;
 
@@ -510,6 +514,7 @@ impl Forces {
                 booked.push(e);
             }
         }
+        assert!(booked.len() <= MAX_BOOKED);
         let slots = terms.iter().map(|t| t.entry().and_then(|e| booked.iter().position(|&b| b == e))).collect();
         Forces { terms, vary, gravity_only, reach, booked, slots }
     }
@@ -597,7 +602,7 @@ impl Forces {
         let np = parts.len().min(self.booked.len());
         let parts = &mut parts[..np];
         let (slot, split) = (&self.slots, !parts.is_empty());
-        par::fill_with_parts::<Vec3, 2, _>(force, parts, weight, |i, ps| {
+        par::fill_with_parts::<Vec3, MAX_BOOKED, _>(force, parts, weight, |i, ps| {
             let mut it = self.terms.iter().zip(slot);
             // the first term's force as it is (not 0 + it: the sign of a zero is kept)
             let mut f = match it.next() {

@@ -182,7 +182,8 @@ where
 {
     assert!(parts.len() <= K && parts.iter().all(|p| p.len() == out.len()));
     let np = parts.len();
-    let ptrs: Vec<Shared<T>> = parts.iter_mut().map(|p| Shared(p.as_mut_ptr())).collect();
+    // (an array, not a Vec: the force pass runs every step and allocates nothing)
+    let ptrs: [Shared<T>; K] = std::array::from_fn(|q| Shared(parts.get_mut(q).map_or(std::ptr::null_mut(), |p| p.as_mut_ptr())));
     update_heavy(out, weight, |i, o| {
         let mut ps = [T::default(); K];
         *o = f(i, &mut ps);

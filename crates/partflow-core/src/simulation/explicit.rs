@@ -23,6 +23,7 @@
 //! candidates' 16 bytes each.
 use super::*;
 use crate::contact::WALL;
+use crate::forces::MAX_BOOKED;
 use crate::integrate::{moved, v_end};
 use crate::walls::BOX_FEATURES;
 
@@ -126,17 +127,13 @@ impl Scratch {
     }
 }
 
-/// Ledger entries whose work the state pass books at most (`Forces::booked`: the fluid's,
-/// the fields').
-const BOOKED: usize = 2;
-
 /// What one block of the state pass found.
 #[derive(Debug, Clone, Copy, Default)]
 struct BlockOut {
     gravity_work: f64,
     vmax2: f64,
     /// The work of each of `Forces::booked`'s entries' terms (impulse × mean velocity).
-    booked: [f64; BOOKED],
+    booked: [f64; MAX_BOOKED],
 }
 
 /// The general pipeline's v_free when the smooth force `f` does not change within the step
@@ -692,8 +689,9 @@ impl Simulation {
         let gravity = g != [0.0; 3];
         // the terms booked apart: their force is the same at every iterate (the general
         // pipeline's work with F_new = F_start)
-        let booked: Vec<&[Vec3]> = self.cache.booked0.iter().take(self.forces.booked().len()).map(|b| &b[..]).collect();
-        assert!(booked.len() <= BOOKED);
+        let nbk = self.forces.booked().len();
+        let b0 = &self.cache.booked0;
+        let booked: [&[Vec3]; MAX_BOOKED] = std::array::from_fn(|q| if q < nbk { &b0[q][..] } else { &[][..] });
         let update = |k: usize, rs: &mut [Vec3], vs: &mut [Vec3]| -> BlockOut {
             // (a copy in registers: through the reference the box was loaded anew for every
             // particle, as the writes through `rs` might alias it)
@@ -720,7 +718,7 @@ impl Simulation {
                 if gravity {
                     o.gravity_work += m[i] * dot(g, sub(ri, r));
                 }
-                for (q, b) in booked.iter().enumerate() {
+                for (q, b) in booked[..nbk].iter().enumerate() {
                     o.booked[q] += crate::integrate::work(b[i], b[i], dt, phi, v, vn);
                 }
                 // (NaN cannot reach here: contact particles were checked, the others stay finite)
