@@ -491,6 +491,22 @@ impl Simulation {
         }
     }
 
+    /// Σ of the pair terms' energies now [J]; None without pair terms (nothing to book).
+    pub(super) fn pair_energy(&mut self) -> Option<f64> {
+        (self.forces.reach() > 0.0).then(|| self.pair_energies().iter().sum())
+    }
+
+    /// How much the pair terms' energy changed since it was `before` ([`pair_energy`]) [J],
+    /// moved into the correction guard's reference (`pair_potential0`): a change the caller
+    /// books as brought in or carried out. None without pair terms.
+    ///
+    /// [`pair_energy`]: Self::pair_energy
+    pub(super) fn pair_change_since(&mut self, before: Option<f64>) -> Option<f64> {
+        let change = self.pair_energy()? - before?;
+        self.pair_potential0 += change;
+        Some(change)
+    }
+
     /// Current observables, potential energies and ledger. Builds a neighbour list for the
     /// near-field energy when there is a near-field.
     pub fn record(&mut self) -> Record {
@@ -631,14 +647,11 @@ impl Simulation {
             self.added_kinetic += add.rotational_energy(i);
         }
         // the pair terms' energy the new particles bring (near-field, Coulomb)
-        let pairs = self.forces.reach() > 0.0;
-        let before: f64 = if pairs { self.pair_energies().iter().sum() } else { 0.0 };
+        let before = self.pair_energy();
         self.state.extend(&add);
         self.state_changed();
-        if pairs {
-            let brought = self.pair_energies().iter().sum::<f64>() - before;
+        if let Some(brought) = self.pair_change_since(before) {
             self.added_potential += brought;
-            self.pair_potential0 += brought;
         }
     }
 
@@ -666,8 +679,7 @@ impl Simulation {
         }
         let wrapped: Vec<Vec3> = position.iter().map(|&r| self.domain.wrap(r)).collect();
         // (the pair terms' energy changes with the places too: booked as brought in)
-        let pairs = self.forces.reach() > 0.0;
-        let pair_before: f64 = if pairs { self.pair_energies().iter().sum() } else { 0.0 };
+        let pair_before = self.pair_energy();
         let old = std::mem::replace(&mut self.state.position, wrapped);
         if let Some((i, j)) = self.first_overlap() {
             self.state.position = old;
@@ -683,10 +695,8 @@ impl Simulation {
         self.prev_contacts.clear();
         self.active_contacts = 0;
         self.state_changed();
-        if pairs {
-            let brought = self.pair_energies().iter().sum::<f64>() - pair_before;
+        if let Some(brought) = self.pair_change_since(pair_before) {
             self.added_potential += brought;
-            self.pair_potential0 += brought;
         }
         Ok(())
     }
@@ -729,10 +739,11 @@ impl Simulation {
             .map(|&e| self.ledger[e].max(0.0))
             .sum();
         let mut sources = self.kinetic0 + self.added_kinetic.max(0.0) + external + released;
-        if corr > sources && self.forces.reach() > 0.0 {
+        if corr > sources {
             // (only then: what the pair terms released takes a neighbour pass)
-            let now: f64 = self.pair_energies().iter().sum();
-            sources += (self.pair_potential0 - now).max(0.0);
+            if let Some(now) = self.pair_energy() {
+                sources += (self.pair_potential0 - now).max(0.0);
+            }
         }
         if corr > sources.max(f64::MIN_POSITIVE) {
             return Err(Error::Diverged {

@@ -74,7 +74,7 @@ impl Simulation {
         let g = self.params.gravity;
         let n = st.len();
         // the pair terms' energy the leaving particles take with them (near-field, Coulomb)
-        let pair_before: f64 = if self.forces.reach() > 0.0 { self.pair_energies().iter().sum() } else { 0.0 };
+        let pair_before = self.pair_energy();
         let st = &self.state;
         let mut map = vec![u32::MAX; n];
         let mut keep = vec![true; n];
@@ -95,10 +95,8 @@ impl Simulation {
         }
         self.outlets = outlets;
         self.state.compact(&keep);
-        if self.forces.reach() > 0.0 {
-            let gone = pair_before - self.pair_energies().iter().sum::<f64>();
-            self.discharged_energy += gone;
-            self.pair_potential0 -= gone;
+        if let Some(change) = self.pair_change_since(pair_before) {
+            self.discharged_energy -= change;
         }
         self.prev_contacts.retain(|c| map[c.i as usize] != u32::MAX && (c.is_wall() || map[c.j as usize] != u32::MAX));
         for c in &mut self.prev_contacts {
