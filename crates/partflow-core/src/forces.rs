@@ -437,38 +437,39 @@ impl Term {
     /// along the path (gravity's is booked step by step): Σ_{i<j} V(d_ij) for the near-field.
     pub fn pair_energy(&self, at: &At) -> f64 {
         match self {
-            Term::Coulomb(cl) => par::sum(at.position.len(), |i| {
-                let mut e = 0.0;
-                let qi = at.charge[i];
-                for &j in at.nb.of(i) {
-                    let qj = at.charge[j as usize];
-                    if (j as usize) > i && qi != 0.0 && qj != 0.0 {
-                        let d = at.domain.delta(at.position[i], at.position[j as usize]);
-                        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                        if d2 < cl.cutoff * cl.cutoff && d2 > 0.0 {
-                            e += cl.potential(qi * qj, d2.sqrt());
-                        }
-                    }
-                }
-                e
+            Term::Coulomb(cl) => pair_sum(at, |i, j, d2| {
+                let (qi, qj) = (at.charge[i], at.charge[j]);
+                (qi != 0.0 && qj != 0.0 && d2 < cl.cutoff * cl.cutoff).then(|| cl.potential(qi * qj, d2.sqrt()))
             }),
-            Term::NearField(table) => par::sum(at.position.len(), |i| {
-                let mut e = 0.0;
-                for &j in at.nb.of(i) {
-                    if (j as usize) > i {
-                        let Some(nf) = table.of(at.material, i, j as usize) else { continue };
-                        let d = at.domain.delta(at.position[i], at.position[j as usize]);
-                        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                        if d2 < nf.cutoff * nf.cutoff && d2 > 0.0 {
-                            e += nf.potential(d2.sqrt());
-                        }
-                    }
-                }
-                e
+            Term::NearField(table) => pair_sum(at, |i, j, d2| {
+                let nf = table.of(at.material, i, j)?;
+                (d2 < nf.cutoff * nf.cutoff).then(|| nf.potential(d2.sqrt()))
             }),
             _ => 0.0,
         }
     }
+}
+
+/// Σ_{i<j} of `v(i, j, d²)` over the neighbour rows' pairs apart (d² > 0) where it is Some,
+/// summed per particle in row order and over particles as `par::sum` does: a pair term's
+/// energy, near-field and Coulomb alike.
+fn pair_sum(at: &At, v: impl Fn(usize, usize, f64) -> Option<f64> + Sync + Send) -> f64 {
+    par::sum(at.position.len(), |i| {
+        let mut e = 0.0;
+        for &j in at.nb.of(i) {
+            let j = j as usize;
+            if j > i {
+                let d = at.domain.delta(at.position[i], at.position[j]);
+                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                if d2 > 0.0 {
+                    if let Some(x) = v(i, j, d2) {
+                        e += x;
+                    }
+                }
+            }
+        }
+        e
+    })
 }
 
 /// The smooth forces of a run: gravity first, then the other terms, summed in that order.
