@@ -317,6 +317,14 @@ impl Simulation {
             laws: materials.pair.iter().chain(&materials.wall).map(ContactLaw::from).collect(),
         };
         let forces = Forces::new(params.gravity, PairNearField { nm, table: materials.nearfield.clone() }, &params.environment);
+        if forces.velocity_dependent() && params.integrator.scheme != Scheme::Explicit && params.integrator.target_iterations < 2 {
+            // (K = 1 is no fixed point of a force that depends on v: the first iterate is
+            // checked by the second)
+            return Err(Error::input(
+                "integrator.target_iterations",
+                "a force that depends on the velocities (drag, a magnetic field) needs at least 2 iterations",
+            ));
+        }
         let base = forces.reach();
         for a in 0..3 {
             if domain.periodic[a] && n > 0 && len[a] < 2.0 * (base.max(2.0 * rmax) + 0.5 * rmin) {
@@ -1103,15 +1111,6 @@ impl Simulation {
 fn check_drag_step(params: &Params, state: &State) -> Result<(), Error> {
     let ip = &params.integrator;
     let explicit = ip.scheme == Scheme::Explicit;
-    let velocity = params.environment.fluid.is_some() || params.environment.magnetic_field != [0.0; 3];
-    if velocity && !explicit && ip.target_iterations < 2 {
-        // (K = 1 is no fixed point of a force that depends on v: the first iterate is checked
-        // by the second)
-        return Err(Error::input(
-            "integrator.target_iterations",
-            "a force that depends on the velocities (drag, a magnetic field) needs at least 2 iterations",
-        ));
-    }
     let Some(f) = &params.environment.fluid else { return Ok(()) };
     if ip.adaptive && !explicit {
         return Ok(());
