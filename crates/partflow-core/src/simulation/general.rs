@@ -98,8 +98,7 @@ impl Simulation {
                     if q != 0.0 {
                         let s = phi * dt * q / st.mass[i];
                         let bi = [s * b[0], s * b[1], s * b[2]];
-                        let pm = [imp[i][0] / st.mass[i], imp[i][1] / st.mass[i], imp[i][2] / st.mass[i]];
-                        let y = add(*vf, cross(pm, bi));
+                        let y = add(*vf, cross(per_mass(imp[i], st.mass[i]), bi));
                         *vf = crate::forces::magnetic_turn(y, bi);
                     }
                 });
@@ -108,7 +107,7 @@ impl Simulation {
                     par::update(part, |i, p| {
                         let q = st.charge[i];
                         if q != 0.0 {
-                            let u = add(vf[i], [imp[i][0] / st.mass[i], imp[i][1] / st.mass[i], imp[i][2] / st.mass[i]]);
+                            let u = add(vf[i], per_mass(imp[i], st.mass[i]));
                             let f = cross(u, b);
                             *p = [p[0] + q * f[0], p[1] + q * f[1], p[2] + q * f[2]];
                         }
@@ -158,28 +157,22 @@ impl Simulation {
             // relative to their size (the positions' measure misses a drag that decides a
             // speed far below the step's moves, and a field's turn of v): K = 1 is no fixed
             // point of it
-            let v_open = if velocity && !explicit {
-                if k == 1 {
-                    true
+            let v_open = velocity && !explicit && k == 1;
+            if velocity && !explicit && k > 1 {
+                let (vf, vp) = (&self.cache.sv.v_free, &self.cache.vf_prev);
+                let d = par::sum(n, |i| norm(sub(vf[i], vp[i])));
+                // (relative alone: a settling speed far below any absolute floor is what the
+                // drag decides; d = 0 when nothing moves)
+                let size = par::sum(n, |i| norm(vf[i]));
+                let ev = if d > 0.0 && size > 0.0 {
+                    d / size
+                } else if d > 0.0 {
+                    f64::INFINITY
                 } else {
-                    let (vf, vp) = (&self.cache.sv.v_free, &self.cache.vf_prev);
-                    let d = par::sum(n, |i| norm(sub(vf[i], vp[i])));
-                    // (relative alone: a settling speed far below any absolute floor is what
-                    // the drag decides; d = 0 when nothing moves)
-                    let size = par::sum(n, |i| norm(vf[i]));
-                    let ev = if d > 0.0 && size > 0.0 {
-                        d / size
-                    } else if d > 0.0 {
-                        f64::INFINITY
-                    } else {
-                        0.0
-                    };
-                    eps = eps.max(ev);
-                    false
-                }
-            } else {
-                false
-            };
+                    0.0
+                };
+                eps = eps.max(ev);
+            }
             if explicit || (eps <= ip.tol && !v_open) {
                 converged = true;
                 break;
@@ -313,4 +306,10 @@ impl Simulation {
         self.cache.sv.index(n);
         self.cache.sv.load_spins(&self.state, |i| i);
     }
+}
+
+/// P/m, component by component (a division each, as the magnetic turn was written and tested).
+#[inline(always)]
+fn per_mass(p: Vec3, m: f64) -> Vec3 {
+    [p[0] / m, p[1] / m, p[2] / m]
 }
