@@ -202,10 +202,9 @@ class Simulation:
         d = self.scenario.data
         if (d["fluid"].get("field") or {}).get("type") == "grid":
             # a grid flow across a periodic face: its two faces should carry the same flow
-            lo, hi = np.asarray(d["domain"]["lower"], dtype=float), np.asarray(d["domain"]["upper"], dtype=float)
-            g = np.stack(np.meshgrid(*[np.linspace(0, 1, 9)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+            lo, hi, box = self._box_samples()
             for a in (a for a in range(3) if d["domain"]["periodic"][a]):
-                p0 = lo + (hi - lo) * g
+                p0 = box.copy()
                 p0[:, a] = lo[a]
                 p1 = p0.copy()
                 p1[:, a] = hi[a]
@@ -218,6 +217,16 @@ class Simulation:
                     )
         return out
 
+    def _box_samples(self, k: int = 9):
+        """(lower, upper, points ``[k³, 3]``): a k × k × k lattice over the box, corners
+        included [m], where the flow is sampled."""
+        import numpy as np
+
+        dom = self.scenario.data["domain"]
+        lo, hi = np.asarray(dom["lower"], dtype=float), np.asarray(dom["upper"], dtype=float)
+        g = np.stack(np.meshgrid(*[np.linspace(0, 1, k)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+        return lo, hi, lo + (hi - lo) * g
+
     def flow_time(self) -> float:
         """The flow's time scale [s]: 1/rate of a shear, 1/Ω of a vortex, else the box's
         diagonal over the largest flow speed in it (t_end in a still fluid)."""
@@ -228,8 +237,7 @@ class Simulation:
         rate = abs(field.get("rate", field.get("angular_velocity", 0.0)))
         if rate > 0:
             return 1.0 / rate
-        lo, hi = np.asarray(d["domain"]["lower"]), np.asarray(d["domain"]["upper"])
-        pts = lo + (hi - lo) * np.stack(np.meshgrid(*[np.linspace(0, 1, 9)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+        lo, hi, pts = self._box_samples()
         with np.errstate(all="ignore"):
             vmax = float(np.linalg.norm(self.flow_at(pts), axis=1).max())
             t = float(np.linalg.norm(hi - lo)) / vmax if vmax > 0 else d["run"]["t_end"]
