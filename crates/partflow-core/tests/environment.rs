@@ -242,16 +242,9 @@ fn crossed_fields_make_a_charge_drift_at_e_over_b() {
 fn two_like_charges_fly_apart_with_the_shifted_potential() {
     let (q, d0, rc) = (2e-8, 0.01, 0.05);
     let k = 1.0 / (4.0 * PI * VACUUM_PERMITTIVITY);
-    let mut p = params(Scheme::Trapezoidal, 1.0);
-    p.integrator.tol = 1e-8;
     // (the force jumps to zero at the cutoff: the step that crosses it errs by about
     // F(r_c) × its move / 2, 1.7e-4 of the energy at 1e-5 s steps, 1.1e-5 at 1e-6 s)
-    p.integrator.dt_max = 1e-6;
-    p.integrator.dt = 1e-6;
-    p.environment.coulomb = Some(Coulomb { cutoff: rc, permittivity: VACUUM_PERMITTIVITY });
-    let mut st = state(&[[0.45, 0.5, 0.5], [0.45 + d0, 0.5, 0.5]], &[[0.0; 3]; 2], &[R, R], &[mass(), mass()]);
-    st.charge = vec![q, q];
-    let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+    let mut sim = coulomb_run(&[[0.45, 0.5, 0.5], [0.45 + d0, 0.5, 0.5]], &[q, q], 1.0, 1e-6, rc);
     let r0 = sim.record();
     let want = k * q * q * (1.0 / d0 - 1.0 / rc);
     assert!(rel_err(r0.electric_energy, want) < 1e-12);
@@ -270,18 +263,25 @@ fn two_like_charges_fly_apart_with_the_shifted_potential() {
     assert!((r.obs.momentum[0]).abs() < 1e-12 * mass() * (want / mass()).sqrt());
 }
 
+/// Spheres at rest at `pos` with charges `q` in the unit box, restitution `e`, the Coulomb force
+/// within `cutoff`, trapezoidal steps up to `dt` to TOL 1e-8.
+fn coulomb_run(pos: &[[f64; 3]], q: &[f64], e: f64, dt: f64, cutoff: f64) -> Simulation {
+    let mut p = params(Scheme::Trapezoidal, e);
+    p.integrator.tol = 1e-8;
+    (p.integrator.dt_max, p.integrator.dt) = (dt, dt);
+    p.environment.coulomb = Some(Coulomb { cutoff, permittivity: VACUUM_PERMITTIVITY });
+    let n = pos.len();
+    let mut st = state(pos, &vec![[0.0; 3]; n], &vec![R; n], &vec![mass(); n]);
+    st.charge = q.to_vec();
+    Simulation::new(st, open_box(1.0), p).unwrap()
+}
+
 #[test]
 fn opposite_charges_collide_exactly_and_the_ledger_closes() {
     let q = 3e-8;
-    let mut p = params(Scheme::Trapezoidal, 0.6);
-    p.integrator.tol = 1e-8;
     // (the pair closes at ~26 m/s into a 1/d² attraction: the trapezoidal rule's error on the
     // last steps before contact, Δr³ F''/12, is 4e-6 J a step at 1e-5 s, 4e-12 J at 1e-7 s)
-    (p.integrator.dt_max, p.integrator.dt) = (1e-7, 1e-7);
-    p.environment.coulomb = Some(Coulomb { cutoff: 0.05, permittivity: VACUUM_PERMITTIVITY });
-    let mut st = state(&[[0.45, 0.5, 0.5], [0.47, 0.5, 0.5]], &[[0.0; 3]; 2], &[R, R], &[mass(), mass()]);
-    st.charge = vec![q, -q];
-    let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+    let mut sim = coulomb_run(&[[0.45, 0.5, 0.5], [0.47, 0.5, 0.5]], &[q, -q], 0.6, 1e-7, 0.05);
     let e0 = sim.record().total();
     sim.advance_to(4e-3).unwrap();
     let r = sim.record();
@@ -400,13 +400,7 @@ fn a_fixed_step_beyond_the_drags_relaxation_time_is_refused() {
 #[test]
 fn poured_and_discharged_charges_keep_the_balance() {
     let q = 2e-8;
-    let mut p = params(Scheme::Trapezoidal, 1.0);
-    p.integrator.tol = 1e-8;
-    (p.integrator.dt_max, p.integrator.dt) = (1e-6, 1e-6);
-    p.environment.coulomb = Some(Coulomb { cutoff: 0.09, permittivity: VACUUM_PERMITTIVITY });
-    let mut st = state(&[[0.5, 0.5, 0.5]], &[[0.0; 3]], &[R], &[mass()]);
-    st.charge = vec![q];
-    let mut sim = Simulation::new(st, open_box(1.0), p).unwrap();
+    let mut sim = coulomb_run(&[[0.5, 0.5, 0.5]], &[q], 1.0, 1e-6, 0.09);
     sim.set_walls(vec![], vec![Outlet { lower: [0.53, 0.0, 0.0], upper: [1.0, 1.0, 1.0] }]).unwrap();
     let e0 = sim.record().total();
     let mut add = state(&[[0.51, 0.5, 0.5]], &[[0.0; 3]], &[R], &[mass()]);
