@@ -319,3 +319,82 @@ def test_replicates_average_over_seeds(tmp_path, problem_dir):
     for bad in ("replicates = 0", "replicates = 1.5"):
         with pytest.raises(Exception, match="ga.replicates"):
             Problem.from_toml(write(problem_dir, text.replace("replicates = 3", bad), "problem-bad.toml"))
+
+
+# ten spheres in the STL box of examples/stl_box, a short run: an identification of a few
+# seconds whose base scenario reads a mesh
+MESH_BASE = """
+[run]
+t_end = 0.05
+record_every = 0.01
+seed = 1
+[domain]
+upper = [0.2, 0.2, 0.2]
+[forces]
+gravity = [0, 0, -9.81]
+[contact]
+restitution = 0.6
+[[walls]]
+type = "mesh"
+file = "box.stl"
+[[particles]]
+count = 10
+radius = 0.01
+density = 2500
+region = { lower = [0.04, 0.04, 0.04], upper = [0.16, 0.16, 0.16] }
+[output]
+formats = []
+"""
+
+MESH_PROBLEM = BOUNCE_PROBLEM + "[ga]\npopulation = 4\nparents = 2\nchildren = 2\ngenerations = 1\n"
+
+
+def test_resume_refuses_a_changed_scenario_or_mesh_and_changes_nothing(tmp_path, cli):
+    """`identify --resume` hashes the problem's base scenario and every file it reads (its
+    walls' STL meshes) into ga_state.json: editing either since the run started is refused in
+    one line naming it (exit 2), and leaves the output directory as it was; a ga_state.json of
+    an earlier partflow (one digest, no inputs) or a damaged one is refused in one line too."""
+    stl = (Path(__file__).parents[1] / "examples" / "stl_box" / "box.stl").read_bytes()
+    (tmp_path / "box.stl").write_bytes(stl)
+    write(tmp_path, MESH_BASE, "base.toml")
+    r = cli("run", tmp_path / "base.toml", "--set", "contact.restitution=0.4", "--out", tmp_path / "target", "-q")
+    assert r.returncode == 0, r.stderr
+    problem = write(tmp_path, MESH_PROBLEM, "problem.toml")
+    fit = tmp_path / "fit"
+    r = cli("identify", problem, "--out", fit, "--workers", "1", "-q")
+    assert r.returncode == 0, r.stderr
+    state = json.loads((fit / "ga_state.json").read_text())
+    assert set(state["inputs"]) == {"problem", "scenario", "scenario walls[0].file", "target.series"}
+
+    def files():
+        return {p.name: p.read_bytes() for p in fit.iterdir() if p.name != ".partflow.lock"}
+
+    before = files()
+
+    def refused(*expected):
+        r = cli("identify", problem, "--out", fit, "--resume", "-q")
+        assert r.returncode == 2 and r.stderr.startswith("error: --resume: ") and r.stderr.count("\n") == 1, r.stderr
+        assert all(e in r.stderr for e in expected) and "Traceback" not in r.stderr, r.stderr
+        assert files() == before
+        return r.stderr
+
+    write(tmp_path, MESH_BASE.replace("restitution = 0.6", "restitution = 0.7"), "base.toml")
+    refused("the scenario /", "base.toml changed since")
+    write(tmp_path, MESH_BASE, "base.toml")
+    (tmp_path / "box.stl").write_bytes(stl.replace(b"0.180000007", b"0.170000007", 1))
+    err = refused("the scenario's walls[0].file /", "box.stl changed since")
+    assert "base.toml" not in err
+    (tmp_path / "box.stl").write_bytes(stl)
+    # an earlier partflow's state: one digest over the problem text and the series
+    old = dict(state, digest="0" * 64)
+    del old["inputs"]
+    (fit / "ga_state.json").write_text(json.dumps(old))
+    before = files()
+    refused("the problem, its scenario or a file they read changed since")
+    for damaged in ("{", "[]", json.dumps(dict(state, generation="x"))):
+        (fit / "ga_state.json").write_text(damaged)
+        before = files()
+        refused("ga_state.json is damaged")
+    (fit / "ga_state.json").write_text(json.dumps(state))
+    r = cli("identify", problem, "--out", fit, "--resume", "-q")  # all restored: it resumes (a finished run: no new generation)
+    assert r.returncode == 0, r.stderr

@@ -46,7 +46,9 @@ class Problem:
     ``partflow run --set`` applies overrides, see :func:`design_scenario`); ``target_time`` ``[m]`` and
     ``target`` ``{quantity: [m]}`` the measured series; ``weights`` per quantity;
     ``keys``, ``lower``, ``upper`` ``[d]`` the design variables and their bounds; ``ga`` the
-    settings (S, P, K, G, tolerance, seed). ``digest`` identifies the problem for ``--resume``.
+    settings (S, P, K, G, tolerance, seed). ``digest`` identifies the problem for ``--resume``:
+    the problem file, its base scenario, the files that scenario reads and the target series,
+    each hashed in ``inputs`` (see :func:`_input_digests`).
     """
 
     scenario: dict
@@ -58,6 +60,7 @@ class Problem:
     upper: np.ndarray
     ga: dict = field(default_factory=lambda: dict(GA_DEFAULTS))
     digest: str = ""
+    inputs: dict = field(default_factory=dict)
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "Problem":
@@ -82,9 +85,13 @@ class Problem:
             raise ProblemError(f"scenario: expected a file name, got {raw['scenario']!r}")
         sc_path = base / raw["scenario"]
         try:
-            scenario = Scenario.from_toml(sc_path).given
+            base_sc = Scenario.from_toml(sc_path)
+            sc_bytes = sc_path.read_bytes()
         except ScenarioError as e:
             raise ProblemError(f"scenario ({sc_path.name}): {e}") from None
+        except OSError as e:
+            raise ProblemError(f"scenario ({sc_path.name}): cannot read it ({e.strerror})") from None
+        scenario = base_sc.given
         tgt = raw.get("target")
         if not isinstance(tgt, dict) or "series" not in tgt:
             raise ProblemError("target.series: missing (required)")
@@ -158,11 +165,36 @@ class Problem:
         for k in ("population", "generations", "replicates"):
             if ga[k] > 10**6:
                 raise ProblemError(f"ga.{k}: {ga[k]} is beyond 10^6 (each is a whole simulation)")
-        digest = hashlib.sha256(
-            (digest_text or json.dumps(raw, sort_keys=True, default=str).encode())
-            + json.dumps([t.tolist(), {k: v.tolist() for k, v in target.items()}]).encode()
-        ).hexdigest()
-        return cls(scenario, t, target, weights, keys, np.array(lo), np.array(hi), ga, digest)
+        inputs = _input_digests(
+            digest_text or json.dumps(raw, sort_keys=True, default=str).encode(),
+            sc_path,
+            sc_bytes,
+            base_sc,
+            json.dumps([t.tolist(), {k: v.tolist() for k, v in target.items()}]).encode(),
+        )
+        digest = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode()).hexdigest()
+        return cls(scenario, t, target, weights, keys, np.array(lo), np.array(hi), ga, digest, inputs)
+
+
+def _input_digests(problem_text: bytes, sc_path: Path, sc_bytes: bytes, sc: Scenario, series: bytes) -> dict[str, dict]:
+    """What an identification reads, each as ``{"path", "sha256"}`` by what it is: the problem
+    file, its base scenario's file, every file that scenario reads (its walls' meshes, its flow
+    grid; hashed as ``partflow resume`` hashes them, :func:`partflow.records.file_digests`) and
+    the target series' values. ``--resume`` compares them with ga_state.json's."""
+    from .records import file_digests, files_read
+
+    def sha(b: bytes) -> str:
+        return hashlib.sha256(b).hexdigest()
+
+    out = {
+        "problem": {"path": "the problem file", "sha256": sha(problem_text)},
+        "scenario": {"path": str(sc_path), "sha256": sha(sc_bytes)},
+        "target.series": {"path": "the target series", "sha256": sha(series)},
+    }
+    paths = files_read(sc)
+    for key, h in file_digests(sc).items():
+        out[f"scenario {key}"] = {"path": paths[key], "sha256": h}
+    return out
 
 
 def _copy(d):
@@ -355,19 +387,24 @@ def identify(
     if resume:
         if not state_path.exists():
             raise ProblemError(f"--resume: {out} holds no identification to resume")
-        st = json.loads(state_path.read_text())
+        st = _read_state(state_path)
         if st["digest"] != problem.digest:
-            raise ProblemError(f"--resume: {out} holds a different problem")
+            raise ProblemError(_changed(st, problem, out))
         rng = np.random.default_rng()
-        rng.bit_generator.state = st["rng"]
+        try:
+            rng.bit_generator.state = st["rng"]
+        except (ValueError, TypeError, KeyError):
+            raise ProblemError(f"--resume: {state_path} is damaged (its random state); start afresh without --resume") from None
         pop = [np.array(x) for x in st["population"]]
         costs = list(st["costs"])
         history = list(st["history"])
         gen0 = st["generation"] + 1
         done = st.get("done", False)
         # drop rows written after the saved generation (an interruption mid-generation)
-        for name in ("generations.csv", "population.csv"):
-            _truncate_after(out / name, st["generation"])
+        # (both read before either is written: a damaged one changes nothing)
+        keep = {name: _rows_upto(out / name, st["generation"]) for name in ("generations.csv", "population.csv")}
+        for name, rows in keep.items():
+            _write_rows(out / name, rows)
     else:
         for name in ("generations.csv", "population.csv", "errors.log"):
             (out / name).unlink(missing_ok=True)
@@ -424,6 +461,7 @@ def identify(
                 state_path,
                 {
                     "digest": problem.digest,
+                    "inputs": problem.inputs,
                     "generation": gen,
                     "population": [x.tolist() for x in pop],
                     "costs": costs,
@@ -443,13 +481,60 @@ def identify(
     return Result(best, costs[0], history, len(history))
 
 
-def _truncate_after(path: Path, generation: int):
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    keep = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= generation]
+def _read_state(path: Path) -> dict:
+    """ga_state.json, checked enough to resume from; a damaged one is a :class:`ProblemError`."""
+    try:
+        st = json.loads(path.read_bytes())
+    except OSError as e:
+        raise ProblemError(f"--resume: cannot read {path} ({e.strerror})") from None
+    except ValueError:
+        raise ProblemError(f"--resume: {path} is damaged (not JSON); start afresh without --resume") from None
+    kinds = {"digest": str, "generation": int, "population": list, "costs": list, "history": list, "rng": dict}
+    if not isinstance(st, dict) or any(not isinstance(st.get(k), t) or isinstance(st.get(k), bool) for k, t in kinds.items()):
+        raise ProblemError(f"--resume: {path} is damaged (not a partflow GA state); start afresh without --resume")
+    return st
+
+
+def _changed(st: dict, problem: Problem, out: Path) -> str:
+    """The one line refusing a resume whose inputs changed: which ones, when ga_state.json
+    names them (an earlier partflow kept one digest of them all)."""
+    then = st.get("inputs")
+    if isinstance(then, dict) and then:
+        now = problem.inputs
+        label = {"problem": "the problem file", "target.series": "the target series", "scenario": "the scenario {}"}
+        what = [
+            label.get(k, "the scenario's " + k.removeprefix("scenario ") + " {}").format(now[k]["path"])
+            for k in now
+            if not isinstance(then.get(k), dict) or then[k].get("sha256") != now[k]["sha256"]
+        ]
+        what += ["the scenario's " + k.removeprefix("scenario ") for k in then if k not in now]
+        if what:
+            return (
+                f"--resume: {' and '.join(what)} changed since the identification in {out} started; "
+                f"restore {'it' if len(what) == 1 else 'them'} or start afresh without --resume"
+            )
+    return (
+        f"--resume: the problem, its scenario or a file they read changed since the identification in {out} started "
+        "(or it holds another problem); restore them or start afresh without --resume"
+    )
+
+
+def _rows_upto(path: Path, generation: int) -> list:
+    """The rows of ``path`` (header first) up to ``generation``."""
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(fh))
+        return [rows[0]] + [r for r in rows[1:] if int(r[0]) <= generation]
+    except OSError as e:
+        raise ProblemError(f"--resume: cannot read {path} ({e.strerror}); start afresh without --resume") from None
+    except (ValueError, IndexError, csv.Error):
+        raise ProblemError(f"--resume: {path} is damaged; start afresh without --resume") from None
+
+
+def _write_rows(path: Path, rows: list):
     tmp = path.with_suffix(".tmp")
     with open(tmp, "w", newline="") as fh:
-        csv.writer(fh).writerows(keep)
+        csv.writer(fh).writerows(rows)
     os.replace(tmp, path)
 
 
