@@ -176,10 +176,19 @@ impl Fluid {
     /// The drag on a sphere of radius `r` [m] at `pos` moving at `v` [N].
     #[inline]
     pub fn drag(&self, r: f64, pos: Vec3, v: Vec3) -> Vec3 {
-        let u = self.flow.at(pos);
+        self.drag_at(r, self.flow.at(pos), v)
+    }
+
+    /// The drag on a sphere of radius `r` [m] moving at `v` where the flow is `u` [N].
+    #[inline(always)]
+    pub fn drag_at(&self, r: f64, u: Vec3, v: Vec3) -> Vec3 {
         let w = [u[0] - v[0], u[1] - v[1], u[2] - v[2]];
-        let speed = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
-        let c = 6.0 * std::f64::consts::PI * self.viscosity * r * self.drag.stokes_factor(self.reynolds(r, speed));
+        let factor = match self.drag {
+            // (no Reynolds number needed)
+            DragLaw::Stokes => 1.0,
+            law => law.stokes_factor(self.reynolds(r, (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt())),
+        };
+        let c = 6.0 * std::f64::consts::PI * self.viscosity * r * factor;
         [c * w[0], c * w[1], c * w[2]]
     }
 

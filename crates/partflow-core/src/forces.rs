@@ -6,7 +6,7 @@
 //! propulsion) is one more variant of [`Term`], with its `add` and its two flags.
 use crate::domain::Domain;
 use crate::error::Error;
-use crate::fluid::Fluid;
+use crate::fluid::{Flow, Fluid};
 use crate::ledger::Entry;
 use crate::neighbor::Neighbors;
 use crate::params::Environment;
@@ -194,6 +194,9 @@ impl PairNearField {
 /// Pairs of a row taken at a time by [`nearfield_row`].
 const ROW_CHUNK: usize = 32;
 
+/// Particles per block of the force pass (its sums, 64 × 24 bytes, stay in the L1 cache).
+const FORCE_BLOCK: usize = 64;
+
 /// Adds to `f` the near-field force of one law on particle `i` from its whole neighbour row,
 /// in row order. The row goes in chunks: separations first, then f(d)/d of the whole chunk
 /// with no branch (pairs beyond the cutoff get 0), which the compiler turns into paired
@@ -378,58 +381,87 @@ impl Term {
     }
 
     /// Adds the term's force on particle `i` to `f`, neighbours in row order.
-    #[inline(always)]
     pub fn add(&self, i: usize, at: &At, f: &mut Vec3) {
-        self.add_opt(i, at, f, false)
+        self.add_block(i..i + 1, at, std::slice::from_mut(f), None, false)
     }
 
-    /// [`add`](Self::add), leaving out the magnetic force q v × B when `no_b` (the general
-    /// pipeline takes it implicitly: [`magnetic_turn`]).
-    #[inline(always)]
-    fn add_opt(&self, i: usize, at: &At, f: &mut Vec3, no_b: bool) {
-        match self {
-            Term::Gravity(g) => {
-                let m = at.mass[i];
-                *f = [f[0] + m * g[0], f[1] + m * g[1], f[2] + m * g[2]];
-            }
-            Term::NearField(table) => {
-                // (one material: the law is looked up once per row, not per pair)
-                match (table.nm, table.table.first()) {
-                    (1, Some(Some(nf))) => nearfield_row(nf, i, at, f),
-                    (1, _) => {}
-                    _ => {
-                        let ri = at.position[i];
-                        for &j in at.nb.of(i) {
-                            if let Some(nf) = table.of(at.material, i, j as usize) {
-                                let d = at.domain.delta(ri, at.position[j as usize]);
-                                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                                if d2 < nf.cutoff * nf.cutoff && d2 > 0.0 {
-                                    let s = nf.force_over_d(d2);
-                                    f[0] += s * d[0];
-                                    f[1] += s * d[1];
-                                    f[2] += s * d[2];
-                                }
-                            }
-                        }
+    /// Adds the term's force on particles `range` to `f` (`f[t]` for particle
+    /// `range.start + t`), and to `part` where given (the increment alone, for the term's
+    /// ledger entry); leaves out the magnetic force q v × B when `no_b` (the general pipeline
+    /// takes it implicitly: [`magnetic_turn`]). One loop per term over a block of particles:
+    /// the variant is decided once, and each particle's sum is the same, bit for bit, as the
+    /// particle-by-particle one.
+    #[inline]
+    fn add_block(&self, range: std::ops::Range<usize>, at: &At, f: &mut [Vec3], part: Option<&mut [Vec3]>, no_b: bool) {
+        // the kernel `k(i, f)` adds the force on particle i to f
+        #[inline(always)]
+        fn each(range: std::ops::Range<usize>, f: &mut [Vec3], part: Option<&mut [Vec3]>, k: impl Fn(usize, &mut Vec3)) {
+            let f = &mut f[..range.len()];
+            match part {
+                Some(p) => {
+                    let p = &mut p[..range.len()];
+                    for ((i, f), p) in range.zip(f.iter_mut()).zip(p.iter_mut()) {
+                        let mut d = [0.0; 3];
+                        k(i, &mut d);
+                        *f = [f[0] + d[0], f[1] + d[1], f[2] + d[2]];
+                        *p = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
+                    }
+                }
+                None => {
+                    for (i, f) in range.zip(f.iter_mut()) {
+                        k(i, f);
                     }
                 }
             }
-            Term::Drag(fluid) => {
-                let d = fluid.drag(at.radius[i], at.position[i], at.velocity[i]);
-                *f = [f[0] + d[0], f[1] + d[1], f[2] + d[2]];
-            }
-            Term::Buoyancy(c) => {
+        }
+        match self {
+            Term::Gravity(g) => each(range, f, part, |i, f| {
+                let m = at.mass[i];
+                *f = [f[0] + m * g[0], f[1] + m * g[1], f[2] + m * g[2]];
+            }),
+            Term::NearField(table) => match (table.nm, table.table.first()) {
+                // (one material: the law is looked up once, not per pair)
+                (1, Some(Some(nf))) => each(range, f, part, |i, f| nearfield_row(nf, i, at, f)),
+                (1, _) => {}
+                _ => each(range, f, part, |i, f| {
+                    let ri = at.position[i];
+                    for &j in at.nb.of(i) {
+                        if let Some(nf) = table.of(at.material, i, j as usize) {
+                            let d = at.domain.delta(ri, at.position[j as usize]);
+                            let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                            if d2 < nf.cutoff * nf.cutoff && d2 > 0.0 {
+                                let s = nf.force_over_d(d2);
+                                f[0] += s * d[0];
+                                f[1] += s * d[1];
+                                f[2] += s * d[2];
+                            }
+                        }
+                    }
+                }),
+            },
+            Term::Drag(fluid) => match fluid.flow {
+                // (a uniform flow read once for the block)
+                Flow::Uniform(u) => each(range, f, part, |i, f| {
+                    let d = fluid.drag_at(at.radius[i], u, at.velocity[i]);
+                    *f = [f[0] + d[0], f[1] + d[1], f[2] + d[2]];
+                }),
+                _ => each(range, f, part, |i, f| {
+                    let d = fluid.drag(at.radius[i], at.position[i], at.velocity[i]);
+                    *f = [f[0] + d[0], f[1] + d[1], f[2] + d[2]];
+                }),
+            },
+            Term::Buoyancy(c) => each(range, f, part, |i, f| {
                 let r3 = at.radius[i] * at.radius[i] * at.radius[i];
                 *f = [f[0] + c[0] * r3, f[1] + c[1] * r3, f[2] + c[2] * r3];
-            }
-            Term::Field { e, b } => {
+            }),
+            Term::Field { e, b } => each(range, f, part, |i, f| {
                 let q = at.charge[i];
                 if q != 0.0 {
                     let vb = if no_b { [0.0; 3] } else { cross(at.velocity[i], *b) };
                     *f = std::array::from_fn(|c| f[c] + q * (e[c] + vb[c]));
                 }
-            }
-            Term::Coulomb(cl) => coulomb_row(cl, i, at, f),
+            }),
+            Term::Coulomb(cl) => each(range, f, part, |i, f| coulomb_row(cl, i, at, f)),
         }
     }
 
@@ -579,13 +611,13 @@ impl Forces {
     /// [`evaluate`](Self::evaluate), and `parts[q][i]` = the share of the terms that book into
     /// `booked()[q]` (one evaluation of each term: its increment goes to both).
     pub fn evaluate_parts(&self, at: &At, force: &mut [Vec3], parts: &mut [Vec<Vec3>]) {
-        self.evaluate_opt(at, force, parts, false)
+        self.evaluate_opt(at, force, parts, false, false);
     }
 
     /// [`evaluate_parts`](Self::evaluate_parts) without the magnetic force q v × B, which the
     /// general pipeline solves for implicitly ([`magnetic_turn`]).
     pub fn evaluate_parts_without_b(&self, at: &At, force: &mut [Vec3], parts: &mut [Vec<Vec3>]) {
-        self.evaluate_opt(at, force, parts, true)
+        self.evaluate_opt(at, force, parts, true, false);
     }
 
     /// The magnetic field B of the terms [T] (None without one).
@@ -596,43 +628,60 @@ impl Forces {
         })
     }
 
-    fn evaluate_opt(&self, at: &At, force: &mut [Vec3], parts: &mut [Vec<Vec3>], no_b: bool) {
+    /// [`evaluate_parts`](Self::evaluate_parts), and returns the largest acceleration
+    /// max |F_i| / m_i [length/time²] of the sums, NaN if a force is not finite (the fast
+    /// path's bound, in the same pass).
+    pub fn evaluate_parts_accel(&self, at: &At, force: &mut [Vec3], parts: &mut [Vec<Vec3>]) -> f64 {
+        self.evaluate_opt(at, force, parts, false, true)
+    }
+
+    fn evaluate_opt(&self, at: &At, force: &mut [Vec3], parts: &mut [Vec<Vec3>], no_b: bool, accel: bool) -> f64 {
         // (each particle reads its row: a few ns per neighbour, split from ~8192 / (1 + row)
         // particles; the default scenario's 2,500 spheres ran serially before)
         let weight = if self.reach() > 0.0 { 1 + at.nb.list.len() / force.len().max(1) } else { 1 };
         let np = parts.len().min(self.booked.len());
         let parts = &mut parts[..np];
-        let (slot, split) = (&self.slots, !parts.is_empty());
-        par::fill_with_parts::<Vec3, MAX_BOOKED, _>(force, parts, weight, |i, ps| {
+        let slot = &self.slots;
+        // blocks of particles short enough that their sums stay in the first-level cache
+        par::blocks_with_parts::<Vec3, MAX_BOOKED, _>(force, parts, FORCE_BLOCK, weight, |range, f, ps| {
             let mut it = self.terms.iter().zip(slot);
             // the first term's force as it is (not 0 + it: the sign of a zero is kept)
-            let mut f = match it.next() {
+            match it.next() {
                 Some((Term::Gravity(g), _)) => {
-                    let m = at.mass[i];
-                    [m * g[0], m * g[1], m * g[2]]
+                    for (i, f) in range.clone().zip(f.iter_mut()) {
+                        let m = at.mass[i];
+                        *f = [m * g[0], m * g[1], m * g[2]];
+                    }
                 }
                 Some((t, _)) => {
-                    let mut f = [0.0; 3];
-                    t.add_opt(i, at, &mut f, no_b);
-                    f
+                    f.fill([0.0; 3]);
+                    t.add_block(range.clone(), at, f, None, no_b);
                 }
-                None => [0.0; 3],
-            };
-            for (t, q) in it {
-                match q {
-                    Some(q) if split => {
-                        // a per-particle term: its increment, added to the sum and its part
-                        let mut d = [0.0; 3];
-                        t.add_opt(i, at, &mut d, no_b);
-                        f = [f[0] + d[0], f[1] + d[1], f[2] + d[2]];
-                        let p = &mut ps[*q];
-                        *p = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
-                    }
-                    _ => t.add_opt(i, at, &mut f, no_b),
-                }
+                None => f.fill([0.0; 3]),
             }
-            f
-        });
+            for p in ps.iter_mut() {
+                p.fill([0.0; 3]);
+            }
+            for (t, q) in it {
+                // a term with a ledger entry: its increment, added to the sum and its part
+                let part = match q {
+                    Some(q) if *q < ps.len() => Some(&mut *ps[*q]),
+                    _ => None,
+                };
+                t.add_block(range.clone(), at, f, part, no_b);
+            }
+            if !accel {
+                return 0.0;
+            }
+            let mut a = 0.0f64;
+            for (i, f) in range.zip(f.iter()) {
+                if !(f[0].is_finite() && f[1].is_finite() && f[2].is_finite()) {
+                    return f64::NAN;
+                }
+                a = a.max(crate::norm(*f) / at.mass[i]);
+            }
+            a
+        })
     }
 }
 

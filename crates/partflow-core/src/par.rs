@@ -174,25 +174,59 @@ pub(crate) fn threads() -> usize {
     }
 }
 
-/// `out[i] = f(i, parts_i)` for every `i` as [`fill_heavy`] does, where `f` also fills
-/// `parts_i[q]`, which goes to `parts[q][i]` (each of `parts` as long as `out`; at most `K`).
-pub(crate) fn fill_with_parts<T: Send + Copy + Default, const K: usize, F>(out: &mut [T], parts: &mut [Vec<T>], weight: usize, f: F)
+/// `f(range, &mut out[range], parts[..][range])` for consecutive ranges of `block` elements
+/// (the last one shorter), split across threads as [`update_heavy`] splits its elements
+/// (`weight` as there); each of `parts` (at most `K`) is as long as `out`. A loop over a block
+/// inside `f` runs one kernel over many elements, where a call per element would decide
+/// what to run anew each time. Returns the maximum of `f`'s results, each ≥ 0 or NaN (NaN if
+/// any is: exact, so the order does not matter).
+pub(crate) fn blocks_with_parts<T: Send, const K: usize, F>(out: &mut [T], parts: &mut [Vec<T>], block: usize, weight: usize, f: F) -> f64
 where
-    F: Fn(usize, &mut [T; K]) -> T + Sync + Send,
+    F: Fn(std::ops::Range<usize>, &mut [T], &mut [&mut [T]]) -> f64 + Sync + Send,
 {
-    assert!(parts.len() <= K && parts.iter().all(|p| p.len() == out.len()));
-    let np = parts.len();
-    // (an array, not a Vec: the force pass runs every step and allocates nothing)
+    assert!(parts.len() <= K && parts.iter().all(|p| p.len() == out.len()) && block > 0);
+    let (len, np) = (out.len(), parts.len());
+    // (arrays, not Vecs: the force pass runs every step and allocates nothing)
+    let base = Shared(out.as_mut_ptr());
     let ptrs: [Shared<T>; K] = std::array::from_fn(|q| Shared(parts.get_mut(q).map_or(std::ptr::null_mut(), |p| p.as_mut_ptr())));
-    update_heavy(out, weight, |i, o| {
-        let mut ps = [T::default(); K];
-        *o = f(i, &mut ps);
-        for q in 0..np {
-            // SAFETY: task i alone writes element i of each part (update_heavy hands each i
-            // to one task), and i < its length (asserted above)
-            unsafe { *ptrs[q].at(i) = ps[q] };
+    // (the bits of values ≥ 0 order as the values, and NaN's above +∞'s)
+    let bits = |x: f64| if x.is_nan() { f64::NAN.to_bits() } else { (x + 0.0).to_bits() };
+    // the elements [a, b) of a piece, block by block; the largest result's bits
+    let piece_run = |a: usize, b: usize| -> u64 {
+        let (mut s, mut most) = (a, 0u64);
+        while s < b {
+            let e = (s + block).min(b);
+            // SAFETY: the pieces are disjoint, each runs once, and e ≤ len (the length of out
+            // and of each part, asserted above)
+            let o = unsafe { std::slice::from_raw_parts_mut(base.at(s), e - s) };
+            let mut ps: [&mut [T]; K] =
+                std::array::from_fn(|q| if q < np { unsafe { std::slice::from_raw_parts_mut(ptrs[q].at(s), e - s) } } else { &mut [] });
+            most = most.max(bits(f(s..e, o, &mut ps[..np])));
+            s = e;
         }
-    });
+        most
+    };
+    #[cfg(feature = "parallel")]
+    {
+        let threads = rayon::current_num_threads();
+        let min_len = (MIN_LEN / weight.max(1)).max(1);
+        if len >= 2 * min_len && threads > 1 {
+            // as update_heavy's pieces, in whole blocks
+            let piece = (min_len / 8).max(1).max(len.div_ceil(8 * threads)).div_ceil(block) * block;
+            let tasks = len.div_ceil(piece);
+            let most = std::sync::atomic::AtomicU64::new(0);
+            let task = |t: usize| {
+                most.fetch_max(piece_run(t * piece, ((t + 1) * piece).min(len)), std::sync::atomic::Ordering::Relaxed);
+            };
+            if !team::run(tasks, &task) {
+                use rayon::prelude::*;
+                (0..tasks).into_par_iter().for_each(task);
+            }
+            return f64::from_bits(most.into_inner());
+        }
+    }
+    let _ = weight;
+    f64::from_bits(piece_run(0, len))
 }
 
 /// `f(k, &mut out[k])` for every block `k`, one task per block, in parallel when the blocks

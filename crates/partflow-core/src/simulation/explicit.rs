@@ -262,7 +262,6 @@ impl Simulation {
     /// φ-scheme's fixed point settles at K = 2 (ε_2 = 0: the free velocities do not change,
     /// nor then the converged contact impulses) unless K = 1 already meets the tolerance.
     pub(super) fn attempt_fast(&mut self, dt: f64, skin: f64, vmax: f64) -> Result<Attempt, Error> {
-        let n = self.len();
         let ip = self.params.integrator;
         let (explicit, phi, theta) = self.weights();
         let base = self.forces.reach();
@@ -275,15 +274,9 @@ impl Simulation {
         self.ensure_candidates(base, skin);
         let t1 = Instant::now();
         let amax = if !gravity_only {
-            self.forces_at_start();
-            let (f0, m) = (&self.cache.f0, &self.state.mass);
-            // a non-finite force must not slip through max (which ignores NaN): it sends the
-            // step to the buffered pass, which checks everything
-            if par::sum(n, |i| f0[i][0] + f0[i][1] + f0[i][2]).is_finite() {
-                par::max(n, |i| norm(f0[i]) / m[i])
-            } else {
-                f64::NAN
-            }
+            // (NaN where a force is not finite: it sends the step to the buffered pass, which
+            // checks everything)
+            self.forces_at_start()
         } else {
             self.cache.gravity_accel
         };
@@ -358,17 +351,15 @@ impl Simulation {
             // velocities and forces from a finite state
             // the next step's reach filter, bounded: its Δt, and its v_max from the contact
             // particles' end speeds and the others' free flight (checked when it is used)
-            let close_next = if gravity_only {
-                let dt_b = if ip.adaptive { ip.dt_max.max(dt) } else { ip.dt.max(dt) };
-                let v_b = self.cache.fast.v_end.iter().map(|&v| norm(v)).fold(vmax + dt * amax, f64::max) * (1.0 + 1e-6);
-                Some(2.0 * dt_b * (v_b + dt_b * amax) * (1.0 + 1e-6))
-            } else {
-                None
-            };
+            // (the next step's a_max: gravity's is this one; another force's is taken as at
+            // most twice this step's, a guess the next scan checks: where it fell short, the
+            // scan goes through every candidate)
+            let a_b = if gravity_only { amax } else { 2.0 * amax };
+            let dt_b = if ip.adaptive { ip.dt_max.max(dt) } else { ip.dt.max(dt) };
+            let v_b = self.cache.fast.v_end.iter().map(|&v| norm(v)).fold(vmax + dt * amax, f64::max) * (1.0 + 1e-6);
+            let close_next = Some(2.0 * dt_b * (v_b + dt_b * a_b) * (1.0 + 1e-6));
             self.state_pass(dt, phi, theta, close_next);
-            if close_next.is_some() {
-                self.cache.fast.near_steps = Some(self.steps + 1);
-            }
+            self.cache.fast.near_steps = Some(self.steps + 1);
             self.commit_explicit(dt, amax, self.drift_step(max_contact).max(others));
             Attempt::Accepted { iterations, eps, eps0 }
         };

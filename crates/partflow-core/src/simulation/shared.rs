@@ -71,8 +71,9 @@ impl Simulation {
         }
     }
 
-    /// F(t): the smooth forces at the start of the step, into `f0` (from the rows `nb`).
-    pub(super) fn forces_at_start(&mut self) {
+    /// F(t): the smooth forces at the start of the step, into `f0` (from the rows `nb`); returns
+    /// max |F_i| / m_i, NaN if a force is not finite.
+    pub(super) fn forces_at_start(&mut self) -> f64 {
         let n = self.len();
         self.cache.f0.resize(n, [0.0; 3]);
         let nb = self.forces.booked().len();
@@ -83,7 +84,7 @@ impl Simulation {
             }
         }
         let at = At::of_state(&self.state, &self.state.material, &self.cache.nb, &self.domain);
-        self.forces.evaluate_parts(&at, &mut self.cache.f0, &mut self.cache.booked0);
+        self.forces.evaluate_parts_accel(&at, &mut self.cache.f0, &mut self.cache.booked0)
     }
 
     /// The factor of last step's impulses that warm-starts this step's: Δt / Δt_prev (a resting
