@@ -341,7 +341,8 @@ def _info(args) -> int:
 
 
 def _identify(args) -> int:
-    from .inverse import Problem, ProblemError, identify
+    from .inverse import Problem, identify
+    from .scenario import ScenarioError
 
     most = max(64, 2 * (os.cpu_count() or 1))
     if args.workers is not None and not 1 <= args.workers <= most:
@@ -361,7 +362,7 @@ def _identify(args) -> int:
         res = identify(
             problem, args.out, scheduler=args.scheduler, workers=args.workers, resume=args.resume, log=None if args.quiet else print
         )
-    except ProblemError as e:
+    except ScenarioError as e:  # (a ProblemError, or a scenario the best string makes)
         return _fail(str(e))
     except KeyboardInterrupt:
         return _fail(f"interrupted; continue with: partflow identify {args.problem} --out {args.out} --resume", 130)

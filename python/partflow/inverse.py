@@ -132,10 +132,14 @@ class Problem:
             a, b = p["lower"], p["upper"]
             if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in (a, b)) or not a < b:
                 raise ProblemError(f"parameters[{i}]: need finite lower < upper, got {a!r}, {b!r}")
-            for x in (a, b):  # the key must be a scenario key taking these values
+            # the key must be a scenario key taking these values and those between, written
+            # as a design string writes them (a float: a key taking integers cannot be varied)
+            for x in (a, b, a + (b - a) * 0.381966):
                 try:
-                    Scenario(_apply_overrides(_copy(scenario), [f"{p['key']}={x!r}"]))
+                    Scenario(_apply_overrides(_copy(scenario), [f"{p['key']}={float(x)!r}"]))
                 except ScenarioError as e:
+                    if "expected an integer" in str(e):
+                        raise ProblemError(f"parameters[{i}].key: {p['key']} takes integers; the GA varies real numbers") from None
                     raise ProblemError(f"parameters[{i}].key: {e}") from None
             keys.append(p["key"])
             lo.append(float(a))
@@ -202,21 +206,44 @@ def _copy(d):
 
 
 def _read_series(path: Path, quantities):
+    """The target series' times and quantities, from a CSV file with a header (series.csv's
+    columns): a regular UTF-8 file (never a FIFO or device, which could block), at least two
+    rows of finite numbers, the times increasing."""
+    from .scenario import MAX_FILE_BYTES
+
     try:
-        with open(path, newline="") as fh:
-            rows = list(csv.DictReader(fh))
-    except OSError:
-        raise ProblemError(f"target.series: cannot read {path}") from None
+        if not path.exists():
+            raise ProblemError(f"target.series: file not found: {path}")
+        if not path.is_file():
+            raise ProblemError(f"target.series: {path} is not a regular file")
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ProblemError(f"target.series: {path} is larger than {MAX_FILE_BYTES >> 20} MB")
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ProblemError(f"target.series: {path} is not UTF-8 text (byte {e.start})") from None
+    except OSError as e:
+        raise ProblemError(f"target.series: cannot read {path} ({e.strerror})") from None
+    try:
+        rows = list(csv.DictReader(text.splitlines()))
+    except csv.Error as e:
+        raise ProblemError(f"target.series: {path.name} is not CSV ({e})") from None
     if not rows or "time" not in rows[0]:
         raise ProblemError(f"target.series: {path.name} has no time column")
     for q in quantities:
         if q not in rows[0]:
             raise ProblemError(f"target.series: {path.name} has no column {q!r}")
+    for n, r in enumerate(rows, start=1):
+        if None in r or any(r[c] is None for c in ("time", *quantities)):
+            raise ProblemError(f"target.series: {path.name} row {n}: not as many values as the header has columns")
     try:
         t = np.array([float(r["time"]) for r in rows])
         target = {q: np.array([float(r[q]) for r in rows]) for q in quantities}
     except ValueError:
         raise ProblemError(f"target.series: {path.name} holds a value that is not a number") from None
+    for name, a in (("time", t), *target.items()):
+        if not np.all(np.isfinite(a)):
+            n = int(np.flatnonzero(~np.isfinite(a))[0]) + 1
+            raise ProblemError(f"target.series: {path.name} row {n}: {name} is not finite")
     if len(t) < 2 or np.any(np.diff(t) <= 0):
         raise ProblemError(f"target.series: {path.name} needs at least two rows with increasing time")
     return t, target
