@@ -35,6 +35,8 @@ __all__ = [
 
 #: Each scenario's walls as the core takes them (a mesh is read from its file once).
 _WALLS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+#: The notes on triangles each scenario's meshes dropped, until :func:`mesh_notes` takes them.
+_MESH_NOTES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def laws(sc: Scenario) -> dict:
@@ -73,6 +75,7 @@ def walls(sc: Scenario) -> list[dict]:
         return cached
     names = material_names(sc.data)
     out = []
+    notes = _MESH_NOTES[sc] = []
     for k, w in enumerate(sc.data.get("walls", [])):
         t = w["type"]
         a = {x: None for x in ("point", "normal", "hole", "axis", "radii", "extent", "vertices", "triangles", "material")}
@@ -91,13 +94,19 @@ def walls(sc: Scenario) -> list[dict]:
             a["angular_velocity"] = w["angular_velocity"]
         a["center"] = w.get("center", w.get("point", [0.0, 0.0, 0.0]))
         if t == "mesh":
-            v, tri = load_mesh(w["file"], w["scale"], w["translate"], f"walls[{k}]")
+            v, tri = load_mesh(w["file"], w["scale"], w["translate"], f"walls[{k}]", notes)
             a["vertices"], a["triangles"] = v.tolist(), tri.tolist()
         if "material" in w:
             a["material"] = names.index(w["material"])
         out.append(a)
     _WALLS[sc] = out
     return out
+
+
+def mesh_notes(sc: Scenario) -> list[str]:
+    """The notes on the triangles :func:`walls` dropped from ``sc``'s meshes, once: printed when
+    the scenario has been accepted, so a refused one stays one line."""
+    return _MESH_NOTES.pop(sc, [])
 
 
 def spins(sc: Scenario) -> tuple:

@@ -778,11 +778,12 @@ def _walls(walls, names) -> list[dict]:
     return out
 
 
-def load_mesh(path, scale: float, translate, key: str):
+def load_mesh(path, scale: float, translate, key: str, notes: list | None = None):
     """(vertices ``[k, 3]``, triangles ``[m, 3]``) of an ASCII or binary STL file (read with
     numpy-stl), scaled then translated, coincident vertices merged; triangles with non-finite
-    or coincident vertices or zero area are dropped with a note on stderr. An unreadable file
-    is a :class:`ScenarioError`."""
+    or coincident vertices or zero area are dropped with a note on stderr (appended to
+    ``notes`` instead when given, for the caller to print once the scenario is accepted). An
+    unreadable file, or one with no usable triangle, is a :class:`ScenarioError`."""
     import sys
 
     import numpy as np
@@ -795,30 +796,35 @@ def load_mesh(path, scale: float, translate, key: str):
     try:
         from stl import mesh as stl_mesh
 
-        m = stl_mesh.Mesh.from_file(str(p))
+        with np.errstate(all="ignore"):  # (numpy-stl's normals of a non-finite vertex)
+            m = stl_mesh.Mesh.from_file(str(p))
         tri = np.asarray(m.vectors, dtype=float).reshape(-1, 3, 3)
     except Exception as e:  # numpy-stl raises several kinds for a damaged file
         raise ScenarioError(
             f"{key}.file: {path}: not a readable STL file ({str(e).splitlines()[0] if str(e) else type(e).__name__})"
         ) from None
-    tri = tri * scale + np.asarray(translate, dtype=float)
-    finite = np.isfinite(tri).all(axis=(1, 2))
-    size = np.ptp(tri[finite].reshape(-1, 3), axis=0).max() if finite.any() else 0.0
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    good = finite & (area > 1e-12 * size * size)
+    # (a vertex or a scale near the floats' limits overflows here: such triangles are dropped,
+    # without numpy's warnings on stderr)
+    with np.errstate(all="ignore"):
+        tri = tri * scale + np.asarray(translate, dtype=float)
+        finite = np.isfinite(tri).all(axis=(1, 2))
+        size = np.ptp(tri[finite].reshape(-1, 3), axis=0).max() if finite.any() else 0.0
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        good = finite & (area > 1e-12 * size * size)
     verts, inverse = np.unique(tri[good].reshape(-1, 3), axis=0, return_inverse=True)
     idx = inverse.reshape(-1, 3)
     distinct = (idx[:, 0] != idx[:, 1]) & (idx[:, 1] != idx[:, 2]) & (idx[:, 0] != idx[:, 2])
     idx = idx[distinct]
     dropped = len(tri) - len(idx)
-    if dropped:
-        print(
-            f"partflow: {key}: dropped {dropped} of {len(tri)} triangles of {p.name} "
-            f"({int((~finite).sum())} with non-finite vertices, the rest degenerate)",
-            file=sys.stderr,
-        )
+    why = f"{int((~finite).sum())} with non-finite vertices, the rest degenerate"
     if len(idx) == 0:
-        raise ScenarioError(f"{key}.file: {path}: no usable triangle")
+        raise ScenarioError(f"{key}.file: {path}: no usable triangle ({dropped} of {len(tri)} dropped: {why})")
+    if dropped:
+        note = f"partflow: {key}: dropped {dropped} of {len(tri)} triangles of {p.name} ({why})"
+        if notes is None:
+            print(note, file=sys.stderr)
+        else:
+            notes.append(note)
     return np.ascontiguousarray(verts), np.ascontiguousarray(idx.astype(np.uint32))
 
 

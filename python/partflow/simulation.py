@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time as _time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -92,6 +93,8 @@ class Simulation:
             from .scenario import ScenarioError
 
             raise ScenarioError(str(e)) from None
+        for note in assemble.mesh_notes(scenario):
+            print(note, file=sys.stderr)
         self.n = self._sim.n
         self.initial = self.record()
         self.wall_time = 0.0
