@@ -860,7 +860,9 @@ def _nearfield(nf, key):
     for k in NEARFIELD_KEYS:
         nf[k] = schema.check("nearfield", k, nf[k], f"{key}.{k}")
     if nf["alpha1"] > 0 and nf["alpha2"] > 0 and nf["beta1"] != nf["beta2"]:
-        de = (nf["alpha2"] / nf["alpha1"]) ** (1 / (nf["beta2"] - nf["beta1"]))
+        # d_e = (α2/α1)^(1/(β2−β1)), in logarithms: the ratio and the power may leave the floats
+        e = (math.log(nf["alpha2"]) - math.log(nf["alpha1"])) / (nf["beta2"] - nf["beta1"])
+        de = math.exp(e) if e < 709 else math.inf
         if nf["cutoff"] < de:
             raise ScenarioError(
                 f"{key}.cutoff: {nf['cutoff']} is below the equilibrium separation d_e = {de:.6g}; choose d_e ≤ cutoff ≤ d_+"

@@ -410,10 +410,9 @@ class Simulation:
             m = float(self.mass.mean())
             length = 2.0 * float(self.radius.mean())
             t = self.scenario["run"]["t_end"]
-            s["similitude"] = {
-                "alpha1/(m L^(beta1+1)) T^2": nf["alpha1"] / m * t**2 * length ** (-(nf["beta1"] + 1)),
-                "alpha2/(m L^(beta2+1)) T^2": nf["alpha2"] / m * t**2 * length ** (-(nf["beta2"] + 1)),
-            }
+            numbers = {f"alpha{i}/(m L^(beta{i}+1)) T^2": _similitude(nf[f"alpha{i}"], nf[f"beta{i}"], m, length, t) for i in (1, 2)}
+            # (a number beyond the floats' range, extreme β: left out, as below)
+            s["similitude"] = {k: v for k, v in numbers.items() if v is not None}
         nums = self.fluid_numbers()
         if nums is not None and self.n:
             re, tau = nums
@@ -429,6 +428,15 @@ class Simulation:
 
 #: The fields a caller may set between steps (``sim.position = ...``), checked by the core.
 SETTABLE = ("position", "velocity", "angular_velocity")
+
+
+def _similitude(alpha: float, beta: float, m: float, length: float, t: float) -> float | None:
+    """α/(m L^(β+1)) T², the near-field's similitude number, or None beyond the floats."""
+    try:
+        v = alpha / m * t**2 * length ** (-(beta + 1))
+    except (OverflowError, ZeroDivisionError):
+        return None
+    return v if math.isfinite(v) else None
 
 
 def _field_property(f: dict) -> property:
