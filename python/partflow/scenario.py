@@ -996,8 +996,12 @@ def _mix(a: dict, b: dict) -> dict:
     satisfy (e⁻ ≤ e, μ_d ≤ μ_s), which a geometric or harmonic mean of μ_d and μ_s need not
     order the same way as the mean of the ranges' ends."""
     m = {k: 0.5 * (a[k] + b[k]) for k in LAW_KEYS if k != "restitution_velocity"}
-    slope = 0.5 * (1.0 / a["restitution_velocity"] + 1.0 / b["restitution_velocity"])
-    m["restitution_velocity"] = 1.0 / slope if slope > 0 else math.inf
+    va, vb = a["restitution_velocity"], b["restitution_velocity"]
+    slope = 0.5 * (1.0 / va + 1.0 / vb)
+    if math.isinf(slope):  # (a v* near the floats' least: 1/v* overflows, the mean does not)
+        m["restitution_velocity"] = 2.0 * vb if math.isinf(va) else 2.0 * va if math.isinf(vb) else 2.0 * va * (vb / (va + vb))
+    else:
+        m["restitution_velocity"] = 1.0 / slope if slope > 0 else math.inf
     return m
 
 
