@@ -1074,7 +1074,7 @@ def _source(g, i, dom, run):
     for k in g:
         if k not in SOURCE_KEYS:
             raise ScenarioError(f"{key}.{k}: unknown key{_suggest(k, SOURCE_KEYS)}")
-    for k in ("rate", "region", "radius"):
+    for k in ("rate", "radius"):  # (region: the domain, as docs/scenario.md says)
         if k not in g:
             raise ScenarioError(f"{key}.{k}: missing (required)")
     out = _group({k: v for k, v in g.items() if k in GENERATED_KEYS} | {"count": g.get("count", 1)}, i, dom, key)
