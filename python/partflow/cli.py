@@ -125,6 +125,8 @@ def _main(argv: list[str] | None = None) -> int:
 
 
 def _fail(msg: str, code: int = 2) -> int:
+    # (one line, whatever it quotes: a key or a name of the scenario may hold a line break)
+    msg = msg.replace("\r", "\\r").replace("\n", "\\n")
     print(f"error: {msg}", file=sys.stderr)
     return code
 
