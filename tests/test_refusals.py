@@ -109,10 +109,12 @@ formats = []
 def test_a_correction_that_outgrows_every_real_source_stops_the_run(tmp_path):
     """A sphere grazing the inside of a still cylinder at 1,000 m/s: each step's start normal
     lags the curve, the overlaps grow, and their correction pumped 2.3 MJ into a 5.2 kJ
-    sphere (193 kJ of kinetic energy at the end, exit 0). Now the run stops, in one line, once
-    the correction has given more than every real source, keeping its outputs."""
+    sphere (193 kJ of kinetic energy at the end, exit 0). Now the run stops, in one line,
+    keeping its outputs: once an overlap passes a quarter radius (the first guard to trip
+    here), or once the correction has given more than every real source."""
     p = run_cli("run", write(tmp_path, GRAZE), "--out", tmp_path / "o", "-q")
-    assert p.returncode == 1 and "overlap correction" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
+    assert "overlap correction" in p.stderr or "more than a quarter of its radius" in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and (tmp_path / "o" / "series.csv").exists()
 
 

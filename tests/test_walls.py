@@ -4,6 +4,7 @@ balance, resume, and one-line errors for misplaced walls and unreadable meshes."
 
 import csv
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -480,3 +481,88 @@ def test_a_run_whose_solves_stop_at_their_cap_says_what_to_change(tmp_path):
     assert r.returncode == 0, r.stderr
     warn = [line for line in r.stderr.splitlines() if line.startswith("warning: ")]
     assert len(warn) == 1 and "integrator.dt_max" in warn[0] and "stopped at the cap" in warn[0], r.stderr
+
+
+CARRIED = """
+[run]
+t_end = {t}
+[domain]
+lower = [-0.1, -0.1, -0.1]
+upper = [1.5, 0.3, 0.3]
+[forces]
+gravity = [0.0, 0.0, -9.81]
+[contact]
+restitution = 0.5
+friction_static = 0.3
+friction_dynamic = 0.3
+[[walls]]
+type = "mesh"
+file = "box.stl"
+velocity = [{v}, 0.0, 0.0]
+[[particles]]
+count = 60
+radius = 0.005
+density = 2500
+region = {{ lower = [0.03, 0.03, 0.03], upper = [0.17, 0.17, 0.17] }}
+[output]
+formats = ["h5md"]
+every = {every}
+"""
+
+
+@pytest.mark.parametrize("v", [10.0, 100.0])
+def test_a_fast_mesh_box_carries_its_spheres_and_none_leaks(tmp_path, v):
+    """#29: a mesh box [0.02, 0.18]³ set moving at 10 or 100 m/s with spheres inside passed
+    through them (at 10 m/s each step moved the walls 8 mm, more than a radius, past spheres
+    that were no contact at its start; then the run died at dt_min). The walls' surface speed
+    now bounds the steps and the skin: every sphere stays inside the moving box, every frame."""
+    shutil.copy(Path(__file__).resolve().parents[1] / "examples" / "stl_box" / "box.stl", tmp_path / "box.stl")
+    t = 1.2 / v
+    r = run("run", write(tmp_path, CARRIED.format(t=t, v=v, every=t / 6)), "--out", tmp_path / "o", "-q")
+    assert r.returncode == 0, r.stderr
+    with h5py.File(tmp_path / "o" / "trajectory.h5") as f:
+        x, times = f["particles/all/position/value"][:], f["particles/all/position/time"][:]
+    shift = np.stack([v * times, 0 * times, 0 * times], axis=1)[:, None, :]
+    inside = np.abs(x - 0.1 - shift) <= 0.08 - 0.005 + 1e-4
+    assert inside.all(), f"{(~inside.all(axis=2)).sum()} sphere-frames outside the moving box"
+
+
+SQUEEZE = """
+[run]
+t_end = 0.44
+[domain]
+upper = [0.2, 0.2, 0.5]
+[forces]
+gravity = [0.0, 0.0, -9.81]
+[contact]
+restitution = 0.5
+friction_static = 0.3
+friction_dynamic = 0.3
+[[walls]]
+type = "plane"
+point = [0.1, 0.1, 0.45]
+normal = [0.0, 0.0, -1.0]
+velocity = [0.0, 0.0, -1.0]
+[[particles]]
+count = 20
+radius = 0.01
+density = 2500
+region = { lower = [0.02, 0.02, 0.02], upper = [0.18, 0.18, 0.1] }
+[output]
+formats = []
+"""
+
+
+def test_spheres_squeezed_by_a_piston_stop_the_run_in_one_line(tmp_path):
+    """#29: a piston coming down to 1 cm above the floor crushed spheres of radius 1 cm to
+    their centres (z ~ 1e-5 m) with exit 0. A contact whose overlap passes a quarter radius
+    stops the run (exit 1, one line naming the particle and what it overlaps), its series and
+    checkpoint kept;
+    and a fixed step that lets the piston move more than half a radius is refused at once."""
+    r = run("run", write(tmp_path, SQUEEZE), "--out", tmp_path / "o", "-q")
+    msg = one_line(r, 1)
+    assert "overlaps" in msg and "a quarter of its radius" in msg, msg
+    assert (tmp_path / "o" / "series.csv").exists() and (tmp_path / "o" / "checkpoint.bin").exists()
+    fixed = SQUEEZE.replace("[run]", "[integrator]\nadaptive = false\ndt = 6e-3\n[run]")
+    msg = one_line(run("run", write(tmp_path, fixed, "f.toml"), "--out", tmp_path / "f", "-q"), 1)
+    assert "a wall's surface" in msg and "integrator.dt below" in msg, msg

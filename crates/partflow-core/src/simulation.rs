@@ -766,6 +766,37 @@ impl Simulation {
         Ok(())
     }
 
+    /// Stops the run when a contact of the step just taken began with an overlap deeper than
+    /// a quarter radius (R/4 against a wall, R_eff/2 between spheres: R/4 for two alike):
+    /// the contacts no longer resolve it (spheres squeezed between walls closer than their
+    /// diameter, or crushed by a wall into a bed), and what follows would be wrong physics.
+    /// `fast`: the fast path took the step (its contacts number their particles compactly).
+    fn check_squeeze(&self, fast: bool) -> Result<(), Error> {
+        let deep = |c: &Contact| c.gap0 < -(if c.is_wall() { 0.25 } else { 0.5 }) * c.r_eff;
+        let Some(c) = self.cache.sv.contacts.iter().find(|c| deep(c)) else {
+            return Ok(());
+        };
+        let global = |l: u32| if fast { self.cache.fast.glob[l as usize] as usize } else { l as usize };
+        let i = global(c.i);
+        let other = if c.j < crate::contact::WALL {
+            format!("particle {}", global(c.j))
+        } else if c.j - crate::contact::WALL < BOX_FEATURES {
+            format!("box face {}", c.j - crate::contact::WALL)
+        } else {
+            format!("walls[{}]", self.walls.wall_of(c.j - crate::contact::WALL))
+        };
+        Err(Error::Diverged {
+            time: self.time,
+            step: self.steps,
+            reason: format!(
+                "particle {i} overlaps {other} by {:.3e} m, more than a quarter of its radius {:.3e} m: the contacts no \
+                 longer resolve it (spheres squeezed between walls closer than a diameter, a wall driving spheres into \
+                 others, or a sphere too fast for a curved wall)",
+                -c.gap0, self.state.radius[i]
+            ),
+        })
+    }
+
     /// Replaces the angular velocities `[n, 3]` [rad/s] between steps (rotation on): each
     /// finite, else an error naming the first and nothing changes. The change of rotational
     /// energy joins [`added_energy`](Self::added_energy).
@@ -839,6 +870,10 @@ impl Simulation {
             };
             let amax = self.accel_max;
             let s_cap = 0.5 * self.rmin;
+            // a sphere moves at most at v_max, a wall's surface at its surface speed: their
+            // relative move bounds what the skin must cover and what a step may take (a mesh
+            // box moving at 10 m/s passed through spheres it met between two steps)
+            let (vmax_p, vmax) = (vmax, vmax + self.walls.surface_speed());
             if adaptive {
                 let d = |dt: f64| vmax * dt + amax * dt * dt;
                 if 4.0 * d(dt) > s_cap {
@@ -865,14 +900,23 @@ impl Simulation {
             // a fixed step must keep every move well below a radius, or collisions pass through
             // one another and through the walls: stop rather than return wrong physics
             if !adaptive && !(d_est <= s_cap) {
-                let (i, v) = self.fastest();
                 let ok = if amax > 0.0 { (-vmax + (vmax * vmax + 4.0 * amax * s_cap).sqrt()) / (2.0 * amax) } else { s_cap / vmax };
+                let what = if vmax_p * dt + amax * dt * dt <= s_cap {
+                    // (the particles alone would do: a wall's surface is what moves too far)
+                    format!(
+                        "moves a wall's surface (speed up to {:.3e}) and the particles by up to {d_est:.3e} relative to each other",
+                        vmax - vmax_p
+                    )
+                } else {
+                    let (i, v) = self.fastest();
+                    format!("moves particle {i} (speed {v:.3e}) by up to {d_est:.3e}")
+                };
                 return Err(Error::Diverged {
                     time: self.time,
                     step: self.steps,
                     reason: format!(
-                        "the fixed step dt = {dt:e} moves particle {i} (speed {v:.3e}) by up to {d_est:.3e}, more than half the smallest \
-                         radius ({s_cap:.3e}), so its collisions cannot be resolved; take integrator.dt below {ok:.3e} or adaptive = true"
+                        "the fixed step dt = {dt:e} {what}, more than half the smallest radius ({s_cap:.3e}), so its collisions \
+                         cannot be resolved; take integrator.dt below {ok:.3e} or adaptive = true"
                     ),
                 });
             }
@@ -895,8 +939,10 @@ impl Simulation {
             // the fast path: explicit (one force evaluation per step), or smooth forces that do
             // not change within the step (the fixed point then needs no force evaluation)
             let fast = (ip.scheme == Scheme::Explicit || !self.forces.vary_within_step()) && !self.general_pipeline;
-            match if fast { self.attempt_fast(dt, skin, vmax)? } else { self.attempt(dt, skin)? } {
+            match if fast { self.attempt_fast(dt, skin, vmax_p)? } else { self.attempt(dt, skin)? } {
                 Attempt::Accepted { iterations, eps, eps0 } => {
+                    // (before an outlet renumbers the particles)
+                    self.check_squeeze(fast)?;
                     self.book_walls(dt);
                     if !self.outlets.is_empty() {
                         self.discharge();

@@ -244,7 +244,12 @@ impl Walls {
             let mv = w.shape.moves_under(&w.motion);
             moving.push(mv);
             if mv {
-                let reach = diag + norm(sub(w.motion.center, lo)).max(norm(sub(w.motion.center, hi)));
+                // how far from the centre of rotation a surface point inside the box can be (a
+                // mesh's vertices keep their distance to the centre, which moves with them)
+                let reach = match &w.shape {
+                    Shape::Mesh(m) => m.vertices.iter().map(|&x| norm(sub(x, w.motion.center))).fold(0.0, f64::max),
+                    _ => diag + norm(sub(w.motion.center, lo)).max(norm(sub(w.motion.center, hi))),
+                };
                 surface_speed = surface_speed.max(norm(w.motion.velocity) + norm(w.motion.angular_velocity) * reach);
             }
         }
@@ -493,11 +498,15 @@ impl Walls {
         }
     }
 
-    /// Whether the centre `r` of a sphere of radius `rad` in contact with feature `f` (a box
-    /// face, or a wall's) has crossed to the far side of it at time `t` (the step's end): a
-    /// box face behind the centre, an analytic wall's surface between the centre and the
-    /// particles' side. Meshes are not checked here.
-    pub fn crossed(&self, dom: &crate::Domain, f: u32, r: Vec3, rad: f64, t: f64) -> bool {
+    /// Whether the centre of a sphere of radius `rad` in contact `c` with feature `f` (a box
+    /// face, or a wall's) has crossed to the far side of it at time `t`, the end of a step of
+    /// `dt` that moves the centre by `d` to `r`: a box face behind the centre, an analytic
+    /// wall's surface between the centre and the particles' side; for a mesh, the centre
+    /// beyond the plane that touched the sphere at the step's start (at the contact point,
+    /// normal `c.n`, carried with the mesh's velocity there: the sphere moved towards the
+    /// mesh, relative to it, by more than its centre's distance R + gap₀ from it).
+    #[allow(clippy::too_many_arguments)]
+    pub fn crossed(&self, dom: &crate::Domain, c: &Contact, f: u32, r: Vec3, d: Vec3, rad: f64, t: f64, dt: f64) -> bool {
         if f < BOX_FEATURES {
             return dom.wall_gap(r, rad, f as usize).0 < -rad;
         }
@@ -505,7 +514,7 @@ impl Walls {
         let wall = &self.list[w];
         let at = |s: &Shape| !s.touch(r, rad).allowed;
         match &self.now[w] {
-            Shape::Mesh(_) => false,
+            Shape::Mesh(_) => dot(d, c.n) - dt * dot(c.vw, c.n) > rad + c.gap0,
             s if wall.motion.is_still() => at(s),
             _ => at(&wall.shape.moved(&wall.motion, t)),
         }

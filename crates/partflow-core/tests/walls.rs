@@ -328,6 +328,9 @@ fn moving_mesh_matches_the_moving_plane() {
     for (mesh, plane, motion, g, t_end, moved) in cases {
         let run = |shape: Shape| {
             let mut p = params(Scheme::Trapezoidal, 0.7);
+            // (fixed steps: the turning square's corners sweep space, which bounds an adaptive
+            // step where the infinite plane's does not, and the two runs must take the same steps)
+            (p.integrator.adaptive, p.integrator.dt) = (false, 2e-4);
             p.gravity = g;
             p.walls.friction_static = 0.5;
             p.walls.friction_dynamic = 0.4;
@@ -348,9 +351,11 @@ fn moving_mesh_matches_the_moving_plane() {
 
 /// The end-of-step guard's predicate: a centre on the far side of a box face, a plane or a
 /// tube (still, or where its motion has taken it by the step's end) has crossed it; one on the
-/// particles' side, even overlapping, has not.
+/// particles' side, even overlapping, has not. For a mesh: a centre that moved towards it,
+/// relative to it, by more than its distance from it at the start.
 #[test]
 fn a_centre_beyond_a_wall_has_crossed_it() {
+    use partflow_core::contact::Contact;
     use partflow_core::walls::Walls;
     let dom = open_box(1.0);
     let tube = Wall {
@@ -360,15 +365,29 @@ fn a_centre_beyond_a_wall_has_crossed_it() {
     };
     let mut piston = plane([0.5, 0.5, 0.2], [0.0, 0.0, 1.0]);
     piston.motion.velocity = [0.0, 0.0, 1.0];
-    let walls = Walls::new(vec![tube, piston], &dom).unwrap();
-    let (tube_f, piston_f) = (walls.first_feature(0), walls.first_feature(1));
-    let r = 0.01;
+    let mut lid = Wall { shape: Shape::Mesh(Box::new(cube_mesh(0.5, 0.25))), motion: Motion::default(), material: None };
+    lid.motion.velocity = [0.0, 0.0, -2.0];
+    let walls = Walls::new(vec![tube, piston, lid], &dom).unwrap();
+    let (tube_f, piston_f, mesh_f) = (walls.first_feature(0), walls.first_feature(1), walls.first_feature(2));
+    let (r, c, none) = (0.01, Contact::default(), [0.0; 3]);
+    let crossed = |f, x, t| walls.crossed(&dom, &c, f, x, none, r, t, 0.0);
     // box face 4 (z lower): overlapping is not crossing, a centre below it is
-    assert!(!walls.crossed(&dom, 4, [0.5, 0.5, 0.005], r, 0.0) && walls.crossed(&dom, 4, [0.5, 0.5, -0.015], r, 0.0));
+    assert!(!crossed(4, [0.5, 0.5, 0.005], 0.0) && crossed(4, [0.5, 0.5, -0.015], 0.0));
     // the tube of radius 0.3: inside (even touching) is fine, outside has crossed
-    assert!(!walls.crossed(&dom, tube_f, [0.5 + 0.295, 0.5, 0.5], r, 0.0));
-    assert!(walls.crossed(&dom, tube_f, [0.5 + 0.305, 0.5, 0.5], r, 0.0));
+    assert!(!crossed(tube_f, [0.5 + 0.295, 0.5, 0.5], 0.0));
+    assert!(crossed(tube_f, [0.5 + 0.305, 0.5, 0.5], 0.0));
     // the piston rises at 1 m/s: above it at t = 0, below it by t = 0.1
     let x = [0.5, 0.5, 0.25];
-    assert!(!walls.crossed(&dom, piston_f, x, r, 0.0) && walls.crossed(&dom, piston_f, x, r, 0.1));
+    assert!(!crossed(piston_f, x, 0.0) && crossed(piston_f, x, 0.1));
+    // the mesh's lid (z = 0.75) comes down at 2 m/s onto a sphere 0.005 below it (normal +z
+    // from the sphere to the lid): rising 0.01 in a step of 0.001 s crosses it (0.012 of
+    // relative move against 0.015 of room would not: its centre stays below)
+    let mut c = Contact { n: [0.0, 0.0, 1.0], gap0: 0.005, vw: [0.0, 0.0, -2.0], ..Contact::default() };
+    let x0 = [0.5, 0.5, 0.735];
+    let moved = |c: &Contact, d: f64, dt: f64| walls.crossed(&dom, c, mesh_f, [x0[0], x0[1], x0[2] + d], [0.0, 0.0, d], r, 0.0, dt);
+    assert!(!moved(&c, 0.010, 0.001), "0.012 of 0.015");
+    assert!(moved(&c, 0.014, 0.001), "0.016 of 0.015");
+    // a sphere overlapping it by 0.004 has 0.006 of room
+    c.gap0 = -0.004;
+    assert!(!moved(&c, 0.003, 0.001) && moved(&c, 0.0045, 0.001));
 }

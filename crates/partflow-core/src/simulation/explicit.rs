@@ -74,7 +74,7 @@ pub(crate) struct Scratch {
     /// Global → compact index (`NONE` without a contact this step).
     local: Vec<u32>,
     /// Compact → global index.
-    glob: Vec<u32>,
+    pub(super) glob: Vec<u32>,
     /// Masses and start positions of the compact particles.
     pub(super) mass: Vec<f64>,
     pub(super) pos: Vec<Vec3>,

@@ -151,7 +151,9 @@ impl Simulation {
         self.cache.sv.contacts.iter().filter(|c| c.is_wall()).find_map(|c| {
             let i = index(c.i);
             let f = c.j - crate::contact::WALL;
-            self.walls.crossed(&self.domain, f, end(c), self.state.radius[i], t).then_some((i, f))
+            let r = end(c);
+            let d = crate::sub(r, self.state.position[i]);
+            self.walls.crossed(&self.domain, c, f, r, d, self.state.radius[i], t, dt).then_some((i, f))
         })
     }
 
