@@ -667,6 +667,20 @@ def test_a_refused_mesh_is_one_line(tmp_path, walls_scene, sets, start):
 @pytest.mark.parametrize(
     "sets,start",
     [
+        # (a step bound of NaN at the first step, exit 1, before)
+        ([("walls[4].angular_velocity", "[0, 0, 1e200]")], "error: walls[4].angular_velocity: the motion it takes"),
+        # (named walls[0].velocity, a key not given, with another check's reason)
+        ([("walls[0].angular_velocity", "[0, 0, 1e308]")], "error: walls[0].angular_velocity: "),
+    ],
+)
+def test_a_wall_turning_beyond_reason_is_refused_naming_its_key(tmp_path, walls_scene, sets, start):
+    r = fuzz_sets(tmp_path, walls_scene, sets)
+    assert r.returncode == 2 and r.stderr.startswith(start) and r.stderr.count("\n") == 1, r.stderr
+
+
+@pytest.mark.parametrize(
+    "sets,start",
+    [
         (
             [("interactions[0].nearfield", "{ alpha1 = 1e308, beta1 = 300, alpha2 = 1e-308, beta2 = 0.5, cutoff = 0.01 }")],
             "error: interactions[0].nearfield.cutoff: 0.01 is below the equilibrium separation d_e = 113.962",

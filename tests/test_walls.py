@@ -566,3 +566,42 @@ def test_spheres_squeezed_by_a_piston_stop_the_run_in_one_line(tmp_path):
     fixed = SQUEEZE.replace("[run]", "[integrator]\nadaptive = false\ndt = 6e-3\n[run]")
     msg = one_line(run("run", write(tmp_path, fixed, "f.toml"), "--out", tmp_path / "f", "-q"), 1)
     assert "a wall's surface" in msg and "integrator.dt below" in msg, msg
+
+
+CONE_GAS = """
+[run]
+t_end = 0.02
+[domain]
+upper = [0.2, 0.2, 0.3]
+[contact]
+restitution = 0.9
+[[walls]]
+type = "cone"
+point = [0.1, 0.1, 0.0]
+axis = [0, 0, 1]
+radii = [0.03, 0.095]
+extent = [{z0}, 0.3]
+[[particles]]
+count = 300
+radius = 0.003
+density = 2500
+region = {{ lower = [0.04, 0.04, 0.15], upper = [0.16, 0.16, 0.27] }}
+velocity_spread = {spread}
+[output]
+formats = []
+"""
+
+
+def test_a_cone_gas_keeps_its_spheres_and_may_leave_by_the_open_end(tmp_path):
+    """#29 item 1: a gas at 100 m/s of spread in a cone from the floor to the lid (closed)
+    keeps every sphere inside it; in a cone open at the bottom, spheres that fall out and go around
+    under its rim are not taken for crossing it (the end-of-step guard rejected every step of
+    such a sphere, down to dt_min)."""
+    r = run("run", write(tmp_path, CONE_GAS.format(z0=0.0, spread=100.0), "c.toml"), "--out", tmp_path / "c", "-q")
+    assert r.returncode == 0, r.stderr
+    f = read_csv(tmp_path / "c" / "final.csv")
+    rho = np.hypot(f["x"] - 0.1, f["y"] - 0.1)
+    allowed = 0.03 + (0.095 - 0.03) * f["z"] / 0.3  # the cone's radius at each height
+    assert np.all(rho <= allowed - f["radius"] + 1e-4), (rho - allowed + f["radius"]).max()
+    r = run("run", write(tmp_path, CONE_GAS.format(z0=0.02, spread=30.0), "o.toml"), "--out", tmp_path / "o", "-q")
+    assert r.returncode == 0, r.stderr

@@ -203,6 +203,8 @@ pub struct Walls {
     moving: Vec<bool>,
     /// Bound on the speed of any moving surface point inside the box [length/time].
     surface_speed: f64,
+    /// Each wall's bound (0 for a wall whose surface does not move).
+    speeds: Vec<f64>,
     /// Which still walls come near each cell of a coarse grid over the box.
     grid: WallGrid,
 }
@@ -233,7 +235,7 @@ impl Walls {
         let mut moving = Vec::with_capacity(list.len());
         let (lo, hi) = (dom.lower, dom.upper);
         let diag = norm(sub(hi, lo));
-        let mut surface_speed = 0.0f64;
+        let mut speeds = vec![0.0f64; list.len()];
         for (k, w) in list.iter().enumerate() {
             check_wall(w, k, dom)?;
             let count = match &w.shape {
@@ -250,11 +252,12 @@ impl Walls {
                     Shape::Mesh(m) => m.vertices.iter().map(|&x| norm(sub(x, w.motion.center))).fold(0.0, f64::max),
                     _ => diag + norm(sub(w.motion.center, lo)).max(norm(sub(w.motion.center, hi))),
                 };
-                surface_speed = surface_speed.max(norm(w.motion.velocity) + norm(w.motion.angular_velocity) * reach);
+                speeds[k] = norm(w.motion.velocity) + norm(w.motion.angular_velocity) * reach;
             }
         }
         let now = list.iter().map(|w| w.shape.clone()).collect();
-        Ok(Walls { list, now, at_time: 0.0, first, moving, surface_speed, grid: WallGrid::default() })
+        let surface_speed = speeds.iter().copied().fold(0.0, f64::max);
+        Ok(Walls { list, now, at_time: 0.0, first, moving, surface_speed, speeds, grid: WallGrid::default() })
     }
 
     /// Checks that every moving wall stays in the box `dom` until `t_end`, where its motion
@@ -265,6 +268,12 @@ impl Walls {
             if !self.moving[k] || !(t_end > 0.0) {
                 continue;
             }
+            if !(norm(w.motion.angular_velocity) * t_end).is_finite() || !(norm(w.motion.velocity) * t_end).is_finite() {
+                return Err(Error::input(
+                    format!("walls[{k}].{}", motion_key(&w.motion)),
+                    format!("the motion it takes by t = {t_end:.6e} s is beyond the floats"),
+                ));
+            }
             let samples = if w.motion.angular_velocity == [0.0; 3] { 1 } else { 64 };
             for s in 1..=samples {
                 let t = t_end * s as f64 / samples as f64;
@@ -273,8 +282,8 @@ impl Walls {
                     let why = e.to_string();
                     let why = why.split_once(": ").map_or(why.as_str(), |x| x.1).to_string();
                     return Err(Error::input(
-                        format!("walls[{k}].velocity"),
-                        format!("its motion takes it outside the domain box by t = {t:.6e} s ({why})"),
+                        format!("walls[{k}].{}", motion_key(&w.motion)),
+                        format!("its motion takes it where it is no wall inside the domain box by t = {t:.6e} s ({why})"),
                     ));
                 }
             }
@@ -296,6 +305,29 @@ impl Walls {
     /// Bound on how fast any moving wall surface moves [length/time] (0: none moves).
     pub fn surface_speed(&self) -> f64 {
         self.surface_speed
+    }
+
+    /// Refuses a wall whose surface moves so fast that a step of `dt_min` [time] moves it
+    /// more than `most` [length] (the steps could not follow it: a mesh turning at 1e200
+    /// rad/s gave a step bound of NaN).
+    pub fn check_speeds(&self, dt_min: f64, most: f64) -> Result<(), Error> {
+        for (k, (&s, w)) in self.speeds.iter().zip(&self.list).enumerate() {
+            if !(s * dt_min <= most) {
+                return Err(Error::input(
+                    format!("walls[{k}].{}", motion_key(&w.motion)),
+                    if s.is_finite() {
+                        format!(
+                            "its surface moves at up to {s:.3e} (length/time): a step of dt_min = {dt_min:e} would move it {:.3e}, \
+                             more than the {most:.3e} the smallest sphere allows (an eighth of its radius)",
+                            s * dt_min
+                        )
+                    } else {
+                        "its surface's speed is beyond the floats".into()
+                    },
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Brings the geometry to time `t` (a no-op for walls whose surface does not move).
@@ -501,7 +533,9 @@ impl Walls {
     /// Whether the centre of a sphere of radius `rad` in contact `c` with feature `f` (a box
     /// face, or a wall's) has crossed to the far side of it at time `t`, the end of a step of
     /// `dt` that moves the centre by `d` to `r`: a box face behind the centre, an analytic
-    /// wall's surface between the centre and the particles' side; for a mesh, the centre
+    /// wall's surface between the centre and the particles' side where the start's centre
+    /// (`r − d`) was on that side (one that went around a rim, out of a cone's open end and
+    /// under its edge, is not crossing it); for a mesh, the centre
     /// beyond the plane that touched the sphere at the step's start (at the contact point,
     /// normal `c.n`, carried with the mesh's velocity there: the sphere moved towards the
     /// mesh, relative to it, by more than its centre's distance R + gap₀ from it).
@@ -512,11 +546,12 @@ impl Walls {
         }
         let w = self.wall_of(f);
         let wall = &self.list[w];
-        let at = |s: &Shape| !s.touch(r, rad).allowed;
+        let beyond = |s: &Shape, x: Vec3| !s.touch(x, rad).allowed;
         match &self.now[w] {
             Shape::Mesh(_) => dot(d, c.n) - dt * dot(c.vw, c.n) > rad + c.gap0,
-            s if wall.motion.is_still() => at(s),
-            _ => at(&wall.shape.moved(&wall.motion, t)),
+            s if beyond(s, sub(r, d)) => false,
+            s if wall.motion.is_still() => beyond(s, r),
+            _ => beyond(&wall.shape.moved(&wall.motion, t), r),
         }
     }
 
@@ -658,6 +693,16 @@ fn of_wall(tris: &[(u32, u32)], w: usize) -> &[(u32, u32)] {
 }
 
 /// Makes directions unit vectors and puts a hole's centre on its plane.
+/// The key of a wall's motion an error names: `angular_velocity` when it turns and does not
+/// translate (or turns beyond the floats), else `velocity`.
+fn motion_key(m: &Motion) -> &'static str {
+    if m.angular_velocity != [0.0; 3] && (m.velocity == [0.0; 3] || !norm(m.angular_velocity).is_finite()) {
+        "angular_velocity"
+    } else {
+        "velocity"
+    }
+}
+
 fn normalise(s: &mut Shape, k: usize) -> Result<(), Error> {
     let unit = |v: &mut Vec3, key: &str| -> Result<(), Error> {
         let l = norm(*v);

@@ -371,11 +371,14 @@ fn a_centre_beyond_a_wall_has_crossed_it() {
     let (tube_f, piston_f, mesh_f) = (walls.first_feature(0), walls.first_feature(1), walls.first_feature(2));
     let (r, c, none) = (0.01, Contact::default(), [0.0; 3]);
     let crossed = |f, x, t| walls.crossed(&dom, &c, f, x, none, r, t, 0.0);
+    let moved_by = |f, x, d, t| walls.crossed(&dom, &c, f, x, d, r, t, 0.0);
     // box face 4 (z lower): overlapping is not crossing, a centre below it is
     assert!(!crossed(4, [0.5, 0.5, 0.005], 0.0) && crossed(4, [0.5, 0.5, -0.015], 0.0));
-    // the tube of radius 0.3: inside (even touching) is fine, outside has crossed
+    // the tube of radius 0.3: inside (even touching) is fine, outside from inside has crossed;
+    // a centre already outside at the start (gone around its end) has not crossed it now
     assert!(!crossed(tube_f, [0.5 + 0.295, 0.5, 0.5], 0.0));
-    assert!(crossed(tube_f, [0.5 + 0.305, 0.5, 0.5], 0.0));
+    assert!(moved_by(tube_f, [0.5 + 0.305, 0.5, 0.5], [0.02, 0.0, 0.0], 0.0));
+    assert!(!crossed(tube_f, [0.5 + 0.305, 0.5, 0.5], 0.0));
     // the piston rises at 1 m/s: above it at t = 0, below it by t = 0.1
     let x = [0.5, 0.5, 0.25];
     assert!(!crossed(piston_f, x, 0.0) && crossed(piston_f, x, 0.1));
@@ -390,4 +393,22 @@ fn a_centre_beyond_a_wall_has_crossed_it() {
     // a sphere overlapping it by 0.004 has 0.006 of room
     c.gap0 = -0.004;
     assert!(!moved(&c, 0.003, 0.001) && moved(&c, 0.0045, 0.001));
+}
+
+/// A wall whose surface a step of dt_min would move more than an eighth of the smallest
+/// radius is refused at the start, naming its motion's key; a slower one is not.
+#[test]
+fn a_wall_too_fast_for_any_step_is_refused() {
+    use partflow_core::walls::Walls;
+    let dom = open_box(1.0);
+    let spun = |w: f64| {
+        let mut m = Wall { shape: Shape::Mesh(Box::new(cube_mesh(0.4, 0.3))), motion: Motion::default(), material: None };
+        (m.motion.angular_velocity, m.motion.center) = ([0.0, 0.0, w], [0.5, 0.5, 0.5]);
+        Walls::new(vec![m], &dom).unwrap()
+    };
+    // the cube's corners lie 0.2·√3 = 0.346 from its centre
+    let (dt_min, most) = (1e-9, 1e-3);
+    assert!(spun(1e3).check_speeds(dt_min, most).is_ok());
+    let e = spun(1e7).check_speeds(dt_min, most).unwrap_err().to_string();
+    assert!(e.contains("walls[0].angular_velocity") && e.contains("3.464e6"), "{e}");
 }

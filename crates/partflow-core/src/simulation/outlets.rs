@@ -27,9 +27,17 @@ impl Simulation {
         Ok(())
     }
 
-    /// Checks that the moving walls stay in the box until `t_end` ([`Walls::check_until`]).
+    /// Checks that the moving walls stay in the box until `t_end` ([`Walls::check_until`]) and
+    /// that the adaptive steps can follow their surfaces ([`Walls::check_speeds`]).
     pub fn check_walls_until(&self, t_end: f64) -> Result<(), Error> {
-        self.walls.check_until(&self.domain, t_end)
+        self.walls.check_until(&self.domain, t_end)?;
+        // (the adaptive steps keep a wall's move below R_min/8; a fixed step's is checked
+        // step by step, against R_min/2)
+        let ip = self.params.integrator;
+        if self.rmin.is_finite() && ip.adaptive && ip.scheme == Scheme::Trapezoidal {
+            self.walls.check_speeds(ip.dt_min, 0.125 * self.rmin)?;
+        }
+        Ok(())
     }
 
     /// The walls (besides the box faces).
