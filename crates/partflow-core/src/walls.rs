@@ -283,7 +283,7 @@ impl Walls {
                     let why = why.split_once(": ").map_or(why.as_str(), |x| x.1).to_string();
                     return Err(Error::input(
                         format!("walls[{k}].{}", motion_key(&w.motion)),
-                        format!("its motion takes it where it is no wall inside the domain box by t = {t:.6e} s ({why})"),
+                        format!("its motion takes it outside the domain box by t = {t:.6e} s ({why})"),
                     ));
                 }
             }
