@@ -114,7 +114,7 @@ def test_a_correction_that_outgrows_every_real_source_stops_the_run(tmp_path):
     here), or once the correction has given more than every real source."""
     p = run_cli("run", write(tmp_path, GRAZE), "--out", tmp_path / "o", "-q")
     assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
-    assert "overlap correction" in p.stderr or "more than a quarter of its radius" in p.stderr, p.stderr
+    assert "overlap correction" in p.stderr or "(a quarter of its radius)" in p.stderr, p.stderr
     assert len(p.stderr.strip().splitlines()) == 1 and (tmp_path / "o" / "series.csv").exists()
 
 

@@ -565,7 +565,7 @@ def test_spheres_squeezed_by_a_piston_stop_the_run_in_one_line(tmp_path):
     assert (tmp_path / "o" / "series.csv").exists() and (tmp_path / "o" / "checkpoint.bin").exists()
     fixed = SQUEEZE.replace("[run]", "[integrator]\nadaptive = false\ndt = 6e-3\n[run]")
     msg = one_line(run("run", write(tmp_path, fixed, "f.toml"), "--out", tmp_path / "f", "-q"), 1)
-    assert "a wall's surface" in msg and "integrator.dt below" in msg, msg
+    assert "walls[0]'s surface" in msg and "integrator.dt below" in msg, msg
 
 
 CONE_GAS = """

@@ -26,6 +26,10 @@ impl Domain {
                     format!("{} is not above lower[{a}] = {} (inverted domain)", upper[a], lower[a]),
                 ));
             }
+            if !(upper[a] - lower[a]).is_finite() {
+                // (an edge beyond the floats: lengths, cells and the minimum image need it)
+                return Err(Error::input(format!("domain.upper[{a}]"), "the box's edge upper − lower is beyond the floats"));
+            }
         }
         Ok(Domain { lower, upper, periodic })
     }
@@ -106,5 +110,24 @@ fn wrap_far(x: f64, lo: f64, hi: f64) -> f64 {
         y
     } else {
         lo
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The minimum image is the nearest copy on a periodic axis, and the plain difference
+    /// (its sign of zero too) on the others; a box whose edge overflows is refused (its
+    /// length would be ∞, and the image ∞ · 0).
+    #[test]
+    fn delta_is_the_minimum_image_and_an_edge_beyond_the_floats_is_refused() {
+        let d = Domain::new([0.0; 3], [1.0, 2.0, 4.0], [true, true, false]).unwrap();
+        assert_eq!(d.delta([0.1, 0.1, 0.1], [0.9, 1.95, 3.9]), [0.9 - 0.1 - 1.0, 1.95 - 0.1 - 2.0, 3.9 - 0.1]);
+        assert_eq!(d.delta([0.9, 1.9, 0.5], [0.1, 0.1, 0.5]), [0.1 - 0.9 + 1.0, 0.1 - 1.9 + 2.0, 0.0]);
+        assert_eq!(d.delta([0.5, 0.5, 0.5], [0.7, 0.2, 0.5])[1], 0.2 - 0.5);
+        let z = d.delta([0.5, 0.5, -0.0], [0.5, 0.5, 0.0]);
+        assert!(z[0] == 0.0 && z[2].to_bits() == (0.0f64 - -0.0).to_bits());
+        assert!(Domain::new([-1e308, 0.0, 0.0], [1e308, 1.0, 1.0], [true, false, false]).is_err());
     }
 }

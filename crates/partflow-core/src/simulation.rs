@@ -766,33 +766,34 @@ impl Simulation {
         Ok(())
     }
 
-    /// Stops the run when a contact of the step just taken began with an overlap deeper than
-    /// a quarter radius (R/4 against a wall, R_eff/2 between spheres: R/4 for two alike):
-    /// the contacts no longer resolve it (spheres squeezed between walls closer than their
-    /// diameter, or crushed by a wall into a bed), and what follows would be wrong physics.
-    /// `fast`: the fast path took the step (its contacts number their particles compactly).
-    fn check_squeeze(&self, fast: bool) -> Result<(), Error> {
-        let deep = |c: &Contact| c.gap0 < -(if c.is_wall() { 0.25 } else { 0.5 }) * c.r_eff;
-        let Some(c) = self.cache.sv.contacts.iter().find(|c| deep(c)) else {
-            return Ok(());
-        };
+    /// The error that stops the run when a contact of the step just taken began with an
+    /// overlap deeper than a quarter radius (R/4 against a wall, R_eff/2 between spheres: R/4
+    /// for two alike): the contacts no longer resolve it (spheres squeezed between walls
+    /// closer than their diameter, or crushed by a wall into a bed), and what follows would
+    /// be wrong physics. `fast`: the fast path took the step (its contacts number their
+    /// particles compactly). Called before an outlet renumbers the particles; the step's
+    /// bookkeeping is finished before the error is returned.
+    fn squeezed(&self, fast: bool) -> Option<Error> {
+        let most = |c: &Contact| (if c.is_wall() { 0.25 } else { 0.5 }) * c.r_eff;
+        let c = self.cache.sv.contacts.iter().find(|c| c.gap0 < -most(c))?;
         let global = |l: u32| if fast { self.cache.fast.glob[l as usize] as usize } else { l as usize };
         let i = global(c.i);
-        let other = if c.j < crate::contact::WALL {
-            format!("particle {}", global(c.j))
+        let (other, bound) = if c.j < crate::contact::WALL {
+            (format!("particle {}", global(c.j)), "R_i R_j / (2 (R_i + R_j)), a quarter radius for two alike")
         } else if c.j - crate::contact::WALL < BOX_FEATURES {
-            format!("box face {}", c.j - crate::contact::WALL)
+            (format!("box face {}", c.j - crate::contact::WALL), "a quarter of its radius")
         } else {
-            format!("walls[{}]", self.walls.wall_of(c.j - crate::contact::WALL))
+            (format!("walls[{}]", self.walls.wall_of(c.j - crate::contact::WALL)), "a quarter of its radius")
         };
-        Err(Error::Diverged {
+        Some(Error::Diverged {
             time: self.time,
             step: self.steps,
             reason: format!(
-                "particle {i} overlaps {other} by {:.3e} m, more than a quarter of its radius {:.3e} m: the contacts no \
-                 longer resolve it (spheres squeezed between walls closer than a diameter, a wall driving spheres into \
-                 others, or a sphere too fast for a curved wall)",
-                -c.gap0, self.state.radius[i]
+                "particle {i} overlaps {other} by {:.3e}, more than the {:.3e} it may ({bound}): the contacts no longer \
+                 resolve it (spheres squeezed between walls closer than a diameter, a wall driving spheres into others, or a \
+                 sphere too fast for a curved wall)",
+                -c.gap0,
+                most(c)
             ),
         })
     }
@@ -881,12 +882,13 @@ impl Simulation {
                     // every step advances time by at least dt_min, or the run stops (a speed
                     // that overflows, or one so high that the bound allows no step)
                     if !(lim >= ip.dt_min) {
-                        let (i, v) = self.fastest();
                         return Err(Error::Diverged {
                             time: self.time,
                             step: self.steps,
                             reason: format!(
-                                "particle {i} moves at {v:.3e}: the step that keeps every move below R_min/8 is {lim:.3e}, below dt_min = {:e}",
+                                "{} moves at {:.3e}: the step that keeps every move below R_min/8 is {lim:.3e}, below dt_min = {:e}",
+                                self.culprit(vmax_p).0,
+                                self.culprit(vmax_p).1,
                                 ip.dt_min
                             ),
                         });
@@ -901,15 +903,12 @@ impl Simulation {
             // one another and through the walls: stop rather than return wrong physics
             if !adaptive && !(d_est <= s_cap) {
                 let ok = if amax > 0.0 { (-vmax + (vmax * vmax + 4.0 * amax * s_cap).sqrt()) / (2.0 * amax) } else { s_cap / vmax };
+                let (who, v) = self.culprit(vmax_p);
                 let what = if vmax_p * dt + amax * dt * dt <= s_cap {
                     // (the particles alone would do: a wall's surface is what moves too far)
-                    format!(
-                        "moves a wall's surface (speed up to {:.3e}) and the particles by up to {d_est:.3e} relative to each other",
-                        vmax - vmax_p
-                    )
+                    format!("moves {who} (speed up to {v:.3e}) and the particles by up to {d_est:.3e} relative to each other")
                 } else {
-                    let (i, v) = self.fastest();
-                    format!("moves particle {i} (speed {v:.3e}) by up to {d_est:.3e}")
+                    format!("moves {who} (speed {v:.3e}) by up to {:.3e}", vmax_p * dt + amax * dt * dt)
                 };
                 return Err(Error::Diverged {
                     time: self.time,
@@ -942,7 +941,7 @@ impl Simulation {
             match if fast { self.attempt_fast(dt, skin, vmax_p)? } else { self.attempt(dt, skin)? } {
                 Attempt::Accepted { iterations, eps, eps0 } => {
                     // (before an outlet renumbers the particles)
-                    self.check_squeeze(fast)?;
+                    let squeezed = self.squeezed(fast);
                     self.book_walls(dt);
                     if !self.outlets.is_empty() {
                         self.discharge();
@@ -950,10 +949,13 @@ impl Simulation {
                     let report = StepReport { dt, iterations, rejected };
                     self.last = report;
                     self.steps += 1;
-                    self.check_correction()?;
                     self.fast_steps += fast as u64;
                     self.particle_steps += self.len() as u64;
                     self.iterations_total += iterations as u64;
+                    if let Some(e) = squeezed {
+                        return Err(e);
+                    }
+                    self.check_correction()?;
                     if adaptive {
                         let phi = self.contraction(iterations, eps, eps0);
                         if !clamped {
@@ -1047,6 +1049,19 @@ impl Simulation {
                         }
                     },
                 });
+            }
+        }
+    }
+
+    /// What moves fastest, for error messages: the fastest wall surface ("walls[k]'s
+    /// surface") where it outruns the particles' `vmax`, else the fastest particle, and its
+    /// speed.
+    fn culprit(&self, vmax: f64) -> (String, f64) {
+        match self.walls.fastest() {
+            Some((k, s)) if s > vmax => (format!("walls[{k}]'s surface"), s),
+            _ => {
+                let (i, v) = self.fastest();
+                (format!("particle {i}"), v)
             }
         }
     }

@@ -203,8 +203,9 @@ pub struct Walls {
     moving: Vec<bool>,
     /// Bound on the speed of any moving surface point inside the box [length/time].
     surface_speed: f64,
-    /// Each wall's bound (0 for a wall whose surface does not move).
-    speeds: Vec<f64>,
+    /// Each wall's bound (0 for a wall whose surface does not move), as (translation |V|,
+    /// turn |ω| × its reach).
+    speeds: Vec<(f64, f64)>,
     /// Which still walls come near each cell of a coarse grid over the box.
     grid: WallGrid,
 }
@@ -235,7 +236,7 @@ impl Walls {
         let mut moving = Vec::with_capacity(list.len());
         let (lo, hi) = (dom.lower, dom.upper);
         let diag = norm(sub(hi, lo));
-        let mut speeds = vec![0.0f64; list.len()];
+        let mut speeds = vec![(0.0f64, 0.0f64); list.len()];
         for (k, w) in list.iter().enumerate() {
             check_wall(w, k, dom)?;
             let count = match &w.shape {
@@ -252,11 +253,11 @@ impl Walls {
                     Shape::Mesh(m) => m.vertices.iter().map(|&x| norm(sub(x, w.motion.center))).fold(0.0, f64::max),
                     _ => diag + norm(sub(w.motion.center, lo)).max(norm(sub(w.motion.center, hi))),
                 };
-                speeds[k] = norm(w.motion.velocity) + norm(w.motion.angular_velocity) * reach;
+                speeds[k] = (norm(w.motion.velocity), norm(w.motion.angular_velocity) * reach);
             }
         }
         let now = list.iter().map(|w| w.shape.clone()).collect();
-        let surface_speed = speeds.iter().copied().fold(0.0, f64::max);
+        let surface_speed = speeds.iter().map(|&(v, w)| v + w).fold(0.0, f64::max);
         Ok(Walls { list, now, at_time: 0.0, first, moving, surface_speed, speeds, grid: WallGrid::default() })
     }
 
@@ -268,9 +269,10 @@ impl Walls {
             if !self.moving[k] || !(t_end > 0.0) {
                 continue;
             }
-            if !(norm(w.motion.angular_velocity) * t_end).is_finite() || !(norm(w.motion.velocity) * t_end).is_finite() {
+            let turn = (norm(w.motion.angular_velocity) * t_end).is_finite();
+            if !turn || !(norm(w.motion.velocity) * t_end).is_finite() {
                 return Err(Error::input(
-                    format!("walls[{k}].{}", motion_key(&w.motion)),
+                    format!("walls[{k}].{}", if turn { "velocity" } else { "angular_velocity" }),
                     format!("the motion it takes by t = {t_end:.6e} s is beyond the floats"),
                 ));
             }
@@ -307,14 +309,24 @@ impl Walls {
         self.surface_speed
     }
 
+    /// The wall whose surface may move fastest and that bound [length/time] (None: no wall
+    /// moves).
+    pub fn fastest(&self) -> Option<(usize, f64)> {
+        self.speeds.iter().map(|&(v, w)| v + w).enumerate().filter(|&(_, s)| s > 0.0).fold(None, |b, (k, s)| match b {
+            Some((_, t)) if t >= s => b,
+            _ => Some((k, s)),
+        })
+    }
+
     /// Refuses a wall whose surface moves so fast that a step of `dt_min` [time] moves it
     /// more than `most` [length] (the steps could not follow it: a mesh turning at 1e200
     /// rad/s gave a step bound of NaN).
     pub fn check_speeds(&self, dt_min: f64, most: f64) -> Result<(), Error> {
-        for (k, (&s, w)) in self.speeds.iter().zip(&self.list).enumerate() {
+        for (k, &(v, w)) in self.speeds.iter().enumerate() {
+            let s = v + w;
             if !(s * dt_min <= most) {
                 return Err(Error::input(
-                    format!("walls[{k}].{}", motion_key(&w.motion)),
+                    format!("walls[{k}].{}", if w > v || w.is_nan() { "angular_velocity" } else { "velocity" }),
                     if s.is_finite() {
                         format!(
                             "its surface moves at up to {s:.3e} (length/time): a step of dt_min = {dt_min:e} would move it {:.3e}, \
