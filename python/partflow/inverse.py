@@ -335,10 +335,21 @@ class _Evaluator:
                 raise ProblemError(f"--scheduler {scheduler}: {e}") from None
         else:
             n = workers or os.cpu_count() or 1
-            self.cluster = LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
-            )
-            self.client = Client(self.cluster)
+            with _held_signals():
+                # (a signal while the cluster starts would leave it half started, and Dask's own
+                # clean-up at exit print a traceback: it waits, and the cluster is closed first)
+                try:
+                    self.cluster = LocalCluster(
+                        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.CRITICAL
+                    )
+                    self.client = Client(self.cluster)
+                    self.threads_by_host = self._threads_by_host()
+                except BaseException:
+                    self.close()
+                    raise
+                if _held_signals.got:
+                    self.close()
+            return
         self.threads_by_host = self._threads_by_host()
 
     def _threads_by_host(self):
@@ -376,7 +387,7 @@ class _Evaluator:
             for i, s in enumerate(strings)
             for r in range(k)
         ]
-        got = self.client.gather(futures)
+        got = self._gather(futures)
         out = []
         for i in range(len(strings)):
             runs = got[i * k : (i + 1) * k]
@@ -390,10 +401,81 @@ class _Evaluator:
             out.append((mean, spread, msg))
         return out
 
+    def _gather(self, futures):
+        """The futures' results; SIGINT and SIGTERM meanwhile wait for a moment between
+        Dask's calls (raised inside them, they left its tasks failing later, with tracebacks)
+        and then cancel the futures and reach their handlers."""
+        from distributed import wait
+
+        with _held_signals():
+            while not _held_signals.got:
+                try:
+                    wait(futures, timeout=0.2)
+                    break
+                except TimeoutError:
+                    continue
+            if _held_signals.got:
+                try:
+                    self.client.cancel(futures)
+                except Exception:  # noqa: BLE001 - the cluster closes next anyway
+                    pass
+                return None
+            return self.client.gather(futures)
+
     def close(self):
-        self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+        with _held_signals():  # (closed whole, a signal on the way or not)
+            for x in (getattr(self, "client", None), self.cluster):
+                if x is not None:
+                    try:
+                        x.close()
+                    except Exception:  # noqa: BLE001 - closing what a failure left: nothing more to do
+                        pass
+            self.cluster = self.client = None
+
+
+class _HeldSignals:
+    """``with _held_signals():`` SIGINT and SIGTERM wait until the block ends, then reach
+    the handlers they would have (``got`` lists those that came). Nested blocks hold them
+    for the outermost."""
+
+    def __init__(self):
+        self.depth, self.got, self.old = 0, [], {}
+
+    def __call__(self):
+        return self
+
+    def __enter__(self):
+        import signal
+
+        if self.depth == 0:
+            self.got = []
+            self.old = {}
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                try:
+                    self.old[sig] = signal.signal(sig, lambda signum, frame: self.got.append(signum))
+                except ValueError:  # (not the main thread: signals are not ours to hold)
+                    pass
+        self.depth += 1
+        return self
+
+    def __exit__(self, *exc):
+        import signal
+
+        self.depth -= 1
+        if self.depth:
+            return False
+        for sig, h in self.old.items():
+            signal.signal(sig, h)
+        if self.got and exc[0] is None:
+            h = self.old.get(self.got[0])
+            if callable(h):
+                h(self.got[0], None)  # (raises: KeyboardInterrupt, or the CLI's own)
+            elif h == signal.SIG_DFL:
+                os.kill(os.getpid(), self.got[0])  # (what it would have done)
+        return False
+
+
+_held_signals = _HeldSignals()
 
 
 def identify(
@@ -417,6 +499,7 @@ def identify(
         st = _read_state(state_path)
         if st["digest"] != problem.digest:
             raise ProblemError(_changed(st, problem, out))
+        _check_state(st, problem, state_path)
         rng = np.random.default_rng()
         try:
             rng.bit_generator.state = st["rng"]
@@ -510,16 +593,43 @@ def identify(
 
 def _read_state(path: Path) -> dict:
     """ga_state.json, checked enough to resume from; a damaged one is a :class:`ProblemError`."""
+    from .records import read_file, why_unreadable
+
     try:
-        st = json.loads(path.read_bytes())
+        st = json.loads(read_file(path))  # (a FIFO would wait for ever)
     except OSError as e:
-        raise ProblemError(f"--resume: cannot read {path} ({e.strerror})") from None
-    except ValueError:
+        raise ProblemError(f"--resume: cannot read {path} ({why_unreadable(e)})") from None
+    except (ValueError, RecursionError):
         raise ProblemError(f"--resume: {path} is damaged (not JSON); start afresh without --resume") from None
     kinds = {"digest": str, "generation": int, "population": list, "costs": list, "history": list, "rng": dict}
     if not isinstance(st, dict) or any(not isinstance(st.get(k), t) or isinstance(st.get(k), bool) for k, t in kinds.items()):
         raise ProblemError(f"--resume: {path} is damaged (not a partflow GA state); start afresh without --resume")
     return st
+
+
+def _check_state(st: dict, problem: Problem, path: Path) -> None:
+    """ga_state.json's contents, checked against ``problem`` (whose digest it carries): as
+    many strings as the population, each of as many finite numbers as parameters; a cost
+    (a number, inf included, or null: not yet evaluated) for each; a history of numbers, one
+    per generation done. A damaged one is a :class:`ProblemError`, one line."""
+    ga, d = problem.ga, len(problem.keys)
+
+    def num(x, none=False):
+        return (x is None and none) or (isinstance(x, (int, float)) and not isinstance(x, bool) and not math.isnan(x))
+
+    S, gen = ga["population"], st["generation"]
+    ok = (
+        len(st["population"]) == S
+        and all(isinstance(x, list) and len(x) == d and all(num(v) and math.isfinite(v) for v in x) for x in st["population"])
+        and len(st["costs"]) == S
+        and all(num(c, none=True) for c in st["costs"])
+        and 0 <= gen < ga["generations"]
+        and len(st["history"]) == gen + 1
+        and all(num(h) for h in st["history"])
+        and isinstance(st.get("done", False), bool)
+    )
+    if not ok:
+        raise ProblemError(f"--resume: {path} is damaged (its population, costs or generation); start afresh without --resume")
 
 
 def _changed(st: dict, problem: Problem, out: Path) -> str:
@@ -548,12 +658,15 @@ def _changed(st: dict, problem: Problem, out: Path) -> str:
 
 def _rows_upto(path: Path, generation: int) -> list:
     """The rows of ``path`` (header first) up to ``generation``."""
+    import io
+
+    from .records import read_text, why_unreadable
+
     try:
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
+        rows = list(csv.reader(io.StringIO(read_text(path), newline="")))  # (a FIFO: OSError)
         return [rows[0]] + [r for r in rows[1:] if int(r[0]) <= generation]
     except OSError as e:
-        raise ProblemError(f"--resume: cannot read {path} ({e.strerror}); start afresh without --resume") from None
+        raise ProblemError(f"--resume: cannot read {path} ({why_unreadable(e)}); start afresh without --resume") from None
     except (ValueError, IndexError, csv.Error):
         raise ProblemError(f"--resume: {path} is damaged; start afresh without --resume") from None
 
