@@ -91,10 +91,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         # Ctrl-C outside the run loop (start-up, set-up, plotting): no traceback; what was
         # written stays (the loop itself checkpoints and exits 130 on its own)
-        print("partflow: interrupted (before or after the run loop: nothing of the run is lost)", file=sys.stderr)
+        print("error: interrupted (before or after the run loop: nothing of the run is lost)", file=sys.stderr)
         return 130
     except _Terminated:
-        print("partflow: terminated (before or after the run loop: nothing of the run is lost)", file=sys.stderr)
+        print("error: terminated (before or after the run loop: nothing of the run is lost)", file=sys.stderr)
         return 143
     finally:
         if old is not None:
@@ -307,36 +307,37 @@ def _info(args) -> int:
 
     from .simulation import format_summary
 
+    from .records import read_file, read_text, why_unreadable
+
     d = args.dir
     p = os.path.join(d, "summary.json")
     if not os.path.exists(p):
         return _fail(f"info: {d} holds no partflow run (no summary.json)")
     try:
-        with open(p) as fh:
-            s = json.load(fh)
+        s = json.loads(read_file(p))
         if not isinstance(s, dict) or not isinstance(s.get("time"), (int, float)):
             raise ValueError
-        from .simulation import format_summary as _fs
-
-        _fs(s)
-    except (ValueError, KeyError, TypeError, OSError, RecursionError):
+        lines = format_summary(s)
+    except OSError as e:
+        return _fail(f"info: cannot read {p} ({why_unreadable(e)})")
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError, RecursionError):
         return _fail(f"info: {p} is corrupted")
     import tomllib
 
     try:
-        with open(os.path.join(d, "scenario.toml"), "rb") as fh:
-            t_end = tomllib.load(fh)["run"]["t_end"]
-    except (OSError, ValueError, KeyError):
-        t_end = float("nan")
-    print(f"run in {d}: {s.get('status', 'finished')}, reached t = {s['time']:.6g} of t_end = {t_end:g}")
-    print(format_summary(s))
+        t_end = tomllib.loads(read_text(os.path.join(d, "scenario.toml")))["run"]["t_end"]
+        end = f"{float(t_end):g}"
+    except (OSError, ValueError, KeyError, TypeError):
+        end = "? (scenario.toml unreadable)"
+    print(f"run in {d}: {s.get('status', 'finished')}, reached t = {s['time']:.6g} of t_end = {end}")
+    print(lines)
     ck = os.path.join(d, "checkpoint.bin")
     if os.path.exists(ck):
         from .runner import read_checkpoint
 
         try:
             h, _ = read_checkpoint(ck)
-            print(f"checkpoint           t = {h['time']:.6g}, step {h['steps']} (partflow {h['partflow']})")
+            print(f"checkpoint           t = {h['time']:.6g}, step {h.get('steps', '?')} (partflow {h.get('partflow', '?')})")
         except ValueError as e:  # ScenarioError: a damaged file is reported, not raised
             print(f"checkpoint           unreadable: {e}")
     return 0
@@ -359,6 +360,20 @@ def _identify(args) -> int:
         lock, code = _locked(args.out, "identify --out")
         if lock is None:
             return code
+    import signal
+
+    def stop(signum, frame):
+        # the first SIGINT or SIGTERM stops the identification; later ones wait for the
+        # Dask cluster to close (a second Ctrl-C would cut that short, with a traceback)
+        for s in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(s, signal.SIG_IGN)
+        raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated()
+
+    for s in (signal.SIGINT, signal.SIGTERM):
+        try:
+            signal.signal(s, stop)
+        except ValueError:  # (not the main thread)
+            pass
     try:
         problem = Problem.from_toml(args.problem)
         res = identify(
@@ -366,8 +381,9 @@ def _identify(args) -> int:
         )
     except ScenarioError as e:  # (a ProblemError, or a scenario the best string makes)
         return _fail(str(e))
-    except KeyboardInterrupt:
-        return _fail(f"interrupted; continue with: partflow identify {args.problem} --out {args.out} --resume", 130)
+    except (KeyboardInterrupt, _Terminated) as e:
+        kind, code = ("interrupted", 130) if isinstance(e, KeyboardInterrupt) else ("terminated", 143)
+        return _fail(f"{kind}; {_saved_generation(args)}", code)
     if not args.quiet:
         print(
             f"best cost {res.best_cost:.6g} after {res.generations} generations: "
@@ -375,6 +391,26 @@ def _identify(args) -> int:
         )
         print(f"outputs in {args.out}: generations.csv population.csv best.toml convergence.png fit.png")
     return 0
+
+
+def _saved_generation(args) -> str:
+    """What an interrupted identification left in ``args.out``, and how to go on: true of the
+    disk (ga_state.json is written whole after each generation, or not at all)."""
+    import json
+    import shlex
+
+    from .records import read_file
+
+    out = args.out
+    try:
+        st = json.loads(read_file(os.path.join(out, "ga_state.json")))
+        gen = st["generation"]
+        if isinstance(gen, bool) or not isinstance(gen, int):
+            raise ValueError
+    except (OSError, ValueError, KeyError, TypeError, RecursionError):
+        return f"no generation was finished and saved in {out}; start again without --resume"
+    again = f"partflow identify {shlex.quote(args.problem)} --out {shlex.quote(out)}"
+    return f"generation {gen} is the last saved in {out}/ga_state.json; continue with: {again} --resume"
 
 
 if __name__ == "__main__":

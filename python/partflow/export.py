@@ -31,36 +31,54 @@ def frames(run_dir: Path):
     import tomllib
 
     run_dir = Path(run_dir)
-    try:
-        dom = tomllib.loads((run_dir / "scenario.toml").read_text())["domain"]
-        box = (np.asarray(dom["lower"], float), np.asarray(dom["upper"], float), list(dom.get("periodic", [False] * 3)))
-    except (OSError, KeyError, ValueError) as e:
-        raise ExportError(f"export: {run_dir} holds no partflow run (scenario.toml: {e})") from None
-    h5 = run_dir / "trajectory.h5"
-    if h5.exists():
-        import h5py
+    from .records import read_file, read_text, why_unreadable
 
-        from .writers import check_length
+    sc = run_dir / "scenario.toml"
+    try:
+        dom = tomllib.loads(read_text(sc))["domain"]
+        box = (np.asarray(dom["lower"], float), np.asarray(dom["upper"], float), list(dom.get("periodic", [False] * 3)))
+        if box[0].shape != (3,) or box[1].shape != (3,) or len(box[2]) != 3:
+            raise ValueError("domain.lower, upper and periodic are not three each")
+    except FileNotFoundError:
+        raise ExportError(f"export: {run_dir} holds no partflow run (no scenario.toml)") from None
+    except KeyError as e:
+        raise ExportError(f"export: {sc} is damaged (no {e} key)") from None
+    except (OSError, ValueError, TypeError) as e:
+        raise ExportError(f"export: {sc} is damaged ({why_unreadable(e)})") from None
+    h5 = run_dir / "trajectory.h5"
+    if h5.exists() or h5.is_symlink():
+        from .writers import check_layout, open_h5
 
         try:
-            check_length(h5)
-            f = h5py.File(h5, "r", libver="latest", swmr=True)
+            f = open_h5(h5)
+        except OSError as e:
+            raise ExportError(f"export: {why_unreadable(e)}") from None
+        try:
+            check_layout(f, h5)
             a = f["particles/all"]
             pos, vel, step, time = a["position/value"], a["velocity/value"], a["position/step"][()], a["position/time"][()]
             radius, mass = a["radius"][()], a["mass"][()]
             material = a["species"][()] if "species" in a else np.zeros(len(radius), dtype=np.int32)
             spin = a["angular_velocity/value"] if "angular_velocity" in a else None
             charge = a["charge"][()] if "charge" in a else None
-        except (OSError, KeyError) as e:
-            raise ExportError(f"export: {h5} is damaged ({str(e).splitlines()[0][:100]})") from None
+        except (OSError, KeyError, RuntimeError, ValueError) as e:
+            f.close()
+            raise ExportError(f"export: {h5} is damaged ({why_unreadable(e)})") from None
+        if not len(time):
+            f.close()
+            raise ExportError(f"export: {h5} holds no frame")
 
         def gen():
             with f:
                 for k in range(len(time)):
-                    p, v = pos[k], vel[k]
+                    try:
+                        p, v = pos[k], vel[k]
+                        w = spin[k] if spin is not None else None
+                    except (OSError, RuntimeError, ValueError) as e:  # (a chunk HDF5 cannot read)
+                        raise ExportError(f"export: {h5} is damaged (frame {k}: {why_unreadable(e)})") from None
                     have = np.isfinite(p[:, 0]) & np.isfinite(radius)
                     ids = np.nonzero(have)[0]
-                    w = spin[k][have] if spin is not None else None
+                    w = w[have] if w is not None else None
                     q = charge[have] if charge is not None else None
                     yield int(step[k]), float(time[k]), p[have], v[have], radius[have], mass[have], material[have], ids, w, q
 
@@ -68,20 +86,25 @@ def frames(run_dir: Path):
     final = run_dir / "final.csv"
     if not final.exists():
         raise ExportError(f"export: {run_dir} has neither trajectory.h5 nor final.csv")
-    from .plots import read_csv
+    from .plots import read_final
 
     try:
-        c = read_csv(final)
-        summary = (run_dir / "summary.json").read_text() if (run_dir / "summary.json").exists() else "{}"
-    except (OSError, ValueError, KeyError) as e:
-        raise ExportError(f"export: {final} is damaged ({e})") from None
+        c = read_final(final)
+    except (OSError, ValueError) as e:
+        raise ExportError(f"export: {final} is damaged ({why_unreadable(e)})") from None
     import json
 
+    # (the time and step of final.csv: summary.json's, written with it)
+    summary = run_dir / "summary.json"
     try:
-        meta = json.loads(summary)
-        step, t = int(meta.get("steps", 0)), float(meta.get("time", 0.0))
-    except (ValueError, TypeError, AttributeError):
-        step, t = 0, 0.0
+        meta = json.loads(read_file(summary))
+        step, t = meta["steps"], meta["time"]
+        if isinstance(step, bool) or not isinstance(step, int) or isinstance(t, bool) or not isinstance(t, (int, float)):
+            raise ValueError("no steps and time")
+        t = float(t)
+    except (OSError, ValueError, TypeError, KeyError, RecursionError) as e:
+        why = "missing" if isinstance(e, FileNotFoundError) else f"damaged: {why_unreadable(e)}"
+        raise ExportError(f"export: {summary} is {why}, and with it the time of final.csv (no trajectory.h5)") from None
     names = list(dict.fromkeys(c["material"])) if "material" in c else []
     material = np.array([names.index(m) for m in c["material"]]) if names else np.zeros(len(c["x"]), dtype=int)
     one = (
@@ -118,13 +141,23 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, time: b
     (lo, hi, periodic), gen = frames(run_dir)
     lo, hi = [float(x) for x in lo], [float(x) for x in hi]
     tmp = out.with_name(out.name + ".tmp")
+    try:
+        _write(fmt, tmp, gen, lo, hi, periodic, run_dir, time)
+        os.replace(tmp, out)
+    except BaseException:
+        # (a frame that cannot be read, a full disk, a signal: no partial file left beside)
+        tmp.unlink(missing_ok=True)
+        raise
+    return out
+
+
+def _write(fmt, tmp: Path, gen, lo, hi, periodic, run_dir: Path, time: bool) -> None:
     if fmt == "lammps-data":
         last = None
         for last in gen:
             pass
         _write_data(tmp, last, lo, hi, run_dir)
-        os.replace(tmp, out)
-        return out
+        return
     with open(tmp, "w") as fh:
         for step, t, p, v, r, m, mat, ids, w, q in gen:
             extra = ([w] if w is not None else []) + ([q] if q is not None else [])
@@ -156,8 +189,6 @@ def export(run_dir: str | Path, fmt: str, out: str | Path | None = None, time: b
                 rows = np.column_stack([p, v, r, m] + extra)
                 for k in range(len(r)):
                     fh.write(f"{int(ids[k]) + 1} {int(mat[k]) + 1} " + " ".join(repr(float(x)) for x in rows[k]) + "\n")
-    os.replace(tmp, out)
-    return out
 
 
 def _write_data(path: Path, frame, lo, hi, run_dir: Path) -> None:
@@ -202,8 +233,6 @@ def mdanalysis_universe(run_dir: str | Path):
     Needs MDAnalysis (``pip install MDAnalysis``) and the ``h5md`` output format."""
     import warnings
 
-    import h5py
-
     try:
         import MDAnalysis as mda
     except ImportError:
@@ -211,13 +240,15 @@ def mdanalysis_universe(run_dir: str | Path):
     path = Path(run_dir) / "trajectory.h5"
     if not path.exists():
         raise ExportError(f'{path}: missing (run with output.formats including "h5md")')
-    from .writers import check_length
+    from .writers import check_layout, open_h5
 
     try:
-        check_length(path)
+        f = open_h5(path)
+        with f:
+            check_layout(f, path)
     except OSError as e:
         raise ExportError(str(e)) from None
-    with h5py.File(path, "r", libver="latest", swmr=True) as f:
+    with open_h5(path) as f:
         a = f["particles/all"]
         n = a["position/value"].shape[1]
         mass, radius = a["mass"][()], a["radius"][()]

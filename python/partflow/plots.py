@@ -39,9 +39,11 @@ SNAPSHOT_MAX = 3000
 def read_csv(path: Path, empty: bool = False) -> dict[str, np.ndarray]:
     """A CSV with a header row as a dict of float arrays (with ``empty``, a file of a header
     alone gives empty arrays; else it is an error)."""
-    with open(path, newline="") as fh:
-        header = next(csv.reader(fh), None)
-        body = fh.read()
+    from .records import read_text
+
+    fh = io.StringIO(read_text(path), newline="")  # (a FIFO or a directory: OSError, one line)
+    header = next(csv.reader(fh), None)
+    body = fh.read()
     if header and empty and not body.strip():
         return {k: np.zeros(0) for k in header}
     if not header or not body.strip():
@@ -54,6 +56,36 @@ def read_csv(path: Path, empty: bool = False) -> dict[str, np.ndarray]:
     for i in text:
         out[header[i]] = np.loadtxt(io.StringIO(body), delimiter=",", ndmin=1, usecols=[i], dtype=str)
     return out
+
+
+def read_series(path: Path) -> dict[str, np.ndarray]:
+    """series.csv as :func:`read_csv` gives it, checked: ValueError (one line) unless it has
+    partflow's columns and rows at finite times in order."""
+    from .records import SERIES_COLUMNS
+
+    s = read_csv(path)
+    missing = [c for c in SERIES_COLUMNS if c not in s]
+    if missing:
+        raise ValueError(f"not a partflow series.csv (no column {missing[0]})")
+    t = s["time"]
+    if not np.isfinite(t).all() or np.any(np.diff(t) < 0):
+        raise ValueError("its times are not finite and in order")
+    return s
+
+
+def read_final(path: Path) -> dict[str, np.ndarray]:
+    """final.csv as :func:`read_csv` gives it (a header alone: no particles left), checked:
+    ValueError (one line) unless it has partflow's columns and unique whole ids."""
+    from .records import FINAL_COLUMNS
+
+    c = read_csv(path, empty=True)
+    missing = [k for k in FINAL_COLUMNS if k not in c]
+    if missing:
+        raise ValueError(f"not a partflow final.csv (no column {missing[0]})")
+    ids = c["id"]
+    if not np.isfinite(ids).all() or np.any(ids != np.round(ids)) or np.any(ids < 0) or len(np.unique(ids)) != len(ids):
+        raise ValueError("its ids are not distinct whole numbers")
+    return c
 
 
 #: What the plots say of the colour scale of speeds: the 1st to 99th percentiles, so that one
@@ -201,39 +233,71 @@ def read_vtp(path: Path):
     PolyData), or None where there is none."""
     import xml.etree.ElementTree as ET
 
+    from .records import read_file
+
     if not Path(path).exists():
         return None
-    root = ET.parse(path).getroot()
-    arrays = {a.get("Name"): a.text for a in root.iter("DataArray")}
-    points = next(a.text for a in root.iter("DataArray") if a.get("NumberOfComponents") == "3")
-    v = np.array(points.split(), dtype=float).reshape(-1, 3)
-    t = np.array((arrays.get("connectivity") or "").split(), dtype=np.int64).reshape(-1, 3)
+    try:
+        root = ET.fromstring(read_file(path))
+        arrays = {a.get("Name"): a.text for a in root.iter("DataArray")}
+        points = next(a.text for a in root.iter("DataArray") if a.get("NumberOfComponents") == "3")
+        v = np.array((points or "").split(), dtype=float).reshape(-1, 3)
+        t = np.array((arrays.get("connectivity") or "").split(), dtype=np.int64).reshape(-1, 3)
+        if len(t) and (t.min() < 0 or t.max() >= len(v)):
+            raise ValueError("a triangle's corner is not one of its points")
+    except (ET.ParseError, StopIteration, ValueError) as e:
+        raise ValueError(f"{Path(path).name} is damaged ({' '.join(str(e).split())[:100] or 'no points'})") from None
     return v, t
 
 
 def _domain(run_dir: Path):
     import tomllib
 
+    from .records import read_text
+
     p = run_dir / "scenario.toml"
     if not p.exists():
         return None
-    d = tomllib.loads(p.read_text())["domain"]
-    return d["lower"], d["upper"]
+    try:
+        d = tomllib.loads(read_text(p))["domain"]
+        lo, hi = [float(x) for x in d["lower"]], [float(x) for x in d["upper"]]
+        if len(lo) != 3 or len(hi) != 3:
+            raise ValueError("domain.lower and upper are not three numbers each")
+    except KeyError as e:
+        raise ValueError(f"scenario.toml is damaged (no {e} key)") from None
+    except (TypeError, ValueError) as e:  # (TOMLDecodeError is a ValueError)
+        raise ValueError(f"scenario.toml is damaged ({' '.join(str(e).split())[:100]})") from None
+    return lo, hi
 
 
 def plot_dir(run_dir: str | Path) -> list[Path]:
     """Writes the three plots of a run directory from its CSV outputs; returns their paths."""
     run_dir = Path(run_dir)
-    series = read_csv(run_dir / "series.csv")
+    # everything read (and a damaged file refused, ValueError or OSError naming it) before
+    # anything is drawn: a refused plot changes nothing
+    series = _read(read_series, run_dir / "series.csv")
+    final = _read(read_final, run_dir / "final.csv") if (run_dir / "final.csv").exists() else {}
+    domain = walls = None
+    if len(final.get("radius", ())):
+        domain, walls = _domain(run_dir), read_vtp(run_dir / "geometry.vtp")
     out = [run_dir / "energy.png", run_dir / "temperature.png"]
     energy_plot(series, out[0])
     temperature_plot(series, out[1])
-    final = read_csv(run_dir / "final.csv", empty=True) if (run_dir / "final.csv").exists() else {}
     if len(final.get("radius", ())):
         # (a run that ends without particles, all gone through the outlets, has no snapshot)
-        snapshot_plot(final, run_dir / "snapshot.png", _domain(run_dir), read_vtp(run_dir / "geometry.vtp"))
+        snapshot_plot(final, run_dir / "snapshot.png", domain, walls)
         out.append(run_dir / "snapshot.png")
     return out
+
+
+def _read(reader, path: Path):
+    """``reader(path)``, a damaged file's error naming it (one line)."""
+    try:
+        return reader(path)
+    except OSError as e:
+        raise OSError(f"{path}: {e.strerror or e}") from None
+    except (ValueError, KeyError, IndexError) as e:
+        raise ValueError(f"{path} is damaged ({' '.join(str(e).split())[:120]})") from None
 
 
 def movie(run_dir: str | Path, fps: int = 10) -> Path:
@@ -241,7 +305,6 @@ def movie(run_dir: str | Path, fps: int = 10) -> Path:
     spheres seen from the front (−y) as discs of their true radius, drawn back to front, inside
     the box, coloured by speed on one scale for the whole movie (the 1st–99th percentile of
     every frame's speeds) with its colour bar."""
-    import h5py
     from matplotlib.animation import FuncAnimation, PillowWriter
     from matplotlib.collections import EllipseCollection
 
@@ -249,19 +312,26 @@ def movie(run_dir: str | Path, fps: int = 10) -> Path:
     path = run_dir / "trajectory.h5"
     if not path.exists():
         raise FileNotFoundError('trajectory.h5 (run with output.formats including "h5md")')
-    from .writers import check_length
+    from .writers import check_layout, open_h5
 
-    check_length(path)  # (OSError, one line: a file cut short would hang HDF5's reader)
+    # (OSError, one line: a file cut short or damaged, which HDF5's SWMR reader would retry
+    # for minutes, or datasets that do not agree)
+    with open_h5(path) as f:
+        frames = check_layout(f, path)
+        try:
+            pos = f["particles/all/position/value"][:]
+            vel = f["particles/all/velocity/value"][:]
+            times = f["particles/all/position/time"][:]
+            radius = f["particles/all/radius"][:]
+        except (KeyError, RuntimeError, ValueError, OSError) as e:
+            raise OSError(f"{path} is damaged ({' '.join(str(e).split())[:120]})") from None
+    if frames == 0:
+        raise ValueError(f"{path} holds no frame")
+    dom = _domain(run_dir)
     plt = _pyplot()
-    with h5py.File(path, "r", libver="latest", swmr=True) as f:
-        pos = f["particles/all/position/value"][:]
-        vel = f["particles/all/velocity/value"][:]
-        times = f["particles/all/position/time"][:]
-        radius = f["particles/all/radius"][:]
     with np.errstate(all="ignore"):
         speed = np.linalg.norm(vel, axis=2)
     vmin, vmax = robust_range(speed)
-    dom = _domain(run_dir)
     if dom is None:
         ok = np.isfinite(pos[..., 0])
         r = np.nanmax(radius) if np.isfinite(radius).any() else 0.0

@@ -72,6 +72,41 @@ class Interrupted(Exception):
         self.time = time
 
 
+def read_file(path) -> bytes:
+    """The bytes of the regular file ``path``. Raises OSError, its ``strerror`` one line, for
+    what is not one: a FIFO (whose read would wait for a writer for ever), a directory, a
+    device; and for what cannot be read."""
+    import errno
+    import os
+    import stat
+
+    fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # (a FIFO opens at once, never read)
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(errno.EINVAL, "not a regular file (a directory, FIFO or device)", str(path))
+        os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            return fh.read()
+    finally:
+        os.close(fd)
+
+
+def read_text(path) -> str:
+    """:func:`read_file` as UTF-8 text (ValueError, one line, for other bytes)."""
+    data = read_file(path)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ValueError(f"not UTF-8 text (byte {e.start})") from None
+
+
+def why_unreadable(e: BaseException) -> str:
+    """An error reading or parsing a file as a short phrase of one line."""
+    text = e.strerror if isinstance(e, OSError) and e.strerror else str(e)
+    text = " ".join(text.split())
+    return text[:160] if text else type(e).__name__
+
+
 def digest(sc) -> str:
     """Identifies a scenario up to its end time (which `resume --t-end` may change)."""
     import copy

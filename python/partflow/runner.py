@@ -50,9 +50,13 @@ def write_checkpoint(path: Path, header: dict, core) -> None:
 
 
 def read_checkpoint(path: Path) -> tuple[dict, bytes]:
+    from .records import read_file, why_unreadable
     from .scenario import ScenarioError
 
-    data = Path(path).read_bytes()
+    try:
+        data = read_file(path)  # (a FIFO would wait for ever, a directory raise)
+    except OSError as e:
+        raise ScenarioError(f"resume: cannot read {path} ({why_unreadable(e)})") from None
     if data[:4] != CHECKPOINT_MAGIC or len(data) < 8:
         raise ScenarioError(f"resume: {path} is not a partflow checkpoint")
     (n,) = struct.unpack("<I", data[4:8])
@@ -134,19 +138,39 @@ class _Progress:
         sys.stdout.flush()
 
 
-def _rows_up_to(path: Path, columns, t: float) -> list:
+def _rows_up_to(path: Path, columns, t: float, every: float | None = None) -> list:
     """A CSV output's header and its rows of time ≤ ``t`` (what a resume keeps); a file that is
-    missing, foreign or damaged is one ScenarioError line."""
+    missing, foreign or damaged is one ScenarioError line: a row of another width, a value
+    that is no number, times out of order; with ``every`` (one row each ``every`` from 0),
+    fewer rows up to ``t`` than that."""
+    import io
+
+    from .records import read_text, why_unreadable
     from .scenario import ScenarioError
 
     try:
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
+        rows = list(csv.reader(io.StringIO(read_text(path), newline="")))
         if not rows or rows[0] != list(columns):
             raise ValueError(f"not a partflow {path.name}")
-        return [rows[0]] + [r for r in rows[1:] if float(r[0]) <= t * (1 + 1e-12)]
+        kept, last = [rows[0]], -math.inf
+        for k, r in enumerate(rows[1:], start=2):
+            if len(r) != len(columns):
+                raise ValueError(f"line {k} has {len(r)} fields, not {len(columns)}")
+            time = float(r[0])
+            if not math.isfinite(time) or time < last:
+                raise ValueError(f"line {k}: time {r[0][:30]} is out of order")
+            last = time
+            if time <= t * (1 + 1e-12):
+                for x in r[1:]:
+                    float(x)  # (a value that is no number: ValueError)
+                kept.append(r)
+        if every is not None and len(kept) - 1 < min(int(t / every * (1 + 1e-9)) + 1, 10**9):
+            raise ValueError(f"{len(kept) - 1} rows up to t = {t:.6g}, not one every {every:g} from 0")
+        return kept
+    except FileNotFoundError:
+        raise ScenarioError(f"resume: {path} is missing") from None
     except (OSError, ValueError, IndexError) as e:
-        raise ScenarioError(f"resume: {path} is damaged ({e})") from None
+        raise ScenarioError(f"resume: {path} is damaged ({why_unreadable(e)})") from None
 
 
 class Runner:
@@ -196,6 +220,7 @@ class Runner:
         t = sim.time
         series = out / "series.csv"
         wall_rows = None
+        self._check_targets()
         if self.append:
             # everything that can refuse comes before anything is changed
             rows = self._check_outputs(t)
@@ -262,6 +287,36 @@ class Runner:
             if self.h5 is not None:
                 self.h5.record(sim.counters()["steps"], self.first)
 
+    #: The files a run writes in its directory (each, where it is there, a regular file).
+    TARGETS = (
+        "scenario.toml", "series.csv", "final.csv", "summary.json", "checkpoint.bin", "walls.csv", "trajectory.h5",
+        "particles.pvd", "contacts.pvd", "geometry.pvd", "geometry.vtp", "box.vtr", "view.py",
+        "energy.png", "temperature.png", "snapshot.png",
+    )  # fmt: skip
+
+    def _check_targets(self):
+        """Refuses (ScenarioError, one line, before anything is changed) a directory, FIFO,
+        device or socket where the run writes one of its files: its write would fail halfway
+        or, into a FIFO, wait for a reader for ever."""
+        import stat
+
+        from .scenario import ScenarioError
+
+        for name in self.TARGETS:
+            try:
+                mode = os.stat(self.out / name).st_mode  # (a link: what it points to)
+            except FileNotFoundError:
+                if os.path.islink(self.out / name):
+                    raise ScenarioError(
+                        f"--out {self.out}: {name} is a link to nothing; remove it (the run writes its {name} there)"
+                    ) from None
+                continue
+            except OSError as e:
+                raise ScenarioError(f"--out {self.out}: cannot read {name} ({e.strerror})") from None
+            if not stat.S_ISREG(mode):
+                kind = "directory" if stat.S_ISDIR(mode) else "FIFO" if stat.S_ISFIFO(mode) else "device or socket"
+                raise ScenarioError(f"--out {self.out}: {name} is a {kind}, not a file; remove it (the run writes its {name} there)")
+
     # -- walls.csv: per record and wall, the mean force and torque over the interval -------
     WALLS_COLUMNS = ("time", "wall", "fx", "fy", "fz", "tx", "ty", "tz")
 
@@ -299,23 +354,33 @@ class Runner:
         from .scenario import ScenarioError
 
         out = self.out
-        kept = _rows_up_to(out / "series.csv", self.columns, t)
+        kept = _rows_up_to(out / "series.csv", self.columns, t, self.sim.scenario["run"]["record_every"])
         if "vtk" in self.formats:
             import xml.etree.ElementTree as ET
+
+            from .records import read_file, why_unreadable
 
             for name in ("particles.pvd", "contacts.pvd", "geometry.pvd"):
                 if (out / name).exists():
                     try:
-                        ET.parse(out / name)
+                        ET.fromstring(read_file(out / name))
+                    except OSError as e:
+                        raise ScenarioError(f"resume: cannot read {out}/{name} ({why_unreadable(e)})") from None
                     except ET.ParseError:
                         raise ScenarioError(f"resume: {out}/{name} is damaged (not XML)") from None
         if "h5md" in self.formats and (out / "trajectory.h5").exists():
             from .writers import check_readable
 
             try:
-                check_readable(out / "trajectory.h5")
+                times = check_readable(out / "trajectory.h5")
             except OSError as e:
                 raise ScenarioError(f"resume: {e}") from None
+            every = self.output.get("every", self.sim.scenario["run"]["record_every"])
+            have = int(sum(1 for x in times if x <= t * (1 + 1e-12)))
+            if have < min(int(t / every * (1 + 1e-9)) + 1, 10**9):
+                raise ScenarioError(
+                    f"resume: {out / 'trajectory.h5'} holds {have} frames up to t = {t:.6g}, not one every {every:g} from 0: damaged"
+                )
         return kept
 
     def _remove_stale(self):

@@ -273,6 +273,94 @@ def check_length(path: Path) -> None:
         raise OSError(f"{path} is cut short ({size:,} of its {eof:,} bytes): damaged")
 
 
+def _swmr_attempts(fapl, attempts: int) -> None:
+    """Bounds the metadata read attempts of a SWMR reader (HDF5 retries a bad checksum up to
+    100 times, with waits that add up to minutes): h5py does not wrap the call, so it goes to
+    the HDF5 library h5py loaded; nothing happens where it cannot be found."""
+    import ctypes
+    import re
+
+    try:
+        with open("/proc/self/maps") as fh:
+            libs = set(re.findall(r"(/\S*libhdf5[-.][^/\s]*)$", fh.read(), re.M))
+        lib = next(x for x in sorted(libs) if "hdf5_hl" not in x)
+        f = ctypes.CDLL(lib).H5Pset_metadata_read_attempts
+        f.argtypes, f.restype = [ctypes.c_int64, ctypes.c_uint], ctypes.c_int
+        f(fapl.id, attempts)
+    except (OSError, StopIteration, AttributeError):
+        pass
+
+
+def open_h5(path: Path):
+    """``path`` (an H5MD trajectory) opened for reading, as an ``h5py.File``; OSError (one
+    line) for what is not a regular file, a file cut short and one HDF5 cannot read. A file
+    closed cleanly opens without SWMR (a damaged checksum then fails at once; SWMR's reader
+    retries it for minutes); one a killed run left marked as open opens as a SWMR reader, its
+    retries bounded. The callers hold the run directory's lock: no writer is running."""
+    import stat
+
+    import h5py
+
+    path = Path(path)
+    if not stat.S_ISREG(os.stat(path).st_mode):
+        raise OSError(f"{path} is not a regular file (a directory, FIFO or device)")
+    check_length(path)
+    with open(path, "rb") as fh:
+        head = fh.read(12)
+    clean = len(head) == 12 and head[8] in (2, 3) and head[11] == 0  # (superblock 2/3: its flags)
+    try:
+        if clean or head[:8] != b"\x89HDF\r\n\x1a\n":
+            return h5py.File(path, "r")
+        fapl = h5py.h5p.create(h5py.h5p.FILE_ACCESS)
+        fapl.set_libver_bounds(h5py.h5f.LIBVER_LATEST, h5py.h5f.LIBVER_LATEST)
+        _swmr_attempts(fapl, 2)
+        return h5py.File(h5py.h5f.open(bytes(path), h5py.h5f.ACC_RDONLY | h5py.h5f.ACC_SWMR_READ, fapl=fapl))
+    except (OSError, ValueError, RuntimeError, KeyError) as e:
+        raise OSError(f"{path} is damaged ({str(e).splitlines()[0][:120] if str(e) else type(e).__name__})") from None
+
+
+def check_layout(f, path) -> int:
+    """Raises OSError (one line) unless the open H5MD file ``f`` holds partflow's layout with
+    datasets that agree: ``position`` and ``velocity`` (and ``angular_velocity`` where there)
+    of one shape ``[frames, n, 3]``, as many steps and times as frames, times finite and
+    increasing, ``radius``, ``mass`` (and ``species``, ``charge``, ``inertia_factor`` where
+    there) one number per particle. Returns the number of frames."""
+
+    def bad(why):
+        return OSError(f"{path} is damaged or not partflow's ({why})")
+
+    try:
+        a = f["particles/all"]
+        shape = None
+        for name in VARYING:
+            if name not in a:
+                if name in ("position", "velocity"):
+                    raise bad(f"no particles/all/{name}")
+                continue
+            g = a[name]
+            v, st, t = g["value"], g["step"], g["time"]
+            if v.ndim != 3 or v.shape[2] != 3 or v.dtype.kind != "f":
+                raise bad(f"{name}/value is {v.dtype} {v.shape}, not [frames, n, 3] numbers")
+            if shape is not None and v.shape != shape:
+                raise bad(f"{name}/value is {v.shape}, position/value {shape}")
+            shape = v.shape
+            if st.shape != (v.shape[0],) or t.shape != (v.shape[0],) or st.dtype.kind not in "iu" or t.dtype.kind != "f":
+                raise bad(f"{name}: {v.shape[0]} frames, {t.shape} times, {st.shape} steps")
+            times = t[()]
+            if not np.isfinite(times).all() or np.any(np.diff(times) < 0):
+                raise bad(f"{name}/time is not finite and in order")
+        for name in (*PER_PARTICLE, "species"):
+            if name in a:
+                d = a[name]
+                if d.shape != (shape[1],) or d.dtype.kind not in "fiu":
+                    raise bad(f"{name} is {d.dtype} {d.shape}, not one number for each of {shape[1]} particles")
+    except KeyError as e:
+        raise bad(str(e).strip("'\"")[:100]) from None
+    except (RuntimeError, ValueError, TypeError) as e:
+        raise bad(str(e).splitlines()[0][:100] if str(e) else type(e).__name__) from None
+    return shape[0]
+
+
 def repair(path: Path) -> None:
     """Rewrites an H5MD file that a killed run left marked as open for writing: reads it as a
     SWMR reader may, copies every group, dataset and attribute into a new file and renames it
@@ -280,30 +368,44 @@ def repair(path: Path) -> None:
     import h5py
 
     path = Path(path)
-    check_length(path)
     tmp = path.with_name(path.name + ".repair")
     try:
-        with h5py.File(path, "r", libver="latest", swmr=True) as src, h5py.File(tmp, "w", libver="latest") as dst:
+        with open_h5(path) as src, h5py.File(tmp, "w", libver="latest") as dst:
             for k, v in src.attrs.items():
                 dst.attrs[k] = v
             for name in src:
                 src.copy(src[name], dst, name=name)
-    except (OSError, KeyError, RuntimeError) as e:
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
+    except (KeyError, RuntimeError, ValueError) as e:
         tmp.unlink(missing_ok=True)
         raise OSError(f"{path} is damaged beyond repair ({str(e).splitlines()[0][:120]})") from None
     os.replace(tmp, path)
 
 
-def check_readable(path: Path) -> None:
-    """Raises OSError (one line) unless ``path`` opens as an HDF5 file (as a SWMR reader)."""
+def check_readable(path: Path):
+    """Raises OSError (one line) unless ``path`` opens (:func:`open_h5`) with partflow's layout
+    (:func:`check_layout`); returns its frames' times."""
     import h5py
 
-    check_length(path)
-    try:
-        with h5py.File(path, "r", libver="latest", swmr=True) as f:
-            f["particles/all/position/time"][()]
-    except (OSError, KeyError, RuntimeError) as e:
-        raise OSError(f"{path} is damaged ({str(e).splitlines()[0][:120]})") from None
+    def touch(name, obj):
+        # every object's metadata, every small dataset's values and every large one's chunk
+        # index: what a resume's truncation and appends will read (and, as a SWMR writer,
+        # retry for minutes where a checksum fails)
+        if isinstance(obj, h5py.Dataset):
+            if obj.size <= 1 << 20:
+                obj[()]
+            elif obj.chunks is not None:
+                obj.id.get_num_chunks()
+
+    with open_h5(path) as f:
+        check_layout(f, path)
+        try:
+            f.visititems(touch)
+        except (OSError, RuntimeError, KeyError, ValueError, TypeError) as e:
+            raise OSError(f"{path} is damaged ({str(e).splitlines()[0][:120] if str(e) else type(e).__name__})") from None
+        return f["particles/all/position/time"][()]
 
 
 class _Series:

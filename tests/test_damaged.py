@@ -1,0 +1,336 @@
+"""Damaged, foreign or odd files in a run or identify directory, and signals at odd times
+(issue 29, items 8, 10, 11, 13, 15), through the CLI: each verb that reads a file ends at once
+in exit 0 or in one `error:` line (2: refused, changing nothing; 130/143: a signal), never a
+hang (a FIFO read, HDF5's SWMR retries) or a traceback."""
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import write
+
+RUN = """
+[run]
+t_end = 0.1
+record_every = 0.02
+[domain]
+upper = [0.1, 0.1, 0.2]
+[forces]
+gravity = [0, 0, -9.81]
+[contact]
+restitution = 0.5
+[[walls]]
+type = "plane"
+point = [0.05, 0.05, 0.01]
+normal = [0, 0, 1]
+[[particles]]
+count = 10
+radius = 0.005
+density = 2500
+[output]
+formats = ["h5md", "vtk", "plots"]
+"""
+
+VERBS = {
+    "info": ["info"],
+    "plot": ["plot"],
+    "movie": ["plot", "--movie"],
+    "xyz": ["export", "--format", "xyz"],
+    "data": ["export", "--format", "lammps-data"],
+    "resume": ["resume", "--t-end", "0.14", "-q"],
+}
+
+
+def cli(*args, timeout=60, **kw):
+    return subprocess.run([sys.executable, "-m", "partflow", *map(str, args)], capture_output=True, text=True, timeout=timeout, **kw)
+
+
+def snapshot(d: Path) -> dict:
+    out = {}
+    for p in sorted(d.rglob("*")):
+        if p.name == ".partflow.lock":
+            continue
+        st = os.lstat(p)
+        out[str(p.relative_to(d))] = hashlib.md5(p.read_bytes()).hexdigest() if stat.S_ISREG(st.st_mode) else st.st_mode
+    return out
+
+
+def refused(d: Path, args, codes=(2,)):
+    """Runs ``partflow ARGS DIR``: exit in ``codes`` with one `error:` line, at once; with
+    exit 2 nothing in ``d`` changed. Returns the error line."""
+    before = snapshot(d)
+    t0 = time.perf_counter()
+    r = cli(*args[:1], d, *args[1:], timeout=30)
+    assert r.returncode in codes and "Traceback" not in r.stderr, (args, r.returncode, r.stderr)
+    if r.returncode:
+        assert r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), (args, r.stderr)
+    assert time.perf_counter() - t0 < 20, args
+    if r.returncode == 2:
+        assert snapshot(d) == before, args
+    return r.stderr
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    d = tmp_path_factory.mktemp("damaged")
+    r = cli("run", write(d, RUN), "--out", d / "run", "-q")
+    assert r.returncode == 0, r.stderr
+    r = cli("run", write(d, RUN), "--set", 'output.formats=["plots"]', "--out", d / "csv", "-q")
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+def copy(base, tmp_path, which="run") -> Path:
+    d = tmp_path / which
+    shutil.copytree(base / which, d, symlinks=True)
+    return d
+
+
+def fifo(p: Path):
+    p.unlink()
+    os.mkfifo(p)
+
+
+@pytest.mark.parametrize(
+    "name,verbs",
+    [
+        ("scenario.toml", ["info", "plot", "xyz", "resume"]),
+        ("summary.json", ["info"]),
+        ("checkpoint.bin", ["info", "resume"]),
+        ("series.csv", ["plot", "resume"]),
+        ("final.csv", ["plot"]),
+        ("geometry.vtp", ["plot"]),
+        ("particles.pvd", ["resume"]),
+        ("trajectory.h5", ["movie", "xyz", "resume"]),
+    ],
+)
+def test_a_fifo_in_place_of_a_file_never_hangs(base, tmp_path, name, verbs):
+    d = copy(base, tmp_path)
+    fifo(d / name)
+    for verb in verbs:
+        # (info reports what it can: a run's summary without its t_end or checkpoint)
+        refused(d, VERBS[verb], codes=(0, 2) if verb == "info" and name != "summary.json" else (2,))
+
+
+@pytest.mark.parametrize("name", ["series.csv", "final.csv", "checkpoint.bin", "geometry.vtp", "particles.pvd", "trajectory.h5"])
+def test_a_directory_or_dangling_link_where_a_resume_writes_is_refused_first(base, tmp_path, name):
+    d = copy(base, tmp_path)
+    (d / name).unlink()
+    (d / name).mkdir()
+    refused(d, VERBS["resume"])
+    (d / name).rmdir()
+    os.symlink(tmp_path / "nowhere", d / name)
+    refused(d, VERBS["resume"])
+
+
+def test_a_fresh_run_into_a_fifo_or_directory_is_refused(base, tmp_path):
+    d = copy(base, tmp_path)
+    fifo(d / "series.csv")
+    before = snapshot(d)
+    r = cli("run", write(tmp_path, RUN), "--out", d, "-q", timeout=30)
+    assert r.returncode == 2 and r.stderr.startswith("error: ") and "series.csv is a FIFO" in r.stderr, r.stderr
+    assert snapshot(d) == before
+
+
+def test_checkpoint_a_directory_and_summary_of_wrong_shape(base, tmp_path):
+    d = copy(base, tmp_path)
+    (d / "checkpoint.bin").unlink()
+    (d / "checkpoint.bin").mkdir()
+    assert "unreadable" in cli("info", d).stdout
+    refused(d, VERBS["resume"])
+    s = json.loads((d / "summary.json").read_text())
+    (d / "summary.json").write_text(json.dumps(dict(s, stage_s=[1])))
+    assert "corrupted" in refused(d, VERBS["info"])
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "not UTF-8"])
+def test_a_damaged_geometry_vtp_is_refused_by_plot(base, tmp_path, damage):
+    d = copy(base, tmp_path)
+    p = d / "geometry.vtp"
+    data = p.read_bytes()
+    p.write_bytes(
+        {"truncated": data[: len(data) // 10], "garbage": bytes(range(256)), "not UTF-8": data[:500] + b"\xff\xfe" + data[500:]}[damage]
+    )
+    assert "geometry.vtp is damaged" in refused(d, VERBS["plot"])
+
+
+H5 = {
+    "position shorter than time": lambda f: f["particles/all/position/value"].resize(1, axis=0),
+    "time shorter than position": lambda f: f["particles/all/position/time"].resize(2, axis=0),
+    "radius short": lambda f: (f.__delitem__("particles/all/radius"), f.create_dataset("particles/all/radius", data=np.ones(3))),
+    "radius text": lambda f: (f.__delitem__("particles/all/radius"), f.create_dataset("particles/all/radius", data=np.array([b"a"] * 10))),
+    "no velocity": lambda f: f.__delitem__("particles/all/velocity"),
+    "no frames": lambda f: [
+        f[f"particles/all/{g}/{k}"].resize(0, axis=0) for g in ("position", "velocity") for k in ("value", "time", "step")
+    ],
+}
+
+
+@pytest.mark.parametrize("damage", [*H5, "bytes inserted"])
+def test_an_inconsistent_or_damaged_trajectory_is_refused_at_once(base, tmp_path, damage):
+    d = copy(base, tmp_path)
+    p = d / "trajectory.h5"
+    if damage == "bytes inserted":  # (HDF5's SWMR reader retried its bad checksums for minutes)
+        data = p.read_bytes()
+        p.write_bytes(data[: len(data) // 2] + b"\xff\xfe\x80" + data[len(data) // 2 :])
+    else:
+        with h5py.File(p, "r+") as f:
+            H5[damage](f)
+    for verb in ("movie", "xyz", "data", "resume"):
+        refused(d, VERBS[verb])
+
+
+@pytest.mark.parametrize("damage", ["out of order", "header only", "a NaN row", "a short row"])
+def test_a_damaged_series_csv_is_refused_by_resume_and_plot(base, tmp_path, damage):
+    d = copy(base, tmp_path)
+    p = d / "series.csv"
+    lines = p.read_text().splitlines()
+    if damage == "out of order":
+        lines[2], lines[3] = lines[3], lines[2]
+    elif damage == "header only":
+        lines = lines[:1]
+    elif damage == "a NaN row":
+        lines[2] = ",".join(["nan"] * len(lines[2].split(",")))
+    else:
+        lines[2] = ",".join(lines[2].split(",")[:5])
+    p.write_text("\n".join(lines) + "\n")
+    refused(d, VERBS["resume"])
+    refused(d, VERBS["plot"])
+
+
+@pytest.mark.parametrize("damage", ["foreign columns", "no radius"])
+def test_a_foreign_final_csv_is_refused_by_plot_and_export(base, tmp_path, damage):
+    d = copy(base, tmp_path, "csv")
+    p = d / "final.csv"
+    if damage == "foreign columns":
+        p.write_text("a,b,c\n1,2,3\n")
+    else:
+        p.write_text(p.read_text().replace("radius", "rad", 1))
+    assert "final.csv" in refused(d, VERBS["plot"])
+    for verb in ("xyz", "data"):
+        assert "final.csv" in refused(d, VERBS[verb])
+
+
+def test_export_of_final_csv_needs_its_time_from_summary_json(base, tmp_path):
+    d = copy(base, tmp_path, "csv")
+    (d / "summary.json").write_text("{")
+    assert "summary.json is damaged" in refused(d, VERBS["xyz"])
+    (d / "summary.json").unlink()
+    assert "summary.json is missing" in refused(d, VERBS["xyz"])
+
+
+def test_sigint_during_start_up_is_one_error_line(tmp_path):
+    p = subprocess.Popen(
+        [sys.executable, "-m", "partflow", "run", write(tmp_path, RUN), "--out", tmp_path / "o", "-q"], stderr=subprocess.PIPE, text=True
+    )
+    time.sleep(0.3)  # (the CLI's own handlers are in place by then)
+    p.send_signal(signal.SIGINT)
+    err = p.communicate(timeout=60)[1]
+    assert p.returncode in (0, 130) and "Traceback" not in err, err
+    if p.returncode:
+        assert err.count("\n") == 1 and err.startswith("error: interrupted"), err
+        if "checkpoint written" in err:
+            assert (tmp_path / "o" / "checkpoint.bin").exists() and (tmp_path / "o" / "final.csv").exists()
+
+
+# -- identify -------------------------------------------------------------------------
+
+BASE = """
+[run]
+t_end = 0.3
+record_every = 0.01
+seed = 4
+[domain]
+upper = [1, 1, 1]
+periodic = [true, true, true]
+[contact]
+restitution = 0.9
+[[particles]]
+count = 150
+radius = 0.04
+density = 1000
+velocity_spread = 1.0
+"""
+PROBLEM = """
+scenario = "base.toml"
+[target]
+series = "target/series.csv"
+quantity = "kinetic_energy"
+[[parameters]]
+key = "contact.restitution"
+lower = 0.2
+upper = 1.0
+[ga]
+population = 8
+parents = 2
+children = 2
+generations = 4
+tolerance = 0.0
+seed = 0
+"""
+
+
+@pytest.fixture(scope="module")
+def problem(tmp_path_factory):
+    d = tmp_path_factory.mktemp("ga")
+    write(d, BASE, "base.toml")
+    write(d, PROBLEM, "problem.toml")
+    r = cli("run", d / "base.toml", "--set", "contact.restitution=0.7", "--set", "output.formats=[]", "--out", d / "target", "-q")
+    assert r.returncode == 0, r.stderr
+    return d
+
+
+def state(problem, out: Path, **edit):
+    """A ga_state.json in ``out`` of the problem's digest, with ``edit`` changed."""
+    from partflow.inverse import Problem
+
+    p = Problem.from_toml(problem / "problem.toml")
+    st = {"digest": p.digest, "inputs": p.inputs, "generation": 0, "population": [[0.5]] * 8, "costs": [0.1] * 8, "history": [0.1]}
+    st["rng"] = np.random.default_rng(0).bit_generator.state
+    out.mkdir()
+    for name in ("generations.csv", "population.csv"):
+        (out / name).write_text("generation,x\n0,1\n")
+    (out / "ga_state.json").write_text(json.dumps(dict(st, **edit)))
+
+
+@pytest.mark.parametrize(
+    "edit",
+    [{"population": [[0.5, 1.0]] * 8}, {"population": [["x"]] * 8}, {"costs": [0.1] * 3}, {"generation": 99}, {"history": []}, "fifo"],
+)
+def test_a_damaged_ga_state_is_refused_in_one_line(problem, tmp_path, edit):
+    out = tmp_path / "g"
+    state(problem, out, **({} if edit == "fifo" else edit))
+    if edit == "fifo":
+        fifo(out / "ga_state.json")
+    before = snapshot(out)
+    r = cli("identify", problem / "problem.toml", "--out", out, "--resume", "-q", timeout=30)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "ga_state.json" in r.stderr, r.stderr
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("sig,delay", [(signal.SIGINT, 1.0), (signal.SIGTERM, 1.0), (signal.SIGTERM, 6.0)])
+def test_a_signal_during_identify_says_what_it_left_and_resume_works(problem, tmp_path, sig, delay):
+    out = tmp_path / "g"
+    args = ["identify", problem / "problem.toml", "--out", out, "--workers", "1", "-q"]
+    p = subprocess.Popen([sys.executable, "-m", "partflow", *map(str, args)], stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    p.send_signal(sig)
+    err = p.communicate(timeout=120)[1]
+    if p.returncode == 0:
+        return  # (finished first)
+    assert p.returncode == 128 + sig and err.count("\n") == 1 and err.startswith("error: ") and "Traceback" not in err, err
+    if "continue with" in err:
+        r = cli(*args, "--resume", timeout=300)
+        assert r.returncode == 0, r.stderr
+    else:
+        assert "no generation" in err and not (out / "ga_state.json").exists(), err
