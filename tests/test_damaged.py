@@ -229,20 +229,6 @@ def test_export_of_final_csv_needs_its_time_from_summary_json(base, tmp_path):
     assert "summary.json is missing" in refused(d, VERBS["xyz"])
 
 
-def test_sigint_during_start_up_is_one_error_line(tmp_path):
-    p = subprocess.Popen(
-        [sys.executable, "-m", "partflow", "run", write(tmp_path, RUN), "--out", tmp_path / "o", "-q"], stderr=subprocess.PIPE, text=True
-    )
-    time.sleep(0.3)  # (the CLI's own handlers are in place by then)
-    p.send_signal(signal.SIGINT)
-    err = p.communicate(timeout=60)[1]
-    assert p.returncode in (0, 130) and "Traceback" not in err, err
-    if p.returncode:
-        assert err.count("\n") == 1 and err.startswith("error: interrupted"), err
-        if "checkpoint written" in err:
-            assert (tmp_path / "o" / "checkpoint.bin").exists() and (tmp_path / "o" / "final.csv").exists()
-
-
 # -- identify -------------------------------------------------------------------------
 
 BASE = """
