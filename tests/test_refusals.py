@@ -239,7 +239,7 @@ def test_a_full_disk_is_one_line_and_the_run_resumes_to_the_same_end(tmp_path):
 
     args = ["run", "--out", str(tmp_path / "a"), "-q", "--set", "particles[0].count=300", "--set", "run.t_end=0.1"]
     p = subprocess.run([sys.executable, "-m", "partflow", *args], capture_output=True, text=True, preexec_fn=limit, timeout=300)
-    assert p.returncode == 2, (p.returncode, p.stderr[-800:])
+    assert p.returncode == 1, (p.returncode, p.stderr[-800:])
     assert p.stderr.strip().splitlines() == [
         f"error: --out {tmp_path / 'a'}: trajectory.h5: write failed (File too large) (outputs written so far are kept)"
     ], p.stderr[-800:]

@@ -190,8 +190,8 @@ def _run(args, resume: bool = False) -> int:
         code = _fail(str(e) + "; outputs so far kept", 1)
     except Interrupted as e:
         code = _fail(f"{e}; checkpoint written, continue with: partflow resume {out}", 128 + e.signum)
-    except OSError as e:
-        code = _fail(f"--out {out}: {e.strerror or e} (outputs written so far are kept)", 2)
+    except OSError as e:  # (a full disk mid-run: the run failed, its input was fine)
+        code = _fail(f"--out {out}: {e.strerror or e} (outputs written so far are kept)", 1)
     except (KeyboardInterrupt, _Terminated) as e:  # outside the loop's own handlers: say what exists
         have = [n for n in ("final.csv", "checkpoint.bin") if os.path.exists(os.path.join(out, n))]
         done = f"{' and '.join(have)} written in {out}" if have else f"no checkpoint or final.csv yet in {out}"

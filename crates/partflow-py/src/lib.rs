@@ -904,6 +904,12 @@ fn sphere_masses<'py>(py: Python<'py>, density: f64, radius: PyReadonlyArray1<f6
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // numpy's C API is loaded here, with the module, not at the first array a run makes: there
+    // its import (when Python had not imported numpy yet) ran inside rust-numpy's first call,
+    // and a Ctrl-C in that window became a panic ("Failed to access NumPy array API capsule")
+    // instead of a KeyboardInterrupt. A fallible import first, then the capsule, once.
+    m.py().import("numpy")?;
+    let _ = PyArray1::<f64>::zeros(m.py(), 0, false);
     m.add_class::<PySimulation>()?;
     m.add_function(wrap_pyfunction!(place_group, m)?)?;
     m.add_function(wrap_pyfunction!(sphere_masses, m)?)?;
