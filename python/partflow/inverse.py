@@ -338,15 +338,23 @@ class _Evaluator:
             with _held_signals():
                 # (a signal while the cluster starts would leave it half started, and Dask's own
                 # clean-up at exit print a traceback: it waits, and the cluster is closed first)
-                try:
-                    self.cluster = LocalCluster(
-                        n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.CRITICAL
-                    )
-                    self.client = Client(self.cluster)
-                    self.threads_by_host = self._threads_by_host()
-                except BaseException:
-                    self.close()
-                    raise
+                # (twice: on a loaded machine a worker process can miss Dask's start-up time, a
+                # RuntimeError, seen in the test suite beside other work)
+                for attempt in (1, 2):
+                    try:
+                        self.cluster = LocalCluster(
+                            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.CRITICAL
+                        )
+                        self.client = Client(self.cluster)
+                        self.threads_by_host = self._threads_by_host()
+                        break
+                    except Exception as e:
+                        self.close()
+                        if attempt == 2 or _held_signals.got:
+                            raise ProblemError(f"--workers {n}: the local Dask cluster did not start ({type(e).__name__}: {e})") from None
+                    except BaseException:
+                        self.close()
+                        raise
                 if _held_signals.got:
                     self.close()
             return
