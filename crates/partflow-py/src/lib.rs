@@ -25,6 +25,20 @@ fn vec3s(a: &PyReadonlyArray2<f64>, key: &str) -> PyResult<Vec<[f64; 3]>> {
     Ok(v.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect())
 }
 
+/// numpy imported, fallibly, before the first array this module makes without being handed
+/// one: otherwise rust-numpy imports it inside that call, and a Ctrl-C during the import
+/// became a panic ("Failed to access NumPy array API capsule") instead of a KeyboardInterrupt.
+/// (Not at the module's import: a run without array outputs never loads numpy, ~65 ms.)
+fn numpy_loaded(py: Python<'_>) -> PyResult<()> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    static LOADED: AtomicBool = AtomicBool::new(false);
+    if !LOADED.load(Ordering::Relaxed) {
+        py.import("numpy")?;
+        LOADED.store(true, Ordering::Relaxed);
+    }
+    Ok(())
+}
+
 fn to_array2<'py>(py: Python<'py>, v: &[[f64; 3]]) -> Bound<'py, PyArray2<f64>> {
     let flat: Vec<f64> = v.iter().flat_map(|r| r.iter().cloned()).collect();
     numpy::ndarray::Array2::from_shape_vec((v.len(), 3), flat).unwrap().into_pyarray(py)
@@ -564,6 +578,7 @@ impl PySimulation {
     /// `normal` `[k, 3]`, `force_normal` `[k]` [N], `force_tangential` `[k, 3]` [N] (the
     /// step's mean forces on i).
     fn contacts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        numpy_loaded(py)?;
         let c = self.inner.contact_records();
         let d = PyDict::new(py);
         let wall = partflow_core::contact::WALL;
@@ -578,8 +593,9 @@ impl PySimulation {
     }
 
     /// Contacts that carried an impulse in the last step, per particle `[n]`.
-    fn contact_counts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
-        self.inner.contact_counts().into_pyarray(py)
+    fn contact_counts<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<u32>>> {
+        numpy_loaded(py)?;
+        Ok(self.inner.contact_counts().into_pyarray(py))
     }
 
     /// Appends particles (arrays `[k, 3]`, `[k, 3]`, `[k]`, `[k]`, material `[k]` uint16;
@@ -670,6 +686,7 @@ impl PySimulation {
     /// `partflow.Simulation` shows as properties) as a new array: `[n]`
     /// or `[n, 3]`, float64, uint16 or uint64 as its kind says.
     fn field<'py>(&self, py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
+        numpy_loaded(py)?;
         let col = self.inner.state.column(name);
         Ok(match col {
             Some(core::state::Col::F64(a)) => a.to_vec().into_pyarray(py).into_any(),
@@ -686,9 +703,10 @@ impl PySimulation {
     }
     /// Per wall: cumulative impulse on it and angular impulse about its centre `[walls, 6]`.
     #[getter]
-    fn wall_load<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+    fn wall_load<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        numpy_loaded(py)?;
         let flat: Vec<f64> = self.inner.wall_load.iter().flatten().copied().collect();
-        numpy::ndarray::Array2::from_shape_vec((self.inner.wall_load.len(), 6), flat).unwrap().into_pyarray(py)
+        Ok(numpy::ndarray::Array2::from_shape_vec((self.inner.wall_load.len(), 6), flat).unwrap().into_pyarray(py))
     }
     /// Checks that the moving walls stay in the domain box until `t_end` [s] (ValueError, one
     /// line, otherwise).
@@ -707,8 +725,12 @@ impl PySimulation {
     }
     /// Per particle `[n]`: the Reynolds number now and the Stokes relaxation time [s], or None
     /// without `[fluid]`.
-    fn fluid_numbers<'py>(&self, py: Python<'py>) -> Option<TwoArrays<'py>> {
-        self.inner.fluid_numbers().map(|(re, tau)| (re.into_pyarray(py), tau.into_pyarray(py)))
+    fn fluid_numbers<'py>(&self, py: Python<'py>) -> PyResult<Option<TwoArrays<'py>>> {
+        let Some((re, tau)) = self.inner.fluid_numbers() else {
+            return Ok(None);
+        };
+        numpy_loaded(py)?;
+        Ok(Some((re.into_pyarray(py), tau.into_pyarray(py))))
     }
     /// The physics on in this run, by name ("rotation", "charge", "fluid").
     #[getter]
@@ -722,11 +744,12 @@ impl PySimulation {
     }
     /// The walls' triangles at the current time, for drawing: (vertices `[k, 3]`, triangles
     /// `[m, 3]`, wall of each triangle `[m]`); analytic walls tessellated within the box.
-    fn wall_surfaces<'py>(&mut self, py: Python<'py>) -> Placed3<'py> {
+    fn wall_surfaces<'py>(&mut self, py: Python<'py>) -> PyResult<Placed3<'py>> {
+        numpy_loaded(py)?;
         let (v, t, w) = self.inner.wall_surfaces();
         let tf: Vec<u32> = t.iter().flatten().copied().collect();
         let tri = numpy::ndarray::Array2::from_shape_vec((t.len(), 3), tf).unwrap().into_pyarray(py);
-        (to_array2(py, &v), tri, w.into_pyarray(py))
+        Ok((to_array2(py, &v), tri, w.into_pyarray(py)))
     }
 }
 
@@ -904,12 +927,6 @@ fn sphere_masses<'py>(py: Python<'py>, density: f64, radius: PyReadonlyArray1<f6
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    // numpy's C API is loaded here, with the module, not at the first array a run makes: there
-    // its import (when Python had not imported numpy yet) ran inside rust-numpy's first call,
-    // and a Ctrl-C in that window became a panic ("Failed to access NumPy array API capsule")
-    // instead of a KeyboardInterrupt. A fallible import first, then the capsule, once.
-    m.py().import("numpy")?;
-    let _ = PyArray1::<f64>::zeros(m.py(), 0, false);
     m.add_class::<PySimulation>()?;
     m.add_function(wrap_pyfunction!(place_group, m)?)?;
     m.add_function(wrap_pyfunction!(sphere_masses, m)?)?;
