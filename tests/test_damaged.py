@@ -320,3 +320,21 @@ def test_a_signal_during_identify_says_what_it_left_and_resume_works(problem, tm
         assert r.returncode == 0, r.stderr
     else:
         assert "no generation" in err and not (out / "ga_state.json").exists(), err
+
+
+def test_a_frame_a_kill_cut_short_after_the_checkpoint_is_cut_away_by_resume(base, tmp_path):
+    """kill -9 while a frame after the last checkpoint was being written leaves it in some
+    datasets and not yet in others (CI met 9 velocities against 8 times): that is no damage
+    to refuse; the resume cuts the frame away and goes on (tests/test_faults.py's kill -9
+    test meets it only when the kill lands there)."""
+    d = copy(base, tmp_path)
+    with h5py.File(d / "trajectory.h5", "r+") as f:
+        g = f["particles/all/velocity"]
+        n = g["value"].shape[0]
+        for k in ("value", "step"):
+            g[k].resize(n + 1, axis=0)
+    r = cli("resume", d, "--t-end", "0.12", "-q")
+    assert r.returncode == 0, r.stderr
+    with h5py.File(d / "trajectory.h5", "r") as f:
+        shapes = {k: f[f"particles/all/{g}/{k}"].shape[0] for g in ("position", "velocity") for k in ("value", "step", "time")}
+    assert len(set(shapes.values())) == 1 and shapes["value"] > n, shapes

@@ -372,7 +372,7 @@ class Runner:
             from .writers import check_readable
 
             try:
-                times = check_readable(out / "trajectory.h5")
+                times = check_readable(out / "trajectory.h5", upto=t)
             except OSError as e:
                 raise ScenarioError(f"resume: {e}") from None
             every = self.output.get("every", self.sim.scenario["run"]["record_every"])

@@ -319,12 +319,17 @@ def open_h5(path: Path):
         raise OSError(f"{path} is damaged ({str(e).splitlines()[0][:120] if str(e) else type(e).__name__})") from None
 
 
-def check_layout(f, path) -> int:
+def check_layout(f, path, upto: float | None = None) -> int:
     """Raises OSError (one line) unless the open H5MD file ``f`` holds partflow's layout with
     datasets that agree: ``position`` and ``velocity`` (and ``angular_velocity`` where there)
     of one shape ``[frames, n, 3]``, as many steps and times as frames, times finite and
     increasing, ``radius``, ``mass`` (and ``species``, ``charge``, ``inertia_factor`` where
-    there) one number per particle. Returns the number of frames."""
+    there) one number per particle. Returns the number of frames.
+
+    ``upto`` (a resume from a checkpoint at that time): only the frames up to it must agree,
+    each dataset holding all of them; a run killed while writing a frame after its last
+    checkpoint leaves that frame in some datasets and not yet in others (9 velocities, 8
+    times), which the resume cuts away. Returns the number of those frames."""
 
     def bad(why):
         return OSError(f"{path} is damaged or not partflow's ({why})")
@@ -341,12 +346,24 @@ def check_layout(f, path) -> int:
             v, st, t = g["value"], g["step"], g["time"]
             if v.ndim != 3 or v.shape[2] != 3 or v.dtype.kind != "f":
                 raise bad(f"{name}/value is {v.dtype} {v.shape}, not [frames, n, 3] numbers")
-            if shape is not None and v.shape != shape:
-                raise bad(f"{name}/value is {v.shape}, position/value {shape}")
-            shape = v.shape
-            if st.shape != (v.shape[0],) or t.shape != (v.shape[0],) or st.dtype.kind not in "iu" or t.dtype.kind != "f":
+            if st.ndim != 1 or t.ndim != 1 or st.dtype.kind not in "iu" or t.dtype.kind != "f":
                 raise bad(f"{name}: {v.shape[0]} frames, {t.shape} times, {st.shape} steps")
             times = t[()]
+            if upto is None:
+                if shape is not None and v.shape != shape:
+                    raise bad(f"{name}/value is {v.shape}, position/value {shape}")
+                if st.shape != (v.shape[0],) or t.shape != (v.shape[0],):
+                    raise bad(f"{name}: {v.shape[0]} frames, {t.shape} times, {st.shape} steps")
+            else:
+                # the frames up to the checkpoint (as the resume's truncation counts them), in
+                # every dataset
+                k = int(np.searchsorted(times, upto * (1 + 1e-12), side="right")) if np.all(np.diff(times) >= 0) else len(times)
+                if shape is not None and (v.shape[1:] != shape[1:] or k != shape[0]):
+                    raise bad(f"{name}: {k} frames up to t = {upto:.6g}, position {shape[0]}")
+                if v.shape[0] < k or st.shape[0] < k:
+                    raise bad(f"{name}: {v.shape[0]} frames, {t.shape} times, {st.shape} steps")
+                times = times[:k]
+            shape = (len(times), *v.shape[1:]) if upto is not None else v.shape
             if not np.isfinite(times).all() or np.any(np.diff(times) < 0):
                 raise bad(f"{name}/time is not finite and in order")
         for name in (*PER_PARTICLE, "species"):
@@ -384,9 +401,9 @@ def repair(path: Path) -> None:
     os.replace(tmp, path)
 
 
-def check_readable(path: Path):
+def check_readable(path: Path, upto: float | None = None):
     """Raises OSError (one line) unless ``path`` opens (:func:`open_h5`) with partflow's layout
-    (:func:`check_layout`); returns its frames' times."""
+    (:func:`check_layout`, its frames up to ``upto`` where given); returns its frames' times."""
     import h5py
 
     def touch(name, obj):
@@ -400,12 +417,12 @@ def check_readable(path: Path):
                 obj.id.get_num_chunks()
 
     with open_h5(path) as f:
-        check_layout(f, path)
+        frames = check_layout(f, path, upto)
         try:
             f.visititems(touch)
         except (OSError, RuntimeError, KeyError, ValueError, TypeError) as e:
             raise OSError(f"{path} is damaged ({str(e).splitlines()[0][:120] if str(e) else type(e).__name__})") from None
-        return f["particles/all/position/time"][()]
+        return f["particles/all/position/time"][()][:frames]
 
 
 class _Series:
