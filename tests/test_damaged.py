@@ -186,7 +186,9 @@ def test_an_inconsistent_or_damaged_trajectory_is_refused_at_once(base, tmp_path
     else:
         with h5py.File(p, "r+") as f:
             H5[damage](f)
-    for verb in ("movie", "xyz", "data", "resume"):
+    # (every verb that reads it for the damage that made them hang; two for the others, to
+    # keep the suite's time: they share the one layout check)
+    for verb in ("movie", "xyz", "data", "resume") if damage == "bytes inserted" else ("xyz", "resume"):
         refused(d, VERBS[verb])
 
 

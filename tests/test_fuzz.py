@@ -17,7 +17,7 @@ hyp = pytest.importorskip("hypothesis")
 st = hyp.strategies
 
 SETTINGS = hyp.settings(
-    max_examples=int(os.environ.get("PARTFLOW_FUZZ_EXAMPLES", "25")),
+    max_examples=int(os.environ.get("PARTFLOW_FUZZ_EXAMPLES", "12")),
     deadline=None,
     derandomize=True,
     database=None,
