@@ -6,7 +6,8 @@ must not change.
 A_DIR and B_DIR each hold an importable ``partflow`` package with its compiled ``_core``
 (``python/`` of a checkout with ``_core.abi3.so`` built by ``cargo build --release -p
 partflow-py`` and copied in, as for ``benchmarks/ab.py``). Runs the built-in scenario, the
-benchmark gas, the dense settling bed, the hopper and the drum with each (the last two cut
+benchmark gas, the dense settling bed, the hopper, the drum and a scene of three materials
+with each (the last two cut
 short unless ``--full``), compares ``final.csv`` and ``series.csv`` byte for byte, and resumes
 A's checkpoint with B (a checkpoint of an older format must still resume, to the same end as
 B's straight run). Prints a Markdown table (and appends it to ``--out``); exits 1 on any
@@ -45,10 +46,72 @@ def scenes(full: bool) -> dict[str, tuple[str | None, list[str]]]:
             lined(point_masses((ROOT / "examples/drum/drum.toml").read_text())),
             no_files + (["--set", "run.t_end=0.05"] if not full else []),
         ),
+        "materials": (MATERIALS, no_files),
         # (builds that know rotation; a scene A does not know is reported, not failed)
         "dense bed, rotating": (DENSE.replace("[domain]", "[integrator]\nrotation = true\n[domain]"), no_files),
         "drum, rotating": ((ROOT / "examples/drum/drum.toml").read_text(), no_files + (["--set", "run.t_end=0.05"] if not full else [])),
     }
+
+
+#: Three materials poured into a box of the third's: each pair's law the mix of its materials
+#: but one given in part by an [[interactions]] entry (with its own near-field), a velocity-
+#: dependent restitution mixed with constant ones, walls of a material with a key of their own.
+MATERIALS = """[run]
+t_end = 0.15
+record_every = 0.01
+[domain]
+upper = [0.1, 0.1, 0.2]
+[domain.walls]
+material = "steel"
+friction_dynamic = 0.15
+[forces]
+gravity = [0, 0, -9.81]
+[contact]
+restitution = 0.5
+[nearfield]
+alpha1 = 1e-6
+beta1 = 1.0
+alpha2 = 1e-9
+beta2 = 2.0
+cutoff = 0.006
+[[materials]]
+name = "glass"
+density = 2500
+restitution = 0.9
+friction_static = 0.3
+friction_dynamic = 0.2
+[[materials]]
+name = "rubber"
+density = 1100
+restitution = 0.6
+restitution_velocity = 3.0
+restitution_min = 0.2
+friction_static = 0.8
+friction_dynamic = 0.6
+[[materials]]
+name = "steel"
+density = 7800
+restitution = 0.7
+friction_static = 0.2
+friction_dynamic = 0.2
+[[interactions]]
+pair = ["rubber", "glass"]
+friction_static = 0.5
+nearfield = false
+[[particles]]
+material = "glass"
+count = 150
+region = { lower = [0, 0, 0.05], upper = [0.1, 0.1, 0.2] }
+radius = [0.003, 0.004]
+velocity = [0, 0, -0.5]
+velocity_spread = 0.1
+[[particles]]
+material = "rubber"
+count = 150
+region = { lower = [0, 0, 0.05], upper = [0.1, 0.1, 0.2] }
+radius = [0.003, 0.004]
+velocity_spread = 0.1
+"""
 
 
 def point_masses(text: str) -> str:

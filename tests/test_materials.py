@@ -240,6 +240,18 @@ BAD = [
     ),
     ("restitution = 0.55", "restitution = 1.55", "error: interactions[0].restitution: 1.55 is not in [0, 1]"),
     ("friction_dynamic = 0.6", "friction_dynamic = 0.9", "error: materials[1].friction_dynamic: 0.9 exceeds friction_static = 0.8"),
+    # a key given over a pair's mix (glass–rubber: μ_s = 0.4), or over the walls' (rubber–steel:
+    # μ_d = 0.3), checked with the law it completes
+    (
+        "restitution = 0.55",
+        "restitution = 0.55\nfriction_dynamic = 0.5",
+        "error: interactions[0].friction_dynamic: 0.5 exceeds friction_static = 0.4",
+    ),
+    (
+        'material = "steel"\n[contact]',
+        'material = "steel"\nfriction_static = 0.1\n[contact]',
+        "error: domain.walls.friction_dynamic: 0.3 exceeds friction_static = 0.1",
+    ),
     ('material = "steel"\n[contact]', 'material = "iron"\n[contact]', 'error: domain.walls.material: unknown material "iron"'),
     ("density = 1100", "density = -1", "error: materials[1].density: must be > 0, got -1"),
 ]

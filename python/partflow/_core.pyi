@@ -47,8 +47,23 @@ class NearField(TypedDict):
     beta2: float
     cutoff: float
 
+class Interaction(TypedDict):
+    pair: list[int]  # two material indices
+    law: dict[str, float]  # the law keys it gives (over the mix of its materials)
+    nearfield_given: bool  # False: the run's near-field
+    nearfield: NearField | None  # None (given): no near-field for this pair
+
 class Materials(TypedDict):
+    """The laws as the scenario gives them; the core completes them (resolve_laws)."""
+
     names: list[str]
+    own: list[Law]  # nm: each material's own law
+    nearfield: NearField | None  # the run's [nearfield]
+    interactions: list[Interaction]
+    wall_material: int | None  # [domain.walls] material
+    wall: dict[str, float]  # the law keys [domain.walls] gives
+
+class LawTable(TypedDict):
     pair: list[list[Law]]  # nm × nm, symmetric
     wall: list[Law]  # nm
     nearfield: list[list[NearField | None]]  # nm × nm, symmetric
@@ -256,3 +271,4 @@ PHYSICS: list[str]  # "rotation", "charge", "fluid"
 
 def ledger_entries() -> list[LedgerEntry]: ...
 def field_bytes() -> int: ...
+def resolve_laws(materials: Materials) -> LawTable: ...  # the mixing rule and overrides applied, each law checked

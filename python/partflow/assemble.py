@@ -12,7 +12,19 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from . import _core
-from .scenario import AXES, Scenario, ScenarioError, charged, check_explicit, law_table, load_mesh, material_names, radius_range
+from .scenario import (
+    AXES,
+    LAW_KEYS,
+    NEARFIELD_KEYS,
+    WALL_KEYS,
+    Scenario,
+    ScenarioError,
+    charged,
+    check_explicit,
+    load_mesh,
+    material_names,
+    radius_range,
+)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -40,8 +52,62 @@ _MESH_NOTES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def laws(sc: Scenario) -> dict:
-    """The per-pair laws the core runs with (:func:`partflow.scenario.law_table`)."""
-    return law_table(sc.data)
+    """The laws as the scenario gives them, for the core to complete (its mixing rule, the
+    overrides of ``[[interactions]]`` and ``[domain.walls]``, each law checked): each material's
+    own law, the run's near-field, the interactions' given keys, the walls' material and keys."""
+    d = sc.data
+    names = material_names(d)
+    own = [m if "materials" in d else d["contact"] for m in d.get("materials", [None])]
+    w = d["domain"]["walls"]
+    return {
+        "names": names,
+        "own": [{k: m.get(k, math.inf if k == "restitution_velocity" else 0.0) for k in LAW_KEYS} for m in own],
+        "nearfield": d.get("nearfield"),
+        "interactions": [
+            {
+                "pair": [names.index(p) for p in x["pair"]],
+                "law": {k: x[k] for k in LAW_KEYS if k in x},
+                "nearfield_given": "nearfield" in x,
+                "nearfield": x.get("nearfield") or None,
+            }
+            for x in d.get("interactions", [])
+        ],
+        "wall_material": names.index(w["material"]) if "material" in w else None,
+        "wall": {k: w[k] for k in WALL_KEYS if k in w},
+    }
+
+
+def resolved_laws(sc: Scenario) -> dict:
+    """The laws the core resolves ``sc``'s to (``_core.resolve_laws``): ``pair`` (nm × nm),
+    ``wall`` (nm), ``nearfield`` (nm × nm, None: none); a completed law out of its range is a
+    :class:`ScenarioError` naming the table it came from."""
+    try:
+        return _core.resolve_laws(laws(sc))
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
+
+
+def scenario_toml(sc: Scenario) -> str:
+    """:meth:`Scenario.to_toml`, and with ``[[materials]]`` every pair's resolved law as
+    comments after it (what the run directory's scenario.toml holds)."""
+    text = sc.to_toml()
+    if "materials" not in sc.data:
+        return text
+    t = resolved_laws(sc)
+    names, nm = material_names(sc.data), len(sc.data["materials"])
+    fmt = lambda law: ", ".join(f"{k} {law[k]:.6g}" for k in LAW_KEYS)  # noqa: E731
+    nf = lambda x: "none" if x is None else ", ".join(f"{k} {x[k]:.6g}" for k in NEARFIELD_KEYS)  # noqa: E731
+    lines = [
+        "",
+        "# Resolved laws of every pair (derived from [contact], [[materials]], [[interactions]],",
+        "# [nearfield] and [domain.walls]; edit those, not these comments):",
+    ]
+    for a in range(nm):
+        for b in range(a, nm):
+            lines.append(f"# {names[a]}–{names[b]}: {fmt(t['pair'][a][b])}; nearfield {nf(t['nearfield'][a][b])}")
+    for a in range(nm):
+        lines.append(f"# walls–{names[a]}: {fmt(t['wall'][a])}")
+    return text + "\n".join(lines) + "\n"
 
 
 def material_index(sc: Scenario, g: dict) -> int:

@@ -134,9 +134,13 @@ class Problem:
                 raise ProblemError(f"parameters[{i}]: need finite lower < upper, got {a!r}, {b!r}")
             # the key must be a scenario key taking these values and those between, written
             # as a design string writes them (a float: a key taking integers cannot be varied)
+            from .assemble import resolved_laws
+
             for x in (a, b, a + (b - a) * 0.381966):
                 try:
-                    Scenario(_apply_overrides(_copy(scenario), [f"{p['key']}={float(x)!r}"]))
+                    # (and its laws completed: a varied key of [[interactions]] or
+                    # [domain.walls] must keep the completed law in range)
+                    resolved_laws(Scenario(_apply_overrides(_copy(scenario), [f"{p['key']}={float(x)!r}"])))
                 except ScenarioError as e:
                     if "expected an integer" in str(e):
                         raise ProblemError(f"parameters[{i}].key: {p['key']} takes integers; the GA varies real numbers") from None
@@ -704,7 +708,9 @@ def _write_best(problem: Problem, best: dict, out: Path):
     """best.toml: the scenario the best string ran (replicate 0), so `partflow run best.toml`
     gives its series bit for bit."""
     sc = design_scenario(problem.scenario, list(best), list(best.values()), float(problem.target_time[-1]))
-    (out / "best.toml").write_text(sc.to_toml())
+    from .assemble import scenario_toml
+
+    (out / "best.toml").write_text(scenario_toml(sc))
 
 
 def _plots(problem: Problem, history, best, out: Path):

@@ -227,7 +227,9 @@ class Runner:
             wall_rows = self._check_walls_csv(t)
         else:
             self._remove_stale()
-        (out / "scenario.toml").write_text(sim.scenario.to_toml())
+        from .assemble import scenario_toml
+
+        (out / "scenario.toml").write_text(scenario_toml(sim.scenario))
         if self.append:
             with open(series, "w", newline="") as fh:
                 csv.writer(fh).writerows(rows)

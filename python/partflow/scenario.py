@@ -264,30 +264,14 @@ class Scenario:
         key; every value derived from other keys (``record_every`` from ``t_end``, the walls'
         law from ``[contact]``, a group's density from its material, ...) as a comment
         after them, so that an edit of the keys it comes from carries over. Reading it back
-        resolves to the same scenario (the same run, bit for bit). With ``[[materials]]``,
-        every pair's resolved law follows as comments too."""
+        resolves to the same scenario (the same run, bit for bit). (The run directory's copy
+        adds every pair's resolved law as comments: :func:`partflow.assemble.scenario_toml`.)"""
         pinned, derived = _split(self.given, self.data)
         text = tomli_w.dumps(pinned)
         if derived:
             text += "\n# Derived values, not pinned: each follows the keys it comes from when this file is edited.\n"
             text += "".join(f"# {k} = {_toml_value(v)}  ({why})\n" for k, v, why in derived)
-        if "materials" not in self.data:
-            return text
-        t = law_table(self.data)
-        names, nm = t["names"], len(t["names"])
-        fmt = lambda law: ", ".join(f"{k} {law[k]:.6g}" for k in LAW_KEYS)  # noqa: E731
-        nf = lambda x: "none" if x is None else ", ".join(f"{k} {x[k]:.6g}" for k in NEARFIELD_KEYS)  # noqa: E731
-        lines = [
-            "",
-            "# Resolved laws of every pair (derived from [contact], [[materials]], [[interactions]],",
-            "# [nearfield] and [domain.walls]; edit those, not these comments):",
-        ]
-        for a in range(nm):
-            for b in range(a, nm):
-                lines.append(f"# {names[a]}–{names[b]}: {fmt(t['pair'][a][b])}; nearfield {nf(t['nearfield'][a][b])}")
-        for a in range(nm):
-            lines.append(f"# walls–{names[a]}: {fmt(t['wall'][a])}")
-        return text + "\n".join(lines) + "\n"
+        return text
 
     def __getitem__(self, section: str):
         return self.data[section]
@@ -301,7 +285,6 @@ _DERIVED_FROM = {
     "contact.restitution_min": "0 with restitution_velocity",
     "domain.walls": "[contact], or each material's law",
     "materials": "[contact]",
-    "interactions": "the mean of the pair's materials",
     "sources.stop": "run.t_end",
     "sources.interval": "run.record_every",
     "sources.count": "rate × (stop − start)",
@@ -604,12 +587,8 @@ def _resolve(raw: dict) -> dict:
     if "materials" in out:
         # each material meets the walls with its own law (or its pair's with the walls'
         # material), overridden by the keys given here: only those stay in the table
-        dom["walls"] = dict(walls)
-        for k in WALL_KEYS:
-            if k in walls:
-                dom["walls"][k] = _number(walls[k], f"domain.walls.{k}", nonneg=True)
-        for a, w in enumerate(law_table(out)["wall"]):
-            _material(dict(w), "domain.walls")
+        # (the core completes each material's wall law and checks it whole)
+        dom["walls"] = dict(walls) | _given_law({k: walls[k] for k in WALL_KEYS if k in walls}, "domain.walls")
     else:
         dom["walls"] = {k: walls.get(k, c[k]) for k in WALL_KEYS} | ({"material": walls["material"]} if "material" in walls else {})
         _material(dom["walls"], "domain.walls")
@@ -888,6 +867,13 @@ def _law(m, key, base):
     return m
 
 
+def _given_law(m, key):
+    """The contact-law keys of ``m``, each checked alone against its range (one bounded by
+    another key, μ_d ≤ μ_s or e⁻ ≤ e, is checked where the law is complete: in the core, which
+    completes the laws of pairs and walls)."""
+    return {k: schema.check("contact", k, v, f"{key}.{k}") for k, v in m.items()}
+
+
 def _materials(given, contact, out) -> list[str]:
     """Resolves ``[[materials]]`` into ``out["materials"]`` (every law key filled from
     ``[contact]``); returns the names (``[DEFAULT_MATERIAL]`` without any)."""
@@ -952,10 +938,9 @@ def _interactions(given, names, out):
         if ab in seen:
             raise ScenarioError(f"{key}.pair: the pair {pair} is already interactions[{seen[ab]}]")
         seen[ab] = k
-        r = {"pair": list(pair)}
-        mixed = _mix(_own_law(out, names, ab[0]), _own_law(out, names, ab[1]))
-        base = {y: v for y, v in mixed.items() if not (y == "restitution_velocity" and math.isinf(v))}
-        r |= _law({y: v for y, v in x.items() if y in LAW_KEYS}, key, base)
+        # (the keys given, each checked alone: the core completes the pair's law from the mix of
+        # its materials and checks it whole, naming this entry)
+        r = {"pair": list(pair)} | _given_law({y: v for y, v in x.items() if y in LAW_KEYS}, key)
         if "nearfield" in x:
             nf = x["nearfield"]
             if nf is False:
@@ -973,36 +958,6 @@ def _interactions(given, names, out):
                 raise ScenarioError(f"{key}.nearfield: expected a table {{ alpha1, beta1, alpha2, beta2, cutoff }} or false")
         res.append(r)
     return res
-
-
-def _own_law(d, names, a) -> dict:
-    """Material ``a``'s own contact law (all five keys; v* = inf for a constant e)."""
-    m = d["materials"][a] if "materials" in d else d["contact"]
-    return {
-        "restitution": m["restitution"],
-        "restitution_velocity": m.get("restitution_velocity", math.inf),
-        "restitution_min": m.get("restitution_min", 0.0),
-        "friction_static": m["friction_static"],
-        "friction_dynamic": m["friction_dynamic"],
-        "rolling_friction": m.get("rolling_friction", 0.0),
-        "twisting_friction": m.get("twisting_friction", 0.0),
-    }
-
-
-def _mix(a: dict, b: dict) -> dict:
-    """The law of a pair of materials without an ``[[interactions]]`` entry: the arithmetic
-    mean of each coefficient, and of 1/v* (a constant law, v* = ∞, has slope 0). The mean is
-    symmetric, gives a material's own law against itself, and keeps every range both laws
-    satisfy (e⁻ ≤ e, μ_d ≤ μ_s), which a geometric or harmonic mean of μ_d and μ_s need not
-    order the same way as the mean of the ranges' ends."""
-    m = {k: 0.5 * (a[k] + b[k]) for k in LAW_KEYS if k != "restitution_velocity"}
-    va, vb = a["restitution_velocity"], b["restitution_velocity"]
-    slope = 0.5 * (1.0 / va + 1.0 / vb)
-    if math.isinf(slope):  # (a v* near the floats' least: 1/v* overflows, the mean does not)
-        m["restitution_velocity"] = 2.0 * vb if math.isinf(va) else 2.0 * va if math.isinf(vb) else 2.0 * va * (vb / (va + vb))
-    else:
-        m["restitution_velocity"] = 1.0 / slope if slope > 0 else math.inf
-    return m
 
 
 def _with_material(g, d, names, key):
@@ -1031,37 +986,6 @@ def charged(d: dict) -> bool:
 def material_names(d: dict) -> list[str]:
     """The material names of resolved scenario data ``d``, by index."""
     return [m["name"] for m in d["materials"]] if "materials" in d else [DEFAULT_MATERIAL]
-
-
-def law_table(d: dict) -> dict:
-    """The resolved per-pair laws of scenario data ``d``, as the core takes them: ``names``,
-    ``pair`` (nm × nm contact laws), ``wall`` (each material against the walls),
-    ``nearfield`` (nm × nm near-field laws or None). A pair without an ``[[interactions]]``
-    entry gets :func:`_mix` of its materials and the global ``[nearfield]``; the walls meet
-    material a with a's own law (or the pair's with ``[domain.walls] material``), overridden
-    by the keys ``[domain.walls]`` gives."""
-    names = material_names(d)
-    nm = len(names)
-    own = [_own_law(d, names, a) for a in range(nm)]
-    pair = [[_mix(own[a], own[b]) if a != b else dict(own[a]) for b in range(nm)] for a in range(nm)]
-    nfs = [[d.get("nearfield") for _ in range(nm)] for _ in range(nm)]
-    for x in d.get("interactions", []):
-        a, b = (names.index(p) for p in x["pair"])
-        law = {k: x.get(k, math.inf if k == "restitution_velocity" else None) for k in LAW_KEYS}
-        for i, j in ((a, b), (b, a)):
-            pair[i][j] = law
-            if "nearfield" in x:
-                nfs[i][j] = x["nearfield"] or None
-    w = d["domain"]["walls"]
-    wall = []
-    for a in range(nm):
-        base = dict(pair[a][names.index(w["material"])] if "material" in w else own[a])
-        for k in WALL_KEYS:
-            if k in w:
-                base[k] = w[k]
-        base["restitution_min"] = min(base["restitution_min"], base["restitution"])
-        wall.append(base)
-    return {"names": names, "pair": pair, "wall": wall, "nearfield": nfs}
 
 
 def _source(g, i, dom, run):

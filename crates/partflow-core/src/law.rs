@@ -6,9 +6,13 @@
 //! (heat from dissipation) is one more field here and one more call there. Dispatch is static (enums), so the solver's inner loop still inlines.
 //!
 //! Laws are looked up per contact in a [`LawTable`]: one entry per ordered pair of materials
-//! and one per material against the walls (docs/model.md §3–5; the scenario layer resolves
-//! the table, mixing two materials without an `[[interactions]]` entry).
-use crate::params::Material;
+//! and one per material against the walls (docs/model.md §3–5). [`resolve`] makes the table
+//! from what a scenario gives: each material's own law, the pairs `[[interactions]]` names
+//! (some keys each), `[domain.walls]`'s keys; a pair without an entry gets [`mix`] of its
+//! two materials.
+use crate::error::Error;
+use crate::forces::NearField;
+use crate::params::{Material, Materials};
 use crate::{scale, Vec3};
 
 /// The normal sub-model: the end-of-step closing velocity an impact aims at.
@@ -192,5 +196,291 @@ impl LawTable {
         } else {
             (self.nm * self.nm + material[i] as usize) as u32
         }
+    }
+}
+
+/// The law of a pair of materials without an `[[interactions]]` entry: the arithmetic mean of
+/// each coefficient, and of 1/v* (a constant law, v* = ∞, has slope 0). The mean is symmetric,
+/// gives a material's own law against itself, and keeps every range both laws satisfy
+/// (e⁻ ≤ e, μ_d ≤ μ_s), which a geometric or harmonic mean of μ_d and μ_s need not order the
+/// same way as the mean of the ranges' ends.
+pub fn mix(a: &Material, b: &Material) -> Material {
+    let mean = |x: f64, y: f64| 0.5 * (x + y);
+    let (va, vb) = (a.restitution_velocity, b.restitution_velocity);
+    let slope = 0.5 * (1.0 / va + 1.0 / vb);
+    let restitution_velocity = if slope.is_infinite() {
+        // (a v* near the floats' least: 1/v* overflows, the mean of the slopes does not)
+        if va.is_infinite() {
+            2.0 * vb
+        } else if vb.is_infinite() {
+            2.0 * va
+        } else {
+            2.0 * va * (vb / (va + vb))
+        }
+    } else if slope > 0.0 {
+        1.0 / slope
+    } else {
+        f64::INFINITY
+    };
+    Material {
+        restitution: mean(a.restitution, b.restitution),
+        restitution_velocity,
+        restitution_min: mean(a.restitution_min, b.restitution_min),
+        friction_static: mean(a.friction_static, b.friction_static),
+        friction_dynamic: mean(a.friction_dynamic, b.friction_dynamic),
+        rolling_friction: mean(a.rolling_friction, b.rolling_friction),
+        twisting_friction: mean(a.twisting_friction, b.twisting_friction),
+    }
+}
+
+/// Some keys of a contact law (`None`: not given): an `[[interactions]]` entry's or
+/// `[domain.walls]`'s, each replacing the same key of the law it overrides.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LawKeys {
+    /// e_o.
+    pub restitution: Option<f64>,
+    /// v* [length/time].
+    pub restitution_velocity: Option<f64>,
+    /// e⁻.
+    pub restitution_min: Option<f64>,
+    /// μ_s.
+    pub friction_static: Option<f64>,
+    /// μ_d.
+    pub friction_dynamic: Option<f64>,
+    /// μ_r.
+    pub rolling_friction: Option<f64>,
+    /// μ_tw.
+    pub twisting_friction: Option<f64>,
+}
+
+impl LawKeys {
+    /// The names of the keys, as the scenario writes them.
+    pub const NAMES: [&'static str; 7] = [
+        "restitution",
+        "restitution_velocity",
+        "restitution_min",
+        "friction_static",
+        "friction_dynamic",
+        "rolling_friction",
+        "twisting_friction",
+    ];
+
+    /// Sets key `name` (one of [`LawKeys::NAMES`]); false for an unknown name.
+    pub fn set(&mut self, name: &str, v: f64) -> bool {
+        let slot = match name {
+            "restitution" => &mut self.restitution,
+            "restitution_velocity" => &mut self.restitution_velocity,
+            "restitution_min" => &mut self.restitution_min,
+            "friction_static" => &mut self.friction_static,
+            "friction_dynamic" => &mut self.friction_dynamic,
+            "rolling_friction" => &mut self.rolling_friction,
+            "twisting_friction" => &mut self.twisting_friction,
+            _ => return false,
+        };
+        *slot = Some(v);
+        true
+    }
+
+    /// `base` with the given keys replaced.
+    pub fn over(&self, base: &Material) -> Material {
+        Material {
+            restitution: self.restitution.unwrap_or(base.restitution),
+            restitution_velocity: self.restitution_velocity.unwrap_or(base.restitution_velocity),
+            restitution_min: self.restitution_min.unwrap_or(base.restitution_min),
+            friction_static: self.friction_static.unwrap_or(base.friction_static),
+            friction_dynamic: self.friction_dynamic.unwrap_or(base.friction_dynamic),
+            rolling_friction: self.rolling_friction.unwrap_or(base.rolling_friction),
+            twisting_friction: self.twisting_friction.unwrap_or(base.twisting_friction),
+        }
+    }
+}
+
+/// One `[[interactions]]` entry: a pair of materials, the keys of its law it gives, and its
+/// near-field (`None`: the run's `[nearfield]`; `Some(None)`: none for this pair).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Interaction {
+    /// The two materials (indices into [`LawSpec::names`]).
+    pub pair: [usize; 2],
+    /// The keys it gives, over the pair's mix.
+    pub law: LawKeys,
+    /// Its near-field: `None` when not given.
+    pub nearfield: Option<Option<NearField>>,
+}
+
+/// What a scenario gives of its laws, before [`resolve`] completes them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LawSpec {
+    /// Material names, by index.
+    pub names: Vec<String>,
+    /// Each material's own law (its contacts with its own kind).
+    pub own: Vec<Material>,
+    /// The run's near-field (`[nearfield]`), for every pair without its own.
+    pub nearfield: Option<NearField>,
+    /// The `[[interactions]]` entries, in the scenario's order (errors name them by index).
+    pub interactions: Vec<Interaction>,
+    /// `[domain.walls] material`: the walls meet material a with the law of the pair (a, it)
+    /// instead of a's own.
+    pub wall_material: Option<usize>,
+    /// The keys `[domain.walls]` gives, over each material's wall law.
+    pub wall: LawKeys,
+}
+
+impl LawSpec {
+    /// One material of law `own`, walls of `own` overridden by `wall`, near-field `nearfield`.
+    pub fn single(own: Material, wall: LawKeys, nearfield: Option<NearField>) -> LawSpec {
+        LawSpec { names: vec!["default".into()], own: vec![own], nearfield, interactions: vec![], wall_material: None, wall }
+    }
+}
+
+/// The laws of every pair and of every material against the walls: a pair named by an
+/// `[[interactions]]` entry has [`mix`] of its materials overridden by the entry's keys (and
+/// its near-field, when it gives one); any other pair has the mix (a material against itself:
+/// its own law) and the run's near-field. The walls meet material a with a's own law, or the
+/// pair's (a, `wall_material`), overridden by `[domain.walls]`'s keys (e⁻ then at most e).
+/// Every completed law is checked, naming the scenario table it came from.
+pub fn resolve(spec: &LawSpec) -> Result<Materials, Error> {
+    let nm = spec.names.len();
+    if nm == 0 || nm > u16::MAX as usize || spec.own.len() != nm {
+        return Err(Error::input("materials", format!("{nm} materials with {} laws (1 to {} allowed)", spec.own.len(), u16::MAX)));
+    }
+    let (own, both) = (&spec.own, |k: usize| (k / nm, k % nm));
+    let mut pair: Vec<Material> = (0..nm * nm)
+        .map(|k| match both(k) {
+            (a, b) if a == b => own[a],
+            (a, b) => mix(&own[a], &own[b]),
+        })
+        .collect();
+    let mut nearfield = vec![spec.nearfield; nm * nm];
+    let mut named = vec![usize::MAX; nm * nm];
+    for (k, x) in spec.interactions.iter().enumerate() {
+        let key = format!("interactions[{k}]");
+        let [a, b] = x.pair;
+        if a >= nm || b >= nm {
+            return Err(Error::input(format!("{key}.pair"), format!("material index out of range (there are {nm})")));
+        }
+        if named[a * nm + b] != usize::MAX {
+            return Err(Error::input(format!("{key}.pair"), format!("the pair is already interactions[{}]", named[a * nm + b])));
+        }
+        let law = x.law.over(&mix(&spec.own[a], &spec.own[b]));
+        law.validate(&key)?;
+        for (i, j) in [(a, b), (b, a)] {
+            named[i * nm + j] = k;
+            pair[i * nm + j] = law;
+            if let Some(nf) = x.nearfield {
+                nearfield[i * nm + j] = nf;
+            }
+        }
+        if let Some(Some(nf)) = &x.nearfield {
+            nf.validate_as(&format!("{key}.nearfield"))?;
+        }
+    }
+    if let Some(w) = spec.wall_material {
+        if w >= nm {
+            return Err(Error::input("domain.walls.material", format!("material index {w} out of range (there are {nm})")));
+        }
+    }
+    let wall = (0..nm)
+        .map(|a| {
+            let base = spec.wall_material.map_or(spec.own[a], |w| pair[a * nm + w]);
+            let mut law = spec.wall.over(&base);
+            law.restitution_min = law.restitution_min.min(law.restitution);
+            law.validate("domain.walls").map(|()| law)
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let table = Materials { names: spec.names.clone(), pair, wall, nearfield };
+    table.validate()?;
+    Ok(table)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn law(e: f64, v_star: f64, mu_s: f64, mu_d: f64) -> Material {
+        Material {
+            restitution_velocity: v_star,
+            friction_static: mu_s,
+            friction_dynamic: mu_d,
+            restitution_min: 0.1,
+            ..Material::elastic(e)
+        }
+    }
+
+    #[test]
+    fn the_mix_is_the_mean_symmetric_and_keeps_the_ranges() {
+        let (a, b) = (law(0.9, f64::INFINITY, 0.8, 0.6), law(0.4, 2.0, 0.2, 0.2));
+        let m = mix(&a, &b);
+        assert_eq!(m, mix(&b, &a));
+        assert_eq!((m.restitution, m.friction_static, m.friction_dynamic), (0.65, 0.5, 0.4));
+        // the mean of the slopes 1/v*: (0 + 1/2) / 2
+        assert_eq!(m.restitution_velocity, 4.0);
+        assert!(m.friction_dynamic <= m.friction_static && m.restitution_min <= m.restitution);
+        // two constant laws mix to a constant one; a v* whose slope overflows still mixes
+        assert_eq!(mix(&a, &a).restitution_velocity, f64::INFINITY);
+        let tiny = law(0.5, 1e-310, 0.0, 0.0);
+        assert_eq!(mix(&tiny, &a).restitution_velocity, 2e-310);
+        assert!(mix(&tiny, &tiny).restitution_velocity > 0.0);
+    }
+
+    fn spec() -> LawSpec {
+        LawSpec {
+            names: vec!["glass".into(), "rubber".into(), "steel".into()],
+            own: vec![law(0.9, f64::INFINITY, 0.4, 0.3), law(0.4, f64::INFINITY, 0.8, 0.8), law(0.7, f64::INFINITY, 0.2, 0.1)],
+            nearfield: None,
+            interactions: vec![],
+            wall_material: None,
+            wall: LawKeys::default(),
+        }
+    }
+
+    #[test]
+    fn pairs_take_the_mix_unless_an_interaction_gives_keys() {
+        let mut s = spec();
+        s.interactions.push(Interaction { pair: [1, 0], law: LawKeys { restitution: Some(0.55), ..LawKeys::default() }, nearfield: None });
+        let t = resolve(&s).unwrap();
+        let nm = 3;
+        assert_eq!(t.pair[0], s.own[0]);
+        assert_eq!(t.pair[nm + 2], mix(&s.own[1], &s.own[2]));
+        // the interaction's key over the mix, both ways round
+        let given = LawKeys { restitution: Some(0.55), ..LawKeys::default() }.over(&mix(&s.own[0], &s.own[1]));
+        assert_eq!((t.pair[1], t.pair[nm]), (given, given));
+        assert_eq!((given.restitution, given.friction_static), (0.55, 0.6000000000000001));
+        // the walls: each material's own law, overridden
+        assert_eq!(t.wall[1], s.own[1]);
+    }
+
+    #[test]
+    fn the_walls_take_their_materials_pair_and_their_keys() {
+        let mut s = spec();
+        s.wall_material = Some(2);
+        s.wall.restitution = Some(0.05);
+        let t = resolve(&s).unwrap();
+        let w0 = mix(&s.own[0], &s.own[2]);
+        assert_eq!(t.wall[0].friction_static, w0.friction_static);
+        // e⁻ is held to at most the walls' e
+        assert_eq!((t.wall[0].restitution, t.wall[0].restitution_min), (0.05, 0.05));
+        assert_eq!(t.wall[2].friction_dynamic, s.own[2].friction_dynamic);
+    }
+
+    #[test]
+    fn a_completed_law_out_of_range_is_refused_naming_its_table() {
+        let mut s = spec();
+        // μ_d given above the mixed μ_s (0.6 for glass–rubber)
+        s.interactions.push(Interaction {
+            pair: [0, 1],
+            law: LawKeys { friction_dynamic: Some(0.7), ..LawKeys::default() },
+            nearfield: None,
+        });
+        let e = resolve(&s).unwrap_err().to_string();
+        assert_eq!(e, "interactions[0].friction_dynamic: 0.7 exceeds friction_static = 0.6000000000000001");
+        let mut s = spec();
+        // (glass, the first material, has μ_d = 0.3)
+        s.wall.friction_static = Some(0.25);
+        let e = resolve(&s).unwrap_err().to_string();
+        assert_eq!(e, "domain.walls.friction_dynamic: 0.3 exceeds friction_static = 0.25");
+        let mut s = spec();
+        s.interactions.push(Interaction { pair: [0, 2], law: LawKeys::default(), nearfield: Some(None) });
+        s.interactions.push(Interaction { pair: [2, 0], law: LawKeys::default(), nearfield: None });
+        assert_eq!(resolve(&s).unwrap_err().to_string(), "interactions[1].pair: the pair is already interactions[0]");
     }
 }

@@ -58,19 +58,22 @@ impl Material {
         if !(self.restitution_velocity > 0.0) {
             return Err(Error::input(format!("{key}.restitution_velocity"), "must be > 0"));
         }
-        if !(0.0..=e).contains(&self.restitution_min) {
-            return Err(Error::input(
-                format!("{key}.restitution_min"),
-                format!("{} is not in [0, restitution = {e}]", self.restitution_min),
-            ));
+        if !(self.restitution_min >= 0.0) {
+            return Err(Error::input(format!("{key}.restitution_min"), format!("{} must be ≥ 0", self.restitution_min)));
+        }
+        if self.restitution_min > e {
+            return Err(Error::input(format!("{key}.restitution_min"), format!("{} exceeds restitution = {e}", self.restitution_min)));
         }
         if !(self.friction_static >= 0.0 && self.friction_static.is_finite()) {
             return Err(Error::input(format!("{key}.friction_static"), "must be a finite number ≥ 0"));
         }
-        if !(self.friction_dynamic >= 0.0 && self.friction_dynamic <= self.friction_static) {
+        if !(self.friction_dynamic >= 0.0) {
+            return Err(Error::input(format!("{key}.friction_dynamic"), format!("{} must be ≥ 0", self.friction_dynamic)));
+        }
+        if self.friction_dynamic > self.friction_static {
             return Err(Error::input(
                 format!("{key}.friction_dynamic"),
-                format!("{} must lie in [0, friction_static = {}]", self.friction_dynamic, self.friction_static),
+                format!("{} exceeds friction_static = {}", self.friction_dynamic, self.friction_static),
             ));
         }
         for (name, v) in [("rolling_friction", self.rolling_friction), ("twisting_friction", self.twisting_friction)] {

@@ -95,15 +95,30 @@ struct NearFieldArgs {
     cutoff: f64,
 }
 
-/// The materials: `{"names": [str], "pair": [[law]] (nm × nm), "wall": [law] (nm),
-/// "nearfield": [[near-field law or None]] (nm × nm)}`.
+/// The laws as the scenario gives them, which the core completes (`core::law::resolve`):
+/// `{"names": [str], "own": [law] (each material's own), "nearfield": near-field law or None,
+/// "interactions": [{"pair": [a, b], "law": {some law keys}, "nearfield_given": bool,
+/// "nearfield": near-field law or None}], "wall_material": index or None, "wall": {some law
+/// keys}}`.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 struct MaterialsArgs {
     names: Vec<String>,
-    pair: Vec<Vec<LawArgs>>,
-    wall: Vec<LawArgs>,
-    nearfield: Vec<Vec<Option<NearFieldArgs>>>,
+    own: Vec<LawArgs>,
+    nearfield: Option<NearFieldArgs>,
+    interactions: Vec<InteractionArgs>,
+    wall_material: Option<usize>,
+    wall: HashMap<String, f64>,
+}
+
+/// One `[[interactions]]` entry (see `MaterialsArgs`).
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct InteractionArgs {
+    pair: [usize; 2],
+    law: HashMap<String, f64>,
+    nearfield_given: bool,
+    nearfield: Option<NearFieldArgs>,
 }
 
 /// The fluid's flow: `{"type": "uniform", "velocity"}`, `{"type": "shear", "rate", "axis",
@@ -316,6 +331,92 @@ fn law(t: &LawArgs) -> core::Material {
     }
 }
 
+fn near_field(t: &NearFieldArgs) -> core::NearField {
+    core::NearField { alpha1: t.alpha1, beta1: t.beta1, alpha2: t.alpha2, beta2: t.beta2, cutoff: t.cutoff }
+}
+
+/// Some keys of a law (`key`: the table they come from, for an unknown name).
+fn law_keys(given: &HashMap<String, f64>, key: &str) -> PyResult<core::law::LawKeys> {
+    let mut k = core::law::LawKeys::default();
+    // (sorted: the same error whatever the dict's order)
+    let mut names: Vec<_> = given.keys().collect();
+    names.sort();
+    for name in names {
+        if !k.set(name, given[name]) {
+            return Err(PyValueError::new_err(format!("{key}.{name}: not a law key (one of {})", core::law::LawKeys::NAMES.join(", "))));
+        }
+    }
+    Ok(k)
+}
+
+fn law_spec(m: MaterialsArgs) -> PyResult<core::law::LawSpec> {
+    let interactions = m
+        .interactions
+        .iter()
+        .enumerate()
+        .map(|(k, x)| {
+            Ok(core::law::Interaction {
+                pair: x.pair,
+                law: law_keys(&x.law, &format!("interactions[{k}]"))?,
+                nearfield: x.nearfield_given.then(|| x.nearfield.as_ref().map(near_field)),
+            })
+        })
+        .collect::<PyResult<_>>()?;
+    Ok(core::law::LawSpec {
+        own: m.own.iter().map(law).collect(),
+        nearfield: m.nearfield.as_ref().map(near_field),
+        interactions,
+        wall_material: m.wall_material,
+        wall: law_keys(&m.wall, "domain.walls")?,
+        names: m.names,
+    })
+}
+
+fn law_dict<'py>(py: Python<'py>, m: &core::Material) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in [
+        ("restitution", m.restitution),
+        ("restitution_velocity", m.restitution_velocity),
+        ("restitution_min", m.restitution_min),
+        ("friction_static", m.friction_static),
+        ("friction_dynamic", m.friction_dynamic),
+        ("rolling_friction", m.rolling_friction),
+        ("twisting_friction", m.twisting_friction),
+    ] {
+        d.set_item(k, v)?;
+    }
+    Ok(d)
+}
+
+/// The laws `materials` resolve to (the mixing rule and the overrides applied, each law
+/// checked): `{"pair": [[law]] (nm × nm), "wall": [law] (nm), "nearfield": [[near-field law
+/// or None]]}`, laws as dicts of their keys (`restitution_velocity` inf: constant e).
+#[pyfunction]
+fn resolve_laws<'py>(py: Python<'py>, materials: MaterialsArgs) -> PyResult<Bound<'py, PyDict>> {
+    let t = core::law::resolve(&law_spec(materials)?).map_err(map_err)?;
+    let nm = t.len();
+    let out = PyDict::new(py);
+    let rows =
+        (0..nm).map(|a| (0..nm).map(|b| law_dict(py, &t.pair[a * nm + b])).collect::<PyResult<Vec<_>>>()).collect::<PyResult<Vec<_>>>()?;
+    out.set_item("pair", rows)?;
+    out.set_item("wall", t.wall.iter().map(|m| law_dict(py, m)).collect::<PyResult<Vec<_>>>()?)?;
+    let nf = |f: &Option<core::NearField>| -> PyResult<Option<Bound<'py, PyDict>>> {
+        f.as_ref()
+            .map(|f| {
+                let d = PyDict::new(py);
+                for (k, v) in [("alpha1", f.alpha1), ("beta1", f.beta1), ("alpha2", f.alpha2), ("beta2", f.beta2), ("cutoff", f.cutoff)] {
+                    d.set_item(k, v)?;
+                }
+                Ok(d)
+            })
+            .transpose()
+    };
+    let rows =
+        (0..nm).map(|a| (0..nm).map(|b| nf(&t.nearfield[a * nm + b])).collect::<PyResult<Vec<_>>>()).collect::<PyResult<Vec<_>>>()?;
+    out.set_item("nearfield", rows)?;
+    Ok(out)
+}
+
 fn setup(
     domain: DomainArgs,
     integrator: IntegratorArgs,
@@ -342,20 +443,7 @@ fn setup(
         gamma: it.gamma,
         rotation: it.rotation,
     };
-    let m = materials;
-    let table = core::Materials {
-        pair: m.pair.iter().flatten().map(law).collect(),
-        wall: m.wall.iter().map(law).collect(),
-        nearfield: m
-            .nearfield
-            .iter()
-            .flatten()
-            .map(|o| {
-                o.as_ref().map(|t| core::NearField { alpha1: t.alpha1, beta1: t.beta1, alpha2: t.alpha2, beta2: t.beta2, cutoff: t.cutoff })
-            })
-            .collect(),
-        names: m.names,
-    };
+    let table = core::law::resolve(&law_spec(materials)?).map_err(map_err)?;
     // (the first material's laws, for `Params`' one-material fields; the table decides)
     let params = core::Params {
         integrator,
@@ -934,6 +1022,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(series_columns, m)?)?;
     m.add_function(wrap_pyfunction!(ledger_entries, m)?)?;
     m.add_function(wrap_pyfunction!(field_bytes, m)?)?;
+    m.add_function(wrap_pyfunction!(resolve_laws, m)?)?;
     m.add("SimulationError", m.py().get_type::<SimulationError>())?;
     m.add("PHYSICS", core::state::PHYSICS_NAMES.iter().map(|(_, n)| *n).collect::<Vec<_>>())?;
     Ok(())
