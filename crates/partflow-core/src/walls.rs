@@ -269,10 +269,10 @@ impl Walls {
             if !self.moving[k] || !(t_end > 0.0) {
                 continue;
             }
-            let turn = (norm(w.motion.angular_velocity) * t_end).is_finite();
-            if !turn || !(norm(w.motion.velocity) * t_end).is_finite() {
+            let (v, turn) = self.speeds[k];
+            if !(v * t_end).is_finite() || !(turn * t_end).is_finite() {
                 return Err(Error::input(
-                    format!("walls[{k}].{}", if turn { "velocity" } else { "angular_velocity" }),
+                    format!("walls[{k}].{}", motion_key(v * t_end, turn * t_end)),
                     format!("the motion it takes by t = {t_end:.6e} s is beyond the floats"),
                 ));
             }
@@ -284,7 +284,7 @@ impl Walls {
                     let why = e.to_string();
                     let why = why.split_once(": ").map_or(why.as_str(), |x| x.1).to_string();
                     return Err(Error::input(
-                        format!("walls[{k}].{}", motion_key(&w.motion)),
+                        format!("walls[{k}].{}", motion_key(v, turn)),
                         format!("its motion takes it outside the domain box by t = {t:.6e} s ({why})"),
                     ));
                 }
@@ -326,7 +326,7 @@ impl Walls {
             let s = v + w;
             if !(s * dt_min <= most) {
                 return Err(Error::input(
-                    format!("walls[{k}].{}", if w > v || w.is_nan() { "angular_velocity" } else { "velocity" }),
+                    format!("walls[{k}].{}", motion_key(v, w)),
                     if s.is_finite() {
                         format!(
                             "its surface moves at up to {s:.3e} (length/time): a step of dt_min = {dt_min:e} would move it {:.3e}, \
@@ -707,8 +707,11 @@ fn of_wall(tris: &[(u32, u32)], w: usize) -> &[(u32, u32)] {
 /// Makes directions unit vectors and puts a hole's centre on its plane.
 /// The key of a wall's motion an error names: `angular_velocity` when it turns and does not
 /// translate (or turns beyond the floats), else `velocity`.
-fn motion_key(m: &Motion) -> &'static str {
-    if m.angular_velocity != [0.0; 3] && (m.velocity == [0.0; 3] || !norm(m.angular_velocity).is_finite()) {
+/// The key an error about a wall's motion names, from its surface speed's two parts (or their
+/// products with a time): `velocity` (the translation `v`) or `angular_velocity` (the turn `w`,
+/// |ω| × reach), whichever is the larger or beyond the floats.
+fn motion_key(v: f64, w: f64) -> &'static str {
+    if w > v || !w.is_finite() {
         "angular_velocity"
     } else {
         "velocity"
