@@ -346,8 +346,10 @@ class _Evaluator:
                 # RuntimeError, seen in the test suite beside other work)
                 for attempt in (1, 2):
                     try:
+                        # (dashboard_address None still binds 8787 and warns when another
+                        # cluster holds it, an error under `-W error`: a free port instead)
                         self.cluster = LocalCluster(
-                            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.CRITICAL
+                            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.CRITICAL
                         )
                         self.client = Client(self.cluster)
                         self.threads_by_host = self._threads_by_host()
