@@ -240,14 +240,22 @@ struct Caches {
 pub const MAX_SWEEPS: u32 = 200;
 /// A contact's impulse has converged when its last change is at most `SWEEP_TOL × TOL` of
 /// itself, or when it changes the pair's relative velocity by at most
-/// `SWEEP_VEL × SLOP × R_min / Δt`: over the step, a tenth of the overlap the correction
-/// tolerates ([`crate::contact::SLOP`] × R_min). The relative test alone is out of reach in
-/// a resting bed: an impact's impulse spreads through the bed's sticking and sliding contacts
-/// at a rate of ~0.95 per Gauss–Seidel sweep, and 40 % of the solves still had contacts
-/// changing by more than 1e-6 of themselves after 400 sweeps (docs/model.md §6).
+/// `SWEEP_VEL × SLOP × R_min / Δt` (`SWEEP_VEL_WALL` for a wall): over the step, half (a
+/// tenth) of the overlap the correction tolerates ([`crate::contact::SLOP`] × R_min). The
+/// relative test alone is out of reach in a resting bed: an impact's impulse spreads through
+/// the bed's sticking and sliding contacts at a rate of ~0.95 per Gauss–Seidel sweep, and 40 %
+/// of the solves still had contacts changing by more than 1e-6 of themselves after 400 sweeps
+/// (docs/model.md §6).
 pub const SWEEP_TOL: f64 = 1e-2;
-/// See [`SWEEP_TOL`].
-pub const SWEEP_VEL: f64 = 0.1;
+/// See [`SWEEP_TOL`]. 0.5 (0.1 until 2026-12-25) needs ~2.1× fewer contact updates on the
+/// dense bed and the built-in scenario, their beds' heights moving less than between seeds
+/// (benchmarks/RESULTS.md, `benchmarks/seeds.py`).
+pub const SWEEP_VEL: f64 = 0.5;
+/// See [`SWEEP_TOL`]: a wall contact's error is a sphere's way into the wall, kept at a tenth
+/// (at 0.3 a gas at 100 m/s in a cone of tests/test_walls.py pushed a sphere 0.11 mm, 4 % of
+/// its radius, into the cone; the rough-lined drum there squeezed a pair past R/4 with
+/// both floors at 0.5).
+pub const SWEEP_VEL_WALL: f64 = 0.1;
 
 enum Attempt {
     Accepted {
@@ -1089,7 +1097,8 @@ impl Simulation {
 
     /// The contact sweeps' tolerance for a step of `dt` (see [`SWEEP_TOL`]).
     pub(crate) fn sweep_tol(&self, dt: f64) -> crate::solver::SweepTol {
-        crate::solver::SweepTol { rel: SWEEP_TOL * self.params.integrator.tol, vel: SWEEP_VEL * crate::contact::SLOP * self.rmin / dt }
+        let floor = crate::contact::SLOP * self.rmin / dt;
+        crate::solver::SweepTol { rel: SWEEP_TOL * self.params.integrator.tol, vel: SWEEP_VEL * floor, vel_wall: SWEEP_VEL_WALL * floor }
     }
 
     /// Forgets every cache (a restored run rebuilds them; results never depend on them).

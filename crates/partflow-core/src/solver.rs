@@ -17,11 +17,13 @@ use crate::{dot, sub, Vec3};
 pub(crate) static PARALLEL_SWEEP_MIN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(1024);
 
 /// When a contact's impulse has converged: its last change is at most `rel` of itself, or
-/// changes the pair's relative velocity by at most `vel` [length/time].
+/// changes the pair's relative velocity by at most `vel` [length/time] (`vel_wall` for a
+/// wall's contact).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct SweepTol {
     pub rel: f64,
     pub vel: f64,
+    pub vel_wall: f64,
 }
 
 /// `Solver::group_of` of a contact that is not coupled.
@@ -222,7 +224,8 @@ impl Solver {
         // resting at every update)
         self.unfrozen = !first && (self.unfrozen || activated);
         if !first {
-            self.mark_moved(tol.vel);
+            // (the tighter floor: a particle of a wall contact moved by more than it)
+            self.mark_moved(tol.vel_wall.min(tol.vel));
         }
         self.jacobi(dt, law, first || activated, !first);
         if first {
@@ -505,7 +508,9 @@ impl Solver {
             let (p_new, rest_new) = (c.impulse(), c.resting);
             mark_stale(stale, c);
             // (squared: |Δp| > rel |p| and |Δp| > vel m_eff)
-            if c.change > tol.rel * tol.rel * dot(p_new, p_new) && c.change > (tol.vel * c.m_eff).powi(2) {
+            if c.change > tol.rel * tol.rel * dot(p_new, p_new)
+                && c.change > ((if wall { tol.vel_wall } else { tol.vel }) * c.m_eff).powi(2)
+            {
                 for p in [i, j].into_iter().take(if wall { 1 } else { 2 }) {
                     let flag = unsafe { &mut *next_dirty.at(p) };
                     if !*flag {
