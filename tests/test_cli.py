@@ -1,12 +1,11 @@
 """The CLI contract: outputs, overrides, reproducibility, and one-line errors for bad input."""
 
-import csv
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-from conftest import write
+from conftest import one_line, read_csv, write
 
 PAIR = """
 [run]
@@ -27,12 +26,6 @@ velocities = [[2, 0, 0], [-1, 0, 0]]
 radius = 0.05
 mass = [1.0, 2.0]
 """
-
-
-def read_csv(path):
-    with open(path) as fh:
-        rows = list(csv.DictReader(fh))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
 
 
 @pytest.mark.parametrize("scheme,adaptive", [("trapezoidal", "true"), ("explicit", "false")])
@@ -149,10 +142,7 @@ density = 2500
 )
 def test_bad_input_one_line_exit_2(tmp_path, cli, edit, expected):
     s = write(tmp_path, BASE.replace(*edit, 1))
-    r = cli("run", s, "--out", tmp_path / "o")
-    assert r.returncode == 2
-    assert r.stderr.startswith(expected), r.stderr
-    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert one_line(cli("run", s, "--out", tmp_path / "o"), 2).startswith(expected)
 
 
 def test_generated_group_that_cannot_be_packed(tmp_path, cli):

@@ -4,13 +4,12 @@ ParaView's pvpython (view.py), pyvista, and the snapshot drawn at the particles'
 import csv
 import shutil
 import subprocess
-import sys
 import warnings
 
 import h5py
 import numpy as np
 import pytest
-from conftest import write
+from conftest import run_cli, write
 
 POUR = """
 [run]
@@ -42,16 +41,12 @@ density = 2500
 """
 
 
-def run(*args):
-    return subprocess.run([sys.executable, "-m", "partflow", *map(str, args)], capture_output=True, text=True, timeout=600)
-
-
 @pytest.fixture(scope="module")
 def fixed(tmp_path_factory):
     """The same without the pour: a constant particle count (MDAnalysis's XYZ reader needs one)."""
     d = tmp_path_factory.mktemp("fixed")
     text = POUR.format(units="")
-    r = run("run", write(d, text[: text.index("[[sources]]")]), "--out", d / "out", "-q")
+    r = run_cli("run", write(d, text[: text.index("[[sources]]")]), "--out", d / "out", "-q")
     assert r.returncode == 0, r.stderr
     return d / "out"
 
@@ -59,7 +54,7 @@ def fixed(tmp_path_factory):
 @pytest.fixture(scope="module")
 def pour(tmp_path_factory):
     d = tmp_path_factory.mktemp("clients")
-    r = run("run", write(d, POUR.format(units="")), "--out", d / "out", "-q")
+    r = run_cli("run", write(d, POUR.format(units="")), "--out", d / "out", "-q")
     assert r.returncode == 0, r.stderr
     return d / "out"
 
@@ -98,7 +93,7 @@ def test_mdanalysis_reads_trajectory_h5_as_it_is(pour):
 
 
 def test_si_units_put_unit_attributes_into_trajectory_h5(tmp_path):
-    r = run(
+    r = run_cli(
         "run", write(tmp_path, POUR.format(units='units = "si"').replace("t_end = 0.12", "t_end = 0.02")), "--out", tmp_path / "o", "-q"
     )
     assert r.returncode == 0, r.stderr
@@ -114,7 +109,7 @@ def test_si_units_put_unit_attributes_into_trajectory_h5(tmp_path):
             "mass": "kg",
         }
         assert f["observables/kinetic_energy/value"].attrs["unit"] == "kg m2 s-2"
-    r = run("run", write(tmp_path, POUR.format(units='units = "cgs"'), "b.toml"), "--out", tmp_path / "b", "-q")
+    r = run_cli("run", write(tmp_path, POUR.format(units='units = "cgs"'), "b.toml"), "--out", tmp_path / "b", "-q")
     assert r.returncode == 2 and r.stderr.startswith("error: run.units: 'cgs' is not \"si\"")
 
 
@@ -123,7 +118,7 @@ def test_export_reads_back_with_mdanalysis(fixed, tmp_path, fmt):
     mda = pytest.importorskip("MDAnalysis")
     pour = fixed
     # (MDAnalysis 2.11 does not read ITEM: TIME: --no-time leaves it out)
-    r = run("export", pour, "--format", fmt, "--out", tmp_path / f"t.{fmt}", *(["--no-time"] if fmt == "lammps-dump" else []))
+    r = run_cli("export", pour, "--format", fmt, "--out", tmp_path / f"t.{fmt}", *(["--no-time"] if fmt == "lammps-dump" else []))
     assert r.returncode == 0, r.stderr
     with h5py.File(pour / "trajectory.h5", "r") as f:
         nframes = f["particles/all/position/value"].shape[0]
@@ -142,13 +137,13 @@ def test_export_reads_back_with_mdanalysis(fixed, tmp_path, fmt):
         assert np.allclose(u.atoms.velocities, vel, rtol=1e-6, atol=1e-9)
         assert list(u.dimensions[:3]) == pytest.approx([0.1, 0.1, 0.2])
     assert first == len(pos)
-    r = run("export", pour, "--format", "pdb")
+    r = run_cli("export", pour, "--format", "pdb")
     assert r.returncode == 2 and r.stderr.startswith("error: --format: 'pdb' is not one of xyz, lammps-dump, lammps-data")
 
 
 def test_lammps_dump_carries_physical_time_and_a_name_mdanalysis_knows(fixed, tmp_path):
     mda = pytest.importorskip("MDAnalysis")
-    r = run("export", fixed, "--format", "lammps-dump")
+    r = run_cli("export", fixed, "--format", "lammps-dump")
     assert r.returncode == 0, r.stderr
     path = fixed / "trajectory.lammpsdump"
     with h5py.File(fixed / "trajectory.h5", "r") as f:
@@ -158,7 +153,7 @@ def test_lammps_dump_carries_physical_time_and_a_name_mdanalysis_knows(fixed, tm
     got = [float(x.split("\n")[0]) for x in text.split("ITEM: TIME\n")[1:]]
     assert got == list(times)  # exactly the frames' times [s]
     warnings.simplefilter("ignore")
-    r = run("export", fixed, "--format", "lammps-dump", "--no-time")
+    r = run_cli("export", fixed, "--format", "lammps-dump", "--no-time")
     assert r.returncode == 0 and "ITEM: TIME\n" not in path.read_text()
     u = mda.Universe(str(path), lammps_coordinate_convention="unscaled")  # format from the name
     assert u.trajectory.n_frames == len(times)
@@ -167,7 +162,7 @@ def test_lammps_dump_carries_physical_time_and_a_name_mdanalysis_knows(fixed, tm
 def test_lammps_data_gives_each_sphere_its_mass_and_mdanalysis_loads_masses_radii_times(fixed, tmp_path):
     import partflow
 
-    r = run("export", fixed, "--format", "lammps-data", "--out", tmp_path / "final.data")
+    r = run_cli("export", fixed, "--format", "lammps-data", "--out", tmp_path / "final.data")
     assert r.returncode == 0, r.stderr
     with open(fixed / "final.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -215,7 +210,7 @@ def test_plot_render_writes_render_png_or_says_what_is_missing(pour, tmp_path):
     d = tmp_path / "copy"
     shutil.copytree(pour, d)
     if shutil.which("pvpython") or __import__("importlib").util.find_spec("pyvista"):
-        r = run("plot", d, "--render")
+        r = run_cli("plot", d, "--render")
         assert r.returncode == 0, r.stderr
         assert _not_blank(d / "render.png")
         # it says which renderer drew it (headless: pvpython offscreen or on a virtual display,
@@ -231,7 +226,7 @@ def test_plot_render_writes_render_png_or_says_what_is_missing(pour, tmp_path):
     import os
 
     env = dict(os.environ, PATH="/nonexistent", PYTHONPATH=f"{hide}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
-    r = subprocess.run([sys.executable, "-m", "partflow", "plot", str(d), "--render"], capture_output=True, text=True, env=env, timeout=600)
+    r = run_cli("plot", d, "--render", env=env)
     assert r.returncode == 2 and r.stderr.startswith("error: plot: --render needs ParaView's pvpython"), r.stderr
     assert r.stderr.count("\n") == 1
 
@@ -279,7 +274,7 @@ def test_lammps_reads_the_data_file_and_the_dump(fixed, tmp_path):
     if lmp is None:
         pytest.skip("LAMMPS (apt-get install lammps) is not installed")
     for fmt in ("lammps-data", "lammps-dump"):
-        r = run("export", fixed, "--format", fmt, "--out", tmp_path / ("final.data" if fmt == "lammps-data" else "t.lammpsdump"))
+        r = run_cli("export", fixed, "--format", fmt, "--out", tmp_path / ("final.data" if fmt == "lammps-data" else "t.lammpsdump"))
         assert r.returncode == 0, r.stderr
     steps = [int(x.split("\n")[1]) for x in (tmp_path / "t.lammpsdump").read_text().split("ITEM: TIMESTEP")[1:]]
     (tmp_path / "in.check").write_text(

@@ -10,14 +10,13 @@ import shutil
 import signal
 import stat
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from conftest import write
+from conftest import one_line, run_cli, start_cli, write
 
 RUN = """
 [run]
@@ -51,10 +50,6 @@ VERBS = {
 }
 
 
-def cli(*args, timeout=60, **kw):
-    return subprocess.run([sys.executable, "-m", "partflow", *map(str, args)], capture_output=True, text=True, timeout=timeout, **kw)
-
-
 def snapshot(d: Path) -> dict:
     out = {}
     for p in sorted(d.rglob("*")):
@@ -70,10 +65,10 @@ def refused(d: Path, args, codes=(2,)):
     exit 2 nothing in ``d`` changed. Returns the error line."""
     before = snapshot(d)
     t0 = time.perf_counter()
-    r = cli(*args[:1], d, *args[1:], timeout=30)
+    r = run_cli(*args[:1], d, *args[1:], timeout=30)
     assert r.returncode in codes and "Traceback" not in r.stderr, (args, r.returncode, r.stderr)
     if r.returncode:
-        assert r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), (args, r.stderr)
+        one_line(r, r.returncode, args)
     assert time.perf_counter() - t0 < 20, args
     if r.returncode == 2:
         assert snapshot(d) == before, args
@@ -83,9 +78,9 @@ def refused(d: Path, args, codes=(2,)):
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     d = tmp_path_factory.mktemp("damaged")
-    r = cli("run", write(d, RUN), "--out", d / "run", "-q")
+    r = run_cli("run", write(d, RUN), "--out", d / "run", "-q")
     assert r.returncode == 0, r.stderr
-    r = cli("run", write(d, RUN), "--set", 'output.formats=["plots"]', "--out", d / "csv", "-q")
+    r = run_cli("run", write(d, RUN), "--set", 'output.formats=["plots"]', "--out", d / "csv", "-q")
     assert r.returncode == 0, r.stderr
     return d
 
@@ -137,8 +132,8 @@ def test_a_fresh_run_into_a_fifo_or_directory_is_refused(base, tmp_path):
     d = copy(base, tmp_path)
     fifo(d / "series.csv")
     before = snapshot(d)
-    r = cli("run", write(tmp_path, RUN), "--out", d, "-q", timeout=30)
-    assert r.returncode == 2 and r.stderr.startswith("error: ") and "series.csv is a FIFO" in r.stderr, r.stderr
+    r = run_cli("run", write(tmp_path, RUN), "--out", d, "-q", timeout=30)
+    assert "series.csv is a FIFO" in one_line(r, 2)
     assert snapshot(d) == before
 
 
@@ -146,7 +141,7 @@ def test_checkpoint_a_directory_and_summary_of_wrong_shape(base, tmp_path):
     d = copy(base, tmp_path)
     (d / "checkpoint.bin").unlink()
     (d / "checkpoint.bin").mkdir()
-    assert "unreadable" in cli("info", d).stdout
+    assert "unreadable" in run_cli("info", d).stdout
     refused(d, VERBS["resume"])
     s = json.loads((d / "summary.json").read_text())
     (d / "summary.json").write_text(json.dumps(dict(s, stage_s=[1])))
@@ -273,7 +268,7 @@ def problem(tmp_path_factory):
     d = tmp_path_factory.mktemp("ga")
     write(d, BASE, "base.toml")
     write(d, PROBLEM, "problem.toml")
-    r = cli("run", d / "base.toml", "--set", "contact.restitution=0.7", "--set", "output.formats=[]", "--out", d / "target", "-q")
+    r = run_cli("run", d / "base.toml", "--set", "contact.restitution=0.7", "--set", "output.formats=[]", "--out", d / "target", "-q")
     assert r.returncode == 0, r.stderr
     return d
 
@@ -301,8 +296,8 @@ def test_a_damaged_ga_state_is_refused_in_one_line(problem, tmp_path, edit):
     if edit == "fifo":
         fifo(out / "ga_state.json")
     before = snapshot(out)
-    r = cli("identify", problem / "problem.toml", "--out", out, "--resume", "-q", timeout=30)
-    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "ga_state.json" in r.stderr, r.stderr
+    r = run_cli("identify", problem / "problem.toml", "--out", out, "--resume", "-q", timeout=30)
+    assert "ga_state.json" in one_line(r, 2)
     assert snapshot(out) == before
 
 
@@ -310,15 +305,15 @@ def test_a_damaged_ga_state_is_refused_in_one_line(problem, tmp_path, edit):
 def test_a_signal_during_identify_says_what_it_left_and_resume_works(problem, tmp_path, sig, delay):
     out = tmp_path / "g"
     args = ["identify", problem / "problem.toml", "--out", out, "--workers", "1", "-q"]
-    p = subprocess.Popen([sys.executable, "-m", "partflow", *map(str, args)], stderr=subprocess.PIPE, text=True)
+    p = start_cli(*args, stdout=None)
     time.sleep(delay)
     p.send_signal(sig)
     err = p.communicate(timeout=120)[1]
     if p.returncode == 0:
         return  # (finished first)
-    assert p.returncode == 128 + sig and err.count("\n") == 1 and err.startswith("error: ") and "Traceback" not in err, err
+    one_line(subprocess.CompletedProcess(args, p.returncode, None, err), 128 + sig)
     if "continue with" in err:
-        r = cli(*args, "--resume", timeout=300)
+        r = run_cli(*args, "--resume", timeout=300)
         assert r.returncode == 0, r.stderr
     else:
         assert "no generation" in err and not (out / "ga_state.json").exists(), err
@@ -335,7 +330,7 @@ def test_a_frame_a_kill_cut_short_after_the_checkpoint_is_cut_away_by_resume(bas
         n = g["value"].shape[0]
         for k in ("value", "step"):
             g[k].resize(n + 1, axis=0)
-    r = cli("resume", d, "--t-end", "0.12", "-q")
+    r = run_cli("resume", d, "--t-end", "0.12", "-q")
     assert r.returncode == 0, r.stderr
     with h5py.File(d / "trajectory.h5", "r") as f:
         shapes = {k: f[f"particles/all/{g}/{k}"].shape[0] for g in ("position", "velocity") for k in ("value", "step", "time")}

@@ -5,14 +5,12 @@ exit 0, 1 (the run failed, one line) or 2 (bad input, one line), never a traceba
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 
 import h5py
 import numpy as np
 import pytest
-from conftest import write
+from conftest import documented, one_line, run_cli, start_cli, write
 
 ONE = """
 [run]
@@ -29,19 +27,9 @@ mass = 1.0
 """
 
 
-def run(*args, timeout=60, **kw):
-    return subprocess.run([sys.executable, "-m", "partflow", *map(str, args)], capture_output=True, text=True, timeout=timeout, **kw)
-
-
-def one_line(r, code):
-    assert r.returncode == code, (r.returncode, r.stderr)
-    assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), r.stderr
-    return r.stderr
-
-
 @pytest.mark.parametrize("v", ["1e200", "1e20"])
 def test_speed_that_overflows_stops_instead_of_hanging(tmp_path, v):
-    err = one_line(run("run", write(tmp_path, ONE.format(v=v)), "--out", tmp_path / "o", "-q", timeout=30), 1)
+    err = one_line(run_cli("run", write(tmp_path, ONE.format(v=v)), "--out", tmp_path / "o", "-q", timeout=30), 1)
     assert "below dt_min" in err and "particle 0" in err
 
 
@@ -51,14 +39,14 @@ def test_explicit_step_too_long_exits_1_naming_step_and_particle(tmp_path):
         ONE.format(v=1).replace("t_end = 0.2", "t_end = 0.2\nrecord_every = 0.1")
         + '[integrator]\nscheme = "explicit"\nadaptive = false\ndt = 0.05\n',
     )
-    err = one_line(run("run", s, "--out", tmp_path / "o", "-q"), 1)
+    err = one_line(run_cli("run", s, "--out", tmp_path / "o", "-q"), 1)
     assert "fixed step" in err and "particle 0" in err and "(step 0)" in err
 
 
 @pytest.mark.parametrize("count", ["1000000000", "1000000000000000000", str(2**63 - 1)])
 def test_huge_count_refused_before_any_work(tmp_path, count):
     t0 = time.time()
-    err = one_line(run("run", "--set", f"particles[0].count={count}", "--out", tmp_path / "o", "-q"), 2)
+    err = one_line(run_cli("run", "--set", f"particles[0].count={count}", "--out", tmp_path / "o", "-q"), 2)
     assert err.startswith("error: particles[0].count: ") and time.time() - t0 < 10
 
 
@@ -67,11 +55,11 @@ def test_huge_source_rate_refused(tmp_path):
         tmp_path,
         ONE.format(v=0) + "[[sources]]\nrate = 1e12\nregion = { lower = [0, 0, 0.5], upper = [1, 1, 1] }\nradius = 0.01\nmass = 1.0\n",
     )
-    assert one_line(run("run", s, "--out", tmp_path / "o", "-q"), 2).startswith("error: sources[0].rate: ")
+    assert one_line(run_cli("run", s, "--out", tmp_path / "o", "-q"), 2).startswith("error: sources[0].rate: ")
 
 
 def test_too_many_record_times_refused(tmp_path):
-    err = one_line(run("run", "--set", "run.t_end=1000", "--set", "run.record_every=1e-6", "--out", tmp_path / "o", "-q"), 2)
+    err = one_line(run_cli("run", "--set", "run.t_end=1000", "--set", "run.record_every=1e-6", "--out", tmp_path / "o", "-q"), 2)
     assert err.startswith("error: run.record_every: ")
 
 
@@ -85,18 +73,18 @@ def test_too_many_record_times_refused(tmp_path):
     ],
 )
 def test_numbers_beyond_range_are_one_short_line(tmp_path, override, start):
-    err = one_line(run("run", "--set", override, "--out", tmp_path / "o", "-q"), 2)
+    err = one_line(run_cli("run", "--set", override, "--out", tmp_path / "o", "-q"), 2)
     assert err.startswith(start) and len(err) < 200, err
 
 
 def test_scenario_not_utf8_nested_too_deep_or_not_a_file(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_bytes(b"[run]\nt_end = 1\n# \xff\xfe\n")
-    assert "not UTF-8" in one_line(run("run", bad, "--out", tmp_path / "o", "-q"), 2)
+    assert "not UTF-8" in one_line(run_cli("run", bad, "--out", tmp_path / "o", "-q"), 2)
     deep = tmp_path / "deep.toml"
     deep.write_text("v = " + "[" * 1000 + "]" * 1000 + "\n")
-    assert "nested too deep" in one_line(run("run", deep, "--out", tmp_path / "o", "-q"), 2)
-    assert "not a regular file" in one_line(run("run", "/dev/zero", "--out", tmp_path / "o", "-q", timeout=10), 2)
+    assert "nested too deep" in one_line(run_cli("run", deep, "--out", tmp_path / "o", "-q"), 2)
+    assert "not a regular file" in one_line(run_cli("run", "/dev/zero", "--out", tmp_path / "o", "-q", timeout=10), 2)
 
 
 def test_thin_source_region_is_refused(tmp_path):
@@ -104,22 +92,22 @@ def test_thin_source_region_is_refused(tmp_path):
         tmp_path,
         ONE.format(v=0) + "[[sources]]\nrate = 10\nregion = { lower = [0, 0, 0.5], upper = [1, 1, 0.505] }\nradius = 0.01\nmass = 1.0\n",
     )
-    assert "thinner than a sphere" in one_line(run("run", s, "--out", tmp_path / "o", "-q"), 2)
+    assert "thinner than a sphere" in one_line(run_cli("run", s, "--out", tmp_path / "o", "-q"), 2)
 
 
 def test_checkpoint_header_of_wrong_shape_and_damaged_summary(tmp_path):
     s = write(tmp_path, ONE.format(v=1))
-    assert run("run", s, "--out", tmp_path / "o", "-q", "--set", "run.t_end=0.1").returncode == 0
+    assert run_cli("run", s, "--out", tmp_path / "o", "-q", "--set", "run.t_end=0.1").returncode == 0
     ck = tmp_path / "o" / "checkpoint.bin"
     raw = ck.read_bytes()
     n = int.from_bytes(raw[4:8], "little")
     for header in (b"[1, 2, 3]", b'{"format": 1, "time": "soon"}', b'{"format": 1}'):
         ck.write_bytes(raw[:4] + len(header).to_bytes(4, "little") + header + raw[8 + n :])
-        assert "corrupted" in one_line(run("resume", tmp_path / "o", "--t-end", "0.2", "-q"), 2)
+        assert "corrupted" in one_line(run_cli("resume", tmp_path / "o", "--t-end", "0.2", "-q"), 2)
     (tmp_path / "o" / "summary.json").write_text('{"time": "x"}')
-    assert "corrupted" in one_line(run("info", tmp_path / "o"), 2)
+    assert "corrupted" in one_line(run_cli("info", tmp_path / "o"), 2)
     (tmp_path / "o" / "summary.json").write_text("[" * 100000)
-    assert "corrupted" in one_line(run("info", tmp_path / "o"), 2)
+    assert "corrupted" in one_line(run_cli("info", tmp_path / "o"), 2)
 
 
 @pytest.mark.parametrize(
@@ -138,7 +126,7 @@ def test_checkpoint_header_of_wrong_shape_and_damaged_summary(tmp_path):
 def test_identify_problem_of_wrong_types_is_one_line(tmp_path, problem, start):
     write(tmp_path, ONE.format(v=1), "s.toml")
     (tmp_path / "t.csv").write_text("time,kinetic_energy\n0,1\n0.1,0.5\n")
-    r = run("identify", write(tmp_path, problem, "p.toml"), "--out", tmp_path / "fit", "-q")
+    r = run_cli("identify", write(tmp_path, problem, "p.toml"), "--out", tmp_path / "fit", "-q")
     assert one_line(r, 2).startswith(start), r.stderr
 
 
@@ -166,10 +154,6 @@ density = 2500
 """
 
 
-def _popen(*args):
-    return subprocess.Popen([sys.executable, "-m", "partflow", *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-
 def _wait(cond, proc, limit=120):
     t0 = time.time()
     while time.time() - t0 < limit:
@@ -185,18 +169,18 @@ def test_kill_9_with_every_format_then_resume_equals_straight_run(tmp_path):
     """kill -9 leaves trajectory.h5 marked open for writing; resume repairs it and ends bit for
     bit where the straight run ends. A second command on the directory meanwhile is refused."""
     s = write(tmp_path, POUR)
-    assert run("run", s, "--out", tmp_path / "straight", "-q", timeout=600).returncode == 0
+    assert run_cli("run", s, "--out", tmp_path / "straight", "-q", timeout=600).returncode == 0
     out = tmp_path / "out"
-    p = _popen("run", s, "--out", out, "-q")
+    p = start_cli("run", s, "--out", out, "-q")
     ck = out / "checkpoint.bin"
     _wait(lambda: ck.exists() and (out / "series.csv").read_text().count("\n") > 15, p)
-    other = run("run", s, "--out", out, "-q")
+    other = run_cli("run", s, "--out", out, "-q")
     assert "another partflow command is running" in one_line(other, 2)
     p.send_signal(signal.SIGKILL)
     p.communicate(timeout=60)
     with pytest.raises(OSError):  # what users met: the file is still marked open for writing
         h5py.File(out / "trajectory.h5", "r+").close()
-    r = run("resume", out, "-q", timeout=600)
+    r = run_cli("resume", out, "-q", timeout=600)
     assert r.returncode == 0, r.stderr
     a, b = tmp_path / "straight", out
     for name in ("final.csv", "series.csv", "particles.pvd"):
@@ -209,10 +193,10 @@ def test_kill_9_with_every_format_then_resume_equals_straight_run(tmp_path):
 def test_refused_resume_changes_nothing(tmp_path):
     s = write(tmp_path, POUR.replace("t_end = 0.6", "t_end = 0.1"))
     out = tmp_path / "out"
-    assert run("run", s, "--out", out, "-q").returncode == 0
+    assert run_cli("run", s, "--out", out, "-q").returncode == 0
     (out / "trajectory.h5").write_bytes(b"not hdf5 at all" * 100)
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
-    err = one_line(run("resume", out, "--t-end", "0.2", "-q"), 2)
+    err = one_line(run_cli("resume", out, "--t-end", "0.2", "-q"), 2)
     assert "trajectory.h5 is damaged" in err
     after = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     assert before == after
@@ -220,9 +204,9 @@ def test_refused_resume_changes_nothing(tmp_path):
 
 def test_rerun_with_fewer_formats_leaves_no_stale_outputs(tmp_path):
     s = write(tmp_path, POUR.replace("t_end = 0.6", "t_end = 0.04"))
-    assert run("run", s, "--out", tmp_path / "o", "-q").returncode == 0
+    assert run_cli("run", s, "--out", tmp_path / "o", "-q").returncode == 0
     assert (tmp_path / "o" / "trajectory.h5").exists() and (tmp_path / "o" / "vtk").exists()
-    assert run("run", s, "--out", tmp_path / "o", "-q", "--set", "output.formats=[]").returncode == 0
+    assert run_cli("run", s, "--out", tmp_path / "o", "-q", "--set", "output.formats=[]").returncode == 0
     left = {p.name for p in (tmp_path / "o").iterdir()}
     assert not left & {"trajectory.h5", "particles.pvd", "vtk", "box.vtr", "energy.png", "snapshot.png"}, left
 
@@ -234,13 +218,13 @@ def test_sigint_during_start_up_or_plots_gives_no_traceback(tmp_path):
     still being set up (writers, imports), before the loop."""
     s = write(tmp_path, POUR)
     out0 = tmp_path / "o0"
-    p = _popen("run", s, "--out", out0, "-q")
+    p = start_cli("run", s, "--out", out0, "-q")
     _wait(lambda: (out0 / ".partflow.lock").exists(), p)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
     assert p.returncode in (130, 0) and "Traceback" not in err, (p.returncode, err)
     out = tmp_path / "loop"
-    p = _popen("run", s, "--out", out, "-q")
+    p = start_cli("run", s, "--out", out, "-q")
     _wait(lambda: (out / "series.csv").exists() and (out / "series.csv").read_text().count("\n") > 5, p)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=120)
@@ -294,23 +278,19 @@ def test_fuzzed_overrides_end_in_a_documented_way(tmp_path):
     @hyp.given(st.lists(st.tuples(st.sampled_from(keys), values), min_size=1, max_size=3))
     def check(sets):
         args = [a for k, v in sets for a in ("--set", f"{k}={v}")]
-        r = run("run", base, "--out", tmp_path / "fz", "-q", *args, timeout=60)
-        assert r.returncode in (0, 1, 2), (sets, r.returncode, r.stderr[-500:])
-        assert "Traceback" not in r.stderr, (sets, r.stderr[-800:])
-        if r.returncode:
-            assert r.stderr.startswith("error: ") and r.stderr.count("\n") == 1, (sets, r.stderr)
+        documented(run_cli("run", base, "--out", tmp_path / "fz", "-q", *args, timeout=60), sets)
 
     check()
 
 
 def test_environment_gives_no_warning_lines(tmp_path):
     """(The runs above read stderr as one line: numpy warnings must not add lines.)"""
-    r = run("run", write(tmp_path, ONE.format(v="1e200")), "--out", tmp_path / "o", "-q", timeout=30, env=dict(os.environ))
+    r = run_cli("run", write(tmp_path, ONE.format(v="1e200")), "--out", tmp_path / "o", "-q", timeout=30, env=dict(os.environ))
     assert r.stderr.count("\n") == 1, r.stderr
 
 
 def test_t_end_1e308_is_refused_before_the_first_step(tmp_path):
-    r = run(
+    r = run_cli(
         "run", write(tmp_path, ONE.format(v=1).replace("t_end = 0.2", "t_end = 1e308\nrecord_every = 1e307")), "--out", tmp_path / "o", "-q"
     )
     assert one_line(r, 2).startswith("error: run.t_end: 1e+308 needs at least")
@@ -318,6 +298,8 @@ def test_t_end_1e308_is_refused_before_the_first_step(tmp_path):
 
 def test_resume_to_t_end_1e308_and_absurd_thread_counts_are_one_line(tmp_path):
     s = write(tmp_path, ONE.format(v=1))
-    assert run("run", s, "--out", tmp_path / "o", "-q").returncode == 0
-    assert "run.record_every" in one_line(run("resume", tmp_path / "o", "--t-end", "1e308", "-q"), 2)
-    assert one_line(run("run", s, "--threads", "1000000000", "--out", tmp_path / "p", "-q"), 2).startswith("error: --threads: must be in")
+    assert run_cli("run", s, "--out", tmp_path / "o", "-q").returncode == 0
+    assert "run.record_every" in one_line(run_cli("resume", tmp_path / "o", "--t-end", "1e308", "-q"), 2)
+    assert one_line(run_cli("run", s, "--threads", "1000000000", "--out", tmp_path / "p", "-q"), 2).startswith(
+        "error: --threads: must be in"
+    )

@@ -6,12 +6,11 @@ Each input the fuzz once broke is kept below as an explicit example.
 ``PARTFLOW_FUZZ_EXAMPLES=N`` runs N examples per property instead of the default budget."""
 
 import os
-import shutil
 from pathlib import Path
 
 import pytest
-from conftest import write
-from test_faults import run
+from conftest import box_stl, run_cli, write
+from conftest import documented as _documented
 
 hyp = pytest.importorskip("hypothesis")
 st = hyp.strategies
@@ -43,16 +42,13 @@ def documented(r, case):
     if os.environ.get("PARTFLOW_FUZZ_LOG"):
         with open(os.environ["PARTFLOW_FUZZ_LOG"], "a") as fh:
             fh.write(f"{r.returncode}\t{case}\t{r.stderr.strip()[-300:]!r}\n")
-    assert r.returncode in (0, 1, 2), (case, r.returncode, r.stderr[-800:])
-    assert "Traceback" not in r.stderr, (case, r.stderr[-800:])
-    if r.returncode:
-        assert r.stderr.startswith("error: ") and r.stderr.count("\n") == 1, (case, r.stderr)
+    _documented(r, case)
 
 
 def fuzz_sets(tmp_path, base, sets, timeout=60):
     """`partflow run BASE --set key=value ...` ends in a documented way."""
     args = [a for k, v in sets for a in ("--set", f"{k}={v}")]
-    r = run("run", base, "--out", tmp_path / "fz", "-q", *args, timeout=timeout)
+    r = run_cli("run", base, "--out", tmp_path / "fz", "-q", *args, timeout=timeout)
     documented(r, sets)
     return r
 
@@ -175,7 +171,7 @@ WALL_SET = st.one_of(
 
 @pytest.fixture
 def walls_scene(tmp_path):
-    shutil.copy(Path(__file__).parents[1] / "examples" / "stl_box" / "box.stl", tmp_path / "box.stl")
+    box_stl(tmp_path)
     (tmp_path / "empty.stl").write_bytes(b"")
     (tmp_path / "garbage.stl").write_bytes(b"solid x\nfacet normal 0 0 1\n outer loop\n  vertex 0 0 nan\n" + bytes(range(256)))
     facet = "solid a\nfacet normal 0 0 1\nouter loop\nvertex {}\nvertex 0.1 0.05 0.05\nvertex 0.05 0.1 0.05\nendloop\nendfacet\nendsolid\n"
@@ -204,7 +200,7 @@ def test_fuzzed_walls_end_in_a_documented_way(tmp_path, walls_scene):
 
 def test_walls_scene_runs(tmp_path, walls_scene):
     """(The fuzz starts from a scene that runs.)"""
-    r = run("run", walls_scene, "--out", tmp_path / "o", "-q")
+    r = run_cli("run", walls_scene, "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
 
 
@@ -333,7 +329,7 @@ def test_fuzzed_materials_and_interactions_end_in_a_documented_way(tmp_path):
 
 
 def test_materials_scene_runs(tmp_path):
-    r = run("run", write(tmp_path, MATERIALS), "--out", tmp_path / "o", "-q")
+    r = run_cli("run", write(tmp_path, MATERIALS), "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
 
 
@@ -435,7 +431,7 @@ def test_fuzzed_sources_end_in_a_documented_way(tmp_path):
 
 
 def test_sources_scene_runs(tmp_path):
-    r = run("run", write(tmp_path, SOURCES), "--out", tmp_path / "o", "-q")
+    r = run_cli("run", write(tmp_path, SOURCES), "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
 
 
@@ -594,7 +590,7 @@ def problem_text(given: dict) -> str:
 def identify_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("fuzz-identify")
     write(d, IDENTIFY_BASE, "base.toml")
-    r = run("run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q")
+    r = run_cli("run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q")
     assert r.returncode == 0, r.stderr
     (d / "latin1.toml").write_bytes("# r\xe9sum\xe9\n".encode("latin-1") + IDENTIFY_BASE.encode())
     (d / "latin1.csv").write_bytes(b"time,kinetic_energy\n0,1\n0.01,\xe9\n")
@@ -617,7 +613,7 @@ def fuzz_problem(d: Path, changes, out="fz", extra=()):
         else:
             given[(table, key)] = value
     write(d, problem_text(given), "problem.toml")
-    r = run("identify", d / "problem.toml", "--out", d / out, "--workers", "1", "-q", *extra, timeout=120)
+    r = run_cli("identify", d / "problem.toml", "--out", d / out, "--workers", "1", "-q", *extra, timeout=120)
     documented(r, changes)
     return r
 
@@ -742,7 +738,7 @@ def test_bad_problem_inputs_are_refused_naming_the_key(identify_dir, changes, st
 )
 def test_a_line_break_in_a_name_or_key_stays_one_line(tmp_path, text, expected):
     base = "[run]\nt_end = 0.01\n[domain]\nupper = [1, 1, 1]\n[contact]\nrestitution = 0.5\n"
-    r = run(
+    r = run_cli(
         "run",
         write(tmp_path, base + text.replace("[[materials]]", "[[particles]]\ncount = 1\nradius = 0.1\n[[materials]]")),
         "--out",

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import write
+from conftest import BOX_STL, run_cli, write
 
 from partflow.inverse import Problem, identify
 
@@ -54,11 +54,7 @@ seed = 0
 def problem_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("ga")
     write(d, BASE, "base.toml")
-    r = subprocess.run(
-        [sys.executable, "-m", "partflow", "run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q"],
-        capture_output=True,
-        text=True,
-    )
+    r = run_cli("run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q")
     assert r.returncode == 0, r.stderr
     return d
 
@@ -117,12 +113,7 @@ def dask_cluster(tmp_path):
 def test_identify_recovers_restitution_on_external_cluster(problem_dir, dask_cluster, tmp_path):
     write(problem_dir, PROBLEM.format(generations=8, tolerance=1e-4), "problem.toml")
     out = tmp_path / "fit"
-    r = subprocess.run(
-        [sys.executable, "-m", "partflow", "identify", problem_dir / "problem.toml", "--scheduler", dask_cluster, "--out", out, "-q"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    r = run_cli("identify", problem_dir / "problem.toml", "--scheduler", dask_cluster, "--out", out, "-q", timeout=600)
     assert r.returncode == 0, r.stderr
     best = (out / "best.toml").read_text()
     import tomllib
@@ -137,9 +128,7 @@ def test_identify_recovers_restitution_on_external_cluster(problem_dir, dask_clu
         rows = list(csv.DictReader(fh))
     assert rows[0].keys() == {"generation", "contact.restitution", "cost"}
     # the best toml runs
-    r = subprocess.run(
-        [sys.executable, "-m", "partflow", "run", out / "best.toml", "--out", tmp_path / "rerun", "-q"], capture_output=True, text=True
-    )
+    r = run_cli("run", out / "best.toml", "--out", tmp_path / "rerun", "-q")
     assert r.returncode == 0, r.stderr
 
 
@@ -167,22 +156,7 @@ def test_resume_equals_straight_run_and_same_seed_same_result(problem_dir, tmp_p
 def test_unreachable_scheduler_is_one_line_exit_2(problem_dir, tmp_path):
     write(problem_dir, PROBLEM.format(generations=2, tolerance=0.0), "problem2.toml")
     port = free_port()
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "partflow",
-            "identify",
-            problem_dir / "problem2.toml",
-            "--scheduler",
-            f"tcp://127.0.0.1:{port}",
-            "--out",
-            tmp_path / "x",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = run_cli("identify", problem_dir / "problem2.toml", "--scheduler", f"tcp://127.0.0.1:{port}", "--out", tmp_path / "x")
     assert r.returncode == 2
     assert r.stderr == f"error: --scheduler tcp://127.0.0.1:{port}: cannot connect (no Dask scheduler answered within 10 s)\n"
 
@@ -204,11 +178,7 @@ def test_bad_problem_files(problem_dir, tmp_path):
     ]
     for text, expected in cases:
         write(problem_dir, text, "bad.toml")
-        r = subprocess.run(
-            [sys.executable, "-m", "partflow", "identify", problem_dir / "bad.toml", "--out", tmp_path / "x"],
-            capture_output=True,
-            text=True,
-        )
+        r = run_cli("identify", problem_dir / "bad.toml", "--out", tmp_path / "x")
         assert r.returncode == 2 and r.stderr.startswith(expected), r.stderr
         assert r.stderr.count("\n") == 1
 
@@ -354,7 +324,7 @@ def test_resume_refuses_a_changed_scenario_or_mesh_and_changes_nothing(tmp_path,
     walls' STL meshes) into ga_state.json: editing either since the run started is refused in
     one line naming it (exit 2), and leaves the output directory as it was; a ga_state.json of
     an earlier partflow (one digest, no inputs) or a damaged one is refused in one line too."""
-    stl = (Path(__file__).parents[1] / "examples" / "stl_box" / "box.stl").read_bytes()
+    stl = BOX_STL.read_bytes()
     (tmp_path / "box.stl").write_bytes(stl)
     write(tmp_path, MESH_BASE, "base.toml")
     r = cli("run", tmp_path / "base.toml", "--set", "contact.restitution=0.4", "--out", tmp_path / "target", "-q")

@@ -5,14 +5,13 @@ import json
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from conftest import write
+from conftest import run_cli, start_cli, write
 
 POUR = """
 [run]
@@ -38,15 +37,11 @@ density = 2500
 """
 
 
-def run(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "partflow", *map(str, args)], capture_output=True, text=True, timeout=600, **kw)
-
-
 @pytest.fixture(scope="module")
 def straight(tmp_path_factory):
     d = tmp_path_factory.mktemp("straight")
     s = write(d, POUR.format(t_end=0.3, count=400))
-    r = run("run", s, "--out", d / "out", "-q")
+    r = run_cli("run", s, "--out", d / "out", "-q")
     assert r.returncode == 0, r.stderr
     return d
 
@@ -132,7 +127,7 @@ def test_plots_and_movie(straight):
     out = straight / "out"
     for name in ("energy.png", "temperature.png", "snapshot.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    r = run("plot", out, "--movie")
+    r = run_cli("plot", out, "--movie")
     assert r.returncode == 0, r.stderr
     assert (out / "movie.gif").read_bytes()[:6] == b"GIF89a"
 
@@ -152,17 +147,15 @@ def _wait_rows(series: Path, n: int, proc, limit=120):
 def test_interrupt_then_resume_equals_straight_run(straight, tmp_path, sig):
     s = write(tmp_path, POUR.format(t_end=0.3, count=400))
     out = tmp_path / "out"
-    p = subprocess.Popen(
-        [sys.executable, "-m", "partflow", "run", s, "--out", out, "-q"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+    p = start_cli("run", s, "--out", out, "-q")
     _wait_rows(out / "series.csv", 8, p)
     p.send_signal(sig)
     _, err = p.communicate(timeout=120)
     assert p.returncode == 128 + sig, err
     assert "checkpoint written, continue with: partflow resume" in err and "Traceback" not in err
-    info = run("info", out)
+    info = run_cli("info", out)
     assert info.returncode == 0 and "interrupted, reached t = " in info.stdout
-    r = run("resume", out, "-q")
+    r = run_cli("resume", out, "-q")
     assert r.returncode == 0, r.stderr
     a, b = straight / "out", out
     assert (a / "final.csv").read_bytes() == (b / "final.csv").read_bytes()
@@ -178,19 +171,19 @@ def test_resume_further_and_refusals(straight, tmp_path):
 
     d = tmp_path / "run"
     shutil.copytree(straight / "out", d)
-    r = run("resume", d)
+    r = run_cli("resume", d)
     assert r.returncode == 2 and r.stderr == f"error: resume: the run in {d} is finished (t_end = 0.3); give --t-end to go further\n"
-    r = run("resume", d, "--t-end", "0.35", "-q")
+    r = run_cli("resume", d, "--t-end", "0.35", "-q")
     assert r.returncode == 0, r.stderr
     rows = (d / "series.csv").read_text().splitlines()
     assert float(rows[-1].split(",")[0]) == pytest.approx(0.35) and len(rows) == 1 + 36
-    r = run("resume", tmp_path)
+    r = run_cli("resume", tmp_path)
     assert r.returncode == 2 and r.stderr == f"error: resume: {tmp_path} holds no partflow run with a checkpoint\n"
     data = bytearray((d / "checkpoint.bin").read_bytes())
     data[-30] ^= 0xFF
     (d / "checkpoint.bin").write_bytes(bytes(data))
     before = (d / "series.csv").read_bytes()
-    r = run("resume", d, "--t-end", "0.4")
+    r = run_cli("resume", d, "--t-end", "0.4")
     assert r.returncode == 2 and r.stderr == f"error: resume: {d}/checkpoint.bin: corrupted (checksum mismatch)\n"
     assert (d / "series.csv").read_bytes() == before
     # a checkpoint from another format version
@@ -200,16 +193,14 @@ def test_resume_further_and_refusals(straight, tmp_path):
     header["format"] = 99
     h = json.dumps(header).encode()
     (d / "checkpoint.bin").write_bytes(raw[:4] + len(h).to_bytes(4, "little") + h + raw[8 + n :])
-    r = run("resume", d, "--t-end", "0.4")
+    r = run_cli("resume", d, "--t-end", "0.4")
     assert r.returncode == 2 and "in a format this partflow" in r.stderr
 
 
 def test_h5md_readable_while_running(tmp_path):
     s = write(tmp_path, POUR.format(t_end=0.6, count=400))
     out = tmp_path / "out"
-    p = subprocess.Popen(
-        [sys.executable, "-m", "partflow", "run", s, "--out", out, "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
-    )
+    p = start_cli("run", s, "--out", out, "-q", stdout=subprocess.DEVNULL)
     try:
         _wait_rows(out / "series.csv", 6, p)
         with h5py.File(out / "trajectory.h5", "r", libver="latest", swmr=True) as f:
@@ -225,7 +216,7 @@ def test_unwritable_output_directory(tmp_path):
     s = write(tmp_path, POUR.format(t_end=0.01, count=10))
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
-    r = run("run", s, "--out", blocker / "out")
+    r = run_cli("run", s, "--out", blocker / "out")
     assert r.returncode == 2 and r.stderr.startswith(f"error: --out {blocker / 'out'}: cannot write there") and r.stderr.count("\n") == 1
 
 
@@ -233,10 +224,10 @@ def test_progress_only_on_a_terminal(tmp_path):
     import pty
 
     s = write(tmp_path, POUR.format(t_end=0.05, count=50))
-    r = run("run", s, "--out", tmp_path / "a")
+    r = run_cli("run", s, "--out", tmp_path / "a")
     assert r.returncode == 0 and "\r[" not in r.stdout and "particle-steps/s" in r.stdout
     master, slave = pty.openpty()
-    p = subprocess.Popen([sys.executable, "-m", "partflow", "run", s, "--out", tmp_path / "b"], stdout=slave, stderr=subprocess.DEVNULL)
+    p = start_cli("run", s, "--out", tmp_path / "b", stdout=slave, stderr=subprocess.DEVNULL)
     os.close(slave)
     chunks = []
     while True:
@@ -288,7 +279,7 @@ interval = 0.02
 
 def test_pour_inserts_without_overlap_and_keeps_the_ledger(tmp_path):
     s = write(tmp_path, POUR_SOURCE)
-    r = run("run", s, "--out", tmp_path / "a", "-q")
+    r = run_cli("run", s, "--out", tmp_path / "a", "-q")
     assert r.returncode == 0, r.stderr
     final = np.loadtxt(tmp_path / "a" / "final.csv", delimiter=",", skiprows=1)
     assert len(final) == 400
@@ -309,14 +300,12 @@ def test_pour_inserts_without_overlap_and_keeps_the_ledger(tmp_path):
         assert v.shape[1] == 400 and np.isnan(v[0, 100:]).all() and np.isfinite(v[-1]).all()
     # interrupted mid-pour and resumed: the same end
     s2 = write(tmp_path, POUR_SOURCE, "b.toml")
-    p = subprocess.Popen(
-        [sys.executable, "-m", "partflow", "run", s2, "--out", tmp_path / "b", "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
-    )
+    p = start_cli("run", s2, "--out", tmp_path / "b", "-q", stdout=subprocess.DEVNULL)
     _wait_rows(tmp_path / "b" / "series.csv", 10, p)
     p.send_signal(signal.SIGINT)
     p.communicate(timeout=120)
     assert p.returncode == 130
-    r = run("resume", tmp_path / "b", "-q")
+    r = run_cli("resume", tmp_path / "b", "-q")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a" / "final.csv").read_bytes() == (tmp_path / "b" / "final.csv").read_bytes()
 
@@ -329,7 +318,7 @@ def test_contacts_as_data_read_back_and_resume(tmp_path):
 
     text = POUR.format(t_end=0.3, count=250).replace("[output]", '[output]\ncontacts = true\nformats = ["h5md", "vtk"]')
     scene = write(tmp_path, text)
-    r = run("run", scene, "--out", tmp_path / "a", "-q")
+    r = run_cli("run", scene, "--out", tmp_path / "a", "-q")
     assert r.returncode == 0, r.stderr
     a = tmp_path / "a"
     with h5py.File(a / "trajectory.h5", "r") as f:
@@ -353,9 +342,9 @@ def test_contacts_as_data_read_back_and_resume(tmp_path):
     assert out.GetNumberOfLines() == count[-1]
     assert out.GetCellData().GetArray("force_normal").GetValue(0) == pytest.approx(fn[-count[-1]])
     # stopped at 0.16 s (a frame time) and resumed: the same contacts
-    r = run("run", write(tmp_path, text.replace("t_end = 0.3", "t_end = 0.16"), "b.toml"), "--out", tmp_path / "b", "-q")
+    r = run_cli("run", write(tmp_path, text.replace("t_end = 0.3", "t_end = 0.16"), "b.toml"), "--out", tmp_path / "b", "-q")
     assert r.returncode == 0, r.stderr
-    r = run("resume", tmp_path / "b", "--t-end", "0.3", "-q")
+    r = run_cli("resume", tmp_path / "b", "--t-end", "0.3", "-q")
     assert r.returncode == 0, r.stderr
     with h5py.File(a / "trajectory.h5", "r") as fa, h5py.File(tmp_path / "b" / "trajectory.h5", "r") as fb:
         for name in ("count", "time", "i", "j", "force_normal", "point"):
@@ -363,6 +352,6 @@ def test_contacts_as_data_read_back_and_resume(tmp_path):
     # a damaged force-chain series is refused in one line, before anything changes
     (tmp_path / "b" / "contacts.pvd").write_text("<VTKFile")
     before = (tmp_path / "b" / "series.csv").read_bytes()
-    r = run("resume", tmp_path / "b", "--t-end", "0.4", "-q")
+    r = run_cli("resume", tmp_path / "b", "--t-end", "0.4", "-q")
     assert r.returncode == 2 and r.stderr.strip().endswith("contacts.pvd is damaged (not XML)"), r.stderr
     assert (tmp_path / "b" / "series.csv").read_bytes() == before

@@ -5,7 +5,7 @@ import os
 import time
 
 import pytest
-from conftest import run_cli, write
+from conftest import EXAMPLES, box_stl, one_line, run_cli, write
 
 from partflow import export, runner
 
@@ -32,10 +32,6 @@ BED = DRAIN.replace("[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.
 )
 
 
-def one_line_error(p):
-    return p.returncode == 2 and "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1
-
-
 def test_a_run_the_outlets_empty_ends_with_its_summary_and_plots(tmp_path):
     p = run_cli("run", write(tmp_path, DRAIN), "--out", tmp_path / "o", "-q")
     assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
@@ -52,10 +48,10 @@ def test_pour_times_and_record_times_are_bounded_by_what_they_cost(tmp_path):
         )
         t0 = time.perf_counter()
         p = run_cli("run", write(tmp_path, pour), "--out", tmp_path / "o", "-q")
-        assert one_line_error(p) and "sources[0].interval" in p.stderr and time.perf_counter() - t0 < 20, p.stderr
+        assert one_line(p) and "sources[0].interval" in p.stderr and time.perf_counter() - t0 < 20, p.stderr
     # 3.2 kB a record time (measured): 10^8 of them are more than this machine holds
     p = run_cli("run", write(tmp_path, text), "--set", "run.record_every=1e-9", "--out", tmp_path / "o", "-q")
-    assert one_line_error(p) and "run.record_every" in p.stderr, p.stderr
+    assert one_line(p) and "run.record_every" in p.stderr, p.stderr
 
 
 def test_thread_and_worker_counts_are_bounded_however_they_are_given(tmp_path):
@@ -68,9 +64,9 @@ def test_thread_and_worker_counts_are_bounded_however_they_are_given(tmp_path):
         finally:
             os.environ.clear()
             os.environ.update(env)
-        assert one_line_error(p) and "RAYON_NUM_THREADS" in p.stderr, p.stderr
+        assert one_line(p) and "RAYON_NUM_THREADS" in p.stderr, p.stderr
     p = run_cli("identify", "problem.toml", "--workers", "100000", "--out", tmp_path / "g")
-    assert one_line_error(p) and "--workers" in p.stderr, p.stderr
+    assert one_line(p) and "--workers" in p.stderr, p.stderr
 
 
 def test_a_fresh_run_removes_an_earlier_runs_exports(tmp_path):
@@ -121,12 +117,12 @@ def test_a_correction_that_outgrows_every_real_source_stops_the_run(tmp_path):
 def test_values_python_cannot_take_are_refused_in_one_line(tmp_path):
     big = "1" + "0" * 5000  # an integer Python will not read without raising its digit limit
     sc = write(tmp_path, DRAIN.replace("[run]\n", f"[run]\nseed = {big}\n"))
-    assert one_line_error(run_cli("run", sc, "--out", tmp_path / "o", "-q"))
+    assert one_line(run_cli("run", sc, "--out", tmp_path / "o", "-q"))
     p = run_cli("run", write(tmp_path, DRAIN, "b.toml"), "--set", f"run.seed={big}", "--out", tmp_path / "o", "-q")
-    assert one_line_error(p) and "4,300 digits" in p.stderr, p.stderr
+    assert one_line(p) and "4,300 digits" in p.stderr, p.stderr
     walled = DRAIN + '[[walls]]\ntype = "plane"\npoint = [0.05, 0.05, 0.1]\nnormal = [0, 0, 1]\n'
     p = run_cli("run", write(tmp_path, walled, "w.toml"), "--set", "walls[0].type=[1, 2]", "--out", tmp_path / "o", "-q")
-    assert one_line_error(p) and "walls[0].type" in p.stderr, p.stderr
+    assert one_line(p) and "walls[0].type" in p.stderr, p.stderr
 
 
 def test_a_trajectory_cut_short_is_refused_at_once(tmp_path):
@@ -147,20 +143,16 @@ def test_a_trajectory_cut_short_is_refused_at_once(tmp_path):
 
 
 def test_a_resume_notices_a_mesh_changed_since_its_checkpoint(tmp_path):
-    import shutil
-    from pathlib import Path
-
-    box = Path(__file__).resolve().parents[1] / "examples" / "stl_box"
-    shutil.copy(box / "box.stl", tmp_path / "box.stl")
-    text = (box / "box.toml").read_text().replace("count = 400", "count = 40")
+    box_stl(tmp_path)
+    text = (EXAMPLES / "stl_box" / "box.toml").read_text().replace("count = 400", "count = 40")
     sc = write(tmp_path, text.replace('formats = ["h5md", "vtk", "plots"]', "formats = []"), "box.toml")
     out = tmp_path / "o"
     assert run_cli("run", sc, "--out", out, "-q", "--set", "run.t_end=0.05").returncode == 0
     with open(tmp_path / "box.stl", "a") as fh:
         fh.write("\n")  # (the same mesh, other bytes: still a change the resume must see)
     p = run_cli("resume", out, "--t-end", "0.1", "-q")
-    assert one_line_error(p) and "walls[0].file" in p.stderr and "changed" in p.stderr, p.stderr
-    shutil.copy(box / "box.stl", tmp_path / "box.stl")
+    assert one_line(p) and "walls[0].file" in p.stderr and "changed" in p.stderr, p.stderr
+    box_stl(tmp_path)
     assert run_cli("resume", out, "--t-end", "0.1", "-q").returncode == 0
 
 
@@ -171,7 +163,7 @@ def test_a_wall_whose_motion_leaves_the_box_is_refused_at_the_start(tmp_path):
     piston += '[[walls]]\ntype = "plane"\npoint = [0.05, 0.05, 0.15]\nnormal = [0, 0, -1]\nvelocity = [0, 0, -0.5]\n'
     sc = write(tmp_path, piston.replace("t_end = 0.2", "t_end = 0.5"))
     p = run_cli("run", sc, "--out", tmp_path / "o", "-q")
-    assert one_line_error(p) and "walls[0].velocity" in p.stderr and "outside the domain box" in p.stderr, p.stderr
+    assert one_line(p) and "walls[0].velocity" in p.stderr and "outside the domain box" in p.stderr, p.stderr
     # the same piston for a run that ends before it gets there
     assert run_cli("run", sc, "--out", tmp_path / "o", "-q", "--set", "run.t_end=0.1").returncode == 0
 
@@ -187,21 +179,21 @@ def test_every_writing_verb_takes_the_lock_and_odd_lock_files_are_one_line(tmp_p
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another command at work in it
         for args in (["plot", out], ["export", out, "--format", "xyz"], ["resume", out, "--t-end", "0.3", "-q"]):
             p = run_cli(*args)
-            assert one_line_error(p) and "another partflow command" in p.stderr, (args, p.stderr)
+            assert one_line(p) and "another partflow command" in p.stderr, (args, p.stderr)
     lock.unlink()
     os.mkfifo(lock)  # a FIFO where the lock goes: one line, never a wait for a writer
     t0 = time.perf_counter()
     p = run_cli("plot", out)
-    assert one_line_error(p) and "FIFO" in p.stderr and time.perf_counter() - t0 < 30, p.stderr
+    assert one_line(p) and "FIFO" in p.stderr and time.perf_counter() - t0 < 30, p.stderr
     lock.unlink()
     lock.symlink_to(tmp_path / "nowhere")  # a dangling link: not followed
     p = run_cli("export", out, "--format", "xyz")
-    assert one_line_error(p) and "link" in p.stderr and not (tmp_path / "nowhere").exists(), p.stderr
+    assert one_line(p) and "link" in p.stderr and not (tmp_path / "nowhere").exists(), p.stderr
     lock.unlink()
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
     p = run_cli("export", out, "--format", "xyz", "--out", fifo)
-    assert one_line_error(p) and "never replaced" in p.stderr and fifo.is_fifo(), p.stderr
+    assert one_line(p) and "never replaced" in p.stderr and fifo.is_fifo(), p.stderr
 
 
 @pytest.mark.parametrize("signal_like", [KeyboardInterrupt, "terminate"])
@@ -230,15 +222,13 @@ def test_a_full_disk_is_one_line_and_the_run_resumes_to_the_same_end(tmp_path):
     kept whole; with room again, `resume` ends where a straight run ends."""
     import resource
     import signal
-    import subprocess
-    import sys
 
     def limit():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
         resource.setrlimit(resource.RLIMIT_FSIZE, (250_000, 250_000))
 
     args = ["run", "--out", str(tmp_path / "a"), "-q", "--set", "particles[0].count=300", "--set", "run.t_end=0.1"]
-    p = subprocess.run([sys.executable, "-m", "partflow", *args], capture_output=True, text=True, preexec_fn=limit, timeout=300)
+    p = run_cli(*args, preexec_fn=limit, timeout=300)
     assert p.returncode == 1, (p.returncode, p.stderr[-800:])
     assert p.stderr.strip().splitlines() == [
         f"error: --out {tmp_path / 'a'}: trajectory.h5: write failed (File too large) (outputs written so far are kept)"

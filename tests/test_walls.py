@@ -2,33 +2,12 @@
 against the analytic box, a hopper's discharge and its outputs, a turning drum and the energy
 balance, resume, and one-line errors for misplaced walls and unreadable meshes."""
 
-import csv
 import json
-import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-from conftest import write
-
-
-def run(*args, timeout=600):
-    return subprocess.run([sys.executable, "-m", "partflow", *map(str, args)], capture_output=True, text=True, timeout=timeout)
-
-
-def read_csv(path):
-    with open(path) as fh:
-        rows = list(csv.DictReader(fh))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
-
-
-def one_line(r, code):
-    assert r.returncode == code, (r.returncode, r.stderr)
-    assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), r.stderr
-    return r.stderr
+from conftest import EXAMPLES, box_stl, one_line, read_csv, run_cli, write
 
 
 PLANE = """
@@ -54,7 +33,7 @@ formats = ["vtk"]
 
 @pytest.mark.parametrize("e", [1.0, 0.6])
 def test_rebound_on_an_inclined_plane_in_its_frame(tmp_path, e):
-    r = run("run", write(tmp_path, PLANE.format(e=e)), "--out", tmp_path / "out", "-q")
+    r = run_cli("run", write(tmp_path, PLANE.format(e=e)), "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     f = read_csv(tmp_path / "out" / "final.csv")
     v0 = np.array([0.3, -0.4, -1.0])
@@ -115,8 +94,8 @@ formats = ["h5md"]
 def test_stl_box_rebounds_as_the_analytic_box_and_holds_its_spheres(tmp_path, binary):
     _stl(tmp_path / "box.stl", 0.1, 0.9, binary)
     mesh = '[[walls]]\ntype = "mesh"\nfile = "box.stl"'
-    a = run("run", write(tmp_path, BOXED.format(lo=0.1, hi=0.9, walls=""), "a.toml"), "--out", tmp_path / "a", "-q")
-    b = run("run", write(tmp_path, BOXED.format(lo=0, hi=1, walls=mesh), "b.toml"), "--out", tmp_path / "b", "-q")
+    a = run_cli("run", write(tmp_path, BOXED.format(lo=0.1, hi=0.9, walls=""), "a.toml"), "--out", tmp_path / "a", "-q")
+    b = run_cli("run", write(tmp_path, BOXED.format(lo=0, hi=1, walls=mesh), "b.toml"), "--out", tmp_path / "b", "-q")
     assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
     fa, fb = read_csv(tmp_path / "a" / "final.csv"), read_csv(tmp_path / "b" / "final.csv")
     for k in ("x", "y", "z", "vx", "vy", "vz"):
@@ -167,7 +146,7 @@ formats = {formats}
 
 def test_hopper_discharges_through_its_outlet(tmp_path):
     s = write(tmp_path, HOPPER.format(formats='["h5md", "vtk"]'))
-    r = run("run", s, "--out", tmp_path / "out", "-q")
+    r = run_cli("run", s, "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     out = tmp_path / "out"
     se = read_csv(out / "series.csv")
@@ -203,9 +182,11 @@ def test_hopper_discharges_through_its_outlet(tmp_path):
 
 def test_hopper_resumes_bit_for_bit(tmp_path):
     s = write(tmp_path, HOPPER.format(formats='["h5md"]').replace("t_end = 0.35", "t_end = 0.2"))
-    assert run("run", s, "--out", tmp_path / "straight", "-q", "--set", "run.t_end=0.3", "--set", "run.record_every=0.01").returncode == 0
-    assert run("run", s, "--out", tmp_path / "part", "-q", "--set", "run.record_every=0.01").returncode == 0
-    r = run("resume", tmp_path / "part", "--t-end", "0.3", "-q")
+    assert (
+        run_cli("run", s, "--out", tmp_path / "straight", "-q", "--set", "run.t_end=0.3", "--set", "run.record_every=0.01").returncode == 0
+    )
+    assert run_cli("run", s, "--out", tmp_path / "part", "-q", "--set", "run.record_every=0.01").returncode == 0
+    r = run_cli("resume", tmp_path / "part", "--t-end", "0.3", "-q")
     assert r.returncode == 0, r.stderr
     for name in ("final.csv", "walls.csv"):
         assert (tmp_path / "part" / name).read_bytes() == (tmp_path / "straight" / name).read_bytes(), name
@@ -245,7 +226,7 @@ formats = ["plots"]
 
 
 def test_turning_drum_turns_its_bed_and_the_balance_closes(tmp_path):
-    r = run("run", write(tmp_path, DRUM), "--out", tmp_path / "out", "-q")
+    r = run_cli("run", write(tmp_path, DRUM), "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     f = read_csv(tmp_path / "out" / "final.csv")
     # ω = +4 about +x: the drum's +y side moves up and carries the bed up with it (the bed
@@ -264,9 +245,9 @@ def test_turning_drum_turns_its_bed_and_the_balance_closes(tmp_path):
 
 def test_wall_and_particle_errors_are_one_line(tmp_path):
     base = PLANE.format(e=0.5)
-    r = run("run", write(tmp_path, base.replace("point = [0.5, 0.5, 0.2]", "point = [0.5, 0.5, 1.2]")), "--out", tmp_path / "o")
+    r = run_cli("run", write(tmp_path, base.replace("point = [0.5, 0.5, 0.2]", "point = [0.5, 0.5, 1.2]")), "--out", tmp_path / "o")
     assert "walls[0].point" in one_line(r, 2)
-    r = run(
+    r = run_cli(
         "run",
         write(
             tmp_path,
@@ -278,13 +259,13 @@ def test_wall_and_particle_errors_are_one_line(tmp_path):
         tmp_path / "o",
     )
     assert "particles[0].positions[1]: outside walls[0]" in one_line(r, 2)
-    r = run("run", write(tmp_path, base.replace("normal = [0, 0.2, 1]", "radius = 0.1")), "--out", tmp_path / "o")
+    r = run_cli("run", write(tmp_path, base.replace("normal = [0, 0.2, 1]", "radius = 0.1")), "--out", tmp_path / "o")
     assert "walls[0].radius: unknown key for a plane (a key of cylinder walls)" in one_line(r, 2)
     (tmp_path / "bad.stl").write_bytes(b"solid x\nfacet normal 0 0 1\n outer loop\n  vertex 0 0\n")
     mesh = base.replace('type = "plane"\npoint = [0.5, 0.5, 0.2]\nnormal = [0, 0.2, 1]', 'type = "mesh"\nfile = "bad.stl"')
-    r = run("run", write(tmp_path, mesh), "--out", tmp_path / "o")
+    r = run_cli("run", write(tmp_path, mesh), "--out", tmp_path / "o")
     assert "walls[0].file" in one_line(r, 2)
-    r = run("run", write(tmp_path, mesh.replace("bad.stl", "missing.stl")), "--out", tmp_path / "o")
+    r = run_cli("run", write(tmp_path, mesh.replace("bad.stl", "missing.stl")), "--out", tmp_path / "o")
     assert "no such file" in one_line(r, 2)
 
 
@@ -298,7 +279,7 @@ def test_degenerate_triangles_are_dropped_with_a_note(tmp_path):
     extra["vectors"][1] = [[0.2, 0.2, 0.1], [0.3, 0.2, 0.1], [0.4, 0.2, 0.1]]  # zero area
     stl_mesh.Mesh(np.concatenate([m.data, extra])).save(str(tmp_path / "box.stl"))
     s = write(tmp_path, BOXED.format(lo=0, hi=1, walls='[[walls]]\ntype = "mesh"\nfile = "box.stl"').replace("t_end = 1.5", "t_end = 0.1"))
-    r = run("run", s, "--out", tmp_path / "o", "-q")
+    r = run_cli("run", s, "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
     assert "walls[0]: dropped 2 of 14 triangles" in r.stderr
 
@@ -326,7 +307,7 @@ formats = ["vtk"]
 
 
 def test_moving_piston_through_the_cli_and_its_geometry_series(tmp_path):
-    r = run("run", write(tmp_path, PISTON), "--out", tmp_path / "out", "-q")
+    r = run_cli("run", write(tmp_path, PISTON), "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     out = tmp_path / "out"
     assert read_csv(out / "final.csv")["vz"][0] == pytest.approx(-1.6, rel=1e-9)
@@ -375,7 +356,7 @@ density = 2500
 formats = []
 """
     )
-    r = run("run", s, "--out", tmp_path / "out", "-q")
+    r = run_cli("run", s, "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     f = read_csv(tmp_path / "out" / "final.csv")
     assert len(f["x"]) == 7200
@@ -396,7 +377,7 @@ def test_paraview_view_shows_the_walls(tmp_path):
 
     s = write(tmp_path, HOPPER.format(formats='["vtk"]').replace("t_end = 0.35", "t_end = 0.02").replace("count = 300", "count = 60"))
     out = tmp_path / "out"
-    assert run("run", s, "--out", out, "-q").returncode == 0
+    assert run_cli("run", s, "--out", out, "-q").returncode == 0
     shots = []
     for name in ("with.png", "without.png"):
         # (a virtual display waited for, its start retried: see run_on_virtual_display)
@@ -437,7 +418,7 @@ def test_bad_wall_keys_are_one_line(tmp_path, wall, message):
     s = write(
         tmp_path, PLANE.format(e=0.5).split("[[walls]]")[0] + "[[walls]]\n" + wall + "\n[[particles]]" + PLANE.split("[[particles]]")[1]
     )
-    assert message in one_line(run("run", s, "--out", tmp_path / "o"), 2)
+    assert message in one_line(run_cli("run", s, "--out", tmp_path / "o"), 2)
 
 
 def test_drum_example_books_no_runaway_self_stress(tmp_path):
@@ -448,7 +429,7 @@ def test_drum_example_books_no_runaway_self_stress(tmp_path):
     overlap correction and 4.3 J of impacts (10⁵ J by 0.5 s; it all cancelled in the
     balance). A solve's unsettled contacts now start the next step cold: 0.27 J of wall
     work, 0.02 J of correction."""
-    drum = Path(__file__).resolve().parents[1] / "examples" / "drum" / "drum.toml"
+    drum = EXAMPLES / "drum" / "drum.toml"
     lining = [
         "--set",
         "integrator.rotation=false",
@@ -459,7 +440,7 @@ def test_drum_example_books_no_runaway_self_stress(tmp_path):
         "--set",
         "integrator.dt_max=1e-3",  # (the example's step before it rotated)
     ]
-    r = run("run", drum, "--out", tmp_path / "out", "-q", "--set", "run.t_end=0.25", "--set", "output.formats=[]", *lining)
+    r = run_cli("run", drum, "--out", tmp_path / "out", "-q", "--set", "run.t_end=0.25", "--set", "output.formats=[]", *lining)
     assert r.returncode == 0, r.stderr
     e = json.loads((tmp_path / "out" / "summary.json").read_text())["energy"]
     bed = e["final"]  # the bed's kinetic + potential energy, as the summary books it
@@ -475,9 +456,9 @@ def test_a_run_whose_solves_stop_at_their_cap_says_what_to_change(tmp_path):
     """The rotating drum at the default dt_max = 1e-3 s: 22 % of its solves by 0.15 s stop at
     the sweep cap with impulses still changing (55 % over 2 s); one warning line names the
     remedy, a shorter dt_max (the example's 1e-4 s: none at the cap, 2.4 times faster)."""
-    drum = Path(__file__).resolve().parents[1] / "examples" / "drum" / "drum.toml"
+    drum = EXAMPLES / "drum" / "drum.toml"
     args = ["--set", "run.t_end=0.15", "--set", "output.formats=[]", "--set", "integrator.dt_max=1e-3"]
-    r = run("run", drum, "--out", tmp_path / "out", *args)
+    r = run_cli("run", drum, "--out", tmp_path / "out", *args)
     assert r.returncode == 0, r.stderr
     warn = [line for line in r.stderr.splitlines() if line.startswith("warning: ")]
     assert len(warn) == 1 and "integrator.dt_max" in warn[0] and "stopped at the cap" in warn[0], r.stderr
@@ -516,9 +497,9 @@ def test_a_fast_mesh_box_carries_its_spheres_and_none_leaks(tmp_path, v):
     through them (at 10 m/s each step moved the walls 8 mm, more than a radius, past spheres
     that were no contact at its start; then the run died at dt_min). The walls' surface speed
     now bounds the steps and the skin: every sphere stays inside the moving box, every frame."""
-    shutil.copy(Path(__file__).resolve().parents[1] / "examples" / "stl_box" / "box.stl", tmp_path / "box.stl")
+    box_stl(tmp_path)
     t = 1.2 / v
-    r = run("run", write(tmp_path, CARRIED.format(t=t, v=v, every=t / 6)), "--out", tmp_path / "o", "-q")
+    r = run_cli("run", write(tmp_path, CARRIED.format(t=t, v=v, every=t / 6)), "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
     with h5py.File(tmp_path / "o" / "trajectory.h5") as f:
         x, times = f["particles/all/position/value"][:], f["particles/all/position/time"][:]
@@ -559,12 +540,12 @@ def test_spheres_squeezed_by_a_piston_stop_the_run_in_one_line(tmp_path):
     stops the run (exit 1, one line naming the particle and what it overlaps), its series and
     checkpoint kept;
     and a fixed step that lets the piston move more than half a radius is refused at once."""
-    r = run("run", write(tmp_path, SQUEEZE), "--out", tmp_path / "o", "-q")
+    r = run_cli("run", write(tmp_path, SQUEEZE), "--out", tmp_path / "o", "-q")
     msg = one_line(r, 1)
     assert "overlaps" in msg and "a quarter of its radius" in msg, msg
     assert (tmp_path / "o" / "series.csv").exists() and (tmp_path / "o" / "checkpoint.bin").exists()
     fixed = SQUEEZE.replace("[run]", "[integrator]\nadaptive = false\ndt = 6e-3\n[run]")
-    msg = one_line(run("run", write(tmp_path, fixed, "f.toml"), "--out", tmp_path / "f", "-q"), 1)
+    msg = one_line(run_cli("run", write(tmp_path, fixed, "f.toml"), "--out", tmp_path / "f", "-q"), 1)
     assert "walls[0]'s surface" in msg and "integrator.dt below" in msg, msg
 
 
@@ -597,11 +578,11 @@ def test_a_cone_gas_keeps_its_spheres_and_may_leave_by_the_open_end(tmp_path):
     keeps every sphere inside it; in a cone open at the bottom, spheres that fall out and go around
     under its rim are not taken for crossing it (the end-of-step guard rejected every step of
     such a sphere, down to dt_min)."""
-    r = run("run", write(tmp_path, CONE_GAS.format(z0=0.0, spread=100.0), "c.toml"), "--out", tmp_path / "c", "-q")
+    r = run_cli("run", write(tmp_path, CONE_GAS.format(z0=0.0, spread=100.0), "c.toml"), "--out", tmp_path / "c", "-q")
     assert r.returncode == 0, r.stderr
     f = read_csv(tmp_path / "c" / "final.csv")
     rho = np.hypot(f["x"] - 0.1, f["y"] - 0.1)
     allowed = 0.03 + (0.095 - 0.03) * f["z"] / 0.3  # the cone's radius at each height
     assert np.all(rho <= allowed - f["radius"] + 1e-4), (rho - allowed + f["radius"]).max()
-    r = run("run", write(tmp_path, CONE_GAS.format(z0=0.02, spread=30.0), "o.toml"), "--out", tmp_path / "o", "-q")
+    r = run_cli("run", write(tmp_path, CONE_GAS.format(z0=0.02, spread=30.0), "o.toml"), "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
