@@ -3,6 +3,7 @@ monotone best cost, resume equal to a straight run, and a clear error without a 
 
 import csv
 import json
+import random
 import socket
 import subprocess
 import sys
@@ -10,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import BOX_STL, run_cli, write
+from conftest import BOX_STL, run_cli, start_cli, write
 
 from partflow.inverse import Problem, identify
 
@@ -70,6 +71,41 @@ def free_port():
         return s.getsockname()[1]
 
 
+def port_nothing_takes():
+    """A free port below the kernel's ephemeral range: no socket bound to port 0 (a Dask
+    scheduler or worker of another test) can be given it while it stays unused."""
+    low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    for port in random.Random().sample(range(10000, max(low, 10001)), min(50, max(low - 10000, 1))):
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    return free_port()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def unreachable(problem_dir, tmp_path_factory):
+    """`identify --scheduler` of a port where nothing listens, started with the module's first
+    test: it waits out its 10 s for a scheduler while the other tests run, and
+    test_unreachable_scheduler_is_one_line_exit_2 reads what it said."""
+    write(problem_dir, PROBLEM.format(generations=2, tolerance=0.0), "problem2.toml")
+    port = port_nothing_takes()
+    p = start_cli(
+        "identify",
+        problem_dir / "problem2.toml",
+        "--scheduler",
+        f"tcp://127.0.0.1:{port}",
+        "--out",
+        tmp_path_factory.mktemp("unreachable") / "x",
+    )
+    yield port, p
+    if p.poll() is None:
+        p.kill()
+    p.communicate()
+
+
 @pytest.fixture
 def dask_cluster(tmp_path):
     """A scheduler and two single-threaded worker processes, started as a user would."""
@@ -104,10 +140,14 @@ def dask_cluster(tmp_path):
             raise RuntimeError("dask cluster did not start")
         time.sleep(0.5)
     yield addr
-    for p in procs[::-1]:
+    # the workers first, the scheduler once they are gone: a worker whose scheduler went first
+    # (after it had run tasks) took 8 s to stop, trying to reach it
+    for p in procs[1:]:
         p.terminate()
-    for p in procs:
+    for p in procs[1:]:
         p.wait(timeout=30)
+    procs[0].terminate()
+    procs[0].wait(timeout=30)
 
 
 def test_identify_recovers_restitution_on_external_cluster(problem_dir, dask_cluster, tmp_path):
@@ -153,10 +193,10 @@ def test_resume_equals_straight_run_and_same_seed_same_result(problem_dir, tmp_p
         assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text(), name
 
 
-def test_unreachable_scheduler_is_one_line_exit_2(problem_dir, tmp_path):
-    write(problem_dir, PROBLEM.format(generations=2, tolerance=0.0), "problem2.toml")
-    port = free_port()
-    r = run_cli("identify", problem_dir / "problem2.toml", "--scheduler", f"tcp://127.0.0.1:{port}", "--out", tmp_path / "x")
+def test_unreachable_scheduler_is_one_line_exit_2(unreachable):
+    port, p = unreachable
+    _, err = p.communicate(timeout=120)
+    r = subprocess.CompletedProcess(p.args, p.returncode, None, err)
     assert r.returncode == 2
     assert r.stderr == f"error: --scheduler tcp://127.0.0.1:{port}: cannot connect (no Dask scheduler answered within 10 s)\n"
 
