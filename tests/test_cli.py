@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import one_line, read_csv, write
+from conftest import one_line, read_csv, run_in_process, write
 
 PAIR = """
 [run]
@@ -25,13 +25,15 @@ positions = [[0.3, 0.5, 0.5], [0.7, 0.5, 0.5]]
 velocities = [[2, 0, 0], [-1, 0, 0]]
 radius = 0.05
 mass = [1.0, 2.0]
+[output]
+formats = []
 """
 
 
 @pytest.mark.parametrize("scheme,adaptive", [("trapezoidal", "true"), ("explicit", "false")])
-def test_binary_collision_through_cli(tmp_path, cli, scheme, adaptive):
+def test_binary_collision_through_cli(tmp_path, scheme, adaptive):
     s = write(tmp_path, PAIR.format(scheme=scheme, adaptive=adaptive))
-    r = cli("run", s, "--out", tmp_path / "out", "-q")
+    r = run_in_process("run", s, "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     f = read_csv(tmp_path / "out" / "final.csv")
     m1, m2, v1, v2, e = 1.0, 2.0, 2.0, -1.0, 0.8
@@ -48,15 +50,15 @@ def test_binary_collision_through_cli(tmp_path, cli, scheme, adaptive):
     assert series["momentum_x"] == pytest.approx(np.full(5, m1 * v1 + m2 * v2), abs=1e-12)
 
 
-def test_set_override_and_resolved_scenario_reproduces(tmp_path, cli):
+def test_set_override_and_resolved_scenario_reproduces(tmp_path):
     s = write(tmp_path, PAIR.format(scheme="trapezoidal", adaptive="true"))
-    r = cli("run", s, "--out", tmp_path / "a", "-q", "--set", "contact.restitution=0.5")
+    r = run_in_process("run", s, "--out", tmp_path / "a", "-q", "--set", "contact.restitution=0.5")
     assert r.returncode == 0, r.stderr
     f = read_csv(tmp_path / "a" / "final.csv")
     assert f["vx"][0] == pytest.approx((2 - 2 - 2 * 0.5 * 3) / 3, rel=1e-9)
     resolved = (tmp_path / "a" / "scenario.toml").read_text()
     assert "restitution = 0.5" in resolved and "target_iterations = 10" in resolved
-    r = cli("run", tmp_path / "a" / "scenario.toml", "--out", tmp_path / "b", "-q")
+    r = run_in_process("run", tmp_path / "a" / "scenario.toml", "--out", tmp_path / "b", "-q")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a" / "final.csv").read_text() == (tmp_path / "b" / "final.csv").read_text()
     assert (tmp_path / "a" / "series.csv").read_text() == (tmp_path / "b" / "series.csv").read_text()
@@ -79,9 +81,9 @@ velocity_spread = 1.0
 """
 
 
-def test_generated_gas_is_seeded_and_elastic(tmp_path, cli):
+def test_generated_gas_is_seeded_and_elastic(tmp_path):
     for name, seed in (("a", 1), ("b", 1), ("c", 2)):
-        r = cli("run", write(tmp_path, GAS.format(seed=seed)), "--out", tmp_path / name, "-q", "--set", "output.formats=[]")
+        r = run_in_process("run", write(tmp_path, GAS.format(seed=seed)), "--out", tmp_path / name, "-q", "--set", "output.formats=[]")
         assert r.returncode == 0, r.stderr
     a, b, c = ((tmp_path / k / "final.csv").read_text() for k in "abc")
     assert a == b and a != c

@@ -5,7 +5,7 @@ import csv
 
 import numpy as np
 import pytest
-from conftest import write
+from conftest import run_in_process, write
 
 MATERIALS = """
 [[materials]]
@@ -47,6 +47,8 @@ upper = [1, 1, 1]
 material = "steel"
 [contact]
 restitution = 0.5
+[output]
+formats = []
 """
     + MATERIALS
     + """
@@ -84,9 +86,9 @@ def pair_after(m1, m2, v1, v2, e):
 
 
 @pytest.mark.parametrize("scheme,adaptive", [("trapezoidal", "true"), ("explicit", "false")])
-def test_each_pair_and_wall_rebounds_with_its_own_restitution(tmp_path, cli, scheme, adaptive):
+def test_each_pair_and_wall_rebounds_with_its_own_restitution(tmp_path, scheme, adaptive):
     s = write(tmp_path, PAIRS.format(scheme=scheme, adaptive=adaptive))
-    r = cli("run", s, "--out", tmp_path / "out", "-q")
+    r = run_in_process("run", s, "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     rows = final(tmp_path / "out" / "final.csv")
     assert [x["material"] for x in rows] == ["glass"] * 3 + ["rubber"] * 3 + ["steel", "glass"]
@@ -105,7 +107,7 @@ def test_each_pair_and_wall_rebounds_with_its_own_restitution(tmp_path, cli, sch
     # the written scenario names every pair's law and reproduces the run bit for bit
     text = (tmp_path / "out" / "scenario.toml").read_text()
     assert "# rubber–steel: restitution 0.55" in text and "# walls–glass: restitution 0.8" in text
-    r = cli("run", tmp_path / "out" / "scenario.toml", "--out", tmp_path / "again", "-q")
+    r = run_in_process("run", tmp_path / "out" / "scenario.toml", "--out", tmp_path / "again", "-q")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "again" / "final.csv").read_bytes() == (tmp_path / "out" / "final.csv").read_bytes()
 
@@ -114,6 +116,8 @@ NEARFIELD = """
 [run]
 t_end = 1.0
 record_every = 0.5
+[output]
+formats = []
 [domain]
 upper = [1, 1, 1]
 [contact]
@@ -151,12 +155,12 @@ radius = 0.004
 """
 
 
-def test_per_pair_nearfield_laws_hold_their_own_equilibria(tmp_path, cli):
+def test_per_pair_nearfield_laws_hold_their_own_equilibria(tmp_path):
     # sticky-sticky: the global law, d_e = 0.02; inert-sticky: its own, d_e = 0.045; inert-inert:
     # none. Each pair starts at its equilibrium and must stay there; the inert pair at 0.02
     # feels nothing and stays at rest.
     s = write(tmp_path, NEARFIELD.format(x=0.42, x2=0.445))
-    r = cli("run", s, "--out", tmp_path / "out", "-q")
+    r = run_in_process("run", s, "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     rows = final(tmp_path / "out" / "final.csv")
     x = [float(q["x"]) for q in rows]
@@ -167,18 +171,19 @@ def test_per_pair_nearfield_laws_hold_their_own_equilibria(tmp_path, cli):
     # moved off their equilibria, the pairs oscillate about them (and the inert pair still
     # feels nothing)
     s = write(tmp_path, NEARFIELD.format(x=0.43, x2=0.46), "b.toml")
-    r = cli("run", s, "--out", tmp_path / "b", "-q")
+    r = run_in_process("run", s, "--out", tmp_path / "b", "-q")
     assert r.returncode == 0, r.stderr
     rows = final(tmp_path / "b" / "final.csv")
     x = [float(q["x"]) for q in rows]
     assert x[1] - x[0] < 0.03 and x[5] - x[4] < 0.06 and x[2:4] == [0.4, 0.43]
 
 
-def test_outputs_name_the_materials(tmp_path, cli):
+def test_outputs_name_the_materials(tmp_path):
     import h5py
 
-    s = write(tmp_path, PAIRS.format(scheme="trapezoidal", adaptive="true").replace("t_end = 0.25", "t_end = 0.1"))
-    r = cli("run", s, "--out", tmp_path / "out", "-q")
+    text = PAIRS.format(scheme="trapezoidal", adaptive="true").replace("t_end = 0.25", "t_end = 0.1")
+    s = write(tmp_path, text.replace("formats = []", 'formats = ["h5md", "vtk"]'))
+    r = run_in_process("run", s, "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     with h5py.File(tmp_path / "out" / "trajectory.h5", "r") as f:
         sp = f["particles/all/species"]
@@ -193,12 +198,12 @@ def test_outputs_name_the_materials(tmp_path, cli):
     assert [int(arr.GetValue(i)) for i in range(arr.GetNumberOfTuples())] == [0, 0, 0, 1, 1, 1, 2, 0]
 
 
-def test_resume_with_materials_is_bit_for_bit(tmp_path, cli):
+def test_resume_with_materials_is_bit_for_bit(tmp_path):
     s = write(tmp_path, PAIRS.format(scheme="trapezoidal", adaptive="true"))
-    assert cli("run", s, "--out", tmp_path / "straight", "-q").returncode == 0
-    r = cli("run", s, "--out", tmp_path / "cut", "-q", "--set", "run.t_end=0.2")
+    assert run_in_process("run", s, "--out", tmp_path / "straight", "-q").returncode == 0
+    r = run_in_process("run", s, "--out", tmp_path / "cut", "-q", "--set", "run.t_end=0.2")
     assert r.returncode == 0, r.stderr
-    r = cli("resume", tmp_path / "cut", "--t-end", "0.25", "-q")
+    r = run_in_process("resume", tmp_path / "cut", "--t-end", "0.25", "-q")
     assert r.returncode == 0, r.stderr
     for name in ("final.csv", "series.csv"):
         assert (tmp_path / "cut" / name).read_bytes() == (tmp_path / "straight" / name).read_bytes(), name
