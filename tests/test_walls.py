@@ -7,7 +7,7 @@ import json
 import h5py
 import numpy as np
 import pytest
-from conftest import EXAMPLES, box_stl, one_line, read_csv, run_cli, write
+from conftest import EXAMPLES, box_stl, one_line, read_csv, run_cli, run_in_process, write
 
 
 PLANE = """
@@ -33,7 +33,7 @@ formats = ["vtk"]
 
 @pytest.mark.parametrize("e", [1.0, 0.6])
 def test_rebound_on_an_inclined_plane_in_its_frame(tmp_path, e):
-    r = run_cli("run", write(tmp_path, PLANE.format(e=e)), "--out", tmp_path / "out", "-q")
+    r = run_in_process("run", write(tmp_path, PLANE.format(e=e)), "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     f = read_csv(tmp_path / "out" / "final.csv")
     v0 = np.array([0.3, -0.4, -1.0])
@@ -94,8 +94,8 @@ formats = ["h5md"]
 def test_stl_box_rebounds_as_the_analytic_box_and_holds_its_spheres(tmp_path, binary):
     _stl(tmp_path / "box.stl", 0.1, 0.9, binary)
     mesh = '[[walls]]\ntype = "mesh"\nfile = "box.stl"'
-    a = run_cli("run", write(tmp_path, BOXED.format(lo=0.1, hi=0.9, walls=""), "a.toml"), "--out", tmp_path / "a", "-q")
-    b = run_cli("run", write(tmp_path, BOXED.format(lo=0, hi=1, walls=mesh), "b.toml"), "--out", tmp_path / "b", "-q")
+    a = run_in_process("run", write(tmp_path, BOXED.format(lo=0.1, hi=0.9, walls=""), "a.toml"), "--out", tmp_path / "a", "-q")
+    b = run_in_process("run", write(tmp_path, BOXED.format(lo=0, hi=1, walls=mesh), "b.toml"), "--out", tmp_path / "b", "-q")
     assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
     fa, fb = read_csv(tmp_path / "a" / "final.csv"), read_csv(tmp_path / "b" / "final.csv")
     for k in ("x", "y", "z", "vx", "vy", "vz"):
@@ -146,7 +146,7 @@ formats = {formats}
 
 def test_hopper_discharges_through_its_outlet(tmp_path):
     s = write(tmp_path, HOPPER.format(formats='["h5md", "vtk"]'))
-    r = run_cli("run", s, "--out", tmp_path / "out", "-q")
+    r = run_in_process("run", s, "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     out = tmp_path / "out"
     se = read_csv(out / "series.csv")
@@ -183,10 +183,13 @@ def test_hopper_discharges_through_its_outlet(tmp_path):
 def test_hopper_resumes_bit_for_bit(tmp_path):
     s = write(tmp_path, HOPPER.format(formats='["h5md"]').replace("t_end = 0.35", "t_end = 0.2"))
     assert (
-        run_cli("run", s, "--out", tmp_path / "straight", "-q", "--set", "run.t_end=0.3", "--set", "run.record_every=0.01").returncode == 0
+        run_in_process(
+            "run", s, "--out", tmp_path / "straight", "-q", "--set", "run.t_end=0.3", "--set", "run.record_every=0.01"
+        ).returncode
+        == 0
     )
-    assert run_cli("run", s, "--out", tmp_path / "part", "-q", "--set", "run.record_every=0.01").returncode == 0
-    r = run_cli("resume", tmp_path / "part", "--t-end", "0.3", "-q")
+    assert run_in_process("run", s, "--out", tmp_path / "part", "-q", "--set", "run.record_every=0.01").returncode == 0
+    r = run_in_process("resume", tmp_path / "part", "--t-end", "0.3", "-q")
     assert r.returncode == 0, r.stderr
     for name in ("final.csv", "walls.csv"):
         assert (tmp_path / "part" / name).read_bytes() == (tmp_path / "straight" / name).read_bytes(), name
@@ -226,7 +229,7 @@ formats = ["plots"]
 
 
 def test_turning_drum_turns_its_bed_and_the_balance_closes(tmp_path):
-    r = run_cli("run", write(tmp_path, DRUM), "--out", tmp_path / "out", "-q")
+    r = run_in_process("run", write(tmp_path, DRUM), "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     f = read_csv(tmp_path / "out" / "final.csv")
     # ω = +4 about +x: the drum's +y side moves up and carries the bed up with it (the bed
@@ -307,7 +310,7 @@ formats = ["vtk"]
 
 
 def test_moving_piston_through_the_cli_and_its_geometry_series(tmp_path):
-    r = run_cli("run", write(tmp_path, PISTON), "--out", tmp_path / "out", "-q")
+    r = run_in_process("run", write(tmp_path, PISTON), "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     out = tmp_path / "out"
     assert read_csv(out / "final.csv")["vz"][0] == pytest.approx(-1.6, rel=1e-9)
@@ -356,7 +359,7 @@ density = 2500
 formats = []
 """
     )
-    r = run_cli("run", s, "--out", tmp_path / "out", "-q")
+    r = run_in_process("run", s, "--out", tmp_path / "out", "-q")
     assert r.returncode == 0, r.stderr
     f = read_csv(tmp_path / "out" / "final.csv")
     assert len(f["x"]) == 7200
@@ -377,7 +380,7 @@ def test_paraview_view_shows_the_walls(tmp_path):
 
     s = write(tmp_path, HOPPER.format(formats='["vtk"]').replace("t_end = 0.35", "t_end = 0.02").replace("count = 300", "count = 60"))
     out = tmp_path / "out"
-    assert run_cli("run", s, "--out", out, "-q").returncode == 0
+    assert run_in_process("run", s, "--out", out, "-q").returncode == 0
     shots = []
     for name in ("with.png", "without.png"):
         # (a virtual display waited for, its start retried: see run_on_virtual_display)
@@ -440,7 +443,7 @@ def test_drum_example_books_no_runaway_self_stress(tmp_path):
         "--set",
         "integrator.dt_max=1e-3",  # (the example's step before it rotated)
     ]
-    r = run_cli("run", drum, "--out", tmp_path / "out", "-q", "--set", "run.t_end=0.25", "--set", "output.formats=[]", *lining)
+    r = run_in_process("run", drum, "--out", tmp_path / "out", "-q", "--set", "run.t_end=0.25", "--set", "output.formats=[]", *lining)
     assert r.returncode == 0, r.stderr
     e = json.loads((tmp_path / "out" / "summary.json").read_text())["energy"]
     bed = e["final"]  # the bed's kinetic + potential energy, as the summary books it
@@ -499,7 +502,7 @@ def test_a_fast_mesh_box_carries_its_spheres_and_none_leaks(tmp_path, v):
     now bounds the steps and the skin: every sphere stays inside the moving box, every frame."""
     box_stl(tmp_path)
     t = 1.2 / v
-    r = run_cli("run", write(tmp_path, CARRIED.format(t=t, v=v, every=t / 6)), "--out", tmp_path / "o", "-q")
+    r = run_in_process("run", write(tmp_path, CARRIED.format(t=t, v=v, every=t / 6)), "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
     with h5py.File(tmp_path / "o" / "trajectory.h5") as f:
         x, times = f["particles/all/position/value"][:], f["particles/all/position/time"][:]
@@ -578,11 +581,11 @@ def test_a_cone_gas_keeps_its_spheres_and_may_leave_by_the_open_end(tmp_path):
     keeps every sphere inside it; in a cone open at the bottom, spheres that fall out and go around
     under its rim are not taken for crossing it (the end-of-step guard rejected every step of
     such a sphere, down to dt_min)."""
-    r = run_cli("run", write(tmp_path, CONE_GAS.format(z0=0.0, spread=100.0), "c.toml"), "--out", tmp_path / "c", "-q")
+    r = run_in_process("run", write(tmp_path, CONE_GAS.format(z0=0.0, spread=100.0), "c.toml"), "--out", tmp_path / "c", "-q")
     assert r.returncode == 0, r.stderr
     f = read_csv(tmp_path / "c" / "final.csv")
     rho = np.hypot(f["x"] - 0.1, f["y"] - 0.1)
     allowed = 0.03 + (0.095 - 0.03) * f["z"] / 0.3  # the cone's radius at each height
     assert np.all(rho <= allowed - f["radius"] + 1e-4), (rho - allowed + f["radius"]).max()
-    r = run_cli("run", write(tmp_path, CONE_GAS.format(z0=0.02, spread=30.0), "o.toml"), "--out", tmp_path / "o", "-q")
+    r = run_in_process("run", write(tmp_path, CONE_GAS.format(z0=0.02, spread=30.0), "o.toml"), "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
