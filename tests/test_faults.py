@@ -10,7 +10,7 @@ import time
 import h5py
 import numpy as np
 import pytest
-from conftest import documented, one_line, run_cli, start_cli, write
+from conftest import documented, one_line, run_cli, run_in_process, start_cli, write
 
 ONE = """
 [run]
@@ -97,7 +97,7 @@ def test_thin_source_region_is_refused(tmp_path):
 
 def test_checkpoint_header_of_wrong_shape_and_damaged_summary(tmp_path):
     s = write(tmp_path, ONE.format(v=1))
-    assert run_cli("run", s, "--out", tmp_path / "o", "-q", "--set", "run.t_end=0.1").returncode == 0
+    assert run_in_process("run", s, "--out", tmp_path / "o", "-q", "--set", "run.t_end=0.1").returncode == 0
     ck = tmp_path / "o" / "checkpoint.bin"
     raw = ck.read_bytes()
     n = int.from_bytes(raw[4:8], "little")
@@ -169,7 +169,7 @@ def test_kill_9_with_every_format_then_resume_equals_straight_run(tmp_path):
     """kill -9 leaves trajectory.h5 marked open for writing; resume repairs it and ends bit for
     bit where the straight run ends. A second command on the directory meanwhile is refused."""
     s = write(tmp_path, POUR)
-    assert run_cli("run", s, "--out", tmp_path / "straight", "-q", timeout=600).returncode == 0
+    assert run_in_process("run", s, "--out", tmp_path / "straight", "-q").returncode == 0
     out = tmp_path / "out"
     p = start_cli("run", s, "--out", out, "-q")
     ck = out / "checkpoint.bin"
@@ -180,7 +180,7 @@ def test_kill_9_with_every_format_then_resume_equals_straight_run(tmp_path):
     p.communicate(timeout=60)
     with pytest.raises(OSError):  # what users met: the file is still marked open for writing
         h5py.File(out / "trajectory.h5", "r+").close()
-    r = run_cli("resume", out, "-q", timeout=600)
+    r = run_in_process("resume", out, "-q")
     assert r.returncode == 0, r.stderr
     a, b = tmp_path / "straight", out
     for name in ("final.csv", "series.csv", "particles.pvd"):
@@ -193,7 +193,7 @@ def test_kill_9_with_every_format_then_resume_equals_straight_run(tmp_path):
 def test_refused_resume_changes_nothing(tmp_path):
     s = write(tmp_path, POUR.replace("t_end = 0.6", "t_end = 0.1"))
     out = tmp_path / "out"
-    assert run_cli("run", s, "--out", out, "-q").returncode == 0
+    assert run_in_process("run", s, "--out", out, "-q").returncode == 0
     (out / "trajectory.h5").write_bytes(b"not hdf5 at all" * 100)
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     err = one_line(run_cli("resume", out, "--t-end", "0.2", "-q"), 2)
@@ -204,9 +204,9 @@ def test_refused_resume_changes_nothing(tmp_path):
 
 def test_rerun_with_fewer_formats_leaves_no_stale_outputs(tmp_path):
     s = write(tmp_path, POUR.replace("t_end = 0.6", "t_end = 0.04"))
-    assert run_cli("run", s, "--out", tmp_path / "o", "-q").returncode == 0
+    assert run_in_process("run", s, "--out", tmp_path / "o", "-q").returncode == 0
     assert (tmp_path / "o" / "trajectory.h5").exists() and (tmp_path / "o" / "vtk").exists()
-    assert run_cli("run", s, "--out", tmp_path / "o", "-q", "--set", "output.formats=[]").returncode == 0
+    assert run_in_process("run", s, "--out", tmp_path / "o", "-q", "--set", "output.formats=[]").returncode == 0
     left = {p.name for p in (tmp_path / "o").iterdir()}
     assert not left & {"trajectory.h5", "particles.pvd", "vtk", "box.vtr", "energy.png", "snapshot.png"}, left
 
@@ -298,7 +298,7 @@ def test_t_end_1e308_is_refused_before_the_first_step(tmp_path):
 
 def test_resume_to_t_end_1e308_and_absurd_thread_counts_are_one_line(tmp_path):
     s = write(tmp_path, ONE.format(v=1))
-    assert run_cli("run", s, "--out", tmp_path / "o", "-q").returncode == 0
+    assert run_in_process("run", s, "--out", tmp_path / "o", "-q").returncode == 0
     assert "run.record_every" in one_line(run_cli("resume", tmp_path / "o", "--t-end", "1e308", "-q"), 2)
     assert one_line(run_cli("run", s, "--threads", "1000000000", "--out", tmp_path / "p", "-q"), 2).startswith(
         "error: --threads: must be in"

@@ -11,7 +11,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import run_cli, start_cli, write
+from conftest import run_cli, run_in_process, start_cli, write
 
 POUR = """
 [run]
@@ -41,7 +41,7 @@ density = 2500
 def straight(tmp_path_factory):
     d = tmp_path_factory.mktemp("straight")
     s = write(d, POUR.format(t_end=0.3, count=400))
-    r = run_cli("run", s, "--out", d / "out", "-q")
+    r = run_in_process("run", s, "--out", d / "out", "-q")
     assert r.returncode == 0, r.stderr
     return d
 
@@ -123,11 +123,14 @@ def test_points_vtu_is_pyevtks_file(tmp_path):
     assert np.array_equal(vtk_to_numpy(g.GetPointData().GetArray("contacts")), data["contacts"])
 
 
-def test_plots_and_movie(straight):
-    out = straight / "out"
+def test_plots_and_movie(straight, tmp_path):
+    import shutil
+
+    out = tmp_path / "out"  # (plot writes into the run directory: a copy, the others read it)
+    shutil.copytree(straight / "out", out)
     for name in ("energy.png", "temperature.png", "snapshot.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    r = run_cli("plot", out, "--movie")
+    r = run_in_process("plot", out, "--movie")
     assert r.returncode == 0, r.stderr
     assert (out / "movie.gif").read_bytes()[:6] == b"GIF89a"
 
@@ -153,9 +156,9 @@ def test_interrupt_then_resume_equals_straight_run(straight, tmp_path, sig):
     _, err = p.communicate(timeout=120)
     assert p.returncode == 128 + sig, err
     assert "checkpoint written, continue with: partflow resume" in err and "Traceback" not in err
-    info = run_cli("info", out)
+    info = run_in_process("info", out)
     assert info.returncode == 0 and "interrupted, reached t = " in info.stdout
-    r = run_cli("resume", out, "-q")
+    r = run_in_process("resume", out, "-q")
     assert r.returncode == 0, r.stderr
     a, b = straight / "out", out
     assert (a / "final.csv").read_bytes() == (b / "final.csv").read_bytes()
@@ -173,7 +176,7 @@ def test_resume_further_and_refusals(straight, tmp_path):
     shutil.copytree(straight / "out", d)
     r = run_cli("resume", d)
     assert r.returncode == 2 and r.stderr == f"error: resume: the run in {d} is finished (t_end = 0.3); give --t-end to go further\n"
-    r = run_cli("resume", d, "--t-end", "0.35", "-q")
+    r = run_in_process("resume", d, "--t-end", "0.35", "-q")
     assert r.returncode == 0, r.stderr
     rows = (d / "series.csv").read_text().splitlines()
     assert float(rows[-1].split(",")[0]) == pytest.approx(0.35) and len(rows) == 1 + 36
@@ -223,7 +226,8 @@ def test_unwritable_output_directory(tmp_path):
 def test_progress_only_on_a_terminal(tmp_path):
     import pty
 
-    s = write(tmp_path, POUR.format(t_end=0.05, count=50))
+    # (no output formats: the progress and the summary are the run's, not its writers')
+    s = write(tmp_path, POUR.format(t_end=0.05, count=50).replace("[output]", "[output]\nformats = []"))
     r = run_cli("run", s, "--out", tmp_path / "a")
     assert r.returncode == 0 and "\r[" not in r.stdout and "particle-steps/s" in r.stdout
     master, slave = pty.openpty()
@@ -279,7 +283,7 @@ interval = 0.02
 
 def test_pour_inserts_without_overlap_and_keeps_the_ledger(tmp_path):
     s = write(tmp_path, POUR_SOURCE)
-    r = run_cli("run", s, "--out", tmp_path / "a", "-q")
+    r = run_in_process("run", s, "--out", tmp_path / "a", "-q")
     assert r.returncode == 0, r.stderr
     final = np.loadtxt(tmp_path / "a" / "final.csv", delimiter=",", skiprows=1)
     assert len(final) == 400
@@ -305,7 +309,7 @@ def test_pour_inserts_without_overlap_and_keeps_the_ledger(tmp_path):
     p.send_signal(signal.SIGINT)
     p.communicate(timeout=120)
     assert p.returncode == 130
-    r = run_cli("resume", tmp_path / "b", "-q")
+    r = run_in_process("resume", tmp_path / "b", "-q")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a" / "final.csv").read_bytes() == (tmp_path / "b" / "final.csv").read_bytes()
 
@@ -318,7 +322,7 @@ def test_contacts_as_data_read_back_and_resume(tmp_path):
 
     text = POUR.format(t_end=0.3, count=250).replace("[output]", '[output]\ncontacts = true\nformats = ["h5md", "vtk"]')
     scene = write(tmp_path, text)
-    r = run_cli("run", scene, "--out", tmp_path / "a", "-q")
+    r = run_in_process("run", scene, "--out", tmp_path / "a", "-q")
     assert r.returncode == 0, r.stderr
     a = tmp_path / "a"
     with h5py.File(a / "trajectory.h5", "r") as f:
@@ -342,9 +346,9 @@ def test_contacts_as_data_read_back_and_resume(tmp_path):
     assert out.GetNumberOfLines() == count[-1]
     assert out.GetCellData().GetArray("force_normal").GetValue(0) == pytest.approx(fn[-count[-1]])
     # stopped at 0.16 s (a frame time) and resumed: the same contacts
-    r = run_cli("run", write(tmp_path, text.replace("t_end = 0.3", "t_end = 0.16"), "b.toml"), "--out", tmp_path / "b", "-q")
+    r = run_in_process("run", write(tmp_path, text.replace("t_end = 0.3", "t_end = 0.16"), "b.toml"), "--out", tmp_path / "b", "-q")
     assert r.returncode == 0, r.stderr
-    r = run_cli("resume", tmp_path / "b", "--t-end", "0.3", "-q")
+    r = run_in_process("resume", tmp_path / "b", "--t-end", "0.3", "-q")
     assert r.returncode == 0, r.stderr
     with h5py.File(a / "trajectory.h5", "r") as fa, h5py.File(tmp_path / "b" / "trajectory.h5", "r") as fb:
         for name in ("count", "time", "i", "j", "force_normal", "point"):
