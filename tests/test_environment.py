@@ -9,7 +9,7 @@ import json
 import h5py
 import numpy as np
 import pytest
-from conftest import run_cli, write
+from conftest import run_cli, run_in_process, write
 
 import partflow
 from partflow.records import SERIES_COLUMNS
@@ -72,7 +72,7 @@ def rows(path):
 
 def test_charges_in_a_fluid_reach_every_output_and_resume_bit_for_bit(tmp_path):
     sc = write(tmp_path, SCENE.format(t_end=0.1))
-    p = run_cli("run", sc, "--out", tmp_path / "a", "-q")
+    p = run_in_process("run", sc, "--out", tmp_path / "a", "-q")
     assert p.returncode == 0, p.stderr
     a = tmp_path / "a"
     final = rows(a / "final.csv")
@@ -103,10 +103,10 @@ def test_charges_in_a_fluid_reach_every_output_and_resume_bit_for_bit(tmp_path):
     vtu = sorted((a / "vtk").glob("particles_*.vtu"))[-1].read_bytes()
     assert b'Name="charge"' in vtu
     # the exports carry the charges: extended XYZ's charge column, LAMMPS's q
-    assert run_cli("export", a, "--format", "xyz").returncode == 0
+    assert run_in_process("export", a, "--format", "xyz").returncode == 0
     lines = (a / "trajectory.xyz").read_text().splitlines()
     assert ":charge:R:1" in lines[1]
-    assert run_cli("export", a, "--format", "lammps-dump").returncode == 0
+    assert run_in_process("export", a, "--format", "lammps-dump").returncode == 0
     dump = (a / "trajectory.lammpsdump").read_text()
     assert "ITEM: ATOMS id type x y z vx vy vz radius mass q\n" in dump
     # the flow as ParaView reads it: the vortex u = Ω ẑ × (r − c) at the grid's points
@@ -122,9 +122,9 @@ def test_charges_in_a_fluid_reach_every_output_and_resume_bit_for_bit(tmp_path):
     want = np.stack([-8.0 * (pts[:, 1] - 0.05), 8.0 * (pts[:, 0] - 0.05), 0 * pts[:, 0]], axis=1)
     assert np.allclose(u, want, atol=1e-12)
     # resumed from its checkpoint to 0.16 s: the straight run's bytes
-    p = run_cli("resume", a, "--t-end", 0.16, "-q")
+    p = run_in_process("resume", a, "--t-end", 0.16, "-q")
     assert p.returncode == 0, p.stderr
-    assert run_cli("run", write(tmp_path, SCENE.format(t_end=0.16), "b.toml"), "--out", tmp_path / "b", "-q").returncode == 0
+    assert run_in_process("run", write(tmp_path, SCENE.format(t_end=0.16), "b.toml"), "--out", tmp_path / "b", "-q").returncode == 0
     assert (a / "final.csv").read_bytes() == (tmp_path / "b" / "final.csv").read_bytes()
 
 
@@ -154,7 +154,7 @@ density = 2500
 
 def _final(tmp_path, name, flow):
     out = tmp_path / name
-    p = run_cli("run", write(tmp_path, ONE.format(flow=flow), name + ".toml"), "--out", out, "-q")
+    p = run_in_process("run", write(tmp_path, ONE.format(flow=flow), name + ".toml"), "--out", out, "-q")
     assert p.returncode == 0, p.stderr
     return np.array([[float(r[c]) for c in ("x", "y", "z", "vx", "vy", "vz")] for r in rows(out / "final.csv")])
 
@@ -306,7 +306,7 @@ def test_a_resume_refuses_a_flow_grid_changed_since_the_checkpoint(tmp_path):
     x, y, z = np.meshgrid(*axes, indexing="ij")
     np.savez(tmp_path / "flow.npz", origin=[-0.025] * 3, spacing=[0.025] * 3, velocity=np.stack([0.1 + 0 * x, 0 * x, 0 * x], axis=-1))
     sc = write(tmp_path, ONE.format(flow='field = { type = "grid", file = "flow.npz" }'))
-    assert run_cli("run", sc, "--out", tmp_path / "o", "-q").returncode == 0
+    assert run_in_process("run", sc, "--out", tmp_path / "o", "-q").returncode == 0
     np.savez(tmp_path / "flow.npz", origin=[-0.025] * 3, spacing=[0.025] * 3, velocity=np.stack([0 * x, 0.1 + 0 * x, 0 * x], axis=-1))
     r = run_cli("resume", tmp_path / "o", "--t-end", 0.1)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr

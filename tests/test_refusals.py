@@ -5,7 +5,7 @@ import os
 import time
 
 import pytest
-from conftest import EXAMPLES, box_stl, one_line, run_cli, write
+from conftest import EXAMPLES, box_stl, one_line, run_cli, run_in_process, write
 
 from partflow import export, runner
 
@@ -33,7 +33,7 @@ BED = DRAIN.replace("[[outlets]]\nregion = { lower = [0, 0, 0], upper = [0.1, 0.
 
 
 def test_a_run_the_outlets_empty_ends_with_its_summary_and_plots(tmp_path):
-    p = run_cli("run", write(tmp_path, DRAIN), "--out", tmp_path / "o", "-q")
+    p = run_in_process("run", write(tmp_path, DRAIN), "--out", tmp_path / "o", "-q")
     assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
     assert (tmp_path / "o" / "summary.json").exists() and (tmp_path / "o" / "energy.png").exists()
     assert not (tmp_path / "o" / "snapshot.png").exists()  # no particles left to draw
@@ -75,7 +75,7 @@ def test_a_fresh_run_removes_an_earlier_runs_exports(tmp_path):
     out.mkdir()
     for name in runner.EXPORTED:
         (out / name).write_text("from an earlier run\n")
-    p = run_cli("run", write(tmp_path, DRAIN.replace('formats = ["plots"]', "formats = []")), "--out", out, "-q")
+    p = run_in_process("run", write(tmp_path, DRAIN.replace('formats = ["plots"]', "formats = []")), "--out", out, "-q")
     assert p.returncode == 0, p.stderr
     assert not any((out / name).exists() for name in runner.EXPORTED)
 
@@ -130,7 +130,7 @@ def test_a_trajectory_cut_short_is_refused_at_once(tmp_path):
     (export, plot --movie and resume hung); now each says so in one line, changing nothing."""
     sc = write(tmp_path, BED)
     out = tmp_path / "o"
-    assert run_cli("run", sc, "--out", out, "-q").returncode == 0
+    assert run_in_process("run", sc, "--out", out, "-q").returncode == 0
     h5 = out / "trajectory.h5"
     with open(h5, "r+b") as fh:
         fh.truncate(h5.stat().st_size // 10)
@@ -147,13 +147,13 @@ def test_a_resume_notices_a_mesh_changed_since_its_checkpoint(tmp_path):
     text = (EXAMPLES / "stl_box" / "box.toml").read_text().replace("count = 400", "count = 40")
     sc = write(tmp_path, text.replace('formats = ["h5md", "vtk", "plots"]', "formats = []"), "box.toml")
     out = tmp_path / "o"
-    assert run_cli("run", sc, "--out", out, "-q", "--set", "run.t_end=0.05").returncode == 0
+    assert run_in_process("run", sc, "--out", out, "-q", "--set", "run.t_end=0.05").returncode == 0
     with open(tmp_path / "box.stl", "a") as fh:
         fh.write("\n")  # (the same mesh, other bytes: still a change the resume must see)
     p = run_cli("resume", out, "--t-end", "0.1", "-q")
     assert one_line(p) and "walls[0].file" in p.stderr and "changed" in p.stderr, p.stderr
     box_stl(tmp_path)
-    assert run_cli("resume", out, "--t-end", "0.1", "-q").returncode == 0
+    assert run_in_process("resume", out, "--t-end", "0.1", "-q").returncode == 0
 
 
 def test_a_wall_whose_motion_leaves_the_box_is_refused_at_the_start(tmp_path):
@@ -165,7 +165,7 @@ def test_a_wall_whose_motion_leaves_the_box_is_refused_at_the_start(tmp_path):
     p = run_cli("run", sc, "--out", tmp_path / "o", "-q")
     assert one_line(p) and "walls[0].velocity" in p.stderr and "outside the domain box" in p.stderr, p.stderr
     # the same piston for a run that ends before it gets there
-    assert run_cli("run", sc, "--out", tmp_path / "o", "-q", "--set", "run.t_end=0.1").returncode == 0
+    assert run_in_process("run", sc, "--out", tmp_path / "o", "-q", "--set", "run.t_end=0.1").returncode == 0
 
 
 def test_every_writing_verb_takes_the_lock_and_odd_lock_files_are_one_line(tmp_path):
@@ -173,7 +173,7 @@ def test_every_writing_verb_takes_the_lock_and_odd_lock_files_are_one_line(tmp_p
 
     sc = write(tmp_path, BED)
     out = tmp_path / "o"
-    assert run_cli("run", sc, "--out", out, "-q").returncode == 0
+    assert run_in_process("run", sc, "--out", out, "-q").returncode == 0
     lock = out / ".partflow.lock"
     with open(lock, "a+") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another command at work in it
@@ -234,8 +234,8 @@ def test_a_full_disk_is_one_line_and_the_run_resumes_to_the_same_end(tmp_path):
         f"error: --out {tmp_path / 'a'}: trajectory.h5: write failed (File too large) (outputs written so far are kept)"
     ], p.stderr[-800:]
     assert (tmp_path / "a" / "checkpoint.bin").exists() and not (tmp_path / "a" / "checkpoint.bin.tmp").exists()
-    r = run_cli("resume", tmp_path / "a", "-q")
+    r = run_in_process("resume", tmp_path / "a", "-q")
     assert r.returncode == 0, r.stderr
     b = ["run", "--out", str(tmp_path / "b"), "-q", "--set", "particles[0].count=300", "--set", "run.t_end=0.1"]
-    assert run_cli(*b).returncode == 0
+    assert run_in_process(*b).returncode == 0
     assert (tmp_path / "a" / "final.csv").read_bytes() == (tmp_path / "b" / "final.csv").read_bytes()

@@ -8,7 +8,7 @@ import json
 import h5py
 import numpy as np
 import pytest
-from conftest import run_cli, write
+from conftest import run_cli, run_in_process, write
 
 import partflow
 
@@ -60,7 +60,7 @@ def rows(path):
 
 def test_a_rotating_run_writes_its_spins_everywhere_and_resumes_bit_for_bit(tmp_path):
     sc = write(tmp_path, SCENE.format(t_end=0.1))
-    p = run_cli("run", sc, "--out", tmp_path / "a", "-q")
+    p = run_in_process("run", sc, "--out", tmp_path / "a", "-q")
     assert p.returncode == 0, p.stderr
     a = tmp_path / "a"
     final = rows(a / "final.csv")
@@ -83,16 +83,16 @@ def test_a_rotating_run_writes_its_spins_everywhere_and_resumes_bit_for_bit(tmp_
     vtu = sorted((a / "vtk").glob("particles_*.vtu"))[-1].read_bytes()
     assert b'Name="angular_velocity"' in vtu and b'NumberOfComponents="3"' in vtu
     # the exports
-    assert run_cli("export", a, "--format", "xyz").returncode == 0
+    assert run_in_process("export", a, "--format", "xyz").returncode == 0
     head = (a / "trajectory.xyz").read_text().splitlines()[1]
     assert ":omega:R:3" in head
-    assert run_cli("export", a, "--format", "lammps-dump").returncode == 0
+    assert run_in_process("export", a, "--format", "lammps-dump").returncode == 0
     assert "ITEM: ATOMS id type x y z vx vy vz radius mass omegax omegay omegaz" in (a / "trajectory.lammpsdump").read_text()
     # resumed from its checkpoint to 0.16 s: the straight run's bytes
-    p = run_cli("resume", a, "--t-end", 0.16, "-q")
+    p = run_in_process("resume", a, "--t-end", 0.16, "-q")
     assert p.returncode == 0, p.stderr
     sc2 = write(tmp_path, SCENE.format(t_end=0.16), "b.toml")
-    assert run_cli("run", sc2, "--out", tmp_path / "b", "-q").returncode == 0
+    assert run_in_process("run", sc2, "--out", tmp_path / "b", "-q").returncode == 0
     assert (a / "final.csv").read_bytes() == (tmp_path / "b" / "final.csv").read_bytes()
 
 
@@ -130,7 +130,7 @@ def test_a_checkpoint_of_the_other_setting_is_refused_in_one_line(tmp_path, rota
     if not rotation:
         text = text.replace("rotation = true", "rotation = false")
     sc = write(tmp_path, text)
-    assert run_cli("run", sc, "--out", tmp_path / "a", "-q").returncode == 0
+    assert run_in_process("run", sc, "--out", tmp_path / "a", "-q").returncode == 0
     flipped = (tmp_path / "a" / "scenario.toml").read_text()
     flipped = flipped.replace(f"rotation = {str(rotation).lower()}", f"rotation = {str(not rotation).lower()}")
     (tmp_path / "a" / "scenario.toml").write_text(flipped)
@@ -153,7 +153,8 @@ def test_spins_given_to_a_run_without_rotation_are_noted(tmp_path):
 def test_a_resume_notes_no_spin_the_scenario_never_gave(tmp_path):
     """The resolved scenario.toml a run writes holds every default, angular_velocity =
     [0, 0, 0] among them: resuming it must not note that spin as given (it did)."""
-    p = run_cli("run", "--out", tmp_path / "o", "-q", "--set", "particles[0].count=50", "--set", "run.t_end=0.02")
+    args = ["--set", "particles[0].count=50", "--set", "run.t_end=0.02", "--set", "output.formats=[]"]
+    p = run_in_process("run", "--out", tmp_path / "o", "-q", *args)
     assert p.returncode == 0, p.stderr
     r = run_cli("resume", tmp_path / "o", "--t-end", 0.03)
     assert r.returncode == 0 and "note:" not in r.stderr, r.stderr
