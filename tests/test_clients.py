@@ -9,7 +9,7 @@ import warnings
 import h5py
 import numpy as np
 import pytest
-from conftest import run_cli, write
+from conftest import run_cli, run_in_process, write
 
 POUR = """
 [run]
@@ -46,7 +46,7 @@ def fixed(tmp_path_factory):
     """The same without the pour: a constant particle count (MDAnalysis's XYZ reader needs one)."""
     d = tmp_path_factory.mktemp("fixed")
     text = POUR.format(units="")
-    r = run_cli("run", write(d, text[: text.index("[[sources]]")]), "--out", d / "out", "-q")
+    r = run_in_process("run", write(d, text[: text.index("[[sources]]")]), "--out", d / "out", "-q")
     assert r.returncode == 0, r.stderr
     return d / "out"
 
@@ -54,7 +54,7 @@ def fixed(tmp_path_factory):
 @pytest.fixture(scope="module")
 def pour(tmp_path_factory):
     d = tmp_path_factory.mktemp("clients")
-    r = run_cli("run", write(d, POUR.format(units="")), "--out", d / "out", "-q")
+    r = run_in_process("run", write(d, POUR.format(units="")), "--out", d / "out", "-q")
     assert r.returncode == 0, r.stderr
     return d / "out"
 
@@ -93,7 +93,7 @@ def test_mdanalysis_reads_trajectory_h5_as_it_is(pour):
 
 
 def test_si_units_put_unit_attributes_into_trajectory_h5(tmp_path):
-    r = run_cli(
+    r = run_in_process(
         "run", write(tmp_path, POUR.format(units='units = "si"').replace("t_end = 0.12", "t_end = 0.02")), "--out", tmp_path / "o", "-q"
     )
     assert r.returncode == 0, r.stderr
@@ -118,7 +118,7 @@ def test_export_reads_back_with_mdanalysis(fixed, tmp_path, fmt):
     mda = pytest.importorskip("MDAnalysis")
     pour = fixed
     # (MDAnalysis 2.11 does not read ITEM: TIME: --no-time leaves it out)
-    r = run_cli("export", pour, "--format", fmt, "--out", tmp_path / f"t.{fmt}", *(["--no-time"] if fmt == "lammps-dump" else []))
+    r = run_in_process("export", pour, "--format", fmt, "--out", tmp_path / f"t.{fmt}", *(["--no-time"] if fmt == "lammps-dump" else []))
     assert r.returncode == 0, r.stderr
     with h5py.File(pour / "trajectory.h5", "r") as f:
         nframes = f["particles/all/position/value"].shape[0]
@@ -143,7 +143,7 @@ def test_export_reads_back_with_mdanalysis(fixed, tmp_path, fmt):
 
 def test_lammps_dump_carries_physical_time_and_a_name_mdanalysis_knows(fixed, tmp_path):
     mda = pytest.importorskip("MDAnalysis")
-    r = run_cli("export", fixed, "--format", "lammps-dump")
+    r = run_in_process("export", fixed, "--format", "lammps-dump")
     assert r.returncode == 0, r.stderr
     path = fixed / "trajectory.lammpsdump"
     with h5py.File(fixed / "trajectory.h5", "r") as f:
@@ -153,7 +153,7 @@ def test_lammps_dump_carries_physical_time_and_a_name_mdanalysis_knows(fixed, tm
     got = [float(x.split("\n")[0]) for x in text.split("ITEM: TIME\n")[1:]]
     assert got == list(times)  # exactly the frames' times [s]
     warnings.simplefilter("ignore")
-    r = run_cli("export", fixed, "--format", "lammps-dump", "--no-time")
+    r = run_in_process("export", fixed, "--format", "lammps-dump", "--no-time")
     assert r.returncode == 0 and "ITEM: TIME\n" not in path.read_text()
     u = mda.Universe(str(path), lammps_coordinate_convention="unscaled")  # format from the name
     assert u.trajectory.n_frames == len(times)
@@ -162,7 +162,7 @@ def test_lammps_dump_carries_physical_time_and_a_name_mdanalysis_knows(fixed, tm
 def test_lammps_data_gives_each_sphere_its_mass_and_mdanalysis_loads_masses_radii_times(fixed, tmp_path):
     import partflow
 
-    r = run_cli("export", fixed, "--format", "lammps-data", "--out", tmp_path / "final.data")
+    r = run_in_process("export", fixed, "--format", "lammps-data", "--out", tmp_path / "final.data")
     assert r.returncode == 0, r.stderr
     with open(fixed / "final.csv") as fh:
         rows = list(csv.DictReader(fh))
@@ -210,7 +210,7 @@ def test_plot_render_writes_render_png_or_says_what_is_missing(pour, tmp_path):
     d = tmp_path / "copy"
     shutil.copytree(pour, d)
     if shutil.which("pvpython") or __import__("importlib").util.find_spec("pyvista"):
-        r = run_cli("plot", d, "--render")
+        r = run_in_process("plot", d, "--render")
         assert r.returncode == 0, r.stderr
         assert _not_blank(d / "render.png")
         # it says which renderer drew it (headless: pvpython offscreen or on a virtual display,
@@ -274,7 +274,7 @@ def test_lammps_reads_the_data_file_and_the_dump(fixed, tmp_path):
     if lmp is None:
         pytest.skip("LAMMPS (apt-get install lammps) is not installed")
     for fmt in ("lammps-data", "lammps-dump"):
-        r = run_cli("export", fixed, "--format", fmt, "--out", tmp_path / ("final.data" if fmt == "lammps-data" else "t.lammpsdump"))
+        r = run_in_process("export", fixed, "--format", fmt, "--out", tmp_path / ("final.data" if fmt == "lammps-data" else "t.lammpsdump"))
         assert r.returncode == 0, r.stderr
     steps = [int(x.split("\n")[1]) for x in (tmp_path / "t.lammpsdump").read_text().split("ITEM: TIMESTEP")[1:]]
     (tmp_path / "in.check").write_text(

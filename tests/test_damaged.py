@@ -16,7 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from conftest import one_line, run_cli, start_cli, write
+from conftest import one_line, run_cli, run_in_process, start_cli, write
 
 RUN = """
 [run]
@@ -78,9 +78,9 @@ def refused(d: Path, args, codes=(2,)):
 @pytest.fixture(scope="module")
 def base(tmp_path_factory):
     d = tmp_path_factory.mktemp("damaged")
-    r = run_cli("run", write(d, RUN), "--out", d / "run", "-q")
+    r = run_in_process("run", write(d, RUN), "--out", d / "run", "-q")
     assert r.returncode == 0, r.stderr
-    r = run_cli("run", write(d, RUN), "--set", 'output.formats=["plots"]', "--out", d / "csv", "-q")
+    r = run_in_process("run", write(d, RUN), "--set", 'output.formats=["plots"]', "--out", d / "csv", "-q")
     assert r.returncode == 0, r.stderr
     return d
 
@@ -268,7 +268,9 @@ def problem(tmp_path_factory):
     d = tmp_path_factory.mktemp("ga")
     write(d, BASE, "base.toml")
     write(d, PROBLEM, "problem.toml")
-    r = run_cli("run", d / "base.toml", "--set", "contact.restitution=0.7", "--set", "output.formats=[]", "--out", d / "target", "-q")
+    r = run_in_process(
+        "run", d / "base.toml", "--set", "contact.restitution=0.7", "--set", "output.formats=[]", "--out", d / "target", "-q"
+    )
     assert r.returncode == 0, r.stderr
     return d
 
@@ -330,7 +332,7 @@ def test_a_frame_a_kill_cut_short_after_the_checkpoint_is_cut_away_by_resume(bas
         n = g["value"].shape[0]
         for k in ("value", "step"):
             g[k].resize(n + 1, axis=0)
-    r = run_cli("resume", d, "--t-end", "0.12", "-q")
+    r = run_in_process("resume", d, "--t-end", "0.12", "-q")
     assert r.returncode == 0, r.stderr
     with h5py.File(d / "trajectory.h5", "r") as f:
         shapes = {k: f[f"particles/all/{g}/{k}"].shape[0] for g in ("position", "velocity") for k in ("value", "step", "time")}

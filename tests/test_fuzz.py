@@ -9,7 +9,7 @@ import os
 from pathlib import Path
 
 import pytest
-from conftest import box_stl, run_cli, write
+from conftest import box_stl, run_cli, run_in_process, write
 from conftest import documented as _documented
 
 hyp = pytest.importorskip("hypothesis")
@@ -200,7 +200,7 @@ def test_fuzzed_walls_end_in_a_documented_way(tmp_path, walls_scene):
 
 def test_walls_scene_runs(tmp_path, walls_scene):
     """(The fuzz starts from a scene that runs.)"""
-    r = run_cli("run", walls_scene, "--out", tmp_path / "o", "-q")
+    r = run_in_process("run", walls_scene, "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
 
 
@@ -329,7 +329,7 @@ def test_fuzzed_materials_and_interactions_end_in_a_documented_way(tmp_path):
 
 
 def test_materials_scene_runs(tmp_path):
-    r = run_cli("run", write(tmp_path, MATERIALS), "--out", tmp_path / "o", "-q")
+    r = run_in_process("run", write(tmp_path, MATERIALS), "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
 
 
@@ -431,7 +431,7 @@ def test_fuzzed_sources_end_in_a_documented_way(tmp_path):
 
 
 def test_sources_scene_runs(tmp_path):
-    r = run_cli("run", write(tmp_path, SOURCES), "--out", tmp_path / "o", "-q")
+    r = run_in_process("run", write(tmp_path, SOURCES), "--out", tmp_path / "o", "-q")
     assert r.returncode == 0, r.stderr
 
 
@@ -590,7 +590,7 @@ def problem_text(given: dict) -> str:
 def identify_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("fuzz-identify")
     write(d, IDENTIFY_BASE, "base.toml")
-    r = run_cli("run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q")
+    r = run_in_process("run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q")
     assert r.returncode == 0, r.stderr
     (d / "latin1.toml").write_bytes("# r\xe9sum\xe9\n".encode("latin-1") + IDENTIFY_BASE.encode())
     (d / "latin1.csv").write_bytes(b"time,kinetic_energy\n0,1\n0.01,\xe9\n")

@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import BOX_STL, run_cli, start_cli, write
+from conftest import BOX_STL, run_cli, run_in_process, start_cli, write
 
 from partflow.inverse import Problem, identify
 
@@ -55,7 +55,10 @@ seed = 0
 def problem_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("ga")
     write(d, BASE, "base.toml")
-    r = run_cli("run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q")
+    # (the target is its series.csv: no output formats)
+    r = run_in_process(
+        "run", d / "base.toml", "--set", "contact.restitution=0.7", "--set", "output.formats=[]", "--out", d / "target", "-q"
+    )
     assert r.returncode == 0, r.stderr
     return d
 
@@ -168,7 +171,7 @@ def test_identify_recovers_restitution_on_external_cluster(problem_dir, dask_clu
         rows = list(csv.DictReader(fh))
     assert rows[0].keys() == {"generation", "contact.restitution", "cost"}
     # the best toml runs
-    r = run_cli("run", out / "best.toml", "--out", tmp_path / "rerun", "-q")
+    r = run_in_process("run", out / "best.toml", "--out", tmp_path / "rerun", "-q")
     assert r.returncode == 0, r.stderr
 
 
