@@ -286,10 +286,12 @@ def test_design_string_means_what_set_means_and_best_toml_reproduces(tmp_path, c
     recovered within 0.01 with the default GA settings; best.toml pins no derived value, and
     running it gives the series of `run base.toml --set` with the best value, bit for bit."""
     write(tmp_path, BOUNCE, "base.toml")
-    r = cli("run", tmp_path / "base.toml", "--set", "contact.restitution=0.62", "--out", tmp_path / "target", "-q")
+    r = run_in_process("run", tmp_path / "base.toml", "--set", "contact.restitution=0.62", "--out", tmp_path / "target", "-q")
     assert r.returncode == 0, r.stderr
     write(tmp_path, BOUNCE_PROBLEM, "problem.toml")
-    r = cli("identify", tmp_path / "problem.toml", "--out", tmp_path / "fit", "--workers", "2", "-q")
+    # (one worker: its 700 runs of 9 spheres are ms each, and a second worker process only
+    # adds Dask's overhead per task on two cores; the external-cluster test runs two)
+    r = cli("identify", tmp_path / "problem.toml", "--out", tmp_path / "fit", "--workers", "1", "-q")
     assert r.returncode == 0, r.stderr
     import tomllib
 
@@ -300,9 +302,9 @@ def test_design_string_means_what_set_means_and_best_toml_reproduces(tmp_path, c
     with open(tmp_path / "fit" / "population.csv") as fh:
         costs = {float(row["cost"]) for row in csv.DictReader(fh)}
     assert len(costs) > 10, "every candidate got the same cost: the design string does not reach the walls"
-    r = cli("run", tmp_path / "fit" / "best.toml", "--out", tmp_path / "rerun", "-q")
+    r = run_in_process("run", tmp_path / "fit" / "best.toml", "--out", tmp_path / "rerun", "-q")
     assert r.returncode == 0, r.stderr
-    r = cli("run", tmp_path / "base.toml", "--set", f"contact.restitution={e!r}", "--out", tmp_path / "direct", "-q")
+    r = run_in_process("run", tmp_path / "base.toml", "--set", f"contact.restitution={e!r}", "--out", tmp_path / "direct", "-q")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "rerun" / "series.csv").read_bytes() == (tmp_path / "direct" / "series.csv").read_bytes()
 
@@ -370,7 +372,7 @@ def test_resume_refuses_a_changed_scenario_or_mesh_and_changes_nothing(tmp_path,
     stl = BOX_STL.read_bytes()
     (tmp_path / "box.stl").write_bytes(stl)
     write(tmp_path, MESH_BASE, "base.toml")
-    r = cli("run", tmp_path / "base.toml", "--set", "contact.restitution=0.4", "--out", tmp_path / "target", "-q")
+    r = run_in_process("run", tmp_path / "base.toml", "--set", "contact.restitution=0.4", "--out", tmp_path / "target", "-q")
     assert r.returncode == 0, r.stderr
     problem = write(tmp_path, MESH_PROBLEM, "problem.toml")
     fit = tmp_path / "fit"
