@@ -303,12 +303,21 @@ def test_a_damaged_ga_state_is_refused_in_one_line(problem, tmp_path, edit):
     assert snapshot(out) == before
 
 
-@pytest.mark.parametrize("sig,delay", [(signal.SIGINT, 1.0), (signal.SIGTERM, 1.0), (signal.SIGTERM, 6.0)])
-def test_a_signal_during_identify_says_what_it_left_and_resume_works(problem, tmp_path, sig, delay):
+@pytest.mark.parametrize("sig,when", [(signal.SIGINT, "starting"), (signal.SIGTERM, "starting"), (signal.SIGTERM, "saved")])
+def test_a_signal_during_identify_says_what_it_left_and_resume_works(problem, tmp_path, sig, when):
+    """A signal 1 s in (the local cluster is starting: no generation saved), or as soon as
+    the first generation is saved (ga_state.json is written whole): one line saying what
+    is left, and `--resume` goes on from it. (The second case slept 6 s instead, after
+    the whole identification had ended here, 3.7 s: it took the finished-first way out.)"""
     out = tmp_path / "g"
     args = ["identify", problem / "problem.toml", "--out", out, "--workers", "1", "-q"]
     p = start_cli(*args, stdout=None)
-    time.sleep(delay)
+    if when == "starting":
+        time.sleep(1.0)
+    else:
+        deadline = time.monotonic() + 120
+        while not (out / "ga_state.json").exists() and p.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
     p.send_signal(sig)
     err = p.communicate(timeout=120)[1]
     if p.returncode == 0:
