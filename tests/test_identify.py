@@ -141,7 +141,7 @@ def dask_cluster(tmp_path):
             pass
         if time.time() > deadline:
             raise RuntimeError("dask cluster did not start")
-        time.sleep(0.5)
+        time.sleep(0.1)
     yield addr
     # the workers first, the scheduler once they are gone: a worker whose scheduler went first
     # (after it had run tasks) took 8 s to stop, trying to reach it
