@@ -3,6 +3,7 @@ monotone best cost, resume equal to a straight run, and a clear error without a 
 
 import csv
 import json
+import random
 import socket
 import subprocess
 import sys
@@ -10,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import write
+from conftest import BOX_STL, run_cli, run_in_process, start_cli, write
 
 from partflow.inverse import Problem, identify
 
@@ -54,10 +55,9 @@ seed = 0
 def problem_dir(tmp_path_factory):
     d = tmp_path_factory.mktemp("ga")
     write(d, BASE, "base.toml")
-    r = subprocess.run(
-        [sys.executable, "-m", "partflow", "run", d / "base.toml", "--set", "contact.restitution=0.7", "--out", d / "target", "-q"],
-        capture_output=True,
-        text=True,
+    # (the target is its series.csv: no output formats)
+    r = run_in_process(
+        "run", d / "base.toml", "--set", "contact.restitution=0.7", "--set", "output.formats=[]", "--out", d / "target", "-q"
     )
     assert r.returncode == 0, r.stderr
     return d
@@ -72,6 +72,41 @@ def free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def port_nothing_takes():
+    """A free port below the kernel's ephemeral range: no socket bound to port 0 (a Dask
+    scheduler or worker of another test) can be given it while it stays unused."""
+    low = int(Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()[0])
+    for port in random.Random().sample(range(10000, max(low, 10001)), min(50, max(low - 10000, 1))):
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    return free_port()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def unreachable(problem_dir, tmp_path_factory):
+    """`identify --scheduler` of a port where nothing listens, started with the module's first
+    test: it waits out its 10 s for a scheduler while the other tests run, and
+    test_unreachable_scheduler_is_one_line_exit_2 reads what it said."""
+    write(problem_dir, PROBLEM.format(generations=2, tolerance=0.0), "problem2.toml")
+    port = port_nothing_takes()
+    p = start_cli(
+        "identify",
+        problem_dir / "problem2.toml",
+        "--scheduler",
+        f"tcp://127.0.0.1:{port}",
+        "--out",
+        tmp_path_factory.mktemp("unreachable") / "x",
+    )
+    yield port, p
+    if p.poll() is None:
+        p.kill()
+    p.communicate()
 
 
 @pytest.fixture
@@ -106,23 +141,22 @@ def dask_cluster(tmp_path):
             pass
         if time.time() > deadline:
             raise RuntimeError("dask cluster did not start")
-        time.sleep(0.5)
+        time.sleep(0.1)
     yield addr
-    for p in procs[::-1]:
+    # the workers first, the scheduler once they are gone: a worker whose scheduler went first
+    # (after it had run tasks) took 8 s to stop, trying to reach it
+    for p in procs[1:]:
         p.terminate()
-    for p in procs:
+    for p in procs[1:]:
         p.wait(timeout=30)
+    procs[0].terminate()
+    procs[0].wait(timeout=30)
 
 
 def test_identify_recovers_restitution_on_external_cluster(problem_dir, dask_cluster, tmp_path):
     write(problem_dir, PROBLEM.format(generations=8, tolerance=1e-4), "problem.toml")
     out = tmp_path / "fit"
-    r = subprocess.run(
-        [sys.executable, "-m", "partflow", "identify", problem_dir / "problem.toml", "--scheduler", dask_cluster, "--out", out, "-q"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    r = run_cli("identify", problem_dir / "problem.toml", "--scheduler", dask_cluster, "--out", out, "-q", timeout=600)
     assert r.returncode == 0, r.stderr
     best = (out / "best.toml").read_text()
     import tomllib
@@ -137,9 +171,7 @@ def test_identify_recovers_restitution_on_external_cluster(problem_dir, dask_clu
         rows = list(csv.DictReader(fh))
     assert rows[0].keys() == {"generation", "contact.restitution", "cost"}
     # the best toml runs
-    r = subprocess.run(
-        [sys.executable, "-m", "partflow", "run", out / "best.toml", "--out", tmp_path / "rerun", "-q"], capture_output=True, text=True
-    )
+    r = run_in_process("run", out / "best.toml", "--out", tmp_path / "rerun", "-q")
     assert r.returncode == 0, r.stderr
 
 
@@ -164,25 +196,10 @@ def test_resume_equals_straight_run_and_same_seed_same_result(problem_dir, tmp_p
         assert (tmp_path / "a" / name).read_text() == (tmp_path / "b" / name).read_text(), name
 
 
-def test_unreachable_scheduler_is_one_line_exit_2(problem_dir, tmp_path):
-    write(problem_dir, PROBLEM.format(generations=2, tolerance=0.0), "problem2.toml")
-    port = free_port()
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "partflow",
-            "identify",
-            problem_dir / "problem2.toml",
-            "--scheduler",
-            f"tcp://127.0.0.1:{port}",
-            "--out",
-            tmp_path / "x",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+def test_unreachable_scheduler_is_one_line_exit_2(unreachable):
+    port, p = unreachable
+    _, err = p.communicate(timeout=120)
+    r = subprocess.CompletedProcess(p.args, p.returncode, None, err)
     assert r.returncode == 2
     assert r.stderr == f"error: --scheduler tcp://127.0.0.1:{port}: cannot connect (no Dask scheduler answered within 10 s)\n"
 
@@ -204,11 +221,7 @@ def test_bad_problem_files(problem_dir, tmp_path):
     ]
     for text, expected in cases:
         write(problem_dir, text, "bad.toml")
-        r = subprocess.run(
-            [sys.executable, "-m", "partflow", "identify", problem_dir / "bad.toml", "--out", tmp_path / "x"],
-            capture_output=True,
-            text=True,
-        )
+        r = run_cli("identify", problem_dir / "bad.toml", "--out", tmp_path / "x")
         assert r.returncode == 2 and r.stderr.startswith(expected), r.stderr
         assert r.stderr.count("\n") == 1
 
@@ -273,10 +286,12 @@ def test_design_string_means_what_set_means_and_best_toml_reproduces(tmp_path, c
     recovered within 0.01 with the default GA settings; best.toml pins no derived value, and
     running it gives the series of `run base.toml --set` with the best value, bit for bit."""
     write(tmp_path, BOUNCE, "base.toml")
-    r = cli("run", tmp_path / "base.toml", "--set", "contact.restitution=0.62", "--out", tmp_path / "target", "-q")
+    r = run_in_process("run", tmp_path / "base.toml", "--set", "contact.restitution=0.62", "--out", tmp_path / "target", "-q")
     assert r.returncode == 0, r.stderr
     write(tmp_path, BOUNCE_PROBLEM, "problem.toml")
-    r = cli("identify", tmp_path / "problem.toml", "--out", tmp_path / "fit", "--workers", "2", "-q")
+    # (one worker: its 700 runs of 9 spheres are ms each, and a second worker process only
+    # adds Dask's overhead per task on two cores; the external-cluster test runs two)
+    r = cli("identify", tmp_path / "problem.toml", "--out", tmp_path / "fit", "--workers", "1", "-q")
     assert r.returncode == 0, r.stderr
     import tomllib
 
@@ -287,9 +302,9 @@ def test_design_string_means_what_set_means_and_best_toml_reproduces(tmp_path, c
     with open(tmp_path / "fit" / "population.csv") as fh:
         costs = {float(row["cost"]) for row in csv.DictReader(fh)}
     assert len(costs) > 10, "every candidate got the same cost: the design string does not reach the walls"
-    r = cli("run", tmp_path / "fit" / "best.toml", "--out", tmp_path / "rerun", "-q")
+    r = run_in_process("run", tmp_path / "fit" / "best.toml", "--out", tmp_path / "rerun", "-q")
     assert r.returncode == 0, r.stderr
-    r = cli("run", tmp_path / "base.toml", "--set", f"contact.restitution={e!r}", "--out", tmp_path / "direct", "-q")
+    r = run_in_process("run", tmp_path / "base.toml", "--set", f"contact.restitution={e!r}", "--out", tmp_path / "direct", "-q")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "rerun" / "series.csv").read_bytes() == (tmp_path / "direct" / "series.csv").read_bytes()
 
@@ -354,10 +369,10 @@ def test_resume_refuses_a_changed_scenario_or_mesh_and_changes_nothing(tmp_path,
     walls' STL meshes) into ga_state.json: editing either since the run started is refused in
     one line naming it (exit 2), and leaves the output directory as it was; a ga_state.json of
     an earlier partflow (one digest, no inputs) or a damaged one is refused in one line too."""
-    stl = (Path(__file__).parents[1] / "examples" / "stl_box" / "box.stl").read_bytes()
+    stl = BOX_STL.read_bytes()
     (tmp_path / "box.stl").write_bytes(stl)
     write(tmp_path, MESH_BASE, "base.toml")
-    r = cli("run", tmp_path / "base.toml", "--set", "contact.restitution=0.4", "--out", tmp_path / "target", "-q")
+    r = run_in_process("run", tmp_path / "base.toml", "--set", "contact.restitution=0.4", "--out", tmp_path / "target", "-q")
     assert r.returncode == 0, r.stderr
     problem = write(tmp_path, MESH_PROBLEM, "problem.toml")
     fit = tmp_path / "fit"
