@@ -332,7 +332,8 @@ def test_contacts_as_data_read_back_and_resume(tmp_path):
         n = f["particles/all/position/value"].shape[1]
         assert list(times) == list(f["particles/all/position/time"][:])  # one entry per frame
         assert len(i) == count.sum() and count[-1] > 100  # the landed bed rests on its contacts
-        assert np.all(fn > 0) and np.all((j >= 0) | (j >= -6)) and np.all(i < n) and np.all(j < n)
+        # (j: a particle, or one of the box's six faces as −1 − face)
+        assert np.all(fn > 0) and np.all(j >= -6) and np.all(i < n) and np.all(j < n)
         assert np.all(np.linalg.norm(ft, axis=1) <= 0.4 * fn * (1 + 1e-9))  # within the friction cone, μ_s = 0.4
         pairs_last = (j[-count[-1] :] >= 0).sum()
         walls_last = count[-1] - pairs_last

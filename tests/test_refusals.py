@@ -217,7 +217,7 @@ def test_a_signal_before_the_run_loop_says_only_what_is_true(tmp_path, monkeypat
 
 def test_a_full_disk_is_one_line_and_the_run_resumes_to_the_same_end(tmp_path):
     """A file that can grow no further (a file size limit: the same OSError path as a full
-    disk) during trajectory.h5's writes: exit 2 with one line, no h5py noise and no crash
+    disk) during trajectory.h5's writes: exit 1 (the run failed, its input was fine) with one line, no h5py noise and no crash
     (HDF5 crashed at exit on a failed SWMR file: a segmentation fault), the last checkpoint
     kept whole; with room again, `resume` ends where a straight run ends."""
     import resource
