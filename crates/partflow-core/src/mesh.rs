@@ -17,7 +17,7 @@
 //!
 //! Both sides of every triangle act. A closed mesh (every edge shared by two triangles) also
 //! tells inside from outside (by ray parity) for placing particles.
-use crate::geometry::{touch_point, Motion, Touch};
+use crate::geometry::{touch_point, Bins, Motion, Touch};
 use crate::{add, cross, dot, norm, scale, sub, Vec3};
 
 /// A triangle mesh and what contact needs of it (groups, features, a grid of triangles).
@@ -43,15 +43,12 @@ pub struct Mesh {
     grid: Grid,
 }
 
+/// The mesh's triangles binned by cell ([`Bins`]), and its size.
 #[derive(Debug, Clone, Default, PartialEq)]
 struct Grid {
-    lower: Vec3,
+    bins: Bins,
     /// Largest extent of the mesh [length].
     size: f64,
-    h: f64,
-    dims: [usize; 3],
-    start: Vec<u32>,
-    list: Vec<u32>,
 }
 
 /// Where on a triangle its nearest point lies.
@@ -257,7 +254,7 @@ impl Mesh {
     /// Appends `(wall, triangle)` for every triangle within `reach` of `r` (ascending).
     pub fn near(&self, r: Vec3, reach: f64, wall: u32, out: &mut Vec<(u32, u32)>) {
         let before = out.len();
-        self.grid.visit(r, reach, |t| {
+        self.grid.bins.visit(r, reach, |t| {
             if self.plane_distance(t as usize, r) >= reach {
                 return;
             }
@@ -281,7 +278,7 @@ impl Mesh {
     /// Whether any triangle lies within `reach` of `r`.
     pub fn any_within(&self, r: Vec3, reach: f64) -> bool {
         let mut hit = false;
-        self.grid.visit(r, reach, |t| {
+        self.grid.bins.visit(r, reach, |t| {
             if !hit {
                 let (q, _) = self.nearest(t as usize, r);
                 hit = norm(sub(q, r)) < reach;
@@ -394,12 +391,12 @@ impl Mesh {
     /// +x from `r` moved by ~10⁻⁷ of the mesh's size across it (so that it meets no edge of an
     /// axis-aligned mesh), through the grid's row of cells only.
     fn contains(&self, r: Vec3) -> bool {
-        let g = &self.grid;
-        if g.start.is_empty() {
+        let (g, size) = (&self.grid.bins, self.grid.size);
+        if g.is_empty() {
             return false;
         }
-        let o = [r[0], r[1] + 3.183_098_861_837_907e-8 * g.size, r[2] + 2.718_281_828_459_045e-8 * g.size];
-        let cell = |x: f64, a: usize| ((x - g.lower[a]) / g.h).floor();
+        let o = [r[0], r[1] + 3.183_098_861_837_907e-8 * size, r[2] + 2.718_281_828_459_045e-8 * size];
+        let cell = |x: f64, a: usize| ((x - g.lower[a]) / g.h[a]).floor();
         let (cy, cz) = (cell(o[1], 1), cell(o[2], 2));
         if cy < 0.0 || cz < 0.0 || cy >= g.dims[1] as f64 || cz >= g.dims[2] as f64 {
             return false;
@@ -408,8 +405,7 @@ impl Mesh {
         let cx0 = cell(o[0], 0).max(0.0) as usize;
         let mut seen: Vec<u32> = Vec::new();
         for cx in cx0.min(g.dims[0])..g.dims[0] {
-            let c = (cz * g.dims[1] + cy) * g.dims[0] + cx;
-            seen.extend_from_slice(&g.list[g.start[c] as usize..g.start[c + 1] as usize]);
+            seen.extend_from_slice(g.at(g.index([cx, cy, cz])));
         }
         seen.sort_unstable();
         seen.dedup();
@@ -529,50 +525,23 @@ impl Grid {
             }
             h *= 1.26;
         };
-        let cell = |p: Vec3| -> [usize; 3] { std::array::from_fn(|a| (((p[a] - lo[a]) / h).max(0.0) as usize).min(dims[a] - 1)) };
+        let mut bins = Bins::new(lo, [h; 3], dims);
         let mut pairs: Vec<(usize, u32)> = Vec::new();
         for (t, tri) in triangles.iter().enumerate() {
             let [a, b, c] = tri.map(|k| vertices[k as usize]);
             let tlo: Vec3 = std::array::from_fn(|k| a[k].min(b[k]).min(c[k]));
             let thi: Vec3 = std::array::from_fn(|k| a[k].max(b[k]).max(c[k]));
-            let (c0, c1) = (cell(tlo), cell(thi));
+            let (c0, c1) = (bins.cell_of(tlo), bins.cell_of(thi));
             for z in c0[2]..=c1[2] {
                 for y in c0[1]..=c1[1] {
                     for x in c0[0]..=c1[0] {
-                        pairs.push(((z * dims[1] + y) * dims[0] + x, t as u32));
+                        pairs.push((bins.index([x, y, z]), t as u32));
                     }
                 }
             }
         }
-        let (mut start, mut list) = (Vec::new(), Vec::new());
-        crate::neighbor::group_by_key(dims[0] * dims[1] * dims[2], || pairs.iter().copied(), &mut start, &mut list);
-        Grid { lower: lo, size, h, dims, start, list }
-    }
-
-    /// Calls `f` for each triangle listed in a cell the ball (`r`, `reach`) meets (a triangle
-    /// may come more than once).
-    fn visit(&self, r: Vec3, reach: f64, mut f: impl FnMut(u32)) {
-        if self.start.is_empty() {
-            return;
-        }
-        let lo: [i64; 3] = std::array::from_fn(|a| ((r[a] - reach - self.lower[a]) / self.h).floor() as i64);
-        let hi: [i64; 3] = std::array::from_fn(|a| ((r[a] + reach - self.lower[a]) / self.h).floor() as i64);
-        let clamp = |x: i64, a: usize| x.clamp(0, self.dims[a] as i64 - 1) as usize;
-        for a in 0..3 {
-            if hi[a] < 0 || lo[a] >= self.dims[a] as i64 {
-                return;
-            }
-        }
-        for z in clamp(lo[2], 2)..=clamp(hi[2], 2) {
-            for y in clamp(lo[1], 1)..=clamp(hi[1], 1) {
-                for x in clamp(lo[0], 0)..=clamp(hi[0], 0) {
-                    let c = (z * self.dims[1] + y) * self.dims[0] + x;
-                    for &t in &self.list[self.start[c] as usize..self.start[c + 1] as usize] {
-                        f(t);
-                    }
-                }
-            }
-        }
+        bins.fill(&pairs);
+        Grid { bins, size }
     }
 }
 

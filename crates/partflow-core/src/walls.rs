@@ -15,6 +15,7 @@
 use crate::contact::{Contact, Context, WALL};
 use crate::error::Error;
 pub(crate) use crate::geometry::touch_point;
+use crate::geometry::Bins;
 pub use crate::geometry::{Motion, Touch};
 use crate::law::LawTable;
 use crate::mesh::Mesh;
@@ -215,12 +216,8 @@ pub struct Walls {
 /// ones, so 20 walls do not cost 20 tests per sphere at every row rebuild.
 #[derive(Debug, Clone, Default, PartialEq)]
 struct WallGrid {
-    lower: Vec3,
-    h: Vec3,
-    dims: [usize; 3],
-    /// Walls within reach of a cell: `list[start[c]..start[c + 1]]`.
-    start: Vec<u32>,
-    list: Vec<u32>,
+    /// The still walls within reach of each cell.
+    bins: Bins,
     /// The reach the grid was built for (0: not built) [length].
     reach: f64,
 }
@@ -404,6 +401,7 @@ impl Walls {
         let dims: [usize; 3] = std::array::from_fn(|a| ((len[a] / (4.0 * reach)).floor() as usize).clamp(1, 32));
         let h: Vec3 = std::array::from_fn(|a| len[a] / dims[a] as f64);
         let half = 0.5 * norm(h);
+        let mut bins = Bins::new(dom.lower, h, dims);
         let mut pairs: Vec<(usize, u32)> = Vec::new();
         for z in 0..dims[2] {
             for y in 0..dims[1] {
@@ -413,7 +411,7 @@ impl Walls {
                         dom.lower[1] + (y as f64 + 0.5) * h[1],
                         dom.lower[2] + (z as f64 + 0.5) * h[2],
                     ];
-                    let cell = (z * dims[1] + y) * dims[0] + x;
+                    let cell = bins.index([x, y, z]);
                     for (w, s) in self.now.iter().enumerate() {
                         if self.moving[w] {
                             continue;
@@ -429,9 +427,8 @@ impl Walls {
                 }
             }
         }
-        let g = &mut self.grid;
-        crate::neighbor::group_by_key(dims[0] * dims[1] * dims[2], || pairs.iter().copied(), &mut g.start, &mut g.list);
-        (g.lower, g.h, g.dims, g.reach) = (dom.lower, h, dims, reach);
+        bins.fill(&pairs);
+        self.grid = WallGrid { bins, reach };
     }
 
     /// Walls whose gap to the sphere (`r`, `rad`) is below `reach`, as candidate ids
@@ -439,11 +436,9 @@ impl Walls {
     /// `(wall, triangle)`. With the grid [`prepare`](Self::prepare)d for at least
     /// `rad + reach`, only the walls of the sphere's cell and the moving ones are tested.
     pub fn near(&self, r: Vec3, rad: f64, reach: f64, out: &mut Vec<u32>, tris: &mut Vec<(u32, u32)>) {
-        let g = &self.grid;
-        if g.reach >= rad + reach {
-            let c: [usize; 3] = std::array::from_fn(|a| (((r[a] - g.lower[a]) / g.h[a]).max(0.0) as usize).min(g.dims[a] - 1));
-            let cell = (c[2] * g.dims[1] + c[1]) * g.dims[0] + c[0];
-            let listed = &g.list[g.start[cell] as usize..g.start[cell + 1] as usize];
+        if self.grid.reach >= rad + reach {
+            let g = &self.grid.bins;
+            let listed = g.at(g.index(g.cell_of(r)));
             let mut k = 0;
             for w in 0..self.now.len() {
                 let take = if self.moving[w] {
