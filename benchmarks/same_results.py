@@ -165,17 +165,18 @@ def main() -> int:
             ok &= all(same)
             rows.append(f"| {name} | {'same' if same[0] else 'DIFFERS'} | {'same' if same[1] else 'DIFFERS'} | {ta:.2f} | {tb:.2f} |")
         # A's checkpoint (at half time) resumed by B ends where B's straight run ends
-        text = DENSE.replace("t_end = 0.4", "t_end = 0.2")
-        oa, _ = run(args.a, work, text, ["--set", "output.formats=[]"])
-        ob, _ = run(args.b, work, DENSE, ["--set", "output.formats=[]"])
-        env = dict(os.environ, PYTHONPATH=str(args.b))
-        p = subprocess.run(
-            [sys.executable, "-m", "partflow", "resume", str(oa), "--t-end", "0.4", "-q"], env=env, capture_output=True, text=True
-        )
-        same = p.returncode == 0 and (oa / "final.csv").read_bytes() == (ob / "final.csv").read_bytes()
-        ok &= same
-        why = "same" if same else ("DIFFERS" if p.returncode == 0 else f"refused: {p.stderr.strip()[-200:]}")
-        rows.append(f"| dense bed, A's checkpoint at 0.2 s resumed by B to 0.4 s | {why} | | | |")
+        for name, full, t_end in (("dense bed", DENSE, 0.4), ("materials", MATERIALS, 0.15)):
+            text = full.replace(f"t_end = {t_end}", f"t_end = {t_end / 2}")
+            oa, _ = run(args.a, work, text, ["--set", "output.formats=[]"])
+            ob, _ = run(args.b, work, full, ["--set", "output.formats=[]"])
+            env = dict(os.environ, PYTHONPATH=str(args.b))
+            p = subprocess.run(
+                [sys.executable, "-m", "partflow", "resume", str(oa), "--t-end", str(t_end), "-q"], env=env, capture_output=True, text=True
+            )
+            same = p.returncode == 0 and (oa / "final.csv").read_bytes() == (ob / "final.csv").read_bytes()
+            ok &= same
+            why = "same" if same else ("DIFFERS" if p.returncode == 0 else f"refused: {p.stderr.strip()[-200:]}")
+            rows.append(f"| {name}, A's checkpoint at {t_end / 2:g} s resumed by B to {t_end:g} s | {why} | | | |")
     finally:
         shutil.rmtree(work, ignore_errors=True)
     table = "\n".join(rows)

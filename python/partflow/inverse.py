@@ -347,9 +347,14 @@ class _Evaluator:
                 for attempt in (1, 2):
                     try:
                         # (dashboard_address None still binds 8787 and warns when another
-                        # cluster holds it, an error under `-W error`: a free port instead)
+                        # cluster holds it, an error under `-W error`: a free port instead, on
+                        # this host only, as None's was)
                         self.cluster = LocalCluster(
-                            n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.CRITICAL
+                            n_workers=n,
+                            threads_per_worker=1,
+                            processes=True,
+                            dashboard_address="127.0.0.1:0",
+                            silence_logs=logging.CRITICAL,
                         )
                         self.client = Client(self.cluster)
                         self.threads_by_host = self._threads_by_host()

@@ -120,6 +120,18 @@ def digest(sc) -> str:
 
     d = copy.deepcopy(sc.data)
     d["run"].pop("t_end", None)
+    if d.get("interactions"):
+        # each entry with every law key of its completed law, as the scenario's data held them
+        # until the core took over the mix (2026-12-25): the digests of earlier checkpoints
+        from .assemble import resolved_laws
+        from .scenario import LAW_KEYS, material_names
+
+        names, pair = material_names(sc.data), resolved_laws(sc)["pair"]
+        for x in d["interactions"]:
+            law = pair[names.index(x["pair"][0])][names.index(x["pair"][1])]
+            for k in LAW_KEYS:
+                if k not in x and not (k == "restitution_velocity" and law[k] == float("inf")):
+                    x[k] = law[k]
     _drop_later_defaults(d)
     return sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()
 

@@ -1,7 +1,8 @@
 """Scenario files: the whole, validated description of a run.
 
 A scenario is a TOML file (or a dict of the same shape). :meth:`Scenario.from_toml` reads and
-validates it; every default is filled in, so :meth:`Scenario.to_toml` writes the complete
+validates it (a law the core completes, a pair's from the mix of its materials or the walls',
+is checked whole when a :class:`~partflow.simulation.Simulation` is made); every default is filled in, so :meth:`Scenario.to_toml` writes the complete
 resolved scenario, and running that again gives the same result. Errors are
 :class:`ScenarioError` with a key path, e.g. ``contact.restitution: 1.5 is not in [0, 1]``.
 """

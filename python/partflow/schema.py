@@ -375,7 +375,10 @@ def check(section: str, name: str, value, where: str | None = None):
         try:  # (whole bounds as ints: 2^64 must not pass as the float 1.8446744073709552e19)
             lo, hi = (int(x) if k.kind == "integer" else float(x) for x in (lo_s, hi_s))
         except ValueError:
-            return v  # bounded by another key: checked where both are known
+            # bounded above by another key (checked where both are known); below by 0 here
+            if lo_s == "0":
+                _number(value, where, nonneg=True)
+            return v
         ok = (v >= lo if r[0] == "[" else v > lo) and (v <= hi if r[-1] == "]" else v < hi)
         if not ok:
             from .scenario import _show

@@ -38,6 +38,8 @@ class Simulation:
             scenario = Scenario.from_dict(scenario)
         self.scenario = scenario
         d = scenario.data
+        # the laws completed and checked before any work that grows with the particles
+        assemble.resolved_laws(scenario)
         dom = d["domain"]
         setup = {
             "domain": {k: dom[k] for k in ("lower", "upper", "periodic")},

@@ -6,8 +6,8 @@
 //! (heat from dissipation) is one more field here and one more call there. Dispatch is static (enums), so the solver's inner loop still inlines.
 //!
 //! Laws are looked up per contact in a [`LawTable`]: one entry per ordered pair of materials
-//! and one per material against the walls (docs/model.md §3–5). [`resolve`] makes the table
-//! from what a scenario gives: each material's own law, the pairs `[[interactions]]` names
+//! and one per material against the walls (docs/model.md §3–5), made from the
+//! [`Materials`] that [`resolve`] completes from what a scenario gives: each material's own law, the pairs `[[interactions]]` names
 //! (some keys each), `[domain.walls]`'s keys; a pair without an entry gets [`mix`] of its
 //! two materials.
 use crate::error::Error;

@@ -247,9 +247,9 @@ pub const MAX_SWEEPS: u32 = 200;
 /// of the solves still had contacts changing by more than 1e-6 of themselves after 400 sweeps
 /// (docs/model.md §6).
 pub const SWEEP_TOL: f64 = 1e-2;
-/// See [`SWEEP_TOL`]. 0.5 (0.1 until 2026-12-25) needs ~2.1× fewer contact updates on the
-/// dense bed and the built-in scenario, their beds' heights moving less than between seeds
-/// (benchmarks/RESULTS.md, `benchmarks/seeds.py`).
+/// See [`SWEEP_TOL`]. 0.5 (0.1 until 2026-12-25) needs 2.4–2.9× fewer contact updates on the
+/// dense bed, the built-in scenario and the hopper, their heights and the hopper's rate moving
+/// by about what one seed differs from another (benchmarks/RESULTS.md, `benchmarks/seeds.py`).
 pub const SWEEP_VEL: f64 = 0.5;
 /// See [`SWEEP_TOL`]: a wall contact's error is a sphere's way into the wall, kept at a tenth
 /// (at 0.3 a gas at 100 m/s in a cone of tests/test_walls.py pushed a sphere 0.11 mm, 4 % of

@@ -281,7 +281,9 @@ impl Walls {
                     let why = e.to_string();
                     let why = why.split_once(": ").map_or(why.as_str(), |x| x.1).to_string();
                     return Err(Error::input(
-                        format!("walls[{k}].{}", motion_key(v, turn)),
+                        // (a translation takes a wall out: a turn about its own axis moves no
+                        // geometry, however fast its surface)
+                        format!("walls[{k}].{}", if v > 0.0 { "velocity" } else { "angular_velocity" }),
                         format!("its motion takes it outside the domain box by t = {t:.6e} s ({why})"),
                     ));
                 }
@@ -699,9 +701,6 @@ fn of_wall(tris: &[(u32, u32)], w: usize) -> &[(u32, u32)] {
     &tris[from..to]
 }
 
-/// Makes directions unit vectors and puts a hole's centre on its plane.
-/// The key of a wall's motion an error names: `angular_velocity` when it turns and does not
-/// translate (or turns beyond the floats), else `velocity`.
 /// The key an error about a wall's motion names, from its surface speed's two parts (or their
 /// products with a time): `velocity` (the translation `v`) or `angular_velocity` (the turn `w`,
 /// |ω| × reach), whichever is the larger or beyond the floats.
@@ -713,6 +712,7 @@ fn motion_key(v: f64, w: f64) -> &'static str {
     }
 }
 
+/// Makes directions unit vectors and puts a hole's centre on its plane.
 fn normalise(s: &mut Shape, k: usize) -> Result<(), Error> {
     let unit = |v: &mut Vec3, key: &str| -> Result<(), Error> {
         let l = norm(*v);
