@@ -205,10 +205,9 @@ impl LawTable {
 /// (e⁻ ≤ e, μ_d ≤ μ_s), which a geometric or harmonic mean of μ_d and μ_s need not order the
 /// same way as the mean of the ranges' ends.
 pub fn mix(a: &Material, b: &Material) -> Material {
-    let mean = |x: f64, y: f64| 0.5 * (x + y);
     let (va, vb) = (a.restitution_velocity, b.restitution_velocity);
     let slope = 0.5 * (1.0 / va + 1.0 / vb);
-    let restitution_velocity = if slope.is_infinite() {
+    let v_star = if slope.is_infinite() {
         // (a v* near the floats' least: 1/v* overflows, the mean of the slopes does not)
         if va.is_infinite() {
             2.0 * vb
@@ -222,77 +221,64 @@ pub fn mix(a: &Material, b: &Material) -> Material {
     } else {
         f64::INFINITY
     };
-    Material {
-        restitution: mean(a.restitution, b.restitution),
-        restitution_velocity,
-        restitution_min: mean(a.restitution_min, b.restitution_min),
-        friction_static: mean(a.friction_static, b.friction_static),
-        friction_dynamic: mean(a.friction_dynamic, b.friction_dynamic),
-        rolling_friction: mean(a.rolling_friction, b.rolling_friction),
-        twisting_friction: mean(a.twisting_friction, b.twisting_friction),
+    let mut m = LawKeys::default();
+    for ((name, x), (_, y)) in law_values(a).into_iter().zip(law_values(b)) {
+        m.set(name, if name == "restitution_velocity" { v_star } else { 0.5 * (x + y) });
     }
+    m.complete().expect("every key set")
 }
 
-/// Some keys of a contact law (`None`: not given): an `[[interactions]]` entry's or
-/// `[domain.walls]`'s, each replacing the same key of the law it overrides.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct LawKeys {
-    /// e_o.
-    pub restitution: Option<f64>,
-    /// v* [length/time].
-    pub restitution_velocity: Option<f64>,
-    /// e⁻.
-    pub restitution_min: Option<f64>,
-    /// μ_s.
-    pub friction_static: Option<f64>,
-    /// μ_d.
-    pub friction_dynamic: Option<f64>,
-    /// μ_r.
-    pub rolling_friction: Option<f64>,
-    /// μ_tw.
-    pub twisting_friction: Option<f64>,
-}
-
-impl LawKeys {
-    /// The names of the keys, as the scenario writes them.
-    pub const NAMES: [&'static str; 7] = [
-        "restitution",
-        "restitution_velocity",
-        "restitution_min",
-        "friction_static",
-        "friction_dynamic",
-        "rolling_friction",
-        "twisting_friction",
-    ];
-
-    /// Sets key `name` (one of [`LawKeys::NAMES`]); false for an unknown name.
-    pub fn set(&mut self, name: &str, v: f64) -> bool {
-        let slot = match name {
-            "restitution" => &mut self.restitution,
-            "restitution_velocity" => &mut self.restitution_velocity,
-            "restitution_min" => &mut self.restitution_min,
-            "friction_static" => &mut self.friction_static,
-            "friction_dynamic" => &mut self.friction_dynamic,
-            "rolling_friction" => &mut self.rolling_friction,
-            "twisting_friction" => &mut self.twisting_friction,
-            _ => return false,
-        };
-        *slot = Some(v);
-        true
-    }
-
-    /// `base` with the given keys replaced.
-    pub fn over(&self, base: &Material) -> Material {
-        Material {
-            restitution: self.restitution.unwrap_or(base.restitution),
-            restitution_velocity: self.restitution_velocity.unwrap_or(base.restitution_velocity),
-            restitution_min: self.restitution_min.unwrap_or(base.restitution_min),
-            friction_static: self.friction_static.unwrap_or(base.friction_static),
-            friction_dynamic: self.friction_dynamic.unwrap_or(base.friction_dynamic),
-            rolling_friction: self.rolling_friction.unwrap_or(base.rolling_friction),
-            twisting_friction: self.twisting_friction.unwrap_or(base.twisting_friction),
+/// The keys of a contact law, declared once: [`LawKeys`] (some of them given), its names, and
+/// the (name, value) list of a [`Material`] follow. A new key is a field of [`Material`] and a
+/// line here (and its line in the scenario schema); [`mix`] takes its mean.
+macro_rules! law_keys {
+    ($($name:ident: $doc:literal),* $(,)?) => {
+        /// Some keys of a contact law (`None`: not given): an `[[interactions]]` entry's or
+        /// `[domain.walls]`'s, each replacing the same key of the law it overrides.
+        #[derive(Debug, Clone, Copy, Default, PartialEq)]
+        pub struct LawKeys {
+            $(#[doc = $doc] pub $name: Option<f64>,)*
         }
-    }
+
+        impl LawKeys {
+            /// The names of the keys, as the scenario writes them.
+            pub const NAMES: &'static [&'static str] = &[$(stringify!($name)),*];
+
+            /// Sets key `name` (one of [`LawKeys::NAMES`]); false for an unknown name.
+            pub fn set(&mut self, name: &str, v: f64) -> bool {
+                match name {
+                    $(stringify!($name) => self.$name = Some(v),)*
+                    _ => return false,
+                }
+                true
+            }
+
+            /// `base` with the given keys replaced.
+            pub fn over(&self, base: &Material) -> Material {
+                Material { $($name: self.$name.unwrap_or(base.$name),)* }
+            }
+
+            /// The law of these keys when every one is given, else the name of one missing.
+            pub fn complete(&self) -> Result<Material, &'static str> {
+                Ok(Material { $($name: self.$name.ok_or(stringify!($name))?,)* })
+            }
+        }
+
+        /// Each key of law `m` with its value, in [`LawKeys::NAMES`]' order.
+        pub fn law_values(m: &Material) -> Vec<(&'static str, f64)> {
+            vec![$((stringify!($name), m.$name)),*]
+        }
+    };
+}
+
+law_keys! {
+    restitution: "e_o.",
+    restitution_velocity: "v* [length/time].",
+    restitution_min: "e⁻.",
+    friction_static: "μ_s.",
+    friction_dynamic: "μ_d.",
+    rolling_friction: "μ_r.",
+    twisting_friction: "μ_tw.",
 }
 
 /// One `[[interactions]]` entry: a pair of materials, the keys of its law it gives, and its

@@ -70,20 +70,6 @@ struct IntegratorArgs {
     rotation: bool,
 }
 
-/// One contact law: `{"restitution", "restitution_velocity" (inf: constant), "restitution_min",
-/// "friction_static", "friction_dynamic", "rolling_friction", "twisting_friction"}`.
-#[derive(FromPyObject)]
-#[pyo3(from_item_all)]
-struct LawArgs {
-    restitution: f64,
-    restitution_velocity: f64,
-    restitution_min: f64,
-    friction_static: f64,
-    friction_dynamic: f64,
-    rolling_friction: f64,
-    twisting_friction: f64,
-}
-
 /// One near-field law: `{"alpha1", "beta1", "alpha2", "beta2", "cutoff"}`.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
@@ -104,7 +90,9 @@ struct NearFieldArgs {
 #[pyo3(from_item_all)]
 struct MaterialsArgs {
     names: Vec<String>,
-    own: Vec<LawArgs>,
+    /// Each a whole law: every key of `core::law::LawKeys::NAMES` (`restitution_velocity` inf:
+    /// constant e).
+    own: Vec<HashMap<String, f64>>,
     nearfield: Option<NearFieldArgs>,
     interactions: Vec<InteractionArgs>,
     wall_material: Option<usize>,
@@ -319,18 +307,6 @@ fn outlets_of(o: Vec<OutletArgs>) -> Vec<core::Outlet> {
     o.into_iter().map(|o| core::Outlet { lower: o.lower, upper: o.upper }).collect()
 }
 
-fn law(t: &LawArgs) -> core::Material {
-    core::Material {
-        restitution: t.restitution,
-        restitution_velocity: t.restitution_velocity,
-        restitution_min: t.restitution_min,
-        friction_static: t.friction_static,
-        friction_dynamic: t.friction_dynamic,
-        rolling_friction: t.rolling_friction,
-        twisting_friction: t.twisting_friction,
-    }
-}
-
 fn near_field(t: &NearFieldArgs) -> core::NearField {
     core::NearField { alpha1: t.alpha1, beta1: t.beta1, alpha2: t.alpha2, beta2: t.beta2, cutoff: t.cutoff }
 }
@@ -362,8 +338,17 @@ fn law_spec(m: MaterialsArgs) -> PyResult<core::law::LawSpec> {
             })
         })
         .collect::<PyResult<_>>()?;
+    let own = m
+        .own
+        .iter()
+        .enumerate()
+        .map(|(a, given)| {
+            let key = format!("materials[{a}]");
+            law_keys(given, &key)?.complete().map_err(|k| PyValueError::new_err(format!("{key}.{k}: missing (required)")))
+        })
+        .collect::<PyResult<_>>()?;
     Ok(core::law::LawSpec {
-        own: m.own.iter().map(law).collect(),
+        own,
         nearfield: m.nearfield.as_ref().map(near_field),
         interactions,
         wall_material: m.wall_material,
@@ -374,15 +359,7 @@ fn law_spec(m: MaterialsArgs) -> PyResult<core::law::LawSpec> {
 
 fn law_dict<'py>(py: Python<'py>, m: &core::Material) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    for (k, v) in [
-        ("restitution", m.restitution),
-        ("restitution_velocity", m.restitution_velocity),
-        ("restitution_min", m.restitution_min),
-        ("friction_static", m.friction_static),
-        ("friction_dynamic", m.friction_dynamic),
-        ("rolling_friction", m.rolling_friction),
-        ("twisting_friction", m.twisting_friction),
-    ] {
+    for (k, v) in core::law::law_values(m) {
         d.set_item(k, v)?;
     }
     Ok(d)
