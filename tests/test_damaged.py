@@ -327,7 +327,10 @@ def test_a_signal_during_identify_says_what_it_left_and_resume_works(problem, tm
         r = run_cli(*args, "--resume", timeout=300)
         assert r.returncode == 0, r.stderr
     else:
-        assert "no generation" in err and not (out / "ga_state.json").exists(), err
+        # (on a loaded machine the signal may land while the command still imports: the
+        # entry point's own line then says the same, that nothing was written)
+        nothing = "no generation" in err or "while starting (nothing was written)" in err
+        assert nothing and not (out / "ga_state.json").exists(), err
 
 
 def test_a_frame_a_kill_cut_short_after_the_checkpoint_is_cut_away_by_resume(base, tmp_path):
