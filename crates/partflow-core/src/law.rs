@@ -311,13 +311,6 @@ pub struct LawSpec {
     pub wall: LawKeys,
 }
 
-impl LawSpec {
-    /// One material of law `own`, walls of `own` overridden by `wall`, near-field `nearfield`.
-    pub fn single(own: Material, wall: LawKeys, nearfield: Option<NearField>) -> LawSpec {
-        LawSpec { names: vec!["default".into()], own: vec![own], nearfield, interactions: vec![], wall_material: None, wall }
-    }
-}
-
 /// The laws of every pair and of every material against the walls: a pair named by an
 /// `[[interactions]]` entry has [`mix`] of its materials overridden by the entry's keys (and
 /// its near-field, when it gives one); any other pair has the mix (a material against itself:
@@ -347,7 +340,8 @@ pub fn resolve(spec: &LawSpec) -> Result<Materials, Error> {
         if named[a * nm + b] != usize::MAX {
             return Err(Error::input(format!("{key}.pair"), format!("the pair is already interactions[{}]", named[a * nm + b])));
         }
-        let law = x.law.over(&mix(&spec.own[a], &spec.own[b]));
+        // (over the mix even for a material with itself, as the scenario layer did)
+        let law = x.law.over(&mix(&own[a], &own[b]));
         law.validate(&key)?;
         for (i, j) in [(a, b), (b, a)] {
             named[i * nm + j] = k;
@@ -367,7 +361,7 @@ pub fn resolve(spec: &LawSpec) -> Result<Materials, Error> {
     }
     let wall = (0..nm)
         .map(|a| {
-            let base = spec.wall_material.map_or(spec.own[a], |w| pair[a * nm + w]);
+            let base = spec.wall_material.map_or(own[a], |w| pair[a * nm + w]);
             let mut law = spec.wall.over(&base);
             law.restitution_min = law.restitution_min.min(law.restitution);
             law.validate("domain.walls").map(|()| law)
