@@ -165,7 +165,9 @@ def main() -> int:
             ok &= all(same)
             rows.append(f"| {name} | {'same' if same[0] else 'DIFFERS'} | {'same' if same[1] else 'DIFFERS'} | {ta:.2f} | {tb:.2f} |")
         # A's checkpoint (at half time) resumed by B ends where B's straight run ends
-        for name, full, t_end in (("dense bed", DENSE, 0.4), ("materials", MATERIALS, 0.15)):
+        # (the half time is a recording time: a run lands a step on each, so a straight run
+        # passes through the state the checkpoint holds)
+        for name, full, t_end in (("dense bed", DENSE, 0.4), ("materials", MATERIALS.replace("t_end = 0.15", "t_end = 0.16"), 0.16)):
             text = full.replace(f"t_end = {t_end}", f"t_end = {t_end / 2}")
             oa, _ = run(args.a, work, text, ["--set", "output.formats=[]"])
             ob, _ = run(args.b, work, full, ["--set", "output.formats=[]"])

@@ -187,9 +187,6 @@ pub fn contact_energy(c: &Contact, d1: Vec3, dw: Vec3) -> [f64; NS] {
     ]
 }
 
-/// Particles per block of the step's sums (the same 4096 as `par::sum`'s blocks).
-const BLOCK: usize = 4096;
-
 /// Σ over a step's contacts of [`contact_energy`], grouped as every sum over particles is:
 /// per particle (its contacts as first particle, in order), then over the particles of a
 /// block of 4096 in order, then over the blocks in order; so the result does not depend on
@@ -204,9 +201,9 @@ pub(crate) fn book_contacts(
     first: &(dyn Fn(&Contact) -> usize + Sync),
     d1: &(dyn Fn(&Contact) -> (Vec3, Vec3) + Sync),
 ) -> [f64; NS] {
-    let nb = n.div_ceil(BLOCK);
+    let nb = n.div_ceil(par::BLOCK);
     // each block's range of contacts (sorted by first particle)
-    let bounds: Vec<usize> = (0..=nb).map(|b| cs.partition_point(|c| first(c) < b * BLOCK)).collect();
+    let bounds: Vec<usize> = (0..=nb).map(|b| cs.partition_point(|c| first(c) < b * par::BLOCK)).collect();
     let mut part = vec![[0.0; NS]; nb];
     par::fill_heavy(&mut part, 1 + cs.len() / nb.max(1), |b| {
         let mut s = [0.0; NS];

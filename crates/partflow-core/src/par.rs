@@ -70,8 +70,12 @@ where
     }
 }
 
-/// Sum of `f(i)` over `0..n` in a fixed order (blocks of 4096 summed in index order), so the
-/// result does not depend on the thread count.
+/// Elements per block of [`sum`], [`sums`] and [`max`]; every sum over particles of a step
+/// (the ledger's, the schedules' block sums) groups by it, so that they are the same numbers.
+pub(crate) const BLOCK: usize = 4096;
+
+/// Sum of `f(i)` over `0..n` in a fixed order (blocks of [`BLOCK`] summed in index order), so
+/// the result does not depend on the thread count.
 pub(crate) fn sum<F>(n: usize, f: F) -> f64
 where
     F: Fn(usize) -> f64 + Sync + Send,
@@ -84,7 +88,7 @@ pub(crate) fn sums<const N: usize, F>(n: usize, f: F) -> [f64; N]
 where
     F: Fn(usize) -> [f64; N] + Sync + Send,
 {
-    const B: usize = 4096;
+    const B: usize = BLOCK;
     let nb = n.div_ceil(B);
     let mut partial = vec![[0.0; N]; nb];
     fill(&mut partial, |b| {
@@ -105,7 +109,7 @@ pub(crate) fn max<F>(n: usize, f: F) -> f64
 where
     F: Fn(usize) -> f64 + Sync + Send,
 {
-    const B: usize = 4096;
+    const B: usize = BLOCK;
     let nb = n.div_ceil(B);
     let mut partial = vec![0.0f64; nb];
     fill(&mut partial, |b| {

@@ -228,6 +228,8 @@ struct Caches {
     r_prev: Vec<Vec3>,
     // the fast path's
     fast: explicit::Scratch,
+    /// The accepted step's sums, per block of particles (both schedules).
+    blocks: Vec<shared::BlockSums>,
     /// max |v| of the state, when the last commit computed it (cleared when the state changes).
     vmax_cache: Option<f64>,
     /// max |m g| / m over the particles (the smooth acceleration without a near-field).
@@ -1162,7 +1164,7 @@ impl Simulation {
                     + b(&self.cache.r_it)
                     + b(&self.cache.r_prev),
             ),
-            ("explicit path", fs.heap_bytes()),
+            ("explicit path", fs.heap_bytes() + b(&self.cache.blocks)),
         ]
     }
 

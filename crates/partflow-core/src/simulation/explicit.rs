@@ -21,6 +21,7 @@
 //! segments' slices (a few entries; it borrows the state). A particle-step of a dilute gas
 //! reads and writes its own 64 bytes of state and 4 bytes of contact index, and its ~0.3
 //! candidates' 16 bytes each.
+use super::shared::{BlockSums, Ending, BLOCK};
 use super::*;
 use crate::contact::WALL;
 use crate::forces::MAX_BOOKED;
@@ -32,8 +33,6 @@ const NONE: u32 = u32::MAX;
 const SCAN: usize = 4096;
 /// Particles per refresh chunk (at most: [`par::chunk_len`]).
 const REFRESH: usize = 2048;
-/// Block of the state pass; the same 4096 as [`par::sum`], so its sums are the same numbers.
-const BLOCK: usize = 4096;
 
 /// Candidates ahead whose partner's position is prefetched.
 const PREFETCH: usize = 24;
@@ -70,7 +69,7 @@ pub(crate) struct Scratch {
     /// Gap below which the candidates were taken [length]; 0 when there are none.
     pub(super) cand_skin: f64,
     /// Bound on the displacement since the candidates were taken [length].
-    cand_drift: f64,
+    pub(super) cand_drift: f64,
     /// Global → compact index (`NONE` without a contact this step).
     local: Vec<u32>,
     /// Compact → global index.
@@ -79,10 +78,9 @@ pub(crate) struct Scratch {
     pub(super) mass: Vec<f64>,
     pub(super) pos: Vec<Vec3>,
     /// End-of-step velocity and (unwrapped) position of the compact particles.
-    v_end: Vec<Vec3>,
+    pub(super) v_end: Vec<Vec3>,
     r_end: Vec<Vec3>,
     pub(super) chunks: Vec<Vec<Contact>>,
-    blocks: Vec<BlockOut>,
     /// The candidates that the next step's scan cannot rule out with its reach filter when
     /// its `close` is at most `near_close` (walls included), sorted; found by the state pass
     /// while the new positions are in the caches. Valid for the step whose count is
@@ -119,21 +117,11 @@ impl Scratch {
             + b(&self.pos)
             + b(&self.v_end)
             + b(&self.r_end)
-            + b(&self.blocks)
             + b(&self.near)
             + self.seg_lists.iter().map(|(a, d)| b(a) + b(d)).sum::<usize>()
             + b(&self.scan_list)
             + b(&self.seg_blocks)
     }
-}
-
-/// What one block of the state pass found.
-#[derive(Debug, Clone, Copy, Default)]
-struct BlockOut {
-    gravity_work: f64,
-    vmax2: f64,
-    /// The work of each of `Forces::booked`'s entries' terms (impulse × mean velocity).
-    booked: [f64; MAX_BOOKED],
 }
 
 /// The general pipeline's v_free when the smooth force `f` does not change within the step
@@ -291,7 +279,7 @@ impl Simulation {
             // ε_1 = Σ|r¹ − r⁰| / max(Σ|r¹ − r|, floor) with r⁰ = r: the numerator is the
             // denominator's sum
             let den = self.first_move_sum(dt, phi, theta);
-            eps0 = den / den.max(self.eps_floor());
+            eps0 = self.eps(den, den);
             eps = eps0;
             if !den.is_finite() {
                 finite = false;
@@ -319,55 +307,65 @@ impl Simulation {
         self.times.contacts += (t3 - t2).as_secs_f64();
         // how far a particle without a contact can move: |Δt v'| ≤ Δt (v_max + Δt a_max)
         let others = self.drift_step(dt * vmax + dt * dt * amax);
-        let crossed = if finite {
-            let (glob, r_end) = (&self.cache.fast.glob, &self.cache.fast.r_end);
-            self.crossing(&|l| glob[l as usize] as usize, &|c| r_end[c.i as usize], dt)
+        let mut ending = Ending { finite, converged, eps, eps0, max_disp: max_contact };
+        // where the particles without contacts might move too far (rare): every particle
+        // into new buffers first, for the exact largest move (the wall crossings are asked at
+        // the start positions, before they move)
+        let buffered = finite && !(others < 0.5 * skin);
+        let (crossed, saved) = if buffered {
+            let crossed = self.crossing_fast(dt);
+            let (r0, v0) = (self.state.position.clone(), self.state.velocity.clone());
+            self.cache.fast.near_steps = None;
+            self.state_pass(dt, phi, theta, None);
+            let vn = &self.state.velocity;
+            ending.max_disp = par::max(r0.len(), |i| norm(sub(moved(r0[i], vn[i], v0[i], dt, theta), r0[i])));
+            ending.finite = par::sum(vn.len(), |i| vn[i][0] + vn[i][1] + vn[i][2]).is_finite();
+            (Some(crossed), Some((r0, v0)))
         } else {
-            None
+            (None, None)
         };
-        let outcome = if !finite {
-            Attempt::NonFinite
-        } else if let Some((particle, feature)) = crossed {
-            Attempt::CrossedWall { particle, feature }
-        } else if !converged {
-            // (one iteration allowed and not enough: the general pipeline's verdict)
-            if ip.adaptive {
-                Attempt::Unconverged { eps, eps0 }
-            } else {
-                let a = self.buffered_update(dt, skin, amax, phi, theta, (iterations, eps, eps0));
-                if matches!(a, Attempt::Accepted { .. }) {
-                    self.unconverged += 1;
+        let outcome = match self.verdict(&ending, skin, || crossed.unwrap_or_else(|| self.crossing_fast(dt))) {
+            Some(rejected) => {
+                if let Some(s) = saved {
+                    (self.state.position, self.state.velocity) = s;
                 }
-                a
+                rejected
             }
-        } else if !(others < 0.5 * skin) {
-            // cannot vouch for the particles without contacts: move them all into new buffers
-            self.buffered_update(dt, skin, amax, phi, theta, (iterations, eps, eps0))
-        } else if max_contact >= 0.5 * skin {
-            // the largest move of the step is a contact particle's (the others stay below)
-            Attempt::MovedTooFar { max_disp: max_contact }
-        } else {
-            // finite: the contact particles were checked, and the others move by finite
-            // velocities and forces from a finite state
-            // the next step's reach filter, bounded: its Δt, and its v_max from the contact
-            // particles' end speeds and the others' free flight (checked when it is used)
-            // (the next step's a_max: gravity's is this one; another force's is taken as at
-            // most twice this step's, a guess the next scan checks: where it fell short, the
-            // scan goes through every candidate)
-            let a_b = if gravity_only { amax } else { 2.0 * amax };
-            let dt_b = if ip.adaptive { ip.dt_max.max(dt) } else { ip.dt.max(dt) };
-            let v_b = self.cache.fast.v_end.iter().map(|&v| norm(v)).fold(vmax + dt * amax, f64::max) * (1.0 + 1e-6);
-            let close_next = Some(2.0 * dt_b * (v_b + dt_b * a_b) * (1.0 + 1e-6));
-            self.state_pass(dt, phi, theta, close_next);
-            self.cache.fast.near_steps = Some(self.steps + 1);
-            self.commit_explicit(dt, amax, self.drift_step(max_contact).max(others));
-            Attempt::Accepted { iterations, eps, eps0 }
+            None => {
+                let moved_at_most = if buffered {
+                    self.drift_step(ending.max_disp)
+                } else {
+                    // finite: the contact particles were checked, and the others move by
+                    // finite velocities and forces from a finite state.
+                    // The next step's reach filter, bounded: its Δt, and its v_max from the
+                    // contact particles' end speeds and the others' free flight (checked when
+                    // it is used). (The next step's a_max: gravity's is this one; another
+                    // force's is taken as at most twice this step's, a guess the next scan
+                    // checks: where it fell short, the scan goes through every candidate.)
+                    let a_b = if gravity_only { amax } else { 2.0 * amax };
+                    let dt_b = if ip.adaptive { ip.dt_max.max(dt) } else { ip.dt.max(dt) };
+                    let v_b = self.cache.fast.v_end.iter().map(|&v| norm(v)).fold(vmax + dt * amax, f64::max) * (1.0 + 1e-6);
+                    let close_next = Some(2.0 * dt_b * (v_b + dt_b * a_b) * (1.0 + 1e-6));
+                    self.state_pass(dt, phi, theta, close_next);
+                    self.cache.fast.near_steps = Some(self.steps + 1);
+                    self.drift_step(max_contact).max(others)
+                };
+                self.commit_step(dt, amax, moved_at_most, converged, true);
+                Attempt::Accepted { iterations, eps, eps0 }
+            }
         };
         for &p in &self.cache.fast.glob {
             self.cache.fast.local[p as usize] = NONE;
         }
         self.times.integration += t3.elapsed().as_secs_f64();
         Ok(outcome)
+    }
+
+    /// The first wall its contact particle would cross ([`Simulation::crossing`]), at the
+    /// compact particles' end positions.
+    fn crossing_fast(&self, dt: f64) -> Option<(usize, u32)> {
+        let (glob, r_end) = (&self.cache.fast.glob, &self.cache.fast.r_end);
+        self.crossing(&|l| glob[l as usize] as usize, &|c| r_end[c.i as usize], dt)
     }
 
     /// Keeps the candidate list valid: every pair and wall with a gap below `skin` now is in
@@ -682,13 +680,13 @@ impl Simulation {
         // pipeline's work with F_new = F_start)
         let nbk = self.forces.booked().len();
         let b0 = &self.cache.booked0;
-        let booked: [&[Vec3]; MAX_BOOKED] = std::array::from_fn(|q| if q < nbk { &b0[q][..] } else { &[][..] });
-        let update = |k: usize, rs: &mut [Vec3], vs: &mut [Vec3]| -> BlockOut {
+        let forces: [(&[Vec3], &[Vec3]); MAX_BOOKED] =
+            std::array::from_fn(|q| if q < nbk { (&b0[q][..], &b0[q][..]) } else { (&[][..], &[][..]) });
+        let update = |k: usize, rs: &mut [Vec3], vs: &mut [Vec3]| -> BlockSums {
             // (a copy in registers: through the reference the box was loaded anew for every
             // particle, as the writes through `rs` might alias it)
             let dom = *dom;
-            let mut o = BlockOut::default();
-            let mut vmax2 = 0.0f64;
+            let mut o = BlockSums::default();
             for (t, (rp, vp)) in rs.iter_mut().zip(vs.iter_mut()).enumerate() {
                 let i = k * BLOCK + t;
                 let (r, v) = (*rp, *vp);
@@ -706,21 +704,11 @@ impl Simulation {
                     let vn = [vf[0] + 0.0, vf[1] + 0.0, vf[2] + 0.0];
                     (vn, moved(r, vn, v, dt, theta))
                 };
-                if gravity {
-                    o.gravity_work += m[i] * dot(g, sub(ri, r));
-                }
-                for (q, b) in booked[..nbk].iter().enumerate() {
-                    o.booked[q] += crate::integrate::work(b[i], b[i], dt, phi, v, vn);
-                }
                 // (NaN cannot reach here: contact particles were checked, the others stay finite)
-                let q = dot(vn, vn);
-                if q > vmax2 {
-                    vmax2 = q;
-                }
+                o.add((m[i], g, gravity), (r, ri), (v, vn), &forces[..nbk], i, (dt, phi));
                 *rp = dom.wrap(ri);
                 *vp = vn;
             }
-            o.vmax2 = vmax2;
             o
         };
         let nb = n.div_ceil(BLOCK);
@@ -749,11 +737,12 @@ impl Simulation {
         let nseg = fs.seg_blocks.len();
         // (one task per segment: in parallel whenever there are several)
         let seg_work = if nseg > 1 { usize::MAX } else { 0 };
-        fs.blocks.resize(nb, BlockOut::default());
+        let blocks = &mut self.cache.blocks;
+        blocks.resize(nb, BlockSums::default());
         fs.seg_lists.resize(nseg, (Vec::new(), Vec::new()));
         fs.seg_lists.truncate(nseg);
         {
-            let (mut pr, mut vr, mut br) = (&mut pos[..], &mut vel[..], &mut fs.blocks[..]);
+            let (mut pr, mut vr, mut br) = (&mut pos[..], &mut vel[..], &mut blocks[..]);
             let mut segs = Vec::with_capacity(nseg);
             let mut first = 0;
             for (lists, &blocks) in fs.seg_lists.iter_mut().zip(&fs.seg_blocks) {
@@ -807,61 +796,5 @@ impl Simulation {
             }
             fs.near_close = close;
         }
-    }
-
-    /// The step when the particles without contacts might move too far: every particle into
-    /// new buffers, the exact largest move, then accept (swap) or reject.
-    fn buffered_update(&mut self, dt: f64, skin: f64, amax: f64, phi: f64, theta: f64, it: (u32, f64, f64)) -> Attempt {
-        let saved = (self.state.position.clone(), self.state.velocity.clone());
-        self.cache.fast.near_steps = None;
-        self.state_pass(dt, phi, theta, None);
-        let max_disp = {
-            let (r0, v0, vn) = (&saved.0, &saved.1, &self.state.velocity);
-            par::max(r0.len(), |i| norm(sub(moved(r0[i], vn[i], v0[i], dt, theta), r0[i])))
-        };
-        let v = &self.state.velocity;
-        if !par::sum(v.len(), |i| v[i][0] + v[i][1] + v[i][2]).is_finite() {
-            (self.state.position, self.state.velocity) = saved;
-            return Attempt::NonFinite;
-        }
-        if max_disp >= 0.5 * skin {
-            (self.state.position, self.state.velocity) = saved;
-            return Attempt::MovedTooFar { max_disp };
-        }
-        self.commit_explicit(dt, amax, self.drift_step(max_disp));
-        Attempt::Accepted { iterations: it.0, eps: it.1, eps0: it.2 }
-    }
-
-    /// Books the energy of the accepted step (the general pipeline's sums, over the compact
-    /// contacts) after the state pass has made the new state.
-    fn commit_explicit(&mut self, dt: f64, amax: f64, moved_at_most: f64) {
-        let n = self.len();
-        let fs = &self.cache.fast;
-        let (cs, glob, v1) = (&self.cache.sv.contacts, &fs.glob, &fs.v_end);
-        let sv = &self.cache.sv;
-        let shares = crate::ledger::book_contacts(cs, n, &|c| glob[c.i as usize] as usize, &|c| sv.end_velocities(c, &|l| v1[l]));
-        if sv.rotation {
-            for (l, &p) in glob.iter().enumerate() {
-                self.state.angular_velocity[p as usize] = sv.w_end(l);
-            }
-        }
-        let b = &fs.blocks;
-        self.ledger.book_contacts(shares);
-        if self.params.gravity != [0.0; 3] {
-            self.ledger[Entry::GravityPotential] += -b.iter().map(|o| o.gravity_work).sum::<f64>();
-        }
-        for (q, &e) in self.forces.booked().iter().enumerate() {
-            self.ledger[e] += b.iter().map(|o| o.booked[q]).sum::<f64>();
-        }
-        self.accel_max = amax;
-        self.cache.vmax_cache = Some(b.iter().map(|o| o.vmax2).fold(0.0, f64::max).sqrt());
-        self.cache.drift += moved_at_most;
-        self.cache.fast.cand_drift += moved_at_most;
-        self.time += dt;
-        // the compact contacts back in the state's numbering
-        let glob = std::mem::take(&mut self.cache.fast.glob);
-        self.keep_contacts(|l| glob[l as usize]);
-        self.cache.fast.glob = glob;
-        self.prev_dt = dt;
     }
 }

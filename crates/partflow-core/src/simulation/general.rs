@@ -2,6 +2,7 @@
 //! smooth forces, the contact solve on the whole state, the φ-scheme's fixed point), its
 //! contact building and its commit. The reference the fast path (`explicit.rs`) is tested
 //! against; both call the bookkeeping of `shared.rs`.
+use super::shared::{BlockSums, Ending, BLOCK};
 use super::*;
 
 impl Simulation {
@@ -36,7 +37,7 @@ impl Simulation {
         let kmax = if explicit { 1 } else { ip.target_iterations };
         // (the φ-scheme's magnetic force, solved for per particle; the explicit one has φ = 0)
         let bfield = if explicit || phi == 0.0 { None } else { self.forces.magnetic_field() };
-        self.forces_at_start();
+        let amax = self.forces_at_start();
         let t2 = Instant::now();
         self.build_contacts(dt, skin);
         let t3 = Instant::now();
@@ -44,7 +45,6 @@ impl Simulation {
         self.times.forces += (t2 - t1).as_secs_f64();
         self.times.contacts += (t3 - t2).as_secs_f64();
 
-        let floor = self.eps_floor();
         let mut eps = 0.0;
         let mut eps0 = 0.0;
         let mut converged = false;
@@ -149,7 +149,7 @@ impl Simulation {
             if !(num.is_finite() && den.is_finite()) {
                 return Ok(Attempt::NonFinite);
             }
-            eps = num / den.max(floor);
+            eps = self.eps(num, den);
             if k == 1 {
                 eps0 = eps;
             }
@@ -180,67 +180,43 @@ impl Simulation {
         }
         let te = Instant::now();
         let vsum = par::sum(n, |i| self.cache.v_new[i][0] + self.cache.v_new[i][1] + self.cache.v_new[i][2]);
-        if !vsum.is_finite() {
-            return Ok(Attempt::NonFinite);
-        }
-        if !converged && ip.adaptive {
-            return Ok(Attempt::Unconverged { eps, eps0 });
-        }
         let max_disp = {
             let (r, ri) = (&self.state.position, &self.cache.r_it);
             par::max(n, |i| norm(sub(ri[i], r[i])))
         };
-        if max_disp >= 0.5 * skin {
-            return Ok(Attempt::MovedTooFar { max_disp });
-        }
-        if let Some((particle, feature)) = self.crossing(&|i| i as usize, &|c| self.cache.r_it[c.i as usize], dt) {
-            return Ok(Attempt::CrossedWall { particle, feature });
-        }
-        if !converged {
-            self.unconverged += 1;
+        let ending = Ending { finite: vsum.is_finite(), converged, eps, eps0, max_disp };
+        if let Some(a) = self.verdict(&ending, skin, || self.crossing(&|i| i as usize, &|c| self.cache.r_it[c.i as usize], dt)) {
+            return Ok(a);
         }
         self.pending_work = wall_pending(&self.walls, &self.cache.sv.contacts, &self.state, &|i| i as usize, &mut self.pending_load);
-        self.commit(dt);
-        self.cache.drift += self.drift_step(max_disp);
+        self.commit(dt, amax, converged, max_disp);
         self.times.integration += te.elapsed().as_secs_f64();
         Ok(Attempt::Accepted { iterations, eps, eps0 })
     }
 
-    /// Books the energy of the accepted step and makes r^K, v^K the new state.
-    pub(super) fn commit(&mut self, dt: f64) {
+    /// Makes r^K, v^K the new state, with the step's sums, and commits it.
+    fn commit(&mut self, dt: f64, amax: f64, converged: bool, max_disp: f64) {
         let n = self.len();
-        let g = self.params.gravity;
-        let v1 = &self.cache.v_new;
-        let sv = &self.cache.sv;
-        let shares = book_contacts(&sv.contacts, n, &|c| c.i as usize, &|c| sv.end_velocities(c, &|i| v1[i]));
-        let (m, r, ri) = (&self.state.mass, &self.state.position, &self.cache.r_it);
-        let dpg = -par::sum(n, |i| m[i] * dot(g, sub(ri[i], r[i])));
-        self.ledger.book_contacts(shares);
-        self.ledger[Entry::GravityPotential] += dpg;
-        // the work of the terms with entries of their own: impulse × mean velocity
-        let (_, phi, _) = self.weights();
-        let v0 = &self.state.velocity;
-        for (q, &e) in self.forces.booked().iter().enumerate() {
-            let (b0, bit) = (&self.cache.booked0[q], &self.cache.booked_it[q]);
-            self.ledger[e] += par::sum(n, |i| integrate::work(bit[i], b0[i], dt, phi, v0[i], v1[i]));
-        }
-        // largest smooth acceleration, for the next step's displacement estimate
-        let (f0, mm) = (&self.cache.f0, &self.state.mass);
-        self.accel_max = par::max(n, |i| norm(f0[i]) / mm[i]);
+        let (g, (_, phi, _)) = (self.params.gravity, self.weights());
+        let (m, r, r1, v, v1) = (&self.state.mass, &self.state.position, &self.cache.r_it, &self.state.velocity, &self.cache.v_new);
+        let nbk = self.forces.booked().len();
+        let forces: Vec<(&[Vec3], &[Vec3])> = (0..nbk).map(|q| (&self.cache.booked_it[q][..], &self.cache.booked0[q][..])).collect();
+        let gravity = g != [0.0; 3];
+        self.cache.blocks.resize(n.div_ceil(BLOCK), BlockSums::default());
+        par::fill(&mut self.cache.blocks, |b| {
+            let mut o = BlockSums::default();
+            for i in b * BLOCK..((b + 1) * BLOCK).min(n) {
+                o.add((m[i], g, gravity), (r[i], r1[i]), (v[i], v1[i]), &forces, i, (dt, phi));
+            }
+            o
+        });
         let dom = self.domain;
         std::mem::swap(&mut self.state.velocity, &mut self.cache.v_new);
-        if self.cache.sv.rotation {
-            let sv = &self.cache.sv;
-            par::fill(&mut self.state.angular_velocity, |i| sv.w_end(i));
-        }
         {
             let ri = &self.cache.r_it;
             par::fill(&mut self.state.position, |i| dom.wrap(ri[i]));
         }
-        self.time += dt;
-        self.keep_contacts(|i| i);
-        self.cache.vmax_cache = None;
-        self.prev_dt = dt;
+        self.commit_step(dt, amax, self.drift_step(max_disp), converged, false);
     }
 
     /// Candidate contacts of this step: walls and particle pairs with a gap below `skin`,

@@ -1,9 +1,65 @@
 //! What both schedules of the step share, written once: the neighbour rows and their Verlet
 //! validity, the walls' rows, the smooth forces at the start, warm starts, the contact
-//! solve's call and counters, the contacts kept for the next step, the displacement bound,
-//! the scheme's weights and ε's floor, the periodic checks. The schedules differ only in the
-//! order they call these and the data layout they solve on.
+//! solve's call and counters, ε's rule, the verdict on an attempt, the sums of the accepted
+//! step and its commit (booking, spins, clock, the contacts kept for the next step, the
+//! displacement bounds), the scheme's weights, the periodic checks. The schedules differ
+//! only in the order they call these and the data layout they solve on.
 use super::*;
+use crate::forces::MAX_BOOKED;
+pub(super) use crate::par::BLOCK;
+
+/// What one block of [`BLOCK`] particles adds to the accepted step's sums (each schedule
+/// fills the blocks in its own pass, with [`BlockSums::add`], in index order).
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct BlockSums {
+    /// Σ m g·(r' − r) [energy].
+    pub gravity_work: f64,
+    /// max |v'|² [velocity²].
+    pub vmax2: f64,
+    /// The work of each of `Forces::booked`'s entries' terms (impulse × mean velocity)
+    /// [energy].
+    pub booked: [f64; MAX_BOOKED],
+}
+
+impl BlockSums {
+    /// Adds a particle of mass `m` moved from (`r`, `v`) to (`r1`, `v1`) (unwrapped): gravity's
+    /// work where `gravity`, and the work of each booked term from its force at the last
+    /// iterate and at the start (`forces[q].0[i]`, `forces[q].1[i]`).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    pub fn add(
+        &mut self,
+        (m, g, gravity): (f64, Vec3, bool),
+        (r, r1): (Vec3, Vec3),
+        (v, v1): (Vec3, Vec3),
+        forces: &[(&[Vec3], &[Vec3])],
+        i: usize,
+        (dt, phi): (f64, f64),
+    ) {
+        if gravity {
+            self.gravity_work += m * dot(g, sub(r1, r));
+        }
+        for (q, (new, start)) in forces.iter().enumerate() {
+            self.booked[q] += integrate::work(new[i], start[i], dt, phi, v, v1);
+        }
+        let q = dot(v1, v1);
+        if q > self.vmax2 {
+            self.vmax2 = q;
+        }
+    }
+}
+
+/// How an attempt ended, for [`Simulation::verdict`].
+pub(super) struct Ending {
+    /// Whether the end state came out finite.
+    pub finite: bool,
+    /// Whether the fixed point met the tolerance, and its ε_K, ε_1.
+    pub converged: bool,
+    pub eps: f64,
+    pub eps0: f64,
+    /// The largest displacement of the step [length].
+    pub max_disp: f64,
+}
 
 impl Simulation {
     /// Keeps the neighbour rows valid for this step: they were built with skin
@@ -179,9 +235,79 @@ impl Simulation {
         (0..3).filter(|&a| self.domain.periodic[a]).map(|a| 0.5 * len[a] - reach).fold(f64::INFINITY, f64::min)
     }
 
-    /// The floor of ε_K's denominator, 1e-6 N R_min (a bed at rest does not divide by zero).
-    pub(super) fn eps_floor(&self) -> f64 {
-        1e-6 * self.len() as f64 * self.rmin
+    /// ε = `num` / max(`den`, 1e-6 N R_min): the floor keeps a bed at rest from dividing by
+    /// zero (docs/model.md §6).
+    pub(super) fn eps(&self, num: f64, den: f64) -> f64 {
+        num / den.max(1e-6 * self.len() as f64 * self.rmin)
+    }
+
+    /// The verdict on an attempt, the same for both schedules and in this order: a state that
+    /// is not finite; a fixed point short of the tolerance where the steps adapt (retried
+    /// shorter; a fixed step goes on, counted in `unconverged`); a move beyond half the skin;
+    /// a particle that would cross a wall (`crossed`, asked last). `None`: accepted.
+    pub(super) fn verdict(&self, e: &Ending, skin: f64, crossed: impl FnOnce() -> Option<(usize, u32)>) -> Option<Attempt> {
+        if !e.finite {
+            Some(Attempt::NonFinite)
+        } else if !e.converged && self.params.integrator.adaptive {
+            Some(Attempt::Unconverged { eps: e.eps, eps0: e.eps0 })
+        } else if e.max_disp >= 0.5 * skin {
+            Some(Attempt::MovedTooFar { max_disp: e.max_disp })
+        } else {
+            crossed().map(|(particle, feature)| Attempt::CrossedWall { particle, feature })
+        }
+    }
+
+    /// Ends an accepted step whose new r, v the schedule has written into the state and
+    /// whose sums are in `cache.blocks`: books the contacts' shares (`compact`: the contacts
+    /// number the fast path's compact particles, with their end velocities there) and the
+    /// smooth forces' work, sets the spins, advances the clock, keeps the contacts for the
+    /// next step, and the bounds the next step starts from: the largest smooth acceleration
+    /// `amax`, the largest speed, the displacement `moved` (a bound) the rows and candidates
+    /// have drifted by.
+    pub(super) fn commit_step(&mut self, dt: f64, amax: f64, moved: f64, converged: bool, compact: bool) {
+        let n = self.len();
+        let (sv, fs) = (&self.cache.sv, &self.cache.fast);
+        let shares = if compact {
+            let (glob, v1) = (&fs.glob, &fs.v_end);
+            book_contacts(&sv.contacts, n, &|c| glob[c.i as usize] as usize, &|c| sv.end_velocities(c, &|l| v1[l]))
+        } else {
+            let v1 = &self.state.velocity;
+            book_contacts(&sv.contacts, n, &|c| c.i as usize, &|c| sv.end_velocities(c, &|i| v1[i]))
+        };
+        if sv.rotation {
+            if compact {
+                for (l, &p) in fs.glob.iter().enumerate() {
+                    self.state.angular_velocity[p as usize] = sv.w_end(l);
+                }
+            } else {
+                par::fill(&mut self.state.angular_velocity, |i| sv.w_end(i));
+            }
+        }
+        let b = &self.cache.blocks;
+        self.ledger.book_contacts(shares);
+        if self.params.gravity != [0.0; 3] {
+            self.ledger[Entry::GravityPotential] += -b.iter().map(|o| o.gravity_work).sum::<f64>();
+        }
+        for (q, &e) in self.forces.booked().iter().enumerate() {
+            self.ledger[e] += b.iter().map(|o| o.booked[q]).sum::<f64>();
+        }
+        self.accel_max = amax;
+        self.cache.vmax_cache = Some(b.iter().map(|o| o.vmax2).fold(0.0, f64::max).sqrt());
+        self.cache.drift += moved;
+        self.cache.fast.cand_drift += moved;
+        if !converged {
+            self.unconverged += 1;
+        }
+        self.time += dt;
+        if compact {
+            // the compact contacts back in the state's numbering
+            let glob = std::mem::take(&mut self.cache.fast.glob);
+            self.keep_contacts(|l| glob[l as usize]);
+            self.cache.fast.glob = glob;
+        } else {
+            self.keep_contacts(|i| i);
+        }
+        self.prev_dt = dt;
     }
 
     /// Periodic axes must be longer than twice the interaction reach plus the skin (for the
