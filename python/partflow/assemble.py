@@ -31,8 +31,10 @@ if TYPE_CHECKING:
 
 __all__ = [
     "particles",
-    "spins",
-    "charges",
+    "particle_fields",
+    "group_fields",
+    "group_values",
+    "physics",
     "environment",
     "flow_grid",
     "particle_materials",
@@ -175,32 +177,56 @@ def mesh_notes(sc: Scenario) -> list[str]:
     return _MESH_NOTES.pop(sc, [])
 
 
-def spins(sc: Scenario) -> tuple:
-    """Angular velocities ``[n, 3]`` [rad/s] and inertia factors ``[n]`` of the particles of
-    the ``[[particles]]`` groups, in the order of :func:`particles`."""
+#: The per-particle fields a group or source may give, each under its own name: those of a
+#: physics (spins, inertia factors, charges), as the core declares them.
+GROUP_FIELDS: tuple[dict, ...] = tuple(f for f in _core.fields() if f["physics"])
+
+
+def physics(sc: Scenario) -> set[str]:
+    """The physics a run of ``sc`` has on (the core's names: ``rotation``, ``charge``,
+    ``fluid``), as the core will decide them."""
+    d = sc.data
+    return {p for p, on in (("rotation", d["integrator"]["rotation"]), ("charge", charged(d)), ("fluid", "fluid" in d)) if on}
+
+
+def group_values(g: dict, on: set[str]) -> dict:
+    """The :data:`GROUP_FIELDS` held with the physics ``on``, as group or source ``g`` gives
+    them: ``{name: value}`` from its key of the field's name (one value for all its particles,
+    or, for explicit particles, a list of one per particle: a vector field's under the plural
+    name, as ``velocities`` for ``velocity``), else the field's declared fill (a float, or a
+    list of 3 for a vector)."""
+    out = {}
+    for f in GROUP_FIELDS:
+        if all(p in on for p in f["physics"]):
+            name, w = f["name"], f["width"]
+            plural = name[:-1] + "ies" if name.endswith("y") else name + "s"
+            out[name] = g.get(plural, g.get(name, [f["fill"]] * w if w > 1 else f["fill"]))
+    return out
+
+
+def group_fields(g: dict, n: int, on: set[str]) -> dict:
+    """:func:`group_values` as arrays for the ``n`` particles of ``g``: ``{name: [n] or [n, 3]}``."""
     import numpy as np
 
-    w, k = [], []
-    for g in sc.data["particles"]:
-        n = len(g["positions"]) if "positions" in g else g["count"]
-        w.append(
-            np.asarray(g["angular_velocities"], dtype=float)
-            if "angular_velocities" in g
-            else np.tile(g.get("angular_velocity", [0.0] * 3), (n, 1))
-        )
-        k.append(np.full(n, float(g.get("inertia_factor", 0.4))))
-    if not w:
-        return np.zeros((0, 3)), np.zeros(0)
-    return np.ascontiguousarray(np.concatenate(w).reshape(-1, 3)), np.concatenate(k)
+    out, values = {}, group_values(g, on)
+    for f in GROUP_FIELDS:
+        if f["name"] in values:
+            a = np.asarray(values[f["name"]], dtype=float)
+            if a.ndim == (1 if f["width"] > 1 else 0):
+                a = np.broadcast_to(a, (n, f["width"]) if f["width"] > 1 else (n,))
+            out[f["name"]] = np.ascontiguousarray(a, dtype=float)
+    return out
 
 
-def charges(sc: Scenario):
-    """Charges ``[n]`` [C] of the particles of the ``[[particles]]`` groups, in the order of
+def particle_fields(sc: Scenario) -> dict:
+    """:func:`group_fields` of every ``[[particles]]`` group, joined in the order of
     :func:`particles`."""
     import numpy as np
 
-    q = [per_particle(g.get("charge", 0.0), len(g["positions"]) if "positions" in g else g["count"]) for g in sc.data["particles"]]
-    return np.concatenate(q) if q else np.zeros(0)
+    on, per = physics(sc), []
+    for g in sc.data["particles"]:
+        per.append(group_fields(g, len(g["positions"]) if "positions" in g else g["count"], on))
+    return {f: np.ascontiguousarray(np.concatenate([p[f] for p in per])) for f in (per[0] if per else {})}
 
 
 #: Each scenario's flow grid as the core takes it (read from its file once).

@@ -500,12 +500,7 @@ class Runner:
         if due <= 0:
             return
         material = np.full(len(r), assemble.material_index(sim.scenario, src), dtype=np.uint16)
-        if sim.rotation:
-            spin = (np.tile(src["angular_velocity"], (len(r), 1)), np.full(len(r), float(src.get("inertia_factor", 0.4))))
-        else:
-            spin = (None, None)
-        charge = np.full(len(r), float(src.get("charge", 0.0))) if "charge" in sim.physics else None
-        sim.add_particles(pos, vel, r, masses(src, r), material, *spin, charge=charge)
+        sim.add_particles(pos, vel, r, masses(src, r), material, **assemble.group_fields(src, len(r), set(sim.physics)))
         sim.n = len(sim.radius)
         self.inserted[k] += due
 

@@ -55,6 +55,7 @@ class Simulation:
             if groups and all("positions" not in g and not isinstance(g.get("mass"), list) for g in groups):
                 # generated groups only: placed by the core, no arrays through Python (the
                 # same numbers as assemble.particles)
+                on = assemble.physics(scenario)
                 specs = [
                     {
                         "key": f"particles[{gi}]",
@@ -70,20 +71,16 @@ class Simulation:
                         "mass": g.get("mass"),
                         "density": float(g.get("density", 0.0)),
                         "material": assemble.material_index(scenario, g),
-                        "angular_velocity": g["angular_velocity"],
-                        "inertia_factor": float(g.get("inertia_factor", 0.4)),
-                        "charge": float(g.get("charge", 0.0)),
+                        "fields": {
+                            k: [float(x) for x in (v if isinstance(v, list) else [v])] for k, v in assemble.group_values(g, on).items()
+                        },
                     }
                     for gi, g in enumerate(groups)
                 ]
                 self._sim = _core.Simulation.generated(specs, d["run"]["seed"], **setup)
             else:
                 pos, vel, rad, mass = assemble.particles(scenario)
-                fields = {}
-                if d["integrator"]["rotation"]:
-                    fields["angular_velocity"], fields["inertia_factor"] = assemble.spins(scenario)
-                if setup["environment"]["charged"]:
-                    fields["charge"] = assemble.charges(scenario)
+                fields = assemble.particle_fields(scenario)
                 self._sim = _core.Simulation(pos, vel, rad, mass, assemble.particle_materials(scenario), **setup, fields=fields)
         except ValueError as e:
             from .scenario import ScenarioError
@@ -275,23 +272,27 @@ class Simulation:
         (uint32), the wall of each triangle ``[m]``."""
         return self._sim.wall_surfaces()
 
-    def add_particles(self, position, velocity, radius, mass, material, angular_velocity=None, inertia_factor=None, charge=None) -> None:
+    def add_particles(
+        self, position, velocity, radius, mass, material, angular_velocity=None, inertia_factor=None, charge=None, **fields
+    ) -> None:
         """Appends particles (a pour): ``position``, ``velocity`` ``[k, 3]`` [m, m/s], ``radius``
         [m], ``mass`` [kg] ``[k]``, ``material`` ``[k]`` (uint16); with rotation optionally
         ``angular_velocity`` ``[k, 3]`` [rad/s] and ``inertia_factor`` ``[k]`` (default 0, 0.4);
-        with charges ``charge`` ``[k]`` [C] (default 0). They must not overlap anything (the
+        with charges ``charge`` ``[k]`` [C] (default 0); any other field of a physics
+        (:data:`partflow.records.FIELDS`) by its name. They must not overlap anything (the
         caller places them); a bad value raises ValueError."""
         import numpy as np
 
         if angular_velocity is not None and not self.rotation:
             raise ValueError("angular_velocity: the spheres do not rotate ([integrator] rotation = false)")
+        given = dict(angular_velocity=angular_velocity, inertia_factor=inertia_factor, charge=charge, **fields)
         fields = {}
-        if angular_velocity is not None:
-            fields["angular_velocity"] = np.ascontiguousarray(angular_velocity, dtype=float).reshape(-1, 3)
-        if inertia_factor is not None:
-            fields["inertia_factor"] = np.ascontiguousarray(inertia_factor, dtype=float)
-        if charge is not None:
-            fields["charge"] = np.ascontiguousarray(charge, dtype=float)
+        for f in FIELDS:
+            if given.get(f["name"]) is not None:
+                a = np.ascontiguousarray(given.pop(f["name"]), dtype=float)
+                fields[f["name"]] = a.reshape(-1, 3) if f["width"] == 3 else a
+        # (a name no field has: the core says so)
+        fields.update({k: np.ascontiguousarray(v, dtype=float) for k, v in given.items() if v is not None})
         self._sim.add_particles(
             np.ascontiguousarray(position, dtype=float),
             np.ascontiguousarray(velocity, dtype=float),

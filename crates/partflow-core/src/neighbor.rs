@@ -172,33 +172,6 @@ impl CellList {
     }
 }
 
-/// The pairs of the full rows `nb` whose centres are closer than R_i + R_j + `skin`, each
-/// in the row of its lower index (sorted, as in `nb`): the contact candidates of a near
-/// field's rows, whose cutoff can hold several times as many pairs.
-pub fn contact_rows(nb: &Neighbors, position: &[Vec3], radius: &[f64], domain: &Domain, skin: f64, out: &mut Neighbors) {
-    let n = position.len();
-    let ch_len = par::chunk_len(n, 2048);
-    let mut chunks: Vec<(Vec<u32>, Vec<u32>)> = vec![(Vec::new(), Vec::new()); n.div_ceil(ch_len)];
-    par::fill_blocks(&mut chunks, 4 * nb.list.len(), |ch| {
-        let domain = *domain;
-        let (mut counts, mut list) = (Vec::with_capacity(ch_len), Vec::with_capacity(ch_len * 8));
-        for i in ch * ch_len..((ch + 1) * ch_len).min(n) {
-            let before = list.len();
-            let (ri, rad_i) = (position[i], radius[i]);
-            for &j in nb.of(i).iter().filter(|&&j| j as usize > i) {
-                let d = domain.delta(ri, position[j as usize]);
-                let r = rad_i + radius[j as usize] + skin;
-                if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r * r {
-                    list.push(j);
-                }
-            }
-            counts.push((list.len() - before) as u32);
-        }
-        (counts, list)
-    });
-    join_rows(n, &chunks, out);
-}
-
 /// The rows of `n` particles from chunks of consecutive rows, each (row lengths, entries).
 fn join_rows(n: usize, chunks: &[(Vec<u32>, Vec<u32>)], out: &mut Neighbors) {
     out.start.clear();

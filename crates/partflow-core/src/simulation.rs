@@ -22,9 +22,10 @@
 //! positions or velocities) or the scheme is explicit, the fast path of
 //! `simulation/explicit.rs`: another order of the same kernels (`integrate`, `contact`,
 //! `ledger`, the solver) that gives the same numbers bit for bit ([`Simulation::fast_steps`]
-//! counts the steps it took). What both call is written once in `simulation/shared.rs`;
-//! walls, outlets and wall loads are `simulation/outlets.rs`; checkpoints
-//! `simulation/checkpoint.rs`.
+//! counts the steps it took). Both take their contacts from `simulation/contacts.rs` (one
+//! candidate list, one scan) and call what `simulation/shared.rs` writes once (Verlet
+//! validity, warm starts, the solve, ε, the verdict, the step's sums and its commit); walls,
+//! outlets and wall loads are `simulation/outlets.rs`; checkpoints `simulation/checkpoint.rs`.
 pub use crate::columns::Record;
 use crate::contact::{warms, Contact};
 use crate::domain::Domain;
@@ -44,6 +45,7 @@ use crate::{add, cross, dot, norm, par, scale, sub, Vec3};
 use std::time::Instant;
 
 mod checkpoint;
+mod contacts;
 mod explicit;
 mod general;
 mod outlets;
@@ -205,11 +207,6 @@ struct Caches {
     drift: f64,
     nb_skin: f64,
     nb_valid: bool,
-    /// With a near field (full rows `nb` out to its cutoff): the rows' pairs within
-    /// R_i + R_j + `nb_skin`, each once (half rows), for the general pipeline's contact scan;
-    /// `contact_rows_valid`: filtered from the rows as they are now (a rebuild clears it).
-    contact_rows: Neighbors,
-    contact_rows_valid: bool,
     sv: Solver,
     /// Per particle: the walls within the rows' skin (candidate ids, `WALL + first feature`),
     /// and their mesh triangles `(wall, triangle)`; built with the rows.
@@ -1133,15 +1130,7 @@ impl Simulation {
         vec![
             ("state", b(&st.position) + b(&st.velocity) + b(&st.radius) + b(&st.mass)),
             ("cell list", self.cache.cells.heap_bytes()),
-            (
-                "neighbour rows",
-                b(&self.cache.nb.start)
-                    + b(&self.cache.nb.list)
-                    + b(&self.cache.nb_obs.start)
-                    + b(&self.cache.nb_obs.list)
-                    + b(&self.cache.contact_rows.start)
-                    + b(&self.cache.contact_rows.list),
-            ),
+            ("neighbour rows", b(&self.cache.nb.start) + b(&self.cache.nb.list) + b(&self.cache.nb_obs.start) + b(&self.cache.nb_obs.list)),
             ("contacts", b(&sv.contacts) + b(&self.prev_contacts) + fs.chunks.iter().map(b).sum::<usize>() + b(&fs.chunks)),
             (
                 "contact solver",

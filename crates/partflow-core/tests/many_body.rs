@@ -3,7 +3,7 @@ mod common;
 use common::*;
 use partflow_core::generate::{group_rng, place, Group};
 use partflow_core::ledger::Entry;
-use partflow_core::neighbor::{brute_force, contact_rows, CellList, Neighbors};
+use partflow_core::neighbor::{brute_force, CellList, Neighbors};
 use partflow_core::*;
 
 fn nf() -> NearField {
@@ -192,19 +192,11 @@ fn cell_list_matches_brute_force() {
                 assert_eq!(a, bf[i], "particle {i}, base {base}, periodic {periodic:?}");
                 let upper: Vec<u32> = bf[i].iter().copied().filter(|&j| j as usize > i).collect();
                 assert_eq!(half.of(i), &upper[..], "half row {i}");
-            }
-            // the contact candidates of full rows: brute force at zero base
-            let mut cr = Neighbors::default();
-            contact_rows(&nb, &pos, &rad, &dom, skin, &mut cr);
-            let bf0 = brute_force(&pos, &rad, &dom, 0.0, skin);
-            for i in 0..pos.len() {
-                let upper: Vec<u32> = bf0[i].iter().copied().filter(|&j| j as usize > i).collect();
-                assert_eq!(cr.of(i), &upper[..], "contact row {i}, base {base}, periodic {periodic:?}");
                 pairs += upper.len();
             }
         }
     }
-    assert!(pairs > 0, "no pair within contact reach: the rows above were not tested");
+    assert!(pairs > 0, "no pair within reach: the rows above were not tested");
 }
 
 /// Serial and parallel runs give bit-identical results.

@@ -6,7 +6,7 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyException, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 create_exception!(_core, SimulationError, PyException, "The run went non-finite or its step fell below dt_min.");
 
@@ -213,7 +213,8 @@ fn environment_of(e: EnvironmentArgs<'_>) -> PyResult<core::params::Environment>
 
 /// A generated group: `{"key", "index", "count", "lower", "upper", "radius_min", "radius_max",
 /// "velocity", "velocity_spread", "lattice", "mass" (or None), "density", "material",
-/// "angular_velocity" [rad/s], "inertia_factor"}`.
+/// "fields"}`; `fields`: the value every particle of the group gets of optional fields (those
+/// of a physics, by name: its numbers, e.g. `"angular_velocity": [wx, wy, wz]` [rad/s]).
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
 struct GroupArgs {
@@ -230,9 +231,7 @@ struct GroupArgs {
     mass: Option<f64>,
     density: f64,
     material: u16,
-    angular_velocity: [f64; 3],
-    inertia_factor: f64,
-    charge: f64,
+    fields: HashMap<String, Vec<f64>>,
 }
 
 /// One wall, every key present (`None` where the type has no such key): `{"type": "plane" |
@@ -436,24 +435,34 @@ fn setup(
 /// The optional fields (any exported field by name: `angular_velocity` `[n, 3]`,
 /// `inertia_factor`, `charge` `[n]`…) into `st`, as the declaration's widths say.
 fn optional_fields(st: &mut core::State, fields: Option<HashMap<String, PyReadonlyArrayDyn<f64>>>) -> PyResult<()> {
-    let n = st.len();
     for (name, a) in fields.unwrap_or_default() {
         let a = a.as_array();
-        let flat: Vec<f64> = a.iter().copied().collect();
-        // (the fields of a physics only: the others are the positional arguments, or assigned)
-        let Some(spec) = core::State::spec(&name).filter(|f| f.physics() != 0) else {
-            return Err(PyValueError::new_err(format!("{name}: not an optional field (those of rotation and charges)")));
-        };
-        let width = spec.width;
-        if flat.len() != n * width {
-            return Err(PyValueError::new_err(format!("{name}: {} numbers for {n} particles of {width} each", flat.len())));
-        }
+        let width = optional_width(&name).map_err(map_err)?;
         if (width == 3 && (a.ndim() != 2 || a.shape()[1] != 3)) || (width == 1 && a.ndim() != 1) {
             return Err(PyValueError::new_err(format!("{name}: expected shape [n{}]", if width == 3 { ", 3" } else { "" })));
         }
-        st.set_floats(&name, &flat).map_err(map_err)?;
+        set_optional(st, &name, &a.iter().copied().collect::<Vec<f64>>()).map_err(map_err)?;
     }
     Ok(())
+}
+
+/// The width of optional field `name` (a field of a physics: the others are the positional
+/// arguments, or assigned).
+fn optional_width(name: &str) -> Result<usize, core::Error> {
+    match core::State::spec(name).filter(|f| f.physics() != 0) {
+        Some(spec) => Ok(spec.width),
+        None => Err(core::Error::input(name, "not an optional field (those of rotation and charges)")),
+    }
+}
+
+/// Sets optional field `name` of every particle of `st` from `flat` (its numbers, particle by
+/// particle).
+fn set_optional(st: &mut core::State, name: &str, flat: &[f64]) -> Result<(), core::Error> {
+    let (n, width) = (st.len(), optional_width(name)?);
+    if flat.len() != n * width {
+        return Err(core::Error::input(name, format!("{} numbers for {n} particles of {width} each", flat.len())));
+    }
+    st.set_floats(name, flat)
 }
 
 fn materials_of(a: &PyReadonlyArray1<u16>) -> Vec<u16> {
@@ -529,6 +538,9 @@ impl PySimulation {
                 core::on_team(|| {
                     let mut st = core::State::default();
                     let mut material = Vec::new();
+                    // each optional field's numbers, particle by particle (every group gives
+                    // the same fields)
+                    let mut optional: BTreeMap<String, Vec<f64>> = BTreeMap::new();
                     for g in groups {
                         let group = core::generate::Group {
                             count: g.count,
@@ -546,9 +558,12 @@ impl PySimulation {
                         let (mass, density) = (g.mass, g.density);
                         st.mass.extend(r.iter().map(|&r| mass.unwrap_or_else(|| core::generate::sphere_mass(density, r))));
                         material.resize(material.len() + r.len(), g.material);
-                        st.angular_velocity.resize(st.angular_velocity.len() + r.len(), g.angular_velocity);
-                        st.inertia_factor.resize(st.inertia_factor.len() + r.len(), g.inertia_factor);
-                        st.charge.resize(st.charge.len() + r.len(), g.charge);
+                        for (name, value) in &g.fields {
+                            let flat = optional.entry(name.clone()).or_default();
+                            for _ in 0..r.len() {
+                                flat.extend_from_slice(value);
+                            }
+                        }
                         if st.position.is_empty() {
                             // (one group: no copy)
                             (st.position, st.velocity, st.radius) = (p, v, r);
@@ -557,6 +572,9 @@ impl PySimulation {
                             st.velocity.extend_from_slice(&v);
                             st.radius.extend_from_slice(&r);
                         }
+                    }
+                    for (name, flat) in &optional {
+                        set_optional(&mut st, name, flat)?;
                     }
                     let mut sim = core::Simulation::with_materials(st, material, domain, params, table)?;
                     sim.set_walls(walls, outlets)?;
@@ -879,7 +897,8 @@ fn place_group<'py>(
 }
 
 /// The per-particle fields as the core declares them: dicts of `name`, `kind` ("f64",
-/// "vec3", "u16", "u64"), `width`, `unit`, `columns`, `saved`, `output`, `exported`, `varies`,
+/// "vec3", "u16", "u64"), `width`, `fill` (what each number of a particle gets when the field
+/// is not given; None: it must be given, or the id), `unit`, `columns`, `saved`, `output`, `exported`, `varies`,
 /// `doc`, in declaration order.
 #[pyfunction]
 fn fields(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
@@ -899,6 +918,14 @@ fn fields(py: Python<'_>) -> PyResult<Vec<Bound<'_, PyDict>>> {
                 },
             )?;
             d.set_item("width", f.width)?;
+            d.set_item(
+                "fill",
+                match f.fill {
+                    core::state::Fill::Value(x) => Some(x),
+                    core::state::Fill::Zero => Some(0.0),
+                    _ => None,
+                },
+            )?;
             d.set_item("unit", f.unit)?;
             d.set_item("columns", f.columns.to_vec())?;
             for (k, flag) in [("saved", SAVED), ("output", OUTPUT), ("exported", EXPORTED), ("varies", VARIES)] {

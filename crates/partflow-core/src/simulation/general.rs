@@ -1,7 +1,7 @@
 //! The general pipeline: one attempt at a step as docs/model.md states it (every iterate's
-//! smooth forces, the contact solve on the whole state, the φ-scheme's fixed point), its
-//! contact building and its commit. The reference the fast path (`explicit.rs`) is tested
-//! against; both call the bookkeeping of `shared.rs`.
+//! smooth forces, the contact solve on the whole state, the φ-scheme's fixed point), on the
+//! whole state's arrays. The reference the fast path (`explicit.rs`) is tested against; both
+//! take their contacts from `contacts.rs` and call the bookkeeping of `shared.rs`.
 use super::shared::{BlockSums, Ending, BLOCK};
 use super::*;
 
@@ -24,13 +24,11 @@ impl Simulation {
             b.resize(n, [0.0; 3]);
         }
         let t0 = Instant::now();
-        self.ensure_neighbors(base, skin);
-        if base > 0.0 && !self.cache.contact_rows_valid {
-            // (the fast path has a candidate list of its own: only this pipeline filters them)
-            let (st, c) = (&self.state, &mut self.cache);
-            crate::neighbor::contact_rows(&c.nb, &st.position, &st.radius, &self.domain, c.nb_skin, &mut c.contact_rows);
-            c.contact_rows_valid = true;
+        if base > 0.0 {
+            // the force passes read the rows at every iterate
+            self.ensure_neighbors(base, skin);
         }
+        self.ensure_candidates(base, skin);
         let t1 = Instant::now();
         let vary = self.forces.vary_within_step();
         let velocity = self.forces.velocity_dependent();
@@ -39,7 +37,10 @@ impl Simulation {
         let bfield = if explicit || phi == 0.0 { None } else { self.forces.magnetic_field() };
         let amax = self.forces_at_start();
         let t2 = Instant::now();
-        self.build_contacts(dt, skin);
+        self.scan_contacts::<true>(dt, skin, 0.0, phi, theta);
+        self.cache.sv.rotation = self.rotates();
+        self.cache.sv.index(n);
+        self.cache.sv.load_spins(&self.state, |i| i);
         let t3 = Instant::now();
         self.times.neighbor += (t1 - t0).as_secs_f64();
         self.times.forces += (t2 - t1).as_secs_f64();
@@ -217,70 +218,6 @@ impl Simulation {
             par::fill(&mut self.state.position, |i| dom.wrap(ri[i]));
         }
         self.commit_step(dt, amax, self.drift_step(max_disp), converged, false);
-    }
-
-    /// Candidate contacts of this step: walls and particle pairs with a gap below `skin`,
-    /// sorted by (i, j); resting contacts of the last step are warm-started.
-    pub(super) fn build_contacts(&mut self, dt: f64, skin: f64) {
-        let n = self.len();
-        let st = &self.state;
-        let dom = &self.domain;
-        // half rows of the pairs that can be in contact
-        let rows = if self.forces.reach() > 0.0 { &self.cache.contact_rows } else { &self.cache.nb };
-        let prev = &self.prev_contacts;
-        let (laws, mat) = (&self.laws, &self.state.material);
-        let faces: Vec<usize> = dom.wall_faces().collect();
-        let (walls, wall_rows, tri_start, tri_list) = (&self.walls, &self.cache.wall_rows, &self.cache.tri_start, &self.cache.tri_list);
-        let ratio = self.warm_ratio(dt);
-        let dtb = self.bias_dt;
-        let ch_len = par::chunk_len(n, 1024);
-        // (the fast path's chunk buffers: their capacity stays from step to step)
-        let mut chunks = std::mem::take(&mut self.cache.fast.chunks);
-        chunks.resize(n.div_ceil(ch_len), Vec::new());
-        chunks.truncate(n.div_ceil(ch_len));
-        par::update_blocks(&mut chunks, 4 * n, |ch, out| {
-            out.clear();
-            let mut cursor = prev.partition_point(|p| (p.i as usize) < ch * ch_len);
-            for i in ch * ch_len..((ch + 1) * ch_len).min(n) {
-                let ri = st.position[i];
-                let start = out.len();
-                for &j in rows.of(i) {
-                    let ju = j as usize;
-                    let ids = (i as u32, j, laws.pair(mat, i, ju));
-                    out.extend(Contact::at_delta(dom.delta(ri, st.position[ju]), ids, st, skin, dtb));
-                }
-                for &face in &faces {
-                    out.extend(Contact::with_wall(dom, (i as u32, face, laws.wall(mat, i)), st, skin, dtb));
-                }
-                if !walls.is_empty() {
-                    let tris = tri_row(tri_start, tri_list, i);
-                    for &j in wall_rows.of(i) {
-                        walls.contacts(dom, (i as u32, j), laws, st, tris, skin, dtb, out);
-                    }
-                }
-                // warm start resting contacts from the last step
-                let from = cursor;
-                while cursor < prev.len() && prev[cursor].i as usize == i {
-                    cursor += 1;
-                }
-                let mine = &prev[from..cursor];
-                for c in &mut out[start..] {
-                    if let Ok(k) = mine.binary_search_by(|p| p.j.cmp(&c.j)) {
-                        if warms(&mine[k]) {
-                            c.warm_start(&mine[k], ratio);
-                        }
-                    }
-                }
-            }
-        });
-        self.cache.sv.contacts.clear();
-        for ch in &chunks {
-            self.cache.sv.contacts.extend_from_slice(ch);
-        }
-        self.cache.fast.chunks = chunks;
-        self.cache.sv.rotation = self.rotates();
-        self.cache.sv.index(n);
-        self.cache.sv.load_spins(&self.state, |i| i);
     }
 }
 

@@ -87,7 +87,6 @@ impl Simulation {
         self.cache.nb_valid = true;
         self.cache.drift = 0.0;
         self.rebuilds += 1;
-        self.cache.contact_rows_valid = false;
     }
 
     /// The walls within `reach` of each particle, and their mesh triangles, into the rows
