@@ -32,6 +32,7 @@ if TYPE_CHECKING:
 __all__ = [
     "particles",
     "particle_fields",
+    "place_source",
     "group_fields",
     "group_values",
     "physics",
@@ -388,6 +389,36 @@ def particles(sc: Scenario):
     rad = np.concatenate([p[2] for p in parts])
     mass = np.concatenate([p[3] for p in parts])
     return pos, vel, rad, mass
+
+
+def place_source(sc: Scenario, k: int, batch: int, count: int, position, radius):
+    """Positions ``[count, 3]`` [m], radii ``[count]`` [m] and velocities ``[count, 3]`` [m/s]
+    of ``count`` spheres of source ``k`` placed in its region among the spheres at
+    ``position`` of ``radius`` (the core's placement, its random stream numbered ``batch``);
+    ValueError where they do not fit."""
+    import numpy as np
+
+    d = sc.data
+    src, dom = d["sources"][k], d["domain"]
+    rmin, rmax = radius_range(src["radius"])
+    return _core.place_group(
+        f"sources[{k}]",
+        d["run"]["seed"],
+        batch,
+        count,
+        src["region"]["lower"],
+        src["region"]["upper"],
+        rmin,
+        rmax,
+        src["velocity"],
+        src["velocity_spread"],
+        dom["lower"],
+        dom["upper"],
+        dom["periodic"],
+        np.ascontiguousarray(position),
+        radius,
+        walls=walls(sc),
+    )
 
 
 def per_particle(value, n):

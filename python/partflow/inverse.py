@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .scenario import Scenario, ScenarioError, _apply_overrides, _read_toml
+from .scenario import Scenario, ScenarioError, apply_overrides, read_toml
 
 __all__ = ["Problem", "ProblemError", "Result", "cost", "identify", "evaluate"]
 
@@ -67,7 +67,7 @@ class Problem:
         """Reads and validates a problem file (paths inside are relative to it)."""
         path = Path(path)
         try:
-            raw = _read_toml(path)
+            raw = read_toml(path)
         except ScenarioError as e:
             raise ProblemError(str(e).replace("scenario:", "problem:", 1)) from None
         return cls.from_dict(raw, base=path.parent, digest_text=path.read_bytes())
@@ -140,7 +140,7 @@ class Problem:
                 try:
                     # (and its laws completed: a varied key of [[interactions]] or
                     # [domain.walls] must keep the completed law in range)
-                    resolved_laws(Scenario(_apply_overrides(_copy(scenario), [f"{p['key']}={float(x)!r}"])))
+                    resolved_laws(Scenario(apply_overrides(_copy(scenario), [f"{p['key']}={float(x)!r}"])))
                 except ScenarioError as e:
                     if "expected an integer" in str(e):
                         raise ProblemError(f"parameters[{i}].key: {p['key']} takes integers; the GA varies real numbers") from None
@@ -272,7 +272,7 @@ def design_scenario(scenario: dict, keys: list[str], values, t_end_min: float, r
     value derived from a varied key follows it), ``run.t_end`` raised to ``t_end_min`` when the
     target goes further, and, for replicate r > 0, ``run.seed`` raised by r."""
     overrides = [f"{k}={float(v)!r}" for k, v in zip(keys, values)]
-    sc = Scenario(_apply_overrides(_copy(scenario), overrides))
+    sc = Scenario(apply_overrides(_copy(scenario), overrides))
     extra = []
     if sc.data["run"]["t_end"] < t_end_min:
         extra.append(f"run.t_end={float(t_end_min)!r}")

@@ -462,38 +462,17 @@ class Runner:
         for the next batch, as LAMMPS's fix pour does)."""
         import numpy as np
 
-        from . import _core
         from . import assemble
-        from .assemble import masses, radius_range
+        from .assemble import masses
 
         sim, src = self.sim, self.sources[k]
         due = min(src["count"], int(math.floor(src["rate"] * (sim.time - src["start"]) * (1 + 1e-12)))) - self.inserted[k]
         if due <= 0:
             return
-        d = sim.scenario.data
-        dom = d["domain"]
-        rmin, rmax = radius_range(src["radius"])
         batch = sum(self.inserted) + 1000 * k
         while due > 0:
             try:
-                pos, r, vel = _core.place_group(
-                    f"sources[{k}]",
-                    d["run"]["seed"],
-                    1_000_000 + batch,
-                    due,
-                    src["region"]["lower"],
-                    src["region"]["upper"],
-                    rmin,
-                    rmax,
-                    src["velocity"],
-                    src["velocity_spread"],
-                    dom["lower"],
-                    dom["upper"],
-                    dom["periodic"],
-                    np.ascontiguousarray(sim.position),
-                    sim.radius,
-                    walls=assemble.walls(sim.scenario),
-                )
+                pos, r, vel = assemble.place_source(sim.scenario, k, 1_000_000 + batch, due, sim.position, sim.radius)
                 break
             except ValueError:
                 due //= 2

@@ -162,6 +162,32 @@ def _bool(value, key):
     return value
 
 
+def _check(section: str, name: str, value, where: str | None = None):
+    """``value`` checked against the schema's kind and range for ``section.name`` (numbers and
+    booleans; ``where`` is the key path in messages); returns it normalised (floats, ints)."""
+    k = schema.key(section, name)
+    where = where or f"{section}.{name}"
+    if k.kind == "bool":
+        return _bool(value, where)
+    if k.kind not in ("number", "integer"):
+        raise ValueError(f"schema: {section}.{name} is not a number")
+    r = k.range
+    v = _number(value, where, positive=r == "> 0", nonneg=r == "≥ 0", integer=k.kind == "integer")
+    if r.startswith(("[", "(")) and "," in r:
+        lo_s, hi_s = (x.strip() for x in r[1:-1].split(","))
+        try:  # (whole bounds as ints: 2^64 must not pass as the float 1.8446744073709552e19)
+            lo, hi = (int(x) if k.kind == "integer" else float(x) for x in (lo_s, hi_s))
+        except ValueError:
+            # bounded above by another key (checked where both are known); below by 0 here
+            if lo_s == "0":
+                _number(value, where, nonneg=True)
+            return v
+        ok = (v >= lo if r[0] == "[" else v > lo) and (v <= hi if r[-1] == "]" else v < hi)
+        if not ok:
+            raise ScenarioError(f"{where}: {_show(v)} is not in {r}")
+    return v
+
+
 def _points(value, key):
     if not isinstance(value, list) or not value:
         raise ScenarioError(f"{key}: expected a non-empty list of [x, y, z]")
@@ -236,7 +262,7 @@ class Scenario:
     @classmethod
     def from_toml(cls, path: str | Path, overrides: list[str] | None = None) -> "Scenario":
         """Read, override (``section.key=value`` strings) and validate a TOML file."""
-        raw = _apply_overrides(_read_toml(path), overrides or [])
+        raw = apply_overrides(read_toml(path), overrides or [])
         # mesh files are relative to the scenario file: kept absolute (the run directory's
         # scenario.toml then still finds them)
         for w in raw.get("walls", []) if isinstance(raw.get("walls"), list) else []:
@@ -250,14 +276,14 @@ class Scenario:
     @classmethod
     def default(cls, overrides: list[str] | None = None) -> "Scenario":
         """The built-in scenario of ``partflow run`` (:data:`DEFAULT_SCENARIO`)."""
-        return cls(_apply_overrides(copy.deepcopy(DEFAULT_SCENARIO), overrides or []))
+        return cls(apply_overrides(copy.deepcopy(DEFAULT_SCENARIO), overrides or []))
 
     def with_overrides(self, overrides: list[str]) -> "Scenario":
         """A copy with ``section.key=value`` overrides applied (values parsed as TOML) to the
         scenario as given, as ``partflow run --set`` applies them: a value derived from an
         overridden key (the walls' law from ``[contact]``, ``record_every`` from ``t_end``)
         follows it."""
-        return Scenario(_apply_overrides(copy.deepcopy(self.given), overrides))
+        return Scenario(apply_overrides(copy.deepcopy(self.given), overrides))
 
     # output -------------------------------------------------------------------------
     def to_toml(self) -> str:
@@ -402,7 +428,9 @@ def check_explicit(explicit, groups, dom):
 MAX_FILE_BYTES = 64 << 20
 
 
-def _read_toml(path) -> dict:
+def read_toml(path) -> dict:
+    """The TOML file at ``path`` as a dict (a regular UTF-8 file of at most
+    :data:`MAX_FILE_BYTES`); :class:`ScenarioError` in one line otherwise."""
     p = Path(path)
     try:
         if not p.exists():
@@ -450,7 +478,9 @@ def _parse_value(text: str):
         raise ScenarioError(f"--set {text[:20]}...: an integer longer than 4,300 digits (no key takes one)") from None
 
 
-def _apply_overrides(data: dict, overrides: list[str]) -> dict:
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """``data`` with each ``--set`` override (``section.key=value``, ``key[k]`` into arrays, the
+    value as TOML or else a string) written in, in place; returns it."""
     import re
 
     for o in overrides:
@@ -511,15 +541,15 @@ def _resolve(raw: dict) -> dict:
         out[section] = sec
 
     run = out["run"]
-    run["t_end"] = schema.check("run", "t_end", run["t_end"])
-    run["record_every"] = schema.check("run", "record_every", run.get("record_every", run["t_end"] / 100))
-    run["seed"] = schema.check("run", "seed", run["seed"])
+    run["t_end"] = _check("run", "t_end", run["t_end"])
+    run["record_every"] = _check("run", "record_every", run.get("record_every", run["t_end"] / 100))
+    run["seed"] = _check("run", "seed", run["seed"])
     if "units" in run and run["units"] not in ("si",):
         raise ScenarioError(f'run.units: {run["units"]!r} is not "si" (or leave it out: no unit attributes)')
 
     o = out["output"]
-    o["every"] = schema.check("output", "every", o.get("every", run["record_every"]))
-    o["checkpoint_every"] = schema.check("output", "checkpoint_every", o.get("checkpoint_every", run["t_end"] / 10))
+    o["every"] = _check("output", "every", o.get("every", run["record_every"]))
+    o["checkpoint_every"] = _check("output", "checkpoint_every", o.get("checkpoint_every", run["t_end"] / 10))
     for key, every in (
         ("run.record_every", run["record_every"]),
         ("output.every", o["every"]),
@@ -527,7 +557,7 @@ def _resolve(raw: dict) -> dict:
     ):
         _check_count(run["t_end"] / every, key, f"times (t_end / {key.split('.')[1]})")
     if "contacts" in o:
-        o["contacts"] = schema.check("output", "contacts", o["contacts"])
+        o["contacts"] = _check("output", "contacts", o["contacts"])
     if not isinstance(o["formats"], list) or not all(isinstance(f, str) for f in o["formats"]):
         raise ScenarioError("output.formats: expected a list of names from " + ", ".join(FORMATS))
     for f in o["formats"]:
@@ -538,7 +568,7 @@ def _resolve(raw: dict) -> dict:
     if it["scheme"] not in ("trapezoidal", "explicit"):
         raise ScenarioError(f'integrator.scheme: {it["scheme"]!r} is not "trapezoidal" or "explicit"')
     for k in ("adaptive", "dt", "dt_min", "dt_max", "tol", "order", "phi", "gamma", "target_iterations", "rotation"):
-        it[k] = schema.check("integrator", k, it[k])
+        it[k] = _check("integrator", k, it[k])
     if it["dt_min"] > it["dt_max"]:
         raise ScenarioError(f"integrator.dt_min: {it['dt_min']} exceeds dt_max = {it['dt_max']}")
     if it["adaptive"] and it["scheme"] == "trapezoidal" and not it["dt_min"] <= it["dt"] <= it["dt_max"]:
@@ -615,7 +645,7 @@ def _resolve(raw: dict) -> dict:
 def _fluid(f, dom):
     """``[fluid]`` checked in place (a grid's file is read when the run is assembled)."""
     for k in ("density", "viscosity", "buoyancy"):
-        f[k] = schema.check("fluid", k, f[k])
+        f[k] = _check("fluid", k, f[k])
     if f["drag"] not in ("zohdi", "stokes", "schiller-naumann"):
         raise ScenarioError(f'fluid.drag: {f["drag"]!r} is not "zohdi", "stokes" or "schiller-naumann"')
     if "velocity" in f and "field" in f:
@@ -673,7 +703,7 @@ def _fluid(f, dom):
 
 def _coulomb(c, dom):
     for k in ("cutoff", "permittivity"):
-        c[k] = schema.check("coulomb", k, c[k])
+        c[k] = _check("coulomb", k, c[k])
     for a in range(3):
         half = 0.5 * (dom["upper"][a] - dom["lower"][a])
         if dom["periodic"][a] and not c["cutoff"] < half:
@@ -838,7 +868,7 @@ def _outlets(outlets) -> list[dict]:
 def _nearfield(nf, key):
     """Checks a near-field law in place (``key``: where it came from)."""
     for k in NEARFIELD_KEYS:
-        nf[k] = schema.check("nearfield", k, nf[k], f"{key}.{k}")
+        nf[k] = _check("nearfield", k, nf[k], f"{key}.{k}")
     if nf["alpha1"] > 0 and nf["alpha2"] > 0 and nf["beta1"] != nf["beta2"]:
         # d_e = (α2/α1)^(1/(β2−β1)), in logarithms: the ratio and the power may leave the floats
         e = (math.log(nf["alpha2"]) - math.log(nf["alpha1"])) / (nf["beta2"] - nf["beta1"])
@@ -857,9 +887,7 @@ def _law(m, key, base):
             m[k] = base[k]
     _material(m, key)
     if "restitution_velocity" in m:
-        m["restitution_velocity"] = schema.check(
-            "contact", "restitution_velocity", m["restitution_velocity"], f"{key}.restitution_velocity"
-        )
+        m["restitution_velocity"] = _check("contact", "restitution_velocity", m["restitution_velocity"], f"{key}.restitution_velocity")
         m.setdefault("restitution_min", 0.0)
     if "restitution_min" in m:
         m["restitution_min"] = _number(m["restitution_min"], f"{key}.restitution_min", nonneg=True)
@@ -872,7 +900,7 @@ def _given_law(m, key):
     """The contact-law keys of ``m``, each checked alone against its range (one bounded by
     another key, μ_d ≤ μ_s or e⁻ ≤ e, is checked where the law is complete: in the core, which
     completes the laws of pairs and walls)."""
-    return {k: schema.check("contact", k, v, f"{key}.{k}") for k, v in m.items()}
+    return {k: _check("contact", k, v, f"{key}.{k}") for k, v in m.items()}
 
 
 def _materials(given, contact, out) -> list[str]:
@@ -1018,8 +1046,8 @@ def _source(g, i, dom, run):
 
 
 def _material(m, key):
-    m["restitution"] = schema.check("contact", "restitution", m["restitution"], f"{key}.restitution")
-    m["friction_static"] = schema.check("contact", "friction_static", m["friction_static"], f"{key}.friction_static")
+    m["restitution"] = _check("contact", "restitution", m["restitution"], f"{key}.restitution")
+    m["friction_static"] = _check("contact", "friction_static", m["friction_static"], f"{key}.friction_static")
     m["friction_dynamic"] = _number(m["friction_dynamic"], f"{key}.friction_dynamic", nonneg=True)
     if m["friction_dynamic"] > m["friction_static"]:
         raise ScenarioError(f"{key}.friction_dynamic: {m['friction_dynamic']} exceeds friction_static = {m['friction_static']}")

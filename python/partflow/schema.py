@@ -357,36 +357,6 @@ def key(section: str, name: str) -> Key:
     return next(k for k in table[1] if k.name == name)
 
 
-def check(section: str, name: str, value, where: str | None = None):
-    """``value`` checked against the schema's kind and range for ``section.name`` (numbers and
-    booleans; ``where`` is the key path in messages); returns it normalised (floats, ints)."""
-    from .scenario import ScenarioError, _bool, _number
-
-    k = key(section, name)
-    where = where or f"{section}.{name}"
-    if k.kind == "bool":
-        return _bool(value, where)
-    if k.kind not in ("number", "integer"):
-        raise ValueError(f"schema: {section}.{name} is not a number")
-    r = k.range
-    v = _number(value, where, positive=r == "> 0", nonneg=r == "≥ 0", integer=k.kind == "integer")
-    if r.startswith(("[", "(")) and "," in r:
-        lo_s, hi_s = (x.strip() for x in r[1:-1].split(","))
-        try:  # (whole bounds as ints: 2^64 must not pass as the float 1.8446744073709552e19)
-            lo, hi = (int(x) if k.kind == "integer" else float(x) for x in (lo_s, hi_s))
-        except ValueError:
-            # bounded above by another key (checked where both are known); below by 0 here
-            if lo_s == "0":
-                _number(value, where, nonneg=True)
-            return v
-        ok = (v >= lo if r[0] == "[" else v > lo) and (v <= hi if r[-1] == "]" else v < hi)
-        if not ok:
-            from .scenario import _show
-
-            raise ScenarioError(f"{where}: {_show(v)} is not in {r}")
-    return v
-
-
 def _fmt_default(d) -> str:
     if d is REQUIRED:
         return "required"
