@@ -6,10 +6,8 @@
 //! `dissipated_energy` ([`Ledger::dissipated`]) sum the entries by role; the checkpoint saves
 //! every entry; the series columns, the summary and the H5MD observables list them
 //! ([`crate::columns`]). A new entry (rolling resistance, heat) is one line there and one
-//! booking in its kernel. Each contact's share is [`contact_energy`], the one formula both
-//! schedules of the step book with, through [`book_contacts`].
-use crate::contact::Contact;
-use crate::{dot, par, Vec3};
+//! booking in its kernel. Each contact's share is [`crate::contact::energy`], the one formula
+//! both schedules of the step book with, through `contact::book`.
 
 /// How an entry enters the balance `total = kinetic + potential + dissipated`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -155,7 +153,7 @@ impl Ledger {
         acc.unwrap_or(0.0)
     }
 
-    /// Books one step's contact shares (as [`contact_energy`] orders them).
+    /// Books one step's contact shares (as [`crate::contact::energy`] orders them).
     pub fn book_contacts(&mut self, shares: [f64; NS]) {
         for (e, x) in CONTACT_ENTRIES.iter().zip(shares) {
             self[*e] += x;
@@ -163,70 +161,11 @@ impl Ledger {
     }
 }
 
-/// The entries a contact books, in the order of [`contact_energy`]'s shares.
+/// The entries a contact books, in the order of [`crate::contact::energy`]'s shares.
 pub const CONTACT_ENTRIES: [Entry; 4] = [Entry::Impact, Entry::Correction, Entry::Friction, Entry::Rolling];
 
 /// Shares per contact ([`CONTACT_ENTRIES`]).
-const NS: usize = CONTACT_ENTRIES.len();
-
-/// What contact `c` did to the energy over its step, given the pair's relative end velocity
-/// at the contact point `d1` (v_i − v_j, or v_i against a wall; with rotation, of the
-/// material points at the contact) and, rotating, `dw` = the sum of its relative angular
-/// velocities ω_i − ω_j at the start and the end; one share per [`CONTACT_ENTRIES`] entry:
-/// `[impact, correction, friction, rolling]`. The work of an impulse is the impulse times the
-/// mean of the start and end velocities: impact λ (w0 + w1 + bias)/2 (the bias is the
-/// correction's own share, booked apart as λ bias/2), friction −f_t·(dv0 + d1)/2, rolling
-/// and twisting −M·dw/2.
-#[inline(always)]
-pub fn contact_energy(c: &Contact, d1: Vec3, dw: Vec3) -> [f64; NS] {
-    [
-        if c.lambda > 0.0 { c.lambda * (c.w0 + dot(d1, c.n) + c.bias) * 0.5 } else { 0.0 },
-        0.5 * c.lambda * c.bias,
-        if c.ft != [0.0; 3] { -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, d1)) } else { 0.0 },
-        if c.mr != [0.0; 3] { -0.5 * dot(c.mr, dw) } else { 0.0 },
-    ]
-}
-
-/// Σ over a step's contacts of [`contact_energy`], grouped as every sum over particles is:
-/// per particle (its contacts as first particle, in order), then over the particles of a
-/// block of 4096 in order, then over the blocks in order; so the result does not depend on
-/// how many candidates the step held, nor on the schedule that solved it. `cs` is sorted by
-/// its first particle, whose index in the state `first(c)` gives (the fast path solves on a
-/// compact copy of its particles); `d1(c)` is the pair's relative end velocity at the contact
-/// point and the sum of its start and end relative angular velocities ([`contact_energy`]);
-/// `n` the particles.
-pub(crate) fn book_contacts(
-    cs: &[Contact],
-    n: usize,
-    first: &(dyn Fn(&Contact) -> usize + Sync),
-    d1: &(dyn Fn(&Contact) -> (Vec3, Vec3) + Sync),
-) -> [f64; NS] {
-    let nb = n.div_ceil(par::BLOCK);
-    // each block's range of contacts (sorted by first particle)
-    let bounds: Vec<usize> = (0..=nb).map(|b| cs.partition_point(|c| first(c) < b * par::BLOCK)).collect();
-    let mut part = vec![[0.0; NS]; nb];
-    par::fill_heavy(&mut part, 1 + cs.len() / nb.max(1), |b| {
-        let mut s = [0.0; NS];
-        let (mut k, end) = (bounds[b], bounds[b + 1]);
-        while k < end {
-            let i = first(&cs[k]);
-            let mut si = [0.0; NS];
-            while k < end && first(&cs[k]) == i {
-                let (v, w) = d1(&cs[k]);
-                let x = contact_energy(&cs[k], v, w);
-                for q in 0..NS {
-                    si[q] += x[q];
-                }
-                k += 1;
-            }
-            for q in 0..NS {
-                s[q] += si[q];
-            }
-        }
-        s
-    });
-    std::array::from_fn(|q| part.iter().map(|p| p[q]).sum())
-}
+pub const NS: usize = CONTACT_ENTRIES.len();
 
 #[cfg(test)]
 mod tests {

@@ -1,8 +1,8 @@
 //! Plain parameter structs. Every field documents its meaning, unit and default; the scenario
 //! file (`[integrator]`, `[contact]`, `[domain.walls]`, `[forces]`) fills them.
 use crate::error::Error;
-use crate::fluid::Fluid;
-use crate::forces::{Coulomb, NearField};
+pub use crate::forces::Environment;
+use crate::forces::NearField;
 use crate::Vec3;
 
 /// Time-integration scheme.
@@ -177,46 +177,6 @@ pub struct Params {
     pub nearfield: Option<NearField>,
     /// The fluid, the fields and the charges' pair force (default: none of them).
     pub environment: Environment,
-}
-
-/// What surrounds the particles besides gravity: a fluid (`[fluid]`), external electric and
-/// magnetic fields (`[forces]`) and the charges' Coulomb force (`[coulomb]`).
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct Environment {
-    /// The fluid, if any.
-    pub fluid: Option<Fluid>,
-    /// E [V/m] (default zero).
-    pub electric_field: Vec3,
-    /// B [T] (default zero).
-    pub magnetic_field: Vec3,
-    /// The Coulomb force between charges within a cutoff, if any.
-    pub coulomb: Option<Coulomb>,
-    /// Hold the particles' charges even when no particle has one yet (pours bring them).
-    pub charged: bool,
-}
-
-impl Environment {
-    /// Whether the particles carry charges in this run (any field or force of charges, or
-    /// `charged`).
-    pub fn charges(&self) -> bool {
-        self.charged || self.coulomb.is_some() || self.electric_field != [0.0; 3] || self.magnetic_field != [0.0; 3]
-    }
-
-    /// Checks ranges (a grid flow against the box `[lower, upper]`).
-    pub fn validate(&self, lower: Vec3, upper: Vec3) -> Result<(), Error> {
-        if let Some(f) = &self.fluid {
-            f.validate(lower, upper)?;
-        }
-        for (key, v) in [("forces.electric_field", self.electric_field), ("forces.magnetic_field", self.magnetic_field)] {
-            if !v.iter().all(|x| x.is_finite()) {
-                return Err(Error::input(key, "must be finite"));
-            }
-        }
-        if let Some(c) = &self.coulomb {
-            c.validate()?;
-        }
-        Ok(())
-    }
 }
 
 /// Several materials: every pair's contact and near-field law, and each material's law

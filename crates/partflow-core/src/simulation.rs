@@ -33,7 +33,6 @@ use crate::error::Error;
 use crate::forces::{At, Forces, PairNearField};
 use crate::integrate;
 use crate::law::{ContactLaw, LawTable};
-use crate::ledger::book_contacts;
 pub use crate::ledger::{Entry, Ledger};
 use crate::neighbor::{CellList, Neighbors};
 use crate::observables::observe;

@@ -669,7 +669,7 @@ impl Solver {
 }
 
 impl Solver {
-    /// What the ledger books contact `c` with ([`crate::ledger::contact_energy`]): its relative
+    /// What the ledger books contact `c` with ([`crate::contact::energy`]): its relative
     /// end velocity at the contact point from the end velocities `v1` (with the rotation's
     /// share when the spheres rotate), and the sum of its start and end ω_i − ω_j.
     pub(crate) fn end_velocities(&self, c: &Contact, v1: &dyn Fn(usize) -> Vec3) -> (Vec3, Vec3) {

@@ -268,10 +268,10 @@ impl Simulation {
         let (sv, fs) = (&self.cache.sv, &self.cache.fast);
         let shares = if compact {
             let (glob, v1) = (&fs.glob, &fs.v_end);
-            book_contacts(&sv.contacts, n, &|c| glob[c.i as usize] as usize, &|c| sv.end_velocities(c, &|l| v1[l]))
+            crate::contact::book(&sv.contacts, n, &|c| glob[c.i as usize] as usize, &|c| sv.end_velocities(c, &|l| v1[l]))
         } else {
             let v1 = &self.state.velocity;
-            book_contacts(&sv.contacts, n, &|c| c.i as usize, &|c| sv.end_velocities(c, &|i| v1[i]))
+            crate::contact::book(&sv.contacts, n, &|c| c.i as usize, &|c| sv.end_velocities(c, &|i| v1[i]))
         };
         if sv.rotation {
             if compact {
