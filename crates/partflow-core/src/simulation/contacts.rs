@@ -208,6 +208,9 @@ impl Simulation {
         // ~100 ns, scattered reads of both particles: 590 of them at 125,000 particles took
         // 60 µs per step on one thread; with the team, in 4 chunks, 2 threads 61–70 → 36–42 µs)
         let (chunk, work) = if use_near { (nc.div_ceil(4).max(128), 32 * nc) } else { (SCAN, nc / 2) };
+        // (run serially, the scan goes through one chunk, which then becomes the solver's
+        // list: no copy of the contacts, 240 bytes each)
+        let chunk = if par::worth(work) { chunk } else { nc.max(1) };
         fs.chunks.resize(nc.div_ceil(chunk), Vec::new());
         fs.chunks.truncate(nc.div_ceil(chunk));
         par::update_blocks(&mut fs.chunks, work, |ch, out| {
@@ -303,9 +306,13 @@ impl Simulation {
                 }
             }
         });
-        self.cache.sv.contacts.clear();
-        for ch in &fs.chunks {
-            self.cache.sv.contacts.extend_from_slice(ch);
+        if let [one] = &mut fs.chunks[..] {
+            std::mem::swap(&mut self.cache.sv.contacts, one);
+        } else {
+            self.cache.sv.contacts.clear();
+            for ch in &fs.chunks {
+                self.cache.sv.contacts.extend_from_slice(ch);
+            }
         }
     }
 }
