@@ -84,7 +84,7 @@ pub(crate) struct Solver {
     /// Per group, the particles its updates marked in `next_dirty` during a sweep.
     marks: Vec<Vec<u32>>,
     next_dirty: Vec<bool>,
-    sub_imp: Vec<(Vec3, Vec3)>,
+    sub_imp: Vec<(Vec3, Vec3, Vec3)>,
     /// Per contact, the part of its update this solve's smooth forces fix.
     targets: Vec<Target>,
     /// 1/m per particle, for this step's solves [1/mass].
@@ -105,7 +105,6 @@ pub(crate) struct Solver {
     pub inv_i: Vec<f64>,
     /// Σ of the contact angular impulses on each particle [N m s].
     pub aimp: Vec<Vec3>,
-    sub_ang: Vec<Vec3>,
     /// Whether the last solve stopped at its sweep cap with impulses still changing.
     pub capped: bool,
     /// Contact updates of the Gauss–Seidel sweeps so far (their work: what a sweep costs).
@@ -173,7 +172,7 @@ impl Solver {
     pub fn scratch_bytes(&self) -> usize {
         std::mem::size_of::<Target>() * self.targets.capacity()
             + self.next_dirty.capacity()
-            + 48 * self.sub_imp.capacity()
+            + 72 * self.sub_imp.capacity()
             + 4 * (self.work.capacity()
                 + self.sub_work.iter().map(Vec::capacity).sum::<usize>()
                 + self.by_group.capacity()
@@ -185,20 +184,25 @@ impl Solver {
             + self.queued.capacity()
             + 8 * self.inv_m.capacity()
             + 24 * self.v_last.capacity()
-            + 24 * self.sub_ang.capacity()
     }
 
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
     pub fn sum_impulses(&mut self) {
         let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
         let n = self.pc_start.len().saturating_sub(1);
-        self.sub_imp.resize(n, ([0.0; 3], [0.0; 3]));
-        par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |i| impulse_sums(cs, st, list, i));
+        self.sub_imp.resize(n, ([0.0; 3], [0.0; 3], [0.0; 3]));
+        if self.rotation {
+            par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |i| impulse_sums::<true>(cs, st, list, i));
+        } else {
+            par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |i| impulse_sums::<false>(cs, st, list, i));
+        }
         for i in 0..n {
-            (self.imp[i], self.imp_rest[i]) = self.sub_imp[i];
+            (self.imp[i], self.imp_rest[i]) = (self.sub_imp[i].0, self.sub_imp[i].1);
         }
         if self.rotation {
-            par::fill_heavy(&mut self.aimp, SUM_WEIGHT, |i| angular_sums(cs, st, list, i));
+            for i in 0..n {
+                self.aimp[i] = self.sub_imp[i].2;
+            }
         }
     }
 
@@ -652,17 +656,17 @@ impl Solver {
     fn resum_stale(&mut self) {
         self.collect_stale();
         let (cs, st, list, stale) = (&self.contacts, &self.pc_start, &self.pc_list, &self.stale_list);
-        self.sub_imp.resize(stale.len(), ([0.0; 3], [0.0; 3]));
-        par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |t| impulse_sums(cs, st, list, stale[t] as usize));
+        self.sub_imp.resize(stale.len(), ([0.0; 3], [0.0; 3], [0.0; 3]));
+        if self.rotation {
+            par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |t| impulse_sums::<true>(cs, st, list, stale[t] as usize));
+        } else {
+            par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |t| impulse_sums::<false>(cs, st, list, stale[t] as usize));
+        }
         for (t, &i) in self.stale_list.iter().enumerate() {
             self.imp[i as usize] = self.sub_imp[t].0;
             self.imp_rest[i as usize] = self.sub_imp[t].1;
-        }
-        if self.rotation {
-            self.sub_ang.resize(stale.len(), [0.0; 3]);
-            par::fill_heavy(&mut self.sub_ang, SUM_WEIGHT, |t| angular_sums(cs, st, list, stale[t] as usize));
-            for (t, &i) in self.stale_list.iter().enumerate() {
-                self.aimp[i as usize] = self.sub_ang[t];
+            if self.rotation {
+                self.aimp[i as usize] = self.sub_imp[t].2;
             }
         }
     }
@@ -727,10 +731,12 @@ impl Clone for Flags {
     }
 }
 
-/// Σ of the impulses on particle i, and Σ of those of its resting contacts, in contact order.
+/// Σ of the impulses on particle i, Σ of those of its resting contacts and, with `ROT`, Σ of
+/// its angular impulses ([`Contact::angular`]; zero otherwise), each in contact order, in one
+/// pass over its contacts.
 #[inline]
-fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3, Vec3) {
-    let (mut s, mut r) = ([0.0; 3], [0.0; 3]);
+fn impulse_sums<const ROT: bool>(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3, Vec3, Vec3) {
+    let (mut s, mut r, mut w) = ([0.0; 3], [0.0; 3], [0.0; 3]);
     for &e in &list[start[i] as usize..start[i + 1] as usize] {
         let c = &cs[(e >> 1) as usize];
         let p = c.impulse();
@@ -739,19 +745,12 @@ fn impulse_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> (Vec3,
         if c.resting {
             r = [r[0] + sign * p[0], r[1] + sign * p[1], r[2] + sign * p[2]];
         }
+        if ROT {
+            let a = c.angular()[(e & 1) as usize];
+            w = [w[0] + a[0], w[1] + a[1], w[2] + a[2]];
+        }
     }
-    (s, r)
-}
-
-/// Σ of the angular impulses on particle i ([`Contact::angular`]), in contact order.
-#[inline]
-fn angular_sums(cs: &[Contact], start: &[u32], list: &[u32], i: usize) -> Vec3 {
-    let mut s = [0.0; 3];
-    for &e in &list[start[i] as usize..start[i + 1] as usize] {
-        let a = cs[(e >> 1) as usize].angular()[(e & 1) as usize];
-        s = [s[0] + a[0], s[1] + a[1], s[2] + a[2]];
-    }
-    s
+    (s, r, w)
 }
 
 /// The free angular velocities and inverse inertias of a rotating solve.
