@@ -82,9 +82,9 @@ class Group(TypedDict):
     mass: float | None
     density: float
     material: int
-    angular_velocity: list[float]  # [rad/s], every sphere's (with rotation)
-    inertia_factor: float  # k of I = k m R²
-    charge: float  # [C], every sphere's
+    # every sphere's value of optional fields (those of a physics), by name: its numbers,
+    # e.g. {"angular_velocity": [wx, wy, wz]} [rad/s], {"inertia_factor": [k]}, {"charge": [q]} [C]
+    fields: dict[str, list[float]]
 
 class Hole(TypedDict):
     center: list[float]
@@ -146,6 +146,7 @@ class Field(TypedDict):
     name: str
     kind: str  # "f64", "vec3", "u16" or "u64"
     width: int
+    fill: float | None  # each number of a particle not given the field; None: required, or the id
     unit: str  # SI, UDUNITS form; "1" for a pure number
     columns: list[str]  # final.csv's columns
     saved: bool

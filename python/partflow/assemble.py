@@ -184,8 +184,9 @@ GROUP_FIELDS: tuple[dict, ...] = tuple(f for f in _core.fields() if f["physics"]
 
 
 def physics(sc: Scenario) -> set[str]:
-    """The physics a run of ``sc`` has on (the core's names: ``rotation``, ``charge``,
-    ``fluid``), as the core will decide them."""
+    """The physics whose fields the groups of a run of ``sc`` give (the core's names:
+    ``rotation``, ``charge``, ``fluid``). The core may hold more (charges with a ``[coulomb]``
+    or a field and no charge given: every charge then starts at its fill, 0)."""
     d = sc.data
     return {p for p, on in (("rotation", d["integrator"]["rotation"]), ("charge", charged(d)), ("fluid", "fluid" in d)) if on}
 

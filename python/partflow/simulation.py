@@ -13,6 +13,13 @@ from . import _core, assemble
 from .records import FIELDS, FINAL_COLUMNS, LEDGER, SERIES_COLUMNS, Interrupted, digest, format_summary, series_columns, write_summary
 from .scenario import Scenario, radius_range
 
+#: Why a run takes no field of a physics that is off, by the physics' name.
+_PHYSICS_OFF = {
+    "rotation": "the spheres do not rotate ([integrator] rotation = false)",
+    "charge": "the particles carry no charges in this run (no charge, [coulomb] or field in its scenario)",
+    "fluid": "the run has no [fluid]",
+}
+
 __all__ = ["Simulation", "SimulationError", "SERIES_COLUMNS", "FINAL_COLUMNS", "Interrupted", "format_summary", "write_summary"]
 
 if TYPE_CHECKING:
@@ -283,12 +290,13 @@ class Simulation:
         caller places them); a bad value raises ValueError."""
         import numpy as np
 
-        if angular_velocity is not None and not self.rotation:
-            raise ValueError("angular_velocity: the spheres do not rotate ([integrator] rotation = false)")
         given = dict(angular_velocity=angular_velocity, inertia_factor=inertia_factor, charge=charge, **fields)
-        fields = {}
+        fields, on = {}, self.physics
         for f in FIELDS:
             if given.get(f["name"]) is not None:
+                off = [p for p in f["physics"] if p not in on]
+                if off:
+                    raise ValueError(f"{f['name']}: {_PHYSICS_OFF.get(off[0], off[0] + ' is off in this run')}")
                 a = np.ascontiguousarray(given.pop(f["name"]), dtype=float)
                 fields[f["name"]] = a.reshape(-1, 3) if f["width"] == 3 else a
         # (a name no field has: the core says so)

@@ -325,3 +325,55 @@ impl Simulation {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::{Integrator, Material};
+
+    fn sim(adaptive: bool) -> Simulation {
+        let st = State::new(vec![[0.5; 3]], vec![[0.0; 3]], vec![0.01], vec![1.0]);
+        let integrator = Integrator { adaptive, ..Integrator::default() };
+        let params = Params {
+            integrator,
+            gravity: [0.0; 3],
+            contact: Material::elastic(1.0),
+            walls: Material::elastic(1.0),
+            nearfield: None,
+            environment: Default::default(),
+        };
+        Simulation::new(st, Domain::new([0.0; 3], [1.0; 3], [false; 3]).unwrap(), params).unwrap()
+    }
+
+    /// Both schedules take this one verdict: with every check failing at once, the first in
+    /// its order decides; an unconverged fixed step goes on; `crossed` is asked last.
+    #[test]
+    fn verdict_has_one_order() {
+        let (skin, far, near) = (1e-3, 1e-3, 1e-4);
+        let e = |finite, converged, max_disp| Ending { finite, converged, eps: 0.5, eps0: 1.0, max_disp };
+        let kind = |a: Option<Attempt>| match a {
+            None => "accepted",
+            Some(Attempt::NonFinite) => "non-finite",
+            Some(Attempt::Unconverged { .. }) => "unconverged",
+            Some(Attempt::MovedTooFar { .. }) => "moved too far",
+            Some(Attempt::CrossedWall { .. }) => "crossed",
+            Some(Attempt::Accepted { .. }) => unreachable!(),
+        };
+        let crossed = || Some((0, 0));
+        for adaptive in [true, false] {
+            let s = sim(adaptive);
+            assert_eq!(kind(s.verdict(&e(false, false, far), skin, crossed)), "non-finite");
+            let unconverged = kind(s.verdict(&e(true, false, far), skin, crossed));
+            assert_eq!(unconverged, if adaptive { "unconverged" } else { "moved too far" });
+            assert_eq!(kind(s.verdict(&e(true, true, far), skin, crossed)), "moved too far");
+            assert_eq!(kind(s.verdict(&e(true, true, near), skin, crossed)), "crossed");
+            assert_eq!(kind(s.verdict(&e(true, false, near), skin, || None)), if adaptive { "unconverged" } else { "accepted" });
+            let asked = std::cell::Cell::new(false);
+            let _ = s.verdict(&e(true, true, far), skin, || {
+                asked.set(true);
+                None
+            });
+            assert!(!asked.get(), "a step that moved too far asks no wall");
+        }
+    }
+}
