@@ -354,27 +354,8 @@ def particles(sc: Scenario):
         if gi in explicit:
             parts.append(explicit[gi])
             continue
-        rmin, rmax = radius_range(g["radius"])
         try:
-            pos, r, vel = _core.place_group(
-                f"particles[{gi}]",
-                d["run"]["seed"],
-                gi,
-                g["count"],
-                g["region"]["lower"],
-                g["region"]["upper"],
-                rmin,
-                rmax,
-                g["velocity"],
-                g["velocity_spread"],
-                dom["lower"],
-                dom["upper"],
-                dom["periodic"],
-                np.ascontiguousarray(np.concatenate(placed_pos)),
-                np.concatenate(placed_rad),
-                g["arrangement"] == "lattice",
-                walls=walls(sc),
-            )
+            pos, r, vel = _place(sc, f"particles[{gi}]", g, gi, g["count"], np.concatenate(placed_pos), np.concatenate(placed_rad))
         except ValueError as e:
             raise ScenarioError(str(e)) from None
         placed_pos.append(pos)
@@ -397,27 +378,36 @@ def place_source(sc: Scenario, k: int, batch: int, count: int, position, radius)
     of ``count`` spheres of source ``k`` placed in its region among the spheres at
     ``position`` of ``radius`` (the core's placement, its random stream numbered ``batch``);
     ValueError where they do not fit."""
+    return _place(sc, f"sources[{k}]", sc.data["sources"][k], batch, count, position, radius)
+
+
+def _place(sc: Scenario, key: str, g: dict, stream: int, count: int, position, radius):
+    """``count`` spheres of group or source ``g`` (errors under ``key``) placed by the core in
+    its region among the spheres at ``position`` ``[k, 3]`` [m] of ``radius`` ``[k]`` [m], from
+    random stream ``stream``: their positions, radii and velocities; ValueError where they do
+    not fit."""
     import numpy as np
 
     d = sc.data
-    src, dom = d["sources"][k], d["domain"]
-    rmin, rmax = radius_range(src["radius"])
+    dom = d["domain"]
+    rmin, rmax = radius_range(g["radius"])
     return _core.place_group(
-        f"sources[{k}]",
+        key,
         d["run"]["seed"],
-        batch,
+        stream,
         count,
-        src["region"]["lower"],
-        src["region"]["upper"],
+        g["region"]["lower"],
+        g["region"]["upper"],
         rmin,
         rmax,
-        src["velocity"],
-        src["velocity_spread"],
+        g["velocity"],
+        g["velocity_spread"],
         dom["lower"],
         dom["upper"],
         dom["periodic"],
         np.ascontiguousarray(position),
         radius,
+        g.get("arrangement") == "lattice",
         walls=walls(sc),
     )
 
