@@ -101,12 +101,13 @@ pub struct Contact {
     pub ww: Vec3,
 }
 
-/// What a contact's update sees of the rotation of its ends: ω_i − ω_j at the end of the step
-/// with the current impulses [rad/s], and 1/I_i, 1/I_j (0 for a wall) [1/(kg m²)].
+/// What a contact's update sees of the rotation of its ends: ω_i and ω_j (the wall's for a
+/// wall) at the end of the step with the current impulses [rad/s], and 1/I_i, 1/I_j (0 for a
+/// wall) [1/(kg m²)].
 #[derive(Debug, Clone, Copy)]
 pub struct Spin {
-    /// ω_i − ω_j (ω_i against a wall).
-    pub dw: Vec3,
+    /// ω_i, ω_j.
+    pub w: [Vec3; 2],
     /// 1/I of each end.
     pub inv_i: [f64; 2],
 }
@@ -175,7 +176,7 @@ impl Contact {
     /// current impulses, `t` the contact's [`target`](Self::target), `dv_rest` (asked only
     /// while `resting` is not frozen) v_i − v_j with smooth forces and the impulses of the
     /// resting contacts; `after_stick` = [`after_stick`]`(dt, γ)`; `omega` in (0, 1] is the
-    /// relaxation.
+    /// relaxation. Returns whether rolling or twisting resistance acts (else `mr` stays 0).
     ///
     /// Impacts elsewhere are simultaneous impacts, not forces during this collision: they
     /// enter through the fixed point (the end velocity meets the target with all impulses
@@ -193,24 +194,22 @@ impl Contact {
         law: &ContactLaw,
         omega: f64,
         spin: Option<Spin>,
-    ) {
+    ) -> bool {
         let n = self.n;
         let p_old = self.impulse();
         // this contact's own share of the relative velocity at the contact point (and, when
         // the spheres rotate, of their relative angular velocity): K · (its impulses)
-        let (own, dw_wo, coupling) = match spin {
-            None => (scale(p_old, t.inv_m_eff), [0.0; 3], [0.0; 2]),
+        let (own, coupling) = match spin {
+            None => (scale(p_old, t.inv_m_eff), [0.0; 2]),
             Some(sp) => {
                 let [ai, aj] = sp.inv_i;
                 let b = ai + aj;
                 let c = self.rho[0] * ai - self.rho[1] * aj;
                 let mut own = sub(scale(self.ft, t.inv_m_t), scale(n, self.lambda * t.inv_m_eff));
-                let mut own_w = scale(cross(n, self.ft), c);
                 if self.mr != [0.0; 3] {
                     own = add(own, scale(cross(n, self.mr), -c));
-                    own_w = add(own_w, scale(self.mr, b));
                 }
-                (own, sub(sp.dw, own_w), [b, c])
+                (own, [b, c])
             }
         };
         // relative end velocity without this contact's own impulse
@@ -228,16 +227,20 @@ impl Contact {
         let mut ft_j = [0.0; 3];
         let [b, c] = coupling;
         let res = &law.resistance;
+        // (without rolling or twisting resistance the update needs ω only in `dv`)
         let resist = spin.is_some() && res.acts() && b > 0.0;
         // the rolling (tangential) and twisting (normal) parts of ω_i − ω_j without this
         // contact's own impulses
-        let (roll_wo, twist_wo) = if resist {
-            let wn = dot(dw_wo, n);
-            (sub(dw_wo, scale(n, wn)), scale(n, wn))
-        } else {
-            ([0.0; 3], [0.0; 3])
+        let (roll_wo, twist_wo) = match spin {
+            Some(sp) if resist => {
+                let own_w = add(scale(cross(n, self.ft), c), scale(self.mr, b));
+                let dw_wo = sub(sub(sp.w[0], sp.w[1]), own_w);
+                let wn = dot(dw_wo, n);
+                (sub(dw_wo, scale(n, wn)), scale(n, wn))
+            }
+            _ => ([0.0; 3], [0.0; 3]),
         };
-        let roll_bound = res.rolling * self.r_eff * lam;
+        let roll_bound = if resist { res.rolling * self.r_eff * lam } else { 0.0 };
         // the resisting impulse that stops the rolling given the friction impulse f, and that
         // impulse within its bound
         let roll_stick = |f: Vec3| scale(add(roll_wo, scale(cross(n, f), c)), -1.0 / b);
@@ -280,11 +283,13 @@ impl Contact {
         for k in 0..3 {
             self.ft[k] += omega * (ft_j[k] - self.ft[k]);
         }
-        if spin.is_some() {
+        // (a contact without resistance keeps M = 0)
+        if resist {
             for k in 0..3 {
                 self.mr[k] += omega * (mr_j[k] - self.mr[k]);
             }
         }
+        resist
     }
 }
 

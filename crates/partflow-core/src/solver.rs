@@ -11,7 +11,7 @@ use crate::contact::{after_stick, Contact, Spin, Target};
 use crate::integrate::v_end;
 use crate::law::LawTable;
 use crate::par::{self, Shared};
-use crate::{dot, sub, Vec3};
+use crate::{cross, dot, sub, Vec3};
 
 /// Contacts a phase of a sweep needs before its groups run in parallel.
 pub(crate) static PARALLEL_SWEEP_MIN: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(1024);
@@ -260,7 +260,7 @@ impl Solver {
             }
             while changing && sweeps < max_sweeps {
                 sweeps += 1;
-                changing = self.sweep_coupled(dt, tol, law);
+                changing = if self.rotation { self.sweep_coupled::<true>(dt, tol, law) } else { self.sweep_coupled::<false>(dt, tol, law) };
             }
             self.capped = changing;
             self.resum_stale();
@@ -473,7 +473,7 @@ impl Solver {
     /// share no particle, so the result does not depend on the thread count). A contact that
     /// has not converged ([`SweepTol`]) marks its particles for the next sweep; returns
     /// whether any did.
-    fn sweep_coupled(&mut self, dt: f64, tol: SweepTol, law: &Law) -> bool {
+    fn sweep_coupled<const ROT: bool>(&mut self, dt: f64, tol: SweepTol, law: &Law) -> bool {
         self.updates += self.work.len() as u64;
         let (contacts, imp, imp_rest, next_dirty, aimp) = (
             Shared(self.contacts.as_mut_ptr()),
@@ -483,7 +483,8 @@ impl Solver {
             Shared(self.aimp.as_mut_ptr()),
         );
         let (v_free, targets, inv_m, stale) = (&self.v_free, &self.targets, &self.inv_m, &self.stale);
-        let rot = self.rotation.then_some((&self.w_free[..], &self.inv_i[..]));
+        // (one copy of the sweep per case: the rotation's branches resolved at compile time)
+        let rot = if ROT { Some((&self.w_free[..], &self.inv_i[..])) } else { None };
         let unfrozen = self.unfrozen;
         let after = after_stick(dt, law.gamma);
         let (nc, np) = (self.contacts.len(), self.imp.len());
@@ -496,9 +497,9 @@ impl Solver {
             let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
             debug_assert!(i < np && (wall || j < np));
             let (p_old, rest_old) = (c.impulse(), c.resting);
-            let a_old = if rot.is_some() { c.angular() } else { [[0.0; 3]; 2] };
+            let (ft_old, mr_old) = (c.ft, c.mr);
             // (read element by element: other tasks write other particles' sums meanwhile)
-            update_one(
+            let resisted = update_one(
                 c,
                 &targets[k],
                 (inv_m, v_free),
@@ -537,13 +538,19 @@ impl Solver {
                 }
             };
             apply(&imp, sub(p_new, p_old));
-            if rot.is_some() {
-                // (the angular impulses of a pair point the same way on both: see `angular`)
-                let a_new = c.angular();
-                for (e, p) in [i, j].into_iter().enumerate().take(if wall { 1 } else { 2 }) {
-                    let s = unsafe { &mut *aimp.at(p) };
+            if ROT {
+                // the change of the angular impulses (see `angular`: ρ n × f_t on both ends,
+                // ±M), from the changes of f_t and M
+                let t = cross(c.n, sub(c.ft, ft_old));
+                let dm = if resisted { sub(c.mr, mr_old) } else { [0.0; 3] };
+                let si = unsafe { &mut *aimp.at(i) };
+                for a in 0..3 {
+                    si[a] += c.rho[0] * t[a] + dm[a];
+                }
+                if !wall {
+                    let sj = unsafe { &mut *aimp.at(j) };
                     for a in 0..3 {
-                        s[a] += a_new[e][a] - a_old[e][a];
+                        sj[a] += c.rho[1] * t[a] - dm[a];
                     }
                 }
             }
@@ -746,8 +753,9 @@ fn impulse_sums<const ROT: bool>(cs: &[Contact], start: &[u32], list: &[u32], i:
             r = [r[0] + sign * p[0], r[1] + sign * p[1], r[2] + sign * p[2]];
         }
         if ROT {
-            let a = c.angular()[(e & 1) as usize];
-            w = [w[0] + a[0], w[1] + a[1], w[2] + a[2]];
+            // (this end's entry of `Contact::angular`: ρ n × f_t ± M)
+            let (t, rho) = (cross(c.n, c.ft), c.rho[(e & 1) as usize]);
+            w = std::array::from_fn(|a| w[a] + (t[a] * rho + sign * c.mr[a]));
         }
     }
     (s, r, w)
@@ -771,7 +779,7 @@ fn update_one<A: Fn(usize) -> Vec3>(
     omega: f64,
     after_stick: [f64; 2],
     law: &Law,
-) {
+) -> bool {
     let vpre = |i: usize| v_end(v_free[i], imp(i), inv_m[i]);
     let vrest = |i: usize| v_end(v_free[i], imp_rest(i), inv_m[i]);
     let pair = ends(c);
@@ -782,15 +790,16 @@ fn update_one<A: Fn(usize) -> Vec3>(
         let wi = v_end(w_free[i], (rot.1)(i), inv_i[i]);
         let wj = if wall { c.ww } else { v_end(w_free[j], (rot.1)(j), inv_i[j]) };
         dv = crate::add(dv, c.spin_velocity(wi, wj));
-        Spin { dw: sub(wi, wj), inv_i: [inv_i[i], if wall { 0.0 } else { inv_i[j] }] }
+        Spin { w: [wi, wj], inv_i: [inv_i[i], if wall { 0.0 } else { inv_i[j] }] }
     });
     let mr_old = c.mr;
-    c.update(dv, || pair(&vrest), t, after_stick, &law.laws[c.law as usize], omega, spin);
+    let resisted = c.update(dv, || pair(&vrest), t, after_stick, &law.laws[c.law as usize], omega, spin);
     let d = sub(c.impulse(), old);
     c.change = dot(d, d);
-    if spin.is_some() && c.r_eff > 0.0 {
+    if resisted && c.r_eff > 0.0 {
         // (the resisting impulse's change as a force at the lever R_eff)
         let dm = sub(c.mr, mr_old);
         c.change += dot(dm, dm) / (c.r_eff * c.r_eff);
     }
+    resisted
 }
