@@ -101,15 +101,27 @@ pub struct Contact {
     pub ww: Vec3,
 }
 
-/// What a contact's update sees of the rotation of its ends: ω_i and ω_j (the wall's for a
-/// wall) at the end of the step with the current impulses [rad/s], and 1/I_i, 1/I_j (0 for a
-/// wall) [1/(kg m²)].
+/// What a contact's update sees of the rotation of its ends: ω_i − ω_j at the end of the step
+/// with the current impulses [rad/s], and 1/I_i, 1/I_j (0 for a wall) [1/(kg m²)].
 #[derive(Debug, Clone, Copy)]
 pub struct Spin {
-    /// ω_i, ω_j.
-    pub w: [Vec3; 2],
+    /// ω_i − ω_j (ω_i − ω_wall against a wall).
+    pub dw: Vec3,
     /// 1/I of each end.
     pub inv_i: [f64; 2],
+}
+
+/// What one [`Contact::update`] changed: the friction impulse's change Δf_t and the resisting
+/// impulse's ΔM [N s, N m s] (zero unless rolling or twisting resistance acts), and whether
+/// that resistance acts.
+#[derive(Debug, Clone, Copy)]
+pub struct Change {
+    /// Δf_t.
+    pub ft: Vec3,
+    /// ΔM.
+    pub mr: Vec3,
+    /// Whether rolling or twisting resistance acts (else M stays 0).
+    pub resisted: bool,
 }
 
 impl Contact {
@@ -176,7 +188,7 @@ impl Contact {
     /// current impulses, `t` the contact's [`target`](Self::target), `dv_rest` (asked only
     /// while `resting` is not frozen) v_i − v_j with smooth forces and the impulses of the
     /// resting contacts; `after_stick` = [`after_stick`]`(dt, γ)`; `omega` in (0, 1] is the
-    /// relaxation. Returns whether rolling or twisting resistance acts (else `mr` stays 0).
+    /// relaxation. Returns what it changed ([`Change`]).
     ///
     /// Impacts elsewhere are simultaneous impacts, not forces during this collision: they
     /// enter through the fixed point (the end velocity meets the target with all impulses
@@ -194,22 +206,32 @@ impl Contact {
         law: &ContactLaw,
         omega: f64,
         spin: Option<Spin>,
-    ) -> bool {
+    ) -> Change {
         let n = self.n;
         let p_old = self.impulse();
-        // this contact's own share of the relative velocity at the contact point (and, when
-        // the spheres rotate, of their relative angular velocity): K · (its impulses)
-        let (own, coupling) = match spin {
-            None => (scale(p_old, t.inv_m_eff), [0.0; 2]),
+        let res = &law.resistance;
+        // this contact's own share of the relative velocity at the contact point: K · (its
+        // impulses); and, rotating with rolling or twisting resistance (`resist`), the rolling
+        // (tangential) and twisting (normal) parts of ω_i − ω_j without this contact's own
+        // impulses (without resistance the update needs ω only in `dv`)
+        let (own, coupling, resist, roll_wo, twist_wo) = match spin {
+            None => (scale(p_old, t.inv_m_eff), [0.0; 2], false, [0.0; 3], [0.0; 3]),
             Some(sp) => {
                 let [ai, aj] = sp.inv_i;
                 let b = ai + aj;
                 let c = self.rho[0] * ai - self.rho[1] * aj;
                 let mut own = sub(scale(self.ft, t.inv_m_t), scale(n, self.lambda * t.inv_m_eff));
-                if self.mr != [0.0; 3] {
-                    own = add(own, scale(cross(n, self.mr), -c));
+                if res.acts() && b > 0.0 {
+                    if self.mr != [0.0; 3] {
+                        own = add(own, scale(cross(n, self.mr), -c));
+                    }
+                    let own_w = add(scale(cross(n, self.ft), c), scale(self.mr, b));
+                    let dw_wo = sub(sp.dw, own_w);
+                    let wn = dot(dw_wo, n);
+                    (own, [b, c], true, sub(dw_wo, scale(n, wn)), scale(n, wn))
+                } else {
+                    (own, [b, c], false, [0.0; 3], [0.0; 3])
                 }
-                (own, [b, c])
             }
         };
         // relative end velocity without this contact's own impulse
@@ -226,20 +248,6 @@ impl Contact {
         let lam = self.lambda + omega * (lam_j - self.lambda);
         let mut ft_j = [0.0; 3];
         let [b, c] = coupling;
-        let res = &law.resistance;
-        // (without rolling or twisting resistance the update needs ω only in `dv`)
-        let resist = spin.is_some() && res.acts() && b > 0.0;
-        // the rolling (tangential) and twisting (normal) parts of ω_i − ω_j without this
-        // contact's own impulses
-        let (roll_wo, twist_wo) = match spin {
-            Some(sp) if resist => {
-                let own_w = add(scale(cross(n, self.ft), c), scale(self.mr, b));
-                let dw_wo = sub(sub(sp.w[0], sp.w[1]), own_w);
-                let wn = dot(dw_wo, n);
-                (sub(dw_wo, scale(n, wn)), scale(n, wn))
-            }
-            _ => ([0.0; 3], [0.0; 3]),
-        };
         let roll_bound = if resist { res.rolling * self.r_eff * lam } else { 0.0 };
         // the resisting impulse that stops the rolling given the friction impulse f, and that
         // impulse within its bound
@@ -280,16 +288,19 @@ impl Contact {
             mr_j = add(mr_j, crate::law::Resistance::limit(scale(twist_wo, -1.0 / b), res.twisting * self.r_eff * lam));
         }
         self.lambda = lam;
+        let mut change = Change { ft: [0.0; 3], mr: [0.0; 3], resisted: resist };
         for k in 0..3 {
-            self.ft[k] += omega * (ft_j[k] - self.ft[k]);
+            change.ft[k] = omega * (ft_j[k] - self.ft[k]);
+            self.ft[k] += change.ft[k];
         }
         // (a contact without resistance keeps M = 0)
         if resist {
             for k in 0..3 {
-                self.mr[k] += omega * (mr_j[k] - self.mr[k]);
+                change.mr[k] = omega * (mr_j[k] - self.mr[k]);
+                self.mr[k] += change.mr[k];
             }
         }
-        resist
+        change
     }
 }
 

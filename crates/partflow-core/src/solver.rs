@@ -7,7 +7,7 @@
 //! pipeline passes the whole state, the explicit fast path a compact copy of only the
 //! particles that are in a contact this step. The results do not depend on the numbering:
 //! every sum runs over a particle's contacts in contact order.
-use crate::contact::{after_stick, Contact, Spin, Target};
+use crate::contact::{after_stick, Change, Contact, Spin, Target};
 use crate::integrate::v_end;
 use crate::law::LawTable;
 use crate::par::{self, Shared};
@@ -362,7 +362,7 @@ impl Solver {
                     c.change = 0.0;
                 } else {
                     update_one(c, t, (inv_m, v_free), |i| imp[i], |i| imp_rest[i], (rot, |i| aimp[i]), 1.0 / n.max(1) as f64, after, law);
-                    mark_stale(stale, c);
+                    mark_stale(stale, c.i as usize, (!c.is_wall()).then_some(c.j as usize));
                 }
             } else {
                 c.change = 0.0;
@@ -482,24 +482,25 @@ impl Solver {
             Shared(self.next_dirty.as_mut_ptr()),
             Shared(self.aimp.as_mut_ptr()),
         );
-        let (v_free, targets, inv_m, stale) = (&self.v_free, &self.targets, &self.inv_m, &self.stale);
+        let (nc, np) = (self.contacts.len(), self.imp.len());
+        // (every per-particle slice cut to np and the targets to nc: with the checks at the
+        // top of an update, the compiler drops the bounds checks of its reads)
+        let (v_free, targets, inv_m, stale) = (&self.v_free[..np], &self.targets[..nc], &self.inv_m[..np], &self.stale);
         // (one copy of the sweep per case: the rotation's branches resolved at compile time)
-        let rot = if ROT { Some((&self.w_free[..], &self.inv_i[..])) } else { None };
+        let rot = if ROT { Some((&self.w_free[..np], &self.inv_i[..np])) } else { None };
         let unfrozen = self.unfrozen;
         let after = after_stick(dt, law.gamma);
-        let (nc, np) = (self.contacts.len(), self.imp.len());
-        // SAFETY (every access below): indices are in range (k < nc, particles < np); the
-        // groups of a phase share no contact and no particle, and the phases run one after
-        // the other
+        // SAFETY (every access below): indices are in range (k < nc, particles < np: checked
+        // at the top of each update); the groups of a phase share no contact and no particle,
+        // and the phases run one after the other
         let update = |k: usize, marked: &mut Vec<u32>| {
-            debug_assert!(k < nc);
+            assert!(k < nc);
             let c = unsafe { &mut *contacts.at(k) };
             let (i, j, wall) = (c.i as usize, c.j as usize, c.is_wall());
-            debug_assert!(i < np && (wall || j < np));
+            assert!(i < np && (wall || j < np));
             let (p_old, rest_old) = (c.impulse(), c.resting);
-            let (ft_old, mr_old) = (c.ft, c.mr);
             // (read element by element: other tasks write other particles' sums meanwhile)
-            let resisted = update_one(
+            let change = update_one(
                 c,
                 &targets[k],
                 (inv_m, v_free),
@@ -511,7 +512,7 @@ impl Solver {
                 law,
             );
             let (p_new, rest_new) = (c.impulse(), c.resting);
-            mark_stale(stale, c);
+            mark_stale(stale, i, (!wall).then_some(j));
             // (squared: |Δp| > rel |p| and |Δp| > vel m_eff)
             if c.change > tol.rel * tol.rel * dot(p_new, p_new)
                 && c.change > ((if wall { tol.vel_wall } else { tol.vel }) * c.m_eff).powi(2)
@@ -540,17 +541,17 @@ impl Solver {
             apply(&imp, sub(p_new, p_old));
             if ROT {
                 // the change of the angular impulses (see `angular`: ρ n × f_t on both ends,
-                // ±M), from the changes of f_t and M
-                let t = cross(c.n, sub(c.ft, ft_old));
-                let dm = if resisted { sub(c.mr, mr_old) } else { [0.0; 3] };
+                // ±M), from the changes of f_t and M (ρ read before the writes: through raw
+                // pointers, which might alias the contact, they would make it a reload)
+                let (t, dm, rho) = (cross(c.n, change.ft), change.mr, c.rho);
                 let si = unsafe { &mut *aimp.at(i) };
                 for a in 0..3 {
-                    si[a] += c.rho[0] * t[a] + dm[a];
+                    si[a] += rho[0] * t[a] + dm[a];
                 }
                 if !wall {
                     let sj = unsafe { &mut *aimp.at(j) };
                     for a in 0..3 {
-                        sj[a] += c.rho[1] * t[a] - dm[a];
+                        sj[a] += rho[1] * t[a] - dm[a];
                     }
                 }
             }
@@ -712,14 +713,15 @@ fn ends(c: &Contact) -> impl Fn(&dyn Fn(usize) -> Vec3) -> Vec3 {
     }
 }
 
-/// Flags the particles of contact `c` as [stale](Solver::stale).
+/// Flags a contact's particle `i` and, unless the contact is a wall's, `j` as
+/// [stale](Solver::stale).
 #[inline(always)]
-fn mark_stale(stale: &Flags, c: &Contact) {
+fn mark_stale(stale: &Flags, i: usize, j: Option<usize>) {
     use std::sync::atomic::Ordering::Relaxed;
     // (written once per solve: a store at every update kept the flags' cache lines moving
     // between the cores of a parallel sweep)
-    for p in [c.i, c.j].into_iter().take(if c.is_wall() { 1 } else { 2 }) {
-        let f = &stale.0[p as usize];
+    for p in std::iter::once(i).chain(j) {
+        let f = &stale.0[p];
         if !f.load(Relaxed) {
             f.store(true, Relaxed);
         }
@@ -779,7 +781,7 @@ fn update_one<A: Fn(usize) -> Vec3>(
     omega: f64,
     after_stick: [f64; 2],
     law: &Law,
-) -> bool {
+) -> Change {
     let vpre = |i: usize| v_end(v_free[i], imp(i), inv_m[i]);
     let vrest = |i: usize| v_end(v_free[i], imp_rest(i), inv_m[i]);
     let pair = ends(c);
@@ -790,16 +792,14 @@ fn update_one<A: Fn(usize) -> Vec3>(
         let wi = v_end(w_free[i], (rot.1)(i), inv_i[i]);
         let wj = if wall { c.ww } else { v_end(w_free[j], (rot.1)(j), inv_i[j]) };
         dv = crate::add(dv, c.spin_velocity(wi, wj));
-        Spin { w: [wi, wj], inv_i: [inv_i[i], if wall { 0.0 } else { inv_i[j] }] }
+        Spin { dw: sub(wi, wj), inv_i: [inv_i[i], if wall { 0.0 } else { inv_i[j] }] }
     });
-    let mr_old = c.mr;
-    let resisted = c.update(dv, || pair(&vrest), t, after_stick, &law.laws[c.law as usize], omega, spin);
+    let change = c.update(dv, || pair(&vrest), t, after_stick, &law.laws[c.law as usize], omega, spin);
     let d = sub(c.impulse(), old);
     c.change = dot(d, d);
-    if resisted && c.r_eff > 0.0 {
+    if change.resisted && c.r_eff > 0.0 {
         // (the resisting impulse's change as a force at the lever R_eff)
-        let dm = sub(c.mr, mr_old);
-        c.change += dot(dm, dm) / (c.r_eff * c.r_eff);
+        c.change += dot(change.mr, change.mr) / (c.r_eff * c.r_eff);
     }
-    resisted
+    change
 }
