@@ -6,7 +6,10 @@ The benchmark gas (benchmarks/run.py: 15,625 frictional spheres at volume fracti
 and the dense settling bed (benchmarks/dense.py: 2,197 spheres, μ = 0.4, 1 thread), each with
 `[integrator] rotation` off and on, interleaved over `--rounds` rounds: the simulation loop's
 wall time (summary.json's wall_time_s, median) and its ratio, and on the bed the contact sweeps
-per solve and the settled heights. With `--lammps`, the bed also against LAMMPS (whose input
+per solve and the settled heights. The bed runs with seeds 0 .. `--seeds` − 1 (default 4): a
+settling bed is chaotic, so that a change at round-off moves one seed's steps by ~4 % and its
+contact updates by ~13 %, and its cost is the sum over the seeds (steps, sweeps and updates:
+their mean; heights: seed 0's). With `--lammps`, the bed also against LAMMPS (whose input
 integrates rotation, `fix nve/sphere`): median and 95th-percentile heights. Appends a section
 to `--out` (default: print it).
 """
@@ -59,9 +62,28 @@ def run(work: Path, name: str, text: str) -> dict:
     }
 
 
+def seeded(text: str, seed: int) -> str:
+    """The scenario with `[run] seed` set."""
+    return text.replace("[run]", f"[run]\nseed = {seed}", 1)
+
+
+def summed(runs: list[dict]) -> dict:
+    """One bed round over the seeds: loop times summed, counts averaged, seed 0's heights."""
+    mean = lambda k: statistics.fmean(x[k] for x in runs)  # noqa: E731
+    return {
+        "loop": sum(x["loop"] for x in runs),
+        "sweeps": mean("sweeps"),
+        "updates": mean("updates"),
+        "steps": round(mean("steps")),
+        "heights": runs[0]["heights"],
+        "each": [x["loop"] for x in runs],
+    }
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--lammps", action="store_true")
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
@@ -75,10 +97,11 @@ def main():
         for on in order:
             tag = "on" if on else "off"
             res[f"gas {tag}"].append(run(work, f"gas{r}{tag}", rotating(gas, on)))
-            res[f"bed {tag}"].append(run(work, f"bed{r}{tag}", rotating(dense.SCENARIO, on)))
+            beds = [run(work, f"bed{r}{tag}s{k}", seeded(rotating(dense.SCENARIO, on), k)) for k in range(args.seeds)]
+            res[f"bed {tag}"].append(summed(beds))
     med = lambda k: statistics.median(x["loop"] for x in res[k])  # noqa: E731
     lines = [
-        f"## Rotation: cost and effect (`python benchmarks/rotation.py`, {args.rounds} rounds, 1 thread)",
+        f"## Rotation: cost and effect (`python benchmarks/rotation.py`, {args.rounds} rounds, bed over {args.seeds} seeds, 1 thread)",
         "",
         "| scene | loop, off [s] | loop, on [s] | on / off | steps off / on | sweeps per solve off / on | contact updates per solve off / on | heights off: median / 95 % [m] | on |",  # noqa: E501
         "|---|---|---|---|---|---|---|---|---|",
@@ -90,6 +113,9 @@ def main():
             f"{off['steps']:,} / {on['steps']:,} | {off['sweeps']:.2f} / {on['sweeps']:.2f} | {off['updates']:.0f} / {on['updates']:.0f} | "
             f"{off['heights'][0]:.4f} / {off['heights'][1]:.4f} | {on['heights'][0]:.4f} / {on['heights'][1]:.4f} |"
         )
+    each = zip(*(x["each"] for x in res["bed off"]), strict=True), zip(*(x["each"] for x in res["bed on"]), strict=True)
+    per_seed = [statistics.median(b) / statistics.median(a) for a, b in zip(*each, strict=True)]
+    lines += ["", "Bed, on / off per seed (medians over the rounds): " + ", ".join(f"{x:.2f}×" for x in per_seed) + "."]
     if args.lammps and shutil.which("lmp"):
         lm = dense.run_lammps(work)
         on = res["bed on"][-1]["heights"]

@@ -350,6 +350,8 @@ pub struct End {
     pub inv_inertia: f64,
     /// From the end's centre to the contact point [m] (zero for a wall).
     pub lever: Vec3,
+    /// |lever| [m].
+    pub arm: f64,
     /// The end's velocity at the contact point [m/s]: v + ω × lever (for a wall, its
     /// material's there).
     pub velocity: Vec3,
@@ -358,23 +360,23 @@ pub struct End {
 }
 
 impl End {
-    /// Particle `i` of `st` with lever arm `lever`: its velocity at the contact point is its
-    /// centre's, plus ω × lever when the spheres rotate.
+    /// Particle `i` of `st` with lever arm `lever` (of length `arm`): its velocity at the
+    /// contact point is its centre's, plus ω × lever when the spheres rotate.
     #[inline(always)]
-    pub fn particle(st: &State, i: usize, lever: Vec3) -> End {
+    pub fn particle(st: &State, i: usize, lever: Vec3, arm: f64) -> End {
         let (velocity, inv_inertia, spin) = if st.angular_velocity.is_empty() {
             (st.velocity[i], 0.0, [0.0; 3])
         } else {
             let w = st.angular_velocity[i];
             (add(st.velocity[i], cross(w, lever)), 1.0 / st.inertia(i), w)
         };
-        End { id: i as u32, radius: st.radius[i], mass: st.mass[i], inv_inertia, lever, velocity, spin }
+        End { id: i as u32, radius: st.radius[i], mass: st.mass[i], inv_inertia, lever, arm, velocity, spin }
     }
     /// Wall feature `feature` whose material moves at `velocity` at the contact point and
     /// turns at `spin`.
     #[inline(always)]
     pub fn wall(feature: u32, velocity: Vec3, spin: Vec3) -> End {
-        End { id: WALL + feature, radius: f64::INFINITY, mass: f64::INFINITY, inv_inertia: 0.0, lever: [0.0; 3], velocity, spin }
+        End { id: WALL + feature, radius: f64::INFINITY, mass: f64::INFINITY, inv_inertia: 0.0, lever: [0.0; 3], arm: 0.0, velocity, spin }
     }
     /// Whether the end is a wall.
     #[inline(always)]
@@ -413,8 +415,14 @@ pub struct Context<'a> {
 /// that the point is the same seen from both centres.
 #[inline(always)]
 pub fn pair_lever(n: Vec3, ri: f64, rj: f64, dist: f64) -> Vec3 {
+    scale(n, pair_arm(ri, rj, dist))
+}
+
+/// The length of [`pair_lever`] [m].
+#[inline(always)]
+fn pair_arm(ri: f64, rj: f64, dist: f64) -> f64 {
     let gap = dist - ri - rj;
-    scale(n, ri + gap * ri / (ri + rj))
+    ri + gap * ri / (ri + rj)
 }
 
 impl<'a> Context<'a> {
@@ -425,9 +433,17 @@ impl<'a> Context<'a> {
     pub fn pair(st: &'a State, (i, j, law): (usize, usize, u32), n: Vec3, dist: f64) -> Self {
         let (ri, rj) = (st.radius[i], st.radius[j]);
         let gap = dist - ri - rj;
-        let li = pair_lever(n, ri, rj, dist);
-        let lj = sub(li, scale(n, dist));
-        Context { a: End::particle(st, i, li), b: End::particle(st, j, lj), n, gap, point: add(st.position[i], li), law, state: st }
+        let arm = pair_arm(ri, rj, dist);
+        let (li, lj) = (scale(n, arm), scale(n, arm - dist));
+        Context {
+            a: End::particle(st, i, li, arm),
+            b: End::particle(st, j, lj, (dist - arm).abs()),
+            n,
+            gap,
+            point: add(st.position[i], li),
+            law,
+            state: st,
+        }
     }
     /// Particle `i` of `st` against wall feature `feature` at gap `gap`, normal `n`, the wall's
     /// material moving at `vw` at the contact point (on the wall), the wall turning at `ww`.
@@ -438,7 +454,7 @@ impl<'a> Context<'a> {
     pub fn wall(st: &'a State, (i, feature, law): (usize, u32, u32), n: Vec3, gap: f64, (vw, ww): (Vec3, Vec3)) -> Self {
         let (r, rad) = (st.position[i], st.radius[i]);
         Context {
-            a: End::particle(st, i, scale(n, rad)),
+            a: End::particle(st, i, scale(n, rad), rad),
             b: End::wall(feature, vw, ww),
             n,
             gap,
@@ -460,7 +476,7 @@ impl Contact {
         let m_eff = if b.is_wall() { a.mass } else { a.mass * b.mass / (a.mass + b.mass) };
         let dv0 = sub(a.velocity, b.velocity);
         let over = -ctx.gap - SLOP * a.radius.min(b.radius);
-        let rho = [norm(a.lever), norm(b.lever)];
+        let rho = [a.arm, b.arm];
         let rotates = a.inv_inertia > 0.0;
         let m_t = if rotates { 1.0 / (1.0 / m_eff + rho[0] * rho[0] * a.inv_inertia + rho[1] * rho[1] * b.inv_inertia) } else { m_eff };
         let r_eff = if b.is_wall() { a.radius } else { a.radius * b.radius / (a.radius + b.radius) };
