@@ -186,8 +186,12 @@ impl Simulation {
     /// one comparison.
     pub(super) fn scan_contacts<const ALL: bool>(&mut self, dt: f64, skin: f64, reach: f64, phi: f64, theta: f64) {
         let (st, dom, prev) = (&self.state, &self.domain, &self.prev_contacts);
-        let (m, g) = (&st.mass, self.params.gravity);
-        let f0 = if self.forces.gravity_only() { None } else { Some(&self.cache.f0[..]) };
+        // (the per-particle slices cut to the particle count: with each candidate's indices
+        // checked once, the compiler drops the reads' bounds checks)
+        let np = st.len();
+        let (m, g) = (&st.mass[..np], self.params.gravity);
+        let (pos, radius, vel) = (&st.position[..np], &st.radius[..np], &st.velocity[..np]);
+        let f0 = if self.forces.gravity_only() { None } else { Some(&self.cache.f0[..np]) };
         let (laws, mat) = (&self.laws, &self.state.material);
         let (walls, tri_start, tri_list) = (&self.walls, &self.cache.tri_start, &self.cache.tri_list);
         let ratio = self.warm_ratio(dt);
@@ -217,42 +221,48 @@ impl Simulation {
             out.clear();
             let mine = &cand[ch * chunk..((ch + 1) * chunk).min(nc)];
             let mut cursor = prev.partition_point(|p| (p.i, p.j) < mine[0]);
+            // (the candidates come by i: its free velocity is kept for its run)
+            let mut vf_of = (u32::MAX, [0.0; 3]);
             for (k, &(i, j)) in mine.iter().enumerate() {
                 // partners lie ahead of the sequential stream (j > i): ask for them early
                 if let Some(&(i_f, jf)) = mine.get(k + PREFETCH) {
                     if jf < WALL {
-                        prefetch(&st.position[jf as usize]);
-                        prefetch(&st.radius[jf as usize]);
+                        prefetch(&pos[jf as usize]);
+                        prefetch(&radius[jf as usize]);
                         if use_near {
-                            prefetch(&st.velocity[jf as usize]);
+                            prefetch(&vel[jf as usize]);
                             prefetch(&m[jf as usize]);
                         }
                     }
                     if use_near {
                         let iu = i_f as usize;
-                        prefetch(&st.position[iu]);
-                        prefetch(&st.radius[iu]);
-                        prefetch(&st.velocity[iu]);
+                        prefetch(&pos[iu]);
+                        prefetch(&radius[iu]);
+                        prefetch(&vel[iu]);
                         prefetch(&m[iu]);
                     }
                 }
                 let iu = i as usize;
+                assert!(iu < np && (j >= WALL || (j as usize) < np));
                 while cursor < prev.len() && (prev[cursor].i, prev[cursor].j) < (i, j) {
                     cursor += 1;
                 }
                 let p = &prev[cursor.min(prev.len().saturating_sub(1))..];
                 let warm = !p.is_empty() && (p[0].i, p[0].j) == (i, j) && warms(&p[0]);
-                let (ri, rad) = (st.position[iu], st.radius[iu]);
+                let (ri, rad) = (pos[iu], radius[iu]);
                 if !ALL && !warm && j < WALL {
                     let ju = j as usize;
-                    let d = dom.delta(ri, st.position[ju]);
-                    if beyond_reach(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], rad + st.radius[ju], close) {
+                    let d = dom.delta(ri, pos[ju]);
+                    if beyond_reach(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], rad + radius[ju], close) {
                         continue;
                     }
                 }
                 // (the general pipeline's contacts are activated by its solve, at each
                 // iterate's free velocities)
-                let vfi = if ALL { [0.0; 3] } else { v_free(st.velocity[iu], m[iu], force(f0, m, g, iu), dt, phi) };
+                if !ALL && vf_of.0 != i {
+                    vf_of = (i, v_free(vel[iu], m[iu], force(f0, m, g, iu), dt, phi));
+                }
+                let vfi = vf_of.1;
                 let (mut c, dv_free) = if j >= WALL {
                     if j - WALL >= BOX_FEATURES {
                         // a wall (a mesh: maybe several contacts), each warm-started from its own
@@ -283,11 +293,11 @@ impl Simulation {
                     (c, vfi)
                 } else {
                     let ju = j as usize;
-                    let d = dom.delta(ri, st.position[ju]);
-                    let dv_free = if ALL { [0.0; 3] } else { sub(vfi, v_free(st.velocity[ju], m[ju], force(f0, m, g, ju), dt, phi)) };
+                    let d = dom.delta(ri, pos[ju]);
+                    let dv_free = if ALL { [0.0; 3] } else { sub(vfi, v_free(vel[ju], m[ju], force(f0, m, g, ju), dt, phi)) };
                     let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
                     // apart and not closing (and not resting): cannot close within the step
-                    if !ALL && !warm && apart_not_closing(d, d2, rad + st.radius[ju], dv_free) {
+                    if !ALL && !warm && apart_not_closing(d, d2, rad + radius[ju], dv_free) {
                         continue;
                     }
                     let ids = (i, j, laws.pair(mat, iu, ju));
