@@ -232,6 +232,45 @@ fn nearfield_row(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
     }
 }
 
+/// Whether this CPU has AVX2 (detected at run time, once: the standard library caches it).
+#[inline(always)]
+fn has_avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// [`nearfield_row`], compiled for AVX2 where `avx2` says the CPU has it ([`has_avx2`]):
+/// the same code, four square roots and divisions per instruction instead of two, and the
+/// same sums bit for bit (Rust never fuses a multiply and an add, and every operation
+/// rounds as IEEE 754 says on either path; tested). The build itself targets the baseline
+/// x86-64, so the library runs on any x86-64 CPU.
+#[inline(always)]
+fn nearfield_row_fast(avx2: bool, nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: the CPU has AVX2
+        return unsafe { nearfield_row_avx2(nf, i, at, f) };
+    }
+    let _ = avx2;
+    nearfield_row(nf, i, at, f)
+}
+
+/// [`nearfield_row`] with AVX2 enabled (see [`nearfield_row_fast`]).
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn nearfield_row_avx2(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
+    nearfield_row(nf, i, at, f)
+}
+
 /// Adds to `f` the Coulomb force on particle `i` from its whole neighbour row, in row order
 /// and in chunks as [`nearfield_row`] does (branch-free: a pair beyond the cutoff, or an
 /// uncharged partner, adds 0). F_i = k q_i q_j (r_i − r_j)/d³, and d = r_j − r_i here.
@@ -420,7 +459,10 @@ impl Term {
             }),
             Term::NearField(table) => match (table.nm, table.table.first()) {
                 // (one material: the law is looked up once, not per pair)
-                (1, Some(Some(nf))) => each(range, f, part, |i, f| nearfield_row(nf, i, at, f)),
+                (1, Some(Some(nf))) => {
+                    let avx2 = has_avx2();
+                    each(range, f, part, |i, f| nearfield_row_fast(avx2, nf, i, at, f))
+                }
                 (1, _) => {}
                 _ => each(range, f, part, |i, f| {
                     let ri = at.position[i];
@@ -740,6 +782,55 @@ mod tests {
         }
         let other = NearField { alpha1: 2.0, beta1: 1.5, alpha2: 0.1, beta2: 3.0, cutoff: 1.0 };
         assert_eq!(other.force_over_d(0.25), other.force(0.5) / 0.5);
+    }
+
+    /// The AVX2 build of the near-field row gives the baseline's sums bit for bit (all pairs
+    /// of 300 spheres scattered in a periodic box, partly beyond the cutoff; the book's law
+    /// and a `powf` one). Skipped on a CPU without AVX2.
+    #[test]
+    fn nearfield_row_avx2_is_bit_identical() {
+        if !has_avx2() {
+            return;
+        }
+        let n = 300;
+        let mut x = 0x2545f4914f6cdd1du64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let position: Vec<Vec3> = (0..n).map(|_| [next() * 0.1, next() * 0.1, next() * 0.1]).collect();
+        let (velocity, mass, radius) = (vec![[0.0; 3]; n], vec![1.0; n], vec![0.002; n]);
+        let material = vec![0u16; n];
+        let mut nb = Neighbors { start: vec![0], list: Vec::new() };
+        for i in 0..n {
+            nb.list.extend((0..n as u32).filter(|&j| j as usize != i));
+            nb.start.push(nb.list.len() as u32);
+        }
+        let domain = Domain::new([0.0; 3], [0.1; 3], [true; 3]).unwrap();
+        let at = At {
+            position: &position,
+            velocity: &velocity,
+            mass: &mass,
+            radius: &radius,
+            charge: &[],
+            material: &material,
+            nb: &nb,
+            domain: &domain,
+        };
+        for nf in [
+            NearField { alpha1: 1e-3, beta1: 1.0, alpha2: 1.1e-5, beta2: 2.0, cutoff: 0.03 },
+            NearField { alpha1: 2e-4, beta1: 1.5, alpha2: 1e-7, beta2: 3.0, cutoff: 0.04 },
+        ] {
+            for i in 0..n {
+                let (mut a, mut b) = ([0.0; 3], [0.0; 3]);
+                nearfield_row(&nf, i, &at, &mut a);
+                nearfield_row_fast(true, &nf, i, &at, &mut b);
+                assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "particle {i}");
+                assert!(a != [0.0; 3]);
+            }
+        }
     }
 
     /// The multiplied powers agree with `powf` to a few ulps (whole β), and are `powf`
