@@ -112,16 +112,16 @@ pub struct Spin {
 }
 
 /// What one [`Contact::update`] changed: the friction impulse's change Δf_t and the resisting
-/// impulse's ΔM [N s, N m s] (zero unless rolling or twisting resistance acts), and whether
-/// that resistance acts.
+/// impulse's ΔM [N s, N m s] (zero unless `m_moved`).
 #[derive(Debug, Clone, Copy)]
 pub struct Change {
     /// Δf_t.
     pub ft: Vec3,
     /// ΔM.
     pub mr: Vec3,
-    /// Whether rolling or twisting resistance acts (else M stays 0).
-    pub resisted: bool,
+    /// Whether M was updated: rolling or twisting resistance acts, or an M ≠ 0 left by a law
+    /// that had it relaxes to 0 (else M stays 0 and ΔM is 0).
+    pub m_moved: bool,
 }
 
 impl Contact {
@@ -221,10 +221,10 @@ impl Contact {
                 let b = ai + aj;
                 let c = self.rho[0] * ai - self.rho[1] * aj;
                 let mut own = sub(scale(self.ft, t.inv_m_t), scale(n, self.lambda * t.inv_m_eff));
+                if self.mr != [0.0; 3] {
+                    own = add(own, scale(cross(n, self.mr), -c));
+                }
                 if res.acts() && b > 0.0 {
-                    if self.mr != [0.0; 3] {
-                        own = add(own, scale(cross(n, self.mr), -c));
-                    }
                     let own_w = add(scale(cross(n, self.ft), c), scale(self.mr, b));
                     let dw_wo = sub(sp.dw, own_w);
                     let wn = dot(dw_wo, n);
@@ -288,13 +288,15 @@ impl Contact {
             mr_j = add(mr_j, crate::law::Resistance::limit(scale(twist_wo, -1.0 / b), res.twisting * self.r_eff * lam));
         }
         self.lambda = lam;
-        let mut change = Change { ft: [0.0; 3], mr: [0.0; 3], resisted: resist };
+        // (without resistance M relaxes to 0: it is 0 unless the contact came with one, warm
+        // started under a law that had resistance)
+        let m_moved = resist || (spin.is_some() && self.mr != [0.0; 3]);
+        let mut change = Change { ft: [0.0; 3], mr: [0.0; 3], m_moved };
         for k in 0..3 {
             change.ft[k] = omega * (ft_j[k] - self.ft[k]);
             self.ft[k] += change.ft[k];
         }
-        // (a contact without resistance keeps M = 0)
-        if resist {
+        if m_moved {
             for k in 0..3 {
                 change.mr[k] = omega * (mr_j[k] - self.mr[k]);
                 self.mr[k] += change.mr[k];

@@ -245,19 +245,18 @@ fn has_avx2() -> bool {
     }
 }
 
-/// [`nearfield_row`], compiled for AVX2 where `avx2` says the CPU has it ([`has_avx2`]):
+/// [`nearfield_row`], compiled for AVX2 where the CPU has it ([`has_avx2`]):
 /// the same code, four square roots and divisions per instruction instead of two, and the
 /// same sums bit for bit (Rust never fuses a multiply and an add, and every operation
 /// rounds as IEEE 754 says on either path; tested). The build itself targets the baseline
 /// x86-64, so the library runs on any x86-64 CPU.
 #[inline(always)]
-fn nearfield_row_fast(avx2: bool, nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
+fn nearfield_row_fast(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
     #[cfg(target_arch = "x86_64")]
-    if avx2 {
+    if has_avx2() {
         // SAFETY: the CPU has AVX2
         return unsafe { nearfield_row_avx2(nf, i, at, f) };
     }
-    let _ = avx2;
     nearfield_row(nf, i, at, f)
 }
 
@@ -459,10 +458,7 @@ impl Term {
             }),
             Term::NearField(table) => match (table.nm, table.table.first()) {
                 // (one material: the law is looked up once, not per pair)
-                (1, Some(Some(nf))) => {
-                    let avx2 = has_avx2();
-                    each(range, f, part, |i, f| nearfield_row_fast(avx2, nf, i, at, f))
-                }
+                (1, Some(Some(nf))) => each(range, f, part, |i, f| nearfield_row_fast(nf, i, at, f)),
                 (1, _) => {}
                 _ => each(range, f, part, |i, f| {
                     let ri = at.position[i];
@@ -826,7 +822,7 @@ mod tests {
             for i in 0..n {
                 let (mut a, mut b) = ([0.0; 3], [0.0; 3]);
                 nearfield_row(&nf, i, &at, &mut a);
-                nearfield_row_fast(true, &nf, i, &at, &mut b);
+                nearfield_row_fast(&nf, i, &at, &mut b);
                 assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "particle {i}");
                 assert!(a != [0.0; 3]);
             }

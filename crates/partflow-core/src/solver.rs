@@ -797,7 +797,7 @@ fn update_one<A: Fn(usize) -> Vec3>(
     let change = c.update(dv, || pair(&vrest), t, after_stick, &law.laws[c.law as usize], omega, spin);
     let d = sub(c.impulse(), old);
     c.change = dot(d, d);
-    if change.resisted && c.r_eff > 0.0 {
+    if change.m_moved && c.r_eff > 0.0 {
         // (the resisting impulse's change as a force at the lever R_eff)
         c.change += dot(change.mr, change.mr) / (c.r_eff * c.r_eff);
     }

@@ -295,3 +295,40 @@ fn a_sphere_co_rotating_with_a_drum_stays_so() {
         assert!(drift.abs() < 1e-9 * r0.total(), "the ledger closes: {drift:e} of {}", r0.total());
     }
 }
+
+/// A sphere held on a 0.05 slope by rolling resistance (μ_r = 0.1); its material then switched
+/// to one without: it must roll down (both schedules).
+#[test]
+fn switching_off_rolling_resistance_releases_the_sphere() {
+    for general in [false, true] {
+        let g = 9.81;
+        let th: f64 = 0.05f64.atan();
+        let mut p = params(Scheme::Trapezoidal, 0.0);
+        p.integrator.rotation = true;
+        p.gravity = [g * th.sin(), 0.0, -g * th.cos()];
+        let dom = Domain::new([0.0; 3], [1.0, 1.0, 0.5], [true, true, false]).unwrap();
+        let st = state(&[[0.5, 0.5, 0.01]], &[[0.0; 3]], &[0.01], &[0.01]);
+        let mut held = Material::elastic(0.0);
+        (held.friction_static, held.friction_dynamic, held.rolling_friction) = (0.5, 0.5, 0.1);
+        let mut free = held;
+        free.rolling_friction = 0.0;
+        let mats = Materials {
+            names: vec!["a".into(), "b".into()],
+            pair: vec![held, held, held, held],
+            wall: vec![held, free],
+            nearfield: vec![None; 4],
+        };
+        let mut sim = Simulation::with_materials(st, vec![0], dom, p, mats).unwrap();
+        sim.set_general_pipeline(general);
+        sim.advance_to(0.2).unwrap();
+        let v_held = sim.state.velocity[0][0];
+        sim.state.material[0] = 1;
+        sim.state_changed();
+        sim.advance_to(0.4).unwrap();
+        let v = sim.state.velocity[0][0];
+        // held at rest, then rolling freely: a = 5/7 g sin θ, v ≈ 0.07 m/s after 0.2 s (the
+        // resisting impulse the contact carried from the first law must not outlive it)
+        assert!(v_held.abs() < 1e-9, "general={general}: held at v = {v_held:e}");
+        assert!(v > 0.5 * 5.0 / 7.0 * g * th.sin() * 0.2, "general={general}: v = {v:e}");
+    }
+}
