@@ -119,8 +119,7 @@ pub struct Change {
     pub ft: Vec3,
     /// ΔM.
     pub mr: Vec3,
-    /// Whether M was updated: rolling or twisting resistance acts, or an M ≠ 0 left by a law
-    /// that had it relaxes to 0 (else M stays 0 and ΔM is 0).
+    /// Whether M was updated: rolling or twisting resistance acts (else M stays 0).
     pub m_moved: bool,
 }
 
@@ -221,10 +220,10 @@ impl Contact {
                 let b = ai + aj;
                 let c = self.rho[0] * ai - self.rho[1] * aj;
                 let mut own = sub(scale(self.ft, t.inv_m_t), scale(n, self.lambda * t.inv_m_eff));
-                if self.mr != [0.0; 3] {
-                    own = add(own, scale(cross(n, self.mr), -c));
-                }
                 if res.acts() && b > 0.0 {
+                    if self.mr != [0.0; 3] {
+                        own = add(own, scale(cross(n, self.mr), -c));
+                    }
                     let own_w = add(scale(cross(n, self.ft), c), scale(self.mr, b));
                     let dw_wo = sub(sp.dw, own_w);
                     let wn = dot(dw_wo, n);
@@ -288,9 +287,10 @@ impl Contact {
             mr_j = add(mr_j, crate::law::Resistance::limit(scale(twist_wo, -1.0 / b), res.twisting * self.r_eff * lam));
         }
         self.lambda = lam;
-        // (without resistance M relaxes to 0: it is 0 unless the contact came with one, warm
-        // started under a law that had resistance)
-        let m_moved = resist || (spin.is_some() && self.mr != [0.0; 3]);
+        // (a contact whose law has no resistance has M = 0: made so, and a warm start under
+        // such a law leaves M out, see `warm_start`)
+        debug_assert!(resist || self.mr == [0.0; 3]);
+        let m_moved = resist;
         let mut change = Change { ft: [0.0; 3], mr: [0.0; 3], m_moved };
         for k in 0..3 {
             change.ft[k] = omega * (ft_j[k] - self.ft[k]);
@@ -540,12 +540,15 @@ impl Contact {
         Some(Contact::new(&Context::wall(st, (i as usize, face as u32, law), nrm, gap, ([0.0; 3], [0.0; 3])), dt))
     }
 
-    /// Starts from last step's resting contact `p`, its impulses scaled by Δt / Δt_prev.
+    /// Starts from last step's resting contact `p`, its impulses scaled by Δt / Δt_prev; its
+    /// resisting impulse only if this step's law `law` has rolling or twisting resistance
+    /// (the pair's law may have changed since: a sphere's material set between steps, a
+    /// restore under other materials; an M without its law would hold the pair for good).
     #[inline]
-    pub fn warm_start(&mut self, p: &Contact, ratio: f64) {
+    pub fn warm_start(&mut self, p: &Contact, ratio: f64, law: &ContactLaw) {
         self.lambda = p.lambda * ratio;
         self.ft = [p.ft[0] * ratio, p.ft[1] * ratio, p.ft[2] * ratio];
-        self.mr = scale(p.mr, ratio);
+        self.mr = if law.resistance.acts() { scale(p.mr, ratio) } else { [0.0; 3] };
         self.active = true;
         self.resting = true;
     }

@@ -274,7 +274,7 @@ impl Simulation {
                         for k in from..out.len() {
                             let mut c = out[k];
                             match prev.binary_search_by(|p| (p.i, p.j).cmp(&(c.i, c.j))) {
-                                Ok(q) if warms(&prev[q]) => c.warm_start(&prev[q], ratio),
+                                Ok(q) if warms(&prev[q]) => c.warm_start(&prev[q], ratio, &laws.laws[c.law as usize]),
                                 _ if !ALL => c.active = c.closes(sub(vfi, c.vw), dt, theta),
                                 _ => {}
                             }
@@ -307,7 +307,7 @@ impl Simulation {
                     (c, dv_free)
                 };
                 if warm {
-                    c.warm_start(&p[0], ratio);
+                    c.warm_start(&p[0], ratio, &laws.laws[c.law as usize]);
                 } else if !ALL {
                     c.active = c.closes(dv_free, dt, theta);
                 }
