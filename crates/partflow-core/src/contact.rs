@@ -136,14 +136,14 @@ impl Contact {
         [self.ft[0] - self.lambda * self.n[0], self.ft[1] - self.lambda * self.n[1], self.ft[2] - self.lambda * self.n[2]]
     }
 
-    /// Angular impulses on i and on j [N m s]: r × P of the friction impulse at the contact
-    /// point (ρ n × f_t on both: r_i = ρ_i n carries P, r_j = −ρ_j n carries −P) and the
-    /// resisting impulse (+ on i, − on j), so that the pair's angular momentum about any point
-    /// is kept (x_i + r_i = x_j + r_j).
-    #[inline]
-    pub fn angular(&self) -> [Vec3; 2] {
-        let t = cross(self.n, self.ft);
-        [add(scale(t, self.rho[0]), self.mr), sub(scale(t, self.rho[1]), self.mr)]
+    /// Angular impulse on end `e` (0: i, 1: j) [N m s]: r × P of the friction impulse at the
+    /// contact point (ρ_e n × f_t on both ends: r_i = ρ_i n carries P, r_j = −ρ_j n carries
+    /// −P) and the resisting impulse (+M on i, −M on j), so that the pair's angular momentum
+    /// about any point is kept (x_i + r_i = x_j + r_j).
+    #[inline(always)]
+    pub fn angular(&self, e: usize) -> Vec3 {
+        let (t, sign) = (cross(self.n, self.ft), if e == 0 { 1.0 } else { -1.0 });
+        std::array::from_fn(|a| t[a] * self.rho[e] + sign * self.mr[a])
     }
 
     /// The contact-point velocity of the rotation, (ρ_i ω_i + ρ_j ω_j) × n, from the ends'
@@ -290,13 +290,12 @@ impl Contact {
         // (a contact whose law has no resistance has M = 0: made so, and a warm start under
         // such a law leaves M out, see `warm_start`)
         debug_assert!(resist || self.mr == [0.0; 3]);
-        let m_moved = resist;
-        let mut change = Change { ft: [0.0; 3], mr: [0.0; 3], m_moved };
+        let mut change = Change { ft: [0.0; 3], mr: [0.0; 3], m_moved: resist };
         for k in 0..3 {
             change.ft[k] = omega * (ft_j[k] - self.ft[k]);
             self.ft[k] += change.ft[k];
         }
-        if m_moved {
+        if resist {
             for k in 0..3 {
                 change.mr[k] = omega * (mr_j[k] - self.mr[k]);
                 self.mr[k] += change.mr[k];

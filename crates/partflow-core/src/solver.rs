@@ -755,9 +755,8 @@ fn impulse_sums<const ROT: bool>(cs: &[Contact], start: &[u32], list: &[u32], i:
             r = [r[0] + sign * p[0], r[1] + sign * p[1], r[2] + sign * p[2]];
         }
         if ROT {
-            // (this end's entry of `Contact::angular`: ρ n × f_t ± M)
-            let (t, rho) = (cross(c.n, c.ft), c.rho[(e & 1) as usize]);
-            w = std::array::from_fn(|a| w[a] + (t[a] * rho + sign * c.mr[a]));
+            let a = c.angular((e & 1) as usize);
+            w = [w[0] + a[0], w[1] + a[1], w[2] + a[2]];
         }
     }
     (s, r, w)
