@@ -320,11 +320,11 @@ fn switching_off_rolling_resistance_releases_the_sphere() {
         };
         let mut sim = Simulation::with_materials(st, vec![0], dom, p, mats).unwrap();
         sim.set_general_pipeline(general);
-        sim.advance_to(0.2).unwrap();
+        run_to(&mut sim, 0.2, general);
         let v_held = sim.state.velocity[0][0];
         sim.state.material[0] = 1;
         sim.state_changed();
-        sim.advance_to(0.4).unwrap();
+        run_to(&mut sim, 0.4, general);
         let v = sim.state.velocity[0][0];
         // held at rest, then rolling freely: a = 5/7 g sin θ, v ≈ 0.07 m/s after 0.2 s (the
         // resisting impulse the contact carried from the first law must not outlive it)
