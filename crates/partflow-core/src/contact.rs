@@ -558,14 +558,18 @@ impl Contact {
 /// material points at the contact) and, rotating, `dw` = the sum of its relative angular
 /// velocities ω_i − ω_j at the start and the end; one share per [`CONTACT_ENTRIES`](crate::ledger::CONTACT_ENTRIES) entry:
 /// `[impact, correction, friction, rolling]`. The work of an impulse is the impulse times the
-/// mean of the start and end velocities: impact λ (w0 + w1 + bias)/2 (the bias is the
-/// correction's own share, booked apart as λ bias/2), friction −f_t·(dv0 + d1)/2, rolling
+/// mean of the start and end velocities: impact λ (w0 + w1 + bias)/2 (a resting contact's
+/// bias is the correction's own share, booked apart as λ bias/2; an impact's target ignores
+/// it, so it books none), friction −f_t·(dv0 + d1)/2, rolling
 /// and twisting −M·dw/2.
 #[inline(always)]
 pub fn energy(c: &Contact, d1: Vec3, dw: Vec3) -> [f64; NS] {
+    // (an impact's target is its rebound, whatever its overlap: only a resting contact's
+    // impulse carries the correction)
+    let bias = if c.resting { c.bias } else { 0.0 };
     [
-        if c.lambda > 0.0 { c.lambda * (c.w0 + dot(d1, c.n) + c.bias) * 0.5 } else { 0.0 },
-        0.5 * c.lambda * c.bias,
+        if c.lambda > 0.0 { c.lambda * (c.w0 + dot(d1, c.n) + bias) * 0.5 } else { 0.0 },
+        0.5 * c.lambda * bias,
         if c.ft != [0.0; 3] { -0.5 * (dot(c.ft, c.dv0) + dot(c.ft, d1)) } else { 0.0 },
         if c.mr != [0.0; 3] { -0.5 * dot(c.mr, dw) } else { 0.0 },
     ]

@@ -197,3 +197,28 @@ fn contact_records_of_a_head_on_impact() {
     // the pair's momentum change is the impulse
     assert!((sim.state.velocity[0][0] * m1 - m1 * v1 + impulse).abs() < 1e-9);
 }
+
+/// An impact between spheres that already overlap beyond the slop: its target is the
+/// rebound, not the correction's push apart, so the ledger books none of its impulse as
+/// overlap correction, and the impact's share is the loss of the restitution law,
+/// ½ m* (1 − e²) w0², to 1e-9 (it once booked λ·bias/2 as correction and added as much to
+/// the impact's share: the balance closed, but both entries were inflated).
+#[test]
+fn impact_of_overlapping_pair_books_no_correction() {
+    for scheme in [Scheme::Trapezoidal, Scheme::Explicit] {
+        let (e, r, w) = (0.5, 0.05, 1.0);
+        let st = state(&[[0.3, 0.5, 0.5], [0.5, 0.5, 0.5]], &[[0.5 * w, 0.0, 0.0], [-0.5 * w, 0.0, 0.0]], &[r, r], &[1.0, 1.0]);
+        let mut sim = Simulation::new(st, open_box(1.0), params(scheme, e)).unwrap();
+        // 2 % of the radius into each other (beyond the slop), set by hand
+        sim.state.position[1][0] = 0.3 + 2.0 * r - 0.02 * r;
+        sim.state_changed();
+        sim.step(None).unwrap();
+        let v = &sim.state.velocity;
+        assert!(rel_err(v[0][0], -0.5 * e * w) < 1e-9 && rel_err(v[1][0], 0.5 * e * w) < 1e-9, "{scheme:?}: {v:?}");
+        let rec = sim.record();
+        let lost = 0.5 * 0.5 * (1.0 - e * e) * w * w;
+        assert_eq!(rec.ledger[Entry::Correction], 0.0, "{scheme:?}");
+        assert!(rel_err(rec.ledger[Entry::Impact], lost) < 1e-9, "{scheme:?}: {} vs {lost}", rec.ledger[Entry::Impact]);
+        assert!((rec.total() - 0.25 * w * w).abs() < 1e-12, "{scheme:?}: {}", rec.total());
+    }
+}
