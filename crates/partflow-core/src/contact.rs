@@ -40,8 +40,12 @@ pub const WALL: u32 = 1 << 31;
 /// Overlap correction: overlaps beyond `SLOP` × the smaller radius are pushed apart at
 /// `BETA` × overlap per step. The energy this adds is booked in the ledger.
 pub const BETA: f64 = 0.2;
-/// See [`BETA`].
-pub const SLOP: f64 = 1e-3;
+/// See [`BETA`]. 4e-3 (1e-3 until 2026-12-25): a resting contact's overlap wanders by up to
+/// the sweeps' floor each step, and each time it passed the slop the correction pushed it
+/// back, paying energy; with four times the room the rotating drum's correction fell from
+/// 2.7 % to 0.15 % of its impacts' dissipation at the same sweeps (its largest overlap 0.16 →
+/// 0.41 % R; the dense bed's heights within 0.5 %: benchmarks/RESULTS.md).
+pub const SLOP: f64 = 4e-3;
 
 /// One candidate contact of a step: particle `i` with particle `j`, or with wall feature
 /// `j − WALL`.

@@ -238,13 +238,17 @@ struct Caches {
 pub const MAX_SWEEPS: u32 = 200;
 /// A contact's impulse has converged when its last change is at most `SWEEP_TOL × TOL` of
 /// itself, or when it changes the pair's relative velocity by at most
-/// `SWEEP_VEL × SLOP × R_min / Δt` (`SWEEP_VEL_WALL` for a wall): over the step, half (a
-/// tenth) of the overlap the correction tolerates ([`crate::contact::SLOP`] × R_min). The
+/// `SWEEP_VEL × SWEEP_DRIFT × R_min / Δt` (`SWEEP_VEL_WALL` for a wall): over the step, half (a
+/// tenth) of 10⁻³ R_min, an eighth (a fortieth) of the overlap the correction tolerates
+/// ([`crate::contact::SLOP`] × R_small). The
 /// relative test alone is out of reach in a resting bed: an impact's impulse spreads through
 /// the bed's sticking and sliding contacts at a rate of ~0.95 per Gauss–Seidel sweep, and 40 %
 /// of the solves still had contacts changing by more than 1e-6 of themselves after 400 sweeps
 /// (docs/model.md §6).
 pub const SWEEP_TOL: f64 = 1e-2;
+/// See [`SWEEP_TOL`]: the overlap [× R_min] the floors are scaled by (the slop until the slop
+/// grew fourfold on 2026-12-25; the floors stayed where they were).
+pub const SWEEP_DRIFT: f64 = 1e-3;
 /// See [`SWEEP_TOL`]. 0.5 (0.1 until 2026-12-25) needs 2.4–2.9× fewer contact updates on the
 /// dense bed, the built-in scenario and the hopper, their heights and the hopper's rate moving
 /// by about what one seed differs from another (benchmarks/RESULTS.md, `benchmarks/seeds.py`).
@@ -1095,7 +1099,7 @@ impl Simulation {
 
     /// The contact sweeps' tolerance for a step of `dt` (see [`SWEEP_TOL`]).
     pub(crate) fn sweep_tol(&self, dt: f64) -> crate::solver::SweepTol {
-        let floor = crate::contact::SLOP * self.rmin / dt;
+        let floor = SWEEP_DRIFT * self.rmin / dt;
         crate::solver::SweepTol { rel: SWEEP_TOL * self.params.integrator.tol, vel: SWEEP_VEL * floor, vel_wall: SWEEP_VEL_WALL * floor }
     }
 

@@ -94,7 +94,8 @@ fn landing_step_does_not_scale_the_overlap_correction() {
             // the sphere, landing or not)
             sim.advance_to(t + 0.05).unwrap();
             let z = sim.state.position[0][2];
-            assert!((z - r).abs() < 2e-3 * r, "{scheme:?}: the overlap is corrected to {z}");
+            // (to the slop the correction leaves, and a little more)
+            assert!((z - r).abs() < (partflow_core::contact::SLOP + 1e-3) * r, "{scheme:?}: the overlap is corrected to {z}");
         }
     }
 }
