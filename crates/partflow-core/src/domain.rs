@@ -60,6 +60,24 @@ impl Domain {
         d
     }
 
+    /// Whether any axis is periodic (else [`delta`](Self::delta) is b − a, with no test).
+    #[inline(always)]
+    pub fn any_periodic(&self) -> bool {
+        self.periodic.iter().any(|&p| p)
+    }
+
+    /// [`delta`](Self::delta) for a caller that knows [`any_periodic`](Self::any_periodic)
+    /// (`P`): b − a without one, the same bits as `delta`, with no test per axis (a loop over
+    /// neighbour rows, compiled once per case).
+    #[inline(always)]
+    pub fn delta_if<const P: bool>(&self, a: Vec3, b: Vec3) -> Vec3 {
+        if P {
+            self.delta(a, b)
+        } else {
+            [b[0] - a[0], b[1] - a[1], b[2] - a[2]]
+        }
+    }
+
     /// The wall faces (`2 axis + side`) of the non-periodic axes, in order.
     #[inline(always)]
     pub fn wall_faces(&self) -> impl Iterator<Item = usize> + '_ {

@@ -201,16 +201,18 @@ const FORCE_BLOCK: usize = 64;
 /// with no branch (pairs beyond the cutoff get 0), which the compiler turns into paired
 /// square roots and divisions; a branch per pair on the cutoff and one square root and
 /// division after another left the loop waiting on each (~19 ns a pair on the default
-/// scenario). Adding 0 for a pair beyond the cutoff leaves the sum as it was.
+/// scenario). Adding 0 for a pair beyond the cutoff leaves the sum as it was. `P`: whether
+/// the box has a periodic axis ([`Domain::delta_if`]: without one, no test per pair and axis,
+/// 22 % of the row's instructions on the default scenario).
 #[inline(always)]
-fn nearfield_row(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
+fn nearfield_row<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
     let (ri, c2) = (at.position[i], nf.cutoff * nf.cutoff);
     let book = nf.beta1 == 1.0 && nf.beta2 == 2.0;
     let (mut d, mut s) = ([[0.0; 3]; ROW_CHUNK], [0.0; ROW_CHUNK]);
     for row in at.nb.of(i).chunks(ROW_CHUNK) {
         let n = row.len();
         for (k, &j) in row.iter().enumerate() {
-            d[k] = at.domain.delta(ri, at.position[j as usize]);
+            d[k] = at.domain.delta_if::<P>(ri, at.position[j as usize]);
             s[k] = d[k][0] * d[k][0] + d[k][1] * d[k][1] + d[k][2] * d[k][2];
         }
         if book {
@@ -251,13 +253,13 @@ fn has_avx2() -> bool {
 /// rounds as IEEE 754 says on either path; tested). The build itself targets the baseline
 /// x86-64, so the library runs on any x86-64 CPU.
 #[inline(always)]
-fn nearfield_row_fast(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
+fn nearfield_row_fast<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
         // SAFETY: the CPU has AVX2
-        return unsafe { nearfield_row_avx2(nf, i, at, f) };
+        return unsafe { nearfield_row_avx2::<P>(nf, i, at, f) };
     }
-    nearfield_row(nf, i, at, f)
+    nearfield_row::<P>(nf, i, at, f)
 }
 
 /// [`nearfield_row`] with AVX2 enabled (see [`nearfield_row_fast`]).
@@ -266,8 +268,8 @@ fn nearfield_row_fast(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
 /// The CPU must have AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn nearfield_row_avx2(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
-    nearfield_row(nf, i, at, f)
+unsafe fn nearfield_row_avx2<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
+    nearfield_row::<P>(nf, i, at, f)
 }
 
 /// Adds to `f` the Coulomb force on particle `i` from its whole neighbour row, in row order
@@ -458,7 +460,9 @@ impl Term {
             }),
             Term::NearField(table) => match (table.nm, table.table.first()) {
                 // (one material: the law is looked up once, not per pair)
-                (1, Some(Some(nf))) => each(range, f, part, |i, f| nearfield_row_fast(nf, i, at, f)),
+                // (and the box's periodicity decided once, not per pair)
+                (1, Some(Some(nf))) if at.domain.any_periodic() => each(range, f, part, |i, f| nearfield_row_fast::<true>(nf, i, at, f)),
+                (1, Some(Some(nf))) => each(range, f, part, |i, f| nearfield_row_fast::<false>(nf, i, at, f)),
                 (1, _) => {}
                 _ => each(range, f, part, |i, f| {
                     let ri = at.position[i];
@@ -780,9 +784,10 @@ mod tests {
         assert_eq!(other.force_over_d(0.25), other.force(0.5) / 0.5);
     }
 
-    /// The AVX2 build of the near-field row gives the baseline's sums bit for bit (all pairs
-    /// of 300 spheres scattered in a periodic box, partly beyond the cutoff; the book's law
-    /// and a `powf` one). Skipped on a CPU without AVX2.
+    /// The AVX2 build of the near-field row gives the baseline's sums bit for bit, and so does
+    /// the row without periodic tests in a box without a periodic axis (all pairs of 300
+    /// spheres scattered in a periodic and in a walled box, partly beyond the cutoff; the
+    /// book's law and a `powf` one). Skipped on a CPU without AVX2.
     #[test]
     fn nearfield_row_avx2_is_bit_identical() {
         if !has_avx2() {
@@ -804,27 +809,37 @@ mod tests {
             nb.list.extend((0..n as u32).filter(|&j| j as usize != i));
             nb.start.push(nb.list.len() as u32);
         }
-        let domain = Domain::new([0.0; 3], [0.1; 3], [true; 3]).unwrap();
-        let at = At {
-            position: &position,
-            velocity: &velocity,
-            mass: &mass,
-            radius: &radius,
-            charge: &[],
-            material: &material,
-            nb: &nb,
-            domain: &domain,
-        };
-        for nf in [
-            NearField { alpha1: 1e-3, beta1: 1.0, alpha2: 1.1e-5, beta2: 2.0, cutoff: 0.03 },
-            NearField { alpha1: 2e-4, beta1: 1.5, alpha2: 1e-7, beta2: 3.0, cutoff: 0.04 },
-        ] {
-            for i in 0..n {
-                let (mut a, mut b) = ([0.0; 3], [0.0; 3]);
-                nearfield_row(&nf, i, &at, &mut a);
-                nearfield_row_fast(&nf, i, &at, &mut b);
-                assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "particle {i}");
-                assert!(a != [0.0; 3]);
+        for periodic in [[true; 3], [false; 3]] {
+            let domain = Domain::new([0.0; 3], [0.1; 3], periodic).unwrap();
+            let at = At {
+                position: &position,
+                velocity: &velocity,
+                mass: &mass,
+                radius: &radius,
+                charge: &[],
+                material: &material,
+                nb: &nb,
+                domain: &domain,
+            };
+            for nf in [
+                NearField { alpha1: 1e-3, beta1: 1.0, alpha2: 1.1e-5, beta2: 2.0, cutoff: 0.03 },
+                NearField { alpha1: 2e-4, beta1: 1.5, alpha2: 1e-7, beta2: 3.0, cutoff: 0.04 },
+            ] {
+                for i in 0..n {
+                    let (mut a, mut b, mut c) = ([0.0; 3], [0.0; 3], [0.0; 3]);
+                    nearfield_row::<true>(&nf, i, &at, &mut a);
+                    if domain.any_periodic() {
+                        nearfield_row_fast::<true>(&nf, i, &at, &mut b);
+                        c = b;
+                    } else {
+                        // (the row without the periodic tests gives the general one's bits)
+                        nearfield_row_fast::<false>(&nf, i, &at, &mut b);
+                        nearfield_row::<false>(&nf, i, &at, &mut c);
+                    }
+                    assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "particle {i}");
+                    assert_eq!(a.map(f64::to_bits), c.map(f64::to_bits), "particle {i}");
+                    assert!(a != [0.0; 3]);
+                }
             }
         }
     }

@@ -129,6 +129,7 @@ impl CellList {
             // (a copy in registers: read through the reference, the box was loaded anew for
             // every candidate)
             let domain = *domain;
+            let periodic = domain.any_periodic();
             let mut counts = Vec::with_capacity(ch_len);
             let mut list = Vec::with_capacity(ch_len * 16);
             for i in ch * ch_len..((ch + 1) * ch_len).min(n) {
@@ -144,20 +145,12 @@ impl CellList {
                         let row = (z * dims[1] + y) * dims[0];
                         for &(x0, x1) in &xr[..*nx] {
                             let run = cell_start[row + x0] as usize..cell_start[row + x1 + 1] as usize;
-                            // branch-free (every candidate stored, the count advanced only for
-                            // a neighbour): whether one is, or lies below i, is close to a coin
-                            // toss for the branch predictor
-                            let mut w = list.len();
-                            list.resize(w + run.len(), 0);
-                            for (&j, &(pj, rad_j)) in order[run.clone()].iter().zip(&sorted[run]) {
-                                let d = domain.delta(ri, pj);
-                                let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                                let r = base.max(rad_i + rad_j) + skin;
-                                let ju = j as usize;
-                                list[w] = j;
-                                w += ((d2 < r * r) & (ju != i) & (!half | (ju > i))) as usize;
+                            let (js, ps) = (&order[run.clone()], &sorted[run]);
+                            if periodic {
+                                neighbours_in::<true>(&domain, (i, ri, rad_i), (base, skin, half), js, ps, &mut list);
+                            } else {
+                                neighbours_in::<false>(&domain, (i, ri, rad_i), (base, skin, half), js, ps, &mut list);
                             }
-                            list.truncate(w);
                         }
                     }
                 }
@@ -170,6 +163,36 @@ impl CellList {
         self.sorted = Vec::new();
         join_rows(n, &chunks, out);
     }
+}
+
+/// Appends to `list` those of the candidates `js` (at `ps`: position, radius) that are
+/// neighbours of particle `i` (at `ri`, radius `rad_i`): centre distance below
+/// `max(base, R_i + R_j) + skin`, not i itself, and above i when `half`. Branch-free (every
+/// candidate stored, the count advanced only for a neighbour): whether one is, or lies below
+/// i, is close to a coin toss for the branch predictor. `P`: whether the box has a periodic
+/// axis ([`Domain::delta_if`]).
+#[inline(always)]
+fn neighbours_in<const P: bool>(
+    domain: &Domain,
+    (i, ri, rad_i): (usize, Vec3, f64),
+    (base, skin, half): (f64, f64, bool),
+    js: &[u32],
+    ps: &[(Vec3, f64)],
+    list: &mut Vec<u32>,
+) {
+    let mut w = list.len();
+    list.resize(w + js.len(), 0);
+    for (&j, &(pj, rad_j)) in js.iter().zip(ps) {
+        let d = domain.delta_if::<P>(ri, pj);
+        let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        // (the larger of two finite lengths: `f64::max`'s NaN handling cost ~12 % of the build)
+        let sum = rad_i + rad_j;
+        let r = if base > sum { base } else { sum } + skin;
+        let ju = j as usize;
+        list[w] = j;
+        w += ((d2 < r * r) & (ju != i) & (!half | (ju > i))) as usize;
+    }
+    list.truncate(w);
 }
 
 /// The rows of `n` particles from chunks of consecutive rows, each (row lengths, entries).
@@ -245,8 +268,11 @@ impl CellList {
                 }
                 let mut test = |t: usize| {
                     let (pj, rad_j) = sorted[t];
+                    // (the larger of two finite lengths without `f64::max`'s NaN handling:
+                    // see `neighbours_in`)
                     let d = domain.delta(ri, pj);
-                    let r = base.max(rad_i + rad_j) + skin;
+                    let sum = rad_i + rad_j;
+                    let r = if base > sum { base } else { sum } + skin;
                     if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r * r {
                         let j = order[t];
                         pairs.push(((i as u32).min(j), (i as u32).max(j)));
