@@ -209,11 +209,15 @@ fn nearfield_row<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3)
     let (ri, c2) = (at.position[i], nf.cutoff * nf.cutoff);
     let book = nf.beta1 == 1.0 && nf.beta2 == 2.0;
     let (mut d, mut s) = ([[0.0; 3]; ROW_CHUNK], [0.0; ROW_CHUNK]);
+    // (the sum in registers, and the chunk's arrays walked by iterators: no bounds checks)
+    let mut acc = *f;
     for row in at.nb.of(i).chunks(ROW_CHUNK) {
         let n = row.len();
-        for (k, &j) in row.iter().enumerate() {
-            d[k] = at.domain.delta_if::<P>(ri, at.position[j as usize]);
-            s[k] = d[k][0] * d[k][0] + d[k][1] * d[k][1] + d[k][2] * d[k][2];
+        let (dn, sn) = (&mut d[..n], &mut s[..n]);
+        for k in 0..n {
+            let dk = at.domain.delta_if::<P>(ri, at.position[row[k] as usize]);
+            dn[k] = dk;
+            sn[k] = dk[0] * dk[0] + dk[1] * dk[1] + dk[2] * dk[2];
         }
         if book {
             for x in &mut s[..n] {
@@ -226,12 +230,13 @@ fn nearfield_row<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3)
                 *x = if *x < c2 && *x > 0.0 { nf.force_over_d(*x) } else { 0.0 };
             }
         }
-        for k in 0..n {
-            f[0] += s[k] * d[k][0];
-            f[1] += s[k] * d[k][1];
-            f[2] += s[k] * d[k][2];
+        for (sk, dk) in s[..n].iter().zip(&d[..n]) {
+            acc[0] += sk * dk[0];
+            acc[1] += sk * dk[1];
+            acc[2] += sk * dk[2];
         }
     }
+    *f = acc;
 }
 
 /// Whether this CPU has AVX2 (detected at run time, once: the standard library caches it).
