@@ -196,6 +196,15 @@ const ROW_CHUNK: usize = 32;
 /// Particles per block of the force pass (its sums, 64 × 24 bytes, stay in the L1 cache).
 const FORCE_BLOCK: usize = 64;
 
+/// A row chunk's separations and factors: the caller's, for a block of rows (zeroing them for
+/// every row was 1 % of the default scenario's instructions).
+type RowScratch = ([Vec3; ROW_CHUNK], [f64; ROW_CHUNK]);
+
+/// A zeroed [`RowScratch`] (every row writes an entry before it reads it).
+fn row_scratch() -> RowScratch {
+    ([[0.0; 3]; ROW_CHUNK], [0.0; ROW_CHUNK])
+}
+
 /// Adds to `f` the near-field force of one law on particle `i` from its whole neighbour row,
 /// in row order. The row goes in chunks: separations first, then f(d)/d of the whole chunk
 /// with no branch (pairs beyond the cutoff get 0), which the compiler turns into paired
@@ -205,10 +214,9 @@ const FORCE_BLOCK: usize = 64;
 /// the box has a periodic axis ([`Domain::delta_if`]: without one, no test per pair and axis,
 /// 22 % of the row's instructions on the default scenario).
 #[inline(always)]
-fn nearfield_row<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
+fn nearfield_row<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3, (d, s): &mut RowScratch) {
     let (ri, c2) = (at.position[i], nf.cutoff * nf.cutoff);
     let book = nf.beta1 == 1.0 && nf.beta2 == 2.0;
-    let (mut d, mut s) = ([[0.0; 3]; ROW_CHUNK], [0.0; ROW_CHUNK]);
     // (the sum in registers, and the chunk's arrays walked by iterators: no bounds checks)
     let mut acc = *f;
     for row in at.nb.of(i).chunks(ROW_CHUNK) {
@@ -258,13 +266,13 @@ fn has_avx2() -> bool {
 /// rounds as IEEE 754 says on either path; tested). The build itself targets the baseline
 /// x86-64, so the library runs on any x86-64 CPU.
 #[inline(always)]
-fn nearfield_row_fast<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
+fn nearfield_row_fast<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3, buf: &mut RowScratch) {
     #[cfg(target_arch = "x86_64")]
     if has_avx2() {
         // SAFETY: the CPU has AVX2
-        return unsafe { nearfield_row_avx2::<P>(nf, i, at, f) };
+        return unsafe { nearfield_row_avx2::<P>(nf, i, at, f, buf) };
     }
-    nearfield_row::<P>(nf, i, at, f)
+    nearfield_row::<P>(nf, i, at, f, buf)
 }
 
 /// [`nearfield_row`] with AVX2 enabled (see [`nearfield_row_fast`]).
@@ -273,8 +281,8 @@ fn nearfield_row_fast<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut 
 /// The CPU must have AVX2.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn nearfield_row_avx2<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3) {
-    nearfield_row::<P>(nf, i, at, f)
+unsafe fn nearfield_row_avx2<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3, buf: &mut RowScratch) {
+    nearfield_row::<P>(nf, i, at, f, buf)
 }
 
 /// Adds to `f` the Coulomb force on particle `i` from its whole neighbour row, in row order
@@ -439,7 +447,7 @@ impl Term {
     fn add_block(&self, range: std::ops::Range<usize>, at: &At, f: &mut [Vec3], part: Option<&mut [Vec3]>, no_b: bool) {
         // the kernel `k(i, f)` adds the force on particle i to f
         #[inline(always)]
-        fn each(range: std::ops::Range<usize>, f: &mut [Vec3], part: Option<&mut [Vec3]>, k: impl Fn(usize, &mut Vec3)) {
+        fn each(range: std::ops::Range<usize>, f: &mut [Vec3], part: Option<&mut [Vec3]>, mut k: impl FnMut(usize, &mut Vec3)) {
             let f = &mut f[..range.len()];
             match part {
                 Some(p) => {
@@ -466,8 +474,14 @@ impl Term {
             Term::NearField(table) => match (table.nm, table.table.first()) {
                 // (one material: the law is looked up once, not per pair)
                 // (and the box's periodicity decided once, not per pair)
-                (1, Some(Some(nf))) if at.domain.any_periodic() => each(range, f, part, |i, f| nearfield_row_fast::<true>(nf, i, at, f)),
-                (1, Some(Some(nf))) => each(range, f, part, |i, f| nearfield_row_fast::<false>(nf, i, at, f)),
+                (1, Some(Some(nf))) => {
+                    let mut buf = row_scratch();
+                    if at.domain.any_periodic() {
+                        each(range, f, part, |i, f| nearfield_row_fast::<true>(nf, i, at, f, &mut buf))
+                    } else {
+                        each(range, f, part, |i, f| nearfield_row_fast::<false>(nf, i, at, f, &mut buf))
+                    }
+                }
                 (1, _) => {}
                 _ => each(range, f, part, |i, f| {
                     let ri = at.position[i];
@@ -832,14 +846,15 @@ mod tests {
             ] {
                 for i in 0..n {
                     let (mut a, mut b, mut c) = ([0.0; 3], [0.0; 3], [0.0; 3]);
-                    nearfield_row::<true>(&nf, i, &at, &mut a);
+                    let mut buf = row_scratch();
+                    nearfield_row::<true>(&nf, i, &at, &mut a, &mut buf);
                     if domain.any_periodic() {
-                        nearfield_row_fast::<true>(&nf, i, &at, &mut b);
+                        nearfield_row_fast::<true>(&nf, i, &at, &mut b, &mut buf);
                         c = b;
                     } else {
                         // (the row without the periodic tests gives the general one's bits)
-                        nearfield_row_fast::<false>(&nf, i, &at, &mut b);
-                        nearfield_row::<false>(&nf, i, &at, &mut c);
+                        nearfield_row_fast::<false>(&nf, i, &at, &mut b, &mut buf);
+                        nearfield_row::<false>(&nf, i, &at, &mut c, &mut buf);
                     }
                     assert_eq!(a.map(f64::to_bits), b.map(f64::to_bits), "particle {i}");
                     assert_eq!(a.map(f64::to_bits), c.map(f64::to_bits), "particle {i}");
