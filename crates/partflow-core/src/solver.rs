@@ -190,11 +190,15 @@ impl Solver {
     pub fn sum_impulses(&mut self) {
         let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
         let n = self.pc_start.len().saturating_sub(1);
-        self.sub_imp.resize(n, ([0.0; 3], [0.0; 3], [0.0; 3]));
+        // (grown, never shrunk: every entry used is written first)
+        if self.sub_imp.len() < n {
+            self.sub_imp.resize(n, ([0.0; 3], [0.0; 3], [0.0; 3]));
+        }
+        let sub = &mut self.sub_imp[..n];
         if self.rotation {
-            par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |i| impulse_sums::<true>(cs, st, list, i));
+            par::fill_heavy(sub, SUM_WEIGHT, |i| impulse_sums::<true>(cs, st, list, i));
         } else {
-            par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |i| impulse_sums::<false>(cs, st, list, i));
+            par::fill_heavy(sub, SUM_WEIGHT, |i| impulse_sums::<false>(cs, st, list, i));
         }
         for i in 0..n {
             (self.imp[i], self.imp_rest[i]) = (self.sub_imp[i].0, self.sub_imp[i].1);
@@ -664,11 +668,14 @@ impl Solver {
     fn resum_stale(&mut self) {
         self.collect_stale();
         let (cs, st, list, stale) = (&self.contacts, &self.pc_start, &self.pc_list, &self.stale_list);
-        self.sub_imp.resize(stale.len(), ([0.0; 3], [0.0; 3], [0.0; 3]));
+        if self.sub_imp.len() < stale.len() {
+            self.sub_imp.resize(stale.len(), ([0.0; 3], [0.0; 3], [0.0; 3]));
+        }
+        let sub = &mut self.sub_imp[..stale.len()];
         if self.rotation {
-            par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |t| impulse_sums::<true>(cs, st, list, stale[t] as usize));
+            par::fill_heavy(sub, SUM_WEIGHT, |t| impulse_sums::<true>(cs, st, list, stale[t] as usize));
         } else {
-            par::fill_heavy(&mut self.sub_imp, SUM_WEIGHT, |t| impulse_sums::<false>(cs, st, list, stale[t] as usize));
+            par::fill_heavy(sub, SUM_WEIGHT, |t| impulse_sums::<false>(cs, st, list, stale[t] as usize));
         }
         for (t, &i) in self.stale_list.iter().enumerate() {
             self.imp[i as usize] = self.sub_imp[t].0;
