@@ -755,6 +755,11 @@ fn impulse_sums<const ROT: bool>(cs: &[Contact], start: &[u32], list: &[u32], i:
     let (mut s, mut r, mut w) = ([0.0; 3], [0.0; 3], [0.0; 3]);
     for &e in &list[start[i] as usize..start[i + 1] as usize] {
         let c = &cs[(e >> 1) as usize];
+        // (an inactive contact carries no impulse: adding its zeros leaves a sum that starts
+        // at +0 as it is, bit for bit; the general pipeline's rows hold many)
+        if !c.active {
+            continue;
+        }
         let p = c.impulse();
         let sign = if e & 1 == 0 { 1.0 } else { -1.0 };
         s = [s[0] + sign * p[0], s[1] + sign * p[1], s[2] + sign * p[2]];
