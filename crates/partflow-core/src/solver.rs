@@ -368,9 +368,10 @@ impl Solver {
                     update_one(c, t, (inv_m, v_free), |i| imp[i], |i| imp_rest[i], (rot, |i| aimp[i]), 1.0 / n.max(1) as f64, after, law);
                     mark_stale(stale, c.i as usize, (!c.is_wall()).then_some(c.j as usize));
                 }
-            } else {
-                c.change = 0.0;
             }
+            // (an inactive contact is left alone: never updated, its `change` is still the
+            // scan's 0, and writing it reached into a cache line of each of the general
+            // pipeline's many inactive candidates at every solve)
         });
     }
 
