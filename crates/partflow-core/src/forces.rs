@@ -806,12 +806,10 @@ mod tests {
     /// The AVX2 build of the near-field row gives the baseline's sums bit for bit, and so does
     /// the row without periodic tests in a box without a periodic axis (all pairs of 300
     /// spheres scattered in a periodic and in a walled box, partly beyond the cutoff; the
-    /// book's law and a `powf` one). Skipped on a CPU without AVX2.
+    /// book's law and a `powf` one). On a CPU without AVX2 the fast row is the baseline's, and
+    /// the walled box's comparison still tests the row without periodic tests.
     #[test]
     fn nearfield_row_avx2_is_bit_identical() {
-        if !has_avx2() {
-            return;
-        }
         let n = 300;
         let mut x = 0x2545f4914f6cdd1du64;
         let mut next = || {
