@@ -74,7 +74,7 @@ impl Domain {
         if P {
             self.delta(a, b)
         } else {
-            [b[0] - a[0], b[1] - a[1], b[2] - a[2]]
+            crate::sub(b, a)
         }
     }
 

@@ -217,7 +217,7 @@ fn row_scratch() -> RowScratch {
 fn nearfield_row<const P: bool>(nf: &NearField, i: usize, at: &At, f: &mut Vec3, (d, s): &mut RowScratch) {
     let (ri, c2) = (at.position[i], nf.cutoff * nf.cutoff);
     let book = nf.beta1 == 1.0 && nf.beta2 == 2.0;
-    // (the sum in registers, and the chunk's arrays walked by iterators: no bounds checks)
+    // (the sum in registers, and the chunk's arrays cut to the chunk: no bounds checks)
     let mut acc = *f;
     for row in at.nb.of(i).chunks(ROW_CHUNK) {
         let n = row.len();

@@ -185,14 +185,20 @@ fn neighbours_in<const P: bool>(
     for (&j, &(pj, rad_j)) in js.iter().zip(ps) {
         let d = domain.delta_if::<P>(ri, pj);
         let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-        // (the larger of two finite lengths: `f64::max`'s NaN handling cost ~12 % of the build)
-        let sum = rad_i + rad_j;
-        let r = if base > sum { base } else { sum } + skin;
+        let r = pair_reach(base, rad_i + rad_j, skin);
         let ju = j as usize;
         list[w] = j;
         w += ((d2 < r * r) & (ju != i) & (!half | (ju > i))) as usize;
     }
     list.truncate(w);
+}
+
+/// How close a pair must be to be neighbours, `max(base, R_i + R_j) + skin` with `sum` =
+/// R_i + R_j [length]: the larger of two finite lengths by a comparison (`f64::max`'s NaN
+/// handling cost ~12 % of the rows build).
+#[inline(always)]
+fn pair_reach(base: f64, sum: f64, skin: f64) -> f64 {
+    (if base > sum { base } else { sum }) + skin
 }
 
 /// The rows of `n` particles from chunks of consecutive rows, each (row lengths, entries).
@@ -268,11 +274,8 @@ impl CellList {
                 }
                 let mut test = |t: usize| {
                     let (pj, rad_j) = sorted[t];
-                    // (the larger of two finite lengths without `f64::max`'s NaN handling:
-                    // see `neighbours_in`)
                     let d = domain.delta(ri, pj);
-                    let sum = rad_i + rad_j;
-                    let r = if base > sum { base } else { sum } + skin;
+                    let r = pair_reach(base, rad_i + rad_j, skin);
                     if d[0] * d[0] + d[1] * d[1] + d[2] * d[2] < r * r {
                         let j = order[t];
                         pairs.push(((i as u32).min(j), (i as u32).max(j)));
