@@ -188,18 +188,8 @@ impl Solver {
 
     /// `imp[i]` = Σ of the current contact impulses on i, in the fixed contact order.
     pub fn sum_impulses(&mut self) {
-        let (cs, st, list) = (&self.contacts, &self.pc_start, &self.pc_list);
         let n = self.pc_start.len().saturating_sub(1);
-        // (grown, never shrunk: every entry used is written first)
-        if self.sub_imp.len() < n {
-            self.sub_imp.resize(n, ([0.0; 3], [0.0; 3], [0.0; 3]));
-        }
-        let sub = &mut self.sub_imp[..n];
-        if self.rotation {
-            par::fill_heavy(sub, SUM_WEIGHT, |i| impulse_sums::<true>(cs, st, list, i));
-        } else {
-            par::fill_heavy(sub, SUM_WEIGHT, |i| impulse_sums::<false>(cs, st, list, i));
-        }
+        sums_into(&mut self.sub_imp, n, self.rotation, (&self.contacts, &self.pc_start, &self.pc_list), |i| i);
         for i in 0..n {
             (self.imp[i], self.imp_rest[i]) = (self.sub_imp[i].0, self.sub_imp[i].1);
         }
@@ -668,16 +658,8 @@ impl Solver {
     /// same order).
     fn resum_stale(&mut self) {
         self.collect_stale();
-        let (cs, st, list, stale) = (&self.contacts, &self.pc_start, &self.pc_list, &self.stale_list);
-        if self.sub_imp.len() < stale.len() {
-            self.sub_imp.resize(stale.len(), ([0.0; 3], [0.0; 3], [0.0; 3]));
-        }
-        let sub = &mut self.sub_imp[..stale.len()];
-        if self.rotation {
-            par::fill_heavy(sub, SUM_WEIGHT, |t| impulse_sums::<true>(cs, st, list, stale[t] as usize));
-        } else {
-            par::fill_heavy(sub, SUM_WEIGHT, |t| impulse_sums::<false>(cs, st, list, stale[t] as usize));
-        }
+        let stale = &self.stale_list;
+        sums_into(&mut self.sub_imp, stale.len(), self.rotation, (&self.contacts, &self.pc_start, &self.pc_list), |t| stale[t] as usize);
         for (t, &i) in self.stale_list.iter().enumerate() {
             self.imp[i as usize] = self.sub_imp[t].0;
             self.imp_rest[i as usize] = self.sub_imp[t].1;
@@ -773,6 +755,26 @@ fn impulse_sums<const ROT: bool>(cs: &[Contact], start: &[u32], list: &[u32], i:
         }
     }
     (s, r, w)
+}
+
+/// `sub[t]` = [`impulse_sums`] of particle `particle(t)` for t < `len`, in parallel (`sub`
+/// grown, never shrunk: every entry read afterwards is written here first).
+fn sums_into(
+    sub: &mut Vec<(Vec3, Vec3, Vec3)>,
+    len: usize,
+    rotation: bool,
+    (cs, start, list): (&[Contact], &[u32], &[u32]),
+    particle: impl Fn(usize) -> usize + Sync + Send,
+) {
+    if sub.len() < len {
+        sub.resize(len, ([0.0; 3], [0.0; 3], [0.0; 3]));
+    }
+    let sub = &mut sub[..len];
+    if rotation {
+        par::fill_heavy(sub, SUM_WEIGHT, |t| impulse_sums::<true>(cs, start, list, particle(t)));
+    } else {
+        par::fill_heavy(sub, SUM_WEIGHT, |t| impulse_sums::<false>(cs, start, list, particle(t)));
+    }
 }
 
 /// The free angular velocities and inverse inertias of a rotating solve.
