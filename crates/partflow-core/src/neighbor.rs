@@ -323,19 +323,20 @@ pub(crate) fn group_by_key<I: Iterator<Item = (usize, u32)>>(
 ) {
     start.clear();
     start.resize(keys + 1, 0);
-    for (k, _) in items() {
-        start[k + 1] += 1;
-    }
+    // (internal iteration: `for_each` runs a chained or flattened sequence as plain nested
+    // loops, where `for` stepped the adapters' state machine at every item: two thirds of
+    // the solver's index, which runs every step)
+    items().for_each(|(k, _)| start[k + 1] += 1);
     for k in 0..keys {
         start[k + 1] += start[k];
     }
     list.clear();
     list.resize(start[keys] as usize, 0);
     let mut next: Vec<u32> = start[..keys].to_vec();
-    for (k, v) in items() {
+    items().for_each(|(k, v)| {
         list[next[k] as usize] = v;
         next[k] += 1;
-    }
+    });
 }
 
 /// The cells c − k ..= c + k (k ≤ 2) along an axis of `d` cells, wrapped where `periodic`,
