@@ -7,6 +7,22 @@
 #[cfg(feature = "parallel")]
 const MIN_LEN: usize = 4096;
 
+/// [`MIN_LEN`] while the step loop's team (below) runs the loops: its workers spin, so a
+/// loop starts on them in well under a microsecond, where waking a rayon worker took tens.
+#[cfg(feature = "parallel")]
+const TEAM_MIN_LEN: usize = 1024;
+
+/// The smallest piece worth a task now (see [`MIN_LEN`], [`TEAM_MIN_LEN`]).
+#[cfg(feature = "parallel")]
+#[inline]
+fn min_len() -> usize {
+    if team::leading() {
+        TEAM_MIN_LEN
+    } else {
+        MIN_LEN
+    }
+}
+
 /// `out[i] = f(i)` for every `i`, in parallel with the `parallel` feature.
 #[inline]
 pub(crate) fn fill<T: Send, F>(out: &mut [T], f: F)
@@ -45,7 +61,7 @@ where
     {
         use rayon::prelude::*;
         let threads = rayon::current_num_threads();
-        let min_len = (MIN_LEN / weight.max(1)).max(1);
+        let min_len = (min_len() / weight.max(1)).max(1);
         if out.len() >= 2 * min_len && threads > 1 {
             // ~8 pieces per thread, claimed in any order, so the threads finish together;
             // not below min_len / 8 (a few µs of elements), so that claiming one stays cheap
@@ -328,6 +344,11 @@ mod team {
     /// Whether this thread is free to lead a team (it neither leads nor helps one).
     pub(super) fn free() -> bool {
         !BUSY.with(|b| b.get())
+    }
+
+    /// Whether this thread leads a team now (outside the team's tasks).
+    pub(super) fn leading() -> bool {
+        !LEADS.with(|l| l.get()).is_null()
     }
 
     fn empty(_: usize) {}
