@@ -593,13 +593,23 @@ pub(crate) fn book(
     first: &(dyn Fn(&Contact) -> usize + Sync),
     d1: &(dyn Fn(&Contact) -> (Vec3, Vec3) + Sync),
 ) -> [f64; NS] {
-    let nb = n.div_ceil(par::BLOCK);
-    // each block's range of contacts (sorted by first particle)
-    let bounds: Vec<usize> = (0..=nb).map(|b| cs.partition_point(|c| first(c) < b * par::BLOCK)).collect();
-    let mut part = vec![[0.0; NS]; nb];
-    par::fill_heavy(&mut part, 1 + cs.len() / nb.max(1), |b| {
-        let mut s = [0.0; NS];
-        let (mut k, end) = (bounds[b], bounds[b + 1]);
+    // The per-particle sums (the energies of a contact ~15 ns: the built-in's 10,000 took a
+    // tenth of its step on one thread while the others waited) in pieces cut at a particle's
+    // first contact, in parallel; then added to their blocks in particle order, as one pass
+    // would (the same additions in the same order).
+    let pieces = if par::worth(4 * cs.len()) { 4 * par::threads() } else { 1 };
+    let mut cut = vec![0; pieces + 1];
+    cut[pieces] = cs.len();
+    for p in 1..pieces {
+        let mut k = (cs.len() * p / pieces).max(cut[p - 1]);
+        while k > 0 && k < cs.len() && first(&cs[k]) == first(&cs[k - 1]) {
+            k += 1;
+        }
+        cut[p] = k;
+    }
+    let mut runs: Vec<Vec<(usize, [f64; NS])>> = vec![Vec::new(); pieces];
+    par::update_blocks(&mut runs, 4 * cs.len(), |p, out| {
+        let (mut k, end) = (cut[p], cut[p + 1]);
         while k < end {
             let i = first(&cs[k]);
             let mut si = [0.0; NS];
@@ -611,11 +621,15 @@ pub(crate) fn book(
                 }
                 k += 1;
             }
-            for q in 0..NS {
-                s[q] += si[q];
-            }
+            out.push((i, si));
         }
-        s
     });
+    let mut part = vec![[0.0; NS]; n.div_ceil(par::BLOCK)];
+    for &(i, si) in runs.iter().flatten() {
+        let s = &mut part[i / par::BLOCK];
+        for q in 0..NS {
+            s[q] += si[q];
+        }
+    }
     std::array::from_fn(|q| part.iter().map(|p| p[q]).sum())
 }

@@ -9,8 +9,8 @@ use super::*;
 use crate::contact::WALL;
 use crate::walls::BOX_FEATURES;
 
-/// Candidate entries per scan chunk (one task each).
-const SCAN: usize = 4096;
+/// Fewest candidate entries of a scan chunk (one task each) of the full list.
+const SCAN: usize = 2048;
 /// Particles per refresh chunk (at most: [`par::chunk_len`]).
 const REFRESH: usize = 2048;
 
@@ -211,7 +211,11 @@ impl Simulation {
         // it saves. The state pass's entries nearly all pass the reach filter and each costs
         // ~100 ns, scattered reads of both particles: 590 of them at 125,000 particles took
         // 60 µs per step on one thread; with the team, in 4 chunks, 2 threads 61–70 → 36–42 µs)
-        let (chunk, work) = if use_near { (nc.div_ceil(4).max(128), 32 * nc) } else { (SCAN, nc / 2) };
+        // The full list: one chunk per thread from 4,096 entries on (the built-in's 10,000 to
+        // 17,500 ran serially below the old 16,384, a tenth of its loop). Every chunk but the
+        // first is copied into the solver's list afterwards (~240 bytes a contact), so there
+        // are no more chunks than threads.
+        let (chunk, work) = if use_near { (nc.div_ceil(4).max(128), 32 * nc) } else { (nc.div_ceil(par::threads()).max(SCAN), 2 * nc) };
         // (run serially, the scan goes through one chunk, which then becomes the solver's
         // list: no copy of the contacts, 240 bytes each)
         let chunk = if par::worth(work) { chunk } else { nc.max(1) };
@@ -316,13 +320,14 @@ impl Simulation {
                 }
             }
         });
-        if let [one] = &mut fs.chunks[..] {
-            std::mem::swap(&mut self.cache.sv.contacts, one);
-        } else {
-            self.cache.sv.contacts.clear();
-            for ch in &fs.chunks {
+        // (the first chunk becomes the list, the others follow it)
+        if let [first, rest @ ..] = &mut fs.chunks[..] {
+            std::mem::swap(&mut self.cache.sv.contacts, first);
+            for ch in rest {
                 self.cache.sv.contacts.extend_from_slice(ch);
             }
+        } else {
+            self.cache.sv.contacts.clear();
         }
     }
 }
