@@ -107,17 +107,49 @@ where
     const B: usize = BLOCK;
     let nb = n.div_ceil(B);
     let mut partial = vec![[0.0; N]; nb];
-    fill(&mut partial, |b| {
-        let mut s = [0.0; N];
-        for i in b * B..((b + 1) * B).min(n) {
-            let x = f(i);
-            for k in 0..N {
-                s[k] += x[k];
+    if few_blocks(n) {
+        // fewer blocks than threads (a few thousand particles: one block, the sum ran on one
+        // thread): the terms on every thread, then each block's sum in index order, the same
+        // additions as below
+        let mut terms = vec![[0.0; N]; n];
+        fill(&mut terms, &f);
+        for (b, p) in partial.iter_mut().enumerate() {
+            for x in &terms[b * B..((b + 1) * B).min(n)] {
+                for k in 0..N {
+                    p[k] += x[k];
+                }
             }
         }
-        s
-    });
+    } else {
+        // (a block is B elements of a few ns: a task each)
+        fill_heavy(&mut partial, B, |b| {
+            let mut s = [0.0; N];
+            for i in b * B..((b + 1) * B).min(n) {
+                let x = f(i);
+                for k in 0..N {
+                    s[k] += x[k];
+                }
+            }
+            s
+        });
+    }
     std::array::from_fn(|k| partial.iter().map(|p| p[k]).sum())
+}
+
+/// Whether a blocked reduction over `n` elements has fewer [`BLOCK`]s than threads, though
+/// enough elements for the team to share.
+#[inline]
+fn few_blocks(n: usize) -> bool {
+    #[cfg(feature = "parallel")]
+    {
+        let t = threads();
+        t > 1 && n.div_ceil(BLOCK) < t && n >= 2 * min_len() && team::leading()
+    }
+    #[cfg(not(feature = "parallel"))]
+    {
+        let _ = n;
+        false
+    }
 }
 
 /// Maximum of `f(i)` over `0..n` (0 for n = 0); exact, so order does not matter.
@@ -125,15 +157,14 @@ pub(crate) fn max<F>(n: usize, f: F) -> f64
 where
     F: Fn(usize) -> f64 + Sync + Send,
 {
-    const B: usize = BLOCK;
-    let nb = n.div_ceil(B);
+    // (exact: any blocks will do; as many as the threads when the elements are few)
+    let b = if few_blocks(n) { n.div_ceil(threads()) } else { BLOCK };
+    let nb = n.div_ceil(b);
     let mut partial = vec![0.0f64; nb];
-    fill(&mut partial, |b| {
-        let mut s = 0.0f64;
-        for i in b * B..((b + 1) * B).min(n) {
-            s = s.max(f(i));
+    update_heavy(&mut partial, b, |k, s| {
+        for i in k * b..((k + 1) * b).min(n) {
+            *s = s.max(f(i));
         }
-        s
     });
     partial.iter().cloned().fold(0.0, f64::max)
 }
