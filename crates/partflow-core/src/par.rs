@@ -42,7 +42,8 @@ where
 }
 
 /// `out[i] = f(i)` for every `i`, for elements about `weight` times the work of [`fill`]'s
-/// (a few ns): split across threads from 2 × 4096 / `weight` elements on.
+/// (a few ns): split across threads from 2 × 4096 / `weight` elements on (2 × 1024 / `weight`
+/// while the step loop's team runs the loops).
 #[inline]
 pub(crate) fn fill_heavy<T: Send, F>(out: &mut [T], weight: usize, f: F)
 where
@@ -260,7 +261,7 @@ where
     #[cfg(feature = "parallel")]
     {
         let threads = rayon::current_num_threads();
-        let min_len = (MIN_LEN / weight.max(1)).max(1);
+        let min_len = (min_len() / weight.max(1)).max(1);
         if len >= 2 * min_len && threads > 1 {
             // as update_heavy's pieces, in whole blocks
             let piece = (min_len / 8).max(1).max(len.div_ceil(8 * threads)).div_ceil(block) * block;
