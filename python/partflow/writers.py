@@ -173,15 +173,23 @@ class H5MDWriter:
         h5_contacts_append(self.f, step, time, c, lines)
 
     def _append(self, path: str, step, time, value):
-        # (the datasets' handles are kept: h5py's lookup by path costs more than the write)
+        # (the datasets' handles are kept: h5py's lookup by path costs more than the write;
+        # and written through h5py's low-level calls: its slicing took 2/3 of an append,
+        # 280 µs against 95, and a run's observables make 39 appends a record)
+        from h5py import h5s
+
         g = self._handles.get(path)
         if g is None:
-            g = self._handles[path] = tuple(self.f[f"{path}/{name}"] for name in ("value", "step", "time"))
-        k = g[0].shape[0]
-        for ds, v in zip(g, (value, step, time)):
-            ds.resize(k + 1, axis=0)
-            ds[k] = v
-            ds.flush()
+            sets = [self.f[f"{path}/{name}"] for name in ("value", "step", "time")]
+            g = self._handles[path] = tuple((d.id, d.dtype, d.shape[1:]) for d in sets)
+        k = g[0][0].shape[0]
+        for (did, dtype, rest), v in zip(g, (value, step, time)):
+            row = np.ascontiguousarray(v, dtype=dtype).reshape((1, *rest))
+            did.set_extent((k + 1, *rest))
+            space = did.get_space()
+            space.select_hyperslab((k,) + (0,) * len(rest), row.shape)
+            did.write(h5s.create_simple(row.shape), space, row)
+            did.flush()
 
     @_h5_guarded
     def frame(self, step: int, time: float, fields: dict):
