@@ -593,10 +593,10 @@ pub(crate) fn book(
     first: &(dyn Fn(&Contact) -> usize + Sync),
     d1: &(dyn Fn(&Contact) -> (Vec3, Vec3) + Sync),
 ) -> [f64; NS] {
-    // The per-particle sums (the energies of a contact ~15 ns: the built-in's 10,000 took a
-    // tenth of its step on one thread while the others waited) in pieces cut at a particle's
-    // first contact, in parallel; then added to their blocks in particle order, as one pass
-    // would (the same additions in the same order).
+    // The per-particle sums (the energies of a contact ~15 ns: the built-in's 10,000 kept a
+    // second thread waiting ~5 % of its loop) in pieces cut at a particle's first contact, in
+    // parallel; then added to their blocks in particle order, as one pass would (the same
+    // additions in the same order).
     let pieces = if par::worth(4 * cs.len()) { 4 * par::threads() } else { 1 };
     let mut cut = vec![0; pieces + 1];
     cut[pieces] = cs.len();
