@@ -173,23 +173,14 @@ class H5MDWriter:
         h5_contacts_append(self.f, step, time, c, lines)
 
     def _append(self, path: str, step, time, value):
-        # (the datasets' handles are kept: h5py's lookup by path costs more than the write;
-        # and written through h5py's low-level calls: its slicing took 2/3 of an append,
-        # 280 µs against 95, and a run's observables make 39 appends a record)
-        from h5py import h5s
-
+        # (the datasets' targets are kept: h5py's lookup by path and its properties cost more
+        # than the write; a run's observables make 39 appends a record)
         g = self._handles.get(path)
         if g is None:
-            sets = [self.f[f"{path}/{name}"] for name in ("value", "step", "time")]
-            g = self._handles[path] = tuple((d.id, d.dtype, d.shape[1:]) for d in sets)
-        k = g[0][0].shape[0]
-        for (did, dtype, rest), v in zip(g, (value, step, time)):
-            row = np.ascontiguousarray(v, dtype=dtype).reshape((1, *rest))
-            did.set_extent((k + 1, *rest))
-            space = did.get_space()
-            space.select_hyperslab((k,) + (0,) * len(rest), row.shape)
-            did.write(h5s.create_simple(row.shape), space, row)
-            did.flush()
+            g = self._handles[path] = tuple(h5_target(self.f[f"{path}/{name}"]) for name in ("value", "step", "time"))
+        for target, v in zip(g, (value, step, time)):
+            h5_append(target, v)
+            target[0].flush()
 
     @_h5_guarded
     def frame(self, step: int, time: float, fields: dict):
@@ -728,6 +719,28 @@ def h5_contacts_open(f, units: str | None) -> None:
         g["time"].attrs["unit"] = "s"
 
 
+def h5_target(ds) -> tuple:
+    """What :func:`h5_append` writes to: the extendible dataset ``ds``'s low-level id, dtype
+    and row shape (``ds.shape[1:]``)."""
+    return ds.id, ds.dtype, ds.shape[1:]
+
+
+def h5_append(target, rows) -> None:
+    """Appends ``rows`` (``[k, *row shape]``, or one row) along the first axis of the dataset
+    ``target`` (:func:`h5_target`), through h5py's low-level calls: its slicing took two thirds
+    of an append (280 µs against 95)."""
+    from h5py import h5s
+
+    did, dtype, rest = target
+    rows = np.ascontiguousarray(rows, dtype=dtype).reshape((-1, *rest))
+    n0 = did.shape[0]
+    did.set_extent((n0 + len(rows), *rest))
+    if len(rows):
+        space = did.get_space()
+        space.select_hyperslab((n0,) + (0,) * len(rest), rows.shape)
+        did.write(h5s.create_simple(rows.shape), space, rows)
+
+
 def h5_contacts_append(f, step: int, time: float, c: dict, lines: dict) -> None:
     """Appends one frame's contacts to trajectory.h5's ``contacts`` group."""
     g = f["contacts"]
@@ -740,16 +753,8 @@ def h5_contacts_append(f, step: int, time: float, c: dict, lines: dict) -> None:
         "force_normal": c["force_normal"],
         "force_tangential": c["force_tangential"],
     }
-    for name, v in (("step", step), ("time", time), ("count", k)):
-        ds = g[name]
-        ds.resize(ds.shape[0] + 1, axis=0)
-        ds[-1] = v
-    for name, v in values.items():
-        ds = g[name]
-        n0 = ds.shape[0]
-        ds.resize(n0 + k, axis=0)
-        if k:
-            ds[n0:] = v
+    for name, v in (("step", step), ("time", time), ("count", k), *values.items()):
+        h5_append(h5_target(g[name]), v)
     f.flush()
 
 
