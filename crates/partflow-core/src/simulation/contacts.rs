@@ -212,9 +212,9 @@ impl Simulation {
         // ~100 ns, scattered reads of both particles: 590 of them at 125,000 particles took
         // 60 µs per step on one thread; with the team, in 4 chunks, 2 threads 61–70 → 36–42 µs)
         // The full list: one chunk per thread from 4,096 entries on (the built-in's 10,000 to
-        // 17,500 ran serially below the old 16,384: 8 % of its loop on one thread). Every chunk but the
-        // first is copied into the solver's list afterwards (~240 bytes a contact), so there
-        // are no more chunks than threads.
+        // 17,500 ran serially below the old 16,384: 8 % of its loop on one thread). Every
+        // chunk but the first is copied into the solver's list afterwards (~240 bytes a
+        // contact), so there are no more chunks than threads.
         let (chunk, work) = if use_near { (nc.div_ceil(4).max(128), 32 * nc) } else { (nc.div_ceil(par::threads()).max(SCAN), 2 * nc) };
         // (run serially, the scan goes through one chunk, which then becomes the solver's
         // list: no copy of the contacts, 240 bytes each)
